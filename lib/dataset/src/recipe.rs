@@ -1,0 +1,126 @@
+//! Dataset recipes: `name`, `seed`, and a table per stage. Every field has the
+//! paper's value as its default; `datasets/quickstart.toml` is the small preset.
+
+use std::path::{Path, PathBuf};
+
+use activetouch_objects::ObjectsConfig;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// A dataset recipe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    /// Short name, used for the default output folder.
+    pub name: String,
+    /// The root of every random choice in the dataset.
+    pub seed: u64,
+    /// The objects stage.
+    #[serde(default)]
+    pub objects: ObjectsConfig,
+}
+
+/// A recipe with the file it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedRecipe {
+    pub recipe: Recipe,
+    pub path: PathBuf,
+    /// SHA-256 (hex) of the recipe as parsed (all defaults filled in, TOML
+    /// re-serialised), so formatting and comments do not change it.
+    pub hash: String,
+}
+
+impl LoadedRecipe {
+    /// The folder holding the recipe (relative paths inside are resolved
+    /// against it).
+    pub fn dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new("."))
+    }
+}
+
+/// A recipe that cannot be used, with the file named.
+#[derive(Debug, thiserror::Error)]
+pub enum RecipeError {
+    #[error("cannot read recipe {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("recipe {path} is not valid: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+impl Recipe {
+    /// Parses a recipe from TOML text; `path` only names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Recipe, RecipeError> {
+        toml::from_str(text).map_err(|e| RecipeError::Invalid {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The canonical TOML form (defaults filled in).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a recipe always serialises")
+    }
+
+    /// SHA-256 (hex) of the canonical form.
+    pub fn hash(&self) -> String {
+        let digest = Sha256::digest(self.to_toml().as_bytes());
+        digest.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// Reads and checks a recipe file.
+pub fn load_recipe(path: &Path) -> Result<LoadedRecipe, RecipeError> {
+    let text = std::fs::read_to_string(path).map_err(|error| RecipeError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let recipe = Recipe::parse(&text, path)?;
+    if recipe.name.trim().is_empty() || recipe.name.contains(['/', '\\']) {
+        return Err(RecipeError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("name {:?} must be a non-empty folder name", recipe.name),
+        });
+    }
+    let hash = recipe.hash();
+    Ok(LoadedRecipe {
+        recipe,
+        path: path.to_path_buf(),
+        hash,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_unknown_fields_are_refused() {
+        let r = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("x.toml")).unwrap();
+        assert_eq!(r.objects.count, 26_100);
+        assert_eq!(r.objects.vertex_budget, 500);
+        assert_eq!(r.objects.ground_truth_points, 30_000);
+        let e = Recipe::parse(
+            "name = \"x\"\nseed = 1\n[objects]\ncont = 3\n",
+            Path::new("bad.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("bad.toml") && e.contains("cont"), "{e}");
+    }
+
+    #[test]
+    fn the_hash_ignores_formatting_but_not_values() {
+        let a = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("a")).unwrap();
+        let b = Recipe::parse(
+            "# comment\nseed = 1\nname = 'x'\n[objects]\n",
+            Path::new("b"),
+        )
+        .unwrap();
+        let c = Recipe::parse("name = \"x\"\nseed = 2\n", Path::new("c")).unwrap();
+        assert_eq!(a.hash(), b.hash());
+        assert_ne!(a.hash(), c.hash());
+    }
+}

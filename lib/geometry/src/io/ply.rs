@@ -1,0 +1,311 @@
+//! PLY (Stanford polygon files), read and written with `ply-rs`.
+//!
+//! Reading takes the `vertex` element's `x`, `y`, `z` (any scalar type, in
+//! any order among other properties, which are ignored) and the `face`
+//! element's `vertex_indices` (or `vertex_index`) list of any integer type;
+//! polygons are fan-triangulated from their first corner. ASCII, binary
+//! little endian and binary big endian files are read. A file without a
+//! `face` element reads as a point cloud (no triangles).
+//!
+//! Writing produces binary little endian files: `vertex` with float `x`, `y`,
+//! `z` and, for meshes, `face` with a `list uchar int vertex_indices`. The
+//! header and vertices go through `ply-rs`'s writer; the face lists are
+//! written by hand, because `ply-rs` 0.1.3's binary writer puts the element
+//! count, not the list's length, in front of every list.
+
+use std::io::Write;
+use std::path::Path;
+
+use ply_rs::parser::Parser;
+use ply_rs::ply::{
+    Addable, ElementDef, Encoding, Header, Property, PropertyAccess, PropertyDef, PropertyType,
+    ScalarType,
+};
+use ply_rs::writer::Writer;
+
+use crate::error::MeshError;
+use crate::mesh::TriMesh;
+
+const INDEX_NAMES: [&str; 2] = ["vertex_indices", "vertex_index"];
+
+/// Parses a PLY file (no welding or validation).
+pub fn read(path: &Path) -> Result<TriMesh, MeshError> {
+    let data = super::read_bytes(path)?;
+    parse(&data).map_err(|message| MeshError::parse(path, message))
+}
+
+/// One element of any kind, keeping only what meshes need; `ply-rs`'s
+/// default element would be a hash map per vertex.
+#[derive(Debug, Default)]
+struct Record {
+    xyz: [f64; 3],
+    /// `vertex_indices`, then `vertex_index`.
+    lists: [Vec<i64>; 2],
+}
+
+impl PropertyAccess for Record {
+    fn new() -> Self {
+        Self::default()
+    }
+
+    fn set_property(&mut self, name: String, property: Property) {
+        let axis = match name.as_str() {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => {
+                if let Some(k) = INDEX_NAMES.iter().position(|&n| n == name)
+                    && let Some(list) = integer_list(property)
+                {
+                    self.lists[k] = list;
+                }
+                return;
+            }
+        };
+        if let Some(value) = scalar(&property) {
+            self.xyz[axis] = value;
+        }
+    }
+}
+
+fn scalar(property: &Property) -> Option<f64> {
+    Some(match *property {
+        Property::Char(v) => v.into(),
+        Property::UChar(v) => v.into(),
+        Property::Short(v) => v.into(),
+        Property::UShort(v) => v.into(),
+        Property::Int(v) => v.into(),
+        Property::UInt(v) => v.into(),
+        Property::Float(v) => v.into(),
+        Property::Double(v) => v,
+        _ => return None,
+    })
+}
+
+fn integer_list(property: Property) -> Option<Vec<i64>> {
+    fn widen<T: Copy + Into<i64>>(list: Vec<T>) -> Vec<i64> {
+        list.into_iter().map(Into::into).collect()
+    }
+    Some(match property {
+        Property::ListChar(l) => widen(l),
+        Property::ListUChar(l) => widen(l),
+        Property::ListShort(l) => widen(l),
+        Property::ListUShort(l) => widen(l),
+        Property::ListInt(l) => widen(l),
+        Property::ListUInt(l) => widen(l),
+        _ => return None,
+    })
+}
+
+fn parse(data: &[u8]) -> Result<TriMesh, String> {
+    check_header_numbers(data)?;
+    let ply = Parser::<Record>::new()
+        .read_ply(&mut &data[..])
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                "the file ends before all elements announced in the header (truncated?)".to_string()
+            } else {
+                one_line(&e.to_string())
+            }
+        })?;
+    let header = &ply.header;
+
+    let vertex_def = header
+        .elements
+        .get("vertex")
+        .ok_or("the header declares no `vertex` element")?;
+    for axis in ["x", "y", "z"] {
+        match vertex_def.properties.get(axis).map(|p| &p.data_type) {
+            Some(PropertyType::Scalar(_)) => {}
+            Some(PropertyType::List(..)) => {
+                return Err(format!("vertex property `{axis}` is a list, not a number"));
+            }
+            None => return Err(format!("the `vertex` element has no `{axis}` property")),
+        }
+    }
+    let positions = ply
+        .payload
+        .get("vertex")
+        .map(|records| {
+            records
+                .iter()
+                .map(|r| r.xyz.map(|c| c as f32))
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_default();
+
+    let mut triangles = Vec::new();
+    if let Some(face_def) = header.elements.get("face") {
+        let (k, name) = INDEX_NAMES
+            .iter()
+            .enumerate()
+            .find(|(_, n)| face_def.properties.contains_key(**n))
+            .ok_or("the `face` element has no `vertex_indices` or `vertex_index` property")?;
+        match &face_def.properties[*name].data_type {
+            PropertyType::List(_, ScalarType::Float | ScalarType::Double) => {
+                return Err(format!(
+                    "face property `{name}` is a list of floats, not indices"
+                ));
+            }
+            PropertyType::List(..) => {}
+            PropertyType::Scalar(_) => {
+                return Err(format!("face property `{name}` is a number, not a list"));
+            }
+        }
+        let records = ply.payload.get("face").map_or(&[][..], |r| &r[..]);
+        let mut corners = Vec::new();
+        for (face, record) in records.iter().enumerate() {
+            let list = &record.lists[k];
+            if list.len() < 3 {
+                return Err(format!(
+                    "face {face} has {} corners; at least 3 are needed",
+                    list.len()
+                ));
+            }
+            corners.clear();
+            for &i in list {
+                let index = u32::try_from(i)
+                    .map_err(|_| format!("face {face} has an invalid vertex index {i}"))?;
+                corners.push(index);
+            }
+            super::push_fan(&corners, &mut triangles);
+        }
+    }
+    Ok(TriMesh::new(positions, triangles))
+}
+
+/// `ply-rs`'s header grammar unwraps every number as a `u64` (a huge element
+/// count panics); refuse such headers first.
+fn check_header_numbers(data: &[u8]) -> Result<(), String> {
+    for (number, line) in data.split(|&b| b == b'\n').enumerate() {
+        let line = String::from_utf8_lossy(line);
+        let line = line.trim();
+        if line == "end_header" {
+            break;
+        }
+        if line.starts_with("comment") || line.starts_with("obj_info") {
+            continue;
+        }
+        for digits in line.split(|c: char| !c.is_ascii_digit()) {
+            if !digits.is_empty() && digits.parse::<u64>().is_err() {
+                return Err(format!(
+                    "line {}: the number {digits} in the header is too large",
+                    number + 1
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `ply-rs` messages span several tab-indented lines.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// A vertex for `ply-rs`'s writer.
+struct VertexOut([f32; 3]);
+
+impl PropertyAccess for VertexOut {
+    fn new() -> Self {
+        Self([0.0; 3])
+    }
+
+    fn get_float(&self, name: &String) -> Option<f32> {
+        match name.as_str() {
+            "x" => Some(self.0[0]),
+            "y" => Some(self.0[1]),
+            "z" => Some(self.0[2]),
+            _ => None,
+        }
+    }
+}
+
+fn vertex_def(count: usize) -> ElementDef {
+    let mut def = ElementDef::new("vertex".to_string());
+    def.count = count;
+    for axis in ["x", "y", "z"] {
+        def.properties.add(PropertyDef::new(
+            axis.to_string(),
+            PropertyType::Scalar(ScalarType::Float),
+        ));
+    }
+    def
+}
+
+fn face_def(count: usize) -> ElementDef {
+    let mut def = ElementDef::new("face".to_string());
+    def.count = count;
+    def.properties.add(PropertyDef::new(
+        INDEX_NAMES[0].to_string(),
+        PropertyType::List(ScalarType::UChar, ScalarType::Int),
+    ));
+    def
+}
+
+fn write(
+    path: &Path,
+    positions: &[[f32; 3]],
+    triangles: Option<&[[u32; 3]]>,
+) -> Result<(), MeshError> {
+    let mut header = Header::new();
+    header.encoding = Encoding::BinaryLittleEndian;
+    header
+        .comments
+        .push("written by activetouch-geometry".to_string());
+    let vertices = vertex_def(positions.len());
+    header.elements.add(vertices.clone());
+    if let Some(triangles) = triangles {
+        header.elements.add(face_def(triangles.len()));
+    }
+    let writer = Writer::<VertexOut>::new();
+    // `write_header` uses `Write::write` (not `write_all`): go through a Vec.
+    let mut header_bytes = Vec::new();
+    writer
+        .write_header(&mut header_bytes, &header)
+        .map_err(|e| MeshError::io(path, &e))?;
+
+    super::write_file(path, |out| {
+        out.write_all(&header_bytes)?;
+        for &p in positions {
+            writer.write_little_endian_element(out, &VertexOut(p), &vertices)?;
+        }
+        for tri in triangles.unwrap_or_default() {
+            let mut record = [0u8; 13];
+            record[0] = 3;
+            for (k, &i) in tri.iter().enumerate() {
+                // Indices are below the vertex count, checked to fit an int.
+                record[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
+            }
+            out.write_all(&record)?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes a mesh as a binary little endian PLY: float `x y z` vertices and
+/// `list uchar int vertex_indices` faces. Every index must be in range.
+pub fn write_mesh(path: &Path, mesh: &TriMesh) -> Result<(), MeshError> {
+    super::check_indices(path, mesh)?;
+    if i32::try_from(mesh.positions.len()).is_err() {
+        return Err(MeshError::new(
+            crate::error::MeshSource::file(path),
+            crate::error::MeshProblem::Io(format!(
+                "{} vertices do not fit PLY int indices",
+                mesh.positions.len()
+            )),
+        ));
+    }
+    write(path, &mesh.positions, Some(&mesh.triangles))
+}
+
+/// Writes a point cloud as a binary little endian PLY with only a `vertex`
+/// element (float `x y z`).
+pub fn write_points(path: &Path, points: &[[f32; 3]]) -> Result<(), MeshError> {
+    write(path, points, None)
+}

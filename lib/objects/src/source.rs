@@ -1,0 +1,244 @@
+//! The `[objects]` table of a dataset recipe and the catalogue of objects it
+//! describes.
+
+use std::path::{Path, PathBuf};
+
+use activetouch_geometry::{MeshError, TriMesh};
+use serde::{Deserialize, Serialize};
+
+use crate::folder::{list_mesh_files, prepare_user_mesh};
+use crate::generate::{GenerateError, ProceduralSettings, generate_object};
+use crate::procedural::Family;
+
+/// Where objects come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// The procedural CAD-like generator (the embedded default).
+    #[default]
+    Procedural,
+    /// Every mesh file below `folder`.
+    Folder,
+}
+
+/// The `[objects]` table of a recipe. Defaults are the paper's scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObjectsConfig {
+    pub source: SourceKind,
+    /// The folder of meshes when `source = "folder"` (relative paths are
+    /// relative to the recipe file).
+    pub folder: Option<PathBuf>,
+    /// Number of objects (for a folder: at most this many of its files,
+    /// 0 = all).
+    pub count: usize,
+    /// Most vertices per object mesh (appendix: about 500).
+    pub vertex_budget: usize,
+    /// Points of each ground-truth cloud (appendix B: 30,000).
+    pub ground_truth_points: usize,
+    /// Procedural: grid cells along the longest side when meshing.
+    pub grid_resolution: usize,
+    /// Procedural: probability that an object is a union of 2–4 parts.
+    pub union_probability: f64,
+    /// Procedural: the families to draw from (default: all).
+    pub families: Vec<Family>,
+    /// Procedural: draws tried per object before it is skipped.
+    pub max_attempts: u32,
+    /// Folder: skip meshes that are not closed (the grasp and Chamfer
+    /// pipelines assume closed surfaces).
+    pub require_closed: bool,
+}
+
+impl Default for ObjectsConfig {
+    fn default() -> Self {
+        let p = ProceduralSettings::default();
+        Self {
+            source: SourceKind::Procedural,
+            folder: None,
+            count: 26_100,
+            vertex_budget: p.vertex_budget,
+            ground_truth_points: 30_000,
+            grid_resolution: p.grid_resolution,
+            union_probability: p.union_probability,
+            families: p.families,
+            max_attempts: p.max_attempts,
+            require_closed: true,
+        }
+    }
+}
+
+impl ObjectsConfig {
+    pub fn procedural_settings(&self) -> ProceduralSettings {
+        ProceduralSettings {
+            grid_resolution: self.grid_resolution,
+            vertex_budget: self.vertex_budget,
+            union_probability: self.union_probability,
+            families: self.families.clone(),
+            max_attempts: self.max_attempts,
+        }
+    }
+}
+
+/// Where an object came from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObjectOrigin {
+    Procedural {
+        family: Family,
+        /// Family of each part (one for single primitives).
+        parts: Vec<Family>,
+        /// The draw that succeeded.
+        attempt: u32,
+    },
+    File {
+        path: PathBuf,
+    },
+}
+
+/// One finished object.
+#[derive(Debug, Clone)]
+pub struct Object {
+    /// Index in the dataset (0-based), the object's id.
+    pub index: u64,
+    pub origin: ObjectOrigin,
+    /// Closed (for procedural objects; checked for files when required),
+    /// normalised mesh: metres, object frame, longest side 0.5 m.
+    pub mesh: TriMesh,
+}
+
+impl Object {
+    /// A short human-readable description (family or file name).
+    pub fn describe(&self) -> String {
+        match &self.origin {
+            ObjectOrigin::Procedural { family, parts, .. } if parts.len() > 1 => {
+                let names: Vec<&str> = parts.iter().map(|f| f.name()).collect();
+                format!("{family} of {}", names.join(" + "))
+            }
+            ObjectOrigin::Procedural { family, .. } => family.to_string(),
+            ObjectOrigin::File { path } => path.display().to_string(),
+        }
+    }
+}
+
+/// Why an object or the catalogue could not be made.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ObjectError {
+    #[error(transparent)]
+    Generate(#[from] GenerateError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("objects config: {0}")]
+    Config(String),
+}
+
+/// The objects a config describes, made one at a time on demand (each
+/// independent of the others, so they can be made in any order, in parallel).
+#[derive(Debug, Clone)]
+pub struct ObjectCatalog {
+    config: ObjectsConfig,
+    seed: u64,
+    files: Vec<PathBuf>,
+}
+
+impl ObjectCatalog {
+    /// `recipe_dir` resolves a relative `folder`.
+    pub fn new(config: &ObjectsConfig, seed: u64, recipe_dir: &Path) -> Result<Self, ObjectError> {
+        if config.vertex_budget < 4 {
+            return Err(ObjectError::Config(format!(
+                "vertex_budget = {} is too small (at least 4)",
+                config.vertex_budget
+            )));
+        }
+        if config.ground_truth_points == 0 {
+            return Err(ObjectError::Config(
+                "ground_truth_points must be positive".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&config.union_probability) {
+            return Err(ObjectError::Config(format!(
+                "union_probability = {} is not in [0, 1]",
+                config.union_probability
+            )));
+        }
+        let files = match config.source {
+            SourceKind::Procedural => {
+                if config.families.is_empty() {
+                    return Err(ObjectError::Config("families is empty".into()));
+                }
+                if config.count == 0 {
+                    return Err(ObjectError::Config("count must be positive".into()));
+                }
+                Vec::new()
+            }
+            SourceKind::Folder => {
+                let folder = config.folder.as_ref().ok_or_else(|| {
+                    ObjectError::Config("source = \"folder\" needs folder = \"PATH\"".into())
+                })?;
+                let folder = recipe_dir.join(folder);
+                let mut files = list_mesh_files(&folder).map_err(|e| {
+                    ObjectError::Config(format!(
+                        "cannot read mesh folder {}: {e}",
+                        folder.display()
+                    ))
+                })?;
+                if files.is_empty() {
+                    return Err(ObjectError::Config(format!(
+                        "mesh folder {} holds no .obj, .stl, .ply or .off file",
+                        folder.display()
+                    )));
+                }
+                if config.count > 0 {
+                    files.truncate(config.count);
+                }
+                files
+            }
+        };
+        Ok(Self {
+            config: config.clone(),
+            seed,
+            files,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        match self.config.source {
+            SourceKind::Procedural => self.config.count,
+            SourceKind::Folder => self.files.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn config(&self) -> &ObjectsConfig {
+        &self.config
+    }
+
+    /// Makes object `index`.
+    pub fn object(&self, index: u64) -> Result<Object, ObjectError> {
+        match self.config.source {
+            SourceKind::Procedural => {
+                let o = generate_object(self.seed, index, &self.config.procedural_settings())?;
+                Ok(Object {
+                    index,
+                    origin: ObjectOrigin::Procedural {
+                        family: o.shape.family,
+                        parts: o.shape.parts.iter().map(|p| p.family).collect(),
+                        attempt: o.attempt,
+                    },
+                    mesh: o.mesh,
+                })
+            }
+            SourceKind::Folder => {
+                let path = &self.files[index as usize];
+                let mesh =
+                    prepare_user_mesh(path, self.config.vertex_budget, self.config.require_closed)?;
+                Ok(Object {
+                    index,
+                    origin: ObjectOrigin::File { path: path.clone() },
+                    mesh,
+                })
+            }
+        }
+    }
+}

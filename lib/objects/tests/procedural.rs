@@ -1,0 +1,107 @@
+//! The procedural generator: deterministic, and every family yields valid,
+//! closed, normalised meshes within the vertex budget over many seeds.
+
+use activetouch_geometry::MeshSource;
+use activetouch_objects::procedural::draw_shape;
+use activetouch_objects::{Family, ProceduralSettings, generate_object, generate_object_of_family};
+
+fn bytes(mesh: &activetouch_geometry::TriMesh) -> Vec<u8> {
+    let mut out = Vec::new();
+    for p in &mesh.positions {
+        for c in p {
+            out.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for t in &mesh.triangles {
+        for i in t {
+            out.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    out
+}
+
+#[test]
+fn same_seed_and_index_give_identical_bytes() {
+    let settings = ProceduralSettings::default();
+    for index in 0..6 {
+        let a = generate_object(42, index, &settings).unwrap();
+        let b = generate_object(42, index, &settings).unwrap();
+        assert_eq!(bytes(&a.mesh), bytes(&b.mesh), "object {index}");
+        assert_eq!(a.shape, b.shape);
+    }
+    let a = generate_object(42, 0, &settings).unwrap();
+    let c = generate_object(43, 0, &settings).unwrap();
+    assert_ne!(bytes(&a.mesh), bytes(&c.mesh));
+}
+
+#[test]
+fn objects_do_not_depend_on_thread_or_order() {
+    let settings = ProceduralSettings::default();
+    let forward: Vec<_> = (0..4)
+        .map(|i| bytes(&generate_object(7, i, &settings).unwrap().mesh))
+        .collect();
+    let parallel: Vec<_> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..4u64)
+            .rev()
+            .map(|i| {
+                let settings = &settings;
+                s.spawn(move || (i, bytes(&generate_object(7, i, settings).unwrap().mesh)))
+            })
+            .collect();
+        let mut v: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+        v.sort_by_key(|(i, _)| *i);
+        v.into_iter().map(|(_, b)| b).collect()
+    });
+    assert_eq!(forward, parallel);
+}
+
+#[test]
+fn every_family_yields_valid_closed_meshes_over_many_seeds() {
+    let settings = ProceduralSettings::default();
+    let seeds_per_family = 12;
+    for family in Family::ALL {
+        let mut vertex_counts = Vec::new();
+        for index in 0..seeds_per_family {
+            let o = generate_object_of_family(1000 + index, index, family, &settings)
+                .unwrap_or_else(|e| panic!("{family} seed {index}: {e}"));
+            let m = &o.mesh;
+            let src = MeshSource::generated(format!("{family} {index}"));
+            m.validate(&src).unwrap();
+            assert!(m.is_closed(), "{family} {index}: {:?}", m.edge_report());
+            assert_eq!(m.connected_components(), 1, "{family} {index}");
+            assert!(m.signed_volume() > 0.0, "{family} {index}: inside out");
+            assert!(m.vertex_count() <= settings.vertex_budget);
+            let b = m.aabb().unwrap();
+            assert!(
+                (b.longest_side() - 0.5).abs() < 1e-5,
+                "{family} {index}: {b:?}"
+            );
+            assert!(b.center().iter().all(|c| c.abs() < 1e-5));
+            vertex_counts.push(m.vertex_count());
+        }
+        let mean = vertex_counts.iter().sum::<usize>() as f64 / vertex_counts.len() as f64;
+        assert!(
+            mean > 0.8 * settings.vertex_budget as f64,
+            "{family}: mean {mean} vertices"
+        );
+        if family == Family::Union {
+            let shape = draw_shape(family, 5);
+            assert!((2..=4).contains(&shape.parts.len()));
+        }
+    }
+}
+
+#[test]
+fn families_are_mixed_in_a_dataset() {
+    let settings = ProceduralSettings::default();
+    let mut seen = std::collections::HashSet::new();
+    for index in 0..60 {
+        let family = activetouch_objects::procedural::draw_family(
+            activetouch_objects::procedural::shape_seed(3, index, u64::MAX),
+            &settings.families,
+            settings.union_probability,
+        );
+        seen.insert(family);
+    }
+    assert!(seen.len() >= 9, "only {seen:?}");
+}

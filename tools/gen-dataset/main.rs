@@ -1,0 +1,70 @@
+//! `gen-dataset`: objects → ground truth (→ renders, grasps, … in later stages).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use activetouch_dataset::progress::Progress;
+use activetouch_dataset::recipe::load_recipe;
+use activetouch_dataset::stages;
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "gen-dataset",
+    version,
+    about = "Generate activetouch datasets from a recipe"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Objects stage: each object's closed, normalised mesh and its
+    /// ground-truth point cloud.
+    Objects {
+        /// The dataset recipe (TOML), e.g. datasets/quickstart.toml.
+        #[arg(long)]
+        recipe: PathBuf,
+        /// Output folder [default: output/<recipe name>].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores].
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Objects {
+            recipe,
+            out,
+            threads,
+        } => {
+            if let Some(n) = threads {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()?;
+            }
+            let recipe = load_recipe(&recipe)?;
+            let out = out.unwrap_or_else(|| PathBuf::from("output").join(&recipe.recipe.name));
+            let progress = Progress::new("objects", "objects", recipe.recipe.objects.count as u64);
+            let report = stages::objects::run(&recipe, &out, &progress)?;
+            println!("{}", report.summary());
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gen-dataset: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
