@@ -20,7 +20,12 @@ fn read_dir_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
         .collect();
     files.sort();
     files
@@ -54,7 +59,8 @@ fn objects_stage_writes_closed_meshes_and_clouds_deterministically() {
     }
     let objects = outputs[0].join("objects");
     let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(objects.join("objects.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(objects.join("objects.json")).unwrap())
+            .unwrap();
     assert_eq!(index["objects"].as_array().unwrap().len(), 6);
     for id in 0..6 {
         let mesh = load_mesh(&objects.join(format!("object_{id:05}.obj"))).unwrap();
@@ -65,9 +71,16 @@ fn objects_stage_writes_closed_meshes_and_clouds_deterministically() {
         assert_eq!(cloud.positions.len(), 3000);
         assert!(cloud.triangles.is_empty());
     }
-    assert!(!read_dir_bytes(&objects).iter().any(|(n, _)| n.ends_with(".tmp")));
+    assert!(
+        !read_dir_bytes(&objects)
+            .iter()
+            .any(|(n, _)| n.ends_with(".tmp"))
+    );
     // Same recipe and seed, 1 vs 2 threads: identical bytes.
-    assert_eq!(read_dir_bytes(&objects), read_dir_bytes(&outputs[1].join("objects")));
+    assert_eq!(
+        read_dir_bytes(&objects),
+        read_dir_bytes(&outputs[1].join("objects"))
+    );
 }
 
 #[test]
@@ -97,21 +110,34 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
     let stdout = String::from_utf8_lossy(&result.stdout);
     assert!(result.status.success(), "{stdout}");
     assert!(stdout.contains("objects: 2 written, 2 skipped"), "{stdout}");
-    assert!(stdout.contains("c_broken.off") && stdout.contains("line"), "{stdout}");
-    assert!(stdout.contains("d_open.obj") && stdout.contains("not closed"), "{stdout}");
+    assert!(
+        stdout.contains("c_broken.off") && stdout.contains("line"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("d_open.obj") && stdout.contains("not closed"),
+        "{stdout}"
+    );
     let sphere = load_mesh(&out.join("objects/object_00000.obj")).unwrap();
     assert!(sphere.vertex_count() <= 500 && sphere.vertex_count() > 400);
     assert!(sphere.is_closed());
     assert!((sphere.aabb().unwrap().longest_side() - 0.5).abs() < 1e-5);
     // Ids follow the sorted paths: a_sphere 0, c_broken 1, d_open 2, nested/b_small 3.
     let small = load_mesh(&out.join("objects/object_00003.obj")).unwrap();
-    assert_eq!(small.vertex_count(), 42, "already within budget: kept as is");
+    assert_eq!(
+        small.vertex_count(),
+        42,
+        "already within budget: kept as is"
+    );
 }
 
 #[test]
 fn a_bad_recipe_is_refused_with_the_file_and_the_field_named() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), "name = \"x\"\nseed = 1\n[objects]\nvertex_budgett = 3\n");
+    let recipe = write_recipe(
+        tmp.path(),
+        "name = \"x\"\nseed = 1\n[objects]\nvertex_budgett = 3\n",
+    );
     let result = gen_dataset()
         .args(["objects", "--recipe"])
         .arg(&recipe)
@@ -119,7 +145,10 @@ fn a_bad_recipe_is_refused_with_the_file_and_the_field_named() {
         .unwrap();
     assert!(!result.status.success());
     let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(stderr.contains("recipe.toml") && stderr.contains("vertex_budgett"), "{stderr}");
+    assert!(
+        stderr.contains("recipe.toml") && stderr.contains("vertex_budgett"),
+        "{stderr}"
+    );
 
     let missing = gen_dataset()
         .args(["objects", "--recipe", "no/such/recipe.toml"])

@@ -7,13 +7,19 @@
 //! k-d tree (kiddo); queries run on rayon's pool. Per-point distances are
 //! summed sequentially in f64, so the result does not depend on thread count.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::leaf_strategy::FlatVec;
+use kiddo::{Eytzinger, KdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
 use crate::mesh::TriMesh;
 use crate::point::Point;
 use crate::rng::derive_seed;
 use crate::sample::SurfaceSampler;
+
+/// The k-d tree: flat leaves of 16 points. On 30,000 surface samples this
+/// queried 30–35 % faster than kiddo's default `ImmutableKdTree` (arenas of 32)
+/// for a build about as fast (see `benches/chamfer.rs`).
+type Tree = KdTree<f32, u32, Eytzinger, FlatVec<f32, u32, 3, 16>, 3, 16>;
 
 /// Points per chunk of parallel queries.
 const QUERY_CHUNK: usize = 2048;
@@ -22,7 +28,7 @@ const QUERY_CHUNK: usize = 2048;
 /// example a ground-truth cloud compared with many predictions).
 pub struct IndexedCloud<'a> {
     points: &'a [Point],
-    tree: ImmutableKdTree<f32, 3>,
+    tree: Tree,
 }
 
 impl<'a> IndexedCloud<'a> {
@@ -30,7 +36,7 @@ impl<'a> IndexedCloud<'a> {
     /// nothing are undefined, and callers check sizes first.
     pub fn new(points: &'a [Point]) -> Self {
         assert!(!points.is_empty(), "cannot index an empty point cloud");
-        let tree = ImmutableKdTree::new_from_slice(points).expect("k-d tree construction");
+        let tree = Tree::new_from_slice(points).expect("k-d tree construction");
         Self { points, tree }
     }
 
