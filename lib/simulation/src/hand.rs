@@ -1,0 +1,423 @@
+//! The hand: a URDF read with urdf-rs into links, joints and collision
+//! shapes, with forward kinematics of every link and sensor frame.
+//!
+//! Frames: the hand frame is the URDF root link's frame; poses returned by
+//! [`HandModel::link_poses`] map a link's frame into the hand frame (metres,
+//! radians). The four touch sensors are URDF links found by name, in finger
+//! order index, middle, ring, thumb; each sensor frame is a camera looking
+//! along its −z with +y up in the image (see `assets/hand/allegro_right.urdf`).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// The fingers, in sensor order.
+pub const FINGER_NAMES: [&str; 4] = ["index", "middle", "ring", "thumb"];
+
+/// The finger whose fingertip is placed at the action's hit point and whose
+/// sensor alone is used in the poking setting.
+pub const MIDDLE_FINGER: usize = 1;
+
+/// A collision primitive of a link, in the link's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LinkGeometry {
+    Box {
+        half_extents: Vector3<f32>,
+    },
+    Sphere {
+        radius: f32,
+    },
+    /// Axis along the shape frame's z.
+    Cylinder {
+        radius: f32,
+        half_length: f32,
+    },
+    /// Axis along the shape frame's z; `half_length` excludes the caps.
+    Capsule {
+        radius: f32,
+        half_length: f32,
+    },
+}
+
+/// One collision shape of a link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkShape {
+    /// Shape frame → link frame.
+    pub pose: Isometry3<f32>,
+    pub geometry: LinkGeometry,
+}
+
+/// A link of the hand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandLink {
+    pub name: String,
+    /// The joint whose child this link is (`None` for the root).
+    pub parent_joint: Option<usize>,
+    pub shapes: Vec<LinkShape>,
+    /// Mass (kg) and centre of mass (link frame) from the URDF inertial.
+    pub mass: f32,
+    pub center_of_mass: Vector3<f32>,
+    /// Principal moments of inertia (kg·m²) of the URDF's diagonal.
+    pub inertia_diagonal: Vector3<f32>,
+}
+
+/// What a joint lets move.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JointKind {
+    Fixed,
+    Revolute {
+        /// Rotation axis in the joint frame (unit).
+        axis: Unit<Vector3<f32>>,
+        /// Limits (radians).
+        lower: f32,
+        upper: f32,
+    },
+}
+
+/// A joint of the hand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandJoint {
+    pub name: String,
+    pub parent: usize,
+    pub child: usize,
+    /// Joint frame → parent link frame, at zero angle (the URDF origin).
+    pub origin: Isometry3<f32>,
+    pub kind: JointKind,
+}
+
+impl HandJoint {
+    /// Child link frame → parent link frame at `angle` (ignored when fixed).
+    pub fn transform(&self, angle: f32) -> Isometry3<f32> {
+        match &self.kind {
+            JointKind::Fixed => self.origin,
+            JointKind::Revolute { axis, .. } => {
+                self.origin * UnitQuaternion::from_axis_angle(axis, angle)
+            }
+        }
+    }
+}
+
+/// A hand that cannot be used, with the file named.
+#[derive(Debug, thiserror::Error)]
+pub enum HandError {
+    #[error("hand {path}: cannot read the URDF: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("hand {path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+/// The hand model: links, joints in parent-first order, the actuated joints
+/// and the four sensor links.
+#[derive(Debug, Clone)]
+pub struct HandModel {
+    pub name: String,
+    pub source: PathBuf,
+    pub links: Vec<HandLink>,
+    /// Parent-first order: a joint's parent link is the root or the child of
+    /// an earlier joint.
+    pub joints: Vec<HandJoint>,
+    /// Indices into `joints` of the revolute joints, in URDF order: the
+    /// order of every joint-angle array.
+    pub actuated: Vec<usize>,
+    /// Link indices of the sensor frames, in [`FINGER_NAMES`] order.
+    pub sensors: [usize; 4],
+    pub root: usize,
+}
+
+/// The path of the shipped right Allegro hand.
+pub fn default_hand_urdf() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/hand/allegro_right.urdf")
+}
+
+/// The sensor frame names of the shipped hand.
+pub const DEFAULT_SENSOR_FRAMES: [&str; 4] = [
+    "index_sensor",
+    "middle_sensor",
+    "ring_sensor",
+    "thumb_sensor",
+];
+
+fn pose_of(p: &urdf_rs::Pose) -> Isometry3<f32> {
+    let [x, y, z] = p.xyz.0;
+    let [r, pi, ya] = p.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(x as f32, y as f32, z as f32),
+        UnitQuaternion::from_euler_angles(r as f32, pi as f32, ya as f32),
+    )
+}
+
+impl HandModel {
+    /// The shipped right Allegro hand.
+    pub fn allegro_right() -> Result<Self, HandError> {
+        Self::load(
+            &default_hand_urdf(),
+            &DEFAULT_SENSOR_FRAMES.map(String::from),
+        )
+    }
+
+    /// Reads a URDF hand whose four sensor frames are the links named
+    /// `sensor_frames` (index, middle, ring, thumb order).
+    pub fn load(path: &Path, sensor_frames: &[String; 4]) -> Result<Self, HandError> {
+        let text = std::fs::read_to_string(path).map_err(|e| HandError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let robot = urdf_rs::read_from_string(&text).map_err(|e| HandError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_robot(&robot, path, sensor_frames)
+    }
+
+    fn from_robot(
+        robot: &urdf_rs::Robot,
+        path: &Path,
+        sensor_frames: &[String; 4],
+    ) -> Result<Self, HandError> {
+        let invalid = |message: String| HandError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        let index_of: HashMap<&str, usize> = robot
+            .links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.as_str(), i))
+            .collect();
+        let mut links = Vec::with_capacity(robot.links.len());
+        for l in &robot.links {
+            let mut shapes = Vec::new();
+            for c in &l.collision {
+                let geometry = match &c.geometry {
+                    urdf_rs::Geometry::Box { size } => LinkGeometry::Box {
+                        half_extents: Vector3::new(size.0[0], size.0[1], size.0[2]).cast::<f32>()
+                            * 0.5,
+                    },
+                    urdf_rs::Geometry::Sphere { radius } => LinkGeometry::Sphere {
+                        radius: *radius as f32,
+                    },
+                    urdf_rs::Geometry::Cylinder { radius, length } => LinkGeometry::Cylinder {
+                        radius: *radius as f32,
+                        half_length: *length as f32 / 2.0,
+                    },
+                    urdf_rs::Geometry::Capsule { radius, length } => LinkGeometry::Capsule {
+                        radius: *radius as f32,
+                        half_length: *length as f32 / 2.0,
+                    },
+                    urdf_rs::Geometry::Mesh { filename, .. } => {
+                        return Err(invalid(format!(
+                            "link {}: mesh collision shapes ({filename}) are not supported; use boxes, spheres, cylinders or capsules",
+                            l.name
+                        )));
+                    }
+                };
+                shapes.push(LinkShape {
+                    pose: pose_of(&c.origin),
+                    geometry,
+                });
+            }
+            let inertial = &l.inertial;
+            links.push(HandLink {
+                name: l.name.clone(),
+                parent_joint: None,
+                shapes,
+                mass: inertial.mass.value as f32,
+                center_of_mass: Vector3::from(inertial.origin.xyz.0).cast::<f32>(),
+                inertia_diagonal: Vector3::new(
+                    inertial.inertia.ixx,
+                    inertial.inertia.iyy,
+                    inertial.inertia.izz,
+                )
+                .cast::<f32>(),
+            });
+        }
+        let mut joints = Vec::with_capacity(robot.joints.len());
+        for j in &robot.joints {
+            let link = |name: &str| {
+                index_of.get(name).copied().ok_or_else(|| {
+                    invalid(format!("joint {} refers to an unknown link {name}", j.name))
+                })
+            };
+            let (parent, child) = (link(&j.parent.link)?, link(&j.child.link)?);
+            let kind = match j.joint_type {
+                urdf_rs::JointType::Fixed => JointKind::Fixed,
+                urdf_rs::JointType::Revolute => {
+                    let axis = Vector3::from(j.axis.xyz.0).cast::<f32>();
+                    let axis = Unit::try_new(axis, 1e-9)
+                        .ok_or_else(|| invalid(format!("joint {} has a zero axis", j.name)))?;
+                    let (lower, upper) = (j.limit.lower as f32, j.limit.upper as f32);
+                    if !(lower <= upper) {
+                        return Err(invalid(format!(
+                            "joint {}: lower limit {lower} above upper {upper}",
+                            j.name
+                        )));
+                    }
+                    JointKind::Revolute { axis, lower, upper }
+                }
+                ref other => {
+                    return Err(invalid(format!(
+                        "joint {} is {other:?}; only revolute and fixed joints are supported",
+                        j.name
+                    )));
+                }
+            };
+            if links[child].parent_joint.is_some() {
+                return Err(invalid(format!(
+                    "link {} has two parent joints",
+                    links[child].name
+                )));
+            }
+            links[child].parent_joint = Some(joints.len());
+            joints.push(HandJoint {
+                name: j.name.clone(),
+                parent,
+                child,
+                origin: pose_of(&j.origin),
+                kind,
+            });
+        }
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&i| links[i].parent_joint.is_none())
+            .collect();
+        let [root] = roots[..] else {
+            return Err(invalid(format!(
+                "a hand needs exactly one root link, found {}",
+                roots.len()
+            )));
+        };
+        // Parent-first order by walking down from the root.
+        let mut order = Vec::with_capacity(joints.len());
+        let mut frontier = vec![root];
+        while let Some(l) = frontier.pop() {
+            for (ji, j) in joints.iter().enumerate() {
+                if j.parent == l {
+                    order.push(ji);
+                    frontier.push(j.child);
+                }
+            }
+        }
+        if order.len() != joints.len() {
+            return Err(invalid(
+                "the joints do not form a tree below the root".into(),
+            ));
+        }
+        let actuated_names: Vec<String> = joints
+            .iter()
+            .filter(|j| matches!(j.kind, JointKind::Revolute { .. }))
+            .map(|j| j.name.clone())
+            .collect();
+        let old_to_new: HashMap<usize, usize> = order
+            .iter()
+            .enumerate()
+            .map(|(new, &old)| (old, new))
+            .collect();
+        let joints: Vec<HandJoint> = order.iter().map(|&o| joints[o].clone()).collect();
+        for l in &mut links {
+            l.parent_joint = l.parent_joint.map(|j| old_to_new[&j]);
+        }
+        let actuated = actuated_names
+            .iter()
+            .map(|n| {
+                joints
+                    .iter()
+                    .position(|j| &j.name == n)
+                    .expect("joint exists")
+            })
+            .collect();
+        let mut sensors = [0usize; 4];
+        for (f, name) in sensor_frames.iter().enumerate() {
+            sensors[f] = *index_of.get(name.as_str()).ok_or_else(|| {
+                invalid(format!(
+                    "no link named {name:?} for the {} finger's sensor frame",
+                    FINGER_NAMES[f]
+                ))
+            })?;
+        }
+        Ok(Self {
+            name: robot.name.clone(),
+            source: path.to_path_buf(),
+            links,
+            joints,
+            actuated,
+            sensors,
+            root,
+        })
+    }
+
+    /// Number of actuated (revolute) joints: 16 for the Allegro hand.
+    pub fn dof(&self) -> usize {
+        self.actuated.len()
+    }
+
+    /// Names of the actuated joints, in joint-angle order.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.actuated
+            .iter()
+            .map(|&j| self.joints[j].name.as_str())
+            .collect()
+    }
+
+    /// (lower, upper) limits of the actuated joints (radians).
+    pub fn limits(&self) -> Vec<(f32, f32)> {
+        self.actuated
+            .iter()
+            .map(|&j| match self.joints[j].kind {
+                JointKind::Revolute { lower, upper, .. } => (lower, upper),
+                JointKind::Fixed => unreachable!("actuated joints are revolute"),
+            })
+            .collect()
+    }
+
+    /// The open hand: every joint at 0 clamped into its limits (the Allegro
+    /// thumb's first joint cannot reach 0).
+    pub fn open_angles(&self) -> Vec<f32> {
+        self.limits()
+            .iter()
+            .map(|&(lo, hi)| 0f32.clamp(lo, hi))
+            .collect()
+    }
+
+    /// The closing targets: every joint at its upper limit.
+    pub fn closed_angles(&self) -> Vec<f32> {
+        self.limits().iter().map(|&(_, hi)| hi).collect()
+    }
+
+    /// Link index by name.
+    pub fn link_index(&self, name: &str) -> Option<usize> {
+        self.links.iter().position(|l| l.name == name)
+    }
+
+    /// Every link's frame → hand frame at the given actuated joint angles.
+    pub fn link_poses(&self, angles: &[f32]) -> Vec<Isometry3<f32>> {
+        assert_eq!(angles.len(), self.dof(), "one angle per actuated joint");
+        let mut angle_of_joint = vec![0.0f32; self.joints.len()];
+        for (k, &j) in self.actuated.iter().enumerate() {
+            angle_of_joint[j] = angles[k];
+        }
+        let mut poses = vec![Isometry3::identity(); self.links.len()];
+        for (ji, j) in self.joints.iter().enumerate() {
+            poses[j.child] = poses[j.parent] * j.transform(angle_of_joint[ji]);
+        }
+        poses
+    }
+
+    /// The four sensor frames → hand frame at the given joint angles.
+    pub fn sensor_poses(&self, angles: &[f32]) -> [Isometry3<f32>; 4] {
+        let poses = self.link_poses(angles);
+        self.sensors.map(|s| poses[s])
+    }
+
+    /// The links of finger `f`'s chain from the root's child down to its
+    /// sensor (root excluded), nearest the root first.
+    pub fn finger_chain(&self, f: usize) -> Vec<usize> {
+        let mut chain = Vec::new();
+        let mut l = self.sensors[f];
+        while let Some(j) = self.links[l].parent_joint {
+            chain.push(l);
+            l = self.joints[j].parent;
+        }
+        chain.reverse();
+        chain
+    }
+}
