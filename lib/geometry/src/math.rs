@@ -42,3 +42,23 @@ pub fn parry_to_point(v: ParryVector) -> Point3<f32> {
 pub fn parry_to_vector(v: ParryVector) -> Vector3<f32> {
     Vector3::new(v.x, v.y, v.z)
 }
+
+/// nalgebra isometry → parry's pose.
+#[inline]
+pub fn isometry_to_parry(iso: &nalgebra::Isometry3<f32>) -> parry3d::math::Pose {
+    let q = iso.rotation;
+    parry3d::math::Pose::from_parts(
+        vector_to_parry(&iso.translation.vector),
+        parry3d::math::Rot3::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+/// parry's pose → nalgebra isometry.
+#[inline]
+pub fn parry_to_isometry(pose: &parry3d::math::Pose) -> nalgebra::Isometry3<f32> {
+    let r = pose.rotation;
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(parry_to_vector(pose.translation)),
+        nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z)),
+    )
+}

@@ -123,12 +123,23 @@ pub struct HandModel {
     /// Link indices of the sensor frames, in [`FINGER_NAMES`] order.
     pub sensors: [usize; 4],
     pub root: usize,
+    /// The pose the hand opens to before each grasp (`None`: zeros clamped
+    /// into the limits).
+    pub open_pose: Option<Vec<f32>>,
 }
 
 /// The path of the shipped right Allegro hand.
 pub fn default_hand_urdf() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/hand/allegro_right.urdf")
 }
+
+/// The shipped hand's open pose: fingers straight (all zeros); the thumb,
+/// which at zero stands 26 mm in front of the fingers' pads and would start
+/// inside the object, folded to its least protruding configuration within
+/// its limits (a grid search over its 4 joints: 4 mm in front of them).
+pub const ALLEGRO_OPEN_POSE: [f32; 16] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.263, -0.105, 1.644, -0.162,
+];
 
 /// The sensor frame names of the shipped hand.
 pub const DEFAULT_SENSOR_FRAMES: [&str; 4] = [
@@ -150,10 +161,12 @@ fn pose_of(p: &urdf_rs::Pose) -> Isometry3<f32> {
 impl HandModel {
     /// The shipped right Allegro hand.
     pub fn allegro_right() -> Result<Self, HandError> {
-        Self::load(
+        let mut hand = Self::load(
             &default_hand_urdf(),
             &DEFAULT_SENSOR_FRAMES.map(String::from),
-        )
+        )?;
+        hand.set_open_pose(&ALLEGRO_OPEN_POSE)?;
+        Ok(hand)
     }
 
     /// Reads a URDF hand whose four sensor frames are the links named
@@ -247,7 +260,7 @@ impl HandModel {
                     let axis = Unit::try_new(axis, 1e-9)
                         .ok_or_else(|| invalid(format!("joint {} has a zero axis", j.name)))?;
                     let (lower, upper) = (j.limit.lower as f32, j.limit.upper as f32);
-                    if !(lower <= upper) {
+                    if lower.is_nan() || upper.is_nan() || lower > upper {
                         return Err(invalid(format!(
                             "joint {}: lower limit {lower} above upper {upper}",
                             j.name
@@ -342,6 +355,7 @@ impl HandModel {
             actuated,
             sensors,
             root,
+            open_pose: None,
         })
     }
 
@@ -369,13 +383,41 @@ impl HandModel {
             .collect()
     }
 
-    /// The open hand: every joint at 0 clamped into its limits (the Allegro
-    /// thumb's first joint cannot reach 0).
+    /// The open hand: `open_pose` when set, else every joint at 0 clamped
+    /// into its limits.
     pub fn open_angles(&self) -> Vec<f32> {
-        self.limits()
-            .iter()
-            .map(|&(lo, hi)| 0f32.clamp(lo, hi))
-            .collect()
+        match &self.open_pose {
+            Some(pose) => pose.clone(),
+            None => self
+                .limits()
+                .iter()
+                .map(|&(lo, hi)| 0f32.clamp(lo, hi))
+                .collect(),
+        }
+    }
+
+    /// Sets the open pose (one angle per actuated joint, clamped into the
+    /// limits); fails on a wrong length.
+    pub fn set_open_pose(&mut self, angles: &[f32]) -> Result<(), HandError> {
+        if angles.len() != self.dof() {
+            return Err(HandError::Invalid {
+                path: self.source.clone(),
+                message: format!(
+                    "open pose has {} angles, the hand has {} joints",
+                    angles.len(),
+                    self.dof()
+                ),
+            });
+        }
+        let limits = self.limits();
+        self.open_pose = Some(
+            angles
+                .iter()
+                .zip(&limits)
+                .map(|(a, &(lo, hi))| a.clamp(lo, hi))
+                .collect(),
+        );
+        Ok(())
     }
 
     /// The closing targets: every joint at its upper limit.

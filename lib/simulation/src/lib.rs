@@ -3,4 +3,6 @@
 //! rapier (appendix A.1).
 
 pub mod actions;
+pub mod grasp;
 pub mod hand;
+pub mod placement;

@@ -1,0 +1,549 @@
+//! Grasps closed in rapier (appendix A.1): the object is a fixed body whose
+//! collider is its own triangle mesh; the hand's links are rigid bodies (the
+//! palm fixed at the placement pose) joined by revolute impulse joints with
+//! the URDF limits; position motors drive every joint towards its upper
+//! limit over 5 physics steps, and contacts and limits stop the fingers. The
+//! physics engine decides the contacts.
+//!
+//! A [`GraspWorld`] is built once per object and reset for each action.
+
+use activetouch_geometry::hull::ConvexHull;
+use activetouch_geometry::math::{isometry_to_parry, parry_to_isometry, to_parry};
+use activetouch_geometry::{MeshError, MeshProblem, MeshSource, TriMesh};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::actions::Action;
+use crate::hand::{HandModel, JointKind, LinkGeometry, MIDDLE_FINGER};
+use crate::placement::{DEFAULT_STANDOFF, Placement, place_hand};
+
+/// Parameters of a grasp (the `[grasps]` table of a recipe holds them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GraspSettings {
+    /// Physics step (seconds); the release used PyBullet's 1/240 s.
+    pub dt: f32,
+    /// Physics steps of the closing ("5 maximal joint updates"): every
+    /// joint is driven at the speed that would take it from open to its upper
+    /// limit in this many steps; contacts and the limits stop it.
+    pub steps: u32,
+    /// Steps after the closing with the motors holding still, so the last
+    /// contacts are resolved (without them a fast finger ends up to ~2 mm
+    /// inside the object).
+    pub settle_steps: u32,
+    /// Middle fingertip sensor's distance from the hull hit point (metres).
+    pub standoff: f32,
+    /// Friction coefficient of the object (and the hand).
+    pub friction: f32,
+    /// Velocity gain of the joint motors (N·m·s/rad).
+    pub motor_gain: f32,
+    /// Most torque a joint motor applies (N·m): contacts stop a finger once
+    /// they need more.
+    pub motor_max_torque: f32,
+    /// Distance below which rapier creates speculative contacts (metres).
+    pub prediction_distance: f32,
+    /// Solver iterations per step (rapier's substeps).
+    pub solver_iterations: usize,
+    /// When the open hand at the placement would intersect the object (the
+    /// Allegro thumb stands in front of the palm), it is backed off along
+    /// the hit normal in steps of this size (metres) until it is clear …
+    pub backoff_step: f32,
+    /// … up to this far (metres); beyond it the hand closes where it is.
+    pub max_backoff: f32,
+    /// Lightest link mass used by the solver (kg): the Allegro's 12 g
+    /// abduction links between the fixed palm and the 0.1 kg finger chains
+    /// make the impulse solver let the chain pivot through the joints.
+    pub min_link_mass: f32,
+}
+
+impl Default for GraspSettings {
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 240.0,
+            steps: 5,
+            standoff: DEFAULT_STANDOFF,
+            friction: 0.5,
+            settle_steps: 3,
+            motor_gain: 100.0,
+            motor_max_torque: 0.5,
+            prediction_distance: 0.02,
+            solver_iterations: 4,
+            backoff_step: 0.001,
+            max_backoff: 0.04,
+            min_link_mass: 0.05,
+        }
+    }
+}
+
+/// Touch setting: which fingers' sensors count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Setting {
+    /// The middle finger's sensor only.
+    Poking,
+    /// All four sensors.
+    Grasping,
+}
+
+impl Setting {
+    /// Finger indices whose touches count.
+    pub fn fingers(self) -> &'static [usize] {
+        match self {
+            Setting::Poking => &[MIDDLE_FINGER],
+            Setting::Grasping => &[0, 1, 2, 3],
+        }
+    }
+}
+
+/// What one finger's sensor reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FingerOutcome {
+    Touch,
+    NoTouch,
+    /// The placement failed: the approach line missed the object's hull.
+    NoIntersection,
+}
+
+/// The outcome of one action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspRecord {
+    pub action: usize,
+    /// `None` when the approach line missed the hull.
+    pub placement: Option<Placement>,
+    /// Hand frame → object frame (identity when the placement failed),
+    /// after any backoff.
+    pub base_pose: Isometry3<f32>,
+    /// How far the hand was backed off along the hit normal so the open hand
+    /// starts clear of the object (metres).
+    pub backoff: f32,
+    /// The 16 joint angles after closing (radians, URDF joint order).
+    pub joint_angles: Vec<f32>,
+    /// Sensor camera frames → object frame, index, middle, ring, thumb.
+    pub sensor_poses: [Isometry3<f32>; 4],
+    /// Every URDF link's frame → object frame after closing.
+    pub link_poses: Vec<Isometry3<f32>>,
+    /// Per finger: contact of its distal link with the object, from the
+    /// physics (the rendering stage replaces this with the sensor depth).
+    pub fingers: [FingerOutcome; 4],
+}
+
+/// A rigid group of links: one body (links joined by fixed joints share it).
+struct Group {
+    body: RigidBodyHandle,
+    /// The link whose frame is the body's frame.
+    root_link: usize,
+    colliders: Vec<ColliderHandle>,
+}
+
+/// The physics world of one object, reused for its 50 actions.
+pub struct GraspWorld<'h> {
+    hand: &'h HandModel,
+    settings: GraspSettings,
+    hull: ConvexHull,
+    world: PhysicsWorld,
+    object_collider: ColliderHandle,
+    groups: Vec<Group>,
+    /// Per link: its group and its frame → the group body's frame.
+    link_group: Vec<(usize, Isometry3<f32>)>,
+    /// Per actuated joint (joint-angle order): the impulse joint.
+    joints: Vec<ImpulseJointHandle>,
+}
+
+const HAND_GROUP: Group32 = Group32::GROUP_1;
+const OBJECT_GROUP: Group32 = Group32::GROUP_2;
+type Group32 = rapier3d::geometry::Group;
+
+/// The rapier shape of a URDF geometry, and the rotation from the rapier
+/// shape's frame to the URDF shape frame (rapier's cylinder runs along y,
+/// URDF's along z).
+fn link_shape(geometry: &LinkGeometry) -> (SharedShape, Isometry3<f32>) {
+    match *geometry {
+        LinkGeometry::Box { half_extents: h } => {
+            (SharedShape::cuboid(h.x, h.y, h.z), Isometry3::identity())
+        }
+        LinkGeometry::Sphere { radius } => (SharedShape::ball(radius), Isometry3::identity()),
+        LinkGeometry::Cylinder {
+            radius,
+            half_length,
+        } => (
+            SharedShape::cylinder(half_length, radius),
+            Isometry3::rotation(Vector3::x() * std::f32::consts::FRAC_PI_2),
+        ),
+        LinkGeometry::Capsule {
+            radius,
+            half_length,
+        } => (
+            SharedShape::capsule_z(half_length, radius),
+            Isometry3::identity(),
+        ),
+    }
+}
+
+fn shape_volume(geometry: &LinkGeometry) -> f32 {
+    use std::f32::consts::PI;
+    match *geometry {
+        LinkGeometry::Box { half_extents: h } => 8.0 * h.x * h.y * h.z,
+        LinkGeometry::Sphere { radius } => 4.0 / 3.0 * PI * radius.powi(3),
+        LinkGeometry::Cylinder {
+            radius,
+            half_length,
+        } => PI * radius * radius * 2.0 * half_length,
+        LinkGeometry::Capsule {
+            radius,
+            half_length,
+        } => PI * radius * radius * 2.0 * half_length + 4.0 / 3.0 * PI * radius.powi(3),
+    }
+}
+
+impl<'h> GraspWorld<'h> {
+    /// Builds the world for one object (a closed mesh in the object frame).
+    pub fn new(
+        hand: &'h HandModel,
+        object: &TriMesh,
+        source: &MeshSource,
+        settings: &GraspSettings,
+    ) -> Result<Self, MeshError> {
+        let hull = ConvexHull::of_mesh(object, source)?;
+        let mut world = PhysicsWorld::new();
+        world.gravity = rapier3d::math::Vector::ZERO;
+        world.integration_parameters.dt = settings.dt;
+        world.integration_parameters.num_solver_iterations = settings.solver_iterations;
+        world.integration_parameters.normalized_prediction_distance = settings.prediction_distance;
+
+        let object_body = world.bodies.insert(RigidBodyBuilder::fixed());
+        let vertices = object.positions.iter().map(|&p| to_parry(p)).collect();
+        let object_collider = ColliderBuilder::trimesh_with_flags(
+            vertices,
+            object.triangles.clone(),
+            TriMeshFlags::FIX_INTERNAL_EDGES | TriMeshFlags::ORIENTED,
+        )
+        .map_err(|e| {
+            MeshError::new(
+                source.clone(),
+                MeshProblem::Parse(format!("trimesh collider: {e:?}")),
+            )
+        })?
+        .friction(settings.friction)
+        .collision_groups(InteractionGroups::new(
+            OBJECT_GROUP,
+            HAND_GROUP,
+            InteractionTestMode::And,
+        ))
+        .build();
+        let object_collider =
+            world
+                .colliders
+                .insert_with_parent(object_collider, object_body, &mut world.bodies);
+
+        // Rigid groups: the root, and each child of a revolute joint, starts one.
+        let mut link_group: Vec<Option<(usize, Isometry3<f32>)>> = vec![None; hand.links.len()];
+        let mut group_roots = vec![hand.root];
+        link_group[hand.root] = Some((0, Isometry3::identity()));
+        for j in &hand.joints {
+            let (pg, poff) = link_group[j.parent].expect("parent-first order");
+            link_group[j.child] = Some(match j.kind {
+                JointKind::Fixed => (pg, poff * j.origin),
+                JointKind::Revolute { .. } => {
+                    group_roots.push(j.child);
+                    (group_roots.len() - 1, Isometry3::identity())
+                }
+            });
+        }
+        let link_group: Vec<(usize, Isometry3<f32>)> = link_group
+            .into_iter()
+            .map(|g| g.expect("every link reached"))
+            .collect();
+
+        let mut groups = Vec::with_capacity(group_roots.len());
+        for (g, &root_link) in group_roots.iter().enumerate() {
+            let builder = if g == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic().can_sleep(false)
+            };
+            let body = world.bodies.insert(builder);
+            let mut colliders = Vec::new();
+            for (l, link) in hand.links.iter().enumerate() {
+                if link_group[l].0 != g {
+                    continue;
+                }
+                let volume: f32 = link.shapes.iter().map(|s| shape_volume(&s.geometry)).sum();
+                let mass = link.mass.max(settings.min_link_mass);
+                let density = if volume > 0.0 { mass / volume } else { 0.0 };
+                for shape in &link.shapes {
+                    let (rapier_shape, correction) = link_shape(&shape.geometry);
+                    let pose = link_group[l].1 * shape.pose * correction;
+                    let c = ColliderBuilder::new(rapier_shape)
+                        .position(isometry_to_parry(&pose))
+                        .density(density)
+                        .friction(settings.friction)
+                        .collision_groups(InteractionGroups::new(
+                            HAND_GROUP,
+                            OBJECT_GROUP,
+                            InteractionTestMode::And,
+                        ))
+                        .build();
+                    colliders.push(
+                        world
+                            .colliders
+                            .insert_with_parent(c, body, &mut world.bodies),
+                    );
+                }
+            }
+            groups.push(Group {
+                body,
+                root_link,
+                colliders,
+            });
+        }
+
+        let mut joints = Vec::with_capacity(hand.dof());
+        for &ji in &hand.actuated {
+            let j = &hand.joints[ji];
+            let JointKind::Revolute { axis, lower, upper } = j.kind else {
+                unreachable!("actuated joints are revolute")
+            };
+            let (pg, poff) = link_group[j.parent];
+            let (cg, _) = link_group[j.child];
+            let basis = isometry_to_parry(&Isometry3::from_parts(
+                nalgebra::Translation3::identity(),
+                {
+                    let r = GenericJoint::complete_ang_frame(to_parry([axis.x, axis.y, axis.z]));
+                    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z))
+                },
+            ));
+            let frame1 = isometry_to_parry(&(poff * j.origin)) * basis;
+            let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(frame1)
+                .local_frame2(basis)
+                .limits(JointAxis::AngX, [lower, upper])
+                .motor_model(JointAxis::AngX, MotorModel::ForceBased)
+                .motor_max_force(JointAxis::AngX, settings.motor_max_torque)
+                .motor_velocity(JointAxis::AngX, 0.0, settings.motor_gain)
+                .contacts_enabled(false)
+                .build();
+            joints.push(
+                world
+                    .impulse_joints
+                    .insert(groups[pg].body, groups[cg].body, joint, true),
+            );
+        }
+
+        Ok(Self {
+            hand,
+            settings: settings.clone(),
+            hull,
+            world,
+            object_collider,
+            groups,
+            link_group,
+            joints,
+        })
+    }
+
+    /// The object's convex hull (object frame).
+    pub fn hull(&self) -> &ConvexHull {
+        &self.hull
+    }
+
+    /// Puts the hand, open, at `base_pose` (hand frame → object frame).
+    fn reset(&mut self, base_pose: &Isometry3<f32>) {
+        let poses = self.hand.link_poses(&self.hand.open_angles());
+        for g in &self.groups {
+            let pose = base_pose * poses[g.root_link];
+            let body = &mut self.world.bodies[g.body];
+            body.set_position(isometry_to_parry(&pose), true);
+            body.set_linvel(rapier3d::math::Vector::ZERO, true);
+            body.set_angvel(rapier3d::math::Vector::ZERO, true);
+        }
+    }
+
+    /// Every link's frame → object frame, read from the bodies.
+    fn current_link_poses(&self) -> Vec<Isometry3<f32>> {
+        self.link_group
+            .iter()
+            .map(|&(g, offset)| {
+                parry_to_isometry(self.world.bodies[self.groups[g].body].position()) * offset
+            })
+            .collect()
+    }
+
+    /// The actuated joint angles (radians) implied by link poses.
+    fn joint_angles(&self, poses: &[Isometry3<f32>]) -> Vec<f32> {
+        self.hand
+            .actuated
+            .iter()
+            .map(|&ji| {
+                let j = &self.hand.joints[ji];
+                let JointKind::Revolute { axis, .. } = j.kind else {
+                    unreachable!("actuated joints are revolute")
+                };
+                let relative = (poses[j.parent] * j.origin).inverse() * poses[j.child];
+                let q = relative.rotation.quaternion();
+                2.0 * q.imag().dot(&axis.into_inner()).atan2(q.w)
+            })
+            .collect()
+    }
+
+    /// Whether the open hand at `base_pose` intersects the object.
+    fn open_hand_intersects(&self, base_pose: &Isometry3<f32>) -> bool {
+        let poses = self.hand.link_poses(&self.hand.open_angles());
+        let object = self.world.colliders[self.object_collider].shape();
+        self.groups.iter().any(|g| {
+            let body_pose = isometry_to_parry(&(base_pose * poses[g.root_link]));
+            g.colliders.iter().any(|&c| {
+                let col = &self.world.colliders[c];
+                let local = col.position_wrt_parent().copied().unwrap_or_default();
+                parry3d::query::intersection_test(
+                    &(body_pose * local),
+                    col.shape(),
+                    &parry3d::math::Pose::IDENTITY,
+                    object,
+                )
+                .is_ok_and(|i| i.intersecting)
+            })
+        })
+    }
+
+    /// The placement's pose, backed off along the hit normal until the open
+    /// hand is clear of the object (or `max_backoff` is reached).
+    fn clear_start(&self, placement: &Placement) -> (Isometry3<f32>, f32) {
+        let n = placement.hit_normal.into_inner();
+        let mut backoff = 0.0;
+        loop {
+            let pose = nalgebra::Translation3::from(n * backoff) * placement.base_pose;
+            if !self.open_hand_intersects(&pose) || backoff >= self.settings.max_backoff {
+                return (pose, backoff);
+            }
+            backoff += self.settings.backoff_step;
+        }
+    }
+
+    /// Closes the hand at `base_pose` with nothing to stop it but the
+    /// object, returning the joint angles (a check of the joint conventions).
+    pub fn close_free(&mut self, base_pose: &Isometry3<f32>) -> Vec<f32> {
+        self.reset(base_pose);
+        self.close();
+        self.joint_angles(&self.current_link_poses())
+    }
+
+    fn close(&mut self) {
+        // "5 maximal joint updates": every joint is driven at the speed that
+        // covers its whole range (open → upper limit) in `steps` steps;
+        // contacts and the limits stop it.
+        let open = self.hand.open_angles();
+        let closed = self.hand.closed_angles();
+        let steps = self.settings.steps.max(1);
+        let duration = steps as f32 * self.settings.dt;
+        let velocities: Vec<f32> = open
+            .iter()
+            .zip(&closed)
+            .map(|(o, c)| (c - o) / duration)
+            .collect();
+        let (gain, max_torque) = (self.settings.motor_gain, self.settings.motor_max_torque);
+        for (k, &h) in self.joints.iter().enumerate() {
+            let data = &mut self
+                .world
+                .impulse_joints
+                .get_mut(h, true)
+                .expect("hand joint")
+                .data;
+            data.set_motor_velocity(JointAxis::AngX, velocities[k], gain);
+            data.set_motor_max_force(JointAxis::AngX, max_torque);
+        }
+        for _ in 0..steps {
+            self.world.step();
+        }
+        if self.settings.settle_steps > 0 {
+            for &h in &self.joints {
+                let data = &mut self
+                    .world
+                    .impulse_joints
+                    .get_mut(h, true)
+                    .expect("hand joint")
+                    .data;
+                data.set_motor_velocity(JointAxis::AngX, 0.0, gain);
+            }
+            for _ in 0..self.settings.settle_steps {
+                self.world.step();
+            }
+        }
+    }
+
+    /// Performs `action`: placement, reset, closing, read-out.
+    pub fn grasp(&mut self, action: &Action) -> GraspRecord {
+        let hand = self.hand;
+        let Some(placement) = place_hand(hand, &self.hull, action, self.settings.standoff) else {
+            let open = hand.open_angles();
+            let poses = hand.link_poses(&open);
+            return GraspRecord {
+                action: action.index,
+                placement: None,
+                base_pose: Isometry3::identity(),
+                backoff: 0.0,
+                joint_angles: open,
+                sensor_poses: hand.sensors.map(|s| poses[s]),
+                link_poses: poses,
+                fingers: [FingerOutcome::NoIntersection; 4],
+            };
+        };
+        let (base_pose, backoff) = self.clear_start(&placement);
+        self.reset(&base_pose);
+        self.close();
+        let link_poses = self.current_link_poses();
+        let joint_angles = self.joint_angles(&link_poses);
+        let fingers = [0, 1, 2, 3].map(|f| {
+            let distal = self.link_group[hand.sensors[f]].0;
+            let touching = self.groups[distal].colliders.iter().any(|&c| {
+                self.world
+                    .narrow_phase
+                    .contact_pair(self.object_collider, c)
+                    .is_some_and(|p| p.has_any_active_contact())
+            });
+            if touching {
+                FingerOutcome::Touch
+            } else {
+                FingerOutcome::NoTouch
+            }
+        });
+        GraspRecord {
+            action: action.index,
+            placement: Some(placement),
+            base_pose,
+            backoff,
+            joint_angles,
+            sensor_poses: hand.sensors.map(|s| link_poses[s]),
+            link_poses,
+            fingers,
+        }
+    }
+
+    /// The hand's collision shapes with their poses after the last grasp
+    /// (object frame), for penetration checks and visualisation.
+    pub fn hand_colliders(&self) -> Vec<(usize, &dyn parry3d::shape::Shape, Isometry3<f32>)> {
+        let mut out = Vec::new();
+        for (g, group) in self.groups.iter().enumerate() {
+            for &c in &group.colliders {
+                let col = &self.world.colliders[c];
+                out.push((g, col.shape(), parry_to_isometry(col.position())));
+            }
+        }
+        out
+    }
+
+    /// Name of the root link of each rigid group (group order of
+    /// [`Self::hand_colliders`]).
+    pub fn group_names(&self) -> Vec<&str> {
+        self.groups
+            .iter()
+            .map(|g| self.hand.links[g.root_link].name.as_str())
+            .collect()
+    }
+
+    /// Index of the rigid group of finger `f`'s distal link.
+    pub fn distal_group(&self, f: usize) -> usize {
+        self.link_group[self.hand.sensors[f]].0
+    }
+}

@@ -1,0 +1,193 @@
+//! Placement and grasps on analytic objects: a sphere and a box.
+
+use activetouch_geometry::math::{isometry_to_parry, to_parry};
+use activetouch_geometry::primitives::{cuboid, icosphere};
+use activetouch_geometry::{MeshSource, TriMesh};
+use activetouch_simulation::actions::paper_actions;
+use activetouch_simulation::grasp::{FingerOutcome, GraspSettings, GraspWorld, Setting};
+use activetouch_simulation::hand::{HandModel, MIDDLE_FINGER};
+use activetouch_simulation::placement::{DEFAULT_STANDOFF, place_hand};
+use nalgebra::Vector3;
+use parry3d::query::PointQuery;
+use parry3d::shape::TriMesh as ParryTriMesh;
+
+fn parry_mesh(mesh: &TriMesh) -> ParryTriMesh {
+    ParryTriMesh::new(
+        mesh.positions.iter().map(|&p| to_parry(p)).collect(),
+        mesh.triangles.clone(),
+    )
+    .unwrap()
+}
+
+/// The outward normals of the object's own mesh at a surface point: of every
+/// triangle within 10 µm of it (one inside a face, several on an edge), by
+/// brute force over the mesh (independent of the hull code).
+fn mesh_normals_at(mesh: &TriMesh, p: &nalgebra::Point3<f32>) -> Vec<Vector3<f32>> {
+    let q = to_parry([p.x, p.y, p.z]);
+    (0..mesh.triangle_count())
+        .filter(|&t| {
+            let [x, y, z] = mesh.triangle_corners(t).map(to_parry);
+            parry3d::shape::Triangle::new(x, y, z).distance_to_local_point(q, true) < 1e-5
+        })
+        .map(|t| {
+            let [a, b, c] = mesh
+                .triangle_corners(t)
+                .map(|v| Vector3::new(v[0], v[1], v[2]));
+            (b - a).cross(&(c - a)).normalize()
+        })
+        .collect()
+}
+
+fn objects() -> Vec<(&'static str, TriMesh)> {
+    vec![
+        ("sphere", icosphere(0.25, 3)),
+        ("box", cuboid([0.25, 0.15, 0.1])),
+    ]
+}
+
+#[test]
+fn placement_puts_the_palm_tangent_to_the_surface() {
+    let hand = HandModel::allegro_right().unwrap();
+    for (name, mesh) in objects() {
+        let hull =
+            activetouch_geometry::hull::ConvexHull::of_mesh(&mesh, &MeshSource::generated(name))
+                .unwrap();
+        for action in paper_actions() {
+            let p = place_hand(&hand, &hull, &action, DEFAULT_STANDOFF)
+                .expect("a centred object is always hit");
+            let normals = mesh_normals_at(&mesh, &p.hit_point);
+            assert!(
+                !normals.is_empty(),
+                "{name} action {}: the hit is not on the mesh",
+                action.index
+            );
+            // The palm faces the surface: its normal is the inward surface normal.
+            let angle = normals
+                .iter()
+                .map(|n| p.palm_normal().angle(&(-n)).to_degrees())
+                .fold(f32::INFINITY, f32::min);
+            assert!(
+                angle < 2.0,
+                "{name} action {}: palm {angle:.2}° off the surface normal",
+                action.index
+            );
+            // The middle fingertip's sensor sits at the standoff above the hit point.
+            let sensor = p.base_pose * hand.sensor_poses(&hand.open_angles())[MIDDLE_FINGER];
+            let offset = sensor.translation.vector - p.hit_point.coords;
+            assert!((offset - p.hit_normal.into_inner() * DEFAULT_STANDOFF).norm() < 1e-5);
+        }
+    }
+}
+
+#[test]
+fn closed_fingers_do_not_penetrate_and_the_middle_finger_touches_the_sphere() {
+    let hand = HandModel::allegro_right().unwrap();
+    let settings = GraspSettings::default();
+    for (name, mesh) in objects() {
+        let src = MeshSource::generated(name);
+        let mut world = GraspWorld::new(&hand, &mesh, &src, &settings).unwrap();
+        let shape = parry_mesh(&mesh);
+        let mut middle_touches = 0;
+        for action in paper_actions() {
+            let record = world.grasp(&action);
+            assert!(record.placement.is_some());
+            assert_eq!(record.joint_angles.len(), 16);
+            if record.fingers[MIDDLE_FINGER] == FingerOutcome::Touch {
+                middle_touches += 1;
+            }
+            for (group, collider, pose) in world.hand_colliders() {
+                let contact = parry3d::query::contact(
+                    &isometry_to_parry(&pose),
+                    collider,
+                    &parry3d::math::Pose::IDENTITY,
+                    &shape,
+                    0.0,
+                )
+                .unwrap();
+                if let Some(c) = contact {
+                    assert!(
+                        c.dist > -1e-3,
+                        "{name} action {}: {} penetrates by {:.2} mm",
+                        action.index,
+                        world.group_names()[group],
+                        -c.dist * 1e3
+                    );
+                }
+                // No link ends up wholly inside the object either.
+                let centre = pose.translation.vector;
+                assert!(
+                    !shape.contains_local_point(to_parry([centre.x, centre.y, centre.z])),
+                    "{name} action {}: a link is inside the object",
+                    action.index
+                );
+            }
+            // Sensor poses are the sensor links' poses, in the object frame.
+            for f in 0..4 {
+                assert_eq!(record.sensor_poses[f], record.link_poses[hand.sensors[f]]);
+            }
+        }
+        if name == "sphere" {
+            assert!(
+                middle_touches >= 45,
+                "middle finger touched the sphere in {middle_touches}/50"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_missed_placement_is_reported_as_no_intersection_never_a_touch() {
+    let hand = HandModel::allegro_right().unwrap();
+    // A small object far off the centre: lines from the action points to the
+    // centre pass beside it.
+    let mut mesh = icosphere(0.02, 2);
+    mesh.map_positions(|p| [p[0] + 0.6, p[1], p[2]]);
+    let mut world = GraspWorld::new(
+        &hand,
+        &mesh,
+        &MeshSource::generated("off-centre"),
+        &GraspSettings::default(),
+    )
+    .unwrap();
+    let mut missed = 0;
+    for action in paper_actions() {
+        let r = world.grasp(&action);
+        if r.placement.is_none() {
+            missed += 1;
+            assert_eq!(r.fingers, [FingerOutcome::NoIntersection; 4]);
+        } else {
+            assert!(!r.fingers.contains(&FingerOutcome::NoIntersection));
+        }
+    }
+    assert!(missed >= 45, "only {missed} of 50 missed");
+}
+
+#[test]
+fn grasps_are_deterministic() {
+    // Actions are always simulated in index order in one world per object;
+    // the same sequence gives bit-identical results in a fresh world.
+    let hand = HandModel::allegro_right().unwrap();
+    let mesh = cuboid([0.25, 0.15, 0.1]);
+    let src = MeshSource::generated("box");
+    let actions = paper_actions();
+    let run = || {
+        let mut w = GraspWorld::new(&hand, &mesh, &src, &GraspSettings::default()).unwrap();
+        actions.iter().map(|x| w.grasp(x)).collect::<Vec<_>>()
+    };
+    let (a, b) = (run(), run());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.fingers, y.fingers);
+        assert_eq!(
+            x.joint_angles
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
+            y.joint_angles
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        );
+    }
+    assert_eq!(Setting::Poking.fingers(), &[MIDDLE_FINGER]);
+    assert_eq!(Setting::Grasping.fingers().len(), 4);
+}
