@@ -157,3 +157,41 @@ fn a_bad_recipe_is_refused_with_the_file_and_the_field_named() {
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("no/such/recipe.toml"));
 }
+
+#[test]
+fn grasp_viewer_writes_one_objects_grasps_as_mcap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(
+        tmp.path(),
+        "name = \"tiny\"\nseed = 5\n[objects]\ncount = 3\n",
+    );
+    let out = tmp.path().join("viewer.mcap");
+    let result = gen_dataset()
+        .args(["grasp-viewer", "--recipe"])
+        .arg(&recipe)
+        .args(["--object", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&result.stdout);
+    assert!(
+        result.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    assert!(
+        stdout.contains("middle:") && stdout.contains("touch"),
+        "{stdout}"
+    );
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[..8], b"\x89MCAP0\r\n", "an MCAP file");
+
+    let missing = gen_dataset()
+        .args(["grasp-viewer", "--recipe"])
+        .arg(&recipe)
+        .args(["--object", "7"])
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("object 7 does not exist"));
+}

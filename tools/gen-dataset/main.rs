@@ -35,6 +35,20 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Simulates one object's 50 grasps and writes them as an MCAP file of
+    /// Foxglove SceneUpdate and FrameTransforms messages (hand links, object,
+    /// sensor frames) to scrub through in Foxglove.
+    GraspViewer {
+        /// The dataset recipe (TOML).
+        #[arg(long)]
+        recipe: PathBuf,
+        /// The object's id.
+        #[arg(long, default_value_t = 0)]
+        object: u64,
+        /// Output file [default: output/<recipe name>/viewer/object_<id>_grasps.mcap].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -53,6 +67,21 @@ fn run(cli: Cli) -> Result<()> {
             let out = out.unwrap_or_else(|| PathBuf::from("output").join(&recipe.recipe.name));
             let progress = Progress::new("objects", "objects", recipe.recipe.objects.count as u64);
             let report = stages::objects::run(&recipe, &out, &progress)?;
+            println!("{}", report.summary());
+        }
+        Command::GraspViewer {
+            recipe,
+            object,
+            out,
+        } => {
+            let recipe = load_recipe(&recipe)?;
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from("output")
+                    .join(&recipe.recipe.name)
+                    .join("viewer")
+                    .join(format!("object_{object:05}_grasps.mcap"))
+            });
+            let report = stages::grasp_viewer::run(&recipe, object, &out)?;
             println!("{}", report.summary());
         }
     }

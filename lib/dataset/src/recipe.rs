@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use activetouch_objects::ObjectsConfig;
+use activetouch_simulation::grasp::GraspSettings;
+use activetouch_simulation::hand::HandConfig;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -18,6 +20,12 @@ pub struct Recipe {
     /// The objects stage.
     #[serde(default)]
     pub objects: ObjectsConfig,
+    /// The hand (URDF, sensor frames, open pose).
+    #[serde(default)]
+    pub hand: HandConfig,
+    /// The grasp simulation.
+    #[serde(default)]
+    pub grasps: GraspSettings,
 }
 
 /// A recipe with the file it came from.

@@ -67,7 +67,7 @@ impl Default for GraspSettings {
             settle_steps: 3,
             motor_gain: 100.0,
             motor_max_torque: 0.5,
-            prediction_distance: 0.02,
+            prediction_distance: 0.005,
             solver_iterations: 4,
             backoff_step: 0.001,
             max_backoff: 0.04,

@@ -463,3 +463,48 @@ impl HandModel {
         chain
     }
 }
+
+/// The `[hand]` table of a recipe: which URDF hand, its four sensor frames
+/// and its open pose. Any URDF with revolute and fixed joints and primitive
+/// collision shapes works, as long as it names its four sensor frames.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HandConfig {
+    /// The URDF (relative paths are relative to the recipe); `None`: the
+    /// shipped right Allegro hand.
+    pub urdf: Option<PathBuf>,
+    /// Sensor frame link names: index, middle, ring, thumb.
+    pub sensor_frames: [String; 4],
+    /// Open pose (radians, one per revolute joint in URDF order); `None`:
+    /// [`ALLEGRO_OPEN_POSE`] for the shipped hand, zeros clamped into the
+    /// limits for any other.
+    pub open_pose: Option<Vec<f32>>,
+}
+
+impl Default for HandConfig {
+    fn default() -> Self {
+        Self {
+            urdf: None,
+            sensor_frames: DEFAULT_SENSOR_FRAMES.map(String::from),
+            open_pose: None,
+        }
+    }
+}
+
+impl HandConfig {
+    /// Loads the configured hand; `base_dir` resolves a relative URDF path.
+    pub fn load(&self, base_dir: &Path) -> Result<HandModel, HandError> {
+        let mut hand = match &self.urdf {
+            None => {
+                let mut h = HandModel::load(&default_hand_urdf(), &self.sensor_frames)?;
+                h.set_open_pose(&ALLEGRO_OPEN_POSE)?;
+                h
+            }
+            Some(p) => HandModel::load(&base_dir.join(p), &self.sensor_frames)?,
+        };
+        if let Some(pose) = &self.open_pose {
+            hand.set_open_pose(pose)?;
+        }
+        Ok(hand)
+    }
+}

@@ -178,3 +178,32 @@ fn a_hand_without_the_named_sensor_frames_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn another_urdf_hand_can_be_swapped_in_by_config() {
+    use activetouch_simulation::hand::HandConfig;
+    // The shipped hand with its sensor links renamed, as a user's own file.
+    let text = std::fs::read_to_string(activetouch_simulation::hand::default_hand_urdf())
+        .unwrap()
+        .replace("_sensor\"", "_cam\"");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("my_hand.urdf"), text).unwrap();
+    let config: HandConfig = toml::from_str(
+        "urdf = \"my_hand.urdf\"\nsensor_frames = [\"index_cam\", \"middle_cam\", \"ring_cam\", \"thumb_cam\"]\n",
+    )
+    .unwrap();
+    let h = config.load(dir.path()).unwrap();
+    assert_eq!(h.dof(), 16);
+    assert_eq!(h.links[h.sensors[1]].name, "middle_cam");
+    // Without an open pose a custom hand opens at zeros clamped into its limits.
+    assert_eq!(h.open_angles()[12], 0.263);
+    assert_eq!(h.open_angles()[14], 0.0);
+    // A missing file is named in the error.
+    let bad: HandConfig = toml::from_str("urdf = \"nope.urdf\"\n").unwrap();
+    assert!(
+        bad.load(dir.path())
+            .unwrap_err()
+            .to_string()
+            .contains("nope.urdf")
+    );
+}

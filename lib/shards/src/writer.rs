@@ -1,0 +1,133 @@
+//! A small typed layer over `mcap::Writer`: channels of Foxglove messages,
+//! zstd chunks, and files written to a temporary name, synced and renamed,
+//! so a reader never sees a half-written file under the final name.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use foxglove::Encode;
+
+/// Errors of MCAP files, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ShardError {
+    #[error("{path}: {message}")]
+    Io { path: PathBuf, message: String },
+    #[error("{path}: MCAP: {message}")]
+    Mcap { path: PathBuf, message: String },
+}
+
+/// An MCAP file being written.
+pub struct McapFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<String, u16>,
+    sequence: u32,
+}
+
+impl McapFile {
+    /// Starts `path` (written as `path.tmp` until [`Self::finish`]).
+    pub fn create(path: &Path) -> Result<Self, ShardError> {
+        let tmp = path.with_extension("mcap.tmp");
+        let io = |e: std::io::Error| ShardError::Io {
+            path: tmp.clone(),
+            message: e.to_string(),
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let file = File::create(&tmp).map_err(io)?;
+        let options = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("activetouch");
+        let writer = mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| {
+            ShardError::Mcap {
+                path: tmp.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            writer,
+            channels: BTreeMap::new(),
+            sequence: 0,
+        })
+    }
+
+    fn mcap_error(&self, e: mcap::McapError) -> ShardError {
+        ShardError::Mcap {
+            path: self.tmp.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    /// The channel for messages of type `T` on `topic` (created on first use,
+    /// its schema embedded in the file).
+    fn channel<T: Encode>(&mut self, topic: &str) -> Result<u16, ShardError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema = T::get_schema().expect("Foxglove messages have schemas");
+        let schema_id = self
+            .writer
+            .add_schema(&schema.name, &schema.encoding, &schema.data)
+            .map_err(|e| self.mcap_error(e))?;
+        let id = self
+            .writer
+            .add_channel(
+                schema_id,
+                topic,
+                &T::get_message_encoding(),
+                &BTreeMap::new(),
+            )
+            .map_err(|e| self.mcap_error(e))?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    /// Writes `message` on `topic` at `log_time_ns`.
+    pub fn write<T: Encode>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        message: &T,
+    ) -> Result<(), ShardError> {
+        let channel_id = self.channel::<T>(topic)?;
+        let mut data = Vec::new();
+        message.encode(&mut data).map_err(|e| ShardError::Mcap {
+            path: self.tmp.clone(),
+            message: format!("encoding a message for {topic}: {e}"),
+        })?;
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.sequence += 1;
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| self.mcap_error(e))
+    }
+
+    /// Finishes the file (summary and index), syncs it and renames it to its
+    /// final name. Returns that name.
+    pub fn finish(mut self) -> Result<PathBuf, ShardError> {
+        self.writer.finish().map_err(|e| self.mcap_error(e))?;
+        let io = |p: &Path, e: std::io::Error| ShardError::Io {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        };
+        let file = self
+            .writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| io(&self.tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| io(&self.tmp, e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| io(&self.path, e))?;
+        Ok(self.path)
+    }
+}
