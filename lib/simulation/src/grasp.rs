@@ -547,3 +547,23 @@ impl<'h> GraspWorld<'h> {
         self.link_group[self.hand.sensors[f]].0
     }
 }
+
+/// Every action on every object: one [`GraspWorld`] per object, built once
+/// and reset per action (actions in index order), objects in parallel on
+/// rayon's pool. Results are in object order and do not depend on the
+/// thread count.
+pub fn grasp_objects(
+    hand: &HandModel,
+    objects: &[(MeshSource, &TriMesh)],
+    actions: &[Action],
+    settings: &GraspSettings,
+) -> Vec<Result<Vec<GraspRecord>, MeshError>> {
+    use rayon::prelude::*;
+    objects
+        .par_iter()
+        .map(|(source, mesh)| {
+            let mut world = GraspWorld::new(hand, mesh, source, settings)?;
+            Ok(actions.iter().map(|a| world.grasp(a)).collect())
+        })
+        .collect()
+}

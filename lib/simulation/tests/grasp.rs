@@ -191,3 +191,36 @@ fn grasps_are_deterministic() {
     assert_eq!(Setting::Poking.fingers(), &[MIDDLE_FINGER]);
     assert_eq!(Setting::Grasping.fingers().len(), 4);
 }
+
+#[test]
+fn objects_grasped_in_parallel_match_one_thread() {
+    use activetouch_simulation::grasp::grasp_objects;
+    let hand = HandModel::allegro_right().unwrap();
+    let meshes = [
+        icosphere(0.25, 2),
+        cuboid([0.25, 0.1, 0.2]),
+        cuboid([0.1, 0.25, 0.05]),
+    ];
+    let objects: Vec<_> = meshes
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (MeshSource::generated(format!("object {i}")), m))
+        .collect();
+    let actions = paper_actions();
+    let settings = GraspSettings::default();
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| grasp_objects(&hand, &objects, &actions, &settings))
+    };
+    let (one, two) = (run(1), run(2));
+    for (a, b) in one.iter().zip(&two) {
+        let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+        assert_eq!(a.len(), 50);
+        for (x, y) in a.iter().zip(b) {
+            assert_eq!(x, y);
+        }
+    }
+}
