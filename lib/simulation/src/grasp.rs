@@ -28,6 +28,9 @@ pub struct GraspSettings {
     /// joint is driven at the speed that would take it from open to its upper
     /// limit in this many steps; contacts and the limits stop it.
     pub steps: u32,
+    /// Physics steps per joint update (each of duration `dt / substeps`):
+    /// smaller steps keep a fast finger from passing through a thin part.
+    pub substeps: u32,
     /// Steps after the closing with the motors holding still, so the last
     /// contacts are resolved (without them a fast finger ends up to ~2 mm
     /// inside the object).
@@ -51,9 +54,12 @@ pub struct GraspSettings {
     pub backoff_step: f32,
     /// … up to this far (metres); beyond it the hand closes where it is.
     pub max_backoff: f32,
-    /// Lightest link mass used by the solver (kg): the Allegro's 12 g
-    /// abduction links between the fixed palm and the 0.1 kg finger chains
-    /// make the impulse solver let the chain pivot through the joints.
+    /// Lightest link mass used by the solver (kg). With the Allegro's real
+    /// 10–65 g links the impulse solver let reaction torques push joints up
+    /// to 0.5 rad past their limits (150 grasps of procedural objects); at
+    /// 0.15 kg the worst excess was 0.07 rad. The grasp is velocity-driven,
+    /// so masses only set how hard the fingers press. Measured trade-offs:
+    /// `cargo run --release -p activetouch-simulation --example grasp_quality`.
     pub min_link_mass: f32,
 }
 
@@ -64,14 +70,15 @@ impl Default for GraspSettings {
             steps: 5,
             standoff: DEFAULT_STANDOFF,
             friction: 0.5,
-            settle_steps: 3,
+            substeps: 1,
+            settle_steps: 4,
             motor_gain: 100.0,
-            motor_max_torque: 0.5,
+            motor_max_torque: 0.4,
             prediction_distance: 0.005,
             solver_iterations: 4,
             backoff_step: 0.001,
             max_backoff: 0.04,
-            min_link_mass: 0.05,
+            min_link_mass: 0.15,
         }
     }
 }
@@ -208,7 +215,7 @@ impl<'h> GraspWorld<'h> {
         let hull = ConvexHull::of_mesh(object, source)?;
         let mut world = PhysicsWorld::new();
         world.gravity = rapier3d::math::Vector::ZERO;
-        world.integration_parameters.dt = settings.dt;
+        world.integration_parameters.dt = settings.dt / settings.substeps.max(1) as f32;
         world.integration_parameters.num_solver_iterations = settings.solver_iterations;
         world.integration_parameters.normalized_prediction_distance = settings.prediction_distance;
 
@@ -453,7 +460,7 @@ impl<'h> GraspWorld<'h> {
             data.set_motor_velocity(JointAxis::AngX, velocities[k], gain);
             data.set_motor_max_force(JointAxis::AngX, max_torque);
         }
-        for _ in 0..steps {
+        for _ in 0..steps * self.settings.substeps.max(1) {
             self.world.step();
         }
         if self.settings.settle_steps > 0 {
@@ -466,7 +473,7 @@ impl<'h> GraspWorld<'h> {
                     .data;
                 data.set_motor_velocity(JointAxis::AngX, 0.0, gain);
             }
-            for _ in 0..self.settings.settle_steps {
+            for _ in 0..self.settings.settle_steps * self.settings.substeps.max(1) {
                 self.world.step();
             }
         }
