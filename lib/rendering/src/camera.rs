@@ -1,0 +1,103 @@
+//! Pinhole cameras in the OpenGL convention: a camera looks along its own
+//! −z, +y is image up, +x image right; poses map the camera frame into the
+//! object frame (metres).
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Intrinsics of a square-pixel perspective camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    /// Vertical field of view (degrees).
+    pub fov_y_degrees: f32,
+    pub width: usize,
+    pub height: usize,
+    /// Clipping planes (metres along the view axis).
+    pub near: f32,
+    pub far: f32,
+}
+
+impl Camera {
+    /// The DIGIT-like touch sensor camera (facts §3): 40°, 121 × 121 pixels,
+    /// near 0.0001 m, far 10 m.
+    pub const TOUCH: Camera = Camera {
+        fov_y_degrees: 40.0,
+        width: 121,
+        height: 121,
+        near: 0.0001,
+        far: 10.0,
+    };
+
+    /// The vision camera (facts §6): 60°, 256 × 256, near 0.01 m, far 10 m.
+    pub const VISION: Camera = Camera {
+        fov_y_degrees: 60.0,
+        width: 256,
+        height: 256,
+        near: 0.01,
+        far: 10.0,
+    };
+
+    /// tan(fov_y / 2).
+    pub fn tan_half_fov(&self) -> f32 {
+        (self.fov_y_degrees.to_radians() / 2.0).tan()
+    }
+
+    /// Direction (camera frame, unnormalised, z = −1) through the centre of
+    /// pixel (row, col): with c = (width − 1)/2 and r = (height − 1)/2,
+    /// x = (col − c)/c·tan(fov/2)·aspect, y = −(row − r)/r·tan(fov/2), as the
+    /// release's back-projection (facts §3: (col − 60)/60·tan 20° for 121 px).
+    /// A point at depth d along the ray is `d · direction`.
+    pub fn pixel_direction(&self, row: usize, col: usize) -> Vector3<f32> {
+        let t = self.tan_half_fov();
+        let cx = (self.width as f32 - 1.0) / 2.0;
+        let cy = (self.height as f32 - 1.0) / 2.0;
+        let aspect = self.width as f32 / self.height as f32;
+        Vector3::new(
+            (col as f32 - cx) / cx * t * aspect,
+            -(row as f32 - cy) / cy * t,
+            -1.0,
+        )
+    }
+
+    /// The camera-frame point seen at (row, col) at depth `depth` (metres
+    /// along the view axis).
+    pub fn back_project(&self, row: usize, col: usize, depth: f32) -> Point3<f32> {
+        Point3::from(self.pixel_direction(row, col) * depth)
+    }
+}
+
+/// A depth image: metres along the camera's view axis, row-major, 0 where
+/// nothing was hit (facts §3: background 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthImage {
+    pub width: usize,
+    pub height: usize,
+    pub depth: Vec<f32>,
+}
+
+impl DepthImage {
+    pub fn at(&self, row: usize, col: usize) -> f32 {
+        self.depth[row * self.width + col]
+    }
+}
+
+/// Back-projects the pixels with 0 < depth < `max_depth` into the object
+/// frame through `pose` (camera → object): the ground-truth local points of
+/// a touch (facts §3).
+pub fn contact_points(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+) -> Vec<Point3<f32>> {
+    let mut points = Vec::new();
+    for row in 0..image.height {
+        for col in 0..image.width {
+            let d = image.at(row, col);
+            if d > 0.0 && d < max_depth {
+                points.push(pose * camera.back_project(row, col, d));
+            }
+        }
+    }
+    points
+}

@@ -1,0 +1,58 @@
+//! The CPU depth renderer: one ray per pixel through its centre, cast
+//! against the mesh's BVH (parry). Both faces of a triangle are hit (no
+//! culling), like the rasteriser it checks.
+
+use activetouch_geometry::TriMesh;
+use activetouch_geometry::math::{isometry_to_parry, to_parry, vector_to_parry};
+use nalgebra::Isometry3;
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::TriMesh as ParryTriMesh;
+use rayon::prelude::*;
+
+use crate::camera::{Camera, DepthImage};
+
+/// A mesh prepared for ray casting (its BVH built once).
+pub struct RayCaster {
+    shape: ParryTriMesh,
+}
+
+impl RayCaster {
+    /// Builds the BVH. Panics on a mesh parry refuses (callers pass validated meshes).
+    pub fn new(mesh: &TriMesh) -> Self {
+        let shape = ParryTriMesh::new(
+            mesh.positions.iter().map(|&p| to_parry(p)).collect(),
+            mesh.triangles.clone(),
+        )
+        .expect("a validated mesh builds a parry trimesh");
+        Self { shape }
+    }
+
+    /// The depth image seen by `camera` at `pose` (camera → object frame).
+    /// Hits nearer than `near` or beyond `far` count as background (0).
+    pub fn depth(&self, camera: &Camera, pose: &Isometry3<f32>) -> DepthImage {
+        // Cast in the camera frame against the mesh placed there.
+        let mut depth = vec![0.0f32; camera.width * camera.height];
+        let to_camera = isometry_to_parry(&pose.inverse());
+        depth
+            .par_chunks_mut(camera.width)
+            .enumerate()
+            .for_each(|(row, out)| {
+                for (col, d) in out.iter_mut().enumerate() {
+                    let dir = camera.pixel_direction(row, col);
+                    // Ray in the camera frame, mesh placed by `to_camera`.
+                    let ray = Ray::new(parry3d::math::Vector::ZERO, vector_to_parry(&dir));
+                    if let Some(t) = self.shape.cast_ray(&to_camera, &ray, camera.far, false) {
+                        // direction has z = −1: the parameter is the depth.
+                        if t >= camera.near && t <= camera.far {
+                            *d = t;
+                        }
+                    }
+                }
+            });
+        DepthImage {
+            width: camera.width,
+            height: camera.height,
+            depth,
+        }
+    }
+}
