@@ -5,6 +5,7 @@
 //! and the fallback when no GPU adapter exists).
 
 pub mod camera;
+pub mod gpu;
 pub mod raycast;
 pub mod touch;
 

@@ -1,0 +1,98 @@
+//! The wgpu depth renderer against the ray-cast renderer (its independent
+//! reference) on many random sensor poses around generated objects. With
+//! `ACTIVETOUCH_REQUIRE_GPU=1` (as CI sets it) a missing adapter fails the
+//! test instead of skipping it.
+
+use activetouch_geometry::rng::rng;
+use activetouch_objects::{ProceduralSettings, generate_object};
+use activetouch_rendering::camera::Camera;
+use activetouch_rendering::gpu::GpuRenderer;
+use activetouch_rendering::raycast::RayCaster;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::RngExt;
+
+fn renderer() -> Option<GpuRenderer> {
+    match GpuRenderer::new() {
+        Ok(r) => {
+            eprintln!("wgpu adapter: {}", r.adapter);
+            Some(r)
+        }
+        Err(e) if std::env::var("ACTIVETOUCH_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("ACTIVETOUCH_REQUIRE_GPU=1 but {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
+
+/// Sensor-like poses: a point on the surface, the camera 3–30 mm out along
+/// the triangle's normal, looking back at it, with a random roll.
+fn sensor_poses(
+    mesh: &activetouch_geometry::TriMesh,
+    count: usize,
+    seed: u64,
+) -> Vec<Isometry3<f32>> {
+    let mut r = rng(seed);
+    (0..count)
+        .map(|_| {
+            let t = r.random_range(0..mesh.triangle_count());
+            let [a, b, c] = mesh
+                .triangle_corners(t)
+                .map(|v| Vector3::new(v[0], v[1], v[2]));
+            let n = (b - a).cross(&(c - a)).normalize();
+            let centre = (a + b + c) / 3.0;
+            let eye = centre + n * r.random_range(0.003..0.03);
+            let up = n
+                .cross(&Vector3::new(
+                    r.random::<f32>() - 0.5,
+                    r.random::<f32>() - 0.5,
+                    r.random::<f32>() - 0.5,
+                ))
+                .normalize();
+            // face_towards puts +z along the first argument: the camera looks along −z = −n.
+            let rotation = UnitQuaternion::face_towards(&n, &up);
+            Isometry3::from_parts(Translation3::from(eye), rotation)
+        })
+        .collect()
+}
+
+#[test]
+fn wgpu_depth_agrees_with_ray_casting() {
+    let Some(gpu) = renderer() else { return };
+    let camera = Camera::TOUCH;
+    let (mut pixels, mut disagree, mut worst, mut both) = (0usize, 0usize, 0f32, 0usize);
+    for index in 0..4 {
+        let o = generate_object(99, index, &ProceduralSettings::default()).unwrap();
+        let poses = sensor_poses(&o.mesh, 50, index);
+        let gpu_images = gpu.depths(&o.mesh, &camera, &poses);
+        let caster = RayCaster::new(&o.mesh);
+        for (pose, g) in poses.iter().zip(&gpu_images) {
+            let c = caster.depth(&camera, pose);
+            for (a, b) in g.depth.iter().zip(&c.depth) {
+                pixels += 1;
+                match (*a > 0.0, *b > 0.0) {
+                    (true, true) => {
+                        both += 1;
+                        worst = worst.max((a - b).abs())
+                    }
+                    (false, false) => {}
+                    _ => disagree += 1,
+                }
+            }
+        }
+    }
+    let share = disagree as f64 / pixels as f64;
+    eprintln!(
+        "{pixels} pixels: hit/miss disagreement {:.4} %, worst depth difference {:.2} µm",
+        share * 100.0,
+        worst * 1e6
+    );
+    assert!(
+        both > pixels / 3,
+        "only {both} of {pixels} pixels hit: the views miss the objects"
+    );
+    assert!(share < 0.005, "hit/miss disagreement {share}");
+    assert!(worst < 50e-6, "depth difference {worst} m");
+}
