@@ -31,6 +31,8 @@ pub struct GpuRenderer {
     queue: wgpu::Queue,
     pipeline: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
+    vision_pipeline: wgpu::RenderPipeline,
+    vision_layout: wgpu::BindGroupLayout,
     /// Adapter name and device type, for the log line.
     pub adapter: String,
 }
@@ -145,11 +147,14 @@ impl GpuRenderer {
             multiview_mask: None,
             cache: None,
         });
+        let (vision_pipeline, vision_layout) = vision_pipeline(&device);
         Ok(Self {
             device,
             queue,
             pipeline,
             layout,
+            vision_pipeline,
+            vision_layout,
             adapter: format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend),
         })
     }
@@ -332,5 +337,230 @@ impl GpuRenderer {
         drop(data);
         readback.unmap();
         out
+    }
+}
+
+fn vision_pipeline(device: &wgpu::Device) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("vision"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("vision.wgsl").into()),
+    });
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("scene"),
+        entries: &[wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: wgpu::BufferSize::new(VISION_UNIFORM_BYTES as u64),
+            },
+            count: None,
+        }],
+    });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("vision"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("vision"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &shader,
+            entry_point: Some("vs"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: 24,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: wgpu::TextureFormat::Depth32Float,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &shader,
+            entry_point: Some("fs"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    (pipeline, layout)
+}
+
+/// view_proj (64 bytes) + colour/ambient (16) + 4 lights (64).
+const VISION_UNIFORM_BYTES: usize = 144;
+
+impl GpuRenderer {
+    /// The vision image of `mesh` (object frame) in `color` (linear RGB in
+    /// 0..1) under `setup`'s camera and lights.
+    pub fn vision(
+        &self,
+        mesh: &TriMesh,
+        setup: &crate::vision::VisionSetup,
+        color: [f32; 3],
+    ) -> crate::vision::RgbImage {
+        let camera = &setup.camera;
+        let (w, h) = (camera.width as u32, camera.height as u32);
+        let d = &self.device;
+        // Flat shading: every triangle's corners carry its normal.
+        let mut vertices: Vec<f32> = Vec::with_capacity(mesh.triangle_count() * 18);
+        for t in 0..mesh.triangle_count() {
+            let [a, b, c] = mesh.triangle_corners(t);
+            let n = activetouch_geometry::point::normalize(activetouch_geometry::point::cross(
+                activetouch_geometry::point::sub(b, a),
+                activetouch_geometry::point::sub(c, a),
+            ));
+            for p in [a, b, c] {
+                vertices.extend_from_slice(&p);
+                vertices.extend_from_slice(&n);
+            }
+        }
+        let vertex_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vision vertices"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let view_proj = projection(camera) * setup.pose.inverse().to_homogeneous();
+        let mut uniform: Vec<f32> = view_proj.as_slice().to_vec();
+        uniform.extend_from_slice(&[color[0], color[1], color[2], setup.ambient]);
+        for (p, intensity) in &setup.lights {
+            uniform.extend_from_slice(&[p[0], p[1], p[2], *intensity]);
+        }
+        let uniform_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("scene"),
+            contents: bytemuck::cast_slice(&uniform),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene"),
+            layout: &self.vision_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform_buffer.as_entire_binding(),
+            }],
+        });
+        let size = wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        };
+        let texture = |format, usage| {
+            d.create_texture(&wgpu::TextureDescriptor {
+                label: Some("vision"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color_texture = texture(
+            wgpu::TextureFormat::Rgba8Unorm,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth_texture = texture(
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let padded_row = (w * 4).div_ceil(256) * 256;
+        let readback = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("vision readback"),
+            size: padded_row as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("vision"),
+        });
+        {
+            let color_view = color_texture.create_view(&Default::default());
+            let depth_view = depth_texture.create_view(&Default::default());
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("vision"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.vision_pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+            pass.draw(0..(vertices.len() / 6) as u32, 0..1);
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &color_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded_row),
+                    rows_per_image: Some(h),
+                },
+            },
+            size,
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = readback.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |r| {
+            r.expect("mapping the readback buffer")
+        });
+        d.poll(wgpu::PollType::wait_indefinitely())
+            .expect("device poll");
+        let data = slice.get_mapped_range().expect("mapped range");
+        let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+        for r in 0..h as usize {
+            let row = &data[r * padded_row as usize..r * padded_row as usize + (w * 4) as usize];
+            for px in row.chunks_exact(4) {
+                rgb.extend_from_slice(&px[..3]);
+            }
+        }
+        drop(data);
+        readback.unmap();
+        crate::vision::RgbImage {
+            width: w as usize,
+            height: h as usize,
+            rgb,
+        }
     }
 }

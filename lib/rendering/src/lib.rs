@@ -7,6 +7,8 @@
 pub mod camera;
 pub mod gpu;
 pub mod raycast;
+pub mod renderer;
 pub mod touch;
+pub mod vision;
 
 pub use camera::{Camera, DepthImage};

@@ -56,3 +56,53 @@ impl RayCaster {
         }
     }
 }
+
+impl RayCaster {
+    /// The vision image by ray casting (the CPU fallback and the reference of
+    /// the wgpu image): flat shading with the hit triangle's normal turned
+    /// towards the camera.
+    pub fn vision(
+        &self,
+        setup: &crate::vision::VisionSetup,
+        color: [f32; 3],
+    ) -> crate::vision::RgbImage {
+        let camera = &setup.camera;
+        let to_camera = isometry_to_parry(&setup.pose.inverse());
+        let mut rgb = vec![0u8; camera.width * camera.height * 3];
+        rgb.par_chunks_mut(camera.width * 3)
+            .enumerate()
+            .for_each(|(row, out)| {
+                for col in 0..camera.width {
+                    let dir = camera.pixel_direction(row, col);
+                    let ray = Ray::new(parry3d::math::Vector::ZERO, vector_to_parry(&dir));
+                    if let Some(hit) = self
+                        .shape
+                        .cast_ray_and_get_normal(&to_camera, &ray, camera.far, false)
+                    {
+                        if hit.time_of_impact < camera.near {
+                            continue;
+                        }
+                        // Hit point and normal back in the object frame.
+                        let p_cam = nalgebra::Point3::from(dir * hit.time_of_impact);
+                        let p = setup.pose * p_cam;
+                        let n_cam =
+                            nalgebra::Vector3::new(hit.normal.x, hit.normal.y, hit.normal.z);
+                        let mut n = setup.pose.rotation * n_cam;
+                        if n.dot(&(setup.pose.translation.vector - p.coords)) < 0.0 {
+                            n = -n;
+                        }
+                        let shade = setup.shade(&p, &n.normalize());
+                        for k in 0..3 {
+                            out[col * 3 + k] =
+                                ((color[k] * shade).clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+                        }
+                    }
+                }
+            });
+        crate::vision::RgbImage {
+            width: camera.width,
+            height: camera.height,
+            rgb,
+        }
+    }
+}

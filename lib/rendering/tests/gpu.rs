@@ -96,3 +96,52 @@ fn wgpu_depth_agrees_with_ray_casting() {
     assert!(share < 0.005, "hit/miss disagreement {share}");
     assert!(worst < 50e-6, "depth difference {worst} m");
 }
+
+#[test]
+fn vision_image_shows_the_object_and_its_silhouette_matches_ray_casting() {
+    use activetouch_rendering::vision::VisionSetup;
+    let Some(gpu) = renderer() else { return };
+    let setup = VisionSetup::default();
+    for index in 0..4 {
+        let o = generate_object(7, index, &ProceduralSettings::default()).unwrap();
+        let color = [0.8, 0.4, 0.2];
+        let g = gpu.vision(&o.mesh, &setup, color);
+        let c = RayCaster::new(&o.mesh).vision(&setup, color);
+        let (w, h) = (g.width, g.height);
+        let mut object = 0;
+        let mut differ = 0;
+        let (mut rmin, mut rmax, mut cmin, mut cmax) = (usize::MAX, 0, usize::MAX, 0);
+        for r in 0..h {
+            for col in 0..w {
+                if g.is_object(r, col) {
+                    object += 1;
+                    rmin = rmin.min(r);
+                    rmax = rmax.max(r);
+                    cmin = cmin.min(col);
+                    cmax = cmax.max(col);
+                }
+                if g.is_object(r, col) != c.is_object(r, col) {
+                    differ += 1;
+                }
+            }
+        }
+        // In the frame: the camera looks at the object's centre, so the
+        // image centre shows the object, and it covers a sizeable share.
+        // (At the facts' 0.42 m and 60° a 0.5 m object may overflow the frame.)
+        assert!(
+            g.is_object(h / 2, w / 2),
+            "object {index}: not at the image centre"
+        );
+        assert!(object > w * h / 20, "object {index}: only {object} pixels");
+        assert!(rmax > rmin && cmax > cmin);
+        let share = differ as f64 / (w * h) as f64;
+        eprintln!(
+            "object {index}: {object} object pixels, silhouettes differ on {:.3} %",
+            share * 100.0
+        );
+        assert!(
+            share < 0.01,
+            "object {index}: silhouettes differ on {share}"
+        );
+    }
+}
