@@ -195,3 +195,27 @@ fn grasp_viewer_writes_one_objects_grasps_as_mcap() {
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("object 7 does not exist"));
 }
+
+#[test]
+fn preview_writes_the_vision_and_touch_sheets() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(
+        tmp.path(),
+        "name = \"tiny\"\nseed = 5\n[objects]\ncount = 4\n",
+    );
+    let out = tmp.path().join("preview");
+    let result = gen_dataset()
+        .args(["preview", "--recipe"])
+        .arg(&recipe)
+        .args(["--cpu", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "{stderr}");
+    assert!(stderr.contains("renderer: CPU ray casting"), "{stderr}");
+    for name in ["vision_sheet.png", "touch_sheet_object_00000.png"] {
+        let bytes = std::fs::read(out.join(name)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name} is a PNG");
+    }
+}

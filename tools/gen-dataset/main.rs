@@ -49,6 +49,22 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Writes PNG pictures to check: a contact sheet of 16 objects' vision
+    /// images and one object's 50 middle-finger touch images.
+    Preview {
+        /// The dataset recipe (TOML).
+        #[arg(long)]
+        recipe: PathBuf,
+        /// The object whose touches are shown.
+        #[arg(long, default_value_t = 0)]
+        object: u64,
+        /// Output folder [default: output/<recipe name>/preview].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Render on the CPU even when a GPU adapter exists.
+        #[arg(long)]
+        cpu: bool,
+    },
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -83,6 +99,27 @@ fn run(cli: Cli) -> Result<()> {
             });
             let report = stages::grasp_viewer::run(&recipe, object, &out)?;
             println!("{}", report.summary());
+        }
+        Command::Preview {
+            recipe,
+            object,
+            out,
+            cpu,
+        } => {
+            let recipe = load_recipe(&recipe)?;
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from("output")
+                    .join(&recipe.recipe.name)
+                    .join("preview")
+            });
+            let report = stages::preview::run(&recipe, object, &out, !cpu)?;
+            println!(
+                "preview ({}): {} and {} ({} of 50 middle-finger readings are touches)",
+                report.renderer,
+                report.vision_sheet.display(),
+                report.touch_sheet.display(),
+                report.touches
+            );
         }
     }
     Ok(())

@@ -8,6 +8,7 @@ pub mod camera;
 pub mod gpu;
 pub mod raycast;
 pub mod renderer;
+pub mod sheet;
 pub mod touch;
 pub mod vision;
 

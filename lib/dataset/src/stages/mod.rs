@@ -2,3 +2,4 @@
 
 pub mod grasp_viewer;
 pub mod objects;
+pub mod preview;

@@ -1,0 +1,106 @@
+//! `gen-dataset preview`: pictures a person can check — a contact sheet of
+//! 16 objects' vision images, and for one object a sheet of its 50
+//! actions' middle-finger touch images (sensor depth → touch formula).
+
+use std::path::{Path, PathBuf};
+
+use activetouch_geometry::MeshSource;
+use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_objects::ObjectCatalog;
+use activetouch_rendering::renderer::{DepthRenderer, read_touches};
+use activetouch_rendering::sheet::{contact_sheet, write_png};
+use activetouch_rendering::vision::{RgbImage, VisionSetup};
+use activetouch_simulation::actions::paper_actions;
+use activetouch_simulation::grasp::GraspWorld;
+use activetouch_simulation::hand::MIDDLE_FINGER;
+use anyhow::{Context, Result};
+use rand::RngExt;
+
+use crate::recipe::LoadedRecipe;
+
+/// Stream label of object colours ("color").
+const COLOR_STREAM: u64 = 0x636f6c6f72;
+
+/// The random colour of object `id` (appendix A.2), drawn from the recipe
+/// seed: a saturated hue, never too dark.
+pub fn object_color(seed: u64, id: u64) -> [f32; 3] {
+    let mut r = rng(derive_seed_path(seed, &[COLOR_STREAM, id]));
+    let hue: f32 = r.random_range(0.0..6.0);
+    let (s, v) = (r.random_range(0.5..0.9f32), r.random_range(0.7..1.0f32));
+    let c = v * s;
+    let x = c * (1.0 - (hue % 2.0 - 1.0).abs());
+    let (a, b, d) = match hue as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [a + m, b + m, d + m]
+}
+
+/// The two sheets written.
+pub struct PreviewReport {
+    pub vision_sheet: PathBuf,
+    pub touch_sheet: PathBuf,
+    pub renderer: &'static str,
+    pub touches: usize,
+}
+
+/// Writes `vision_sheet.png` (the first 16 objects) and
+/// `touch_sheet_object_<id>.png` (object `id`'s 50 middle-finger touches) to `out`.
+pub fn run(
+    recipe: &LoadedRecipe,
+    object: u64,
+    out: &Path,
+    allow_gpu: bool,
+) -> Result<PreviewReport> {
+    let r = &recipe.recipe;
+    let catalog = ObjectCatalog::new(&r.objects, r.seed, recipe.dir())
+        .with_context(|| format!("recipe {}", recipe.path.display()))?;
+    let renderer = DepthRenderer::new(allow_gpu);
+    let setup = VisionSetup::default();
+    let count = catalog.len().min(16) as u64;
+    let mut visions = Vec::new();
+    for id in 0..count {
+        let o = catalog.object(id)?;
+        visions.push(renderer.vision(&o.mesh, &setup, object_color(r.seed, id)));
+    }
+    let vision_sheet = out.join("vision_sheet.png");
+    write_png(&vision_sheet, &contact_sheet(&visions, 4, 4))
+        .with_context(|| format!("cannot write {}", vision_sheet.display()))?;
+
+    let o = catalog.object(object)?;
+    let hand = r.hand.load(recipe.dir())?;
+    let mut world = GraspWorld::new(
+        &hand,
+        &o.mesh,
+        &MeshSource::generated(format!("object {object}")),
+        &r.grasps,
+    )?;
+    let poses: Vec<_> = paper_actions()
+        .iter()
+        .map(|a| world.grasp(a).sensor_poses[MIDDLE_FINGER])
+        .collect();
+    let readings = read_touches(&renderer, &o.mesh, &poses);
+    let touches = readings.iter().filter(|t| t.touch).count();
+    let images: Vec<RgbImage> = readings
+        .into_iter()
+        .map(|t| RgbImage {
+            width: 121,
+            height: 121,
+            rgb: t.image,
+        })
+        .collect();
+    let touch_sheet = out.join(format!("touch_sheet_object_{object:05}.png"));
+    write_png(&touch_sheet, &contact_sheet(&images, 10, 3))
+        .with_context(|| format!("cannot write {}", touch_sheet.display()))?;
+    Ok(PreviewReport {
+        vision_sheet,
+        touch_sheet,
+        renderer: renderer.name(),
+        touches,
+    })
+}
