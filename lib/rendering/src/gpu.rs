@@ -218,33 +218,18 @@ impl GpuRenderer {
             height: h,
             depth_or_array_layers: views,
         };
-        let color = d.create_texture(&wgpu::TextureDescriptor {
-            label: Some("linear depth"),
+        let color = texture(
+            d,
             size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R32Float,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let depth = d.create_texture(&wgpu::TextureDescriptor {
-            label: Some("z buffer"),
+            wgpu::TextureFormat::R32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth = texture(
+            d,
             size,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Depth32Float,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
-        let padded_row = (w * 4).div_ceil(256) * 256;
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: padded_row as u64 * h as u64 * views as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
         let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("depths"),
         });
@@ -258,63 +243,25 @@ impl GpuRenderer {
                 })
             };
             let (color_view, depth_view) = (layer_view(&color), layer_view(&depth));
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("view"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = begin_pass(
+                &mut encoder,
+                &color_view,
+                &depth_view,
+                wgpu::Color::TRANSPARENT,
+            );
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &bind_group, &[(layer as u64 * UNIFORM_STRIDE) as u32]);
             pass.set_vertex_buffer(0, vertex_buffer.slice(..));
             pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
         }
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &color,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(padded_row),
-                    rows_per_image: Some(h),
-                },
-            },
-            size,
-        );
-        self.queue.submit([encoder.finish()]);
-        let slice = readback.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |r| {
-            r.expect("mapping the readback buffer")
-        });
-        d.poll(wgpu::PollType::wait_indefinitely())
-            .expect("device poll");
-        let data = slice.get_mapped_range().expect("mapped range");
-        let floats: &[f32] = bytemuck::cast_slice(&data);
-        let row_floats = (padded_row / 4) as usize;
-        let out = (0..views as usize)
+        let (data, padded_row) = self.submit_and_read(encoder, &color, size);
+        let floats: Vec<f32> = data
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        let row_floats = padded_row / 4;
+        (0..views as usize)
             .map(|k| {
                 let mut depth = Vec::with_capacity((w * h) as usize);
                 for r in 0..h as usize {
@@ -333,10 +280,7 @@ impl GpuRenderer {
                     depth,
                 }
             })
-            .collect();
-        drop(data);
-        readback.unmap();
-        out
+            .collect()
     }
 }
 
@@ -462,70 +406,117 @@ impl GpuRenderer {
             height: h,
             depth_or_array_layers: 1,
         };
-        let texture = |format, usage| {
-            d.create_texture(&wgpu::TextureDescriptor {
-                label: Some("vision"),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
         let color_texture = texture(
+            d,
+            size,
             wgpu::TextureFormat::Rgba8Unorm,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
         let depth_texture = texture(
+            d,
+            size,
             wgpu::TextureFormat::Depth32Float,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
-        let padded_row = (w * 4).div_ceil(256) * 256;
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("vision readback"),
-            size: padded_row as u64 * h as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
         let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("vision"),
         });
         {
             let color_view = color_texture.create_view(&Default::default());
             let depth_view = depth_texture.create_view(&Default::default());
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("vision"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let mut pass = begin_pass(&mut encoder, &color_view, &depth_view, wgpu::Color::BLACK);
             pass.set_pipeline(&self.vision_pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.set_vertex_buffer(0, vertex_buffer.slice(..));
             pass.draw(0..(vertices.len() / 6) as u32, 0..1);
         }
+        let (data, padded_row) = self.submit_and_read(encoder, &color_texture, size);
+        let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+        for r in 0..h as usize {
+            let row = &data[r * padded_row..r * padded_row + (w * 4) as usize];
+            for px in row.chunks_exact(4) {
+                rgb.extend_from_slice(&px[..3]);
+            }
+        }
+        crate::vision::RgbImage {
+            width: w as usize,
+            height: h as usize,
+            rgb,
+        }
+    }
+}
+
+/// A colour + depth render pass clearing colour to `clear` and depth to 1.
+fn begin_pass<'e>(
+    encoder: &'e mut wgpu::CommandEncoder,
+    color: &wgpu::TextureView,
+    depth: &wgpu::TextureView,
+    clear: wgpu::Color,
+) -> wgpu::RenderPass<'e> {
+    encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("activetouch"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: color,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(clear),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
+/// A 2-D (array) texture of `size`.
+fn texture(
+    device: &wgpu::Device,
+    size: wgpu::Extent3d,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("activetouch"),
+        size,
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
+impl GpuRenderer {
+    /// Copies every layer of `texture` (4 bytes per texel) into one buffer,
+    /// submits `encoder`, maps the buffer once and returns its bytes with the
+    /// padded row length: rows padded to 256 bytes, layers one after another.
+    fn submit_and_read(
+        &self,
+        mut encoder: wgpu::CommandEncoder,
+        texture: &wgpu::Texture,
+        size: wgpu::Extent3d,
+    ) -> (Vec<u8>, usize) {
+        let padded_row = (size.width * 4).div_ceil(256) * 256;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row as u64 * size.height as u64 * size.depth_or_array_layers as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
-                texture: &color_texture,
+                texture,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
@@ -535,7 +526,7 @@ impl GpuRenderer {
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(padded_row),
-                    rows_per_image: Some(h),
+                    rows_per_image: Some(size.height),
                 },
             },
             size,
@@ -545,22 +536,11 @@ impl GpuRenderer {
         slice.map_async(wgpu::MapMode::Read, |r| {
             r.expect("mapping the readback buffer")
         });
-        d.poll(wgpu::PollType::wait_indefinitely())
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
             .expect("device poll");
-        let data = slice.get_mapped_range().expect("mapped range");
-        let mut rgb = Vec::with_capacity((w * h * 3) as usize);
-        for r in 0..h as usize {
-            let row = &data[r * padded_row as usize..r * padded_row as usize + (w * 4) as usize];
-            for px in row.chunks_exact(4) {
-                rgb.extend_from_slice(&px[..3]);
-            }
-        }
-        drop(data);
+        let bytes = slice.get_mapped_range().expect("mapped range").to_vec();
         readback.unmap();
-        crate::vision::RgbImage {
-            width: w as usize,
-            height: h as usize,
-            rgb,
-        }
+        (bytes, padded_row as usize)
     }
 }
