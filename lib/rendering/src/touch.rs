@@ -33,6 +33,35 @@ fn reflect(i: isize, n: isize) -> usize {
     k as usize
 }
 
+/// The mean over the (2·radius + 1)² box around every pixel, borders
+/// reflected (…c b a | a b c…), by a summed-area table in f64: O(1) per
+/// pixel whatever the radius.
+pub fn box_mean_reflect(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
+    let (pw, ph) = (width + 2 * radius, height + 2 * radius);
+    // sat[(i + 1)·(pw + 1) + (j + 1)] = sum of the padded image over rows ≤ i, columns ≤ j.
+    let mut sat = vec![0.0f64; (ph + 1) * (pw + 1)];
+    for i in 0..ph {
+        let r = reflect(i as isize - radius as isize, height as isize);
+        let mut row_sum = 0.0f64;
+        for j in 0..pw {
+            let c = reflect(j as isize - radius as isize, width as isize);
+            row_sum += values[r * width + c] as f64;
+            sat[(i + 1) * (pw + 1) + (j + 1)] = sat[i * (pw + 1) + (j + 1)] + row_sum;
+        }
+    }
+    let k = 2 * radius + 1;
+    let area = (k * k) as f64;
+    let mut out = vec![0.0f32; width * height];
+    for r in 0..height {
+        for c in 0..width {
+            let at = |i: usize, j: usize| sat[i * (pw + 1) + j];
+            let sum = at(r + k, c + k) - at(r, c + k) - at(r + k, c) + at(r, c);
+            out[r * width + c] = (sum / area) as f32;
+        }
+    }
+    out
+}
+
 /// The touch image (row-major RGB, `width × height × 3` bytes) of a depth
 /// image (metres, 0 = background) with maximum sensing depth `max_depth`.
 /// Surface points use `/121` as the release did, whatever the size.
@@ -57,22 +86,10 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
         .collect();
     // Step 3: 7×7 box mean with reflected borders, written only inside Z.
     if no_contact.iter().any(|&z| z) {
-        let (w, hh) = (width as isize, height as isize);
-        let original = h.clone();
-        for r in 0..height {
-            for c in 0..width {
-                if !no_contact[r * width + c] {
-                    continue;
-                }
-                let mut sum = 0.0f32;
-                for dr in -BOX_RADIUS..=BOX_RADIUS {
-                    let rr = reflect(r as isize + dr, hh);
-                    for dc in -BOX_RADIUS..=BOX_RADIUS {
-                        let cc = reflect(c as isize + dc, w);
-                        sum += original[rr * width + cc];
-                    }
-                }
-                h[r * width + c] = sum / 49.0;
+        let mean = box_mean_reflect(&h, width, height, BOX_RADIUS as usize);
+        for (k, &z) in no_contact.iter().enumerate() {
+            if z {
+                h[k] = mean[k];
             }
         }
     }

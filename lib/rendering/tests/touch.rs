@@ -139,3 +139,36 @@ fn back_projected_contact_points_lie_on_the_mesh() {
         }
     }
 }
+
+#[test]
+fn the_summed_area_box_mean_equals_the_direct_sum() {
+    use activetouch_rendering::touch::box_mean_reflect;
+    let (w, h) = (13usize, 9usize);
+    let values: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
+    // Direct 7×7 sums with scipy's `reflect` borders: index −1 → 0, −2 → 1, n → n − 1.
+    let reflect = |i: isize, n: isize| -> usize {
+        if i < 0 {
+            (-i - 1) as usize
+        } else if i >= n {
+            (2 * n - i - 1) as usize
+        } else {
+            i as usize
+        }
+    };
+    let fast = box_mean_reflect(&values, w, h, 3);
+    for r in 0..h {
+        for c in 0..w {
+            let mut sum = 0.0f64;
+            for dr in -3isize..=3 {
+                for dc in -3isize..=3 {
+                    sum += values[reflect(r as isize + dr, h as isize) * w
+                        + reflect(c as isize + dc, w as isize)] as f64;
+                }
+            }
+            assert!(
+                (fast[r * w + c] as f64 - sum / 49.0).abs() < 1e-6,
+                "({r}, {c})"
+            );
+        }
+    }
+}
