@@ -428,14 +428,6 @@ impl<'h> GraspWorld<'h> {
         }
     }
 
-    /// Closes the hand at `base_pose` with nothing to stop it but the
-    /// object, returning the joint angles (a check of the joint conventions).
-    pub fn close_free(&mut self, base_pose: &Isometry3<f32>) -> Vec<f32> {
-        self.reset(base_pose);
-        self.close();
-        self.joint_angles(&self.current_link_poses())
-    }
-
     fn close(&mut self) {
         // "5 maximal joint updates": every joint is driven at the speed that
         // covers its whole range (open → upper limit) in `steps` steps;
@@ -449,33 +441,28 @@ impl<'h> GraspWorld<'h> {
             .zip(&closed)
             .map(|(o, c)| (c - o) / duration)
             .collect();
+        self.drive(&velocities, steps);
+        if self.settings.settle_steps > 0 {
+            self.drive(&vec![0.0; velocities.len()], self.settings.settle_steps);
+        }
+    }
+
+    /// Runs `steps` joint updates with every joint's velocity motor set to
+    /// `velocities` (rad/s, joint-angle order).
+    fn drive(&mut self, velocities: &[f32], steps: u32) {
         let (gain, max_torque) = (self.settings.motor_gain, self.settings.motor_max_torque);
-        for (k, &h) in self.joints.iter().enumerate() {
+        for (&h, &v) in self.joints.iter().zip(velocities) {
             let data = &mut self
                 .world
                 .impulse_joints
                 .get_mut(h, true)
                 .expect("hand joint")
                 .data;
-            data.set_motor_velocity(JointAxis::AngX, velocities[k], gain);
+            data.set_motor_velocity(JointAxis::AngX, v, gain);
             data.set_motor_max_force(JointAxis::AngX, max_torque);
         }
         for _ in 0..steps * self.settings.substeps.max(1) {
             self.world.step();
-        }
-        if self.settings.settle_steps > 0 {
-            for &h in &self.joints {
-                let data = &mut self
-                    .world
-                    .impulse_joints
-                    .get_mut(h, true)
-                    .expect("hand joint")
-                    .data;
-                data.set_motor_velocity(JointAxis::AngX, 0.0, gain);
-            }
-            for _ in 0..self.settings.settle_steps * self.settings.substeps.max(1) {
-                self.world.step();
-            }
         }
     }
 
