@@ -1,6 +1,7 @@
 //! The wgpu depth renderer: headless (no window), Vulkan (lavapipe on CPU
-//! machines). All views of one call are rendered into the layers of one
-//! texture array in one submission and read back with one buffer mapping.
+//! machines). All views of one call are rendered into the tiles of one
+//! atlas texture in one render pass and one submission, and read back with one
+//! buffer mapping.
 
 use std::fmt;
 
@@ -138,6 +139,8 @@ impl GpuRenderer {
                 module: &shader,
                 entry_point: Some("fs"),
                 compilation_options: Default::default(),
+                // Linear depth: the depth buffer's 1/z spacing is too coarse
+                // far from a 0.1 mm near plane.
                 targets: &[Some(wgpu::ColorTargetState {
                     format: wgpu::TextureFormat::R32Float,
                     blend: None,
@@ -174,7 +177,29 @@ impl GpuRenderer {
         let views = poses.len() as u32;
         let d = &self.device;
         let vertices: Vec<f32> = mesh.positions.iter().flatten().copied().collect();
-        let indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+        // Per view, only the triangles whose bounding box meets the bounding
+        // box of the view's frustum (near to far): the sensor camera's far
+        // plane is a few centimetres, so a view draws a few triangles, not
+        // the whole mesh (conservative: no visible triangle is dropped).
+        let boxes: Vec<Aabb> = (0..mesh.triangle_count())
+            .map(|t| Aabb::of_points(&mesh.triangle_corners(t)))
+            .collect();
+        let mut indices: Vec<u32> = Vec::new();
+        let mut ranges = Vec::with_capacity(poses.len());
+        for pose in poses {
+            let frustum = frustum_box(camera, pose);
+            let start = indices.len() as u32;
+            for (t, b) in boxes.iter().enumerate() {
+                if b.meets(&frustum) {
+                    indices.extend_from_slice(&mesh.triangles[t]);
+                }
+            }
+            ranges.push(start..indices.len() as u32);
+        }
+        if indices.is_empty() {
+            // Nothing in any view; one degenerate triangle keeps the buffer valid.
+            indices.extend_from_slice(&[0, 0, 0]);
+        }
         let vertex_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("vertices"),
             contents: bytemuck::cast_slice(&vertices),
@@ -213,75 +238,139 @@ impl GpuRenderer {
                 }),
             }],
         });
-        let size = wgpu::Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: views,
-        };
-        let color = texture(
-            d,
-            size,
-            wgpu::TextureFormat::R32Float,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let depth = texture(
-            d,
-            size,
-            wgpu::TextureFormat::Depth32Float,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
-        let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("depths"),
-        });
-        for layer in 0..views {
-            let layer_view = |t: &wgpu::Texture| {
-                t.create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2),
-                    base_array_layer: layer,
-                    array_layer_count: Some(1),
-                    ..Default::default()
-                })
+        // An atlas of `per_row` × `rows` tiles, one view per tile, drawn in
+        // one render pass with a viewport per view (per-pass costs dominate
+        // at 121 × 121); split into several atlases past the size limit.
+        let max_side = d.limits().max_texture_dimension_2d.min(4096);
+        let per_row = ((views as f64).sqrt().ceil() as u32).clamp(1, (max_side / w).max(1));
+        let max_rows = (max_side / h).max(1);
+        let per_atlas = per_row * max_rows;
+        let mut images = Vec::with_capacity(views as usize);
+        for first in (0..views).step_by(per_atlas as usize) {
+            let count = per_atlas.min(views - first);
+            let rows = count.div_ceil(per_row);
+            let size = wgpu::Extent3d {
+                width: per_row.min(count) * w,
+                height: rows * h,
+                depth_or_array_layers: 1,
             };
-            let (color_view, depth_view) = (layer_view(&color), layer_view(&depth));
-            let mut pass = begin_pass(
-                &mut encoder,
-                &color_view,
-                &depth_view,
-                wgpu::Color::TRANSPARENT,
+            let color = texture(
+                d,
+                size,
+                wgpu::TextureFormat::R32Float,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             );
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &bind_group, &[(layer as u64 * UNIFORM_STRIDE) as u32]);
-            pass.set_vertex_buffer(0, vertex_buffer.slice(..));
-            pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
-        }
-        let (data, padded_row) = self.submit_and_read(encoder, &color, size);
-        let floats: Vec<f32> = data
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        let row_floats = padded_row / 4;
-        (0..views as usize)
-            .map(|k| {
-                let mut depth = Vec::with_capacity((w * h) as usize);
-                for r in 0..h as usize {
-                    let start = (k * h as usize + r) * row_floats;
-                    depth.extend_from_slice(&floats[start..start + w as usize]);
-                }
-                // Far plane and beyond: background.
-                for v in &mut depth {
-                    if *v > camera.far || *v < camera.near {
-                        *v = 0.0;
+            let depth = texture(
+                d,
+                size,
+                wgpu::TextureFormat::Depth32Float,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            );
+            let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("depths"),
+            });
+            {
+                let (color_view, depth_view) = (
+                    color.create_view(&Default::default()),
+                    depth.create_view(&Default::default()),
+                );
+                let mut pass = begin_pass(
+                    &mut encoder,
+                    &color_view,
+                    &depth_view,
+                    wgpu::Color::TRANSPARENT,
+                );
+                pass.set_pipeline(&self.pipeline);
+                pass.set_vertex_buffer(0, vertex_buffer.slice(..));
+                pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+                for k in 0..count {
+                    let (x, y) = ((k % per_row) * w, (k / per_row) * h);
+                    pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+                    pass.set_scissor_rect(x, y, w, h);
+                    let slot = ((first + k) as u64 * UNIFORM_STRIDE) as u32;
+                    pass.set_bind_group(0, &bind_group, &[slot]);
+                    let range = ranges[(first + k) as usize].clone();
+                    if !range.is_empty() {
+                        pass.draw_indexed(range, 0, 0..1);
                     }
                 }
-                DepthImage {
+            }
+            let (data, padded_row) =
+                self.submit_and_read(encoder, &color, wgpu::TextureAspect::All, size);
+            for k in 0..count {
+                let (x, y) = (((k % per_row) * w) as usize, ((k / per_row) * h) as usize);
+                let mut image = Vec::with_capacity((w * h) as usize);
+                for r in 0..h as usize {
+                    let start = (y + r) * padded_row + x * 4;
+                    let row = &data[start..start + w as usize * 4];
+                    image.extend(row.chunks_exact(4).map(|b| {
+                        let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                        // Cleared (0), or beyond the far plane: background.
+                        if v > camera.far || v < camera.near {
+                            0.0
+                        } else {
+                            v
+                        }
+                    }));
+                }
+                images.push(DepthImage {
                     width: w as usize,
                     height: h as usize,
-                    depth,
-                }
-            })
-            .collect()
+                    depth: image,
+                });
+            }
+        }
+        images
     }
+}
+
+/// An axis-aligned box (object frame, metres).
+#[derive(Debug, Clone, Copy)]
+struct Aabb {
+    min: [f32; 3],
+    max: [f32; 3],
+}
+
+impl Aabb {
+    fn of_points(points: &[[f32; 3]]) -> Self {
+        let mut b = Aabb {
+            min: [f32::INFINITY; 3],
+            max: [f32::NEG_INFINITY; 3],
+        };
+        for p in points {
+            for k in 0..3 {
+                b.min[k] = b.min[k].min(p[k]);
+                b.max[k] = b.max[k].max(p[k]);
+            }
+        }
+        b
+    }
+
+    fn meets(&self, other: &Aabb) -> bool {
+        (0..3).all(|k| self.min[k] <= other.max[k] && other.min[k] <= self.max[k])
+    }
+}
+
+/// The bounding box (object frame) of a camera's frustum from its centre to
+/// the far plane, slightly grown against rounding.
+fn frustum_box(camera: &Camera, pose: &Isometry3<f32>) -> Aabb {
+    let f = camera.far;
+    let (ty, tx) = (
+        camera.tan_half_fov(),
+        camera.tan_half_fov() * camera.width as f32 / camera.height as f32,
+    );
+    let mut corners = vec![pose.translation.vector.into()];
+    for (sx, sy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+        let p = pose * nalgebra::Point3::new(sx * tx * f, sy * ty * f, -f);
+        corners.push([p.x, p.y, p.z]);
+    }
+    let mut b = Aabb::of_points(&corners);
+    let margin = 1e-4 + 1e-4 * f;
+    for k in 0..3 {
+        b.min[k] -= margin;
+        b.max[k] += margin;
+    }
+    b
 }
 
 fn vision_pipeline(device: &wgpu::Device) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
@@ -430,7 +519,8 @@ impl GpuRenderer {
             pass.set_vertex_buffer(0, vertex_buffer.slice(..));
             pass.draw(0..(vertices.len() / 6) as u32, 0..1);
         }
-        let (data, padded_row) = self.submit_and_read(encoder, &color_texture, size);
+        let (data, padded_row) =
+            self.submit_and_read(encoder, &color_texture, wgpu::TextureAspect::All, size);
         let mut rgb = Vec::with_capacity((w * h * 3) as usize);
         for r in 0..h as usize {
             let row = &data[r * padded_row..r * padded_row + (w * 4) as usize];
@@ -478,7 +568,7 @@ fn begin_pass<'e>(
     })
 }
 
-/// A 2-D (array) texture of `size`.
+/// A 2-D texture of `size`.
 fn texture(
     device: &wgpu::Device,
     size: wgpu::Extent3d,
@@ -500,11 +590,12 @@ fn texture(
 impl GpuRenderer {
     /// Copies every layer of `texture` (4 bytes per texel) into one buffer,
     /// submits `encoder`, maps the buffer once and returns its bytes with the
-    /// padded row length: rows padded to 256 bytes, layers one after another.
+    /// padded row length: rows padded to 256 bytes.
     fn submit_and_read(
         &self,
         mut encoder: wgpu::CommandEncoder,
         texture: &wgpu::Texture,
+        aspect: wgpu::TextureAspect,
         size: wgpu::Extent3d,
     ) -> (Vec<u8>, usize) {
         let padded_row = (size.width * 4).div_ceil(256) * 256;
@@ -519,7 +610,7 @@ impl GpuRenderer {
                 texture,
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
+                aspect,
             },
             wgpu::TexelCopyBufferInfo {
                 buffer: &readback,

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3};
 use crate::camera::{Camera, DepthImage, contact_points};
 use crate::gpu::GpuRenderer;
 use crate::raycast::RayCaster;
-use crate::touch::{MAX_DEPTH, is_touch, touch_image};
+use crate::touch::{MAX_DEPTH, SENSING_CAMERA, is_touch, touch_image};
 
 /// Which depth renderer runs.
 pub enum DepthRenderer {
@@ -75,7 +75,7 @@ pub fn read_touches(
     mesh: &TriMesh,
     poses: &[Isometry3<f32>],
 ) -> Vec<TouchReading> {
-    let camera = Camera::TOUCH;
+    let camera = SENSING_CAMERA;
     renderer
         .depths(mesh, &camera, poses)
         .iter()

@@ -12,15 +12,28 @@
 //!    L_B = (1.3, 1.4, 1); I_c = clip(2·n·normalize(L_c − P), 0, 1);
 //! 7. pixel = clip(255·I, 0, 255) truncated to u8.
 
+use crate::camera::Camera;
+
 /// Maximum sensing depth (metres): deeper pixels are not in contact.
 pub const MAX_DEPTH: f32 = 0.025;
+
+/// The touch camera as touch readings render it: [`Camera::TOUCH`] with the
+/// far plane at 2 × the sensing depth. Nothing beyond the sensing depth
+/// changes a reading (step 1 treats it as background), so the readings are
+/// those of the 10 m camera; the depth buffer is finer and a view draws only
+/// the triangles within a few centimetres.
+pub const SENSING_CAMERA: Camera = Camera {
+    far: 2.0 * MAX_DEPTH,
+    ..Camera::TOUCH
+};
 
 const LIGHTS: [[f32; 3]; 3] = [[-0.5, 0.5, 1.0], [1.3, -0.4, 1.0], [1.3, 1.4, 1.0]];
 const BOX_RADIUS: isize = 3; // 7 × 7
 
-/// Whether a depth image holds a contact: at least one pixel in (0, m].
+/// Whether a depth image holds a contact: at least one pixel in (0, m)
+/// (step 1 counts d = m as no contact).
 pub fn is_touch(depth: &[f32], max_depth: f32) -> bool {
-    depth.iter().any(|&d| d > 0.0 && d <= max_depth)
+    depth.iter().any(|&d| d > 0.0 && d < max_depth)
 }
 
 /// Reflected index (half-sample symmetric, scipy's `reflect`).
@@ -34,28 +47,29 @@ fn reflect(i: isize, n: isize) -> usize {
 }
 
 /// The mean over the (2·radius + 1)² box around every pixel, borders
-/// reflected (…c b a | a b c…), by a summed-area table in f64: O(1) per
-/// pixel whatever the radius.
+/// reflected (…c b a | a b c…): a horizontal sum of each row's box in f64,
+/// left to right, then a vertical sum of those, top to bottom, divided by
+/// the box's area. [`touch_image`] sums in the same order.
 pub fn box_mean_reflect(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
-    let (pw, ph) = (width + 2 * radius, height + 2 * radius);
-    // sat[(i + 1)·(pw + 1) + (j + 1)] = sum of the padded image over rows ≤ i, columns ≤ j.
-    let mut sat = vec![0.0f64; (ph + 1) * (pw + 1)];
-    for i in 0..ph {
-        let r = reflect(i as isize - radius as isize, height as isize);
-        let mut row_sum = 0.0f64;
-        for j in 0..pw {
-            let c = reflect(j as isize - radius as isize, width as isize);
-            row_sum += values[r * width + c] as f64;
-            sat[(i + 1) * (pw + 1) + (j + 1)] = sat[i * (pw + 1) + (j + 1)] + row_sum;
+    let radius = radius as isize;
+    let mut row_sums = vec![0.0f64; width * height];
+    for r in 0..height {
+        for c in 0..width {
+            let mut sum = 0.0f64;
+            for dc in -radius..=radius {
+                sum += values[r * width + reflect(c as isize + dc, width as isize)] as f64;
+            }
+            row_sums[r * width + c] = sum;
         }
     }
-    let k = 2 * radius + 1;
-    let area = (k * k) as f64;
+    let area = ((2 * radius + 1) * (2 * radius + 1)) as f64;
     let mut out = vec![0.0f32; width * height];
     for r in 0..height {
         for c in 0..width {
-            let at = |i: usize, j: usize| sat[i * (pw + 1) + j];
-            let sum = at(r + k, c + k) - at(r, c + k) - at(r + k, c) + at(r, c);
+            let mut sum = 0.0f64;
+            for dr in -radius..=radius {
+                sum += row_sums[reflect(r as isize + dr, height as isize) * width + c];
+            }
             out[r * width + c] = (sum / area) as f32;
         }
     }
@@ -65,7 +79,15 @@ pub fn box_mean_reflect(values: &[f32], width: usize, height: usize, radius: usi
 /// The touch image (row-major RGB, `width × height × 3` bytes) of a depth
 /// image (metres, 0 = background) with maximum sensing depth `max_depth`.
 /// Surface points use `/121` as the release did, whatever the size.
-pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
+///
+/// This is the whole-image evaluation, step by step; [`touch_image`] gives
+/// the same pixels faster by working only near the contact.
+pub fn touch_image_reference(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    max_depth: f32,
+) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
     let m = max_depth;
     // Steps 1–2.
@@ -93,9 +115,24 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
             }
         }
     }
-    // Step 4: gradients.
+    let mut out = vec![0u8; width * height * 3];
+    shade_window(&h, width, height, (0, height), (0, width), &mut out);
+    out
+}
+
+/// Steps 4–7 for the rows `rows` and columns `cols` (half-open) of the
+/// height map `h`, written into `out`.
+fn shade_window(
+    h: &[f32],
+    width: usize,
+    height: usize,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    out: &mut [u8],
+) {
     let at = |r: usize, c: usize| h[r * width + c];
-    // Neighbours `lo` and `hi` are the pixel itself at a border.
+    // Step 4: gradients; neighbours `lo` and `hi` are the pixel itself at a
+    // border.
     let gradient = |lo: f32, hi: f32, i: usize, n: usize| {
         if n < 2 {
             0.0
@@ -105,9 +142,8 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
             (hi - lo) / 2.0
         }
     };
-    let mut out = vec![0u8; width * height * 3];
-    for r in 0..height {
-        for c in 0..width {
+    for r in rows.0..rows.1 {
+        for c in cols.0..cols.1 {
             let (c_lo, c_hi) = (c.saturating_sub(1), (c + 1).min(width - 1));
             let (r_lo, r_hi) = (r.saturating_sub(1), (r + 1).min(height - 1));
             let hx = gradient(at(r, c_lo), at(r, c_hi), c, width);
@@ -128,5 +164,109 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
             }
         }
     }
+}
+
+/// The no-contact image (every pixel at h = 0.4, n = (0, 0, 1)) of a
+/// `width × height` sensor; the 121 × 121 one is computed once.
+pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
+    static SENSOR: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    let compute = || touch_image_reference(&vec![0.0; width * height], width, height, MAX_DEPTH);
+    if (width, height) == (121, 121) {
+        SENSOR.get_or_init(compute).clone()
+    } else {
+        compute()
+    }
+}
+
+/// The touch image (row-major RGB, `width × height × 3` bytes) of a depth
+/// image (metres, 0 = background) with maximum sensing depth `max_depth`:
+/// the formula of facts §3, evaluated only where it can differ from the
+/// no-contact image.
+///
+/// Far from contact every height is h = 0.4 (the no-contact value, and the
+/// 7 × 7 mean of no-contact heights, summed exactly), so the normal is
+/// (0, 0, 1) and the pixel is the no-contact image's. The box mean reaches 3
+/// pixels from a contact pixel (reflection at the borders keeps that true)
+/// and the gradient one more: outside the contact's bounding box grown by 4
+/// the no-contact image is copied, inside it steps 3–7 run as in
+/// [`touch_image_reference`].
+pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
+    assert_eq!(depth.len(), width * height, "depth image size");
+    let m = max_depth;
+    let contact = |d: f32| d > 0.0 && d < m;
+    // Bounding box of the contact pixels (d in (0, m)).
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for r in 0..height {
+        for c in 0..width {
+            if contact(depth[r * width + c]) {
+                r0 = r0.min(r);
+                r1 = r1.max(r + 1);
+                c0 = c0.min(c);
+                c1 = c1.max(c + 1);
+            }
+        }
+    }
+    let mut out = no_contact_image(width, height);
+    if r0 == usize::MAX {
+        return out;
+    }
+    let grow =
+        |lo: usize, hi: usize, by: usize, n: usize| (lo.saturating_sub(by), (hi + by).min(n));
+    let radius = BOX_RADIUS as usize;
+    // Heights: 0.4 everywhere but contact pixels (steps 1–2) …
+    let mut h = vec![0.4f32; width * height];
+    for r in r0..r1 {
+        for c in c0..c1 {
+            let d = depth[r * width + c];
+            if contact(d) {
+                h[r * width + c] = ((m - d) * 6.0 / m) / 30.0 + 0.4;
+            }
+        }
+    }
+    // … then the box mean at the no-contact pixels within reach (step 3):
+    // rows within 3 + 1 of the box, by separable sums in f64.
+    let (br0, br1) = grow(r0, r1, radius + 1, height);
+    let (bc0, bc1) = grow(c0, c1, radius + 1, width);
+    let (sr0, sr1) = grow(br0, br1, radius, height);
+    let span = bc1 - bc0;
+    // Horizontal 7-sums of the rows sr0..sr1 at the columns bc0..bc1.
+    let mut row_sums = vec![0.0f64; (sr1 - sr0) * span];
+    for r in sr0..sr1 {
+        for c in bc0..bc1 {
+            let mut sum = 0.0f64;
+            for dc in -BOX_RADIUS..=BOX_RADIUS {
+                let cc = reflect(c as isize + dc, width as isize);
+                sum += h[r * width + cc] as f64;
+            }
+            row_sums[(r - sr0) * span + (c - bc0)] = sum;
+        }
+    }
+    let area = ((2 * radius + 1) * (2 * radius + 1)) as f64;
+    let mut smoothed = Vec::new();
+    for r in br0..br1 {
+        for c in bc0..bc1 {
+            if contact(depth[r * width + c]) {
+                continue;
+            }
+            let mut sum = 0.0f64;
+            for dr in -BOX_RADIUS..=BOX_RADIUS {
+                let rr = reflect(r as isize + dr, height as isize);
+                // Reflected rows outside sr0..sr1 hold no contact: 7 × 0.4.
+                sum += if (sr0..sr1).contains(&rr) {
+                    row_sums[(rr - sr0) * span + (c - bc0)]
+                } else {
+                    7.0 * 0.4f32 as f64
+                };
+            }
+            smoothed.push((r * width + c, (sum / area) as f32));
+        }
+    }
+    for (k, v) in smoothed {
+        h[k] = v;
+    }
+    // Steps 4–7 within reach of the gradient.
+    let rows = grow(r0, r1, radius + 1, height);
+    let cols = grow(c0, c1, radius + 1, width);
+    shade_window(&h, width, height, rows, cols, &mut out);
     out
 }

@@ -60,8 +60,19 @@ fn sensor_poses(
 
 #[test]
 fn wgpu_depth_agrees_with_ray_casting() {
+    depth_agrees(&Camera::TOUCH, 1.0 / 3.0);
+}
+
+/// The far plane cut to the sensing range, as touch readings render (and
+/// the per-view triangle culling that makes cheap).
+#[test]
+fn wgpu_depth_agrees_with_ray_casting_at_the_sensing_range() {
+    depth_agrees(&activetouch_rendering::touch::SENSING_CAMERA, 0.05);
+}
+
+fn depth_agrees(camera: &Camera, min_hit_share: f64) {
     let Some(gpu) = renderer() else { return };
-    let camera = Camera::TOUCH;
+    let camera = *camera;
     let (mut pixels, mut disagree, mut worst, mut both) = (0usize, 0usize, 0f32, 0usize);
     for index in 0..4 {
         let o = generate_object(99, index, &ProceduralSettings::default()).unwrap();
@@ -90,7 +101,7 @@ fn wgpu_depth_agrees_with_ray_casting() {
         worst * 1e6
     );
     assert!(
-        both > pixels / 3,
+        both as f64 > pixels as f64 * min_hit_share,
         "only {both} of {pixels} pixels hit: the views miss the objects"
     );
     assert!(share < 0.005, "hit/miss disagreement {share}");

@@ -141,7 +141,7 @@ fn back_projected_contact_points_lie_on_the_mesh() {
 }
 
 #[test]
-fn the_summed_area_box_mean_equals_the_direct_sum() {
+fn the_separable_box_mean_equals_the_direct_sum() {
     use activetouch_rendering::touch::box_mean_reflect;
     let (w, h) = (13usize, 9usize);
     let values: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 * 0.1).collect();
@@ -170,5 +170,43 @@ fn the_summed_area_box_mean_equals_the_direct_sum() {
                 "({r}, {c})"
             );
         }
+    }
+}
+
+#[test]
+fn the_windowed_touch_image_equals_the_whole_image_formula() {
+    use activetouch_rendering::touch::touch_image_reference;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut cases: Vec<Vec<f32>> = vec![vec![0.0; N * N], vec![0.01; N * N]];
+    // Random blobs of contact, some touching the borders and corners.
+    for _ in 0..40 {
+        let (cr, cc) = (
+            rng.random_range(-5.0..126.0f32),
+            rng.random_range(-5.0..126.0f32),
+        );
+        let radius = rng.random_range(1.0..30.0f32);
+        let base = rng.random_range(0.001..0.03f32);
+        let depth = (0..N * N)
+            .map(|i| {
+                let (r, c) = ((i / N) as f32, (i % N) as f32);
+                let rho = ((r - cr).powi(2) + (c - cc).powi(2)).sqrt();
+                if rho < radius {
+                    base + 0.0002 * rho
+                } else if rho < radius + 3.0 {
+                    0.5
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        cases.push(depth);
+    }
+    for (k, depth) in cases.iter().enumerate() {
+        assert_eq!(
+            touch_image(depth, N, N, MAX_DEPTH),
+            touch_image_reference(depth, N, N, MAX_DEPTH),
+            "case {k}"
+        );
     }
 }
