@@ -14,9 +14,17 @@
   side the fingers flex towards) facing +x; lengths in metres.
 
   Touch sensors (activetouch's addition): one DIGIT-like camera per fingertip,
-  as a link fixed to the distal link, on the finger's axis, 9.7 mm before the
-  fingertip sphere's centre (17 mm from the distal joint of the index, middle
-  and ring fingers), looking out of the palm-side pad (+x of the distal link).
+  as a link fixed to the distal link, at the fingertip sphere's centre (the
+  tip link's origin: 26.7 mm along the distal link of the index, middle and
+  ring fingers, 42.3 mm for the thumb), looking out of the palm-side pad (+x of
+  the distal link), 12 mm behind the pad's surface. The closing motion meets
+  the object with the fingertip: a camera 9.7 mm further back (17 mm from the
+  distal joint) saw the surface at 23-25 mm, the edge of the 25 mm sensing
+  range, and missed 35-65% of the physics contacts; here it sees 97% of the
+  middle finger's contacts (40 quickstart objects), with patches of a
+  quarter to a half of the image. The
+  thumb, folded under the palm in the open pose, rarely meets the object
+  with its pad (about 1% of its physics contacts show on its sensor).
   Camera convention (OpenGL, as the touch formula assumes): the camera looks
   along its own -z, +y is image up (towards the fingertip), +x image right.
   The loader finds them by name: index_sensor, middle_sensor, ring_sensor,
@@ -149,7 +157,7 @@
   <joint name="index_sensor_joint" type="fixed">
     <parent link="link_3.0"/>
     <child link="index_sensor"/>
-    <origin xyz="0 0 0.017" rpy="1.5707963268 0 -1.5707963268"/>
+    <origin xyz="0 0 0.0267" rpy="1.5707963268 0 -1.5707963268"/>
   </joint>
   <link name="link_4.0">
     <inertial>
@@ -262,7 +270,7 @@
   <joint name="middle_sensor_joint" type="fixed">
     <parent link="link_7.0"/>
     <child link="middle_sensor"/>
-    <origin xyz="0 0 0.017" rpy="1.5707963268 0 -1.5707963268"/>
+    <origin xyz="0 0 0.0267" rpy="1.5707963268 0 -1.5707963268"/>
   </joint>
   <link name="link_8.0">
     <inertial>
@@ -375,7 +383,7 @@
   <joint name="ring_sensor_joint" type="fixed">
     <parent link="link_11.0"/>
     <child link="ring_sensor"/>
-    <origin xyz="0 0 0.017" rpy="1.5707963268 0 -1.5707963268"/>
+    <origin xyz="0 0 0.0267" rpy="1.5707963268 0 -1.5707963268"/>
   </joint>
   <link name="link_12.0">
     <inertial>
@@ -488,6 +496,6 @@
   <joint name="thumb_sensor_joint" type="fixed">
     <parent link="link_15.0"/>
     <child link="thumb_sensor"/>
-    <origin xyz="0 0 0.0326" rpy="1.5707963268 0 -1.5707963268"/>
+    <origin xyz="0 0 0.0423" rpy="1.5707963268 0 -1.5707963268"/>
   </joint>
 </robot>

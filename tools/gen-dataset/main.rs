@@ -114,11 +114,15 @@ fn run(cli: Cli) -> Result<()> {
             });
             let report = stages::preview::run(&recipe, object, &out, !cpu)?;
             println!(
-                "preview ({}): {} and {} ({} of 50 middle-finger readings are touches)",
+                "preview ({}): {}, {} and {} ({} of 50 middle-finger readings are touches; \
+                 sensor touch = physics contact for {} of {} fingers)",
                 report.renderer,
                 report.vision_sheet.display(),
                 report.touch_sheet.display(),
-                report.touches
+                report.depth_sheet.display(),
+                report.touches,
+                report.sensor_physics_agreement.0,
+                report.sensor_physics_agreement.1
             );
         }
     }

@@ -2,7 +2,7 @@
 //! penetration (sphere and box; share of procedural grasps over 1 mm) and
 //! time per grasp. Arguments: groups of five numbers
 //! `min_link_mass settle_steps motor_max_torque prediction_distance substeps`, e.g.
-//! `cargo run --release -p activetouch-simulation --example grasp_quality -- 0.15 4 0.4 0.005 1`.
+//! `cargo run --release -p activetouch-simulation --example grasp_quality -- 0.15 4 0.3 0.005 1`.
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::math::{isometry_to_parry, to_parry};
 use activetouch_geometry::primitives::{cuboid, icosphere};

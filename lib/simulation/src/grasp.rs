@@ -73,7 +73,7 @@ impl Default for GraspSettings {
             substeps: 1,
             settle_steps: 4,
             motor_gain: 100.0,
-            motor_max_torque: 0.4,
+            motor_max_torque: 0.3,
             prediction_distance: 0.005,
             solver_iterations: 4,
             backoff_step: 0.001,
@@ -131,9 +131,32 @@ pub struct GraspRecord {
     pub sensor_poses: [Isometry3<f32>; 4],
     /// Every URDF link's frame → object frame after closing.
     pub link_poses: Vec<Isometry3<f32>>,
-    /// Per finger: contact of its distal link with the object, from the
-    /// physics (the rendering stage replaces this with the sensor depth).
+    /// Per finger: contact of its distal link's colliders with the object
+    /// in the physics after closing (a diagnostic; not the touch outcome).
+    pub physics_contact: [bool; 4],
+    /// Per finger outcome. Straight from the simulator this is the physics
+    /// contact; [`GraspRecord::set_sensor_touches`] replaces it with the
+    /// sensor's verdict (a depth pixel within the sensing range), which is
+    /// what datasets store.
     pub fingers: [FingerOutcome; 4],
+}
+
+impl GraspRecord {
+    /// Sets every finger's outcome from its sensor: touch when its depth
+    /// image holds a pixel in contact. Failed placements stay "no
+    /// intersection".
+    pub fn set_sensor_touches(&mut self, touches: [bool; 4]) {
+        if self.placement.is_none() {
+            return;
+        }
+        self.fingers = touches.map(|t| {
+            if t {
+                FingerOutcome::Touch
+            } else {
+                FingerOutcome::NoTouch
+            }
+        });
+    }
 }
 
 /// A rigid group of links: one body (links joined by fixed joints share it).
@@ -480,6 +503,7 @@ impl<'h> GraspWorld<'h> {
                 joint_angles: open,
                 sensor_poses: hand.sensors.map(|s| poses[s]),
                 link_poses: poses,
+                physics_contact: [false; 4],
                 fingers: [FingerOutcome::NoIntersection; 4],
             };
         };
@@ -488,15 +512,17 @@ impl<'h> GraspWorld<'h> {
         self.close();
         let link_poses = self.current_link_poses();
         let joint_angles = self.joint_angles(&link_poses);
-        let fingers = [0, 1, 2, 3].map(|f| {
+        let physics_contact = [0, 1, 2, 3].map(|f| {
             let distal = self.link_group[hand.sensors[f]].0;
-            let touching = self.groups[distal].colliders.iter().any(|&c| {
+            self.groups[distal].colliders.iter().any(|&c| {
                 self.world
                     .narrow_phase
                     .contact_pair(self.object_collider, c)
                     .is_some_and(|p| p.has_any_active_contact())
-            });
-            if touching {
+            })
+        });
+        let fingers = physics_contact.map(|t| {
+            if t {
                 FingerOutcome::Touch
             } else {
                 FingerOutcome::NoTouch
@@ -510,6 +536,7 @@ impl<'h> GraspWorld<'h> {
             joint_angles,
             sensor_poses: hand.sensors.map(|s| link_poses[s]),
             link_poses,
+            physics_contact,
             fingers,
         }
     }

@@ -55,11 +55,11 @@ fn forward_kinematics_at_zero_matches_the_urdf_sums() {
     let zero = vec![0.0; 16];
     let s = h.sensor_poses(&zero);
     // Middle finger: joint_4 at z 0.0007, then 0.0164 + 0.054 + 0.0384 up to
-    // the distal joint, and the sensor 0.017 along the distal link.
+    // the distal joint, and the sensor 0.0267 along the distal link.
     let middle = s[MIDDLE_FINGER];
     assert!(close(
         middle.translation.vector,
-        Vector3::new(0.0, 0.0, 0.0007 + 0.0164 + 0.054 + 0.0384 + 0.017)
+        Vector3::new(0.0, 0.0, 0.0007 + 0.0164 + 0.054 + 0.0384 + 0.0267)
     ));
     // The camera looks out of the pad (+x of the hand at zero) with image up
     // along the finger (+z).
@@ -67,7 +67,7 @@ fn forward_kinematics_at_zero_matches_the_urdf_sums() {
     assert!(close(middle * Vector3::y(), Vector3::z()));
     // Index finger: base at y 0.0435, z −0.001542, tilted by −5° about x.
     let a = -0.087_266_46f32;
-    let len = 0.0164 + 0.054 + 0.0384 + 0.017;
+    let len = 0.0164 + 0.054 + 0.0384 + 0.0267;
     let expected =
         Vector3::new(0.0, 0.0435, -0.001542) + Vector3::new(0.0, -a.sin(), a.cos()) * len;
     assert!(
@@ -93,7 +93,7 @@ fn forward_kinematics_at_chosen_angles_matches_hand_computation() {
     let m = h.sensor_poses(&angles)[MIDDLE_FINGER];
     assert!(close(
         m.translation.vector,
-        Vector3::new(0.054 + 0.0384 + 0.017, 0.0, 0.0007 + 0.0164)
+        Vector3::new(0.054 + 0.0384 + 0.0267, 0.0, 0.0007 + 0.0164)
     ));
     // The pad now faces −z (back towards the palm's base).
     assert!(close(m * Vector3::new(0.0, 0.0, -1.0), -Vector3::z()));
@@ -105,7 +105,7 @@ fn forward_kinematics_at_chosen_angles_matches_hand_computation() {
     angles[7] = 0.5;
     let m = h.sensor_poses(&angles)[MIDDLE_FINGER];
     let distal_joint = Vector3::new(0.0, 0.0, 0.0007 + 0.0164 + 0.054 + 0.0384);
-    let distal = Vector3::new(0.017 * 0.5f32.sin(), 0.0, 0.017 * 0.5f32.cos());
+    let distal = Vector3::new(0.0267 * 0.5f32.sin(), 0.0, 0.0267 * 0.5f32.cos());
     let (s, c) = 0.3f32.sin_cos();
     let rotated = Vector3::new(
         c * distal.x - s * distal.y,

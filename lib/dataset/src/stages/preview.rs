@@ -1,13 +1,15 @@
 //! `gen-dataset preview`: pictures a person can check — a contact sheet of
 //! 16 objects' vision images, and for one object a sheet of its 50
-//! actions' middle-finger touch images (sensor depth → touch formula).
+//! actions' middle-finger touch images (sensor depth → touch formula) and
+//! the contact depth behind them.
 
 use std::path::{Path, PathBuf};
 
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_objects::ObjectCatalog;
-use activetouch_rendering::renderer::{DepthRenderer, read_touches};
+use activetouch_rendering::renderer::DepthRenderer;
+use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA};
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
 use activetouch_simulation::actions::paper_actions;
@@ -17,6 +19,7 @@ use anyhow::{Context, Result};
 use rand::RngExt;
 
 use crate::recipe::LoadedRecipe;
+use crate::sensing::sense_grasps;
 
 /// Stream label of object colours ("color").
 const COLOR_STREAM: u64 = 0x636f6c6f72;
@@ -45,8 +48,13 @@ pub fn object_color(seed: u64, id: u64) -> [f32; 3] {
 pub struct PreviewReport {
     pub vision_sheet: PathBuf,
     pub touch_sheet: PathBuf,
+    /// The middle-finger sensors' contact depth, same layout.
+    pub depth_sheet: PathBuf,
     pub renderer: &'static str,
+    /// Middle-finger touches among the 50 actions.
     pub touches: usize,
+    /// (agreeing, compared) sensor touch vs physics contact, every finger.
+    pub sensor_physics_agreement: (usize, usize),
 }
 
 /// Writes `vision_sheet.png` (the first 16 objects) and
@@ -80,27 +88,70 @@ pub fn run(
         &MeshSource::generated(format!("object {object}")),
         &r.grasps,
     )?;
-    let poses: Vec<_> = paper_actions()
-        .iter()
-        .map(|a| world.grasp(a).sensor_poses[MIDDLE_FINGER])
-        .collect();
-    let readings = read_touches(&renderer, &o.mesh, &poses);
-    let touches = readings.iter().filter(|t| t.touch).count();
+    let mut records: Vec<_> = paper_actions().iter().map(|a| world.grasp(a)).collect();
+    let readings = sense_grasps(&renderer, &o.mesh, &mut records);
+    let touches = readings.iter().filter(|t| t[MIDDLE_FINGER].touch).count();
+    // Sensor verdict against the physics contact, all fingers of placed grasps.
+    let (mut agree, mut compared) = (0, 0);
+    for (record, reading) in records.iter().zip(&readings) {
+        if record.placement.is_some() {
+            for f in 0..4 {
+                compared += 1;
+                agree += usize::from(record.physics_contact[f] == reading[f].touch);
+            }
+        }
+    }
     let images: Vec<RgbImage> = readings
         .into_iter()
         .map(|t| RgbImage {
             width: 121,
             height: 121,
-            rgb: t.image,
+            rgb: t[MIDDLE_FINGER].image.clone(),
         })
         .collect();
     let touch_sheet = out.join(format!("touch_sheet_object_{object:05}.png"));
     write_png(&touch_sheet, &contact_sheet(&images, 10, 3))
         .with_context(|| format!("cannot write {}", touch_sheet.display()))?;
+    // The same sensors' contact depth: the touch formula shades only
+    // gradients, so a flat contact looks much like none; this shows where
+    // the patch is (brighter = closer, black = no contact).
+    let poses: Vec<_> = records
+        .iter()
+        .filter(|r| r.placement.is_some())
+        .map(|r| r.sensor_poses[MIDDLE_FINGER])
+        .collect();
+    let mut depths = renderer.depths(&o.mesh, &SENSING_CAMERA, &poses).into_iter();
+    let depth_images: Vec<RgbImage> = records
+        .iter()
+        .map(|r| {
+            let depth = r.placement.as_ref().and_then(|_| depths.next());
+            let rgb = (0..121 * 121)
+                .flat_map(|k| {
+                    let d = depth.as_ref().map_or(0.0, |d| d.depth[k]);
+                    let v = if d > 0.0 && d < MAX_DEPTH {
+                        (64.0 + 191.0 * (MAX_DEPTH - d) / MAX_DEPTH) as u8
+                    } else {
+                        0
+                    };
+                    [v, v, v]
+                })
+                .collect();
+            RgbImage {
+                width: 121,
+                height: 121,
+                rgb,
+            }
+        })
+        .collect();
+    let depth_sheet = out.join(format!("touch_depth_sheet_object_{object:05}.png"));
+    write_png(&depth_sheet, &contact_sheet(&depth_images, 10, 3))
+        .with_context(|| format!("cannot write {}", depth_sheet.display()))?;
     Ok(PreviewReport {
         vision_sheet,
         touch_sheet,
+        depth_sheet,
         renderer: renderer.name(),
         touches,
+        sensor_physics_agreement: (agree, compared),
     })
 }
