@@ -47,10 +47,15 @@ fn main() -> anyhow::Result<()> {
     sizes.sort();
     nearest.sort_by(f32::total_cmp);
     let q = |v: &[usize], p: f64| v.get((v.len() as f64 * p) as usize).copied().unwrap_or(0);
-    println!("per finger (index, middle, ring, thumb): physics contacts {physics:?}, sensor touches {sensor:?}, both {both:?}");
+    println!(
+        "per finger (index, middle, ring, thumb): physics contacts {physics:?}, sensor touches {sensor:?}, both {both:?}"
+    );
     println!(
         "contact pixels per touch: quartiles {} / {} / {}, max {}; nearest depth median {:.1} mm",
-        q(&sizes, 0.25), q(&sizes, 0.5), q(&sizes, 0.75), sizes.last().unwrap_or(&0),
+        q(&sizes, 0.25),
+        q(&sizes, 0.5),
+        q(&sizes, 0.75),
+        sizes.last().unwrap_or(&0),
         nearest.get(nearest.len() / 2).unwrap_or(&0.0) * 1e3
     );
     Ok(())

@@ -9,8 +9,8 @@ use activetouch_geometry::MeshSource;
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
-use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA};
 use activetouch_rendering::sheet::{contact_sheet, write_png};
+use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
 use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::GraspWorld;
@@ -95,9 +95,9 @@ pub fn run(
     let (mut agree, mut compared) = (0, 0);
     for (record, reading) in records.iter().zip(&readings) {
         if record.placement.is_some() {
-            for f in 0..4 {
+            for (contact, sensed) in record.physics_contact.iter().zip(reading) {
                 compared += 1;
-                agree += usize::from(record.physics_contact[f] == reading[f].touch);
+                agree += usize::from(*contact == sensed.touch);
             }
         }
     }
@@ -120,7 +120,9 @@ pub fn run(
         .filter(|r| r.placement.is_some())
         .map(|r| r.sensor_poses[MIDDLE_FINGER])
         .collect();
-    let mut depths = renderer.depths(&o.mesh, &SENSING_CAMERA, &poses).into_iter();
+    let mut depths = renderer
+        .depths(&o.mesh, &SENSING_CAMERA, &poses)
+        .into_iter();
     let depth_images: Vec<RgbImage> = records
         .iter()
         .map(|r| {
