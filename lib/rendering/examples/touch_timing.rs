@@ -1,5 +1,7 @@
 //! Breakdown of the time of one object's 200 touch readings: depth render
-//! (+ readback), touch formula, local points. `LP_NUM_THREADS=1` for one core.
+//! (+ readback), touch formula, local points; and the formula alone on
+//! synthetic full- and half-contact images (`ONLY_FORMULA=1` stops there).
+//! `LP_NUM_THREADS=1 taskset -c 0` for one core.
 
 use std::time::Instant;
 
@@ -13,6 +15,10 @@ use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 
 fn main() {
+    formula_alone();
+    if std::env::var_os("ONLY_FORMULA").is_some() {
+        return;
+    }
     let hand = HandModel::allegro_right().unwrap();
     let o = generate_object(2021, 1, &ProceduralSettings::default()).unwrap();
     let mut world = GraspWorld::new(
@@ -96,5 +102,27 @@ fn main() {
     }
 }
 
-#[allow(dead_code)]
-fn scaling() {}
+/// Touch formula alone on a full-contact image.
+pub fn formula_alone() {
+    let depth: Vec<f32> = (0..121 * 121)
+        .map(|i| 0.01 + 1e-5 * (i % 121) as f32)
+        .collect();
+    let t = Instant::now();
+    for _ in 0..200 {
+        std::hint::black_box(touch_image(&depth, 121, 121, MAX_DEPTH));
+    }
+    println!(
+        "full-contact touch image: {:.1} µs",
+        t.elapsed().as_secs_f64() / 200.0 * 1e6
+    );
+    let mut half = depth.clone();
+    half[..60 * 121].iter_mut().for_each(|d| *d = 0.0);
+    let t = Instant::now();
+    for _ in 0..200 {
+        std::hint::black_box(touch_image(&half, 121, 121, MAX_DEPTH));
+    }
+    println!(
+        "half-contact touch image: {:.1} µs",
+        t.elapsed().as_secs_f64() / 200.0 * 1e6
+    );
+}

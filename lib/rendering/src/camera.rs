@@ -90,12 +90,30 @@ pub fn contact_points(
     pose: &Isometry3<f32>,
     max_depth: f32,
 ) -> Vec<Point3<f32>> {
+    // The rays of `pixel_direction`, one per column and one per row, moved
+    // once into the object frame: a point is origin + d·(x_col + y_row − z).
+    let (t, cx, cy) = (
+        camera.tan_half_fov(),
+        (camera.width as f32 - 1.0) / 2.0,
+        (camera.height as f32 - 1.0) / 2.0,
+    );
+    let aspect = camera.width as f32 / camera.height as f32;
+    let rotation = pose.rotation.to_rotation_matrix();
+    let (x_axis, y_axis, z_axis) = (
+        rotation.matrix().column(0).into_owned(),
+        rotation.matrix().column(1).into_owned(),
+        rotation.matrix().column(2).into_owned(),
+    );
+    let columns: Vec<_> = (0..image.width)
+        .map(|col| x_axis * ((col as f32 - cx) / cx * t * aspect))
+        .collect();
+    let origin = pose.translation.vector;
     let mut points = Vec::new();
-    for row in 0..image.height {
-        for col in 0..image.width {
-            let d = image.at(row, col);
+    for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
+        let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
+        for (col, &d) in depths.iter().enumerate() {
             if d > 0.0 && d < max_depth {
-                points.push(pose * camera.back_project(row, col, d));
+                points.push(Point3::from(origin + (columns[col] + y) * d));
             }
         }
     }

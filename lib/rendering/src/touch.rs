@@ -130,38 +130,54 @@ fn shade_window(
     cols: (usize, usize),
     out: &mut [u8],
 ) {
-    let at = |r: usize, c: usize| h[r * width + c];
     // Step 4: gradients; neighbours `lo` and `hi` are the pixel itself at a
-    // border.
-    let gradient = |lo: f32, hi: f32, i: usize, n: usize| {
+    // border, where the difference is one-sided (numpy.gradient).
+    let neighbours = |i: usize, n: usize| -> (usize, usize, f32) {
         if n < 2 {
-            0.0
+            (i, i, 0.0)
         } else if i == 0 || i == n - 1 {
-            hi - lo
+            (i.saturating_sub(1), (i + 1).min(n - 1), 1.0)
         } else {
-            (hi - lo) / 2.0
+            (i - 1, i + 1, 0.5)
         }
     };
+    let col_neighbours: Vec<_> = (cols.0..cols.1).map(|c| neighbours(c, width)).collect();
+    let span = cols.1 - cols.0;
+    let (mut hx, mut hy, mut nz) = (vec![0.0f32; span], vec![0.0f32; span], vec![0.0f32; span]);
+    let mut shades = [vec![0u8; span], vec![0u8; span], vec![0u8; span]];
     for r in rows.0..rows.1 {
-        for c in cols.0..cols.1 {
-            let (c_lo, c_hi) = (c.saturating_sub(1), (c + 1).min(width - 1));
-            let (r_lo, r_hi) = (r.saturating_sub(1), (r + 1).min(height - 1));
-            let hx = gradient(at(r, c_lo), at(r, c_hi), c, width);
-            let hy = gradient(at(r_lo, c), at(r_hi, c), r, height);
-            let n = {
-                let v = [-hx, -hy, 1.0];
-                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-                [v[0] / len, v[1] / len, v[2] / len]
-            };
-            // Steps 5–7.
-            let p = [r as f32 / 121.0, c as f32 / 121.0, at(r, c)];
-            for (k, light) in LIGHTS.iter().enumerate() {
-                let l = [light[0] - p[0], light[1] - p[1], light[2] - p[2]];
-                let len = (l[0] * l[0] + l[1] * l[1] + l[2] * l[2]).sqrt();
-                let shade = 2.0 * (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]) / len;
-                let i = shade.clamp(0.0, 1.0);
-                out[(r * width + c) * 3 + k] = (255.0 * i).clamp(0.0, 255.0) as u8;
+        let row = &h[r * width..(r + 1) * width];
+        let (r_lo, r_hi, row_scale) = neighbours(r, height);
+        let (above, below) = (&h[r_lo * width..], &h[r_hi * width..]);
+        for (k, &(c_lo, c_hi, col_scale)) in col_neighbours.iter().enumerate() {
+            let c = cols.0 + k;
+            hx[k] = (row[c_hi] - row[c_lo]) * col_scale;
+            hy[k] = (below[c] - above[c]) * row_scale;
+        }
+        // n = v/|v| with v = (−h_x, −h_y, 1); steps 5–7 with P = (r/121,
+        // c/121, h): I = 2·n·(L − P)/|L − P| = 2·v·l/√(|v|²·|l|²), one
+        // square root and one division per channel; one light (channel) at a
+        // time so the loops vectorise.
+        for k in 0..span {
+            nz[k] = hx[k] * hx[k] + hy[k] * hy[k] + 1.0; // |v|²
+        }
+        let px = r as f32 / 121.0;
+        for (channel, light) in LIGHTS.iter().enumerate() {
+            for k in 0..span {
+                let l = [
+                    light[0] - px,
+                    light[1] - (cols.0 + k) as f32 / 121.0,
+                    light[2] - row[cols.0 + k],
+                ];
+                let l2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
+                let dot = -hx[k] * l[0] - hy[k] * l[1] + l[2];
+                let shade = 2.0 * dot / (nz[k] * l2).sqrt();
+                shades[channel][k] = (255.0 * shade.clamp(0.0, 1.0)) as u8;
             }
+        }
+        let line = &mut out[(r * width + cols.0) * 3..(r * width + cols.1) * 3];
+        for (k, px) in line.chunks_exact_mut(3).enumerate() {
+            px.copy_from_slice(&[shades[0][k], shades[1][k], shades[2][k]]);
         }
     }
 }
@@ -231,14 +247,22 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
     let span = bc1 - bc0;
     // Horizontal 7-sums of the rows sr0..sr1 at the columns bc0..bc1.
     let mut row_sums = vec![0.0f64; (sr1 - sr0) * span];
+    // Column c + dc, reflected, is reflected_cols[c − bc0 + dc + radius].
+    let reflected_cols: Vec<usize> = (bc0 as isize - BOX_RADIUS..bc1 as isize + BOX_RADIUS)
+        .map(|c| reflect(c, width as isize))
+        .collect();
+    // Heights are f32 in [0.4, 0.6], multiples of 2^-26: every sum here is
+    // exact in f64 whatever the order, so a sliding sum equals the direct one.
     for r in sr0..sr1 {
-        for c in bc0..bc1 {
-            let mut sum = 0.0f64;
-            for dc in -BOX_RADIUS..=BOX_RADIUS {
-                let cc = reflect(c as isize + dc, width as isize);
-                sum += h[r * width + cc] as f64;
-            }
-            row_sums[(r - sr0) * span + (c - bc0)] = sum;
+        let row = &h[r * width..(r + 1) * width];
+        let mut sum: f64 = reflected_cols[..2 * radius + 1]
+            .iter()
+            .map(|&cc| row[cc] as f64)
+            .sum();
+        row_sums[(r - sr0) * span] = sum;
+        for k in 1..span {
+            sum += row[reflected_cols[k + 2 * radius]] as f64 - row[reflected_cols[k - 1]] as f64;
+            row_sums[(r - sr0) * span + k] = sum;
         }
     }
     let area = ((2 * radius + 1) * (2 * radius + 1)) as f64;
