@@ -1,39 +1,94 @@
-//! `gen-dataset`: objects → ground truth (→ renders, grasps, … in later stages).
+//! `gen-dataset`: a recipe → sharded MCAP datasets (objects, vision, grasps),
+//! plus the tools around them: manifest, verify, inspect, preview and the
+//! grasp viewer.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_dataset::progress::Progress;
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages;
-use anyhow::Result;
-use clap::{Parser, Subcommand};
+use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection};
+use activetouch_shards::Stage;
+use anyhow::{Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 #[derive(Parser)]
 #[command(
     name = "gen-dataset",
     version,
-    about = "Generate activetouch datasets from a recipe"
+    about = "Generate activetouch datasets from a recipe",
+    long_about = "Generate activetouch datasets from a recipe.\n\n\
+        With --recipe (and no subcommand) it makes the dataset's shards:\n  \
+        gen-dataset --recipe datasets/quickstart.toml --out output/quickstart\n\
+        A cluster runs one worker per array task with --shard-index I --num-shards N,\n\
+        then `gen-dataset manifest DIR` once.",
+    args_conflicts_with_subcommands = true
 )]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    #[command(flatten)]
+    generate: GenerateArgs,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum StageArg {
+    Objects,
+    Vision,
+    Grasps,
+    All,
+}
+
+#[derive(Args)]
+struct GenerateArgs {
+    /// The dataset recipe (TOML), e.g. datasets/quickstart.toml.
+    #[arg(long)]
+    recipe: Option<PathBuf>,
+    /// Dataset folder [default: output/<recipe name>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Which stage to make (each reads the earlier stages' shards).
+    #[arg(long, value_enum, default_value = "all")]
+    stage: StageArg,
+    /// This worker's index (0-based), with --num-shards: it makes shards
+    /// i with i mod N = I (e.g. I = $SLURM_ARRAY_TASK_ID).
+    #[arg(long, requires = "num_shards")]
+    shard_index: Option<u64>,
+    /// Number of workers sharing the dataset.
+    #[arg(long, requires = "shard_index")]
+    num_shards: Option<u64>,
+    /// Worker threads [default: all cores].
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Render with CPU ray casting even when a GPU adapter exists.
+    #[arg(long)]
+    cpu: bool,
 }
 
 #[derive(Subcommand)]
 enum Command {
-    /// Objects stage: each object's closed, normalised mesh and its
-    /// ground-truth point cloud.
-    Objects {
-        /// The dataset recipe (TOML), e.g. datasets/quickstart.toml.
+    /// Merges the shards' sidecars into DIR/manifest.json (after all workers).
+    Manifest {
+        /// The dataset folder.
+        dir: PathBuf,
+    },
+    /// Checks every shard against the manifest (hashes, counts, decodable
+    /// messages) and reports each problem with its file and position.
+    Verify {
+        /// The dataset folder.
+        dir: PathBuf,
+    },
+    /// Prints one object's records and writes its vision image, touch sheet,
+    /// mesh and points (PNG, PLY).
+    Inspect {
+        /// The dataset folder.
+        dir: PathBuf,
+        /// The object's id.
         #[arg(long)]
-        recipe: PathBuf,
-        /// Output folder [default: output/<recipe name>].
+        object: u64,
+        /// Output folder [default: DIR/inspect].
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Worker threads [default: all cores].
-        #[arg(long)]
-        threads: Option<usize>,
     },
     /// Simulates one object's 50 grasps and writes them as an MCAP file of
     /// Foxglove SceneUpdate and FrameTransforms messages (hand links, object,
@@ -67,23 +122,104 @@ enum Command {
     },
 }
 
-fn run(cli: Cli) -> Result<()> {
-    match cli.command {
-        Command::Objects {
-            recipe,
-            out,
-            threads,
-        } => {
-            if let Some(n) = threads {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build_global()?;
+fn generate(args: GenerateArgs) -> Result<()> {
+    let Some(recipe_path) = args.recipe else {
+        bail!("give --recipe R to make a dataset, or a subcommand (see --help)");
+    };
+    if let Some(n) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()?;
+    }
+    let recipe = load_recipe(&recipe_path)?;
+    let out = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("output").join(&recipe.recipe.name));
+    let stages = match args.stage {
+        StageArg::Objects => vec![Stage::Objects],
+        StageArg::Vision => vec![Stage::Vision],
+        StageArg::Grasps => vec![Stage::Grasps],
+        StageArg::All => Stage::ALL.to_vec(),
+    };
+    let selection = match (args.shard_index, args.num_shards) {
+        (Some(index), Some(count)) => {
+            if count == 0 || index >= count {
+                bail!("--shard-index {index} must be below --num-shards {count}");
             }
-            let recipe = load_recipe(&recipe)?;
-            let out = out.unwrap_or_else(|| PathBuf::from("output").join(&recipe.recipe.name));
-            let progress = Progress::new("objects", "objects", recipe.recipe.objects.count as u64);
-            let report = stages::objects::run(&recipe, &out, &progress)?;
-            println!("{}", report.summary());
+            ShardSelection::Worker { index, count }
+        }
+        _ => ShardSelection::All,
+    };
+    let options = GenerateOptions {
+        out: out.clone(),
+        stages,
+        selection,
+        allow_gpu: !args.cpu,
+        progress: true,
+    };
+    let report = stages::generate::generate(&recipe, &options)?;
+    let messages: u64 = report.made.iter().map(|e| e.message_total()).sum();
+    let bytes: u64 = report.made.iter().map(|e| e.bytes).sum();
+    println!(
+        "gen-dataset: {} shards made ({} messages, {:.1} MB), {} kept as complete, {} redone, in {:.1} s{}",
+        report.made.len(),
+        messages,
+        bytes as f64 / 1e6,
+        report.kept,
+        report.redone,
+        report.elapsed.as_secs_f64(),
+        report
+            .renderer
+            .as_ref()
+            .map(|r| format!(" (renderer: {r})"))
+            .unwrap_or_default()
+    );
+    match report.manifest {
+        Some(path) => println!("gen-dataset: dataset ready: {}", path.display()),
+        None => println!(
+            "gen-dataset: worker done; when every worker is, run `gen-dataset manifest {}`",
+            out.display()
+        ),
+    }
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let Some(command) = cli.command else {
+        return generate(cli.generate);
+    };
+    match command {
+        Command::Manifest { dir } => {
+            let path = stages::generate::merge_manifest(&dir)?;
+            println!("gen-dataset: {}", path.display());
+        }
+        Command::Verify { dir } => {
+            let report = activetouch_shards::verify::verify(&dir)?;
+            for p in &report.problems {
+                println!("{p}");
+            }
+            println!(
+                "verify: {} shards, {} messages, {:.1} MB: {}",
+                report.shards,
+                report.messages,
+                report.bytes as f64 / 1e6,
+                if report.problems.is_empty() {
+                    "no problems".to_string()
+                } else {
+                    format!("{} problems", report.problems.len())
+                }
+            );
+            if !report.problems.is_empty() {
+                bail!("{}: the dataset has {} problems", dir.display(), report.problems.len());
+            }
+        }
+        Command::Inspect { dir, object, out } => {
+            let out = out.unwrap_or_else(|| dir.join("inspect"));
+            let report = stages::inspect::run(&dir, object, &out)?;
+            print!("{}", report.text);
+            for f in &report.files {
+                println!("wrote {}", f.display());
+            }
         }
         Command::GraspViewer {
             recipe,

@@ -7,6 +7,7 @@
 pub mod progress;
 pub mod recipe;
 pub mod sensing;
+pub mod splits;
 pub mod stages;
 
 pub use recipe::{LoadedRecipe, Recipe, RecipeError};

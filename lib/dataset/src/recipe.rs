@@ -26,6 +26,73 @@ pub struct Recipe {
     /// The grasp simulation.
     #[serde(default)]
     pub grasps: GraspSettings,
+    /// How objects are grouped into shard files.
+    #[serde(default)]
+    pub shards: ShardSettings,
+    /// Split sizes (objects per split).
+    #[serde(default)]
+    pub splits: SplitSizes,
+}
+
+/// How objects are grouped into shards.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShardSettings {
+    /// Consecutive objects per shard file (every stage uses the same ranges).
+    pub objects_per_shard: u64,
+    /// Target chunk size before compression (bytes): a random read
+    /// decompresses at most one chunk.
+    pub chunk_bytes: u64,
+}
+
+impl Default for ShardSettings {
+    fn default() -> Self {
+        Self {
+            objects_per_shard: 100,
+            chunk_bytes: 128 * 1024,
+        }
+    }
+}
+
+/// Objects per split, as the release: the splits are drawn by shuffling
+/// the object ids with the recipe's seed and cutting in this order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SplitSizes {
+    pub reconstruction_train: u64,
+    pub autoencoder_train: u64,
+    pub policy_train: u64,
+    pub validation: u64,
+    pub test: u64,
+}
+
+impl Default for SplitSizes {
+    fn default() -> Self {
+        Self {
+            reconstruction_train: 7_700,
+            autoencoder_train: 7_700,
+            policy_train: 7_700,
+            validation: 2_000,
+            test: 1_000,
+        }
+    }
+}
+
+impl SplitSizes {
+    /// (name, size) in cutting order.
+    pub fn named(&self) -> [(&'static str, u64); 5] {
+        [
+            ("reconstruction_train", self.reconstruction_train),
+            ("autoencoder_train", self.autoencoder_train),
+            ("policy_train", self.policy_train),
+            ("validation", self.validation),
+            ("test", self.test),
+        ]
+    }
+
+    pub fn total(&self) -> u64 {
+        self.named().iter().map(|(_, n)| n).sum()
+    }
 }
 
 /// A recipe with the file it came from.
@@ -90,6 +157,25 @@ pub fn load_recipe(path: &Path) -> Result<LoadedRecipe, RecipeError> {
         return Err(RecipeError::Invalid {
             path: path.to_path_buf(),
             message: format!("name {:?} must be a non-empty folder name", recipe.name),
+        });
+    }
+    // Folder sources are checked against the files found, when generating.
+    if recipe.objects.source == activetouch_objects::SourceKind::Procedural
+        && recipe.splits.total() != recipe.objects.count as u64
+    {
+        return Err(RecipeError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "[splits] add up to {} objects but [objects] count is {}",
+                recipe.splits.total(),
+                recipe.objects.count
+            ),
+        });
+    }
+    if recipe.shards.objects_per_shard == 0 || recipe.shards.chunk_bytes == 0 {
+        return Err(RecipeError::Invalid {
+            path: path.to_path_buf(),
+            message: "[shards] objects_per_shard and chunk_bytes must be positive".into(),
         });
     }
     let hash = recipe.hash();

@@ -13,4 +13,4 @@ pub use generate::{
     ProceduralObject, ProceduralSettings, generate_object, generate_object_of_family,
 };
 pub use procedural::Family;
-pub use source::{Object, ObjectCatalog, ObjectError, ObjectOrigin, ObjectsConfig};
+pub use source::{Object, ObjectCatalog, ObjectError, ObjectOrigin, ObjectsConfig, SourceKind};

@@ -3,8 +3,10 @@
 
 use activetouch_geometry::TriMesh;
 use activetouch_simulation::hand::{HandModel, LinkGeometry};
-use foxglove::schemas::{
-    Color, CubePrimitive, FrameTransform, Point3, Pose, Quaternion, SpherePrimitive, Timestamp,
+use foxglove::messages::packed_element_field::NumericType;
+use foxglove::messages::{
+    CameraCalibration, Color, CubePrimitive, FrameTransform, PackedElementField, Point3,
+    PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
     TriangleListPrimitive, Vector3,
 };
 use nalgebra::Isometry3;
@@ -115,4 +117,159 @@ pub fn hand_primitives(
         }
     }
     (cubes, spheres)
+}
+
+/// An object's mesh as a one-entity SceneUpdate in `frame`.
+pub fn mesh_scene(mesh: &TriMesh, entity: &str, frame: &str, rgba: Color, ns: u64) -> SceneUpdate {
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(timestamp(ns)),
+            frame_id: frame.into(),
+            id: entity.into(),
+            triangles: vec![triangle_list(mesh, rgba)],
+            ..Default::default()
+        }],
+    }
+}
+
+/// The mesh of a SceneUpdate written by [`mesh_scene`].
+pub fn mesh_of_scene(scene: &SceneUpdate) -> Result<TriMesh, String> {
+    let list = scene
+        .entities
+        .first()
+        .and_then(|e| e.triangles.first())
+        .ok_or("the scene has no triangle list")?;
+    if list.indices.len() % 3 != 0 {
+        return Err(format!("{} indices: not whole triangles", list.indices.len()));
+    }
+    let positions = list
+        .points
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect();
+    let triangles = list
+        .indices
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    let mesh = TriMesh {
+        positions,
+        triangles,
+    };
+    mesh.validate(&activetouch_geometry::MeshSource::generated("shard mesh"))
+        .map_err(|e| e.to_string())?;
+    Ok(mesh)
+}
+
+/// Points (metres) as a PointCloud of float32 x, y, z in `frame`.
+pub fn point_cloud(points: &[[f32; 3]], frame: &str, ns: u64) -> PointCloud {
+    let field = |name: &str, offset: u32| PackedElementField {
+        name: name.into(),
+        offset,
+        r#type: NumericType::Float32 as i32,
+    };
+    let mut data = Vec::with_capacity(points.len() * 12);
+    for p in points {
+        for v in p {
+            data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    PointCloud {
+        timestamp: Some(timestamp(ns)),
+        frame_id: frame.into(),
+        pose: Some(pose(&Isometry3::identity())),
+        point_stride: 12,
+        fields: vec![field("x", 0), field("y", 4), field("z", 8)],
+        data: data.into(),
+    }
+}
+
+/// The points of a PointCloud written by [`point_cloud`].
+pub fn points_of_cloud(cloud: &PointCloud) -> Result<Vec<[f32; 3]>, String> {
+    let layout: Vec<(&str, u32, i32)> = cloud
+        .fields
+        .iter()
+        .map(|f| (f.name.as_str(), f.offset, f.r#type))
+        .collect();
+    let f32_type = NumericType::Float32 as i32;
+    if cloud.point_stride != 12 || layout != [("x", 0, f32_type), ("y", 4, f32_type), ("z", 8, f32_type)] {
+        return Err(format!(
+            "point cloud layout {layout:?} with stride {} is not float32 x, y, z",
+            cloud.point_stride
+        ));
+    }
+    if cloud.data.len() % 12 != 0 {
+        return Err(format!("{} data bytes: not whole points", cloud.data.len()));
+    }
+    Ok(cloud
+        .data
+        .chunks_exact(12)
+        .map(|b| {
+            let f = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+            [f(0), f(4), f(8)]
+        })
+        .collect())
+}
+
+/// An 8-bit RGB image as a RawImage ("rgb8", rows top to bottom).
+pub fn rgb8_image(rgb: &[u8], width: u32, height: u32, frame: &str, ns: u64) -> RawImage {
+    RawImage {
+        timestamp: Some(timestamp(ns)),
+        frame_id: frame.into(),
+        width,
+        height,
+        encoding: "rgb8".into(),
+        step: width * 3,
+        data: rgb.to_vec().into(),
+    }
+}
+
+/// The pixels of an "rgb8" RawImage, checked against its size.
+pub fn rgb8_of_image(image: &RawImage) -> Result<Vec<u8>, String> {
+    if image.encoding != "rgb8" || image.step != image.width * 3 {
+        return Err(format!(
+            "image encoding {} step {}: expected rgb8 with step {}",
+            image.encoding,
+            image.step,
+            image.width * 3
+        ));
+    }
+    let expected = (image.width * image.height * 3) as usize;
+    if image.data.len() != expected {
+        return Err(format!(
+            "image has {} bytes, {}×{} rgb8 needs {expected}",
+            image.data.len(),
+            image.width,
+            image.height
+        ));
+    }
+    Ok(image.data.to_vec())
+}
+
+/// Intrinsics of a pinhole camera with pixel centres as the renderer's
+/// (c = (size − 1)/2) in Foxglove's CameraCalibration (no distortion).
+pub fn camera_calibration(
+    fov_y_degrees: f64,
+    width: u32,
+    height: u32,
+    frame: &str,
+    ns: u64,
+) -> CameraCalibration {
+    let t = (fov_y_degrees.to_radians() / 2.0).tan();
+    let (cx, cy) = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
+    // x_pixel = cx + fx·X/Z with fx = c / (tan·aspect)·aspect = cx / (t·aspect)·aspect.
+    let aspect = width as f64 / height as f64;
+    let (fx, fy) = (cx / (t * aspect), cy / t);
+    CameraCalibration {
+        timestamp: Some(timestamp(ns)),
+        frame_id: frame.into(),
+        width,
+        height,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    }
 }

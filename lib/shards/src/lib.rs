@@ -1,10 +1,20 @@
 //! MCAP files with Foxglove's protobuf schemas, so what activetouch writes
-//! opens in Foxglove and in Python's `mcap` reader. This first part holds
-//! the conversions to Foxglove messages and the grasp viewer file; the
-//! dataset shards build on the same writer.
+//! opens in Foxglove and in Python's `mcap` reader: the dataset format
+//! (layout, manifest, our own messages), its writer and reader, and the
+//! grasp viewer file. `datasets/FORMAT.md` documents every channel.
 
+pub mod dataset;
 pub mod foxglove_convert;
 pub mod grasp_viewer;
+pub mod layout;
+pub mod manifest;
+pub mod reader;
+pub mod schema;
+pub mod verify;
 pub mod writer;
 
+pub use dataset::{Dataset, DatasetError, ObjectRecord, TouchRecord, VisionRecord};
+pub use layout::Stage;
+pub use manifest::{Manifest, ShardEntry};
+pub use reader::{ReadError, ShardReader};
 pub use writer::{McapFile, ShardError};

@@ -24,12 +24,22 @@ pub struct McapFile {
     tmp: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     channels: BTreeMap<String, u16>,
+    counts: BTreeMap<String, u64>,
     sequence: u32,
 }
 
 impl McapFile {
-    /// Starts `path` (written as `path.tmp` until [`Self::finish`]).
+    /// Starts `path` (written as `path.tmp` until [`Self::finish`]) with
+    /// mcap's default chunk size.
     pub fn create(path: &Path) -> Result<Self, ShardError> {
+        Self::create_with_chunk_size(path, mcap::WriteOptions::DEFAULT_CHUNK_SIZE)
+    }
+
+    /// Starts `path` with chunks of about `chunk_size` bytes before
+    /// compression: smaller chunks make random reads cheaper (a read
+    /// decompresses at most one chunk). Compression is single-threaded zstd,
+    /// so the bytes do not depend on the machine.
+    pub fn create_with_chunk_size(path: &Path, chunk_size: u64) -> Result<Self, ShardError> {
         let tmp = path.with_extension("mcap.tmp");
         let io = |e: std::io::Error| ShardError::Io {
             path: tmp.clone(),
@@ -41,6 +51,8 @@ impl McapFile {
         let file = File::create(&tmp).map_err(io)?;
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(Some(chunk_size))
             .profile("activetouch");
         let writer = mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| {
             ShardError::Mcap {
@@ -53,6 +65,7 @@ impl McapFile {
             tmp,
             writer,
             channels: BTreeMap::new(),
+            counts: BTreeMap::new(),
             sequence: 0,
         })
     }
@@ -108,9 +121,15 @@ impl McapFile {
             publish_time: log_time_ns,
         };
         self.sequence += 1;
+        *self.counts.entry(topic.to_string()).or_insert(0) += 1;
         self.writer
             .write_to_known_channel(&header, &data)
             .map_err(|e| self.mcap_error(e))
+    }
+
+    /// Messages written so far, per topic.
+    pub fn counts(&self) -> &BTreeMap<String, u64> {
+        &self.counts
     }
 
     /// Finishes the file (summary and index), syncs it and renames it to its

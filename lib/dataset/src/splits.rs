@@ -1,0 +1,69 @@
+//! The release's splits: object ids shuffled with the recipe's seed, cut in
+//! the order reconstruction-train, autoencoder-train, policy-train,
+//! validation, test.
+
+use std::collections::BTreeMap;
+
+use activetouch_geometry::rng::{derive_seed, rng};
+use rand::RngExt;
+
+use crate::recipe::SplitSizes;
+
+/// Stream label of the split shuffle ("split").
+const SPLIT_STREAM: u64 = 0x73706c6974;
+
+/// Split name of every object id `0..objects` (sizes must add up to it).
+pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'static str> {
+    assert_eq!(sizes.total(), objects, "split sizes must add up to the objects");
+    let mut ids: Vec<u64> = (0..objects).collect();
+    let mut r = rng(derive_seed(seed, SPLIT_STREAM));
+    // Fisher–Yates.
+    for i in (1..ids.len()).rev() {
+        let j = r.random_range(0..=i);
+        ids.swap(i, j);
+    }
+    let mut split = vec![""; objects as usize];
+    let mut at = 0usize;
+    for (name, size) in sizes.named() {
+        for &id in &ids[at..at + size as usize] {
+            split[id as usize] = name;
+        }
+        at += size as usize;
+    }
+    split
+}
+
+/// Split name → sorted object ids, leaving out `skipped` ids.
+pub fn split_lists<S: AsRef<str>>(split: &[S], skipped: &[u64]) -> BTreeMap<String, Vec<u64>> {
+    let mut lists: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for (id, name) in split.iter().enumerate() {
+        if !skipped.contains(&(id as u64)) {
+            lists.entry(name.as_ref().to_string()).or_default().push(id as u64);
+        }
+    }
+    lists
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splits_have_their_sizes_and_depend_on_the_seed() {
+        let sizes = SplitSizes {
+            reconstruction_train: 5,
+            autoencoder_train: 3,
+            policy_train: 3,
+            validation: 2,
+            test: 1,
+        };
+        let a = assign_splits(1, 14, &sizes);
+        let lists = split_lists(&a, &[]);
+        assert_eq!(lists["reconstruction_train"].len(), 5);
+        assert_eq!(lists["test"].len(), 1);
+        assert_eq!(lists.values().map(|v| v.len()).sum::<usize>(), 14);
+        assert_eq!(a, assign_splits(1, 14, &sizes));
+        assert_ne!(a, assign_splits(2, 14, &sizes));
+        assert_eq!(split_lists(&a, &[0]).values().map(|v| v.len()).sum::<usize>(), 13);
+    }
+}

@@ -1,0 +1,430 @@
+//! activetouch's own protobuf messages (package `activetouch`), for what no
+//! Foxglove schema fits: object metadata, the vision camera model and the
+//! grasp outcome table. The Rust types are prost messages with explicit tags;
+//! the schema embedded in every file is a `FileDescriptorSet` built here from
+//! the same field table, so Python's `mcap-protobuf-support` decodes them
+//! with no generated code. `datasets/activetouch.proto` is the same schema as
+//! text (for users who want generated classes) and `datasets/FORMAT.md`
+//! documents every field.
+
+use std::borrow::Cow;
+use std::sync::OnceLock;
+
+use prost::Message;
+use prost_types::field_descriptor_proto::{Label, Type};
+use prost_types::{
+    DescriptorProto, EnumDescriptorProto, EnumValueDescriptorProto, FieldDescriptorProto,
+    FileDescriptorProto, FileDescriptorSet,
+};
+
+/// A rigid transform: the child frame's pose in the parent frame (metres;
+/// unit quaternion x, y, z, w).
+#[derive(Clone, Copy, PartialEq, Message)]
+pub struct Pose {
+    #[prost(double, tag = "1")]
+    pub px: f64,
+    #[prost(double, tag = "2")]
+    pub py: f64,
+    #[prost(double, tag = "3")]
+    pub pz: f64,
+    #[prost(double, tag = "4")]
+    pub qx: f64,
+    #[prost(double, tag = "5")]
+    pub qy: f64,
+    #[prost(double, tag = "6")]
+    pub qz: f64,
+    #[prost(double, tag = "7")]
+    pub qw: f64,
+}
+
+/// One object of the dataset (`/object/info`).
+#[derive(Clone, PartialEq, Message)]
+pub struct ObjectInfo {
+    #[prost(uint64, tag = "1")]
+    pub object_id: u64,
+    /// reconstruction_train, autoencoder_train, policy_train, validation or test.
+    #[prost(string, tag = "2")]
+    pub split: String,
+    /// Family (procedural) or file (user mesh), human-readable.
+    #[prost(string, tag = "3")]
+    pub description: String,
+    /// Procedural family ("" for files).
+    #[prost(string, tag = "4")]
+    pub family: String,
+    #[prost(string, repeated, tag = "5")]
+    pub part_families: Vec<String>,
+    /// The procedural draw that succeeded (0 = first).
+    #[prost(uint32, tag = "6")]
+    pub attempt: u32,
+    /// The user's mesh file ("" for procedural objects).
+    #[prost(string, tag = "7")]
+    pub source_file: String,
+    #[prost(uint32, tag = "8")]
+    pub vertex_count: u32,
+    #[prost(uint32, tag = "9")]
+    pub triangle_count: u32,
+    #[prost(double, tag = "10")]
+    pub surface_area_m2: f64,
+    #[prost(double, tag = "11")]
+    pub volume_m3: f64,
+    #[prost(uint32, tag = "12")]
+    pub ground_truth_points: u32,
+    /// Non-empty when the object could not be made: then it has no mesh,
+    /// cloud, image or grasps, and no split lists it.
+    #[prost(string, tag = "13")]
+    pub skipped_reason: String,
+}
+
+/// The vision camera of one object's image (`/vision/camera`): OpenGL
+/// convention (looks along −z, +y up), pixel (row, col) centre at
+/// x = (col − c)/c·tan(fov/2)·aspect, y = −(row − r)/r·tan(fov/2) on the
+/// z = −1 plane, c = (width − 1)/2, r = (height − 1)/2.
+#[derive(Clone, PartialEq, Message)]
+pub struct CameraModel {
+    #[prost(uint64, tag = "1")]
+    pub object_id: u64,
+    #[prost(double, tag = "2")]
+    pub fov_y_degrees: f64,
+    #[prost(uint32, tag = "3")]
+    pub width: u32,
+    #[prost(uint32, tag = "4")]
+    pub height: u32,
+    #[prost(double, tag = "5")]
+    pub near: f64,
+    #[prost(double, tag = "6")]
+    pub far: f64,
+    /// Camera frame → object frame.
+    #[prost(message, optional, tag = "7")]
+    pub camera_to_object: Option<Pose>,
+    /// The object's colour (linear RGB in 0..1).
+    #[prost(float, repeated, tag = "8")]
+    pub object_color: Vec<f32>,
+    /// Ambient share and the point lights (x, y, z, intensity; object frame).
+    #[prost(float, tag = "9")]
+    pub ambient: f32,
+    #[prost(float, repeated, tag = "10")]
+    pub lights_xyzi: Vec<f32>,
+}
+
+/// What a finger's sensor reported.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, prost::Enumeration)]
+#[repr(i32)]
+pub enum Outcome {
+    Unspecified = 0,
+    /// A sensor depth pixel within the 25 mm sensing depth.
+    Touch = 1,
+    NoTouch = 2,
+    /// The approach line missed the object's hull: the grasp did not happen.
+    NoIntersection = 3,
+}
+
+/// One finger of one grasp.
+#[derive(Clone, PartialEq, Message)]
+pub struct FingerTouch {
+    /// 0 index, 1 middle, 2 ring, 3 thumb.
+    #[prost(uint32, tag = "1")]
+    pub finger: u32,
+    #[prost(string, tag = "2")]
+    pub finger_name: String,
+    #[prost(enumeration = "Outcome", tag = "3")]
+    pub outcome: i32,
+    /// The simulator's contact of the distal link (a diagnostic).
+    #[prost(bool, tag = "4")]
+    pub physics_contact: bool,
+    /// Sensor pixels with 0 < depth < 25 mm (= local points).
+    #[prost(uint32, tag = "5")]
+    pub contact_pixels: u32,
+    /// Sensor camera frame → object frame.
+    #[prost(message, optional, tag = "6")]
+    pub sensor_to_object: Option<Pose>,
+}
+
+/// One action on one object (`/grasp/outcome`).
+#[derive(Clone, PartialEq, Message)]
+pub struct GraspOutcome {
+    #[prost(uint64, tag = "1")]
+    pub object_id: u64,
+    /// 0..49, the index into the 50 actions.
+    #[prost(uint32, tag = "2")]
+    pub action: u32,
+    /// False when the approach line missed the hull.
+    #[prost(bool, tag = "3")]
+    pub placed: bool,
+    /// Where the approach line met the hull, and the hull's outward normal
+    /// there (object frame; empty when not placed).
+    #[prost(double, repeated, tag = "4")]
+    pub hit_point: Vec<f64>,
+    #[prost(double, repeated, tag = "5")]
+    pub hit_normal: Vec<f64>,
+    /// Hand (palm) frame → object frame.
+    #[prost(message, optional, tag = "6")]
+    pub hand_to_object: Option<Pose>,
+    /// How far the hand was backed off along the normal (metres).
+    #[prost(double, tag = "7")]
+    pub backoff_m: f64,
+    /// The 16 joint angles after closing (radians, URDF order).
+    #[prost(float, repeated, tag = "8")]
+    pub joint_angles: Vec<f32>,
+    #[prost(message, repeated, tag = "9")]
+    pub fingers: Vec<FingerTouch>,
+}
+
+/// (name, number, type, label, type name) of one field.
+type Field = (&'static str, i32, Type, Label, &'static str);
+
+const OPT: Label = Label::Optional;
+const REP: Label = Label::Repeated;
+
+/// The field tables, in the order of the Rust structs above.
+const MESSAGES: &[(&str, &[Field])] = &[
+    (
+        "Pose",
+        &[
+            ("px", 1, Type::Double, OPT, ""),
+            ("py", 2, Type::Double, OPT, ""),
+            ("pz", 3, Type::Double, OPT, ""),
+            ("qx", 4, Type::Double, OPT, ""),
+            ("qy", 5, Type::Double, OPT, ""),
+            ("qz", 6, Type::Double, OPT, ""),
+            ("qw", 7, Type::Double, OPT, ""),
+        ],
+    ),
+    (
+        "ObjectInfo",
+        &[
+            ("object_id", 1, Type::Uint64, OPT, ""),
+            ("split", 2, Type::String, OPT, ""),
+            ("description", 3, Type::String, OPT, ""),
+            ("family", 4, Type::String, OPT, ""),
+            ("part_families", 5, Type::String, REP, ""),
+            ("attempt", 6, Type::Uint32, OPT, ""),
+            ("source_file", 7, Type::String, OPT, ""),
+            ("vertex_count", 8, Type::Uint32, OPT, ""),
+            ("triangle_count", 9, Type::Uint32, OPT, ""),
+            ("surface_area_m2", 10, Type::Double, OPT, ""),
+            ("volume_m3", 11, Type::Double, OPT, ""),
+            ("ground_truth_points", 12, Type::Uint32, OPT, ""),
+            ("skipped_reason", 13, Type::String, OPT, ""),
+        ],
+    ),
+    (
+        "CameraModel",
+        &[
+            ("object_id", 1, Type::Uint64, OPT, ""),
+            ("fov_y_degrees", 2, Type::Double, OPT, ""),
+            ("width", 3, Type::Uint32, OPT, ""),
+            ("height", 4, Type::Uint32, OPT, ""),
+            ("near", 5, Type::Double, OPT, ""),
+            ("far", 6, Type::Double, OPT, ""),
+            ("camera_to_object", 7, Type::Message, OPT, ".activetouch.Pose"),
+            ("object_color", 8, Type::Float, REP, ""),
+            ("ambient", 9, Type::Float, OPT, ""),
+            ("lights_xyzi", 10, Type::Float, REP, ""),
+        ],
+    ),
+    (
+        "FingerTouch",
+        &[
+            ("finger", 1, Type::Uint32, OPT, ""),
+            ("finger_name", 2, Type::String, OPT, ""),
+            ("outcome", 3, Type::Enum, OPT, ".activetouch.Outcome"),
+            ("physics_contact", 4, Type::Bool, OPT, ""),
+            ("contact_pixels", 5, Type::Uint32, OPT, ""),
+            ("sensor_to_object", 6, Type::Message, OPT, ".activetouch.Pose"),
+        ],
+    ),
+    (
+        "GraspOutcome",
+        &[
+            ("object_id", 1, Type::Uint64, OPT, ""),
+            ("action", 2, Type::Uint32, OPT, ""),
+            ("placed", 3, Type::Bool, OPT, ""),
+            ("hit_point", 4, Type::Double, REP, ""),
+            ("hit_normal", 5, Type::Double, REP, ""),
+            ("hand_to_object", 6, Type::Message, OPT, ".activetouch.Pose"),
+            ("backoff_m", 7, Type::Double, OPT, ""),
+            ("joint_angles", 8, Type::Float, REP, ""),
+            ("fingers", 9, Type::Message, REP, ".activetouch.FingerTouch"),
+        ],
+    ),
+];
+
+const OUTCOMES: &[(&str, i32)] = &[
+    ("OUTCOME_UNSPECIFIED", 0),
+    ("TOUCH", 1),
+    ("NO_TOUCH", 2),
+    ("NO_INTERSECTION", 3),
+];
+
+/// The serialised `FileDescriptorSet` of `activetouch.proto`.
+pub fn file_descriptor_set() -> &'static [u8] {
+    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
+    BYTES.get_or_init(|| {
+        let message_type = MESSAGES
+            .iter()
+            .map(|(name, fields)| DescriptorProto {
+                name: Some(name.to_string()),
+                field: fields
+                    .iter()
+                    .map(|&(field, number, ty, label, type_name)| FieldDescriptorProto {
+                        name: Some(field.to_string()),
+                        number: Some(number),
+                        label: Some(label as i32),
+                        r#type: Some(ty as i32),
+                        type_name: (!type_name.is_empty()).then(|| type_name.to_string()),
+                        json_name: Some(field.to_string()),
+                        ..Default::default()
+                    })
+                    .collect(),
+                ..Default::default()
+            })
+            .collect();
+        let file = FileDescriptorProto {
+            name: Some("activetouch.proto".into()),
+            package: Some("activetouch".into()),
+            message_type,
+            enum_type: vec![EnumDescriptorProto {
+                name: Some("Outcome".into()),
+                value: OUTCOMES
+                    .iter()
+                    .map(|&(name, number)| EnumValueDescriptorProto {
+                        name: Some(name.into()),
+                        number: Some(number),
+                        ..Default::default()
+                    })
+                    .collect(),
+                ..Default::default()
+            }],
+            syntax: Some("proto3".into()),
+            ..Default::default()
+        };
+        FileDescriptorSet { file: vec![file] }.encode_to_vec()
+    })
+}
+
+/// Our messages as Foxglove `Encode` types, so the shard writer embeds
+/// their schema like Foxglove's.
+macro_rules! encode_as_protobuf {
+    ($($t:ident),*) => {$(
+        impl foxglove::Encode for $t {
+            type Error = prost::EncodeError;
+            fn get_schema() -> Option<foxglove::Schema> {
+                Some(foxglove::Schema {
+                    name: concat!("activetouch.", stringify!($t)).to_string(),
+                    encoding: "protobuf".to_string(),
+                    data: Cow::Borrowed(file_descriptor_set()),
+                })
+            }
+            fn get_message_encoding() -> String {
+                "protobuf".to_string()
+            }
+            fn encode(&self, buf: &mut impl bytes::BufMut) -> Result<(), Self::Error> {
+                Message::encode(self, buf)
+            }
+            fn encoded_len(&self) -> Option<usize> {
+                Some(Message::encoded_len(self))
+            }
+        }
+    )*};
+}
+
+encode_as_protobuf!(ObjectInfo, CameraModel, GraspOutcome);
+
+/// Pose conversions.
+impl Pose {
+    pub fn from_isometry(iso: &nalgebra::Isometry3<f32>) -> Self {
+        let (t, q) = (iso.translation.vector, iso.rotation);
+        Pose {
+            px: t.x as f64,
+            py: t.y as f64,
+            pz: t.z as f64,
+            qx: q.i as f64,
+            qy: q.j as f64,
+            qz: q.k as f64,
+            qw: q.w as f64,
+        }
+    }
+
+    pub fn to_isometry(&self) -> nalgebra::Isometry3<f32> {
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(self.px as f32, self.py as f32, self.pz as f32),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                self.qw as f32,
+                self.qx as f32,
+                self.qy as f32,
+                self.qz as f32,
+            )),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_descriptor_names_every_rust_field_with_its_tag() {
+        let set = FileDescriptorSet::decode(file_descriptor_set()).unwrap();
+        let file = &set.file[0];
+        assert_eq!(file.package(), "activetouch");
+        let names: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
+        assert_eq!(
+            names,
+            ["Pose", "ObjectInfo", "CameraModel", "FingerTouch", "GraspOutcome"]
+        );
+        // A message encoded by prost has exactly the tags the descriptor lists.
+        let g = GraspOutcome {
+            object_id: 7,
+            action: 3,
+            placed: true,
+            hit_point: vec![1.0, 2.0, 3.0],
+            hit_normal: vec![0.0, 0.0, 1.0],
+            hand_to_object: Some(Pose::default()),
+            backoff_m: 0.01,
+            joint_angles: vec![0.5; 16],
+            fingers: vec![FingerTouch {
+                finger: 1,
+                finger_name: "middle".into(),
+                outcome: Outcome::Touch as i32,
+                physics_contact: true,
+                contact_pixels: 10,
+                sensor_to_object: Some(Pose::default()),
+            }],
+        };
+        let bytes = g.encode_to_vec();
+        assert_eq!(GraspOutcome::decode(bytes.as_slice()).unwrap(), g);
+        let tags = top_level_tags(&bytes);
+        let described: Vec<u32> = file.message_type[4]
+            .field
+            .iter()
+            .map(|f| f.number() as u32)
+            .collect();
+        assert!(tags.iter().all(|t| described.contains(t)), "{tags:?}");
+        assert_eq!(tags.len(), 9);
+    }
+
+    /// The distinct field numbers at the top level of an encoded message.
+    fn top_level_tags(mut bytes: &[u8]) -> Vec<u32> {
+        let mut tags = Vec::new();
+        while !bytes.is_empty() {
+            let key = prost::encoding::decode_varint(&mut bytes).unwrap();
+            let (tag, wire) = ((key >> 3) as u32, key & 7);
+            match wire {
+                0 => {
+                    prost::encoding::decode_varint(&mut bytes).unwrap();
+                }
+                1 => bytes = &bytes[8..],
+                5 => bytes = &bytes[4..],
+                2 => {
+                    let len = prost::encoding::decode_varint(&mut bytes).unwrap() as usize;
+                    bytes = &bytes[len..];
+                }
+                _ => panic!("wire type {wire}"),
+            }
+            if !tags.contains(&tag) {
+                tags.push(tag);
+            }
+        }
+        tags
+    }
+}

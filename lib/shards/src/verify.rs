@@ -1,0 +1,162 @@
+//! `gen-dataset verify`: every shard against the manifest — size and
+//! SHA-256, the MCAP structure, message counts per topic, every message
+//! decoded with its schema, object ids inside the shard's range — and the
+//! manifest against itself (all shards present, splits disjoint and in
+//! range). Every problem is reported with its file and position; nothing
+//! stops at the first.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use foxglove::messages::{
+    CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate,
+};
+use prost::Message;
+
+use crate::layout::{Stage, key_of_time, shard_count, topic};
+use crate::manifest::{Manifest, ManifestError, file_sha256};
+use crate::reader::ShardReader;
+use crate::schema::{CameraModel, GraspOutcome, ObjectInfo};
+
+/// One problem found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Problem {
+    pub file: PathBuf,
+    /// Where in the file ("whole file", "message /x at 3000000000 ns", …).
+    pub position: String,
+    pub problem: String,
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}: {}", self.file.display(), self.position, self.problem)
+    }
+}
+
+/// What `verify` checked and found.
+#[derive(Debug, Default)]
+pub struct VerifyReport {
+    pub shards: usize,
+    pub messages: u64,
+    pub bytes: u64,
+    pub problems: Vec<Problem>,
+}
+
+/// Decodes `data` as the message type of `topic`.
+fn decode_as(topic_name: &str, data: &[u8]) -> Result<(), prost::DecodeError> {
+    match topic_name {
+        topic::OBJECT_INFO => ObjectInfo::decode(data).map(drop),
+        topic::OBJECT_MESH => SceneUpdate::decode(data).map(drop),
+        topic::GROUND_TRUTH => PointCloud::decode(data).map(drop),
+        topic::VISION_IMAGE => RawImage::decode(data).map(drop),
+        topic::VISION_CAMERA => CameraModel::decode(data).map(drop),
+        topic::VISION_CALIBRATION => CameraCalibration::decode(data).map(drop),
+        topic::GRASP_OUTCOME => GraspOutcome::decode(data).map(drop),
+        topic::TF => FrameTransforms::decode(data).map(drop),
+        t if t.ends_with("/image") => RawImage::decode(data).map(drop),
+        t if t.ends_with("/points") => PointCloud::decode(data).map(drop),
+        _ => Ok(()),
+    }
+}
+
+/// Verifies the dataset in `dir`. The error is only for an unreadable
+/// manifest; everything else is a [`Problem`] in the report.
+pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
+    let manifest = Manifest::load(dir)?;
+    let manifest_path = dir.join("manifest.json");
+    let mut report = VerifyReport::default();
+    let problem = |file: &Path, position: &str, text: String| Problem {
+        file: file.to_path_buf(),
+        position: position.to_string(),
+        problem: text,
+    };
+    let mut problems = Vec::new();
+    // The manifest itself.
+    let expected_shards = shard_count(manifest.objects, manifest.objects_per_shard);
+    let mut seen = HashSet::new();
+    for (name, ids) in &manifest.splits {
+        for &id in ids {
+            if id >= manifest.objects {
+                problems.push(problem(&manifest_path, "splits", format!("split {name} lists object {id}, beyond the {} objects", manifest.objects)));
+            }
+            if !seen.insert(id) {
+                problems.push(problem(&manifest_path, "splits", format!("object {id} is in more than one split")));
+            }
+        }
+    }
+    for (stage, shards) in &manifest.stages {
+        if Stage::from_name(stage).is_none() {
+            problems.push(problem(&manifest_path, "stages", format!("unknown stage {stage:?}")));
+        }
+        if shards.len() as u64 != expected_shards {
+            problems.push(problem(&manifest_path, "stages", format!("stage {stage} lists {} shards, the dataset has {expected_shards}", shards.len())));
+        }
+        for (k, entry) in shards.iter().enumerate() {
+            if entry.index != k as u64 {
+                problems.push(problem(&manifest_path, "stages", format!("stage {stage}: shard {k} is listed as index {}", entry.index)));
+            }
+            if entry.recipe_hash != manifest.recipe_hash {
+                problems.push(problem(&manifest_path, "stages", format!("stage {stage} shard {k} was made from recipe {}, the dataset's is {}", entry.recipe_hash, manifest.recipe_hash)));
+            }
+        }
+    }
+    // Every shard.
+    for (stage, shards) in &manifest.stages {
+        for entry in shards {
+            let path = dir.join(&entry.file);
+            report.shards += 1;
+            match file_sha256(&path) {
+                Err(e) => {
+                    problems.push(problem(&path, "whole file", e.problem));
+                    continue;
+                }
+                Ok((sha, bytes)) => {
+                    report.bytes += bytes;
+                    if bytes != entry.bytes {
+                        problems.push(problem(&path, "whole file", format!("{bytes} bytes, the manifest says {} (truncated or replaced)", entry.bytes)));
+                    }
+                    if sha != entry.sha256 {
+                        problems.push(problem(&path, "whole file", format!("SHA-256 {sha}, the manifest says {}", entry.sha256)));
+                    }
+                }
+            }
+            let reader = match ShardReader::open(&path) {
+                Ok(r) => r,
+                Err(e) => {
+                    problems.push(problem(&path, "MCAP structure", e.problem));
+                    continue;
+                }
+            };
+            let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+            for message in reader.messages() {
+                let m = match message {
+                    Ok(m) => m,
+                    Err(e) => {
+                        problems.push(problem(&path, "chunk", e.problem));
+                        break;
+                    }
+                };
+                report.messages += 1;
+                *counts.entry(m.topic.clone()).or_insert(0) += 1;
+                let position = format!("message {} at {} ns", m.topic, m.log_time);
+                if let Err(e) = decode_as(&m.topic, &m.data) {
+                    problems.push(problem(&path, &position, format!("does not decode: {e}")));
+                }
+                let (object, _) = key_of_time(m.log_time);
+                if !(entry.first_object..entry.end_object).contains(&object) {
+                    problems.push(problem(&path, &position, format!("object {object} is outside the shard's objects {}..{}", entry.first_object, entry.end_object)));
+                }
+            }
+            if counts != entry.messages {
+                for topic_name in counts.keys().chain(entry.messages.keys()).collect::<std::collections::BTreeSet<_>>() {
+                    let (found, listed) = (counts.get(topic_name).copied().unwrap_or(0), entry.messages.get(topic_name).copied().unwrap_or(0));
+                    if found != listed {
+                        problems.push(problem(&path, &format!("topic {topic_name}"), format!("{found} messages, the manifest says {listed} (stage {stage})")));
+                    }
+                }
+            }
+        }
+    }
+    report.problems = problems;
+    Ok(report)
+}
