@@ -29,9 +29,48 @@ pub struct Recipe {
     /// How objects are grouped into shard files.
     #[serde(default)]
     pub shards: ShardSettings,
-    /// Split sizes (objects per split).
-    #[serde(default)]
-    pub splits: SplitSizes,
+    /// Split sizes (objects per split); without the table, the paper's
+    /// proportions of the objects there are.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub splits: Option<SplitSizes>,
+}
+
+impl Recipe {
+    /// The split sizes for `objects` objects: the `[splits]` table, or the
+    /// paper's proportions (7700 : 7700 : 7700 : 2000 : 1000) rounded by
+    /// largest remainders.
+    pub fn split_sizes(&self, objects: u64) -> SplitSizes {
+        if let Some(s) = &self.splits {
+            return s.clone();
+        }
+        let paper = SplitSizes::default();
+        let total = paper.total();
+        let exact: Vec<(f64, u64)> = paper
+            .named()
+            .iter()
+            .map(|(_, n)| {
+                let share = *n as f64 * objects as f64 / total as f64;
+                (share, share.floor() as u64)
+            })
+            .collect();
+        let mut sizes: Vec<u64> = exact.iter().map(|e| e.1).collect();
+        let mut order: Vec<usize> = (0..5).collect();
+        order.sort_by(|&a, &b| {
+            let (ra, rb) = (exact[a].0 - exact[a].1 as f64, exact[b].0 - exact[b].1 as f64);
+            rb.total_cmp(&ra).then(a.cmp(&b))
+        });
+        let missing = objects - sizes.iter().sum::<u64>();
+        for &k in order.iter().take(missing as usize) {
+            sizes[k] += 1;
+        }
+        SplitSizes {
+            reconstruction_train: sizes[0],
+            autoencoder_train: sizes[1],
+            policy_train: sizes[2],
+            validation: sizes[3],
+            test: sizes[4],
+        }
+    }
 }
 
 /// How objects are grouped into shards.
@@ -160,14 +199,15 @@ pub fn load_recipe(path: &Path) -> Result<LoadedRecipe, RecipeError> {
         });
     }
     // Folder sources are checked against the files found, when generating.
-    if recipe.objects.source == activetouch_objects::SourceKind::Procedural
-        && recipe.splits.total() != recipe.objects.count as u64
+    if let Some(splits) = &recipe.splits
+        && recipe.objects.source == activetouch_objects::SourceKind::Procedural
+        && splits.total() != recipe.objects.count as u64
     {
         return Err(RecipeError::Invalid {
             path: path.to_path_buf(),
             message: format!(
                 "[splits] add up to {} objects but [objects] count is {}",
-                recipe.splits.total(),
+                splits.total(),
                 recipe.objects.count
             ),
         });

@@ -150,11 +150,12 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     let catalog = ObjectCatalog::new(&r.objects, r.seed, recipe.dir())
         .with_context(|| format!("recipe {}", recipe.path.display()))?;
     let objects = catalog.len() as u64;
-    if r.splits.total() != objects {
+    let sizes = r.split_sizes(objects);
+    if sizes.total() != objects {
         bail!(
             "recipe {}: [splits] add up to {} objects but the source has {objects}",
             recipe.path.display(),
-            r.splits.total()
+            sizes.total()
         );
     }
     let per_shard = r.shards.objects_per_shard;
@@ -166,7 +167,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
         objects,
         objects_per_shard: per_shard,
         num_shards: shard_count(objects, per_shard),
-        splits: assign_splits(r.seed, objects, &r.splits)
+        splits: assign_splits(r.seed, objects, &sizes)
             .into_iter()
             .map(String::from)
             .collect(),
