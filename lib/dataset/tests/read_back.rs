@@ -1,0 +1,132 @@
+//! A dataset written by `generate` reads back exactly what the pipeline
+//! computed: meshes, ground truth, vision images, grasp outcomes, touch
+//! images and local points, by random access, by streaming, and from two
+//! threads at once.
+
+use std::path::Path;
+
+use activetouch_dataset::recipe::Recipe;
+use activetouch_dataset::sensing::sense_grasps;
+use activetouch_dataset::stages::generate::{
+    GROUND_TRUTH_STREAM, GenerateOptions, ShardSelection, generate,
+};
+use activetouch_dataset::stages::preview::object_color;
+use activetouch_dataset::LoadedRecipe;
+use activetouch_geometry::MeshSource;
+use activetouch_geometry::rng::derive_seed_path;
+use activetouch_geometry::sample::sample_surface;
+use activetouch_objects::ObjectCatalog;
+use activetouch_rendering::renderer::DepthRenderer;
+use activetouch_rendering::vision::VisionSetup;
+use activetouch_shards::schema::Outcome;
+use activetouch_shards::{Dataset, Stage};
+use activetouch_simulation::actions::paper_actions;
+use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
+
+#[test]
+fn a_generated_dataset_reads_back_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = "name = \"rb\"\nseed = 11\n[objects]\ncount = 2\nground_truth_points = 800\n[shards]\nobjects_per_shard = 2\n[splits]\nreconstruction_train = 1\nautoencoder_train = 0\npolicy_train = 0\nvalidation = 0\ntest = 1\n";
+    let path = tmp.path().join("rb.toml");
+    std::fs::write(&path, text).unwrap();
+    let recipe: LoadedRecipe = activetouch_dataset::recipe::load_recipe(&path).unwrap();
+    let out = tmp.path().join("ds");
+    let report = generate(
+        &recipe,
+        &GenerateOptions {
+            out: out.clone(),
+            stages: Stage::ALL.to_vec(),
+            selection: ShardSelection::All,
+            allow_gpu: true,
+            progress: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(report.made.len(), 3);
+    check(&recipe.recipe, &out, recipe.dir());
+}
+
+fn check(r: &Recipe, out: &Path, dir: &Path) {
+    let dataset = Dataset::open(out).unwrap();
+    let catalog = ObjectCatalog::new(&r.objects, r.seed, dir).unwrap();
+    let renderer = DepthRenderer::new(true);
+    let hand = r.hand.load(dir).unwrap();
+    let mut all_touches = Vec::new();
+    for id in 0..2 {
+        let object = catalog.object(id).unwrap();
+        let read = dataset.object(id).unwrap();
+        assert_eq!(read.mesh, object.mesh);
+        let cloud = sample_surface(
+            &object.mesh,
+            800,
+            derive_seed_path(r.seed, &[GROUND_TRUTH_STREAM, id]),
+        );
+        assert_eq!(read.ground_truth, cloud);
+        let vision = dataset.vision(id).unwrap();
+        let image = renderer.vision(&object.mesh, &VisionSetup::default(), object_color(r.seed, id));
+        assert_eq!(vision.rgb, image.rgb);
+        assert_eq!(vision.camera.width, 256);
+
+        let mut world =
+            GraspWorld::new(&hand, &object.mesh, &MeshSource::generated("o"), &r.grasps).unwrap();
+        let mut records: Vec<_> = paper_actions().iter().map(|a| world.grasp(a)).collect();
+        let readings = sense_grasps(&renderer, &object.mesh, &mut records);
+        for (a, (record, touches)) in records.iter().zip(&readings).enumerate() {
+            let g = dataset.grasp(id, a).unwrap();
+            assert_eq!(g.placed, record.placement.is_some());
+            assert_eq!(g.joint_angles, record.joint_angles);
+            for f in 0..4 {
+                let t = dataset.touch(id, a, f).unwrap();
+                let expected = match record.fingers[f] {
+                    FingerOutcome::Touch => Outcome::Touch,
+                    FingerOutcome::NoTouch => Outcome::NoTouch,
+                    FingerOutcome::NoIntersection => Outcome::NoIntersection,
+                };
+                assert_eq!(t.outcome, expected);
+                assert_eq!(t.image, touches[f].image);
+                let points: Vec<[f32; 3]> =
+                    touches[f].local_points.iter().map(|p| [p.x, p.y, p.z]).collect();
+                assert_eq!(t.local_points, points);
+                assert_eq!(t.sensor_to_object.translation, record.sensor_poses[f].translation);
+                all_touches.push(t);
+            }
+        }
+    }
+    // Streaming over the splits gives the same records, in order.
+    let mut streamed = Vec::new();
+    for split in ["reconstruction_train", "test"] {
+        for id in dataset.split(split).unwrap() {
+            let from_stream: Vec<_> = dataset
+                .touches(split)
+                .unwrap()
+                .map(|t| t.unwrap())
+                .filter(|t| t.object_id == *id)
+                .collect();
+            assert_eq!(from_stream.len(), 200);
+            streamed.extend(from_stream);
+        }
+    }
+    streamed.sort_by_key(|t| (t.object_id, t.action, t.finger));
+    assert_eq!(streamed, all_touches);
+    // Two threads reading at once through one Dataset.
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..2)
+            .map(|k| {
+                let dataset = &dataset;
+                s.spawn(move || {
+                    (0..50)
+                        .map(|a| dataset.touch(k, a, 1).unwrap().image.len())
+                        .sum::<usize>()
+                })
+            })
+            .collect();
+        for h in handles {
+            assert_eq!(h.join().unwrap(), 50 * 121 * 121 * 3);
+        }
+    });
+    // Bad requests name the folder and the problem.
+    let e = dataset.touch(0, 50, 0).unwrap_err().to_string();
+    assert!(e.contains("actions are 0..50"), "{e}");
+    let e = dataset.split("train").unwrap_err().to_string();
+    assert!(e.contains("no split \"train\""), "{e}");
+}
