@@ -77,10 +77,16 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     let reference = tmp.path().join("reference");
     let out = generate(&recipe, &reference, &["--threads", "2"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("9 shards made") && stdout.contains("dataset ready"), "{stdout}");
+    assert!(
+        stdout.contains("9 shards made") && stdout.contains("dataset ready"),
+        "{stdout}"
+    );
     let expected = dataset_files(&reference);
     let names: Vec<&str> = expected.iter().map(|(n, _)| n.as_str()).collect();
-    assert!(names.contains(&"/manifest.json") && names.contains(&"grasps/shard-00002.mcap"), "{names:?}");
+    assert!(
+        names.contains(&"/manifest.json") && names.contains(&"grasps/shard-00002.mcap"),
+        "{names:?}"
+    );
 
     // Three workers of one thread each, then the merge.
     let split = tmp.path().join("split");
@@ -88,13 +94,28 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         let out = generate(
             &recipe,
             &split,
-            &["--threads", "1", "--shard-index", &i.to_string(), "--num-shards", "3"],
+            &[
+                "--threads",
+                "1",
+                "--shard-index",
+                &i.to_string(),
+                "--num-shards",
+                "3",
+            ],
         );
         assert!(String::from_utf8_lossy(&out.stdout).contains("gen-dataset manifest"));
     }
     let merged = gen_dataset().arg("manifest").arg(&split).output().unwrap();
-    assert!(merged.status.success(), "{}", String::from_utf8_lossy(&merged.stderr));
-    assert_eq!(dataset_files(&split), expected, "3 workers × 1 thread vs 1 process × 2 threads");
+    assert!(
+        merged.status.success(),
+        "{}",
+        String::from_utf8_lossy(&merged.stderr)
+    );
+    assert_eq!(
+        dataset_files(&split),
+        expected,
+        "3 workers × 1 thread vs 1 process × 2 threads"
+    );
 
     // Killed at several points, then rerun: the same dataset.
     let mut interrupted = 0;
@@ -117,21 +138,37 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         let out = generate(&recipe, &resumed, &["--threads", "2"]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(stdout.contains("dataset ready"), "{stdout}");
-        assert_eq!(dataset_files(&resumed), expected, "killed after {delay_ms} ms, then rerun");
+        assert_eq!(
+            dataset_files(&resumed),
+            expected,
+            "killed after {delay_ms} ms, then rerun"
+        );
     }
-    assert!(interrupted >= 2, "only {interrupted} of the kills interrupted the run");
+    assert!(
+        interrupted >= 2,
+        "only {interrupted} of the kills interrupted the run"
+    );
     // A rerun of a complete dataset keeps every shard.
     let again = generate(&recipe, &reference, &[]);
     assert!(
-        String::from_utf8_lossy(&again.stdout).contains("0 shards made (0 messages, 0.0 MB), 9 kept"),
+        String::from_utf8_lossy(&again.stdout)
+            .contains("0 shards made (0 messages, 0.0 MB), 9 kept"),
         "{}",
         String::from_utf8_lossy(&again.stdout)
     );
     assert_eq!(dataset_files(&reference), expected);
 
     // Verify passes; inspect prints and writes the object's files.
-    let verify = gen_dataset().arg("verify").arg(&reference).output().unwrap();
-    assert!(verify.status.success(), "{}", String::from_utf8_lossy(&verify.stdout));
+    let verify = gen_dataset()
+        .arg("verify")
+        .arg(&reference)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stdout)
+    );
     assert!(String::from_utf8_lossy(&verify.stdout).contains("no problems"));
     let inspect_dir = tmp.path().join("inspect");
     let inspect = gen_dataset()
@@ -142,10 +179,20 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&inspect.stdout);
-    assert!(inspect.status.success(), "{text}{}", String::from_utf8_lossy(&inspect.stderr));
-    assert!(text.contains("object 1:") && text.contains("action 49:"), "{text}");
+    assert!(
+        inspect.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&inspect.stderr)
+    );
+    assert!(
+        text.contains("object 1:") && text.contains("action 49:"),
+        "{text}"
+    );
     for f in ["vision.png", "touches.png", "mesh.ply", "ground_truth.ply"] {
-        assert!(inspect_dir.join(format!("object_00001_{f}")).exists(), "{f}");
+        assert!(
+            inspect_dir.join(format!("object_00001_{f}")).exists(),
+            "{f}"
+        );
     }
     let mesh = load_mesh(&inspect_dir.join("object_00001_mesh.ply")).unwrap();
     assert!(mesh.is_closed());
@@ -153,7 +200,10 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     assert!(String::from_utf8_lossy(&cloud[..200]).contains("element vertex 500"));
 
     // Another recipe into the same folder is refused, nothing touched.
-    let other = write_recipe(&tmp.path().join("other"), &TINY.replace("seed = 7", "seed = 8"));
+    let other = write_recipe(
+        &tmp.path().join("other"),
+        &TINY.replace("seed = 7", "seed = 8"),
+    );
     let refused = gen_dataset()
         .arg("--recipe")
         .arg(&other)
@@ -163,17 +213,17 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         .unwrap();
     assert!(!refused.status.success());
     let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(stderr.contains("holds a dataset of recipe") && stderr.contains("another --out"), "{stderr}");
+    assert!(
+        stderr.contains("holds a dataset of recipe") && stderr.contains("another --out"),
+        "{stderr}"
+    );
     assert_eq!(dataset_files(&reference), expected);
 }
 
 #[test]
 fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(
-        tmp.path(),
-        &TINY.replace("count = 3", "count = 2"),
-    );
+    let recipe = write_recipe(tmp.path(), &TINY.replace("count = 3", "count = 2"));
     let clean = tmp.path().join("clean");
     generate(&recipe, &clean, &["--stage", "objects"]);
     let copy = |name: &str| {
@@ -187,7 +237,11 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     };
     let verify = |dir: &Path| {
         let out = gen_dataset().arg("verify").arg(dir).output().unwrap();
-        assert!(!out.status.success(), "verify must fail on {}", dir.display());
+        assert!(
+            !out.status.success(),
+            "verify must fail on {}",
+            dir.display()
+        );
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     let shard = "objects/shard-00001.mcap";
@@ -197,7 +251,10 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     let bytes = std::fs::read(truncated.join(shard)).unwrap();
     std::fs::write(truncated.join(shard), &bytes[..bytes.len() * 2 / 3]).unwrap();
     let report = verify(&truncated);
-    assert!(report.contains(shard) && report.contains("truncated or replaced"), "{report}");
+    assert!(
+        report.contains(shard) && report.contains("truncated or replaced"),
+        "{report}"
+    );
     assert!(report.contains("MCAP structure"), "{report}");
     let dataset = activetouch_shards::Dataset::open(&truncated).unwrap();
     assert!(dataset.object(0).is_ok(), "the other shard still reads");
@@ -211,7 +268,10 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     bytes[at] ^= 0x40;
     std::fs::write(flipped.join(shard), &bytes).unwrap();
     let report = verify(&flipped);
-    assert!(report.contains(shard) && report.contains("SHA-256"), "{report}");
+    assert!(
+        report.contains(shard) && report.contains("SHA-256"),
+        "{report}"
+    );
     let e = activetouch_shards::Dataset::open(&flipped)
         .unwrap()
         .object(1)
@@ -228,7 +288,8 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     std::fs::write(&path, serde_json::to_string(&manifest).unwrap()).unwrap();
     let report = verify(&wrong);
     assert!(
-        report.contains("objects/shard-00000.mcap") && report.contains("topic /object/ground_truth")
+        report.contains("objects/shard-00000.mcap")
+            && report.contains("topic /object/ground_truth")
             && report.contains("1 messages, the manifest says 5"),
         "{report}"
     );
@@ -236,8 +297,16 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     std::fs::write(&path, "{").unwrap();
     let out = gen_dataset().arg("verify").arg(&wrong).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && stderr.contains("manifest.json") && stderr.contains("not a valid manifest"), "{stderr}");
-    let e = activetouch_shards::Dataset::open(&wrong).err().unwrap().to_string();
+    assert!(
+        !out.status.success()
+            && stderr.contains("manifest.json")
+            && stderr.contains("not a valid manifest"),
+        "{stderr}"
+    );
+    let e = activetouch_shards::Dataset::open(&wrong)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("manifest.json"), "{e}");
 }
 
@@ -267,20 +336,34 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
         .unwrap();
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "{stderr}");
-    assert!(stderr.contains("c_broken.off") && stderr.contains("line"), "{stderr}");
-    assert!(stderr.contains("d_open.obj") && stderr.contains("not closed"), "{stderr}");
+    assert!(
+        stderr.contains("c_broken.off") && stderr.contains("line"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("d_open.obj") && stderr.contains("not closed"),
+        "{stderr}"
+    );
     let dataset = activetouch_shards::Dataset::open(&out).unwrap();
     let manifest = dataset.manifest();
     // Ids follow the sorted paths: a_sphere 0, c_broken 1, d_open 2, nested/b_small 3.
     let skipped: Vec<u64> = manifest.skipped.iter().map(|s| s.id).collect();
     assert_eq!(skipped, [1, 2]);
-    assert_eq!(manifest.splits.values().map(|v| v.len()).sum::<usize>(), 2, "skipped objects are in no split");
+    assert_eq!(
+        manifest.splits.values().map(|v| v.len()).sum::<usize>(),
+        2,
+        "skipped objects are in no split"
+    );
     let sphere = dataset.object(0).unwrap().mesh;
     assert!(sphere.vertex_count() <= 500 && sphere.vertex_count() > 400);
     assert!(sphere.is_closed());
     assert!((sphere.aabb().unwrap().longest_side() - 0.5).abs() < 1e-5);
     let small = dataset.object(3).unwrap();
-    assert_eq!(small.mesh.vertex_count(), 42, "already within budget: kept as is");
+    assert_eq!(
+        small.mesh.vertex_count(),
+        42,
+        "already within budget: kept as is"
+    );
     assert!(small.info.source_file.ends_with("b_small.obj"));
     let e = dataset.object(1).unwrap_err().to_string();
     assert!(e.contains("skipped") && e.contains("c_broken.off"), "{e}");
@@ -293,11 +376,7 @@ fn a_bad_recipe_is_refused_with_the_file_and_the_field_named() {
         tmp.path(),
         "name = \"x\"\nseed = 1\n[objects]\nvertex_budgett = 3\n",
     );
-    let result = gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .output()
-        .unwrap();
+    let result = gen_dataset().arg("--recipe").arg(&recipe).output().unwrap();
     assert!(!result.status.success());
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(

@@ -210,7 +210,11 @@ fn run(cli: Cli) -> Result<()> {
                 }
             );
             if !report.problems.is_empty() {
-                bail!("{}: the dataset has {} problems", dir.display(), report.problems.len());
+                bail!(
+                    "{}: the dataset has {} problems",
+                    dir.display(),
+                    report.problems.len()
+                );
             }
         }
         Command::Inspect { dir, object, out } => {

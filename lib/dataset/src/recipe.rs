@@ -56,7 +56,10 @@ impl Recipe {
         let mut sizes: Vec<u64> = exact.iter().map(|e| e.1).collect();
         let mut order: Vec<usize> = (0..5).collect();
         order.sort_by(|&a, &b| {
-            let (ra, rb) = (exact[a].0 - exact[a].1 as f64, exact[b].0 - exact[b].1 as f64);
+            let (ra, rb) = (
+                exact[a].0 - exact[a].1 as f64,
+                exact[b].0 - exact[b].1 as f64,
+            );
             rb.total_cmp(&ra).then(a.cmp(&b))
         });
         let missing = objects - sizes.iter().sum::<u64>();

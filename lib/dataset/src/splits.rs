@@ -14,7 +14,11 @@ const SPLIT_STREAM: u64 = 0x73706c6974;
 
 /// Split name of every object id `0..objects` (sizes must add up to it).
 pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'static str> {
-    assert_eq!(sizes.total(), objects, "split sizes must add up to the objects");
+    assert_eq!(
+        sizes.total(),
+        objects,
+        "split sizes must add up to the objects"
+    );
     let mut ids: Vec<u64> = (0..objects).collect();
     let mut r = rng(derive_seed(seed, SPLIT_STREAM));
     // Fisher–Yates.
@@ -38,7 +42,10 @@ pub fn split_lists<S: AsRef<str>>(split: &[S], skipped: &[u64]) -> BTreeMap<Stri
     let mut lists: BTreeMap<String, Vec<u64>> = BTreeMap::new();
     for (id, name) in split.iter().enumerate() {
         if !skipped.contains(&(id as u64)) {
-            lists.entry(name.as_ref().to_string()).or_default().push(id as u64);
+            lists
+                .entry(name.as_ref().to_string())
+                .or_default()
+                .push(id as u64);
         }
     }
     lists
@@ -64,6 +71,12 @@ mod tests {
         assert_eq!(lists.values().map(|v| v.len()).sum::<usize>(), 14);
         assert_eq!(a, assign_splits(1, 14, &sizes));
         assert_ne!(a, assign_splits(2, 14, &sizes));
-        assert_eq!(split_lists(&a, &[0]).values().map(|v| v.len()).sum::<usize>(), 13);
+        assert_eq!(
+            split_lists(&a, &[0])
+                .values()
+                .map(|v| v.len())
+                .sum::<usize>(),
+            13
+        );
     }
 }

@@ -5,13 +5,13 @@
 
 use std::path::Path;
 
+use activetouch_dataset::LoadedRecipe;
 use activetouch_dataset::recipe::Recipe;
 use activetouch_dataset::sensing::sense_grasps;
 use activetouch_dataset::stages::generate::{
     GROUND_TRUTH_STREAM, GenerateOptions, ShardSelection, generate,
 };
 use activetouch_dataset::stages::preview::object_color;
-use activetouch_dataset::LoadedRecipe;
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::rng::derive_seed_path;
 use activetouch_geometry::sample::sample_surface;
@@ -63,7 +63,11 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
         );
         assert_eq!(read.ground_truth, cloud);
         let vision = dataset.vision(id).unwrap();
-        let image = renderer.vision(&object.mesh, &VisionSetup::default(), object_color(r.seed, id));
+        let image = renderer.vision(
+            &object.mesh,
+            &VisionSetup::default(),
+            object_color(r.seed, id),
+        );
         assert_eq!(vision.rgb, image.rgb);
         assert_eq!(vision.camera.width, 256);
 
@@ -84,10 +88,16 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
                 };
                 assert_eq!(t.outcome, expected);
                 assert_eq!(t.image, touches[f].image);
-                let points: Vec<[f32; 3]> =
-                    touches[f].local_points.iter().map(|p| [p.x, p.y, p.z]).collect();
+                let points: Vec<[f32; 3]> = touches[f]
+                    .local_points
+                    .iter()
+                    .map(|p| [p.x, p.y, p.z])
+                    .collect();
                 assert_eq!(t.local_points, points);
-                assert_eq!(t.sensor_to_object.translation, record.sensor_poses[f].translation);
+                assert_eq!(
+                    t.sensor_to_object.translation,
+                    record.sensor_poses[f].translation
+                );
                 all_touches.push(t);
             }
         }

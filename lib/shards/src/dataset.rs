@@ -267,7 +267,12 @@ impl Dataset {
     }
 
     /// One finger's touch in one grasp.
-    pub fn touch(&self, id: u64, action: usize, finger: usize) -> Result<TouchRecord, DatasetError> {
+    pub fn touch(
+        &self,
+        id: u64,
+        action: usize,
+        finger: usize,
+    ) -> Result<TouchRecord, DatasetError> {
         self.check_action(action, finger)?;
         let shard = self.shard(Stage::Grasps, id)?;
         let t = action_time_ns(id, action);
@@ -319,10 +324,12 @@ fn assemble_touch(
             ),
         })
     };
-    let f = outcome
-        .fingers
-        .get(finger)
-        .ok_or_else(|| fail(format!("the outcome lists {} fingers", outcome.fingers.len())))?;
+    let f = outcome.fingers.get(finger).ok_or_else(|| {
+        fail(format!(
+            "the outcome lists {} fingers",
+            outcome.fingers.len()
+        ))
+    })?;
     Ok(TouchRecord {
         object_id: outcome.object_id,
         action: outcome.action as usize,
@@ -383,7 +390,10 @@ fn stream_touches(
                 problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
             })))
         };
-        let Some(o) = outcome.as_ref().filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time) else {
+        let Some(o) = outcome
+            .as_ref()
+            .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
+        else {
             return missing("grasp outcome");
         };
         let Some(image) = pending[f].take() else {

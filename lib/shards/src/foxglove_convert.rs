@@ -141,7 +141,10 @@ pub fn mesh_of_scene(scene: &SceneUpdate) -> Result<TriMesh, String> {
         .and_then(|e| e.triangles.first())
         .ok_or("the scene has no triangle list")?;
     if list.indices.len() % 3 != 0 {
-        return Err(format!("{} indices: not whole triangles", list.indices.len()));
+        return Err(format!(
+            "{} indices: not whole triangles",
+            list.indices.len()
+        ));
     }
     let positions = list
         .points
@@ -193,7 +196,9 @@ pub fn points_of_cloud(cloud: &PointCloud) -> Result<Vec<[f32; 3]>, String> {
         .map(|f| (f.name.as_str(), f.offset, f.r#type))
         .collect();
     let f32_type = NumericType::Float32 as i32;
-    if cloud.point_stride != 12 || layout != [("x", 0, f32_type), ("y", 4, f32_type), ("z", 8, f32_type)] {
+    if cloud.point_stride != 12
+        || layout != [("x", 0, f32_type), ("y", 4, f32_type), ("z", 8, f32_type)]
+    {
         return Err(format!(
             "point cloud layout {layout:?} with stride {} is not float32 x, y, z",
             cloud.point_stride

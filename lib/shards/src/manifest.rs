@@ -200,7 +200,11 @@ pub fn file_sha256(path: &Path) -> Result<(String, u64), ManifestError> {
         bytes += n as u64;
     }
     Ok((
-        hasher.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+        hasher
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect(),
         bytes,
     ))
 }

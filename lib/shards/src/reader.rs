@@ -47,10 +47,17 @@ impl ShardReader {
         // SAFETY: shards are written once (temporary name, then renamed) and
         // never modified in place; a concurrent truncation is outside the
         // format's contract.
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| fail(format!("cannot map: {e}")))?;
+        let map =
+            unsafe { memmap2::Mmap::map(&file) }.map_err(|e| fail(format!("cannot map: {e}")))?;
         let summary = Summary::read(&map)
-            .map_err(|e| fail(format!("not a complete MCAP file ({e}); truncated or unfinished?")))?
-            .ok_or_else(|| fail("MCAP file without a summary section (unfinished write?)".into()))?;
+            .map_err(|e| {
+                fail(format!(
+                    "not a complete MCAP file ({e}); truncated or unfinished?"
+                ))
+            })?
+            .ok_or_else(|| {
+                fail("MCAP file without a summary section (unfinished write?)".into())
+            })?;
         let mut index = HashMap::new();
         let mut chunk_order: Vec<usize> = (0..summary.chunk_indexes.len()).collect();
         chunk_order.sort_by_key(|&c| summary.chunk_indexes[c].chunk_start_offset);

@@ -216,7 +216,13 @@ const MESSAGES: &[(&str, &[Field])] = &[
             ("height", 4, Type::Uint32, OPT, ""),
             ("near", 5, Type::Double, OPT, ""),
             ("far", 6, Type::Double, OPT, ""),
-            ("camera_to_object", 7, Type::Message, OPT, ".activetouch.Pose"),
+            (
+                "camera_to_object",
+                7,
+                Type::Message,
+                OPT,
+                ".activetouch.Pose",
+            ),
             ("object_color", 8, Type::Float, REP, ""),
             ("ambient", 9, Type::Float, OPT, ""),
             ("lights_xyzi", 10, Type::Float, REP, ""),
@@ -230,7 +236,13 @@ const MESSAGES: &[(&str, &[Field])] = &[
             ("outcome", 3, Type::Enum, OPT, ".activetouch.Outcome"),
             ("physics_contact", 4, Type::Bool, OPT, ""),
             ("contact_pixels", 5, Type::Uint32, OPT, ""),
-            ("sensor_to_object", 6, Type::Message, OPT, ".activetouch.Pose"),
+            (
+                "sensor_to_object",
+                6,
+                Type::Message,
+                OPT,
+                ".activetouch.Pose",
+            ),
         ],
     ),
     (
@@ -266,15 +278,17 @@ pub fn file_descriptor_set() -> &'static [u8] {
                 name: Some(name.to_string()),
                 field: fields
                     .iter()
-                    .map(|&(field, number, ty, label, type_name)| FieldDescriptorProto {
-                        name: Some(field.to_string()),
-                        number: Some(number),
-                        label: Some(label as i32),
-                        r#type: Some(ty as i32),
-                        type_name: (!type_name.is_empty()).then(|| type_name.to_string()),
-                        json_name: Some(field.to_string()),
-                        ..Default::default()
-                    })
+                    .map(
+                        |&(field, number, ty, label, type_name)| FieldDescriptorProto {
+                            name: Some(field.to_string()),
+                            number: Some(number),
+                            label: Some(label as i32),
+                            r#type: Some(ty as i32),
+                            type_name: (!type_name.is_empty()).then(|| type_name.to_string()),
+                            json_name: Some(field.to_string()),
+                            ..Default::default()
+                        },
+                    )
                     .collect(),
                 ..Default::default()
             })
@@ -370,7 +384,13 @@ mod tests {
         let names: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
         assert_eq!(
             names,
-            ["Pose", "ObjectInfo", "CameraModel", "FingerTouch", "GraspOutcome"]
+            [
+                "Pose",
+                "ObjectInfo",
+                "CameraModel",
+                "FingerTouch",
+                "GraspOutcome"
+            ]
         );
         // A message encoded by prost has exactly the tags the descriptor lists.
         let g = GraspOutcome {

@@ -8,9 +8,7 @@
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
-use foxglove::messages::{
-    CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate,
-};
+use foxglove::messages::{CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate};
 use prost::Message;
 
 use crate::layout::{Stage, key_of_time, shard_count, topic};
@@ -29,7 +27,13 @@ pub struct Problem {
 
 impl std::fmt::Display for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}: {}", self.file.display(), self.position, self.problem)
+        write!(
+            f,
+            "{}: {}: {}",
+            self.file.display(),
+            self.position,
+            self.problem
+        )
     }
 }
 
@@ -77,26 +81,62 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
     for (name, ids) in &manifest.splits {
         for &id in ids {
             if id >= manifest.objects {
-                problems.push(problem(&manifest_path, "splits", format!("split {name} lists object {id}, beyond the {} objects", manifest.objects)));
+                problems.push(problem(
+                    &manifest_path,
+                    "splits",
+                    format!(
+                        "split {name} lists object {id}, beyond the {} objects",
+                        manifest.objects
+                    ),
+                ));
             }
             if !seen.insert(id) {
-                problems.push(problem(&manifest_path, "splits", format!("object {id} is in more than one split")));
+                problems.push(problem(
+                    &manifest_path,
+                    "splits",
+                    format!("object {id} is in more than one split"),
+                ));
             }
         }
     }
     for (stage, shards) in &manifest.stages {
         if Stage::from_name(stage).is_none() {
-            problems.push(problem(&manifest_path, "stages", format!("unknown stage {stage:?}")));
+            problems.push(problem(
+                &manifest_path,
+                "stages",
+                format!("unknown stage {stage:?}"),
+            ));
         }
         if shards.len() as u64 != expected_shards {
-            problems.push(problem(&manifest_path, "stages", format!("stage {stage} lists {} shards, the dataset has {expected_shards}", shards.len())));
+            problems.push(problem(
+                &manifest_path,
+                "stages",
+                format!(
+                    "stage {stage} lists {} shards, the dataset has {expected_shards}",
+                    shards.len()
+                ),
+            ));
         }
         for (k, entry) in shards.iter().enumerate() {
             if entry.index != k as u64 {
-                problems.push(problem(&manifest_path, "stages", format!("stage {stage}: shard {k} is listed as index {}", entry.index)));
+                problems.push(problem(
+                    &manifest_path,
+                    "stages",
+                    format!(
+                        "stage {stage}: shard {k} is listed as index {}",
+                        entry.index
+                    ),
+                ));
             }
             if entry.recipe_hash != manifest.recipe_hash {
-                problems.push(problem(&manifest_path, "stages", format!("stage {stage} shard {k} was made from recipe {}, the dataset's is {}", entry.recipe_hash, manifest.recipe_hash)));
+                problems.push(problem(
+                    &manifest_path,
+                    "stages",
+                    format!(
+                        "stage {stage} shard {k} was made from recipe {}, the dataset's is {}",
+                        entry.recipe_hash, manifest.recipe_hash
+                    ),
+                ));
             }
         }
     }
@@ -113,10 +153,21 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
                 Ok((sha, bytes)) => {
                     report.bytes += bytes;
                     if bytes != entry.bytes {
-                        problems.push(problem(&path, "whole file", format!("{bytes} bytes, the manifest says {} (truncated or replaced)", entry.bytes)));
+                        problems.push(problem(
+                            &path,
+                            "whole file",
+                            format!(
+                                "{bytes} bytes, the manifest says {} (truncated or replaced)",
+                                entry.bytes
+                            ),
+                        ));
                     }
                     if sha != entry.sha256 {
-                        problems.push(problem(&path, "whole file", format!("SHA-256 {sha}, the manifest says {}", entry.sha256)));
+                        problems.push(problem(
+                            &path,
+                            "whole file",
+                            format!("SHA-256 {sha}, the manifest says {}", entry.sha256),
+                        ));
                     }
                 }
             }
@@ -144,14 +195,32 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
                 }
                 let (object, _) = key_of_time(m.log_time);
                 if !(entry.first_object..entry.end_object).contains(&object) {
-                    problems.push(problem(&path, &position, format!("object {object} is outside the shard's objects {}..{}", entry.first_object, entry.end_object)));
+                    problems.push(problem(
+                        &path,
+                        &position,
+                        format!(
+                            "object {object} is outside the shard's objects {}..{}",
+                            entry.first_object, entry.end_object
+                        ),
+                    ));
                 }
             }
             if counts != entry.messages {
-                for topic_name in counts.keys().chain(entry.messages.keys()).collect::<std::collections::BTreeSet<_>>() {
-                    let (found, listed) = (counts.get(topic_name).copied().unwrap_or(0), entry.messages.get(topic_name).copied().unwrap_or(0));
+                for topic_name in counts
+                    .keys()
+                    .chain(entry.messages.keys())
+                    .collect::<std::collections::BTreeSet<_>>()
+                {
+                    let (found, listed) = (
+                        counts.get(topic_name).copied().unwrap_or(0),
+                        entry.messages.get(topic_name).copied().unwrap_or(0),
+                    );
                     if found != listed {
-                        problems.push(problem(&path, &format!("topic {topic_name}"), format!("{found} messages, the manifest says {listed} (stage {stage})")));
+                        problems.push(problem(
+                            &path,
+                            &format!("topic {topic_name}"),
+                            format!("{found} messages, the manifest says {listed} (stage {stage})"),
+                        ));
                     }
                 }
             }

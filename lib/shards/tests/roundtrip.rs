@@ -11,9 +11,7 @@ use activetouch_shards::schema::{
     CameraModel, FingerTouch, GraspOutcome, ObjectInfo, Outcome, Pose,
 };
 use activetouch_shards::{McapFile, ShardReader};
-use foxglove::messages::{
-    CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate,
-};
+use foxglove::messages::{CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 #[test]
@@ -68,7 +66,11 @@ fn every_message_type_round_trips_through_a_shard() {
             .map(|f| FingerTouch {
                 finger: f,
                 finger_name: format!("f{f}"),
-                outcome: if f == 1 { Outcome::Touch } else { Outcome::NoTouch } as i32,
+                outcome: if f == 1 {
+                    Outcome::Touch
+                } else {
+                    Outcome::NoTouch
+                } as i32,
                 physics_contact: f < 2,
                 contact_pixels: f * 100,
                 sensor_to_object: Some(Pose::from_isometry(&pose)),
@@ -88,7 +90,8 @@ fn every_message_type_round_trips_through_a_shard() {
     file.write(topic::OBJECT_INFO, t0, &info).unwrap();
     file.write(topic::OBJECT_MESH, t0, &scene).unwrap();
     file.write(topic::VISION_CAMERA, t0, &camera).unwrap();
-    file.write(topic::VISION_CALIBRATION, t0, &calibration).unwrap();
+    file.write(topic::VISION_CALIBRATION, t0, &calibration)
+        .unwrap();
     file.write(topic::GRASP_OUTCOME, t1, &grasp).unwrap();
     file.write(topic::TF, t1, &tf).unwrap();
     file.write(&topic::touch_image(1), t1, &image).unwrap();
@@ -97,13 +100,23 @@ fn every_message_type_round_trips_through_a_shard() {
     file.finish().unwrap();
 
     let shard = ShardReader::open(&path).unwrap();
-    assert_eq!(shard.decode::<ObjectInfo>(topic::OBJECT_INFO, t0).unwrap(), info);
+    assert_eq!(
+        shard.decode::<ObjectInfo>(topic::OBJECT_INFO, t0).unwrap(),
+        info
+    );
     let read_scene: SceneUpdate = shard.decode(topic::OBJECT_MESH, t0).unwrap();
     assert_eq!(read_scene, scene);
     assert_eq!(mesh_of_scene(&read_scene).unwrap(), mesh);
-    assert_eq!(shard.decode::<CameraModel>(topic::VISION_CAMERA, t0).unwrap(), camera);
     assert_eq!(
-        shard.decode::<CameraCalibration>(topic::VISION_CALIBRATION, t0).unwrap(),
+        shard
+            .decode::<CameraModel>(topic::VISION_CAMERA, t0)
+            .unwrap(),
+        camera
+    );
+    assert_eq!(
+        shard
+            .decode::<CameraCalibration>(topic::VISION_CALIBRATION, t0)
+            .unwrap(),
         calibration
     );
     let read_grasp: GraspOutcome = shard.decode(topic::GRASP_OUTCOME, t1).unwrap();
@@ -116,7 +129,11 @@ fn every_message_type_round_trips_through_a_shard() {
     let read_image: RawImage = shard.decode(&topic::touch_image(1), t1).unwrap();
     assert_eq!(rgb8_of_image(&read_image).unwrap(), rgb);
     let read_cloud: PointCloud = shard.decode(&topic::touch_points(1), t1).unwrap();
-    assert_eq!(points_of_cloud(&read_cloud).unwrap(), points, "bit-exact points");
+    assert_eq!(
+        points_of_cloud(&read_cloud).unwrap(),
+        points,
+        "bit-exact points"
+    );
     // Absent keys are None; schemas carry their names.
     assert!(shard.raw(topic::OBJECT_INFO, t1).unwrap().is_none());
     assert_eq!(

@@ -28,8 +28,7 @@ use activetouch_objects::{ObjectCatalog, ObjectOrigin};
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::foxglove_convert::{
-    camera_calibration, color, frame_transform, mesh_of_scene, mesh_scene, point_cloud,
-    rgb8_image,
+    camera_calibration, color, frame_transform, mesh_of_scene, mesh_scene, point_cloud, rgb8_image,
 };
 use activetouch_shards::layout::{
     Stage, action_time_ns, frame, object_time_ns, shard_count, shard_file, shard_objects,
@@ -95,7 +94,10 @@ pub enum ShardSelection {
     All,
     /// Shards `i` with `i mod count == index` (a Slurm array task or a
     /// Kubernetes indexed job).
-    Worker { index: u64, count: u64 },
+    Worker {
+        index: u64,
+        count: u64,
+    },
 }
 
 impl ShardSelection {
@@ -331,8 +333,7 @@ fn write_shard(
 ) -> Result<ShardEntry> {
     let rel = shard_file(stage, index);
     let path = ctx.out.join(&rel);
-    let mut file =
-        McapFile::create_with_chunk_size(&path, ctx.recipe.recipe.shards.chunk_bytes)?;
+    let mut file = McapFile::create_with_chunk_size(&path, ctx.recipe.recipe.shards.chunk_bytes)?;
     let skipped = write(&mut file)?;
     let messages = file.counts().clone();
     file.finish()?;
@@ -517,7 +518,9 @@ fn shard_meshes(ctx: &Job, index: u64) -> Result<BTreeMap<u64, TriMesh>> {
 }
 
 fn renderer<'j>(ctx: &'j Job) -> &'j (DepthRenderer, String) {
-    ctx.renderer.as_ref().expect("the renderer is made for vision and grasps")
+    ctx.renderer
+        .as_ref()
+        .expect("the renderer is made for vision and grasps")
 }
 
 fn make_vision_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
@@ -674,8 +677,12 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                             fingers,
                         },
                     )?;
-                    let mut transforms =
-                        vec![frame_transform(frame::OBJECT, frame::HAND, &record.base_pose, t)];
+                    let mut transforms = vec![frame_transform(
+                        frame::OBJECT,
+                        frame::HAND,
+                        &record.base_pose,
+                        t,
+                    )];
                     for f in 0..4 {
                         transforms.push(frame_transform(
                             frame::OBJECT,

@@ -35,15 +35,27 @@ pub fn run(dir: &Path, id: u64, out: &Path) -> Result<InspectReport> {
     let dataset = Dataset::open(dir)?;
     let m = dataset.manifest();
     if id >= m.objects {
-        anyhow::bail!("{}: object {id} does not exist (the dataset has objects 0..{})", dir.display(), m.objects);
+        anyhow::bail!(
+            "{}: object {id} does not exist (the dataset has objects 0..{})",
+            dir.display(),
+            m.objects
+        );
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut text = String::new();
     let mut files = Vec::new();
     let info = dataset.object_info(id)?;
-    writeln!(text, "object {id}: {} (split {})", info.description, info.split)?;
+    writeln!(
+        text,
+        "object {id}: {} (split {})",
+        info.description, info.split
+    )?;
     if !info.skipped_reason.is_empty() {
-        writeln!(text, "  skipped when the dataset was made: {}", info.skipped_reason)?;
+        writeln!(
+            text,
+            "  skipped when the dataset was made: {}",
+            info.skipped_reason
+        )?;
         return Ok(InspectReport { text, files });
     }
     let object = dataset.object(id)?;
@@ -86,7 +98,10 @@ pub fn run(dir: &Path, id: u64, out: &Path) -> Result<InspectReport> {
     }
 
     if m.stages.contains_key(Stage::Grasps.name()) {
-        writeln!(text, "  grasps (T touch, . no touch, x no intersection; index middle ring thumb):")?;
+        writeln!(
+            text,
+            "  grasps (T touch, . no touch, x no intersection; index middle ring thumb):"
+        )?;
         let mut images = Vec::new();
         let mut points = Vec::new();
         let mut touches = [0usize; 4];

@@ -1,0 +1,49 @@
+//! The official Python `mcap` reader with `mcap-protobuf-support` opens a
+//! generated dataset and decodes every message from the embedded schemas
+//! (tests/python/read_dataset.py). Runs when `ACTIVETOUCH_PYTHON` names a
+//! Python with those packages (CI sets it up in a venv, see .ci/run); skips
+//! with a message otherwise.
+
+use std::process::Command;
+
+#[test]
+fn python_mcap_reads_a_generated_dataset() {
+    let Some(python) = std::env::var_os("ACTIVETOUCH_PYTHON") else {
+        eprintln!(
+            "skipped: set ACTIVETOUCH_PYTHON to a python with mcap and mcap-protobuf-support"
+        );
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = tmp.path().join("py.toml");
+    std::fs::write(
+        &recipe,
+        "name = \"py\"\nseed = 3\n[objects]\ncount = 2\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("ds");
+    let made = Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .arg("--recipe")
+        .arg(&recipe)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/read_dataset.py");
+    let read = Command::new(python).arg(script).arg(&out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&read.stdout);
+    assert!(
+        read.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    assert!(
+        stdout.contains("activetouch.GraspOutcome 100") && stdout.contains("foxglove.RawImage 402"),
+        "{stdout}"
+    );
+}
