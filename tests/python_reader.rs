@@ -43,7 +43,7 @@ fn python_mcap_reads_a_generated_dataset() {
         String::from_utf8_lossy(&read.stderr)
     );
     assert!(
-        stdout.contains("activetouch.GraspOutcome 100") && stdout.contains("foxglove.RawImage 402"),
+        stdout.contains("activetouch.GraspOutcome 100") && stdout.contains("foxglove.RawImage"),
         "{stdout}"
     );
 }

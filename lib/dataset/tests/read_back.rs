@@ -79,7 +79,7 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
             let g = dataset.grasp(id, a).unwrap();
             assert_eq!(g.placed, record.placement.is_some());
             assert_eq!(g.joint_angles, record.joint_angles);
-            for f in 0..4 {
+            for (f, touch) in touches.iter().enumerate() {
                 let t = dataset.touch(id, a, f).unwrap();
                 let expected = match record.fingers[f] {
                     FingerOutcome::Touch => Outcome::Touch,
@@ -87,7 +87,7 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
                     FingerOutcome::NoIntersection => Outcome::NoIntersection,
                 };
                 assert_eq!(t.outcome, expected);
-                assert_eq!(t.image, touches[f].image);
+                assert_eq!(t.image, touch.image);
                 let points: Vec<[f32; 3]> = touches[f]
                     .local_points
                     .iter()

@@ -78,6 +78,7 @@ pub struct Dataset {
     /// Per stage (in `Stage::ALL` order), per shard: opened on first use.
     shards: Vec<Vec<OnceLock<Result<ShardReader, ReadError>>>>,
     check_hashes: bool,
+    no_contact: OnceLock<std::sync::Arc<Vec<u8>>>,
 }
 
 impl Dataset {
@@ -108,6 +109,7 @@ impl Dataset {
             manifest,
             shards,
             check_hashes,
+            no_contact: OnceLock::new(),
         })
     }
 
@@ -277,9 +279,40 @@ impl Dataset {
         let shard = self.shard(Stage::Grasps, id)?;
         let t = action_time_ns(id, action);
         let outcome: GraspOutcome = shard.decode(topic::GRASP_OUTCOME, t)?;
+        let touched = outcome
+            .fingers
+            .get(finger)
+            .is_some_and(|f| f.outcome() == Outcome::Touch);
+        if !touched {
+            let no_contact = self.no_contact_image(id)?;
+            return assemble_touch(shard, &outcome, finger, None, &no_contact);
+        }
         let image: RawImage = shard.decode(&topic::touch_image(finger), t)?;
         let cloud: PointCloud = shard.decode(&topic::touch_points(finger), t)?;
-        assemble_touch(shard, &outcome, finger, &image, &cloud)
+        assemble_touch(shard, &outcome, finger, Some((&image, &cloud)), &[])
+    }
+
+    /// The no-contact touch image stored once in the grasps shard of
+    /// `object` (every finger without a touch has it).
+    pub fn no_contact_image(&self, object: u64) -> Result<std::sync::Arc<Vec<u8>>, DatasetError> {
+        if let Some(image) = self.no_contact.get() {
+            return Ok(image.clone());
+        }
+        let shard = self.shard(Stage::Grasps, object)?;
+        let entry = self
+            .manifest
+            .shard_of(Stage::Grasps, object)
+            .expect("the shard exists");
+        let image: RawImage =
+            shard.decode(topic::NO_CONTACT_IMAGE, object_time_ns(entry.first_object))?;
+        let rgb = rgb8_of_image(&image).map_err(|p| ReadError {
+            path: shard.path().to_path_buf(),
+            problem: format!("no-contact image: {p}"),
+        })?;
+        Ok(self
+            .no_contact
+            .get_or_init(|| std::sync::Arc::new(rgb))
+            .clone())
     }
 
     /// Every touch of the objects of split `name` (object, action, finger
@@ -298,9 +331,14 @@ impl Dataset {
         let wanted: std::collections::HashSet<u64> = ids.into_iter().collect();
         Ok(shards.into_iter().flat_map(move |s| {
             let first = s * self.manifest.objects_per_shard;
-            match self.shard(Stage::Grasps, first) {
-                Ok(shard) => Box::new(stream_touches(shard, wanted.clone()))
-                    as Box<dyn Iterator<Item = Result<TouchRecord, DatasetError>>>,
+            let shard = self
+                .shard(Stage::Grasps, first)
+                .and_then(|shard| Ok((shard, self.no_contact_image(first)?)));
+            match shard {
+                Ok((shard, no_contact)) => {
+                    Box::new(stream_touches(shard, wanted.clone(), no_contact))
+                        as Box<dyn Iterator<Item = Result<TouchRecord, DatasetError>>>
+                }
                 Err(e) => Box::new(std::iter::once(Err(e))),
             }
         }))
@@ -308,12 +346,14 @@ impl Dataset {
 }
 
 /// One finger's record from its messages.
+/// A finger's record from its outcome and, for a touch, its image and
+/// points (other fingers have the constant no-contact image, no points).
 fn assemble_touch(
     shard: &ShardReader,
     outcome: &GraspOutcome,
     finger: usize,
-    image: &RawImage,
-    cloud: &PointCloud,
+    touch: Option<(&RawImage, &PointCloud)>,
+    no_contact: &[u8],
 ) -> Result<TouchRecord, DatasetError> {
     let fail = |p: String| {
         DatasetError::Read(ReadError {
@@ -330,13 +370,27 @@ fn assemble_touch(
             outcome.fingers.len()
         ))
     })?;
+    let (image, local_points) = match touch {
+        Some((image, cloud)) => (
+            rgb8_of_image(image).map_err(fail)?,
+            points_of_cloud(cloud).map_err(fail)?,
+        ),
+        None => (no_contact.to_vec(), Vec::new()),
+    };
+    if touch.is_some() != (f.outcome() == Outcome::Touch) {
+        return Err(fail(format!(
+            "outcome {:?} with{} touch messages",
+            f.outcome(),
+            if touch.is_some() { "" } else { "out" }
+        )));
+    }
     Ok(TouchRecord {
         object_id: outcome.object_id,
         action: outcome.action as usize,
         finger,
         outcome: f.outcome(),
-        image: rgb8_of_image(image).map_err(fail)?,
-        local_points: points_of_cloud(cloud).map_err(fail)?,
+        image,
+        local_points,
         sensor_to_object: f.sensor_to_object.unwrap_or_default().to_isometry(),
     })
 }
@@ -345,60 +399,80 @@ fn assemble_touch(
 fn stream_touches(
     shard: &ShardReader,
     wanted: std::collections::HashSet<u64>,
+    no_contact: std::sync::Arc<Vec<u8>>,
 ) -> impl Iterator<Item = Result<TouchRecord, DatasetError>> + '_ {
     let images: Vec<String> = (0..4).map(topic::touch_image).collect();
     let points: Vec<String> = (0..4).map(topic::touch_points).collect();
     let mut outcome: Option<GraspOutcome> = None;
     let mut pending: [Option<RawImage>; 4] = Default::default();
-    shard.messages().filter_map(move |m| {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => return Some(Err(e.into())),
-        };
-        let (object, action) = key_of_time(m.log_time);
-        if action.is_none() || !wanted.contains(&object) {
-            return None;
-        }
-        let bad = |what: &str, e: prost::DecodeError| {
-            Some(Err(DatasetError::Read(ReadError {
-                path: shard.path().to_path_buf(),
-                problem: format!("{what} at {} ns does not decode: {e}", m.log_time),
-            })))
-        };
-        if m.topic == topic::GRASP_OUTCOME {
-            match GraspOutcome::decode(m.data.as_slice()) {
-                Ok(o) => outcome = Some(o),
-                Err(e) => return bad(&m.topic, e),
+    shard
+        .messages()
+        .filter_map(move |m| {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => return Some(vec![Err(e.into())]),
+            };
+            let (object, action) = key_of_time(m.log_time);
+            if action.is_none() || !wanted.contains(&object) {
+                return None;
             }
-            return None;
-        }
-        if let Some(f) = images.iter().position(|t| *t == m.topic) {
-            match RawImage::decode(m.data.as_slice()) {
-                Ok(i) => pending[f] = Some(i),
-                Err(e) => return bad(&m.topic, e),
+            let bad = |what: &str, e: prost::DecodeError| {
+                Some(vec![Err(DatasetError::Read(ReadError {
+                    path: shard.path().to_path_buf(),
+                    problem: format!("{what} at {} ns does not decode: {e}", m.log_time),
+                }))])
+            };
+            if m.topic == topic::GRASP_OUTCOME {
+                let o = match GraspOutcome::decode(m.data.as_slice()) {
+                    Ok(o) => o,
+                    Err(e) => return bad(&m.topic, e),
+                };
+                // Fingers without a touch are complete with the outcome alone.
+                let records: Vec<_> = (0..4)
+                    .filter(|&f| {
+                        o.fingers
+                            .get(f)
+                            .is_some_and(|x| x.outcome() != Outcome::Touch)
+                    })
+                    .map(|f| assemble_touch(shard, &o, f, None, &no_contact))
+                    .collect();
+                outcome = Some(o);
+                return Some(records);
             }
-            return None;
-        }
-        let f = points.iter().position(|t| *t == m.topic)?;
-        let cloud = match PointCloud::decode(m.data.as_slice()) {
-            Ok(c) => c,
-            Err(e) => return bad(&m.topic, e),
-        };
-        let missing = |what: &str| {
-            Some(Err(DatasetError::Read(ReadError {
-                path: shard.path().to_path_buf(),
-                problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
-            })))
-        };
-        let Some(o) = outcome
-            .as_ref()
-            .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
-        else {
-            return missing("grasp outcome");
-        };
-        let Some(image) = pending[f].take() else {
-            return missing("image");
-        };
-        Some(assemble_touch(shard, o, f, &image, &cloud))
-    })
+            if let Some(f) = images.iter().position(|t| *t == m.topic) {
+                match RawImage::decode(m.data.as_slice()) {
+                    Ok(i) => pending[f] = Some(i),
+                    Err(e) => return bad(&m.topic, e),
+                }
+                return None;
+            }
+            let f = points.iter().position(|t| *t == m.topic)?;
+            let cloud = match PointCloud::decode(m.data.as_slice()) {
+                Ok(c) => c,
+                Err(e) => return bad(&m.topic, e),
+            };
+            let missing = |what: &str| {
+                Some(vec![Err(DatasetError::Read(ReadError {
+                    path: shard.path().to_path_buf(),
+                    problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
+                }))])
+            };
+            let Some(o) = outcome
+                .as_ref()
+                .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
+            else {
+                return missing("grasp outcome");
+            };
+            let Some(image) = pending[f].take() else {
+                return missing("image");
+            };
+            Some(vec![assemble_touch(
+                shard,
+                o,
+                f,
+                Some((&image, &cloud)),
+                &[],
+            )])
+        })
+        .flatten()
 }

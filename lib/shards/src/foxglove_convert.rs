@@ -140,7 +140,7 @@ pub fn mesh_of_scene(scene: &SceneUpdate) -> Result<TriMesh, String> {
         .first()
         .and_then(|e| e.triangles.first())
         .ok_or("the scene has no triangle list")?;
-    if list.indices.len() % 3 != 0 {
+    if !list.indices.len().is_multiple_of(3) {
         return Err(format!(
             "{} indices: not whole triangles",
             list.indices.len()
@@ -204,7 +204,7 @@ pub fn points_of_cloud(cloud: &PointCloud) -> Result<Vec<[f32; 3]>, String> {
             cloud.point_stride
         ));
     }
-    if cloud.data.len() % 12 != 0 {
+    if !cloud.data.len().is_multiple_of(12) {
         return Err(format!("{} data bytes: not whole points", cloud.data.len()));
     }
     Ok(cloud

@@ -55,6 +55,9 @@ pub mod topic {
     pub const VISION_CALIBRATION: &str = "/vision/calibration";
     pub const GRASP_OUTCOME: &str = "/grasp/outcome";
     pub const TF: &str = "/tf";
+    /// Once per grasps shard (at its first object's time): the touch image
+    /// of every finger without a touch.
+    pub const NO_CONTACT_IMAGE: &str = "/touch/no_contact/image";
 
     /// `/touch/<finger>/image`: the 121 × 121 touch image.
     pub fn touch_image(finger: usize) -> String {

@@ -26,6 +26,7 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_objects::{ObjectCatalog, ObjectOrigin};
 use activetouch_rendering::renderer::DepthRenderer;
+use activetouch_rendering::touch::no_contact_image;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::foxglove_convert::{
     camera_calibration, color, frame_transform, mesh_of_scene, mesh_scene, point_cloud, rgb8_image,
@@ -625,6 +626,12 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
     let settings = &ctx.recipe.recipe.grasps;
     let actions = paper_actions();
     write_shard(ctx, Stage::Grasps, index, Some(name.clone()), |file| {
+        let t0 = object_time_ns(a);
+        file.write(
+            topic::NO_CONTACT_IMAGE,
+            t0,
+            &rgb8_image(&no_contact_image(121, 121), 121, 121, frame::OBJECT, t0),
+        )?;
         in_batches(
             a,
             b,
@@ -692,7 +699,13 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                         ));
                     }
                     file.write(topic::TF, t, &FrameTransforms { transforms })?;
+                    // Touches only: a finger without contact has the
+                    // constant no-contact image and no points, which the
+                    // reader supplies from the outcome (FORMAT.md).
                     for (f, touch) in touches.iter().enumerate() {
+                        if !touch.touch {
+                            continue;
+                        }
                         file.write(
                             &topic::touch_image(f),
                             t,

@@ -108,11 +108,11 @@ pub fn run(dir: &Path, id: u64, out: &Path) -> Result<InspectReport> {
         for action in 0..50 {
             let g = dataset.grasp(id, action)?;
             let mut row = String::new();
-            for f in 0..4 {
+            for (f, count) in touches.iter_mut().enumerate() {
                 let t = dataset.touch(id, action, f)?;
                 row.push(outcome_letter(t.outcome));
                 if t.outcome == Outcome::Touch {
-                    touches[f] += 1;
+                    *count += 1;
                 }
                 points.extend_from_slice(&t.local_points);
                 images.push(RgbImage {
