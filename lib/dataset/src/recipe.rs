@@ -82,8 +82,11 @@ impl Recipe {
 pub struct ShardSettings {
     /// Consecutive objects per shard file (every stage uses the same ranges).
     pub objects_per_shard: u64,
-    /// Target chunk size before compression (bytes): a random read
-    /// decompresses at most one chunk.
+    /// Target chunk size before compression (bytes): a chunk closes once
+    /// it holds more. 1 (the default) puts every message in its own zstd
+    /// chunk, so a random read decompresses exactly the message it wants
+    /// (measured: 10k random touches/s on one core vs 1.9k with 128 KiB
+    /// chunks, for 1% more bytes).
     pub chunk_bytes: u64,
 }
 
@@ -91,7 +94,7 @@ impl Default for ShardSettings {
     fn default() -> Self {
         Self {
             objects_per_shard: 100,
-            chunk_bytes: 128 * 1024,
+            chunk_bytes: 1,
         }
     }
 }

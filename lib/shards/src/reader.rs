@@ -62,6 +62,10 @@ impl ShardReader {
         let mut chunk_order: Vec<usize> = (0..summary.chunk_indexes.len()).collect();
         chunk_order.sort_by_key(|&c| summary.chunk_indexes[c].chunk_start_offset);
         for (c, chunk) in summary.chunk_indexes.iter().enumerate() {
+            // A chunk may hold only schema and channel records.
+            if chunk.message_index_offsets.is_empty() {
+                continue;
+            }
             let entries = summary.read_message_indexes(&map, chunk).map_err(|e| {
                 fail(format!(
                     "chunk at byte {}: bad message index ({e})",
