@@ -23,7 +23,10 @@ fn run(recipe_text: &str, dir: &Path, name: &str) -> f64 {
     std::fs::write(&path, recipe_text).unwrap();
     let recipe = load_recipe(&path).unwrap();
     let out = dir.join(name);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let start = Instant::now();
     let report = pool
         .install(|| {
@@ -123,7 +126,11 @@ fn main() {
     // `cargo bench` passes --bench; nothing else to parse.
     let tmp = tempfile::tempdir().unwrap();
     let recipe = std::env::var("ACTIVETOUCH_BENCH_RECIPE").unwrap_or_else(|_| {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../datasets/quickstart.toml").to_string()
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../datasets/quickstart.toml"
+        )
+        .to_string()
     });
     let quickstart = std::fs::read_to_string(recipe).unwrap();
     run(&quickstart, tmp.path(), "quickstart");

@@ -252,6 +252,27 @@ mod tests {
     }
 
     #[test]
+    fn splits_default_to_the_papers_proportions() {
+        let r = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("x.toml")).unwrap();
+        assert_eq!(r.split_sizes(26_100), SplitSizes::default());
+        for n in [1u64, 3, 40, 199, 1000] {
+            assert_eq!(r.split_sizes(n).total(), n);
+        }
+        let s = r.split_sizes(40);
+        assert_eq!((s.reconstruction_train, s.validation, s.test), (12, 3, 1));
+        let e =
+            load_recipe_text("name = \"x\"\nseed = 1\n[objects]\ncount = 5\n[splits]\ntest = 4\n");
+        assert!(e.contains("[splits] add up to"), "{e}");
+    }
+
+    fn load_recipe_text(text: &str) -> String {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.toml");
+        std::fs::write(&path, text).unwrap();
+        load_recipe(&path).unwrap_err().to_string()
+    }
+
+    #[test]
     fn the_hash_ignores_formatting_but_not_values() {
         let a = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("a")).unwrap();
         let b = Recipe::parse(

@@ -316,6 +316,48 @@ pub fn file_descriptor_set() -> &'static [u8] {
     })
 }
 
+/// The schema as `.proto` text (what `datasets/activetouch.proto` holds;
+/// a test keeps the two equal).
+pub fn proto_text() -> String {
+    let scalar = |t: Type| match t {
+        Type::Double => "double",
+        Type::Float => "float",
+        Type::Uint64 => "uint64",
+        Type::Uint32 => "uint32",
+        Type::Bool => "bool",
+        Type::String => "string",
+        _ => unreachable!("only these scalars are used"),
+    };
+    let mut text = String::from(
+        "// activetouch's own messages, embedded in every shard as a FileDescriptorSet.\n\
+         // Generated from lib/shards/src/schema.rs; see datasets/FORMAT.md for the meaning\n\
+         // of every field.\nsyntax = \"proto3\";\n\npackage activetouch;\n\nenum Outcome {\n",
+    );
+    for (name, number) in OUTCOMES {
+        text.push_str(&format!("  {name} = {number};\n"));
+    }
+    text.push_str("}\n");
+    for (message, fields) in MESSAGES {
+        text.push_str(&format!("\nmessage {message} {{\n"));
+        for &(field, number, ty, label, type_name) in fields.iter() {
+            let ty = match ty {
+                Type::Message | Type::Enum => {
+                    type_name.trim_start_matches(".activetouch.").to_string()
+                }
+                t => scalar(t).to_string(),
+            };
+            let repeated = if label == Label::Repeated {
+                "repeated "
+            } else {
+                ""
+            };
+            text.push_str(&format!("  {repeated}{ty} {field} = {number};\n"));
+        }
+        text.push_str("}\n");
+    }
+    text
+}
+
 /// Our messages as Foxglove `Encode` types, so the shard writer embeds
 /// their schema like Foxglove's.
 macro_rules! encode_as_protobuf {
@@ -421,6 +463,23 @@ mod tests {
             .collect();
         assert!(tags.iter().all(|t| described.contains(t)), "{tags:?}");
         assert_eq!(tags.len(), 9);
+    }
+
+    #[test]
+    fn the_proto_file_in_datasets_is_the_embedded_schema() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../datasets/activetouch.proto"
+        );
+        let text = proto_text();
+        if std::env::var_os("ACTIVETOUCH_WRITE_PROTO").is_some() {
+            std::fs::write(path, &text).unwrap();
+        }
+        assert_eq!(
+            std::fs::read_to_string(path).unwrap(),
+            text,
+            "datasets/activetouch.proto is stale: rerun with ACTIVETOUCH_WRITE_PROTO=1"
+        );
     }
 
     /// The distinct field numbers at the top level of an encoded message.
