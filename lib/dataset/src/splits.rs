@@ -37,9 +37,15 @@ pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'stati
     split
 }
 
-/// Split name → sorted object ids, leaving out `skipped` ids.
+/// Split name → sorted object ids (all five splits, empty or not),
+/// leaving out `skipped` ids.
 pub fn split_lists<S: AsRef<str>>(split: &[S], skipped: &[u64]) -> BTreeMap<String, Vec<u64>> {
-    let mut lists: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    // Every split is listed, empty ones included.
+    let mut lists: BTreeMap<String, Vec<u64>> = SplitSizes::default()
+        .named()
+        .iter()
+        .map(|(name, _)| (name.to_string(), Vec::new()))
+        .collect();
     for (id, name) in split.iter().enumerate() {
         if !skipped.contains(&(id as u64)) {
             lists

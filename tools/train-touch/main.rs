@@ -1,0 +1,112 @@
+//! `train-touch`: trains the touch CNN (appendix C.1) from a dataset's
+//! shards into a run folder; `--grid` runs the appendix's grid search.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use activetouch_learning::touch_train::{TouchConfig, train};
+use anyhow::Result;
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(
+    name = "train-touch",
+    version,
+    about = "Train the touch CNN from dataset shards"
+)]
+struct Cli {
+    /// The config (TOML); every field defaults to the appendix's value.
+    /// Presets: assets/configs/touch_quickstart.toml, touch_paper.toml.
+    #[arg(long)]
+    config: PathBuf,
+    /// The dataset folder [default: the config's `dataset`].
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Run folder [default: runs/touch].
+    #[arg(long, default_value = "runs/touch")]
+    out: PathBuf,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// "cpu" or "wgpu" [default: the config's].
+    #[arg(long)]
+    device: Option<String>,
+    /// Run every combination of the config's [grid] (one run folder each
+    /// under --out) and report the best by validation loss.
+    #[arg(long)]
+    grid: bool,
+    /// Worker threads [default: all cores].
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()?;
+    }
+    let mut config = TouchConfig::load(&cli.config)?;
+    if let Some(d) = cli.dataset {
+        config.dataset = d;
+    }
+    if let Some(d) = cli.device {
+        config.device = d;
+    }
+    let log = |line: &str| eprintln!("train-touch: {line}");
+    if !cli.grid {
+        let report = train(&config, &cli.out, cli.resume, &log)?;
+        println!(
+            "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
+            report.epochs_done,
+            report.best_validation_loss,
+            report.best_epoch,
+            report
+                .test_loss
+                .map_or("n/a".into(), |t| format!("{t:.4e}")),
+            cli.out.display()
+        );
+        return Ok(());
+    }
+    let mut results = Vec::new();
+    for &lr in &config.grid.learning_rate {
+        for &batch in &config.grid.batch_size {
+            let mut c = config.clone();
+            c.learning_rate = lr;
+            c.batch_size = batch;
+            let dir = cli.out.join(format!("lr{lr:e}_batch{batch}"));
+            log(&format!("grid run {}", dir.display()));
+            let report = train(&c, &dir, cli.resume, &log)?;
+            results.push((report.best_validation_loss, dir));
+        }
+    }
+    results.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut summary = String::from("validation_loss\trun\n");
+    for (loss, dir) in &results {
+        summary.push_str(&format!("{loss:.6e}\t{}\n", dir.display()));
+    }
+    std::fs::create_dir_all(&cli.out)?;
+    std::fs::write(cli.out.join("grid.tsv"), &summary)?;
+    let (best_loss, best) = &results[0];
+    let link = cli.out.join("best");
+    let _ = std::fs::remove_file(&link);
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(best.file_name().unwrap(), &link)?;
+    println!(
+        "train-touch: grid of {} runs; best {} (validation {best_loss:.4e}); {}",
+        results.len(),
+        best.display(),
+        cli.out.join("grid.tsv").display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train-touch: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
