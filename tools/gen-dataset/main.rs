@@ -78,6 +78,20 @@ enum Command {
         /// The dataset folder.
         dir: PathBuf,
     },
+    /// Adds the touch-charts stage: the trained touch CNN's chart of every
+    /// touch (25 vertices, object frame) and each finger's status.
+    TouchCharts {
+        /// The dataset folder.
+        dir: PathBuf,
+        /// The train-touch run folder (its best.safetensors is used).
+        #[arg(long)]
+        touch_model: PathBuf,
+        /// This worker's index, with --num-shards (as for generation).
+        #[arg(long, requires = "num_shards")]
+        shard_index: Option<u64>,
+        #[arg(long, requires = "shard_index")]
+        num_shards: Option<u64>,
+    },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
     Inspect {
@@ -139,7 +153,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
         StageArg::Objects => vec![Stage::Objects],
         StageArg::Vision => vec![Stage::Vision],
         StageArg::Grasps => vec![Stage::Grasps],
-        StageArg::All => Stage::ALL.to_vec(),
+        StageArg::All => Stage::RECIPE.to_vec(),
     };
     let selection = match (args.shard_index, args.num_shards) {
         (Some(index), Some(count)) => {
@@ -216,6 +230,33 @@ fn run(cli: Cli) -> Result<()> {
                     report.problems.len()
                 );
             }
+        }
+        Command::TouchCharts {
+            dir,
+            touch_model,
+            shard_index,
+            num_shards,
+        } => {
+            let selection = match (shard_index, num_shards) {
+                (Some(index), Some(count)) if index < count => {
+                    ShardSelection::Worker { index, count }
+                }
+                (Some(index), Some(count)) => {
+                    bail!("--shard-index {index} must be below --num-shards {count}")
+                }
+                _ => ShardSelection::All,
+            };
+            let report = stages::touch_charts::run(&dir, &touch_model, selection, 1)?;
+            println!(
+                "touch-charts: {} shards made ({} charts), {} kept{}",
+                report.made,
+                report.charts,
+                report.kept,
+                report
+                    .manifest
+                    .map(|p| format!("; {}", p.display()))
+                    .unwrap_or_default()
+            );
         }
         Command::Inspect { dir, object, out } => {
             let out = out.unwrap_or_else(|| dir.join("inspect"));

@@ -34,7 +34,7 @@ fn run(recipe_text: &str, dir: &Path, name: &str) -> f64 {
                 &recipe,
                 &GenerateOptions {
                     out: out.clone(),
-                    stages: Stage::ALL.to_vec(),
+                    stages: Stage::RECIPE.to_vec(),
                     selection: ShardSelection::All,
                     allow_gpu: true,
                     progress: false,

@@ -35,7 +35,7 @@ fn a_generated_dataset_reads_back_exactly() {
         &recipe,
         &GenerateOptions {
             out: out.clone(),
-            stages: Stage::ALL.to_vec(),
+            stages: Stage::RECIPE.to_vec(),
             selection: ShardSelection::All,
             allow_gpu: true,
             progress: false,

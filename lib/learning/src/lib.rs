@@ -12,3 +12,5 @@ pub mod plot;
 pub mod run;
 pub mod touch_cnn;
 pub mod touch_train;
+
+pub use burn;

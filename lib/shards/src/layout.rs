@@ -23,10 +23,20 @@ pub enum Stage {
     Objects,
     Vision,
     Grasps,
+    /// The touch CNN's chart of every touch (made with a trained model).
+    TouchCharts,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 3] = [Stage::Objects, Stage::Vision, Stage::Grasps];
+    /// Every stage, in the order data flows.
+    pub const ALL: [Stage; 4] = [
+        Stage::Objects,
+        Stage::Vision,
+        Stage::Grasps,
+        Stage::TouchCharts,
+    ];
+    /// The stages made from the recipe alone (`gen-dataset --stage all`).
+    pub const RECIPE: [Stage; 3] = [Stage::Objects, Stage::Vision, Stage::Grasps];
 
     /// The stage's folder and its name in the manifest.
     pub fn name(self) -> &'static str {
@@ -34,6 +44,7 @@ impl Stage {
             Stage::Objects => "objects",
             Stage::Vision => "vision",
             Stage::Grasps => "grasps",
+            Stage::TouchCharts => "touch_charts",
         }
     }
 
@@ -54,6 +65,8 @@ pub mod topic {
     pub const VISION_CAMERA: &str = "/vision/camera";
     pub const VISION_CALIBRATION: &str = "/vision/calibration";
     pub const GRASP_OUTCOME: &str = "/grasp/outcome";
+    /// Per action: the predicted touch chart of each finger.
+    pub const TOUCH_CHARTS: &str = "/touch_charts";
     pub const TF: &str = "/tf";
     /// Once per grasps shard (at its first object's time): the touch image
     /// of every finger without a touch.

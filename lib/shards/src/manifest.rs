@@ -40,6 +40,10 @@ pub struct ShardEntry {
     /// renderers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub renderer: Option<String>,
+    /// The model a stage's data came from (touch charts: the touch CNN's
+    /// weights file and its SHA-256).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
     /// Objects of the range that could not be made (objects stage).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub skipped: Vec<SkippedObject>,

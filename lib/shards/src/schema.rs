@@ -169,6 +169,29 @@ pub struct GraspOutcome {
     pub fingers: Vec<FingerTouch>,
 }
 
+/// One finger's predicted touch chart.
+#[derive(Clone, PartialEq, Message)]
+pub struct TouchChart {
+    #[prost(uint32, tag = "1")]
+    pub finger: u32,
+    #[prost(enumeration = "Outcome", tag = "2")]
+    pub outcome: i32,
+    /// 25 × (x, y, z), object frame, metres; empty unless a touch.
+    #[prost(float, repeated, tag = "3")]
+    pub vertices: Vec<f32>,
+}
+
+/// The predicted charts of one action's four fingers (`/touch_charts`).
+#[derive(Clone, PartialEq, Message)]
+pub struct TouchCharts {
+    #[prost(uint64, tag = "1")]
+    pub object_id: u64,
+    #[prost(uint32, tag = "2")]
+    pub action: u32,
+    #[prost(message, repeated, tag = "3")]
+    pub charts: Vec<TouchChart>,
+}
+
 /// (name, number, type, label, type name) of one field.
 type Field = (&'static str, i32, Type, Label, &'static str);
 
@@ -257,6 +280,22 @@ const MESSAGES: &[(&str, &[Field])] = &[
             ("backoff_m", 7, Type::Double, OPT, ""),
             ("joint_angles", 8, Type::Float, REP, ""),
             ("fingers", 9, Type::Message, REP, ".activetouch.FingerTouch"),
+        ],
+    ),
+    (
+        "TouchChart",
+        &[
+            ("finger", 1, Type::Uint32, OPT, ""),
+            ("outcome", 2, Type::Enum, OPT, ".activetouch.Outcome"),
+            ("vertices", 3, Type::Float, REP, ""),
+        ],
+    ),
+    (
+        "TouchCharts",
+        &[
+            ("object_id", 1, Type::Uint64, OPT, ""),
+            ("action", 2, Type::Uint32, OPT, ""),
+            ("charts", 3, Type::Message, REP, ".activetouch.TouchChart"),
         ],
     ),
 ];
@@ -384,7 +423,7 @@ macro_rules! encode_as_protobuf {
     )*};
 }
 
-encode_as_protobuf!(ObjectInfo, CameraModel, GraspOutcome);
+encode_as_protobuf!(ObjectInfo, CameraModel, GraspOutcome, TouchCharts);
 
 /// Pose conversions.
 impl Pose {

@@ -102,7 +102,7 @@ pub enum ShardSelection {
 }
 
 impl ShardSelection {
-    fn includes(self, shard: u64) -> bool {
+    pub fn includes(self, shard: u64) -> bool {
         match self {
             ShardSelection::All => true,
             ShardSelection::Worker { index, count } => shard % count == index,
@@ -236,6 +236,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
                 Stage::Objects => make_objects_shard(&ctx, shard)?,
                 Stage::Vision => make_vision_shard(&ctx, shard)?,
                 Stage::Grasps => make_grasps_shard(&ctx, shard)?,
+                Stage::TouchCharts => bail!("touch charts are made by `gen-dataset touch-charts`"),
             };
             made.push(entry);
         }
@@ -282,7 +283,7 @@ fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
     Ok(())
 }
 
-enum Completeness {
+pub(crate) enum Completeness {
     Complete,
     Partial,
     Absent,
@@ -291,7 +292,23 @@ enum Completeness {
 /// Whether shard `index` of `stage` is complete: its sidecar names this
 /// recipe and the file's size and SHA-256 match it. Anything else (a
 /// temporary file, a file without sidecar, a mismatch) is removed.
-fn check_complete(out: &Path, stage: Stage, index: u64, recipe_hash: &str) -> Result<Completeness> {
+pub(crate) fn check_complete(
+    out: &Path,
+    stage: Stage,
+    index: u64,
+    recipe_hash: &str,
+) -> Result<Completeness> {
+    check_complete_with(out, stage, index, recipe_hash, None)
+}
+
+/// As [`check_complete`], also requiring the sidecar's `model` when given.
+pub(crate) fn check_complete_with(
+    out: &Path,
+    stage: Stage,
+    index: u64,
+    recipe_hash: &str,
+    model: Option<&str>,
+) -> Result<Completeness> {
     let file = out.join(shard_file(stage, index));
     let sidecar = out.join(sidecar_file(stage, index));
     let tmp = file.with_extension("mcap.tmp");
@@ -303,6 +320,7 @@ fn check_complete(out: &Path, stage: Stage, index: u64, recipe_hash: &str) -> Re
     if sidecar.exists() && file.exists() {
         if let Ok(entry) = load_sidecar(&sidecar)
             && entry.recipe_hash == recipe_hash
+            && (model.is_none() || entry.model.as_deref() == model)
             && file_sha256(&file)? == (entry.sha256.clone(), entry.bytes)
         {
             return Ok(Completeness::Complete);
@@ -352,6 +370,7 @@ fn write_shard(
         sha256,
         recipe_hash: ctx.plan.recipe_hash.clone(),
         renderer,
+        model: None,
         skipped,
     };
     let text = serde_json::to_string_pretty(&entry).expect("an entry serialises");

@@ -4,3 +4,4 @@ pub mod generate;
 pub mod grasp_viewer;
 pub mod inspect;
 pub mod preview;
+pub mod touch_charts;

@@ -1,0 +1,206 @@
+//! train-touch on generated shards: the loss falls, a resumed run equals an
+//! uninterrupted one, bad checkpoints are refused; then the touch-charts
+//! stage adds the predicted chart of every touch to the dataset.
+
+use std::path::Path;
+
+use activetouch_dataset::recipe::load_recipe;
+use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
+use activetouch_learning::burn::module::Module;
+use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_learning::touch_cnn::TouchCnn;
+use activetouch_learning::touch_train::{TouchConfig, load_weights, train_until};
+use activetouch_shards::Stage;
+
+fn tiny_dataset(dir: &Path) -> std::path::PathBuf {
+    let recipe = dir.join("tiny.toml");
+    std::fs::write(
+        &recipe,
+        "name = \"tiny\"\nseed = 4\n[objects]\ncount = 3\nground_truth_points = 300\n[shards]\nobjects_per_shard = 3\n[splits]\nreconstruction_train = 2\nautoencoder_train = 0\npolicy_train = 0\nvalidation = 1\ntest = 0\n",
+    )
+    .unwrap();
+    let out = dir.join("ds");
+    generate(
+        &load_recipe(&recipe).unwrap(),
+        &GenerateOptions {
+            out: out.clone(),
+            stages: Stage::RECIPE.to_vec(),
+            selection: ShardSelection::All,
+            allow_gpu: true,
+            progress: false,
+        },
+    )
+    .unwrap();
+    out
+}
+
+fn metrics(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = TouchConfig {
+        dataset: tiny_dataset(tmp.path()),
+        learning_rate: 1e-3,
+        epochs: 3,
+        batch_size: 8,
+        patience: 3,
+        chart_points: 200,
+        ground_truth_points: 200,
+        max_train_touches: 16,
+        max_validation_touches: 8,
+        seed: 1,
+        ..Default::default()
+    };
+    let quiet = |_: &str| {};
+    let whole = tmp.path().join("whole");
+    let report = train_until(&config, &whole, false, &quiet, None).unwrap();
+    assert_eq!(report.epochs_done, 3);
+    let m = metrics(&whole);
+    let first = m[0]["validation_loss"].as_f64().unwrap();
+    let last = m[2]["validation_loss"].as_f64().unwrap();
+    assert!(last < first, "validation loss {first} → {last}");
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "curves.png",
+        "best.safetensors",
+        "checkpoint/model.bpk",
+        "report.json",
+    ] {
+        assert!(whole.join(f).exists(), "{f}");
+    }
+
+    // Stopped after epoch 1 (as a kill after its checkpoint), then resumed.
+    let resumed = tmp.path().join("resumed");
+    train_until(&config, &resumed, false, &quiet, Some(1)).unwrap();
+    let refused = train_until(&config, &resumed, false, &quiet, None)
+        .unwrap_err()
+        .to_string();
+    assert!(refused.contains("--resume"), "{refused}");
+    train_until(&config, &resumed, true, &quiet, None).unwrap();
+    let strip = |m: Vec<serde_json::Value>| -> Vec<(f64, f64)> {
+        m.iter()
+            .map(|e| {
+                (
+                    e["train_loss"].as_f64().unwrap(),
+                    e["validation_loss"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(strip(metrics(&resumed)), strip(metrics(&whole)));
+    // The best weights are the same: equal outputs on the same input.
+    let device = Device::flex();
+    let input: Tensor<4> = Tensor::from_data(
+        TensorData::new(
+            (0..3 * 121 * 121)
+                .map(|i| (i % 97) as f32 / 97.0)
+                .collect::<Vec<_>>(),
+            [1, 3, 121, 121],
+        ),
+        &device,
+    );
+    let out = |run: &Path| -> Vec<f32> {
+        load_weights(TouchCnn::new(&device), &run.join("best.safetensors"))
+            .unwrap()
+            .forward(input.clone())
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap()
+    };
+    assert_eq!(out(&resumed), out(&whole));
+
+    // A checkpoint of another shape is refused, naming the file.
+    let other = tmp.path().join("other.safetensors");
+    let linear = activetouch_learning::burn::nn::LinearConfig::new(3, 4).init(&device);
+    {
+        use activetouch_learning::burn::store::{ModuleSnapshot, SafetensorsStore};
+        let mut store = SafetensorsStore::from_file(&other);
+        linear.save_into(&mut store).unwrap();
+    }
+    let e = load_weights(TouchCnn::new(&device), &other)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("other.safetensors") && e.contains("not a touch CNN checkpoint"),
+        "{e}"
+    );
+    let e = load_weights(TouchCnn::new(&device), &tmp.path().join("none.safetensors"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no such checkpoint"), "{e}");
+
+    // The touch-charts stage: a chart for every touch, in the object frame,
+    // next to its touch's local points; a rerun keeps the shard.
+    let charts = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .arg("touch-charts")
+        .arg(&config.dataset)
+        .arg("--touch-model")
+        .arg(&whole)
+        .output()
+        .unwrap();
+    assert!(
+        charts.status.success(),
+        "{}",
+        String::from_utf8_lossy(&charts.stderr)
+    );
+    let dataset = activetouch_shards::Dataset::open(&config.dataset).unwrap();
+    assert!(dataset.manifest().stages.contains_key("touch_charts"));
+    let entry = &dataset.manifest().stages["touch_charts"][0];
+    assert!(entry.model.as_deref().unwrap().contains("best.safetensors"));
+    assert_eq!(entry.messages["/touch_charts"], 150);
+    let shard = dataset.shard(Stage::TouchCharts, 0).unwrap();
+    let mut checked = 0;
+    for object in 0..3u64 {
+        for action in 0..50 {
+            let c: activetouch_shards::schema::TouchCharts = shard
+                .decode(
+                    "/touch_charts",
+                    activetouch_shards::layout::action_time_ns(object, action),
+                )
+                .unwrap();
+            for chart in &c.charts {
+                let t = dataset
+                    .touch(object, action, chart.finger as usize)
+                    .unwrap();
+                if chart.outcome() == activetouch_shards::schema::Outcome::Touch {
+                    assert_eq!(chart.vertices.len(), 75);
+                    // The chart's centre lies within a few centimetres of its touch.
+                    let centre = &chart.vertices[36..39];
+                    let near = t
+                        .local_points
+                        .iter()
+                        .map(|p| {
+                            (0..3)
+                                .map(|k| (p[k] - centre[k]).powi(2))
+                                .sum::<f32>()
+                                .sqrt()
+                        })
+                        .fold(f32::INFINITY, f32::min);
+                    assert!(near < 0.05, "chart centre {near} m from its touch");
+                    checked += 1;
+                } else {
+                    assert!(chart.vertices.is_empty());
+                }
+            }
+        }
+    }
+    assert!(checked > 0);
+    let verify = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .arg("verify")
+        .arg(&config.dataset)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stdout)
+    );
+}
