@@ -6,7 +6,6 @@ use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
-use activetouch_learning::burn::module::Module;
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
 use activetouch_learning::touch_cnn::TouchCnn;
 use activetouch_learning::touch_train::{TouchConfig, load_weights, train_until};

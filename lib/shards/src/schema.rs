@@ -470,7 +470,9 @@ mod tests {
                 "ObjectInfo",
                 "CameraModel",
                 "FingerTouch",
-                "GraspOutcome"
+                "GraspOutcome",
+                "TouchChart",
+                "TouchCharts"
             ]
         );
         // A message encoded by prost has exactly the tags the descriptor lists.
