@@ -52,6 +52,7 @@ pub fn loss_curves(path: &Path, title: &str, metrics: &[EpochMetrics]) -> Result
         .configure_mesh()
         .x_desc("epoch")
         .y_desc("loss")
+        .y_label_formatter(&|v| format!("{v:.1e}"))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| err(&e))?;
