@@ -136,6 +136,17 @@ enum Command {
     },
 }
 
+/// The shards of worker `--shard-index` of `--num-shards`, or all.
+fn selection(index: Option<u64>, count: Option<u64>) -> Result<ShardSelection> {
+    match (index, count) {
+        (Some(index), Some(count)) if index < count => Ok(ShardSelection::Worker { index, count }),
+        (Some(index), Some(count)) => {
+            bail!("--shard-index {index} must be below --num-shards {count}")
+        }
+        _ => Ok(ShardSelection::All),
+    }
+}
+
 fn generate(args: GenerateArgs) -> Result<()> {
     let Some(recipe_path) = args.recipe else {
         bail!("give --recipe R to make a dataset, or a subcommand (see --help)");
@@ -155,15 +166,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
         StageArg::Grasps => vec![Stage::Grasps],
         StageArg::All => Stage::RECIPE.to_vec(),
     };
-    let selection = match (args.shard_index, args.num_shards) {
-        (Some(index), Some(count)) => {
-            if count == 0 || index >= count {
-                bail!("--shard-index {index} must be below --num-shards {count}");
-            }
-            ShardSelection::Worker { index, count }
-        }
-        _ => ShardSelection::All,
-    };
+    let selection = selection(args.shard_index, args.num_shards)?;
     let options = GenerateOptions {
         out: out.clone(),
         stages,
@@ -237,15 +240,7 @@ fn run(cli: Cli) -> Result<()> {
             shard_index,
             num_shards,
         } => {
-            let selection = match (shard_index, num_shards) {
-                (Some(index), Some(count)) if index < count => {
-                    ShardSelection::Worker { index, count }
-                }
-                (Some(index), Some(count)) => {
-                    bail!("--shard-index {index} must be below --num-shards {count}")
-                }
-                _ => ShardSelection::All,
-            };
+            let selection = selection(shard_index, num_shards)?;
             let report = stages::touch_charts::run(&dir, &touch_model, selection, 1)?;
             println!(
                 "touch-charts: {} shards made ({} charts), {} kept{}",

@@ -5,7 +5,7 @@ use activetouch_dataset::recipe::load_recipe;
 use activetouch_geometry::MeshSource;
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
-use activetouch_rendering::touch::SENSING_CAMERA;
+use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
 use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::GraspWorld;
 
@@ -32,7 +32,7 @@ fn main() -> anyhow::Result<()> {
             let depths = renderer.depths(&o.mesh, &SENSING_CAMERA, &g.sensor_poses);
             for f in 0..4 {
                 let d = &depths[f].depth;
-                let contact = d.iter().filter(|&&v| v > 0.0 && v < 0.025).count();
+                let contact = d.iter().filter(|&&v| in_contact(v, MAX_DEPTH)).count();
                 let p = g.physics_contact[f];
                 physics[f] += p as usize;
                 sensor[f] += (contact > 0) as usize;

@@ -4,8 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use activetouch_geometry::rng::{derive_seed, rng};
-use rand::RngExt;
+use activetouch_geometry::rng::{derive_seed, rng, shuffle};
 
 use crate::recipe::SplitSizes;
 
@@ -20,12 +19,7 @@ pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'stati
         "split sizes must add up to the objects"
     );
     let mut ids: Vec<u64> = (0..objects).collect();
-    let mut r = rng(derive_seed(seed, SPLIT_STREAM));
-    // Fisher–Yates.
-    for i in (1..ids.len()).rev() {
-        let j = r.random_range(0..=i);
-        ids.swap(i, j);
-    }
+    shuffle(&mut ids, &mut rng(derive_seed(seed, SPLIT_STREAM)));
     let mut split = vec![""; objects as usize];
     let mut at = 0usize;
     for (name, size) in sizes.named() {

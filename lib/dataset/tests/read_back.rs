@@ -105,16 +105,20 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
     // Streaming over the splits gives the same records, in order.
     let mut streamed = Vec::new();
     for split in ["reconstruction_train", "test"] {
-        for id in dataset.split(split).unwrap() {
-            let from_stream: Vec<_> = dataset
-                .touches(split)
-                .unwrap()
-                .map(|t| t.unwrap())
-                .filter(|t| t.object_id == *id)
-                .collect();
-            assert_eq!(from_stream.len(), 200);
-            streamed.extend(from_stream);
+        let ids = dataset.split(split).unwrap().to_vec();
+        let from_stream: Vec<_> = dataset
+            .touches(split)
+            .unwrap()
+            .map(|t| t.unwrap())
+            .collect();
+        for id in &ids {
+            assert_eq!(
+                from_stream.iter().filter(|t| t.object_id == *id).count(),
+                200
+            );
         }
+        assert!(from_stream.iter().all(|t| ids.contains(&t.object_id)));
+        streamed.extend(from_stream);
     }
     streamed.sort_by_key(|t| (t.object_id, t.action, t.finger));
     assert_eq!(streamed, all_touches);

@@ -30,6 +30,16 @@ pub fn rng(seed: u64) -> Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 
+/// Shuffles `items` in place with `rng` (Fisher–Yates, from the back: the
+/// same draws give the same order on every machine).
+pub fn shuffle<T>(items: &mut [T], rng: &mut Rng) {
+    use rand::RngExt;
+    for i in (1..items.len()).rev() {
+        let j = rng.random_range(0..=i);
+        items.swap(i, j);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

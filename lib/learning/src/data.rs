@@ -7,9 +7,9 @@
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 
-use activetouch_geometry::rng::{derive_seed_path, rng};
-use activetouch_shards::Dataset;
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_shards::schema::Outcome;
+use activetouch_shards::{Dataset, TouchRecord};
 use anyhow::{Context, Result};
 use rand::RngExt;
 use rayon::prelude::*;
@@ -77,6 +77,26 @@ impl TouchBatch {
     }
 }
 
+/// What the touch CNN reads of a touch: the image as [3, 121, 121]
+/// channels-first pixel/255, and the sensor → object rotation (row-major)
+/// and translation (metres).
+pub fn network_inputs(t: &TouchRecord) -> (Vec<f32>, [f32; 9], [f32; 3]) {
+    let n = 121 * 121;
+    let mut image = vec![0.0f32; 3 * n];
+    for (p, rgb) in t.image.chunks_exact(3).enumerate() {
+        for (c, &v) in rgb.iter().enumerate() {
+            image[c * n + p] = v as f32 / 255.0;
+        }
+    }
+    let m = t.sensor_to_object.rotation.to_rotation_matrix();
+    let mut rotation = [0.0f32; 9];
+    for (k, r) in rotation.iter_mut().enumerate() {
+        *r = m[(k / 3, k % 3)];
+    }
+    let v = t.sensor_to_object.translation.vector;
+    (image, rotation, [v.x, v.y, v.z])
+}
+
 /// One touch's image, rotation, translation and points, flat.
 type Example = (Vec<f32>, [f32; 9], [f32; 3], Vec<f32>);
 
@@ -101,27 +121,7 @@ pub fn load_batch(
             if t.local_points.is_empty() {
                 anyhow::bail!("touch {k:?} has no local points");
             }
-            let n = 121 * 121;
-            let mut image = vec![0.0f32; 3 * n];
-            for (p, rgb) in t.image.chunks_exact(3).enumerate() {
-                for c in 0..3 {
-                    image[c * n + p] = rgb[c] as f32 / 255.0;
-                }
-            }
-            let r = t.sensor_to_object.rotation.to_rotation_matrix();
-            let m = r.matrix();
-            let rotation = [
-                m[(0, 0)],
-                m[(0, 1)],
-                m[(0, 2)],
-                m[(1, 0)],
-                m[(1, 1)],
-                m[(1, 2)],
-                m[(2, 0)],
-                m[(2, 1)],
-                m[(2, 2)],
-            ];
-            let tr = t.sensor_to_object.translation.vector;
+            let (image, rotation, translation) = network_inputs(&t);
             let mut r = rng(derive_seed_path(
                 seed,
                 &[
@@ -137,7 +137,7 @@ pub fn load_batch(
                 let p = t.local_points[r.random_range(0..t.local_points.len())];
                 points.extend_from_slice(&p);
             }
-            Ok((image, rotation, [tr.x, tr.y, tr.z], points))
+            Ok((image, rotation, translation, points))
         })
         .collect();
     let mut batch = TouchBatch {
@@ -161,11 +161,10 @@ pub fn load_batch(
 /// `keys` shuffled for `epoch` (Fisher–Yates, seeded by (seed, epoch)).
 pub fn shuffled(keys: &[TouchKey], seed: u64, epoch: u64) -> Vec<TouchKey> {
     let mut order = keys.to_vec();
-    let mut r = rng(derive_seed_path(seed, &[0x73687566, epoch]));
-    for i in (1..order.len()).rev() {
-        let j = r.random_range(0..=i);
-        order.swap(i, j);
-    }
+    shuffle(
+        &mut order,
+        &mut rng(derive_seed_path(seed, &[0x73687566, epoch])),
+    );
     order
 }
 

@@ -17,7 +17,7 @@ use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::store::{BurnpackStore, ModuleSnapshot, SafetensorsStore};
+use burn::store::{BurnpackStore, ModuleSnapshot, ModuleStore, SafetensorsStore};
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -269,45 +269,25 @@ fn limit(mut keys: Vec<TouchKey>, max: usize, seed: u64) -> Vec<TouchKey> {
     keys
 }
 
-/// Saves the module's weights as safetensors at `path`.
-pub fn save_weights(model: &TouchCnn, path: &Path) -> Result<()> {
-    let mut store = SafetensorsStore::from_file(path).overwrite(true);
+/// Saves `model` into `store` (the file at `path`).
+fn save_with<S: ModuleStore>(model: &TouchCnn, mut store: S, path: &Path) -> Result<()>
+where
+    S::Error: std::fmt::Debug,
+{
     model
         .save_into(&mut store)
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e:?}", path.display()))
 }
 
-/// Saves the module in burnpack format, which keeps parameter ids, so the
-/// optimizer state of a checkpoint finds its parameters again on resume.
-fn save_checkpoint_model(model: &TouchCnn, path: &Path) -> Result<()> {
-    let mut store = BurnpackStore::from_file(path).overwrite(true);
-    model
-        .save_into(&mut store)
-        .map_err(|e| anyhow::anyhow!("cannot write {}: {e:?}", path.display()))
-}
-
-fn load_checkpoint_model(mut model: TouchCnn, path: &Path) -> Result<TouchCnn> {
-    let mut store = BurnpackStore::from_file(path);
-    let result = model
-        .load_from(&mut store)
-        .map_err(|e| anyhow::anyhow!("{}: not a touch CNN checkpoint: {e:?}", path.display()))?;
-    if !result.errors.is_empty() || !result.missing.is_empty() {
-        bail!(
-            "{}: not a touch CNN checkpoint: {:?}",
-            path.display(),
-            result.errors
-        );
-    }
-    Ok(model)
-}
-
-/// Loads weights saved by [`save_weights`]; a file whose tensors do not
-/// have this network's names and shapes is refused.
-pub fn load_weights(mut model: TouchCnn, path: &Path) -> Result<TouchCnn> {
+/// Loads `model`'s tensors from `store` (the file at `path`); a file
+/// without this network's names and shapes is refused.
+fn load_with<S: ModuleStore>(mut model: TouchCnn, mut store: S, path: &Path) -> Result<TouchCnn>
+where
+    S::Error: std::fmt::Debug,
+{
     if !path.exists() {
         bail!("{}: no such checkpoint", path.display());
     }
-    let mut store = SafetensorsStore::from_file(path);
     let result = model
         .load_from(&mut store)
         .map_err(|e| anyhow::anyhow!("{}: not a touch CNN checkpoint: {e:?}", path.display()))?;
@@ -320,6 +300,31 @@ pub fn load_weights(mut model: TouchCnn, path: &Path) -> Result<TouchCnn> {
         );
     }
     Ok(model)
+}
+
+/// Saves the module's weights as safetensors at `path`.
+pub fn save_weights(model: &TouchCnn, path: &Path) -> Result<()> {
+    save_with(
+        model,
+        SafetensorsStore::from_file(path).overwrite(true),
+        path,
+    )
+}
+
+/// Loads weights saved by [`save_weights`]; a file whose tensors do not
+/// have this network's names and shapes is refused.
+pub fn load_weights(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
+    load_with(model, SafetensorsStore::from_file(path), path)
+}
+
+/// Checkpoints keep the module in burnpack format, which keeps parameter
+/// ids, so the optimizer state finds its parameters again on resume.
+fn save_checkpoint_model(model: &TouchCnn, path: &Path) -> Result<()> {
+    save_with(model, BurnpackStore::from_file(path).overwrite(true), path)
+}
+
+fn load_checkpoint_model(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
+    load_with(model, BurnpackStore::from_file(path), path)
 }
 
 /// Trains the touch CNN into the run folder `out`.
@@ -361,6 +366,15 @@ pub fn train_until(
             config.dataset.display()
         );
     }
+    let report = |state: &TrainState, test_loss: Option<f64>| TouchReport {
+        run: out.to_path_buf(),
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        test_loss,
+        train_touches: train_keys.len(),
+        validation_touches: validation_keys.len(),
+    };
     device.seed(config.seed);
     let mut model = TouchCnn::new(&device);
     let mut optimizer = AdamConfig::new().init();
@@ -462,15 +476,7 @@ pub fn train_until(
             metrics.examples_per_second
         ));
         if stop_after == Some(epoch) {
-            return Ok(TouchReport {
-                run: out.to_path_buf(),
-                epochs_done: state.epochs_done,
-                best_epoch: state.best_epoch,
-                best_validation_loss: state.best_validation_loss,
-                test_loss: None,
-                train_touches: train_keys.len(),
-                validation_touches: validation_keys.len(),
-            });
+            return Ok(report(&state, None));
         }
     }
     // Test loss of the best model.
@@ -485,15 +491,7 @@ pub fn train_until(
     } else {
         Some(evaluate(&best, &dataset, &test_keys, config, &device)?)
     };
-    let report = TouchReport {
-        run: out.to_path_buf(),
-        epochs_done: state.epochs_done,
-        best_epoch: state.best_epoch,
-        best_validation_loss: state.best_validation_loss,
-        test_loss,
-        train_touches: train_keys.len(),
-        validation_touches: validation_keys.len(),
-    };
+    let report = report(&state, test_loss);
     std::fs::write(
         run.path("report.json"),
         serde_json::to_string_pretty(&report)?,

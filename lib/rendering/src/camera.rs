@@ -112,7 +112,7 @@ pub fn contact_points(
     for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
         let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
         for (col, &d) in depths.iter().enumerate() {
-            if d > 0.0 && d < max_depth {
+            if crate::touch::in_contact(d, max_depth) {
                 points.push(Point3::from(origin + (columns[col] + y) * d));
             }
         }

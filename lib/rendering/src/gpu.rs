@@ -87,70 +87,34 @@ impl GpuRenderer {
             ..Default::default()
         }))
         .map_err(|e| NoAdapter(e.to_string()))?;
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("depth"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("depth.wgsl").into()),
-        });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("view"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: wgpu::BufferSize::new(128),
-                },
-                count: None,
-            }],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("depth"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("depth"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: 12,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3],
-                })],
+        // Linear depth into R32Float: the depth buffer's 1/z spacing is too
+        // coarse far from a 0.1 mm near plane. One view per draw, selected
+        // by a dynamic uniform offset.
+        let (pipeline, layout) = mesh_pipeline(
+            &device,
+            MeshPipeline {
+                label: "depth",
+                wgsl: include_str!("depth.wgsl"),
+                uniform_visibility: wgpu::ShaderStages::VERTEX,
+                dynamic_offset: true,
+                uniform_bytes: 128,
+                vertex_attributes: &wgpu::vertex_attr_array![0 => Float32x3],
+                target: wgpu::TextureFormat::R32Float,
             },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
+        );
+        // Flat shading: positions and face normals per vertex.
+        let (vision_pipeline, vision_layout) = mesh_pipeline(
+            &device,
+            MeshPipeline {
+                label: "vision",
+                wgsl: include_str!("vision.wgsl"),
+                uniform_visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+                dynamic_offset: false,
+                uniform_bytes: VISION_UNIFORM_BYTES as u64,
+                vertex_attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+                target: wgpu::TextureFormat::Rgba8Unorm,
             },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: wgpu::TextureFormat::Depth32Float,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs"),
-                compilation_options: Default::default(),
-                // Linear depth: the depth buffer's 1/z spacing is too coarse
-                // far from a 0.1 mm near plane.
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: wgpu::TextureFormat::R32Float,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let (vision_pipeline, vision_layout) = vision_pipeline(&device);
+        );
         Ok(Self {
             device,
             queue,
@@ -373,40 +337,57 @@ fn frustum_box(camera: &Camera, pose: &Isometry3<f32>) -> Aabb {
     b
 }
 
-fn vision_pipeline(device: &wgpu::Device) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+/// What differs between the depth and the vision pipelines.
+struct MeshPipeline<'a> {
+    label: &'static str,
+    wgsl: &'static str,
+    uniform_visibility: wgpu::ShaderStages,
+    dynamic_offset: bool,
+    uniform_bytes: u64,
+    vertex_attributes: &'a [wgpu::VertexAttribute],
+    target: wgpu::TextureFormat,
+}
+
+/// A triangle-list pipeline (no culling, depth test `Less` on Depth32Float)
+/// with one uniform buffer at group 0, binding 0, float32 vertex
+/// attributes packed in order, entry points `vs` and `fs`, and one colour target.
+fn mesh_pipeline(
+    device: &wgpu::Device,
+    spec: MeshPipeline,
+) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
     let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("vision"),
-        source: wgpu::ShaderSource::Wgsl(include_str!("vision.wgsl").into()),
+        label: Some(spec.label),
+        source: wgpu::ShaderSource::Wgsl(spec.wgsl.into()),
     });
     let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("scene"),
+        label: Some(spec.label),
         entries: &[wgpu::BindGroupLayoutEntry {
             binding: 0,
-            visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+            visibility: spec.uniform_visibility,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: wgpu::BufferSize::new(VISION_UNIFORM_BYTES as u64),
+                has_dynamic_offset: spec.dynamic_offset,
+                min_binding_size: wgpu::BufferSize::new(spec.uniform_bytes),
             },
             count: None,
         }],
     });
     let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("vision"),
+        label: Some(spec.label),
         bind_group_layouts: &[Some(&layout)],
         immediate_size: 0,
     });
     let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("vision"),
+        label: Some(spec.label),
         layout: Some(&pipeline_layout),
         vertex: wgpu::VertexState {
             module: &shader,
             entry_point: Some("vs"),
             compilation_options: Default::default(),
             buffers: &[Some(wgpu::VertexBufferLayout {
-                array_stride: 24,
+                array_stride: spec.vertex_attributes.iter().map(|a| a.format.size()).sum(),
                 step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3],
+                attributes: spec.vertex_attributes,
             })],
         },
         primitive: wgpu::PrimitiveState {
@@ -427,7 +408,7 @@ fn vision_pipeline(device: &wgpu::Device) -> (wgpu::RenderPipeline, wgpu::BindGr
             entry_point: Some("fs"),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
-                format: wgpu::TextureFormat::Rgba8Unorm,
+                format: spec.target,
                 blend: None,
                 write_mask: wgpu::ColorWrites::ALL,
             })],

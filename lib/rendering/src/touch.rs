@@ -33,7 +33,13 @@ const BOX_RADIUS: isize = 3; // 7 × 7
 /// Whether a depth image holds a contact: at least one pixel in (0, m)
 /// (step 1 counts d = m as no contact).
 pub fn is_touch(depth: &[f32], max_depth: f32) -> bool {
-    depth.iter().any(|&d| d > 0.0 && d < max_depth)
+    depth.iter().any(|&d| in_contact(d, max_depth))
+}
+
+/// Whether a depth pixel is in contact: 0 < d < m (0 is background; step
+/// 1 counts d ≥ m as no contact).
+pub fn in_contact(depth: f32, max_depth: f32) -> bool {
+    depth > 0.0 && depth < max_depth
 }
 
 /// Reflected index (half-sample symmetric, scipy's `reflect`).
@@ -209,7 +215,7 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
     let m = max_depth;
-    let contact = |d: f32| d > 0.0 && d < m;
+    let contact = |d: f32| in_contact(d, m);
     // Bounding box of the contact pixels (d in (0, m)).
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
     for r in 0..height {

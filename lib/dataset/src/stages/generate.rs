@@ -341,24 +341,33 @@ pub(crate) fn check_complete_with(
     })
 }
 
-/// Writes shard `index` of `stage`: `write` fills the file; then it is
-/// finished, hashed and its sidecar written.
-fn write_shard(
-    ctx: &Job,
-    stage: Stage,
-    index: u64,
-    renderer: Option<String>,
+/// Where a shard is written and what its entry records besides counts.
+pub(crate) struct ShardTarget<'a> {
+    pub out: &'a Path,
+    pub plan: &'a Plan,
+    pub stage: Stage,
+    pub index: u64,
+    pub chunk_bytes: u64,
+    pub renderer: Option<String>,
+    pub model: Option<String>,
+}
+
+/// Writes a shard: `write` fills the file (returning the objects it
+/// skipped); then it is finished, hashed and its sidecar written.
+pub(crate) fn write_shard_file(
+    target: ShardTarget,
     write: impl FnOnce(&mut McapFile) -> Result<Vec<SkippedObject>>,
 ) -> Result<ShardEntry> {
+    let (stage, index) = (target.stage, target.index);
     let rel = shard_file(stage, index);
-    let path = ctx.out.join(&rel);
-    let mut file = McapFile::create_with_chunk_size(&path, ctx.recipe.recipe.shards.chunk_bytes)?;
+    let path = target.out.join(&rel);
+    let mut file = McapFile::create_with_chunk_size(&path, target.chunk_bytes)?;
     let skipped = write(&mut file)?;
     let messages = file.counts().clone();
     file.finish()?;
     let (sha256, bytes) = file_sha256(&path)?;
     let (first_object, end_object) =
-        shard_objects(index, ctx.plan.objects_per_shard, ctx.plan.objects);
+        shard_objects(index, target.plan.objects_per_shard, target.plan.objects);
     let entry = ShardEntry {
         stage: stage.name().into(),
         index,
@@ -368,14 +377,39 @@ fn write_shard(
         messages,
         bytes,
         sha256,
-        recipe_hash: ctx.plan.recipe_hash.clone(),
-        renderer,
-        model: None,
+        recipe_hash: target.plan.recipe_hash.clone(),
+        renderer: target.renderer,
+        model: target.model,
         skipped,
     };
     let text = serde_json::to_string_pretty(&entry).expect("an entry serialises");
-    write_atomically(&ctx.out.join(sidecar_file(stage, index)), text.as_bytes())?;
+    write_atomically(
+        &target.out.join(sidecar_file(stage, index)),
+        text.as_bytes(),
+    )?;
     Ok(entry)
+}
+
+/// [`write_shard_file`] for a stage made from the recipe.
+fn write_shard(
+    ctx: &Job,
+    stage: Stage,
+    index: u64,
+    renderer: Option<String>,
+    write: impl FnOnce(&mut McapFile) -> Result<Vec<SkippedObject>>,
+) -> Result<ShardEntry> {
+    write_shard_file(
+        ShardTarget {
+            out: &ctx.out,
+            plan: &ctx.plan,
+            stage,
+            index,
+            chunk_bytes: ctx.recipe.recipe.shards.chunk_bytes,
+            renderer,
+            model: None,
+        },
+        write,
+    )
 }
 
 /// Objects `[a, b)` in batches of the thread count: computed in parallel,

@@ -10,7 +10,7 @@ use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
-use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA};
+use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
 use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::GraspWorld;
@@ -130,7 +130,7 @@ pub fn run(
             let rgb = (0..121 * 121)
                 .flat_map(|k| {
                     let d = depth.as_ref().map_or(0.0, |d| d.depth[k]);
-                    let v = if d > 0.0 && d < MAX_DEPTH {
+                    let v = if in_contact(d, MAX_DEPTH) {
                         (64.0 + 191.0 * (MAX_DEPTH - d) / MAX_DEPTH) as u8
                     } else {
                         0

@@ -9,19 +9,19 @@
 use std::path::{Path, PathBuf};
 
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_learning::data::network_inputs;
 use activetouch_learning::touch_cnn::{TouchCnn, to_object_frame};
 use activetouch_learning::touch_train::load_weights;
-use activetouch_shards::layout::{
-    Stage, action_time_ns, shard_file, shard_objects, sidecar_file, topic,
-};
-use activetouch_shards::manifest::{ShardEntry, file_sha256, write_atomically};
+use activetouch_shards::Dataset;
+use activetouch_shards::layout::{Stage, action_time_ns, shard_objects, topic};
+use activetouch_shards::manifest::file_sha256;
 use activetouch_shards::schema::{Outcome, TouchChart, TouchCharts};
-use activetouch_shards::{Dataset, McapFile};
 use anyhow::{Context, Result};
 
 use crate::progress::Progress;
 use crate::stages::generate::{
-    Completeness, Plan, ShardSelection, check_complete_with, merge_manifest,
+    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_manifest,
+    write_shard_file,
 };
 
 /// Touches per forward pass.
@@ -77,77 +77,64 @@ pub fn run(
             progress.inc(b - a);
             continue;
         }
-        let rel = shard_file(Stage::TouchCharts, index);
-        let path = dir.join(&rel);
-        let mut file = McapFile::create_with_chunk_size(&path, chunk_bytes)?;
-        for object in a..b {
-            if !dataset.object_info(object)?.skipped_reason.is_empty() {
-                progress.inc(1);
-                continue;
-            }
-            let mut grasps = Vec::with_capacity(50);
-            let mut touches = Vec::new();
-            for action in 0..50 {
-                let g = dataset.grasp(object, action)?;
-                for (finger, f) in g.fingers.iter().enumerate() {
-                    if f.outcome() == Outcome::Touch {
-                        touches.push((action, finger));
-                    }
-                }
-                grasps.push(g);
-            }
-            let vertices = predict(&model, &dataset, object, &touches, &device)?;
-            for (action, g) in grasps.iter().enumerate() {
-                let charts_of_action = g
-                    .fingers
-                    .iter()
-                    .enumerate()
-                    .map(|(finger, f)| TouchChart {
-                        finger: finger as u32,
-                        outcome: f.outcome,
-                        vertices: touches
-                            .iter()
-                            .position(|&t| t == (action, finger))
-                            .map(|k| vertices[k * 75..(k + 1) * 75].to_vec())
-                            .unwrap_or_default(),
-                    })
-                    .collect();
-                let t = action_time_ns(object, action);
-                file.write(
-                    topic::TOUCH_CHARTS,
-                    t,
-                    &TouchCharts {
-                        object_id: object,
-                        action: action as u32,
-                        charts: charts_of_action,
-                    },
-                )?;
-            }
-            charts += touches.len() as u64;
-            progress.inc(1);
-        }
-        let messages = file.counts().clone();
-        file.finish()?;
-        let (sha256, bytes) = file_sha256(&path)?;
-        let entry = ShardEntry {
-            stage: Stage::TouchCharts.name().into(),
+        let target = ShardTarget {
+            out: dir,
+            plan: &plan,
+            stage: Stage::TouchCharts,
             index,
-            file: rel,
-            first_object: a,
-            end_object: b,
-            messages,
-            bytes,
-            sha256,
-            recipe_hash: plan.recipe_hash.clone(),
+            chunk_bytes,
             renderer: None,
             model: Some(model_id.clone()),
-            skipped: Vec::new(),
         };
-        let text = serde_json::to_string_pretty(&entry).expect("an entry serialises");
-        write_atomically(
-            &dir.join(sidecar_file(Stage::TouchCharts, index)),
-            text.as_bytes(),
-        )?;
+        write_shard_file(target, |file| {
+            for object in a..b {
+                if !dataset.object_info(object)?.skipped_reason.is_empty() {
+                    progress.inc(1);
+                    continue;
+                }
+                let mut grasps = Vec::with_capacity(50);
+                let mut touches = Vec::new();
+                for action in 0..50 {
+                    let g = dataset.grasp(object, action)?;
+                    for (finger, f) in g.fingers.iter().enumerate() {
+                        if f.outcome() == Outcome::Touch {
+                            touches.push((action, finger));
+                        }
+                    }
+                    grasps.push(g);
+                }
+                let vertices = predict(&model, &dataset, object, &touches, &device)?;
+                for (action, g) in grasps.iter().enumerate() {
+                    let charts_of_action = g
+                        .fingers
+                        .iter()
+                        .enumerate()
+                        .map(|(finger, f)| TouchChart {
+                            finger: finger as u32,
+                            outcome: f.outcome,
+                            vertices: touches
+                                .iter()
+                                .position(|&t| t == (action, finger))
+                                .map(|k| vertices[k * 75..(k + 1) * 75].to_vec())
+                                .unwrap_or_default(),
+                        })
+                        .collect();
+                    let t = action_time_ns(object, action);
+                    file.write(
+                        topic::TOUCH_CHARTS,
+                        t,
+                        &TouchCharts {
+                            object_id: object,
+                            action: action as u32,
+                            charts: charts_of_action,
+                        },
+                    )?;
+                }
+                charts += touches.len() as u64;
+                progress.inc(1);
+            }
+            Ok(Vec::new())
+        })?;
         made += 1;
     }
     progress.finish();
@@ -179,18 +166,10 @@ fn predict(
             let t = dataset
                 .touch(object, action, finger)
                 .with_context(|| format!("object {object} action {action} finger {finger}"))?;
-            let n = 121 * 121;
-            let mut image = vec![0.0f32; 3 * n];
-            for (p, rgb) in t.image.chunks_exact(3).enumerate() {
-                for c in 0..3 {
-                    image[c * n + p] = rgb[c] as f32 / 255.0;
-                }
-            }
+            let (image, rotation, translation) = network_inputs(&t);
             images.extend(image);
-            let m = t.sensor_to_object.rotation.to_rotation_matrix();
-            rotations.extend(m.matrix().transpose().iter().copied());
-            let v = t.sensor_to_object.translation.vector;
-            translations.extend([v.x, v.y, v.z]);
+            rotations.extend(rotation);
+            translations.extend(translation);
         }
         let b = chunk.len();
         let images = Tensor::<4>::from_data(TensorData::new(images, [b, 3, 121, 121]), device);
