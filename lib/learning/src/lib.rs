@@ -6,6 +6,7 @@
 
 pub mod chamfer;
 pub mod chart;
+pub mod conv;
 pub mod data;
 pub mod device;
 pub mod plot;

@@ -114,7 +114,7 @@ impl TouchCnn {
         let mut x = images;
         let mut shapes = Vec::new();
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
-            x = relu(norm.forward(conv.forward(x)));
+            x = relu(norm.forward(crate::conv::conv2d(conv, x)));
             shapes.push(x.dims());
         }
         shapes
@@ -126,7 +126,7 @@ impl TouchCnn {
         let [batch, _, _, _] = images.dims();
         let mut x = images;
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
-            x = relu(norm.forward(conv.forward(x)));
+            x = relu(norm.forward(crate::conv::conv2d(conv, x)));
         }
         let mut h: Tensor<2> = x.reshape([batch, FULLY_CONNECTED[0]]);
         let last = self.fcs.len() - 1;
