@@ -2,7 +2,9 @@
 lib/learning/benches/touch_cnn.rs: forward + backward + Adam on batches of 32
 random 121x121x3 images. Not part of the test suite:
 
-    python3 -m venv /tmp/torch && /tmp/torch/bin/pip install torch --index-url https://download.pytorch.org/whl/cpu
+    python3 -m venv /tmp/torch && /tmp/torch/bin/pip install torch
+
+(PyPI's wheel, with its CUDA libraries: about 3 GB; it runs on the CPU here.)
     /tmp/torch/bin/python tests/python/touch_cnn_torch.py [threads]
 """
 

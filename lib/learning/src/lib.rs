@@ -10,6 +10,7 @@ pub mod conv;
 pub mod data;
 pub mod device;
 pub mod plot;
+pub mod recon;
 pub mod run;
 pub mod touch_cnn;
 pub mod touch_train;

@@ -1,0 +1,156 @@
+//! The layers of facts §5: the Zero-Neighbour GCN stack of Table 7, the
+//! NeRF positional embedding, the mask embedding.
+
+use burn::module::Module;
+use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Int, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::graph::BatchGraph;
+
+/// Table 7's hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GcnShape {
+    /// K: layers in all (the last a plain GCN layer).
+    pub layers: usize,
+    /// H: hidden features per vertex.
+    pub hidden: usize,
+    /// C: the share of a layer's output features aggregated over
+    /// neighbours (the rest stay the vertex's own).
+    pub shared: f64,
+}
+
+/// Table 7: K − 1 Zero-Neighbour GCN layers of width H, then a plain GCN
+/// layer to O outputs. A ZN-GCN layer: Y = XW + b, then
+/// out = ReLU([Â·Y[:, :k] ∥ Y[:, k:]]) with k = round(C·H); the last layer
+/// Â·(XW + b) with no activation. (Â's rows sum to one, so Â·(XW + b) =
+/// Â·XW + b.)
+#[derive(Module, Debug)]
+pub struct ZnGcn {
+    layers: Vec<Linear>,
+    shared: Vec<usize>,
+}
+
+impl ZnGcn {
+    pub fn new(input: usize, output: usize, shape: GcnShape, device: &Device) -> ZnGcn {
+        assert!(shape.layers >= 1, "a GCN needs at least one layer");
+        let mut widths = vec![input];
+        widths.extend(std::iter::repeat_n(shape.hidden, shape.layers - 1));
+        widths.push(output);
+        let layers = widths
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
+        let k = ((shape.shared * shape.hidden as f64).round() as usize).clamp(1, shape.hidden);
+        ZnGcn {
+            layers,
+            shared: vec![k; shape.layers - 1],
+        }
+    }
+
+    /// `x [B, N, input]` → `[B, N, output]`.
+    pub fn forward(&self, x: Tensor<3>, graph: &BatchGraph) -> Tensor<3> {
+        let mut h = x;
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let y = layer.forward(h);
+            if i == last {
+                return graph.aggregate(y);
+            }
+            let [b, n, f] = y.dims();
+            let k = self.shared[i];
+            let own = y.clone().slice([0..b, 0..n, k..f]);
+            let shared = graph.aggregate(y.slice([0..b, 0..n, 0..k]));
+            h = relu(Tensor::cat(vec![shared, own], 2));
+        }
+        unreachable!("the last layer returns")
+    }
+}
+
+/// NeRF frequencies: γ(p) = (p, sin(2^i π p), cos(2^i π p)), i < 10.
+pub const FREQUENCIES: usize = 10;
+/// Width of γ(p) for 3-D p.
+pub const POSITIONAL_WIDTH: usize = 3 + 3 * 2 * FREQUENCIES;
+
+/// γ(p) of `points [B, N, 3]` → `[B, N, 63]`.
+pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
+    let mut parts = vec![points.clone()];
+    for i in 0..FREQUENCIES {
+        let scaled = points
+            .clone()
+            .mul_scalar((1u64 << i) as f64 * std::f64::consts::PI);
+        parts.push(scaled.clone().sin());
+        parts.push(scaled.cos());
+    }
+    Tensor::cat(parts, 2)
+}
+
+/// γ(p) through 3 fully connected layers with ReLU, to `width` features.
+#[derive(Module, Debug)]
+pub struct PositionalEmbedding {
+    layers: Vec<Linear>,
+}
+
+impl PositionalEmbedding {
+    pub fn new(width: usize, device: &Device) -> Self {
+        let layers = [POSITIONAL_WIDTH, width, width, width]
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
+        PositionalEmbedding { layers }
+    }
+
+    pub fn forward(&self, points: Tensor<3>) -> Tensor<3> {
+        let mut h = nerf_embedding(points);
+        for layer in &self.layers {
+            h = relu(layer.forward(h));
+        }
+        h
+    }
+}
+
+/// Mask classes (facts §4).
+pub const MASK_EMPTY: i64 = 0;
+pub const MASK_NO_TOUCH: i64 = 1;
+pub const MASK_TOUCH: i64 = 2;
+pub const MASK_VISION: i64 = 3;
+
+/// A learned vector per mask class.
+#[derive(Module, Debug)]
+pub struct MaskEmbedding {
+    embedding: Embedding,
+}
+
+impl MaskEmbedding {
+    pub fn new(width: usize, device: &Device) -> Self {
+        MaskEmbedding {
+            embedding: EmbeddingConfig::new(4, width).init(device),
+        }
+    }
+
+    /// `classes [B, N]` → `[B, N, width]`.
+    pub fn forward(&self, classes: Tensor<2, Int>) -> Tensor<3> {
+        self.embedding.forward(classes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nerf_embedding_follows_its_formula() {
+        let device = Device::flex();
+        let p = Tensor::<3>::from_floats([[[0.1, -0.2, 0.3]]], &device);
+        let e: Vec<f32> = nerf_embedding(p).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(e.len(), POSITIONAL_WIDTH);
+        assert_eq!(&e[..3], &[0.1, -0.2, 0.3]);
+        // Frequency i = 3 for the y coordinate: sin(8π·(−0.2)), cos(…).
+        let x = 8.0 * std::f32::consts::PI * -0.2;
+        let at = 3 + 3 * 6;
+        assert!((e[at + 1] - x.sin()).abs() < 1e-5);
+        assert!((e[at + 4] - x.cos()).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,12 @@
+//! The chart-based reconstruction model (appendix C.2) and its trainer:
+//! the chart sphere (`sphere`), the graph over vision charts and touch
+//! slots (`graph`), the layers of Table 7 and the embeddings (`layers`),
+//! the image CNN of Table 6 with perceptual pooling (`vision`), the model
+//! in its four settings (`model`), batches from shards (`data`), training
+//! and evaluation (`train`).
+
+pub mod graph;
+pub mod layers;
+pub mod model;
+pub mod sphere;
+pub mod vision;

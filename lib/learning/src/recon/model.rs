@@ -1,0 +1,206 @@
+//! The chart-based reconstruction model of appendix C.2 in its four
+//! settings.
+//!
+//! - T (touch only): features = positional embedding (γ(p) → 3 FC → 50) +
+//!   mask embedding (50); three GCN deformations of the sphere's charts,
+//!   the second and third sharing parameters; the embeddings are shared by
+//!   all three.
+//! - V&T: deformation 1 moves the vision charts alone with image features
+//!   (Table 6 CNN, perceptual pooling, 118) and the vertex position (3);
+//!   then the touch charts are appended and deformations 2 and 3 (same
+//!   parameters, a second CNN) use pooled image features + positional
+//!   embedding + mask embedding (118 each, summed).
+//!
+//! Touch-chart vertices are never moved: offsets apply to vision-chart
+//! vertices only.
+
+use burn::module::Module;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
+use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
+use super::sphere::ChartSphere;
+use super::vision::{self, ImageCnn, VisionCameras};
+
+/// The four learning settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Setting {
+    /// Touch only, poking: the middle finger's touch per action.
+    TP,
+    /// Touch only, grasping: the 4 fingers' touches per action.
+    TG,
+    /// Vision and touch, poking.
+    VtP,
+    /// Vision and touch, grasping.
+    VtG,
+}
+
+impl Setting {
+    pub const ALL: [Setting; 4] = [Setting::TP, Setting::TG, Setting::VtP, Setting::VtG];
+
+    pub fn parse(name: &str) -> Option<Setting> {
+        match name {
+            "t_p" => Some(Setting::TP),
+            "t_g" => Some(Setting::TG),
+            "vt_p" => Some(Setting::VtP),
+            "vt_g" => Some(Setting::VtG),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Setting::TP => "t_p",
+            Setting::TG => "t_g",
+            Setting::VtP => "vt_p",
+            Setting::VtG => "vt_g",
+        }
+    }
+
+    pub fn uses_vision(self) -> bool {
+        matches!(self, Setting::VtP | Setting::VtG)
+    }
+
+    /// Fingers read per action: the middle finger when poking, all when
+    /// grasping (facts §2).
+    pub fn fingers(self) -> &'static [usize] {
+        match self {
+            Setting::TP | Setting::VtP => &[1],
+            Setting::TG | Setting::VtG => &[0, 1, 2, 3],
+        }
+    }
+
+    /// Touch-chart slots K: 5 actions × fingers per action.
+    pub fn slots(self) -> usize {
+        5 * self.fingers().len()
+    }
+
+    /// Feature width of the GCN input: 50 touch only, 118 with vision.
+    pub fn features(self) -> usize {
+        if self.uses_vision() {
+            vision::FEATURES
+        } else {
+            50
+        }
+    }
+}
+
+/// One batch's inputs: touch charts in their slots and, with vision, the
+/// images and cameras.
+#[derive(Clone, Debug)]
+pub struct ReconInput {
+    /// [B, K·25, 3]: object-frame vertices of the slots (origin if empty).
+    pub slot_vertices: Tensor<3>,
+    /// [B, V]: mask class of every vertex.
+    pub classes: Tensor<2, Int>,
+    /// Per instance and slot: whether the slot holds a chart.
+    pub filled: Vec<Vec<bool>>,
+    pub images: Option<Tensor<4>>,
+    pub cameras: Option<VisionCameras>,
+}
+
+#[derive(Module, Debug)]
+pub struct ReconModel {
+    positional: PositionalEmbedding,
+    mask: MaskEmbedding,
+    first: ZnGcn,
+    second: ZnGcn,
+    first_cnn: Option<ImageCnn>,
+    second_cnn: Option<ImageCnn>,
+}
+
+impl ReconModel {
+    pub fn new(setting: Setting, gcn: GcnShape, device: &Device) -> ReconModel {
+        let f = setting.features();
+        let vision = setting.uses_vision();
+        ReconModel {
+            positional: PositionalEmbedding::new(f, device),
+            mask: MaskEmbedding::new(f, device),
+            first: ZnGcn::new(if vision { f + 3 } else { f }, 3, gcn, device),
+            second: ZnGcn::new(f, 3, gcn, device),
+            first_cnn: vision.then(|| ImageCnn::new(device)),
+            second_cnn: vision.then(|| ImageCnn::new(device)),
+        }
+    }
+
+    /// Predicted vertices [B, V, 3] (object frame, metres): the vision
+    /// charts deformed, then the slots as given.
+    pub fn forward(&self, graph: &MeshGraph, input: &ReconInput) -> Tensor<3> {
+        let device = input.slot_vertices.device();
+        let [b, _, _] = input.slot_vertices.dims();
+        let vv = graph.vision_vertices;
+        let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
+        let mut vision_vertices: Tensor<3> =
+            Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device).repeat_dim(0, b);
+        let full = BatchGraph::new(graph, &input.filled, false, &device);
+        let movable = {
+            let mut m = vec![0.0f32; graph.vertices()];
+            m[..vv].fill(1.0);
+            Tensor::<3>::from_data(TensorData::new(m, [1, graph.vertices(), 1]), &device)
+        };
+        match (
+            &self.first_cnn,
+            &self.second_cnn,
+            &input.images,
+            &input.cameras,
+        ) {
+            (Some(cnn1), Some(cnn2), Some(images), Some(cameras)) => {
+                let vision_graph = BatchGraph::new(graph, &input.filled, true, &device);
+                let maps = cnn1.forward(images.clone());
+                let features = Tensor::cat(
+                    vec![
+                        vision::pool(&maps, vision_vertices.clone(), cameras),
+                        vision_vertices.clone(),
+                    ],
+                    2,
+                );
+                vision_vertices = vision_vertices + self.first.forward(features, &vision_graph);
+                let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
+                let maps = cnn2.forward(images.clone());
+                for _ in 0..2 {
+                    let features = vision::pool(&maps, x.clone(), cameras)
+                        + self.positional.forward(x.clone())
+                        + self.mask.forward(input.classes.clone());
+                    x = x + self.second.forward(features, &full) * movable.clone();
+                }
+                x
+            }
+            (None, None, _, _) => {
+                let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
+                for step in 0..3 {
+                    let features = self.positional.forward(x.clone())
+                        + self.mask.forward(input.classes.clone());
+                    let gcn = if step == 0 { &self.first } else { &self.second };
+                    x = x + gcn.forward(features, &full) * movable.clone();
+                }
+                x
+            }
+            _ => panic!("a vision-and-touch model needs images and cameras"),
+        }
+    }
+}
+
+/// The mask classes of a batch: vision vertices, then every slot's class
+/// repeated over its 25 vertices.
+pub fn mask_classes(
+    graph: &MeshGraph,
+    slot_classes: &[Vec<i64>],
+    device: &Device,
+) -> Tensor<2, Int> {
+    let b = slot_classes.len();
+    let mut classes = Vec::with_capacity(b * graph.vertices());
+    for slots in slot_classes {
+        classes.extend(std::iter::repeat_n(MASK_VISION, graph.vision_vertices));
+        for &c in slots {
+            classes.extend(std::iter::repeat_n(c, SLOT_VERTICES));
+        }
+    }
+    Tensor::<2, Int>::from_data(TensorData::new(classes, [b, graph.vertices()]), device)
+}
+
+/// The chart sphere and graph of a setting.
+pub fn setting_graph(setting: Setting) -> MeshGraph {
+    MeshGraph::new(&ChartSphere::new(), setting.slots())
+}
