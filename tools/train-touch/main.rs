@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use activetouch_learning::run::run_grid;
 use activetouch_learning::touch_train::{TouchConfig, train};
 use anyhow::Result;
 use clap::Parser;
@@ -68,33 +69,27 @@ fn run(cli: Cli) -> Result<()> {
         );
         return Ok(());
     }
-    let mut results = Vec::new();
+    let mut combinations = Vec::new();
     for &lr in &config.grid.learning_rate {
         for &batch in &config.grid.batch_size {
+            combinations.push((lr, batch));
+        }
+    }
+    let (best, best_loss) = run_grid(
+        &cli.out,
+        &combinations,
+        |&(lr, batch)| format!("lr{lr:e}_batch{batch}"),
+        |&(lr, batch), dir| {
             let mut c = config.clone();
             c.learning_rate = lr;
             c.batch_size = batch;
-            let dir = cli.out.join(format!("lr{lr:e}_batch{batch}"));
-            log(&format!("grid run {}", dir.display()));
-            let report = train(&c, &dir, cli.resume, &log)?;
-            results.push((report.best_validation_loss, dir));
-        }
-    }
-    results.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut summary = String::from("validation_loss\trun\n");
-    for (loss, dir) in &results {
-        summary.push_str(&format!("{loss:.6e}\t{}\n", dir.display()));
-    }
-    std::fs::create_dir_all(&cli.out)?;
-    std::fs::write(cli.out.join("grid.tsv"), &summary)?;
-    let (best_loss, best) = &results[0];
-    let link = cli.out.join("best");
-    let _ = std::fs::remove_file(&link);
-    #[cfg(unix)]
-    std::os::unix::fs::symlink(best.file_name().unwrap(), &link)?;
+            Ok(train(&c, dir, cli.resume, &log)?.best_validation_loss)
+        },
+        &log,
+    )?;
     println!(
         "train-touch: grid of {} runs; best {} (validation {best_loss:.4e}); {}",
-        results.len(),
+        combinations.len(),
         best.display(),
         cli.out.join("grid.tsv").display()
     );

@@ -15,6 +15,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use burn::store::{BurnpackStore, ModuleSnapshot, ModuleStore, SafetensorsStore};
 use serde::{Deserialize, Serialize};
 
 /// One epoch's line in `metrics.jsonl`.
@@ -180,4 +181,106 @@ impl RunFolder {
         }
         Ok(())
     }
+}
+
+/// Saves `model` into `store` (the file at `path`).
+fn save_with<M: ModuleSnapshot, S: ModuleStore>(model: &M, mut store: S, path: &Path) -> Result<()>
+where
+    S::Error: std::fmt::Debug,
+{
+    model
+        .save_into(&mut store)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e:?}", path.display()))
+}
+
+/// Loads `model`'s tensors from `store` (the file at `path`); a file
+/// without this network's names and shapes (`what`) is refused.
+fn load_with<M: ModuleSnapshot, S: ModuleStore>(
+    mut model: M,
+    mut store: S,
+    path: &Path,
+    what: &str,
+) -> Result<M>
+where
+    S::Error: std::fmt::Debug,
+{
+    if !path.exists() {
+        bail!("{}: no such checkpoint", path.display());
+    }
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| anyhow::anyhow!("{}: not a {what} checkpoint: {e:?}", path.display()))?;
+    if !result.errors.is_empty() || !result.missing.is_empty() {
+        bail!(
+            "{}: not a {what} checkpoint: {} tensors missing, errors: {:?}",
+            path.display(),
+            result.missing.len(),
+            result.errors
+        );
+    }
+    Ok(model)
+}
+
+/// Saves a module's weights as safetensors at `path` (tensor names are the
+/// module's field paths, e.g. `convs.0.weight`).
+pub fn save_weights<M: ModuleSnapshot>(model: &M, path: &Path) -> Result<()> {
+    save_with(
+        model,
+        SafetensorsStore::from_file(path).overwrite(true),
+        path,
+    )
+}
+
+/// Loads weights saved by [`save_weights`] into `model`; a file whose
+/// tensors do not have the module's names and shapes is refused, naming
+/// `what` the module is.
+pub fn load_weights<M: ModuleSnapshot>(model: M, path: &Path, what: &str) -> Result<M> {
+    load_with(model, SafetensorsStore::from_file(path), path, what)
+}
+
+/// Checkpoints keep the module in burnpack format, which keeps parameter
+/// ids, so the optimizer state finds its parameters again on resume.
+pub fn save_checkpoint_model<M: ModuleSnapshot>(model: &M, path: &Path) -> Result<()> {
+    save_with(model, BurnpackStore::from_file(path).overwrite(true), path)
+}
+
+pub fn load_checkpoint_model<M: ModuleSnapshot>(model: M, path: &Path, what: &str) -> Result<M> {
+    load_with(model, BurnpackStore::from_file(path), path, what)
+}
+
+/// Grid search (appendix): one run folder per combination under `out`
+/// (named by `name`), each trained by `train`, which returns the run's
+/// best validation loss; writes `out/grid.tsv` (best first) and links
+/// `out/best` to the best run. Returns the best run and its loss.
+pub fn run_grid<T>(
+    out: &Path,
+    combinations: &[T],
+    name: impl Fn(&T) -> String,
+    mut train: impl FnMut(&T, &Path) -> Result<f64>,
+    progress: &dyn Fn(&str),
+) -> Result<(PathBuf, f64)> {
+    if combinations.is_empty() {
+        bail!("the grid is empty");
+    }
+    let mut results = Vec::new();
+    for c in combinations {
+        let dir = out.join(name(c));
+        progress(&format!("grid run {}", dir.display()));
+        results.push((train(c, &dir)?, dir));
+    }
+    results.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut summary = String::from("validation_loss\trun\n");
+    for (loss, dir) in &results {
+        summary.push_str(&format!("{loss:.6e}\t{}\n", dir.display()));
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join("grid.tsv"), &summary)
+        .with_context(|| format!("cannot write {}", out.join("grid.tsv").display()))?;
+    let (best_loss, best) = results.swap_remove(0);
+    let link = out.join("best");
+    let _ = std::fs::remove_file(&link);
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(best.file_name().expect("a run folder name"), &link)
+        .with_context(|| format!("cannot link {}", link.display()))?;
+    Ok((best, best_loss))
 }

@@ -17,7 +17,6 @@ use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::store::{BurnpackStore, ModuleSnapshot, ModuleStore, SafetensorsStore};
 use burn::tensor::{Bytes, Device, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -27,7 +26,7 @@ use crate::chart::{VERTICES, triangles};
 use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::device::device;
 use crate::plot::loss_curves;
-use crate::run::{EpochMetrics, RunFolder, TrainState};
+use crate::run::{self, EpochMetrics, RunFolder, TrainState};
 use crate::touch_cnn::{TouchCnn, to_object_frame};
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
@@ -269,62 +268,15 @@ fn limit(mut keys: Vec<TouchKey>, max: usize, seed: u64) -> Vec<TouchKey> {
     keys
 }
 
-/// Saves `model` into `store` (the file at `path`).
-fn save_with<S: ModuleStore>(model: &TouchCnn, mut store: S, path: &Path) -> Result<()>
-where
-    S::Error: std::fmt::Debug,
-{
-    model
-        .save_into(&mut store)
-        .map_err(|e| anyhow::anyhow!("cannot write {}: {e:?}", path.display()))
-}
-
-/// Loads `model`'s tensors from `store` (the file at `path`); a file
-/// without this network's names and shapes is refused.
-fn load_with<S: ModuleStore>(mut model: TouchCnn, mut store: S, path: &Path) -> Result<TouchCnn>
-where
-    S::Error: std::fmt::Debug,
-{
-    if !path.exists() {
-        bail!("{}: no such checkpoint", path.display());
-    }
-    let result = model
-        .load_from(&mut store)
-        .map_err(|e| anyhow::anyhow!("{}: not a touch CNN checkpoint: {e:?}", path.display()))?;
-    if !result.errors.is_empty() || !result.missing.is_empty() {
-        bail!(
-            "{}: not a touch CNN checkpoint: {} tensors missing, errors: {:?}",
-            path.display(),
-            result.missing.len(),
-            result.errors
-        );
-    }
-    Ok(model)
-}
-
-/// Saves the module's weights as safetensors at `path`.
+/// Saves the touch CNN's weights as safetensors at `path`.
 pub fn save_weights(model: &TouchCnn, path: &Path) -> Result<()> {
-    save_with(
-        model,
-        SafetensorsStore::from_file(path).overwrite(true),
-        path,
-    )
+    run::save_weights(model, path)
 }
 
 /// Loads weights saved by [`save_weights`]; a file whose tensors do not
 /// have this network's names and shapes is refused.
 pub fn load_weights(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
-    load_with(model, SafetensorsStore::from_file(path), path)
-}
-
-/// Checkpoints keep the module in burnpack format, which keeps parameter
-/// ids, so the optimizer state finds its parameters again on resume.
-fn save_checkpoint_model(model: &TouchCnn, path: &Path) -> Result<()> {
-    save_with(model, BurnpackStore::from_file(path).overwrite(true), path)
-}
-
-fn load_checkpoint_model(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
-    load_with(model, BurnpackStore::from_file(path), path)
+    run::load_weights(model, path, "touch CNN")
 }
 
 /// Trains the touch CNN into the run folder `out`.
@@ -381,7 +333,7 @@ pub fn train_until(
     let mut state = match state {
         Some(s) => {
             let checkpoint = run.path("checkpoint");
-            model = load_checkpoint_model(model, &checkpoint.join("model.bpk"))?;
+            model = run::load_checkpoint_model(model, &checkpoint.join("model.bpk"), "touch CNN")?;
             let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
                 format!("cannot read {}", checkpoint.join("optimizer.bin").display())
             })?;
@@ -459,7 +411,7 @@ pub fn train_until(
             .into_bytes()
             .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
         run.checkpoint(&state, |dir| {
-            save_checkpoint_model(&model, &dir.join("model.bpk"))?;
+            run::save_checkpoint_model(&model, &dir.join("model.bpk"))?;
             std::fs::write(dir.join("optimizer.bin"), &bytes[..])
                 .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
         })?;

@@ -15,7 +15,7 @@ use crate::foxglove_convert::{mesh_of_scene, points_of_cloud, rgb8_of_image};
 use crate::layout::{Stage, action_time_ns, key_of_time, object_time_ns, topic};
 use crate::manifest::{Manifest, ManifestError};
 use crate::reader::{ReadError, ShardReader};
-use crate::schema::{CameraModel, GraspOutcome, ObjectInfo, Outcome};
+use crate::schema::{CameraModel, GraspOutcome, ObjectInfo, Outcome, TouchCharts};
 
 /// Why a dataset read failed; every variant names the file.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -255,6 +255,18 @@ impl Dataset {
             Stage::Grasps,
             id,
             topic::GRASP_OUTCOME,
+            action_time_ns(id, action),
+        )
+    }
+
+    /// The predicted touch charts of action `action` on object `id` (the
+    /// touch-chart stage; one chart per finger, object frame).
+    pub fn touch_charts(&self, id: u64, action: usize) -> Result<TouchCharts, DatasetError> {
+        self.check_action(action, 0)?;
+        self.decode(
+            Stage::TouchCharts,
+            id,
+            topic::TOUCH_CHARTS,
             action_time_ns(id, action),
         )
     }

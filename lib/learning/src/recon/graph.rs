@@ -280,8 +280,13 @@ mod tests {
             for (s, &on) in f.iter().enumerate() {
                 if on {
                     let c = graph.slot_centre(s);
-                    for v in 0..graph.vision_vertices {
-                        if graph.vision_border[v] {
+                    for (v, &border) in graph
+                        .vision_border
+                        .iter()
+                        .enumerate()
+                        .take(graph.vision_vertices)
+                    {
+                        if border {
                             a[v][c] = 1.0;
                             a[c][v] = 1.0;
                         }

@@ -5,8 +5,10 @@
 //! in its four settings (`model`), batches from shards (`data`), training
 //! and evaluation (`train`).
 
+pub mod data;
 pub mod graph;
 pub mod layers;
 pub mod model;
 pub mod sphere;
+pub mod train;
 pub mod vision;

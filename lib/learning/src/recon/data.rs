@@ -1,0 +1,303 @@
+//! What the reconstruction trainer reads from shards: per object its
+//! ground-truth cloud, its vision image and camera (V&T), and the predicted
+//! touch chart of every (action, finger) from the touch-chart stage; and
+//! the batches built from them (touch slots filled by the chosen actions).
+//!
+//! Objects are loaded once per run and kept in memory (per object: the
+//! ground-truth points, a 256 × 256 RGB image, 50 × 4 charts — about 0.5 MB
+//! for the paper's 30,000-point clouds).
+
+use std::sync::Arc;
+
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_shards::Dataset;
+use activetouch_shards::schema::{Outcome, Pose};
+use anyhow::{Context, Result, bail};
+use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use rand::RngExt;
+use rayon::prelude::*;
+
+use super::graph::{MeshGraph, SLOT_VERTICES};
+use super::layers::{MASK_EMPTY, MASK_NO_TOUCH, MASK_TOUCH};
+use super::model::{ReconInput, Setting, mask_classes};
+use super::vision::{IMAGE, VisionCameras};
+
+/// Actions per object and the most an instance takes.
+pub const ACTIONS: usize = 50;
+pub const MAX_ACTIONS: usize = 5;
+
+/// One finger's chart in one grasp.
+#[derive(Clone, Debug)]
+pub struct SlotChart {
+    pub class: i64,
+    /// 25 vertices (object frame, metres), zeros for an empty slot.
+    pub vertices: Vec<[f32; 3]>,
+}
+
+/// The vision camera of an object: object → camera rotation (row-major)
+/// and translation, tan(fov_y / 2).
+#[derive(Clone, Debug)]
+pub struct CameraPose {
+    pub rotation: [f32; 9],
+    pub translation: [f32; 3],
+    pub tan_half_fov: f32,
+}
+
+/// One object of a split, as the trainer needs it.
+#[derive(Clone, Debug)]
+pub struct ObjectData {
+    pub id: u64,
+    pub ground_truth: Vec<[f32; 3]>,
+    /// CHW, values 0..1 (V&T only).
+    pub image: Option<Vec<f32>>,
+    pub camera: Option<CameraPose>,
+    /// `charts[action][k]` for the setting's fingers.
+    pub charts: Vec<Vec<SlotChart>>,
+}
+
+fn isometry(p: &Pose) -> Isometry3<f32> {
+    Isometry3::from_parts(
+        Translation3::new(p.px as f32, p.py as f32, p.pz as f32),
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            p.qw as f32,
+            p.qx as f32,
+            p.qy as f32,
+            p.qz as f32,
+        )),
+    )
+}
+
+/// Loads object `id` for `setting`.
+pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<ObjectData> {
+    let object = dataset.object(id)?;
+    let (image, camera) = if setting.uses_vision() {
+        let v = dataset.vision(id)?;
+        if v.width as usize != IMAGE || v.height as usize != IMAGE {
+            bail!(
+                "object {id}: vision image is {}×{}, the model needs {IMAGE}×{IMAGE}",
+                v.width,
+                v.height
+            );
+        }
+        let n = IMAGE * IMAGE;
+        let mut chw = vec![0.0f32; 3 * n];
+        for (p, rgb) in v.rgb.chunks(3).enumerate() {
+            for c in 0..3 {
+                chw[c * n + p] = rgb[c] as f32 / 255.0;
+            }
+        }
+        let pose = v
+            .camera
+            .camera_to_object
+            .as_ref()
+            .with_context(|| format!("object {id}: the vision camera has no pose"))?;
+        let to_camera = isometry(pose).inverse();
+        let r = to_camera.rotation.to_rotation_matrix();
+        let m = r.matrix();
+        let t = to_camera.translation.vector;
+        let camera = CameraPose {
+            rotation: [
+                m[(0, 0)],
+                m[(0, 1)],
+                m[(0, 2)],
+                m[(1, 0)],
+                m[(1, 1)],
+                m[(1, 2)],
+                m[(2, 0)],
+                m[(2, 1)],
+                m[(2, 2)],
+            ],
+            translation: [t.x, t.y, t.z],
+            tan_half_fov: ((v.camera.fov_y_degrees.to_radians() / 2.0).tan()) as f32,
+        };
+        (Some(chw), Some(camera))
+    } else {
+        (None, None)
+    };
+    let mut charts = Vec::with_capacity(ACTIONS);
+    for action in 0..ACTIONS {
+        let stage = dataset.touch_charts(id, action)?;
+        let per_finger = setting
+            .fingers()
+            .iter()
+            .map(|&f| {
+                let chart = stage.charts.iter().find(|c| c.finger as usize == f);
+                match chart {
+                    Some(c) if c.vertices.len() == 3 * SLOT_VERTICES => {
+                        let class = match Outcome::try_from(c.outcome) {
+                            Ok(Outcome::Touch) => MASK_TOUCH,
+                            Ok(Outcome::NoTouch) => MASK_NO_TOUCH,
+                            _ => MASK_EMPTY,
+                        };
+                        let vertices = if class == MASK_EMPTY {
+                            vec![[0.0; 3]; SLOT_VERTICES]
+                        } else {
+                            c.vertices.chunks(3).map(|v| [v[0], v[1], v[2]]).collect()
+                        };
+                        SlotChart { class, vertices }
+                    }
+                    _ => SlotChart {
+                        class: MASK_EMPTY,
+                        vertices: vec![[0.0; 3]; SLOT_VERTICES],
+                    },
+                }
+            })
+            .collect();
+        charts.push(per_finger);
+    }
+    Ok(ObjectData {
+        id,
+        ground_truth: object.ground_truth,
+        image,
+        camera,
+        charts,
+    })
+}
+
+/// Loads the objects `ids` in parallel.
+pub fn load_objects(
+    dataset: &Arc<Dataset>,
+    ids: &[u64],
+    setting: Setting,
+) -> Result<Vec<ObjectData>> {
+    ids.par_iter()
+        .map(|&id| load_object(dataset, id, setting))
+        .collect()
+}
+
+/// An instance: an object and the actions taken on it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Instance {
+    pub object: usize,
+    pub actions: Vec<usize>,
+}
+
+/// Stream label of action draws ("actn").
+const ACTION_STREAM: u64 = 0x6163746e;
+
+/// The first `count` actions of object `id`'s seeded random order (so an
+/// instance with n actions extends the one with n − 1).
+pub fn random_actions(seed: u64, stream: u64, id: u64, count: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..ACTIONS).collect();
+    shuffle(
+        &mut order,
+        &mut rng(derive_seed_path(seed, &[ACTION_STREAM, stream, id])),
+    );
+    order.truncate(count);
+    order
+}
+
+/// Training instances of an epoch: every object once, with a random
+/// number of actions in 0..=5 (appendix C.2).
+pub fn epoch_instances(objects: &[ObjectData], seed: u64, epoch: u64) -> Vec<Instance> {
+    objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let mut r = rng(derive_seed_path(seed, &[ACTION_STREAM, epoch, o.id, 1]));
+            let n = r.random_range(0..=MAX_ACTIONS);
+            Instance {
+                object: i,
+                actions: random_actions(seed, epoch, o.id, n),
+            }
+        })
+        .collect()
+}
+
+/// The model's inputs for `instances`: touch slots filled action by action
+/// (fingers in order), the rest empty; images and cameras with vision.
+pub fn batch_input(
+    graph: &MeshGraph,
+    setting: Setting,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> ReconInput {
+    let b = instances.len();
+    let k = graph.slots;
+    let mut slot_vertices = vec![0.0f32; b * k * SLOT_VERTICES * 3];
+    let mut slot_classes = vec![vec![MASK_EMPTY; k]; b];
+    for (i, inst) in instances.iter().enumerate() {
+        let object = &objects[inst.object];
+        let mut slot = 0;
+        for &a in &inst.actions {
+            for chart in &object.charts[a] {
+                slot_classes[i][slot] = chart.class;
+                let at = (i * k + slot) * SLOT_VERTICES * 3;
+                for (v, p) in chart.vertices.iter().enumerate() {
+                    slot_vertices[at + 3 * v..at + 3 * v + 3].copy_from_slice(p);
+                }
+                slot += 1;
+            }
+        }
+    }
+    let filled = slot_classes
+        .iter()
+        .map(|s| s.iter().map(|&c| c != MASK_EMPTY).collect())
+        .collect();
+    let (images, cameras) = if setting.uses_vision() {
+        let mut images = Vec::with_capacity(b * 3 * IMAGE * IMAGE);
+        let mut rotation = Vec::with_capacity(b * 9);
+        let mut translation = Vec::with_capacity(b * 3);
+        let mut tan_half_fov = 0.0;
+        for inst in instances {
+            let o = &objects[inst.object];
+            images.extend_from_slice(o.image.as_ref().expect("vision data loaded"));
+            let c = o.camera.as_ref().expect("vision data loaded");
+            rotation.extend_from_slice(&c.rotation);
+            translation.extend_from_slice(&c.translation);
+            tan_half_fov = c.tan_half_fov;
+        }
+        (
+            Some(Tensor::<4>::from_data(
+                TensorData::new(images, [b, 3, IMAGE, IMAGE]),
+                device,
+            )),
+            Some(VisionCameras {
+                rotation: Tensor::<3>::from_data(TensorData::new(rotation, [b, 3, 3]), device),
+                translation: Tensor::<2>::from_data(TensorData::new(translation, [b, 3]), device),
+                tan_half_fov,
+            }),
+        )
+    } else {
+        (None, None)
+    };
+    ReconInput {
+        slot_vertices: Tensor::<3>::from_data(
+            TensorData::new(slot_vertices, [b, k * SLOT_VERTICES, 3]),
+            device,
+        ),
+        classes: mask_classes(graph, &slot_classes, device),
+        filled,
+        images,
+        cameras,
+    }
+}
+
+/// The faces of an instance's predicted surface: the vision charts and the
+/// slots holding a touch (not the no-touch charts, which mark free space).
+pub fn surface_faces(graph: &MeshGraph, classes: &[i64]) -> Vec<[u32; 3]> {
+    let mut faces = graph.faces[..graph.vision_faces].to_vec();
+    let per_slot = (graph.faces.len() - graph.vision_faces) / graph.slots.max(1);
+    for (s, &c) in classes.iter().enumerate() {
+        if c == MASK_TOUCH {
+            let start = graph.vision_faces + s * per_slot;
+            faces.extend_from_slice(&graph.faces[start..start + per_slot]);
+        }
+    }
+    faces
+}
+
+/// Slot classes of an instance (as [`batch_input`] fills them).
+pub fn slot_classes(graph: &MeshGraph, object: &ObjectData, actions: &[usize]) -> Vec<i64> {
+    let mut classes = vec![MASK_EMPTY; graph.slots];
+    let mut slot = 0;
+    for &a in actions {
+        for chart in &object.charts[a] {
+            classes[slot] = chart.class;
+            slot += 1;
+        }
+    }
+    classes
+}

@@ -1,0 +1,665 @@
+//! Training the reconstruction model (appendix C.2) from shards: the loss
+//! is the Chamfer distance (m², facts §7) between points sampled uniformly
+//! by area on the predicted surface (vision charts + touch charts) and the
+//! ground-truth cloud; per instance a random number of grasps in 0..=5
+//! with random actions. Adam, validation every epoch, best weights kept,
+//! patience, checkpoints that `--resume` continues from, metrics and
+//! curves (the run folder of `crate::run`).
+//!
+//! Evaluation on the test split: the CD after 0..=5 random actions as a
+//! percentage of the CD with none (the analogue of Table 1), from
+//! `eval_points` points on each side averaged over `eval_samplings`
+//! samplings (appendix: 30,000 and 3), and, with vision, F1^τ and F1^2τ
+//! with no touch (the analogue of Table 3).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use activetouch_geometry::TriMesh;
+use activetouch_geometry::chamfer::{chamfer_distance, f1_score};
+use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_geometry::sample::sample_surface;
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::data::{
+    Instance, ObjectData, batch_input, epoch_instances, load_objects, random_actions, slot_classes,
+    surface_faces,
+};
+use super::graph::MeshGraph;
+use super::layers::GcnShape;
+use super::model::{ReconModel, Setting, setting_graph};
+use crate::chamfer::chamfer;
+use crate::device::device;
+use crate::plot::loss_curves;
+use crate::run::{self, EpochMetrics, RunFolder, TrainState};
+
+/// Every hyper-parameter of `train-recon`, the appendix's values as
+/// defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconConfig {
+    pub dataset: PathBuf,
+    pub setting: Setting,
+    /// Appendix: 0.0001.
+    pub learning_rate: f64,
+    /// Appendix: 1000.
+    pub epochs: u64,
+    /// Appendix: 12.
+    pub batch_size: usize,
+    /// Appendix: 70.
+    pub patience: u64,
+    /// Table 7's K, H and C (the grid's middle values by default).
+    pub gcn: GcnShape,
+    /// Points sampled on the prediction and drawn from the ground truth per
+    /// instance for the training loss.
+    pub mesh_points: usize,
+    pub ground_truth_points: usize,
+    /// Evaluation: points per side and samplings (appendix: 30,000, 3).
+    pub eval_points: usize,
+    pub eval_samplings: usize,
+    /// F1's distance threshold τ (metres; objects' longest side is 0.5 m).
+    pub f1_threshold: f32,
+    /// Most objects used from the training / validation / test split
+    /// (0 = all); quickstart knobs.
+    pub max_train_objects: usize,
+    pub max_validation_objects: usize,
+    pub max_test_objects: usize,
+    pub seed: u64,
+    pub device: String,
+    pub grid: ReconGrid,
+}
+
+/// The appendix's grid: GCN layers × hidden width × share.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconGrid {
+    pub layers: Vec<usize>,
+    pub hidden: Vec<usize>,
+    pub shared: Vec<f64>,
+}
+
+impl Default for ReconGrid {
+    fn default() -> Self {
+        ReconGrid {
+            layers: vec![8, 10, 12, 15],
+            hidden: vec![300, 350, 400],
+            shared: vec![0.33, 0.35],
+        }
+    }
+}
+
+impl Default for ReconConfig {
+    fn default() -> Self {
+        ReconConfig {
+            dataset: PathBuf::from("output/paper"),
+            setting: Setting::VtG,
+            learning_rate: 1e-4,
+            epochs: 1000,
+            batch_size: 12,
+            patience: 70,
+            gcn: GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.33,
+            },
+            mesh_points: 10_000,
+            ground_truth_points: 10_000,
+            eval_points: 30_000,
+            eval_samplings: 3,
+            f1_threshold: 0.01,
+            max_train_objects: 0,
+            max_validation_objects: 0,
+            max_test_objects: 0,
+            seed: 0,
+            device: "cpu".into(),
+            grid: ReconGrid::default(),
+        }
+    }
+}
+
+impl ReconConfig {
+    pub fn load(path: &Path) -> Result<ReconConfig> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config serialises")
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.batch_size == 0 || self.mesh_points == 0 || self.ground_truth_points == 0 {
+            bail!("batch_size, mesh_points and ground_truth_points must be positive");
+        }
+        if self.gcn.layers == 0 || self.gcn.hidden == 0 || !(0.0..=1.0).contains(&self.gcn.shared) {
+            bail!("gcn: layers and hidden must be positive, shared within 0..1");
+        }
+        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+            bail!("learning_rate must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// Test-split results.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReconEvaluation {
+    /// Mean CD (m²) after 0..=5 random actions.
+    pub chamfer_by_actions: Vec<f64>,
+    /// The same as % of the CD with none (Table 1's layout).
+    pub percent_of_initial: Vec<f64>,
+    /// With vision and no touch: F1^τ and F1^2τ (%).
+    pub f1_tau: Option<f64>,
+    pub f1_2tau: Option<f64>,
+    pub objects: usize,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReconReport {
+    pub run: PathBuf,
+    pub setting: Setting,
+    pub epochs_done: u64,
+    pub best_epoch: u64,
+    pub best_validation_loss: f64,
+    pub train_objects: usize,
+    pub validation_objects: usize,
+    pub test: Option<ReconEvaluation>,
+}
+
+/// Stream labels of the loss's point draws ("mesh", "grnd").
+const MESH_STREAM: u64 = 0x6d657368;
+const TRUTH_STREAM: u64 = 0x67726e64;
+
+/// Differentiable points on each instance's predicted surface: faces drawn
+/// by area (from the current values), uniform barycentric weights.
+fn sample_predicted(
+    vertices: Tensor<3>,
+    graph: &MeshGraph,
+    faces: &[Vec<[u32; 3]>],
+    points: usize,
+    seed: u64,
+    stream: &[u64],
+) -> Tensor<3> {
+    let [b, v, _] = vertices.dims();
+    let device = vertices.device();
+    let values: Vec<f32> = vertices
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 vertices");
+    let mut index = vec![[0i64; 3]; b * points];
+    let mut weight = vec![[0.0f32; 3]; b * points];
+    for (i, faces) in faces.iter().enumerate() {
+        let p = |k: u32| {
+            let at = (i * v + k as usize) * 3;
+            [values[at], values[at + 1], values[at + 2]]
+        };
+        let mut cdf = Vec::with_capacity(faces.len());
+        let mut total = 0.0f64;
+        for f in faces {
+            let [a, bb, c] = f.map(p);
+            let u = [bb[0] - a[0], bb[1] - a[1], bb[2] - a[2]];
+            let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let n = [
+                u[1] * w[2] - u[2] * w[1],
+                u[2] * w[0] - u[0] * w[2],
+                u[0] * w[1] - u[1] * w[0],
+            ];
+            total += 0.5 * ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) as f64).sqrt() + 1e-12;
+            cdf.push(total);
+        }
+        let mut path = vec![MESH_STREAM];
+        path.extend_from_slice(stream);
+        path.push(i as u64);
+        let mut r = rng(derive_seed_path(seed, &path));
+        for k in 0..points {
+            let x = r.random_range(0.0..total);
+            let t = cdf.partition_point(|&c| c < x).min(faces.len() - 1);
+            let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
+            let s = r1.sqrt();
+            weight[i * points + k] = [1.0 - s, s * (1.0 - r2), s * r2];
+            index[i * points + k] = faces[t].map(|c| (i * v + c as usize) as i64);
+        }
+    }
+    let _ = graph;
+    let flat: Tensor<2> = vertices.reshape([b * v, 3]);
+    let mut out: Option<Tensor<2>> = None;
+    for corner in 0..3 {
+        let idx: Vec<i64> = index.iter().map(|t| t[corner]).collect();
+        let w: Vec<f32> = weight.iter().map(|t| t[corner]).collect();
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [b * points]), &device);
+        let w = Tensor::<2>::from_data(TensorData::new(w, [b * points, 1]), &device);
+        let part = flat.clone().select(0, idx) * w;
+        out = Some(match out {
+            Some(o) => o + part,
+            None => part,
+        });
+    }
+    out.expect("three corners").reshape([b, points, 3])
+}
+
+/// `count` ground-truth points per instance, drawn without replacement
+/// when the cloud is large enough.
+fn truth_batch(
+    objects: &[ObjectData],
+    instances: &[Instance],
+    count: usize,
+    seed: u64,
+    stream: u64,
+    device: &Device,
+) -> Tensor<3> {
+    let mut data = Vec::with_capacity(instances.len() * count * 3);
+    for inst in instances {
+        let cloud = &objects[inst.object].ground_truth;
+        let mut r = rng(derive_seed_path(
+            seed,
+            &[TRUTH_STREAM, stream, objects[inst.object].id],
+        ));
+        for k in 0..count {
+            let p = if cloud.len() >= count && stream == u64::MAX {
+                cloud[k * cloud.len() / count]
+            } else {
+                cloud[r.random_range(0..cloud.len())]
+            };
+            data.extend_from_slice(&p);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(data, [instances.len(), count, 3]), device)
+}
+
+/// Chamfer losses [B] of a batch.
+fn batch_loss(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    config: &ReconConfig,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    stream: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let input = batch_input(graph, config.setting, objects, instances, device);
+    let predicted = model.forward(graph, &input);
+    let faces: Vec<Vec<[u32; 3]>> = instances
+        .iter()
+        .map(|inst| {
+            surface_faces(
+                graph,
+                &slot_classes(graph, &objects[inst.object], &inst.actions),
+            )
+        })
+        .collect();
+    let points = sample_predicted(
+        predicted,
+        graph,
+        &faces,
+        config.mesh_points,
+        config.seed,
+        &[stream],
+    );
+    let truth = truth_batch(
+        objects,
+        instances,
+        config.ground_truth_points,
+        config.seed,
+        stream,
+        device,
+    );
+    chamfer(points, truth)
+}
+
+/// The validation loss: every object with its seeded random actions.
+fn validation_loss(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    config: &ReconConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> f64 {
+    if objects.is_empty() {
+        return f64::NAN;
+    }
+    let model = model.valid();
+    let plain = device.clone().inner();
+    let instances = epoch_instances(objects, config.seed, u64::MAX);
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for chunk in instances.chunks(config.batch_size) {
+        let losses: Vec<f32> = batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 losses");
+        sum += losses.iter().map(|&l| l as f64).sum::<f64>();
+        n += losses.len();
+    }
+    sum / n as f64
+}
+
+fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+    let mut ids = dataset.split(split)?.to_vec();
+    if max > 0 {
+        ids.truncate(max);
+    }
+    Ok(ids)
+}
+
+/// The predicted meshes (vision charts + touch charts) of `instances`.
+pub fn predict_meshes(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    setting: Setting,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> Vec<TriMesh> {
+    let input = batch_input(graph, setting, objects, instances, device);
+    let v = graph.vertices();
+    let values: Vec<f32> = model
+        .forward(graph, &input)
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 vertices");
+    instances
+        .iter()
+        .enumerate()
+        .map(|(i, inst)| {
+            let positions = values[i * v * 3..(i + 1) * v * 3]
+                .chunks(3)
+                .map(|p| [p[0], p[1], p[2]])
+                .collect();
+            let faces = surface_faces(
+                graph,
+                &slot_classes(graph, &objects[inst.object], &inst.actions),
+            );
+            TriMesh::new(positions, faces).without_unused_vertices()
+        })
+        .collect()
+}
+
+/// Stream of the evaluation's random actions ("eval").
+const EVAL_STREAM: u64 = 0x6576616c;
+
+/// CD after 0..=5 random actions on `objects` (and F1 with vision).
+pub fn evaluate(
+    model: &ReconModel,
+    config: &ReconConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> ReconEvaluation {
+    let graph = setting_graph(config.setting);
+    let model = model.valid();
+    let plain = device.clone().inner();
+    let mut sums = [0.0f64; super::data::MAX_ACTIONS + 1];
+    let (mut f1, mut f1_2) = (0.0f64, 0.0f64);
+    for (o, object) in objects.iter().enumerate() {
+        let instances: Vec<Instance> = (0..=super::data::MAX_ACTIONS)
+            .map(|n| Instance {
+                object: o,
+                actions: random_actions(config.seed, EVAL_STREAM, object.id, n),
+            })
+            .collect();
+        let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
+        for (n, mesh) in meshes.iter().enumerate() {
+            let mut cd = 0.0;
+            for s in 0..config.eval_samplings.max(1) {
+                let seed =
+                    derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64, s as u64]);
+                let predicted = sample_surface(mesh, config.eval_points, seed);
+                let truth = subsample(&object.ground_truth, config.eval_points, seed);
+                cd += chamfer_distance(&predicted, &truth);
+                if n == 0 && s == 0 && config.setting.uses_vision() {
+                    f1 += f1_score(&predicted, &truth, config.f1_threshold).f1 as f64;
+                    f1_2 += f1_score(&predicted, &truth, 2.0 * config.f1_threshold).f1 as f64;
+                }
+            }
+            sums[n] += cd / config.eval_samplings.max(1) as f64;
+        }
+    }
+    let count = objects.len().max(1) as f64;
+    let chamfer_by_actions: Vec<f64> = sums.iter().map(|s| s / count).collect();
+    let percent_of_initial = chamfer_by_actions
+        .iter()
+        .map(|c| 100.0 * c / chamfer_by_actions[0])
+        .collect();
+    let vision = config.setting.uses_vision();
+    ReconEvaluation {
+        chamfer_by_actions,
+        percent_of_initial,
+        f1_tau: vision.then(|| 100.0 * f1 / count),
+        f1_2tau: vision.then(|| 100.0 * f1_2 / count),
+        objects: objects.len(),
+    }
+}
+
+/// `count` points of `cloud` (all of them, or a seeded draw).
+fn subsample(cloud: &[[f32; 3]], count: usize, seed: u64) -> Vec<[f32; 3]> {
+    if cloud.len() <= count {
+        return cloud.to_vec();
+    }
+    let mut r = rng(seed);
+    (0..count)
+        .map(|_| cloud[r.random_range(0..cloud.len())])
+        .collect()
+}
+
+/// Loads a trained model from a run folder (its config and best weights).
+pub fn load_run(run_dir: &Path, device: &Device) -> Result<(ReconConfig, ReconModel)> {
+    let config = ReconConfig::load(&run_dir.join("config.toml"))?;
+    let model = run::load_weights(
+        ReconModel::new(config.setting, config.gcn, device),
+        &run_dir.join("best.safetensors"),
+        &format!("reconstruction model ({})", config.setting.name()),
+    )?;
+    Ok((config, model))
+}
+
+/// Trains the reconstruction model into the run folder `out`.
+pub fn train(
+    config: &ReconConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+) -> Result<ReconReport> {
+    train_until(config, out, resume, progress, None)
+}
+
+/// As [`train`], stopping after epoch `stop_after` (0-based) if given.
+pub fn train_until(
+    config: &ReconConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+    stop_after: Option<u64>,
+) -> Result<ReconReport> {
+    config.check()?;
+    let (run, state) = RunFolder::open(out, &config.to_toml(), resume)?;
+    let dataset = Arc::new(Dataset::open(&config.dataset)?);
+    let device = device(&config.device)?.autodiff();
+    let setting = config.setting;
+    let graph = setting_graph(setting);
+    let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
+        let ids = split_ids(&dataset, split, max)?;
+        load_objects(&dataset, &ids, setting)
+            .with_context(|| format!("loading the {split} split of {}", config.dataset.display()))
+    };
+    let train_objects = load("reconstruction_train", config.max_train_objects)?;
+    let validation_objects = load("validation", config.max_validation_objects)?;
+    if train_objects.is_empty() {
+        bail!(
+            "{}: the reconstruction_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    progress(&format!(
+        "{}: {} training and {} validation objects, {} vertices, {} slots",
+        setting.name(),
+        train_objects.len(),
+        validation_objects.len(),
+        graph.vertices(),
+        graph.slots
+    ));
+    device.seed(config.seed);
+    let what = format!("reconstruction model ({})", setting.name());
+    let mut model = ReconModel::new(setting, config.gcn, &device);
+    let mut optimizer = AdamConfig::new().init();
+    let mut state = match state {
+        Some(s) => {
+            let checkpoint = run.path("checkpoint");
+            model = run::load_checkpoint_model(model, &checkpoint.join("model.bpk"), &what)?;
+            let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
+                format!("cannot read {}", checkpoint.join("optimizer.bin").display())
+            })?;
+            optimizer = optimizer
+                .from_bytes(Bytes::from_bytes_vec(bytes))
+                .map_err(|e| {
+                    anyhow::anyhow!("{}: bad optimizer state: {e:?}", checkpoint.display())
+                })?;
+            progress(&format!("resuming after epoch {}", s.epochs_done));
+            s
+        }
+        None => TrainState {
+            epochs_done: 0,
+            best_validation_loss: f64::INFINITY,
+            best_epoch: 0,
+            epochs_since_best: 0,
+        },
+    };
+    while state.epochs_done < config.epochs && state.epochs_since_best < config.patience {
+        let epoch = state.epochs_done;
+        let start = Instant::now();
+        let mut instances = epoch_instances(&train_objects, config.seed, epoch);
+        activetouch_geometry::rng::shuffle(
+            &mut instances,
+            &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
+        );
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for chunk in instances.chunks(config.batch_size) {
+            let loss = batch_loss(
+                &model,
+                &graph,
+                config,
+                &train_objects,
+                chunk,
+                epoch,
+                &device,
+            )
+            .mean();
+            let value: f32 = loss.clone().into_scalar();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optimizer.step(config.learning_rate, model, grads);
+            sum += value as f64 * chunk.len() as f64;
+            n += chunk.len();
+        }
+        let train_seconds = start.elapsed().as_secs_f64();
+        let validation = validation_loss(&model, &graph, config, &validation_objects, &device);
+        let train_loss = sum / n as f64;
+        let improved =
+            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
+        if improved {
+            state.best_validation_loss = validation;
+            state.best_epoch = epoch;
+            state.epochs_since_best = 0;
+            run::save_weights(&model, &run.path("best.safetensors"))?;
+            std::fs::write(
+                run.path("best.json"),
+                serde_json::to_string_pretty(
+                    &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
+                )?,
+            )?;
+        } else {
+            state.epochs_since_best += 1;
+        }
+        state.epochs_done = epoch + 1;
+        let metrics = EpochMetrics {
+            epoch,
+            train_loss,
+            validation_loss: validation,
+            best_validation_loss: state.best_validation_loss,
+            learning_rate: config.learning_rate,
+            batch_size: config.batch_size,
+            train_examples: n,
+            seconds: start.elapsed().as_secs_f64(),
+            examples_per_second: n as f64 / train_seconds,
+        };
+        let bytes = optimizer
+            .into_bytes()
+            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
+        run.checkpoint(&state, |dir| {
+            run::save_checkpoint_model(&model, &dir.join("model.bpk"))?;
+            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
+                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
+        })?;
+        run.log(&metrics)?;
+        loss_curves(
+            &run.path("curves.png"),
+            &format!("reconstruction {}: Chamfer loss (m²)", setting.name()),
+            &run.metrics()?,
+        )?;
+        progress(&format!(
+            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.2} instances/s)",
+            if improved { " (best)" } else { "" },
+            metrics.seconds,
+            metrics.examples_per_second
+        ));
+        if stop_after == Some(epoch) {
+            return Ok(ReconReport {
+                run: out.to_path_buf(),
+                setting,
+                epochs_done: state.epochs_done,
+                best_epoch: state.best_epoch,
+                best_validation_loss: state.best_validation_loss,
+                train_objects: train_objects.len(),
+                validation_objects: validation_objects.len(),
+                test: None,
+            });
+        }
+    }
+    let (_, best) = load_run(out, &device)?;
+    let test_objects = load("test", config.max_test_objects)?;
+    let test = (!test_objects.is_empty()).then(|| evaluate(&best, config, &test_objects, &device));
+    // Example predictions of the first test object, as OBJ.
+    if let Some(first) = test_objects.first() {
+        let instances: Vec<Instance> = [0, super::data::MAX_ACTIONS]
+            .iter()
+            .map(|&n| Instance {
+                object: 0,
+                actions: random_actions(config.seed, EVAL_STREAM, first.id, n),
+            })
+            .collect();
+        let meshes = predict_meshes(
+            &best.valid(),
+            &graph,
+            setting,
+            &test_objects,
+            &instances,
+            &device.clone().inner(),
+        );
+        for (mesh, n) in meshes.iter().zip([0, super::data::MAX_ACTIONS]) {
+            let path = run.path(&format!("prediction_object{}_{n}actions.obj", first.id));
+            activetouch_geometry::io::write_mesh(&path, mesh)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    let report = ReconReport {
+        run: out.to_path_buf(),
+        setting,
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        train_objects: train_objects.len(),
+        validation_objects: validation_objects.len(),
+        test,
+    };
+    std::fs::write(
+        run.path("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}

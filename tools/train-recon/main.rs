@@ -1,0 +1,146 @@
+//! `train-recon`: trains the chart-based reconstruction model (appendix
+//! C.2) in one of the four settings from a dataset's shards (objects,
+//! vision and touch-chart stages) into a run folder, then evaluates it on
+//! the test split; `--grid` runs the appendix's grid search.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use activetouch_learning::recon::layers::GcnShape;
+use activetouch_learning::recon::model::Setting;
+use activetouch_learning::recon::train::{ReconConfig, ReconReport, train};
+use activetouch_learning::run::run_grid;
+use anyhow::{Result, bail};
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(
+    name = "train-recon",
+    version,
+    about = "Train the reconstruction model from dataset shards"
+)]
+struct Cli {
+    /// The config (TOML); every field defaults to the appendix's value.
+    /// Presets: assets/configs/recon_quickstart.toml, recon_paper.toml.
+    #[arg(long)]
+    config: PathBuf,
+    /// t_p, t_g, vt_p or vt_g [default: the config's].
+    #[arg(long)]
+    setting: Option<String>,
+    /// The dataset folder [default: the config's `dataset`].
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Run folder [default: runs/recon_SETTING].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// "cpu" or "wgpu" [default: the config's].
+    #[arg(long)]
+    device: Option<String>,
+    /// Run every combination of the config's [grid] (layers × hidden ×
+    /// shared; one run folder each under --out) and report the best.
+    #[arg(long)]
+    grid: bool,
+    /// Worker threads [default: all cores].
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+fn print_report(report: &ReconReport) {
+    println!(
+        "train-recon {}: {} epochs, best validation CD {:.4e} m² at epoch {} → {}",
+        report.setting.name(),
+        report.epochs_done,
+        report.best_validation_loss,
+        report.best_epoch,
+        report.run.display()
+    );
+    if let Some(t) = &report.test {
+        let row: Vec<String> = t
+            .percent_of_initial
+            .iter()
+            .map(|p| format!("{p:.2}"))
+            .collect();
+        println!(
+            "  test ({} objects): CD after 0..5 random actions, % of 0: {}",
+            t.objects,
+            row.join(" | ")
+        );
+        if let (Some(a), Some(b)) = (t.f1_tau, t.f1_2tau) {
+            println!("  no touch: F1^τ {a:.2}, F1^2τ {b:.2}");
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()?;
+    }
+    let mut config = ReconConfig::load(&cli.config)?;
+    if let Some(s) = &cli.setting {
+        config.setting = match Setting::parse(s) {
+            Some(s) => s,
+            None => bail!("unknown setting {s:?}: use t_p, t_g, vt_p or vt_g"),
+        };
+    }
+    if let Some(d) = cli.dataset {
+        config.dataset = d;
+    }
+    if let Some(d) = cli.device {
+        config.device = d;
+    }
+    let out = cli
+        .out
+        .unwrap_or_else(|| PathBuf::from(format!("runs/recon_{}", config.setting.name())));
+    let log = |line: &str| eprintln!("train-recon: {line}");
+    if !cli.grid {
+        print_report(&train(&config, &out, cli.resume, &log)?);
+        return Ok(());
+    }
+    let mut combinations = Vec::new();
+    for &layers in &config.grid.layers {
+        for &hidden in &config.grid.hidden {
+            for &shared in &config.grid.shared {
+                combinations.push(GcnShape {
+                    layers,
+                    hidden,
+                    shared,
+                });
+            }
+        }
+    }
+    let (best, loss) = run_grid(
+        &out,
+        &combinations,
+        |g| format!("layers{}_hidden{}_shared{}", g.layers, g.hidden, g.shared),
+        |g, dir| {
+            let mut c = config.clone();
+            c.gcn = *g;
+            let report = train(&c, dir, cli.resume, &log)?;
+            print_report(&report);
+            Ok(report.best_validation_loss)
+        },
+        &log,
+    )?;
+    println!(
+        "train-recon: grid of {} runs; best {} (validation {loss:.4e}); {}",
+        combinations.len(),
+        best.display(),
+        out.join("grid.tsv").display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train-recon: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
