@@ -1,12 +1,17 @@
 //! train-touch on generated shards: the loss falls, a resumed run equals an
 //! uninterrupted one, bad checkpoints are refused; then the touch-charts
-//! stage adds the predicted chart of every touch to the dataset.
+//! stage adds the predicted chart of every touch to the dataset, and the
+//! reconstruction model trains on them.
 
 use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_learning::recon::data::load_objects;
+use activetouch_learning::recon::layers::GcnShape;
+use activetouch_learning::recon::model::Setting;
+use activetouch_learning::recon::train::{ReconConfig, evaluate, load_run, train as recon_train};
 use activetouch_learning::touch_cnn::TouchCnn;
 use activetouch_learning::touch_train::{TouchConfig, load_weights, train_until};
 use activetouch_shards::Stage;
@@ -202,4 +207,55 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         "{}",
         String::from_utf8_lossy(&verify.stdout)
     );
+
+    // The reconstruction model trains on those shards: a tiny overfitting
+    // run lowers the training CD, and on the training objects 5 touches give
+    // a lower CD than none.
+    let recon = ReconConfig {
+        dataset: config.dataset.clone(),
+        setting: Setting::TG,
+        learning_rate: 1e-3,
+        epochs: 40,
+        batch_size: 2,
+        patience: 40,
+        gcn: GcnShape {
+            layers: 3,
+            hidden: 32,
+            shared: 0.33,
+        },
+        mesh_points: 300,
+        ground_truth_points: 300,
+        eval_points: 300,
+        eval_samplings: 1,
+        seed: 2,
+        ..Default::default()
+    };
+    let run = tmp.path().join("recon");
+    let report = recon_train(&recon, &run, false, &quiet).unwrap();
+    assert_eq!(report.epochs_done, 40);
+    assert!(report.test.is_none(), "the tiny dataset has no test split");
+    let m = metrics(&run);
+    let early: f64 = m[..5]
+        .iter()
+        .map(|e| e["train_loss"].as_f64().unwrap())
+        .sum::<f64>()
+        / 5.0;
+    let late: f64 = m[35..]
+        .iter()
+        .map(|e| e["train_loss"].as_f64().unwrap())
+        .sum::<f64>()
+        / 5.0;
+    assert!(late < early, "training CD {early} → {late}");
+    let dataset = std::sync::Arc::new(activetouch_shards::Dataset::open(&recon.dataset).unwrap());
+    let ids = dataset.split("reconstruction_train").unwrap().to_vec();
+    let objects = load_objects(&dataset, &ids, Setting::TG).unwrap();
+    let (_, model) = load_run(&run, &Device::flex()).unwrap();
+    let e = evaluate(&model, &recon, &objects, &Device::flex());
+    println!("training objects, CD after 0..5 actions: {:?}; training CD {early} → {late}", e.chamfer_by_actions);
+    assert!(
+        e.chamfer_by_actions[5] < e.chamfer_by_actions[0],
+        "CD by actions {:?}",
+        e.chamfer_by_actions
+    );
+    assert!(run.join("curves.png").exists() && run.join("best.safetensors").exists());
 }

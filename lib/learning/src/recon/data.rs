@@ -124,10 +124,15 @@ pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<Objec
             .map(|&f| {
                 let chart = stage.charts.iter().find(|c| c.finger as usize == f);
                 match chart {
+                    // A finger that touched nothing has no chart: its slot is
+                    // marked "no touch" (vertices at the origin, unmoved).
+                    Some(c) if Outcome::try_from(c.outcome) == Ok(Outcome::NoTouch) => SlotChart {
+                        class: MASK_NO_TOUCH,
+                        vertices: vec![[0.0; 3]; SLOT_VERTICES],
+                    },
                     Some(c) if c.vertices.len() == 3 * SLOT_VERTICES => {
                         let class = match Outcome::try_from(c.outcome) {
                             Ok(Outcome::Touch) => MASK_TOUCH,
-                            Ok(Outcome::NoTouch) => MASK_NO_TOUCH,
                             _ => MASK_EMPTY,
                         };
                         let vertices = if class == MASK_EMPTY {

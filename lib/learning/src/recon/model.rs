@@ -204,3 +204,147 @@ pub fn mask_classes(
 pub fn setting_graph(setting: Setting) -> MeshGraph {
     MeshGraph::new(&ChartSphere::new(), setting.slots())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recon::layers::{MASK_EMPTY, MASK_NO_TOUCH, MASK_TOUCH};
+    use burn::module::{ModuleVisitor, Param};
+    use burn::tensor::Distribution;
+    use burn::tensor::Gradients;
+
+    fn input(setting: Setting, graph: &MeshGraph, device: &Device) -> ReconInput {
+        let k = graph.slots;
+        // Instance 0: slots 0 and 1 hold charts (a touch, a no-touch),
+        // instance 1: all empty.
+        let mut classes = vec![vec![MASK_EMPTY; k]; 2];
+        classes[0][0] = MASK_TOUCH;
+        classes[0][1] = MASK_NO_TOUCH;
+        let mut slots = Tensor::<3>::random(
+            [2, k * SLOT_VERTICES, 3],
+            Distribution::Uniform(-0.2, 0.2),
+            device,
+        );
+        // Empty slots at the origin.
+        let mut keep = vec![0.0f32; 2 * k * SLOT_VERTICES];
+        keep[..SLOT_VERTICES].fill(1.0);
+        slots = slots
+            * Tensor::<3>::from_data(TensorData::new(keep, [2, k * SLOT_VERTICES, 1]), device);
+        let (images, cameras) = if setting.uses_vision() {
+            let rotation = Tensor::<3>::from_floats(
+                [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
+                device,
+            )
+            .repeat_dim(0, 2);
+            (
+                Some(Tensor::<4>::random(
+                    [2, 3, 256, 256],
+                    Distribution::Uniform(0.0, 1.0),
+                    device,
+                )),
+                Some(VisionCameras {
+                    rotation,
+                    translation: Tensor::<2>::from_floats(
+                        [[0.0, 0.0, -0.6], [0.0, 0.0, -0.6]],
+                        device,
+                    ),
+                    tan_half_fov: 0.577,
+                }),
+            )
+        } else {
+            (None, None)
+        };
+        ReconInput {
+            slot_vertices: slots,
+            classes: mask_classes(graph, &classes, device),
+            filled: classes
+                .iter()
+                .map(|s| s.iter().map(|&c| c != MASK_EMPTY).collect())
+                .collect(),
+            images,
+            cameras,
+        }
+    }
+
+    struct AllHaveGradients<'a> {
+        grads: &'a Gradients,
+        missing: usize,
+        total: usize,
+    }
+
+    impl ModuleVisitor for AllHaveGradients<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            // Batch norms' running statistics are state, not parameters.
+            if param.is_require_grad() {
+                self.total += 1;
+                let ok = param
+                    .val()
+                    .grad(self.grads)
+                    .is_some_and(|g| g.abs().sum().into_scalar::<f32>() > 0.0);
+                if !ok {
+                    self.missing += 1;
+                }
+            }
+        }
+    }
+
+    /// Every setting: output shape, touch slots unmoved, gradients reaching
+    /// every parameter.
+    #[test]
+    fn forward_shapes_unmoved_slots_and_gradients_everywhere() {
+        let device = Device::flex().autodiff();
+        device.seed(5);
+        let gcn = GcnShape {
+            layers: 3,
+            hidden: 16,
+            shared: 0.33,
+        };
+        for setting in Setting::ALL {
+            let graph = setting_graph(setting);
+            let model = ReconModel::new(setting, gcn, &device);
+            let input = input(setting, &graph, &device);
+            let out = model.forward(&graph, &input);
+            let v = graph.vertices();
+            assert_eq!(out.dims(), [2, v, 3], "{setting:?}");
+            let vv = graph.vision_vertices;
+            let slots_out = out.clone().slice([0..2, vv..v, 0..3]);
+            let moved = (slots_out - input.slot_vertices.clone())
+                .abs()
+                .max()
+                .into_scalar::<f32>();
+            assert_eq!(moved, 0.0, "{setting:?}: touch slots moved");
+            let vision_moved = (out.clone().slice([0..2, 0..vv, 0..3])
+                - Tensor::<3>::from_data(
+                    TensorData::new(
+                        graph.initial[..vv]
+                            .iter()
+                            .flatten()
+                            .copied()
+                            .collect::<Vec<f32>>(),
+                        [1, vv, 3],
+                    ),
+                    &device,
+                ))
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+            assert!(
+                vision_moved > 0.0,
+                "{setting:?}: vision charts did not move"
+            );
+            let grads = out.powf_scalar(2.0).mean().backward();
+            let mut check = AllHaveGradients {
+                grads: &grads,
+                missing: 0,
+                total: 0,
+            };
+            model.visit(&mut check);
+            assert!(check.total > 0);
+            assert_eq!(
+                check.missing, 0,
+                "{setting:?}: {} of {} parameters without gradient",
+                check.missing, check.total
+            );
+        }
+    }
+}
