@@ -7,6 +7,7 @@ use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
+use activetouch_dataset::stages::oracle::{best_action, greedy_curve, greedy_table};
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
 use activetouch_learning::recon::data::load_objects;
 use activetouch_learning::recon::layers::GcnShape;
@@ -251,11 +252,65 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     let objects = load_objects(&dataset, &ids, Setting::TG).unwrap();
     let (_, model) = load_run(&run, &Device::flex()).unwrap();
     let e = evaluate(&model, &recon, &objects, &Device::flex());
-    println!("training objects, CD after 0..5 actions: {:?}; training CD {early} → {late}", e.chamfer_by_actions);
+    println!(
+        "training objects, CD after 0..5 actions: {:?}; training CD {early} → {late}",
+        e.chamfer_by_actions
+    );
     assert!(
         e.chamfer_by_actions[5] < e.chamfer_by_actions[0],
         "CD by actions {:?}",
         e.chamfer_by_actions
     );
     assert!(run.join("curves.png").exists() && run.join("best.safetensors").exists());
+
+    // The oracle stage of that model: a table for the validation object
+    // (the only labelled split here), each step's choice the argmin of its
+    // row, actions never repeated, and a recomputation equal to the stored
+    // table.
+    let oracle = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .arg("oracle")
+        .arg(&recon.dataset)
+        .arg("--recon")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(
+        oracle.status.success(),
+        "{}",
+        String::from_utf8_lossy(&oracle.stderr)
+    );
+    let dataset = activetouch_shards::Dataset::open(&recon.dataset).unwrap();
+    let validation = dataset.split("validation").unwrap().to_vec();
+    assert_eq!(validation.len(), 1);
+    let table = dataset.oracle("t_g", validation[0]).unwrap();
+    assert_eq!(table.steps.len(), 5);
+    let mut taken = Vec::new();
+    for step in &table.steps {
+        assert_eq!(step.chamfer.len(), 50);
+        for &a in &taken {
+            assert!(
+                step.chamfer[a as usize].is_nan(),
+                "action {a} offered twice"
+            );
+        }
+        assert_eq!(step.chosen_action as usize, best_action(&step.chamfer));
+        let min = step
+            .chamfer
+            .iter()
+            .copied()
+            .filter(|v| !v.is_nan())
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(step.chamfer[step.chosen_action as usize], min);
+        taken.push(step.chosen_action);
+    }
+    println!("oracle greedy curve: {:?}", greedy_curve(&table));
+    let recomputed = greedy_table(
+        &model,
+        &activetouch_learning::recon::model::setting_graph(Setting::TG),
+        &recon,
+        &load_objects(&std::sync::Arc::new(dataset), &validation, Setting::TG).unwrap()[0],
+        &Device::flex(),
+    );
+    // (NaN ≠ NaN, so compare the printed tables: every digit of every CD.)
+    assert_eq!(format!("{recomputed:?}"), format!("{table:?}"));
 }

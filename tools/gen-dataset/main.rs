@@ -92,6 +92,22 @@ enum Command {
         #[arg(long, requires = "shard_index")]
         num_shards: Option<u64>,
     },
+    /// Adds an oracle stage: the greedy oracle's 5 × 50 table of CDs of a
+    /// trained reconstruction model (one setting) for every object of the
+    /// policy-train, validation, test and autoencoder-train splits; prints
+    /// the test split's greedy curve (the appendix's Table 2).
+    Oracle {
+        /// The dataset folder.
+        dir: PathBuf,
+        /// The train-recon run folder (its config.toml and best.safetensors).
+        #[arg(long)]
+        recon: PathBuf,
+        /// This worker's index, with --num-shards (as for generation).
+        #[arg(long, requires = "num_shards")]
+        shard_index: Option<u64>,
+        #[arg(long, requires = "shard_index")]
+        num_shards: Option<u64>,
+    },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
     Inspect {
@@ -252,6 +268,40 @@ fn run(cli: Cli) -> Result<()> {
                     .map(|p| format!("; {}", p.display()))
                     .unwrap_or_default()
             );
+        }
+        Command::Oracle {
+            dir,
+            recon,
+            shard_index,
+            num_shards,
+        } => {
+            let selection = selection(shard_index, num_shards)?;
+            let report = stages::oracle::run(&dir, &recon, selection, 1)?;
+            println!(
+                "oracle {}: {} shards made ({} objects, {:.2} objects/s), {} kept{}",
+                report.setting,
+                report.made,
+                report.objects,
+                report.objects as f64 / report.seconds.max(1e-9),
+                report.kept,
+                report
+                    .manifest
+                    .as_ref()
+                    .map(|p| format!("; {}", p.display()))
+                    .unwrap_or_default()
+            );
+            if report.manifest.is_some() {
+                let dataset = activetouch_shards::Dataset::open(&dir)?;
+                if !dataset.split("test")?.is_empty() {
+                    let row =
+                        stages::oracle::greedy_percentages(&dataset, &report.setting, "test")?;
+                    let cells: Vec<String> = row.iter().map(|p| format!("{p:.2}")).collect();
+                    println!(
+                        "  test split, CD after 0..5 greedy actions, % of 0: {}",
+                        cells.join(" | ")
+                    );
+                }
+            }
         }
         Command::Inspect { dir, object, out } => {
             let out = out.unwrap_or_else(|| dir.join("inspect"));

@@ -11,25 +11,38 @@ use std::time::Instant;
 
 use activetouch_learning::recon::graph::SLOT_VERTICES;
 use activetouch_learning::recon::layers::{GcnShape, MASK_TOUCH};
-use activetouch_learning::recon::model::{ReconInput, ReconModel, Setting, mask_classes, setting_graph};
+use activetouch_learning::recon::model::{
+    ReconInput, ReconModel, Setting, mask_classes, setting_graph,
+};
 use activetouch_learning::recon::vision::VisionCameras;
 use burn::module::Module;
 use burn::tensor::{Device, Distribution, Tensor};
 
 const BATCH: usize = 12;
 
-fn input(setting: Setting, device: &Device) -> (activetouch_learning::recon::graph::MeshGraph, ReconInput) {
+fn input(
+    setting: Setting,
+    device: &Device,
+) -> (activetouch_learning::recon::graph::MeshGraph, ReconInput) {
     let graph = setting_graph(setting);
     let k = graph.slots;
     let classes = vec![vec![MASK_TOUCH; k]; BATCH];
     let (images, cameras) = if setting.uses_vision() {
-        let rotation = Tensor::<3>::from_floats([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]], device)
-            .repeat_dim(0, BATCH);
+        let rotation = Tensor::<3>::from_floats(
+            [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
+            device,
+        )
+        .repeat_dim(0, BATCH);
         (
-            Some(Tensor::<4>::random([BATCH, 3, 256, 256], Distribution::Uniform(0.0, 1.0), device)),
+            Some(Tensor::<4>::random(
+                [BATCH, 3, 256, 256],
+                Distribution::Uniform(0.0, 1.0),
+                device,
+            )),
             Some(VisionCameras {
                 rotation,
-                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device).repeat_dim(0, BATCH),
+                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device)
+                    .repeat_dim(0, BATCH),
                 tan_half_fov: 0.577,
             }),
         )
@@ -37,7 +50,11 @@ fn input(setting: Setting, device: &Device) -> (activetouch_learning::recon::gra
         (None, None)
     };
     let input = ReconInput {
-        slot_vertices: Tensor::<3>::random([BATCH, k * SLOT_VERTICES, 3], Distribution::Uniform(-0.25, 0.25), device),
+        slot_vertices: Tensor::<3>::random(
+            [BATCH, k * SLOT_VERTICES, 3],
+            Distribution::Uniform(-0.25, 0.25),
+            device,
+        ),
         classes: mask_classes(&graph, &classes, device),
         filled: vec![vec![true; k]; BATCH],
         images,
@@ -56,8 +73,22 @@ fn main() {
         rayon::current_num_threads()
     );
     for (label, gcn) in [
-        ("GCN 10 × 350", GcnShape { layers: 10, hidden: 350, shared: 0.33 }),
-        ("GCN 4 × 64", GcnShape { layers: 4, hidden: 64, shared: 0.33 }),
+        (
+            "GCN 10 × 350",
+            GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.33,
+            },
+        ),
+        (
+            "GCN 4 × 64",
+            GcnShape {
+                layers: 4,
+                hidden: 64,
+                shared: 0.33,
+            },
+        ),
     ] {
         for setting in [Setting::TG, Setting::VtG] {
             let device = Device::flex().autodiff();
@@ -73,7 +104,11 @@ fn main() {
                 let _ = valid.forward(&graph, &plain_input).into_data();
                 let f = start.elapsed().as_secs_f64();
                 let start = Instant::now();
-                let grads = model.forward(&graph, &train_input).powf_scalar(2.0).mean().backward();
+                let grads = model
+                    .forward(&graph, &train_input)
+                    .powf_scalar(2.0)
+                    .mean()
+                    .backward();
                 drop(grads);
                 let b = start.elapsed().as_secs_f64();
                 if step > 0 {

@@ -15,7 +15,7 @@ use crate::foxglove_convert::{mesh_of_scene, points_of_cloud, rgb8_of_image};
 use crate::layout::{Stage, action_time_ns, key_of_time, object_time_ns, topic};
 use crate::manifest::{Manifest, ManifestError};
 use crate::reader::{ReadError, ShardReader};
-use crate::schema::{CameraModel, GraspOutcome, ObjectInfo, Outcome, TouchCharts};
+use crate::schema::{CameraModel, GraspOutcome, ObjectInfo, OracleTable, Outcome, TouchCharts};
 
 /// Why a dataset read failed; every variant names the file.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -269,6 +269,17 @@ impl Dataset {
             topic::TOUCH_CHARTS,
             action_time_ns(id, action),
         )
+    }
+
+    /// The greedy oracle's table of object `id` for `setting` (t_p, t_g,
+    /// vt_p, vt_g; made by `gen-dataset oracle`).
+    pub fn oracle(&self, setting: &str, id: u64) -> Result<OracleTable, DatasetError> {
+        let stage = Stage::oracle(setting).ok_or_else(|| {
+            self.request(format!(
+                "no setting {setting:?}: use t_p, t_g, vt_p or vt_g"
+            ))
+        })?;
+        self.decode(stage, id, topic::ORACLE, object_time_ns(id))
     }
 
     fn check_action(&self, action: usize, finger: usize) -> Result<(), DatasetError> {

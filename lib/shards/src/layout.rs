@@ -25,15 +25,25 @@ pub enum Stage {
     Grasps,
     /// The touch CNN's chart of every touch (made with a trained model).
     TouchCharts,
+    /// Greedy-oracle tables of one setting's reconstruction model
+    /// (`gen-dataset oracle`): t_p, t_g, vt_p, vt_g.
+    OracleTP,
+    OracleTG,
+    OracleVtP,
+    OracleVtG,
 }
 
 impl Stage {
     /// Every stage, in the order data flows.
-    pub const ALL: [Stage; 4] = [
+    pub const ALL: [Stage; 8] = [
         Stage::Objects,
         Stage::Vision,
         Stage::Grasps,
         Stage::TouchCharts,
+        Stage::OracleTP,
+        Stage::OracleTG,
+        Stage::OracleVtP,
+        Stage::OracleVtG,
     ];
     /// The stages made from the recipe alone (`gen-dataset --stage all`).
     pub const RECIPE: [Stage; 3] = [Stage::Objects, Stage::Vision, Stage::Grasps];
@@ -45,7 +55,16 @@ impl Stage {
             Stage::Vision => "vision",
             Stage::Grasps => "grasps",
             Stage::TouchCharts => "touch_charts",
+            Stage::OracleTP => "oracle_t_p",
+            Stage::OracleTG => "oracle_t_g",
+            Stage::OracleVtP => "oracle_vt_p",
+            Stage::OracleVtG => "oracle_vt_g",
         }
+    }
+
+    /// The oracle stage of a setting (`t_p`, `t_g`, `vt_p`, `vt_g`).
+    pub fn oracle(setting: &str) -> Option<Stage> {
+        Stage::from_name(&format!("oracle_{setting}"))
     }
 
     pub fn from_name(name: &str) -> Option<Stage> {
@@ -67,6 +86,8 @@ pub mod topic {
     pub const GRASP_OUTCOME: &str = "/grasp/outcome";
     /// Per action: the predicted touch chart of each finger.
     pub const TOUCH_CHARTS: &str = "/touch_charts";
+    /// Per object: the greedy oracle's table (an oracle stage).
+    pub const ORACLE: &str = "/oracle";
     pub const TF: &str = "/tf";
     /// Once per grasps shard (at its first object's time): the touch image
     /// of every finger without a touch.

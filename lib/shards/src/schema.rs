@@ -192,6 +192,34 @@ pub struct TouchCharts {
     pub charts: Vec<TouchChart>,
 }
 
+/// One greedy step of the oracle: the Chamfer distance (m², the
+/// reconstruction model's prediction against the ground truth) after adding
+/// each action to the actions already taken (NaN for those), and the one
+/// chosen (the smallest).
+#[derive(Clone, PartialEq, Message)]
+pub struct OracleStep {
+    #[prost(uint32, tag = "1")]
+    pub chosen_action: u32,
+    /// 50 entries, by action.
+    #[prost(double, repeated, tag = "2")]
+    pub chamfer: Vec<f64>,
+}
+
+/// The greedy oracle of one object (`/oracle`, object time): 5 steps.
+#[derive(Clone, PartialEq, Message)]
+pub struct OracleTable {
+    #[prost(uint64, tag = "1")]
+    pub object_id: u64,
+    /// t_p, t_g, vt_p or vt_g.
+    #[prost(string, tag = "2")]
+    pub setting: String,
+    /// The CD of the prediction with no action.
+    #[prost(double, tag = "3")]
+    pub initial_chamfer: f64,
+    #[prost(message, repeated, tag = "4")]
+    pub steps: Vec<OracleStep>,
+}
+
 /// (name, number, type, label, type name) of one field.
 type Field = (&'static str, i32, Type, Label, &'static str);
 
@@ -296,6 +324,22 @@ const MESSAGES: &[(&str, &[Field])] = &[
             ("object_id", 1, Type::Uint64, OPT, ""),
             ("action", 2, Type::Uint32, OPT, ""),
             ("charts", 3, Type::Message, REP, ".activetouch.TouchChart"),
+        ],
+    ),
+    (
+        "OracleStep",
+        &[
+            ("chosen_action", 1, Type::Uint32, OPT, ""),
+            ("chamfer", 2, Type::Double, REP, ""),
+        ],
+    ),
+    (
+        "OracleTable",
+        &[
+            ("object_id", 1, Type::Uint64, OPT, ""),
+            ("setting", 2, Type::String, OPT, ""),
+            ("initial_chamfer", 3, Type::Double, OPT, ""),
+            ("steps", 4, Type::Message, REP, ".activetouch.OracleStep"),
         ],
     ),
 ];
@@ -423,7 +467,13 @@ macro_rules! encode_as_protobuf {
     )*};
 }
 
-encode_as_protobuf!(ObjectInfo, CameraModel, GraspOutcome, TouchCharts);
+encode_as_protobuf!(
+    ObjectInfo,
+    CameraModel,
+    GraspOutcome,
+    TouchCharts,
+    OracleTable
+);
 
 /// Pose conversions.
 impl Pose {
@@ -472,7 +522,9 @@ mod tests {
                 "FingerTouch",
                 "GraspOutcome",
                 "TouchChart",
-                "TouchCharts"
+                "TouchCharts",
+                "OracleStep",
+                "OracleTable"
             ]
         );
         // A message encoded by prost has exactly the tags the descriptor lists.

@@ -57,6 +57,7 @@ fn decode_as(topic_name: &str, data: &[u8]) -> Result<(), prost::DecodeError> {
         topic::VISION_CALIBRATION => CameraCalibration::decode(data).map(drop),
         topic::GRASP_OUTCOME => GraspOutcome::decode(data).map(drop),
         topic::TOUCH_CHARTS => crate::schema::TouchCharts::decode(data).map(drop),
+        topic::ORACLE => crate::schema::OracleTable::decode(data).map(drop),
         topic::TF => FrameTransforms::decode(data).map(drop),
         t if t.ends_with("/image") => RawImage::decode(data).map(drop),
         t if t.ends_with("/points") => PointCloud::decode(data).map(drop),

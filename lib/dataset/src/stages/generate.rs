@@ -237,6 +237,9 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
                 Stage::Vision => make_vision_shard(&ctx, shard)?,
                 Stage::Grasps => make_grasps_shard(&ctx, shard)?,
                 Stage::TouchCharts => bail!("touch charts are made by `gen-dataset touch-charts`"),
+                Stage::OracleTP | Stage::OracleTG | Stage::OracleVtP | Stage::OracleVtG => {
+                    bail!("oracle tables are made by `gen-dataset oracle`")
+                }
             };
             made.push(entry);
         }

@@ -3,5 +3,6 @@
 pub mod generate;
 pub mod grasp_viewer;
 pub mod inspect;
+pub mod oracle;
 pub mod preview;
 pub mod touch_charts;

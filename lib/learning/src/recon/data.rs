@@ -11,10 +11,9 @@ use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_shards::Dataset;
-use activetouch_shards::schema::{Outcome, Pose};
+use activetouch_shards::schema::Outcome;
 use anyhow::{Context, Result, bail};
 use burn::tensor::{Device, Tensor, TensorData};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -56,18 +55,6 @@ pub struct ObjectData {
     pub charts: Vec<Vec<SlotChart>>,
 }
 
-fn isometry(p: &Pose) -> Isometry3<f32> {
-    Isometry3::from_parts(
-        Translation3::new(p.px as f32, p.py as f32, p.pz as f32),
-        UnitQuaternion::from_quaternion(Quaternion::new(
-            p.qw as f32,
-            p.qx as f32,
-            p.qy as f32,
-            p.qz as f32,
-        )),
-    )
-}
-
 /// Loads object `id` for `setting`.
 pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<ObjectData> {
     let object = dataset.object(id)?;
@@ -92,7 +79,7 @@ pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<Objec
             .camera_to_object
             .as_ref()
             .with_context(|| format!("object {id}: the vision camera has no pose"))?;
-        let to_camera = isometry(pose).inverse();
+        let to_camera = pose.to_isometry().inverse();
         let r = to_camera.rotation.to_rotation_matrix();
         let m = r.matrix();
         let t = to_camera.translation.vector;

@@ -407,19 +407,14 @@ pub fn evaluate(
             .collect();
         let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
         for (n, mesh) in meshes.iter().enumerate() {
-            let mut cd = 0.0;
-            for s in 0..config.eval_samplings.max(1) {
-                let seed =
-                    derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64, s as u64]);
+            let seed = derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]);
+            sums[n] += mesh_chamfer(mesh, &object.ground_truth, config, seed);
+            if n == 0 && config.setting.uses_vision() {
                 let predicted = sample_surface(mesh, config.eval_points, seed);
                 let truth = subsample(&object.ground_truth, config.eval_points, seed);
-                cd += chamfer_distance(&predicted, &truth);
-                if n == 0 && s == 0 && config.setting.uses_vision() {
-                    f1 += f1_score(&predicted, &truth, config.f1_threshold).f1 as f64;
-                    f1_2 += f1_score(&predicted, &truth, 2.0 * config.f1_threshold).f1 as f64;
-                }
+                f1 += f1_score(&predicted, &truth, config.f1_threshold).f1;
+                f1_2 += f1_score(&predicted, &truth, 2.0 * config.f1_threshold).f1;
             }
-            sums[n] += cd / config.eval_samplings.max(1) as f64;
         }
     }
     let count = objects.len().max(1) as f64;
@@ -436,6 +431,27 @@ pub fn evaluate(
         f1_2tau: vision.then(|| 100.0 * f1_2 / count),
         objects: objects.len(),
     }
+}
+
+/// The evaluation CD (m²) of a predicted mesh against a ground-truth
+/// cloud: `eval_points` on each side, the mean of `eval_samplings`
+/// samplings (appendix: 30,000 and 3), seeded by `seed`.
+pub fn mesh_chamfer(
+    mesh: &TriMesh,
+    ground_truth: &[[f32; 3]],
+    config: &ReconConfig,
+    seed: u64,
+) -> f64 {
+    let samplings = config.eval_samplings.max(1);
+    (0..samplings)
+        .map(|s| {
+            let seed = derive_seed_path(seed, &[s as u64]);
+            let predicted = sample_surface(mesh, config.eval_points, seed);
+            let truth = subsample(ground_truth, config.eval_points, seed);
+            chamfer_distance(&predicted, &truth)
+        })
+        .sum::<f64>()
+        / samplings as f64
 }
 
 /// `count` points of `cloud` (all of them, or a seeded draw).

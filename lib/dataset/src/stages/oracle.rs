@@ -1,0 +1,241 @@
+//! `gen-dataset oracle DIR --recon RUN`: the greedy oracle of one setting's
+//! trained reconstruction model, as a stage of its own (`oracle_<setting>/`).
+//!
+//! For every object of the policy-train, validation, test and
+//! autoencoder-train splits: 5 greedy steps; at each, the CD obtained by
+//! adding each unused action (the whole 5 × 50 table, NaN for actions
+//! already taken), computed by the model against the ground truth with the
+//! run's evaluation settings (`eval_points` per side, mean of
+//! `eval_samplings`; appendix: 30,000 and 3); the step takes the smallest.
+//! The candidates of a step are one forward pass. Reads only the objects,
+//! vision and touch-chart shards and the run's weights; distributable and
+//! resumable like the other stages (a shard is kept only if it was made
+//! with the same weights and settings).
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use activetouch_geometry::rng::derive_seed_path;
+use activetouch_learning::burn::tensor::Device;
+use activetouch_learning::recon::data::{ACTIONS, Instance, MAX_ACTIONS, ObjectData, load_object};
+use activetouch_learning::recon::graph::MeshGraph;
+use activetouch_learning::recon::model::{ReconModel, setting_graph};
+use activetouch_learning::recon::train::{ReconConfig, load_run, mesh_chamfer, predict_meshes};
+use activetouch_shards::Dataset;
+use activetouch_shards::layout::{Stage, object_time_ns, shard_objects, topic};
+use activetouch_shards::manifest::file_sha256;
+use activetouch_shards::schema::{OracleStep, OracleTable};
+use anyhow::{Context, Result};
+use rayon::prelude::*;
+
+use crate::progress::Progress;
+use crate::stages::generate::{
+    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_manifest,
+    write_shard_file,
+};
+
+/// The splits the oracle labels.
+pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencoder_train"];
+
+/// Stream of the oracle's CD samplings ("orcl").
+const ORACLE_STREAM: u64 = 0x6f72636c;
+
+/// What the stage did.
+pub struct OracleReport {
+    pub setting: String,
+    pub made: usize,
+    pub kept: usize,
+    pub objects: usize,
+    pub seconds: f64,
+    pub manifest: Option<PathBuf>,
+}
+
+/// The greedy table of one object.
+pub fn greedy_table(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    config: &ReconConfig,
+    object: &ObjectData,
+    device: &Device,
+) -> OracleTable {
+    let objects = std::slice::from_ref(object);
+    let cd = |instances: &[Instance], step: u64| -> Vec<f64> {
+        let meshes = predict_meshes(model, graph, config.setting, objects, instances, device);
+        meshes
+            .par_iter()
+            .zip(instances)
+            .map(|(mesh, inst)| {
+                let last = inst.actions.last().map_or(u64::MAX, |&a| a as u64);
+                let seed = derive_seed_path(config.seed, &[ORACLE_STREAM, object.id, step, last]);
+                mesh_chamfer(mesh, &object.ground_truth, config, seed)
+            })
+            .collect()
+    };
+    let initial = cd(
+        &[Instance {
+            object: 0,
+            actions: Vec::new(),
+        }],
+        0,
+    )[0];
+    let mut taken: Vec<usize> = Vec::new();
+    let mut steps = Vec::with_capacity(MAX_ACTIONS);
+    for step in 0..MAX_ACTIONS {
+        let candidates: Vec<usize> = (0..ACTIONS).filter(|a| !taken.contains(a)).collect();
+        let instances: Vec<Instance> = candidates
+            .iter()
+            .map(|&a| Instance {
+                object: 0,
+                actions: taken.iter().copied().chain([a]).collect(),
+            })
+            .collect();
+        let values = cd(&instances, step as u64 + 1);
+        let mut chamfer = vec![f64::NAN; ACTIONS];
+        for (&a, &v) in candidates.iter().zip(&values) {
+            chamfer[a] = v;
+        }
+        let chosen = best_action(&chamfer);
+        taken.push(chosen);
+        steps.push(OracleStep {
+            chosen_action: chosen as u32,
+            chamfer,
+        });
+    }
+    OracleTable {
+        object_id: object.id,
+        setting: config.setting.name().into(),
+        initial_chamfer: initial,
+        steps,
+    }
+}
+
+/// The action of the smallest CD (NaN entries are actions already taken;
+/// ties go to the lower action).
+pub fn best_action(chamfer: &[f64]) -> usize {
+    chamfer
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| !v.is_nan())
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(a, _)| a)
+        .expect("an unused action")
+}
+
+/// The CD after 0..=5 greedy actions of a table.
+pub fn greedy_curve(table: &OracleTable) -> Vec<f64> {
+    std::iter::once(table.initial_chamfer)
+        .chain(
+            table
+                .steps
+                .iter()
+                .map(|s| s.chamfer[s.chosen_action as usize]),
+        )
+        .collect()
+}
+
+/// The analogue of the appendix's Table 2 from the stage alone: the mean
+/// CD after 0..=5 greedy actions over a split's objects, as % of the mean
+/// CD with none.
+pub fn greedy_percentages(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<f64>> {
+    let mut sums = vec![0.0f64; MAX_ACTIONS + 1];
+    let ids = dataset.split(split)?;
+    for &id in ids {
+        for (s, v) in sums
+            .iter_mut()
+            .zip(greedy_curve(&dataset.oracle(setting, id)?))
+        {
+            *s += v;
+        }
+    }
+    Ok(sums.iter().map(|s| 100.0 * s / sums[0]).collect())
+}
+
+/// Runs the stage for `dir` with the reconstruction model of run folder
+/// `run`.
+pub fn run(
+    dir: &Path,
+    run: &Path,
+    selection: ShardSelection,
+    chunk_bytes: u64,
+) -> Result<OracleReport> {
+    let plan = Plan::load(dir)?;
+    let dataset = Arc::new(Dataset::open(dir)?);
+    let device = Device::flex();
+    let (config, model) = load_run(run, &device)?;
+    let setting = config.setting;
+    let stage = Stage::oracle(setting.name()).expect("every setting has an oracle stage");
+    let weights = run.join("best.safetensors");
+    let (sha, _) = file_sha256(&weights)?;
+    let model_id = format!(
+        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}",
+        weights.display(),
+        config.eval_points,
+        config.eval_samplings,
+        config.seed
+    );
+    let graph = setting_graph(setting);
+    let mut labelled = BTreeSet::new();
+    for split in SPLITS {
+        labelled.extend(dataset.split(split)?.iter().copied());
+    }
+    let shards: Vec<u64> = (0..plan.num_shards)
+        .filter(|&s| selection.includes(s))
+        .collect();
+    let in_shard = |index: u64| {
+        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
+        (a..b)
+            .filter(|o| labelled.contains(o))
+            .collect::<Vec<u64>>()
+    };
+    let total: u64 = shards.iter().map(|&s| in_shard(s).len() as u64).sum();
+    let progress = Progress::new(&format!("oracle {}", setting.name()), "objects", total);
+    let start = Instant::now();
+    let (mut made, mut kept, mut objects) = (0, 0, 0);
+    for &index in &shards {
+        let ids = in_shard(index);
+        if let Completeness::Complete =
+            check_complete_with(dir, stage, index, &plan.recipe_hash, Some(&model_id))?
+        {
+            kept += 1;
+            progress.inc(ids.len() as u64);
+            continue;
+        }
+        let target = ShardTarget {
+            out: dir,
+            plan: &plan,
+            stage,
+            index,
+            chunk_bytes,
+            renderer: None,
+            model: Some(model_id.clone()),
+        };
+        write_shard_file(target, |file| {
+            for &id in &ids {
+                let object =
+                    load_object(&dataset, id, setting).with_context(|| format!("object {id}"))?;
+                let table = greedy_table(&model, &graph, &config, &object, &device);
+                file.write(topic::ORACLE, object_time_ns(id), &table)?;
+                objects += 1;
+                progress.inc(1);
+            }
+            Ok(Vec::new())
+        })?;
+        made += 1;
+    }
+    progress.finish();
+    let manifest = if selection == ShardSelection::All {
+        Some(merge_manifest(dir)?)
+    } else {
+        None
+    };
+    Ok(OracleReport {
+        setting: setting.name().into(),
+        made,
+        kept,
+        objects,
+        seconds: start.elapsed().as_secs_f64(),
+        manifest,
+    })
+}
