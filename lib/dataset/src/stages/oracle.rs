@@ -139,7 +139,7 @@ pub fn greedy_curve(table: &OracleTable) -> Vec<f64> {
 /// CD after 0..=5 greedy actions over a split's objects, as % of the mean
 /// CD with none.
 pub fn greedy_percentages(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<f64>> {
-    let mut sums = vec![0.0f64; MAX_ACTIONS + 1];
+    let mut sums = [0.0f64; MAX_ACTIONS + 1];
     let ids = dataset.split(split)?;
     for &id in ids {
         for (s, v) in sums
