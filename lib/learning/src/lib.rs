@@ -4,6 +4,7 @@
 //! (`run`, `plot`), and the models: the touch chart (`chart`) and the touch
 //! CNN with its trainer (`touch_cnn`, `touch_train`).
 
+pub mod autoencoder;
 pub mod chamfer;
 pub mod chart;
 pub mod conv;

@@ -359,13 +359,35 @@ pub fn predict_meshes(
     instances: &[Instance],
     device: &Device,
 ) -> Vec<TriMesh> {
+    let values = predict_vertices(model, graph, setting, objects, instances, device);
+    meshes_of(graph, objects, instances, &values)
+}
+
+/// The predicted vertices of `instances`: [B·V·3] (object frame, metres).
+pub fn predict_vertices(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    setting: Setting,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> Vec<f32> {
     let input = batch_input(graph, setting, objects, instances, device);
-    let v = graph.vertices();
-    let values: Vec<f32> = model
+    model
         .forward(graph, &input)
         .into_data()
         .try_to_vec::<f32>()
-        .expect("f32 vertices");
+        .expect("f32 vertices")
+}
+
+/// The meshes (vision charts + touch charts) of predicted vertices.
+pub fn meshes_of(
+    graph: &MeshGraph,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    values: &[f32],
+) -> Vec<TriMesh> {
+    let v = graph.vertices();
     instances
         .iter()
         .enumerate()

@@ -1,0 +1,210 @@
+//! The autoencoder of appendix C.3: a predicted mesh as a graph → the GCN
+//! of Table 7 → max over vertices → 4 fully connected layers (ReLU between)
+//! → a latent of 200; a FoldingNet decoder (two foldings of a 44 × 46 grid)
+//! → 2,024 points.
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::recon::graph::BatchGraph;
+use crate::recon::layers::{GcnShape, ZnGcn};
+
+/// Latent size.
+pub const LATENT: usize = 200;
+/// The folding grid: 44 × 46 = 2,024 points.
+pub const GRID: [usize; 2] = [44, 46];
+pub const POINTS: usize = GRID[0] * GRID[1];
+/// Width of the folding MLPs' hidden layers.
+const FOLD_HIDDEN: usize = 512;
+
+fn mlp(widths: &[usize], device: &Device) -> Vec<Linear> {
+    widths
+        .windows(2)
+        .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+        .collect()
+}
+
+/// Layers with ReLU between them (none after the last).
+fn run_mlp(layers: &[Linear], x: Tensor<3>) -> Tensor<3> {
+    let mut h = x;
+    for (i, layer) in layers.iter().enumerate() {
+        h = layer.forward(h);
+        if i + 1 < layers.len() {
+            h = relu(h);
+        }
+    }
+    h
+}
+
+#[derive(Module, Debug)]
+pub struct Autoencoder {
+    gcn: ZnGcn,
+    encoder: Vec<Linear>,
+    first_fold: Vec<Linear>,
+    second_fold: Vec<Linear>,
+}
+
+impl Autoencoder {
+    pub fn new(gcn: GcnShape, device: &Device) -> Self {
+        let h = gcn.hidden;
+        Autoencoder {
+            gcn: ZnGcn::new(3, h, gcn, device),
+            encoder: mlp(&[h, h, h, h, LATENT], device),
+            first_fold: mlp(&[LATENT + 2, FOLD_HIDDEN, FOLD_HIDDEN, 3], device),
+            second_fold: mlp(&[LATENT + 3, FOLD_HIDDEN, FOLD_HIDDEN, 3], device),
+        }
+    }
+
+    /// Latents [B, 200] of meshes with vertices [B, V, 3] on `graph`;
+    /// `present` [B, V, 1] is 1 for vertices of the mesh (0 for empty touch
+    /// slots, left out of the max).
+    pub fn encode(&self, vertices: Tensor<3>, present: Tensor<3>, graph: &BatchGraph) -> Tensor<2> {
+        let [b, _, _] = vertices.dims();
+        let h = self.gcn.forward(vertices, graph);
+        let masked = h + (present - 1.0).mul_scalar(1e6);
+        let pooled: Tensor<3> = masked.max_dim(1); // [B, 1, H]
+        let [_, _, width] = pooled.dims();
+        let mut z: Tensor<2> = pooled.reshape([b, width]);
+        for (i, layer) in self.encoder.iter().enumerate() {
+            z = layer.forward(z);
+            if i + 1 < self.encoder.len() {
+                z = relu(z);
+            }
+        }
+        z
+    }
+
+    /// Points [B, 2024, 3] of latents [B, 200].
+    pub fn decode(&self, latent: Tensor<2>) -> Tensor<3> {
+        let [b, _] = latent.dims();
+        let device = latent.device();
+        let mut grid = Vec::with_capacity(POINTS * 2);
+        for r in 0..GRID[0] {
+            for c in 0..GRID[1] {
+                grid.push(r as f32 / (GRID[0] - 1) as f32 - 0.5);
+                grid.push(c as f32 / (GRID[1] - 1) as f32 - 0.5);
+            }
+        }
+        let grid =
+            Tensor::<3>::from_data(TensorData::new(grid, [1, POINTS, 2]), &device).repeat_dim(0, b);
+        let z: Tensor<3> = latent.unsqueeze_dim::<3>(1).repeat_dim(1, POINTS);
+        let folded = run_mlp(&self.first_fold, Tensor::cat(vec![z.clone(), grid], 2));
+        run_mlp(&self.second_fold, Tensor::cat(vec![z, folded], 2))
+    }
+}
+
+/// Indices of the `k` latents nearest (L2) to latent `query`, nearest
+/// first (the query itself, at distance 0, comes first).
+pub fn nearest(latents: &[Vec<f32>], query: usize, k: usize) -> Vec<usize> {
+    let q = &latents[query];
+    let mut order: Vec<(f32, usize)> = latents
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            (
+                l.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>(),
+                i,
+            )
+        })
+        .collect();
+    // The query first even when another latent is identical to it.
+    order.sort_by(|a, b| {
+        a.0.total_cmp(&b.0)
+            .then((a.1 != query).cmp(&(b.1 != query)))
+            .then(a.1.cmp(&b.1))
+    });
+    order.into_iter().take(k).map(|(_, i)| i).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recon::graph::MeshGraph;
+    use crate::recon::sphere::ChartSphere;
+    use burn::tensor::Distribution;
+
+    #[test]
+    fn the_latent_has_200_dimensions_and_foldingnet_2024_points() {
+        let device = Device::flex();
+        let graph = MeshGraph::new(&ChartSphere::new(), 5);
+        let filled = vec![vec![true, false, false, false, false]; 2];
+        let batch = BatchGraph::new(&graph, &filled, false, &device);
+        let ae = Autoencoder::new(
+            GcnShape {
+                layers: 3,
+                hidden: 32,
+                shared: 0.15,
+            },
+            &device,
+        );
+        let v = graph.vertices();
+        let vertices = Tensor::<3>::random([2, v, 3], Distribution::Uniform(-0.2, 0.2), &device);
+        let latent = ae.encode(vertices, Tensor::<3>::ones([2, v, 1], &device), &batch);
+        assert_eq!(latent.dims(), [2, LATENT]);
+        assert_eq!(ae.decode(latent).dims(), [2, 2024, 3]);
+    }
+
+    /// A few Adam steps on two fixed shapes (a 12-chart sphere squashed two
+    /// ways) lower the CD between the decoded points and the shapes.
+    #[test]
+    fn a_tiny_autoencoder_run_lowers_its_chamfer_distance() {
+        use burn::optim::{AdamConfig, GradientsParams};
+        let device = Device::flex().autodiff();
+        device.seed(9);
+        let graph = MeshGraph::new(&ChartSphere::with(12, 0.25), 0);
+        let filled = vec![Vec::new(); 2];
+        let batch = BatchGraph::new(&graph, &filled, false, &device);
+        let v = graph.vertices();
+        let shapes: Vec<f32> = [[1.0f32, 0.4, 1.0], [0.5, 1.0, 0.5]]
+            .iter()
+            .flat_map(|s| {
+                graph
+                    .initial
+                    .iter()
+                    .flat_map(move |p| [p[0] * s[0], p[1] * s[1], p[2] * s[2]])
+            })
+            .collect();
+        let vertices = Tensor::<3>::from_data(TensorData::new(shapes, [2, v, 3]), &device);
+        let present = Tensor::<3>::ones([2, v, 1], &device);
+        let mut ae = Autoencoder::new(
+            GcnShape {
+                layers: 3,
+                hidden: 32,
+                shared: 0.15,
+            },
+            &device,
+        );
+        let mut optimizer = AdamConfig::new().init();
+        let mut losses = Vec::new();
+        for _ in 0..20 {
+            let decoded = ae.decode(ae.encode(vertices.clone(), present.clone(), &batch));
+            let loss = crate::chamfer::chamfer(decoded, vertices.clone()).mean();
+            losses.push(loss.clone().into_scalar::<f32>());
+            let grads = GradientsParams::from_grads(loss.backward(), &ae);
+            ae = optimizer.step(1e-3, ae, grads);
+        }
+        assert!(
+            losses[19] < 0.9 * losses[0],
+            "CD {} → {}",
+            losses[0],
+            losses[19]
+        );
+    }
+
+    #[test]
+    fn an_objects_nearest_neighbour_is_itself() {
+        let latents = vec![
+            vec![0.0, 1.0],
+            vec![0.1, 0.9],
+            vec![5.0, 5.0],
+            vec![0.05, 1.0],
+        ];
+        assert_eq!(nearest(&latents, 0, 3), vec![0, 3, 1]);
+        assert_eq!(nearest(&latents, 2, 1), vec![2]);
+        // Ties: the query comes first.
+        let same = vec![vec![1.0], vec![1.0], vec![1.0]];
+        assert_eq!(nearest(&same, 2, 3), vec![2, 0, 1]);
+    }
+}

@@ -1,0 +1,547 @@
+//! Training the autoencoder (appendix C.3) on one setting's predicted
+//! shapes: every epoch, every object of the autoencoder-train split once,
+//! with a random number of grasps in 0..=5, reconstructed by the trained
+//! model of `recon` (frozen); the loss is the CD between the decoded 2,024
+//! points and `input_points` points sampled on the predicted mesh.
+//! Evaluation on the test split: the CD by number of grasps (the analogue
+//! of Table 4) and the latent-space neighbours of a few objects (the data
+//! of Figure 2).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use activetouch_geometry::chamfer::chamfer_distance;
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_geometry::sample::sample_surface;
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::model::{Autoencoder, LATENT, POINTS, nearest};
+use crate::chamfer::chamfer;
+use crate::device::device;
+use crate::plot::loss_curves;
+use crate::recon::data::{
+    Instance, MAX_ACTIONS, ObjectData, epoch_instances, load_objects, random_actions, slot_classes,
+};
+use crate::recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
+use crate::recon::layers::{GcnShape, MASK_EMPTY, MASK_TOUCH};
+use crate::recon::model::{ReconModel, Setting, setting_graph};
+use crate::recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
+use crate::run::{self, EpochMetrics, RunFolder, TrainState};
+
+/// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeConfig {
+    pub dataset: PathBuf,
+    /// The train-recon run whose predictions are encoded (its setting is
+    /// the autoencoder's).
+    pub recon: PathBuf,
+    /// Appendix: 0.0001, 1000 epochs, batch 12, patience 70.
+    pub learning_rate: f64,
+    pub epochs: u64,
+    pub batch_size: usize,
+    pub patience: u64,
+    /// Table 7's K, H, C (grid {8, 10, 12, 15} × {300, 350, 400} × {8%, 15%}).
+    pub gcn: GcnShape,
+    /// Points sampled on the input mesh for the loss.
+    pub input_points: usize,
+    pub max_train_objects: usize,
+    pub max_validation_objects: usize,
+    pub max_test_objects: usize,
+    pub seed: u64,
+    pub device: String,
+    pub grid: AeGrid,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeGrid {
+    pub layers: Vec<usize>,
+    pub hidden: Vec<usize>,
+    pub shared: Vec<f64>,
+}
+
+impl Default for AeGrid {
+    fn default() -> Self {
+        AeGrid {
+            layers: vec![8, 10, 12, 15],
+            hidden: vec![300, 350, 400],
+            shared: vec![0.08, 0.15],
+        }
+    }
+}
+
+impl Default for AeConfig {
+    fn default() -> Self {
+        AeConfig {
+            dataset: PathBuf::from("output/paper"),
+            recon: PathBuf::from("runs/recon_vt_g"),
+            learning_rate: 1e-4,
+            epochs: 1000,
+            batch_size: 12,
+            patience: 70,
+            gcn: GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.15,
+            },
+            input_points: POINTS,
+            max_train_objects: 0,
+            max_validation_objects: 0,
+            max_test_objects: 0,
+            seed: 0,
+            device: "cpu".into(),
+            grid: AeGrid::default(),
+        }
+    }
+}
+
+impl AeConfig {
+    pub fn load(path: &Path) -> Result<AeConfig> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config serialises")
+    }
+}
+
+/// The frozen reconstruction model the autoencoder reads, with its graph.
+pub struct Shapes {
+    pub config: ReconConfig,
+    pub model: ReconModel,
+    pub graph: MeshGraph,
+}
+
+impl Shapes {
+    pub fn load(run: &Path, device: &Device) -> Result<Shapes> {
+        let (config, model) = load_recon(run, device)?;
+        Ok(Shapes {
+            graph: setting_graph(config.setting),
+            model: model.valid(),
+            config,
+        })
+    }
+
+    pub fn setting(&self) -> Setting {
+        self.config.setting
+    }
+}
+
+/// The autoencoder's inputs for `instances`: predicted vertices [B, V, 3],
+/// the present-vertex mask [B, V, 1], the graph, and the predicted meshes.
+pub struct AeBatch {
+    pub vertices: Tensor<3>,
+    pub present: Tensor<3>,
+    pub graph: BatchGraph,
+    pub meshes: Vec<activetouch_geometry::TriMesh>,
+}
+
+pub fn ae_batch(
+    shapes: &Shapes,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> AeBatch {
+    let plain = device.clone().inner();
+    let values = predict_vertices(
+        &shapes.model,
+        &shapes.graph,
+        shapes.setting(),
+        objects,
+        instances,
+        &plain,
+    );
+    let meshes = meshes_of(&shapes.graph, objects, instances, &values);
+    let (b, v) = (instances.len(), shapes.graph.vertices());
+    let mut present = vec![0.0f32; b * v];
+    let mut filled = Vec::with_capacity(b);
+    for (i, inst) in instances.iter().enumerate() {
+        let classes = slot_classes(&shapes.graph, &objects[inst.object], &inst.actions);
+        present[i * v..i * v + shapes.graph.vision_vertices].fill(1.0);
+        for (s, &c) in classes.iter().enumerate() {
+            if c == MASK_TOUCH {
+                let at = i * v + shapes.graph.vision_vertices + s * SLOT_VERTICES;
+                present[at..at + SLOT_VERTICES].fill(1.0);
+            }
+        }
+        filled.push(classes.iter().map(|&c| c != MASK_EMPTY).collect());
+    }
+    AeBatch {
+        vertices: Tensor::<3>::from_data(TensorData::new(values, [b, v, 3]), device),
+        present: Tensor::<3>::from_data(TensorData::new(present, [b, v, 1]), device),
+        graph: BatchGraph::new(&shapes.graph, &filled, false, device),
+        meshes,
+    }
+}
+
+/// Stream of the input-mesh samplings ("aein").
+const INPUT_STREAM: u64 = 0x6165696e;
+
+fn targets(
+    meshes: &[activetouch_geometry::TriMesh],
+    instances: &[Instance],
+    objects: &[ObjectData],
+    points: usize,
+    seed: u64,
+    stream: u64,
+    device: &Device,
+) -> Tensor<3> {
+    let mut data = Vec::with_capacity(meshes.len() * points * 3);
+    for (mesh, inst) in meshes.iter().zip(instances) {
+        let s = derive_seed_path(
+            seed,
+            &[
+                INPUT_STREAM,
+                stream,
+                objects[inst.object].id,
+                inst.actions.len() as u64,
+            ],
+        );
+        for p in sample_surface(mesh, points, s) {
+            data.extend_from_slice(&p);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(data, [meshes.len(), points, 3]), device)
+}
+
+/// Losses [B] of a batch.
+fn batch_loss(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    stream: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let batch = ae_batch(shapes, objects, instances, device);
+    let decoded = ae.decode(ae.encode(batch.vertices, batch.present, &batch.graph));
+    let truth = targets(
+        &batch.meshes,
+        instances,
+        objects,
+        config.input_points,
+        config.seed,
+        stream,
+        device,
+    );
+    chamfer(decoded, truth)
+}
+
+/// Latents (200 each) of the predicted meshes of `instances`.
+pub fn latents(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> Vec<Vec<f32>> {
+    let batch = ae_batch(shapes, objects, instances, device);
+    let z: Vec<f32> = ae
+        .encode(batch.vertices, batch.present, &batch.graph)
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 latents");
+    z.chunks(LATENT).map(|c| c.to_vec()).collect()
+}
+
+/// Test-split results.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AeEvaluation {
+    /// Mean CD (m²) between the decoded points and the predicted mesh,
+    /// after 0..=5 random grasps (Table 4's layout).
+    pub chamfer_by_grasps: Vec<f64>,
+    /// Figure 2's data: test objects with their 4 nearest neighbours in
+    /// latent space (no grasp).
+    pub neighbours: Vec<(u64, Vec<u64>)>,
+    pub objects: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AeReport {
+    pub run: PathBuf,
+    pub setting: Setting,
+    pub epochs_done: u64,
+    pub best_epoch: u64,
+    pub best_validation_loss: f64,
+    pub test: Option<AeEvaluation>,
+}
+
+/// Stream of the evaluation's random grasps ("eval", as the reconstruction's).
+const EVAL_STREAM: u64 = 0x6576616c;
+
+pub fn evaluate(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> AeEvaluation {
+    let ae = ae.valid();
+    let plain = device.clone().inner();
+    let mut sums = [0.0f64; MAX_ACTIONS + 1];
+    let mut none = Vec::new();
+    for (o, object) in objects.iter().enumerate() {
+        let instances: Vec<Instance> = (0..=MAX_ACTIONS)
+            .map(|n| Instance {
+                object: o,
+                actions: random_actions(config.seed, EVAL_STREAM, object.id, n),
+            })
+            .collect();
+        let batch = ae_batch(shapes, objects, &instances, &plain);
+        let z = ae.encode(batch.vertices, batch.present, &batch.graph);
+        none.push(
+            z.clone()
+                .slice([0..1, 0..LATENT])
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32"),
+        );
+        let decoded: Vec<f32> = ae
+            .decode(z)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 points");
+        for (n, mesh) in batch.meshes.iter().enumerate() {
+            let points: Vec<[f32; 3]> = decoded[n * POINTS * 3..(n + 1) * POINTS * 3]
+                .chunks(3)
+                .map(|p| [p[0], p[1], p[2]])
+                .collect();
+            let truth = sample_surface(
+                mesh,
+                config.input_points,
+                derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]),
+            );
+            sums[n] += chamfer_distance(&points, &truth);
+        }
+    }
+    let count = objects.len().max(1) as f64;
+    let mut picks: Vec<usize> = (0..objects.len()).collect();
+    shuffle(
+        &mut picks,
+        &mut rng(derive_seed_path(config.seed, &[EVAL_STREAM, 2])),
+    );
+    let neighbours = picks
+        .iter()
+        .take(2)
+        .map(|&q| {
+            (
+                objects[q].id,
+                nearest(&none, q, 5)
+                    .into_iter()
+                    .skip(1)
+                    .map(|i| objects[i].id)
+                    .collect(),
+            )
+        })
+        .collect();
+    AeEvaluation {
+        chamfer_by_grasps: sums.iter().map(|s| s / count).collect(),
+        neighbours,
+        objects: objects.len(),
+    }
+}
+
+/// Loads a trained autoencoder from its run folder (config, best weights).
+pub fn load_run(run_dir: &Path, device: &Device) -> Result<(AeConfig, Autoencoder)> {
+    let config = AeConfig::load(&run_dir.join("config.toml"))?;
+    let ae = run::load_weights(
+        Autoencoder::new(config.gcn, device),
+        &run_dir.join("best.safetensors"),
+        "autoencoder",
+    )?;
+    Ok((config, ae))
+}
+
+fn split_objects(
+    dataset: &Arc<Dataset>,
+    split: &str,
+    max: usize,
+    setting: Setting,
+) -> Result<Vec<ObjectData>> {
+    let mut ids = dataset.split(split)?.to_vec();
+    if max > 0 {
+        ids.truncate(max);
+    }
+    load_objects(dataset, &ids, setting).with_context(|| format!("loading the {split} split"))
+}
+
+/// Trains the autoencoder into the run folder `out`.
+pub fn train(
+    config: &AeConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+) -> Result<AeReport> {
+    if config.batch_size == 0 || config.input_points == 0 || config.learning_rate <= 0.0 {
+        bail!("batch_size, input_points and learning_rate must be positive");
+    }
+    let (run, state) = RunFolder::open(out, &config.to_toml(), resume)?;
+    let dataset = Arc::new(Dataset::open(&config.dataset)?);
+    let device = device(&config.device)?.autodiff();
+    let shapes = Shapes::load(&config.recon, &device.clone().inner())
+        .with_context(|| format!("the reconstruction run {}", config.recon.display()))?;
+    let setting = shapes.setting();
+    let train_objects = split_objects(
+        &dataset,
+        "autoencoder_train",
+        config.max_train_objects,
+        setting,
+    )?;
+    let validation_objects = split_objects(
+        &dataset,
+        "validation",
+        config.max_validation_objects,
+        setting,
+    )?;
+    if train_objects.is_empty() {
+        bail!(
+            "{}: the autoencoder_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    progress(&format!(
+        "{}: {} training and {} validation objects",
+        setting.name(),
+        train_objects.len(),
+        validation_objects.len()
+    ));
+    device.seed(config.seed);
+    let mut ae = Autoencoder::new(config.gcn, &device);
+    let mut optimizer = AdamConfig::new().init();
+    let mut state = match state {
+        Some(s) => {
+            let checkpoint = run.path("checkpoint");
+            ae = run::load_checkpoint_model(ae, &checkpoint.join("model.bpk"), "autoencoder")?;
+            let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
+                format!("cannot read {}", checkpoint.join("optimizer.bin").display())
+            })?;
+            optimizer = optimizer
+                .from_bytes(Bytes::from_bytes_vec(bytes))
+                .map_err(|e| {
+                    anyhow::anyhow!("{}: bad optimizer state: {e:?}", checkpoint.display())
+                })?;
+            progress(&format!("resuming after epoch {}", s.epochs_done));
+            s
+        }
+        None => TrainState {
+            epochs_done: 0,
+            best_validation_loss: f64::INFINITY,
+            best_epoch: 0,
+            epochs_since_best: 0,
+        },
+    };
+    while state.epochs_done < config.epochs && state.epochs_since_best < config.patience {
+        let epoch = state.epochs_done;
+        let start = Instant::now();
+        let mut instances = epoch_instances(&train_objects, config.seed, epoch);
+        shuffle(
+            &mut instances,
+            &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
+        );
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for chunk in instances.chunks(config.batch_size) {
+            let loss =
+                batch_loss(&ae, &shapes, config, &train_objects, chunk, epoch, &device).mean();
+            let value: f32 = loss.clone().into_scalar();
+            let grads = GradientsParams::from_grads(loss.backward(), &ae);
+            ae = optimizer.step(config.learning_rate, ae, grads);
+            sum += value as f64 * chunk.len() as f64;
+            n += chunk.len();
+        }
+        let train_seconds = start.elapsed().as_secs_f64();
+        let validation = if validation_objects.is_empty() {
+            f64::NAN
+        } else {
+            let valid = ae.valid();
+            let plain = device.clone().inner();
+            let instances = epoch_instances(&validation_objects, config.seed, u64::MAX);
+            let (mut s, mut k) = (0.0f64, 0usize);
+            for chunk in instances.chunks(config.batch_size) {
+                let losses: Vec<f32> = batch_loss(
+                    &valid,
+                    &shapes,
+                    config,
+                    &validation_objects,
+                    chunk,
+                    u64::MAX,
+                    &plain,
+                )
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 losses");
+                s += losses.iter().map(|&l| l as f64).sum::<f64>();
+                k += losses.len();
+            }
+            s / k as f64
+        };
+        let train_loss = sum / n as f64;
+        let improved =
+            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
+        if improved {
+            state.best_validation_loss = validation;
+            state.best_epoch = epoch;
+            state.epochs_since_best = 0;
+            run::save_weights(&ae, &run.path("best.safetensors"))?;
+        } else {
+            state.epochs_since_best += 1;
+        }
+        state.epochs_done = epoch + 1;
+        let metrics = EpochMetrics {
+            epoch,
+            train_loss,
+            validation_loss: validation,
+            best_validation_loss: state.best_validation_loss,
+            learning_rate: config.learning_rate,
+            batch_size: config.batch_size,
+            train_examples: n,
+            seconds: start.elapsed().as_secs_f64(),
+            examples_per_second: n as f64 / train_seconds,
+        };
+        let bytes = optimizer
+            .into_bytes()
+            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
+        run.checkpoint(&state, |dir| {
+            run::save_checkpoint_model(&ae, &dir.join("model.bpk"))?;
+            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
+                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
+        })?;
+        run.log(&metrics)?;
+        loss_curves(
+            &run.path("curves.png"),
+            &format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
+            &run.metrics()?,
+        )?;
+        progress(&format!(
+            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s)",
+            if improved { " (best)" } else { "" },
+            metrics.seconds
+        ));
+    }
+    let (_, best) = load_run(out, &device)?;
+    let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
+    let test = (!test_objects.is_empty())
+        .then(|| evaluate(&best, &shapes, config, &test_objects, &device));
+    let report = AeReport {
+        run: out.to_path_buf(),
+        setting,
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        test,
+    };
+    std::fs::write(
+        run.path("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}
