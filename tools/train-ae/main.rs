@@ -128,7 +128,14 @@ fn run(cli: Cli) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("runs/ae_{}", setting.name())));
     let log = |line: &str| eprintln!("train-ae: {line}");
     if !cli.grid {
-        print_report(&train(&config, &out, cli.resume, &log)?);
+        let report = train(&config, &out, cli.resume, &log)?;
+        print_report(&report);
+        if let Some(t) = &report.test {
+            let dataset = activetouch_shards::Dataset::open(&config.dataset)?;
+            let png = out.join("latent_neighbours.png");
+            activetouch_dataset::figures::latent_neighbours(&dataset, &t.neighbours, &png)?;
+            println!("  {}", png.display());
+        }
         return Ok(());
     }
     let mut combinations = Vec::new();

@@ -4,6 +4,7 @@
 //! its seed and one table per stage. Each stage reads only what earlier
 //! stages wrote and writes its own output.
 
+pub mod figures;
 pub mod progress;
 pub mod recipe;
 pub mod sensing;
