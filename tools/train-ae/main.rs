@@ -11,7 +11,6 @@ use activetouch_learning::autoencoder::train::{
 };
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{Instance, load_object};
-use activetouch_learning::recon::layers::GcnShape;
 use activetouch_learning::run::run_grid;
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
@@ -138,22 +137,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         return Ok(());
     }
-    let mut combinations = Vec::new();
-    for &layers in &config.grid.layers {
-        for &hidden in &config.grid.hidden {
-            for &shared in &config.grid.shared {
-                combinations.push(GcnShape {
-                    layers,
-                    hidden,
-                    shared,
-                });
-            }
-        }
-    }
+    let combinations = config.grid.combinations();
     let (best, loss) = run_grid(
         &out,
         &combinations,
-        |g| format!("layers{}_hidden{}_shared{}", g.layers, g.hidden, g.shared),
+        |g| g.label(),
         |g, dir| {
             let mut c = config.clone();
             c.gcn = *g;

@@ -6,7 +6,6 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_learning::recon::layers::GcnShape;
 use activetouch_learning::recon::model::Setting;
 use activetouch_learning::recon::train::{ReconConfig, ReconReport, train};
 use activetouch_learning::run::run_grid;
@@ -101,22 +100,11 @@ fn run(cli: Cli) -> Result<()> {
         print_report(&train(&config, &out, cli.resume, &log)?);
         return Ok(());
     }
-    let mut combinations = Vec::new();
-    for &layers in &config.grid.layers {
-        for &hidden in &config.grid.hidden {
-            for &shared in &config.grid.shared {
-                combinations.push(GcnShape {
-                    layers,
-                    hidden,
-                    shared,
-                });
-            }
-        }
-    }
+    let combinations = config.grid.combinations();
     let (best, loss) = run_grid(
         &out,
         &combinations,
-        |g| format!("layers{}_hidden{}_shared{}", g.layers, g.hidden, g.shared),
+        |g| g.label(),
         |g, dir| {
             let mut c = config.clone();
             c.gcn = *g;

@@ -284,3 +284,145 @@ pub fn run_grid<T>(
         .with_context(|| format!("cannot link {}", link.display()))?;
     Ok((best, best_loss))
 }
+
+/// What the shared training loop needs to know of a trainer.
+pub struct FitSettings<'a> {
+    pub learning_rate: f64,
+    pub epochs: u64,
+    pub patience: u64,
+    pub batch_size: usize,
+    /// The loss curves' title.
+    pub title: String,
+    /// What the module is, for error messages ("touch CNN").
+    pub what: String,
+    /// Stop after this epoch (0-based), as a run killed right after its
+    /// checkpoint would (for tests).
+    pub stop_after: Option<u64>,
+    pub progress: &'a dyn Fn(&str),
+}
+
+/// The training loop every trainer shares: Adam; per epoch the batches of
+/// `epoch_batches(epoch)`, each a step on the mean of `loss` (per-example
+/// losses [B]); then `validate`; the best model by validation loss saved as
+/// `best.safetensors` (+ `best.json`); patience; a checkpoint (model and
+/// optimizer) that a resumed run (`state` from [`RunFolder::open`])
+/// continues from; metrics and curves. Returns the last model, the state
+/// and whether it stopped at `stop_after`.
+pub fn fit<M, B, I>(
+    run: &RunFolder,
+    state: Option<TrainState>,
+    mut model: M,
+    settings: &FitSettings,
+    mut epoch_batches: impl FnMut(u64) -> Result<I>,
+    loss: impl Fn(&M, &B, u64) -> burn::tensor::Tensor<1>,
+    mut validate: impl FnMut(&M) -> Result<f64>,
+) -> Result<(M, TrainState, bool)>
+where
+    M: burn::module::Module + ModuleSnapshot,
+    I: Iterator<Item = Result<B>>,
+{
+    use burn::optim::{AdamConfig, GradientsParams};
+    let progress = settings.progress;
+    let mut optimizer = AdamConfig::new().init();
+    let mut state = match state {
+        Some(s) => {
+            let checkpoint = run.path("checkpoint");
+            model = load_checkpoint_model(model, &checkpoint.join("model.bpk"), &settings.what)?;
+            let path = checkpoint.join("optimizer.bin");
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+            optimizer = optimizer
+                .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| anyhow::anyhow!("{}: bad optimizer state: {e:?}", path.display()))?;
+            progress(&format!(
+                "resuming after epoch {} (best validation {:.4e})",
+                s.epochs_done, s.best_validation_loss
+            ));
+            s
+        }
+        None => TrainState {
+            epochs_done: 0,
+            best_validation_loss: f64::INFINITY,
+            best_epoch: 0,
+            epochs_since_best: 0,
+        },
+    };
+    while state.epochs_done < settings.epochs && state.epochs_since_best < settings.patience {
+        let epoch = state.epochs_done;
+        let start = std::time::Instant::now();
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for batch in epoch_batches(epoch)? {
+            let losses = loss(&model, &batch?, epoch);
+            let [examples] = losses.dims();
+            let mean = losses.mean();
+            let value: f32 = mean.clone().into_scalar();
+            let grads = GradientsParams::from_grads(mean.backward(), &model);
+            model = optimizer.step(settings.learning_rate, model, grads);
+            sum += value as f64 * examples as f64;
+            n += examples;
+        }
+        let train_seconds = start.elapsed().as_secs_f64();
+        let validation = validate(&model)?;
+        let train_loss = sum / n.max(1) as f64;
+        let improved =
+            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
+        if improved {
+            state.best_validation_loss = validation;
+            state.best_epoch = epoch;
+            state.epochs_since_best = 0;
+            save_weights(&model, &run.path("best.safetensors"))?;
+            std::fs::write(
+                run.path("best.json"),
+                serde_json::to_string_pretty(
+                    &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
+                )?,
+            )?;
+        } else {
+            state.epochs_since_best += 1;
+        }
+        state.epochs_done = epoch + 1;
+        let metrics = EpochMetrics {
+            epoch,
+            train_loss,
+            validation_loss: validation,
+            best_validation_loss: state.best_validation_loss,
+            learning_rate: settings.learning_rate,
+            batch_size: settings.batch_size,
+            train_examples: n,
+            seconds: start.elapsed().as_secs_f64(),
+            examples_per_second: n as f64 / train_seconds,
+        };
+        let bytes = optimizer
+            .into_bytes()
+            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
+        run.checkpoint(&state, |dir| {
+            save_checkpoint_model(&model, &dir.join("model.bpk"))?;
+            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
+                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
+        })?;
+        run.log(&metrics)?;
+        crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+        progress(&format!(
+            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s)",
+            if improved { " (best)" } else { "" },
+            metrics.seconds,
+            metrics.examples_per_second
+        ));
+        if settings.stop_after == Some(epoch) {
+            return Ok((model, state, true));
+        }
+    }
+    Ok((model, state, false))
+}
+
+/// Reads a TOML config file (every missing field takes its default).
+pub fn load_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read config {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+}
+
+/// A config as TOML text (written beside every run).
+pub fn config_toml<T: Serialize>(config: &T) -> String {
+    toml::to_string(config).expect("a config serialises")
+}

@@ -10,14 +10,12 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_shards::Dataset;
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -25,8 +23,7 @@ use crate::chamfer::chamfer;
 use crate::chart::{VERTICES, triangles};
 use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::device::device;
-use crate::plot::loss_curves;
-use crate::run::{self, EpochMetrics, RunFolder, TrainState};
+use crate::run::{self, FitSettings, RunFolder, TrainState, fit};
 use crate::touch_cnn::{TouchCnn, to_object_frame};
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
@@ -101,13 +98,11 @@ impl TouchConfig {
     /// Reads a config file; relative dataset paths are relative to the
     /// current directory.
     pub fn load(path: &Path) -> Result<TouchConfig> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+        crate::run::load_config(path)
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a config serialises")
+        crate::run::config_toml(self)
     }
 
     fn check(&self) -> Result<()> {
@@ -328,108 +323,37 @@ pub fn train_until(
         validation_touches: validation_keys.len(),
     };
     device.seed(config.seed);
-    let mut model = TouchCnn::new(&device);
-    let mut optimizer = AdamConfig::new().init();
-    let mut state = match state {
-        Some(s) => {
-            let checkpoint = run.path("checkpoint");
-            model = run::load_checkpoint_model(model, &checkpoint.join("model.bpk"), "touch CNN")?;
-            let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
-                format!("cannot read {}", checkpoint.join("optimizer.bin").display())
-            })?;
-            optimizer = optimizer
-                .from_bytes(Bytes::from_bytes_vec(bytes))
-                .map_err(|e| {
-                    anyhow::anyhow!("{}: bad optimizer state: {e:?}", checkpoint.display())
-                })?;
-            progress(&format!(
-                "resuming after epoch {} (best validation {:.4e})",
-                s.epochs_done, s.best_validation_loss
-            ));
-            s
-        }
-        None => TrainState {
-            epochs_done: 0,
-            best_validation_loss: f64::INFINITY,
-            best_epoch: 0,
-            epochs_since_best: 0,
-        },
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: "touch CNN: Chamfer loss (m²)".into(),
+        what: "touch CNN".into(),
+        stop_after,
+        progress,
     };
-    while state.epochs_done < config.epochs && state.epochs_since_best < config.patience {
-        let epoch = state.epochs_done;
-        let start = Instant::now();
-        let order = shuffled(&train_keys, config.seed, epoch);
-        let (mut sum, mut n) = (0.0f64, 0usize);
-        for batch in prefetch(
-            dataset.clone(),
-            order,
-            config.batch_size,
-            config.ground_truth_points,
-            config.seed,
-            epoch,
-        ) {
-            let batch = batch?;
-            let loss = batch_loss(&model, &batch, config, epoch, &device).mean();
-            let value: f32 = loss.clone().into_scalar();
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optimizer.step(config.learning_rate, model, grads);
-            sum += value as f64 * batch.len() as f64;
-            n += batch.len();
-        }
-        let train_seconds = start.elapsed().as_secs_f64();
-        let validation = evaluate(&model, &dataset, &validation_keys, config, &device)?;
-        let train_loss = sum / n as f64;
-        let improved =
-            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
-        if improved {
-            state.best_validation_loss = validation;
-            state.best_epoch = epoch;
-            state.epochs_since_best = 0;
-            save_weights(&model, &run.path("best.safetensors"))?;
-            std::fs::write(
-                run.path("best.json"),
-                serde_json::to_string_pretty(
-                    &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
-                )?,
-            )?;
-        } else {
-            state.epochs_since_best += 1;
-        }
-        state.epochs_done = epoch + 1;
-        let metrics = EpochMetrics {
-            epoch,
-            train_loss,
-            validation_loss: validation,
-            best_validation_loss: state.best_validation_loss,
-            learning_rate: config.learning_rate,
-            batch_size: config.batch_size,
-            train_examples: n,
-            seconds: start.elapsed().as_secs_f64(),
-            examples_per_second: n as f64 / train_seconds,
-        };
-        let bytes = optimizer
-            .into_bytes()
-            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
-        run.checkpoint(&state, |dir| {
-            run::save_checkpoint_model(&model, &dir.join("model.bpk"))?;
-            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
-                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
-        })?;
-        run.log(&metrics)?;
-        loss_curves(
-            &run.path("curves.png"),
-            "touch CNN: Chamfer loss (m²)",
-            &run.metrics()?,
-        )?;
-        progress(&format!(
-            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} touches/s)",
-            if improved { " (best)" } else { "" },
-            metrics.seconds,
-            metrics.examples_per_second
-        ));
-        if stop_after == Some(epoch) {
-            return Ok(report(&state, None));
-        }
+    let (_, state, stopped) = fit(
+        &run,
+        state,
+        TouchCnn::new(&device),
+        &settings,
+        |epoch| {
+            Ok(prefetch(
+                dataset.clone(),
+                shuffled(&train_keys, config.seed, epoch),
+                config.batch_size,
+                config.ground_truth_points,
+                config.seed,
+                epoch,
+            )
+            .into_iter())
+        },
+        |model, batch, epoch| batch_loss(model, batch, config, epoch, &device),
+        |model| evaluate(model, &dataset, &validation_keys, config, &device),
+    )?;
+    if stopped {
+        return Ok(report(&state, None));
     }
     // Test loss of the best model.
     let test_keys = limit(

@@ -9,7 +9,6 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
 
 use activetouch_geometry::chamfer::chamfer_distance;
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
@@ -17,22 +16,20 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Bytes, Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::model::{Autoencoder, LATENT, POINTS, nearest};
 use crate::chamfer::chamfer;
 use crate::device::device;
-use crate::plot::loss_curves;
 use crate::recon::data::{
     Instance, MAX_ACTIONS, ObjectData, epoch_instances, load_objects, random_actions, slot_classes,
 };
 use crate::recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
-use crate::recon::layers::{GcnShape, MASK_EMPTY, MASK_TOUCH};
+use crate::recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
 use crate::recon::model::{ReconModel, Setting, setting_graph};
 use crate::recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
-use crate::run::{self, EpochMetrics, RunFolder, TrainState};
+use crate::run::{self, FitSettings, RunFolder, fit};
 
 /// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,25 +53,9 @@ pub struct AeConfig {
     pub max_test_objects: usize,
     pub seed: u64,
     pub device: String,
-    pub grid: AeGrid,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AeGrid {
-    pub layers: Vec<usize>,
-    pub hidden: Vec<usize>,
-    pub shared: Vec<f64>,
-}
-
-impl Default for AeGrid {
-    fn default() -> Self {
-        AeGrid {
-            layers: vec![8, 10, 12, 15],
-            hidden: vec![300, 350, 400],
-            shared: vec![0.08, 0.15],
-        }
-    }
+    /// (A partly given `[grid]` takes the reconstruction grid's values
+    /// for its missing fields.)
+    pub grid: GcnGrid,
 }
 
 impl Default for AeConfig {
@@ -97,20 +78,18 @@ impl Default for AeConfig {
             max_test_objects: 0,
             seed: 0,
             device: "cpu".into(),
-            grid: AeGrid::default(),
+            grid: GcnGrid::autoencoder(),
         }
     }
 }
 
 impl AeConfig {
     pub fn load(path: &Path) -> Result<AeConfig> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+        crate::run::load_config(path)
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a config serialises")
+        crate::run::config_toml(self)
     }
 }
 
@@ -235,6 +214,32 @@ fn batch_loss(
         device,
     );
     chamfer(decoded, truth)
+}
+
+/// The validation loss: every object with its seeded random grasps.
+fn validation_loss(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> f64 {
+    if objects.is_empty() {
+        return f64::NAN;
+    }
+    let valid = ae.valid();
+    let plain = device.clone().inner();
+    let instances = epoch_instances(objects, config.seed, u64::MAX);
+    let (mut s, mut k) = (0.0f64, 0usize);
+    for chunk in instances.chunks(config.batch_size) {
+        let losses: Vec<f32> = batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 losses");
+        s += losses.iter().map(|&l| l as f64).sum::<f64>();
+        k += losses.len();
+    }
+    s / k as f64
 }
 
 /// Latents (200 each) of the predicted meshes of `instances`.
@@ -416,117 +421,44 @@ pub fn train(
         validation_objects.len()
     ));
     device.seed(config.seed);
-    let mut ae = Autoencoder::new(config.gcn, &device);
-    let mut optimizer = AdamConfig::new().init();
-    let mut state = match state {
-        Some(s) => {
-            let checkpoint = run.path("checkpoint");
-            ae = run::load_checkpoint_model(ae, &checkpoint.join("model.bpk"), "autoencoder")?;
-            let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
-                format!("cannot read {}", checkpoint.join("optimizer.bin").display())
-            })?;
-            optimizer = optimizer
-                .from_bytes(Bytes::from_bytes_vec(bytes))
-                .map_err(|e| {
-                    anyhow::anyhow!("{}: bad optimizer state: {e:?}", checkpoint.display())
-                })?;
-            progress(&format!("resuming after epoch {}", s.epochs_done));
-            s
-        }
-        None => TrainState {
-            epochs_done: 0,
-            best_validation_loss: f64::INFINITY,
-            best_epoch: 0,
-            epochs_since_best: 0,
-        },
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
+        what: "autoencoder".into(),
+        stop_after: None,
+        progress,
     };
-    while state.epochs_done < config.epochs && state.epochs_since_best < config.patience {
-        let epoch = state.epochs_done;
-        let start = Instant::now();
-        let mut instances = epoch_instances(&train_objects, config.seed, epoch);
-        shuffle(
-            &mut instances,
-            &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
-        );
-        let (mut sum, mut n) = (0.0f64, 0usize);
-        for chunk in instances.chunks(config.batch_size) {
-            let loss =
-                batch_loss(&ae, &shapes, config, &train_objects, chunk, epoch, &device).mean();
-            let value: f32 = loss.clone().into_scalar();
-            let grads = GradientsParams::from_grads(loss.backward(), &ae);
-            ae = optimizer.step(config.learning_rate, ae, grads);
-            sum += value as f64 * chunk.len() as f64;
-            n += chunk.len();
-        }
-        let train_seconds = start.elapsed().as_secs_f64();
-        let validation = if validation_objects.is_empty() {
-            f64::NAN
-        } else {
-            let valid = ae.valid();
-            let plain = device.clone().inner();
-            let instances = epoch_instances(&validation_objects, config.seed, u64::MAX);
-            let (mut s, mut k) = (0.0f64, 0usize);
-            for chunk in instances.chunks(config.batch_size) {
-                let losses: Vec<f32> = batch_loss(
-                    &valid,
-                    &shapes,
-                    config,
-                    &validation_objects,
-                    chunk,
-                    u64::MAX,
-                    &plain,
-                )
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32 losses");
-                s += losses.iter().map(|&l| l as f64).sum::<f64>();
-                k += losses.len();
-            }
-            s / k as f64
-        };
-        let train_loss = sum / n as f64;
-        let improved =
-            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
-        if improved {
-            state.best_validation_loss = validation;
-            state.best_epoch = epoch;
-            state.epochs_since_best = 0;
-            run::save_weights(&ae, &run.path("best.safetensors"))?;
-        } else {
-            state.epochs_since_best += 1;
-        }
-        state.epochs_done = epoch + 1;
-        let metrics = EpochMetrics {
-            epoch,
-            train_loss,
-            validation_loss: validation,
-            best_validation_loss: state.best_validation_loss,
-            learning_rate: config.learning_rate,
-            batch_size: config.batch_size,
-            train_examples: n,
-            seconds: start.elapsed().as_secs_f64(),
-            examples_per_second: n as f64 / train_seconds,
-        };
-        let bytes = optimizer
-            .into_bytes()
-            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
-        run.checkpoint(&state, |dir| {
-            run::save_checkpoint_model(&ae, &dir.join("model.bpk"))?;
-            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
-                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
-        })?;
-        run.log(&metrics)?;
-        loss_curves(
-            &run.path("curves.png"),
-            &format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
-            &run.metrics()?,
-        )?;
-        progress(&format!(
-            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s)",
-            if improved { " (best)" } else { "" },
-            metrics.seconds
-        ));
-    }
+    let (_, state, _) = fit(
+        &run,
+        state,
+        Autoencoder::new(config.gcn, &device),
+        &settings,
+        |epoch| {
+            let mut instances = epoch_instances(&train_objects, config.seed, epoch);
+            shuffle(
+                &mut instances,
+                &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
+            );
+            let batches: Vec<Result<Vec<Instance>>> = instances
+                .chunks(config.batch_size)
+                .map(|c| Ok(c.to_vec()))
+                .collect();
+            Ok(batches.into_iter())
+        },
+        |ae, chunk, epoch| batch_loss(ae, &shapes, config, &train_objects, chunk, epoch, &device),
+        |ae| {
+            Ok(validation_loss(
+                ae,
+                &shapes,
+                config,
+                &validation_objects,
+                &device,
+            ))
+        },
+    )?;
     let (_, best) = load_run(out, &device)?;
     let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
     let test = (!test_objects.is_empty())

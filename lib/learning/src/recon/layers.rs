@@ -22,6 +22,67 @@ pub struct GcnShape {
     pub shared: f64,
 }
 
+/// A grid search over Table 7's hyper-parameters (`--grid`): every
+/// combination of the listed values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcnGrid {
+    pub layers: Vec<usize>,
+    pub hidden: Vec<usize>,
+    pub shared: Vec<f64>,
+}
+
+impl GcnGrid {
+    /// The reconstruction model's grid (appendix C.2).
+    pub fn reconstruction() -> Self {
+        GcnGrid {
+            layers: vec![8, 10, 12, 15],
+            hidden: vec![300, 350, 400],
+            shared: vec![0.33, 0.35],
+        }
+    }
+
+    /// The autoencoder's grid (appendix C.3).
+    pub fn autoencoder() -> Self {
+        GcnGrid {
+            shared: vec![0.08, 0.15],
+            ..Self::reconstruction()
+        }
+    }
+
+    pub fn combinations(&self) -> Vec<GcnShape> {
+        let mut out = Vec::new();
+        for &layers in &self.layers {
+            for &hidden in &self.hidden {
+                for &shared in &self.shared {
+                    out.push(GcnShape {
+                        layers,
+                        hidden,
+                        shared,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+impl Default for GcnGrid {
+    fn default() -> Self {
+        Self::reconstruction()
+    }
+}
+
+impl GcnShape {
+    /// A run folder's name for this shape.
+    pub fn label(&self) -> String {
+        format!(
+            "layers{}_hidden{}_shared{}",
+            self.layers, self.hidden, self.shared
+        )
+    }
+}
+
 /// Table 7: K − 1 Zero-Neighbour GCN layers of width H, then a plain GCN
 /// layer to O outputs. A ZN-GCN layer: Y = XW + b, then
 /// out = ReLU([Â·Y[:, :k] ∥ Y[:, k:]]) with k = round(C·H); the last layer

@@ -14,17 +14,15 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
 
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{chamfer_distance, f1_score};
-use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -33,12 +31,11 @@ use super::data::{
     surface_faces,
 };
 use super::graph::MeshGraph;
-use super::layers::GcnShape;
+use super::layers::{GcnGrid, GcnShape};
 use super::model::{ReconModel, Setting, setting_graph};
 use crate::chamfer::chamfer;
 use crate::device::device;
-use crate::plot::loss_curves;
-use crate::run::{self, EpochMetrics, RunFolder, TrainState};
+use crate::run::{self, FitSettings, RunFolder, fit};
 
 /// Every hyper-parameter of `train-recon`, the appendix's values as
 /// defaults.
@@ -73,26 +70,7 @@ pub struct ReconConfig {
     pub max_test_objects: usize,
     pub seed: u64,
     pub device: String,
-    pub grid: ReconGrid,
-}
-
-/// The appendix's grid: GCN layers × hidden width × share.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ReconGrid {
-    pub layers: Vec<usize>,
-    pub hidden: Vec<usize>,
-    pub shared: Vec<f64>,
-}
-
-impl Default for ReconGrid {
-    fn default() -> Self {
-        ReconGrid {
-            layers: vec![8, 10, 12, 15],
-            hidden: vec![300, 350, 400],
-            shared: vec![0.33, 0.35],
-        }
-    }
+    pub grid: GcnGrid,
 }
 
 impl Default for ReconConfig {
@@ -119,20 +97,18 @@ impl Default for ReconConfig {
             max_test_objects: 0,
             seed: 0,
             device: "cpu".into(),
-            grid: ReconGrid::default(),
+            grid: GcnGrid::reconstruction(),
         }
     }
 }
 
 impl ReconConfig {
     pub fn load(path: &Path) -> Result<ReconConfig> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+        crate::run::load_config(path)
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a config serialises")
+        crate::run::config_toml(self)
     }
 
     fn check(&self) -> Result<()> {
@@ -544,120 +520,57 @@ pub fn train_until(
         graph.slots
     ));
     device.seed(config.seed);
-    let what = format!("reconstruction model ({})", setting.name());
-    let mut model = ReconModel::new(setting, config.gcn, &device);
-    let mut optimizer = AdamConfig::new().init();
-    let mut state = match state {
-        Some(s) => {
-            let checkpoint = run.path("checkpoint");
-            model = run::load_checkpoint_model(model, &checkpoint.join("model.bpk"), &what)?;
-            let bytes = std::fs::read(checkpoint.join("optimizer.bin")).with_context(|| {
-                format!("cannot read {}", checkpoint.join("optimizer.bin").display())
-            })?;
-            optimizer = optimizer
-                .from_bytes(Bytes::from_bytes_vec(bytes))
-                .map_err(|e| {
-                    anyhow::anyhow!("{}: bad optimizer state: {e:?}", checkpoint.display())
-                })?;
-            progress(&format!("resuming after epoch {}", s.epochs_done));
-            s
-        }
-        None => TrainState {
-            epochs_done: 0,
-            best_validation_loss: f64::INFINITY,
-            best_epoch: 0,
-            epochs_since_best: 0,
-        },
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: format!("reconstruction {}: Chamfer loss (m²)", setting.name()),
+        what: format!("reconstruction model ({})", setting.name()),
+        stop_after,
+        progress,
     };
-    while state.epochs_done < config.epochs && state.epochs_since_best < config.patience {
-        let epoch = state.epochs_done;
-        let start = Instant::now();
-        let mut instances = epoch_instances(&train_objects, config.seed, epoch);
-        activetouch_geometry::rng::shuffle(
-            &mut instances,
-            &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
-        );
-        let (mut sum, mut n) = (0.0f64, 0usize);
-        for chunk in instances.chunks(config.batch_size) {
-            let loss = batch_loss(
-                &model,
+    let (_, state, stopped) = fit(
+        &run,
+        state,
+        ReconModel::new(setting, config.gcn, &device),
+        &settings,
+        |epoch| {
+            let mut instances = epoch_instances(&train_objects, config.seed, epoch);
+            shuffle(
+                &mut instances,
+                &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
+            );
+            let batches: Vec<Result<Vec<Instance>>> = instances
+                .chunks(config.batch_size)
+                .map(|c| Ok(c.to_vec()))
+                .collect();
+            Ok(batches.into_iter())
+        },
+        |model, chunk, epoch| {
+            batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device)
+        },
+        |model| {
+            Ok(validation_loss(
+                model,
                 &graph,
                 config,
-                &train_objects,
-                chunk,
-                epoch,
+                &validation_objects,
                 &device,
-            )
-            .mean();
-            let value: f32 = loss.clone().into_scalar();
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optimizer.step(config.learning_rate, model, grads);
-            sum += value as f64 * chunk.len() as f64;
-            n += chunk.len();
-        }
-        let train_seconds = start.elapsed().as_secs_f64();
-        let validation = validation_loss(&model, &graph, config, &validation_objects, &device);
-        let train_loss = sum / n as f64;
-        let improved =
-            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
-        if improved {
-            state.best_validation_loss = validation;
-            state.best_epoch = epoch;
-            state.epochs_since_best = 0;
-            run::save_weights(&model, &run.path("best.safetensors"))?;
-            std::fs::write(
-                run.path("best.json"),
-                serde_json::to_string_pretty(
-                    &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
-                )?,
-            )?;
-        } else {
-            state.epochs_since_best += 1;
-        }
-        state.epochs_done = epoch + 1;
-        let metrics = EpochMetrics {
-            epoch,
-            train_loss,
-            validation_loss: validation,
+            ))
+        },
+    )?;
+    if stopped {
+        return Ok(ReconReport {
+            run: out.to_path_buf(),
+            setting,
+            epochs_done: state.epochs_done,
+            best_epoch: state.best_epoch,
             best_validation_loss: state.best_validation_loss,
-            learning_rate: config.learning_rate,
-            batch_size: config.batch_size,
-            train_examples: n,
-            seconds: start.elapsed().as_secs_f64(),
-            examples_per_second: n as f64 / train_seconds,
-        };
-        let bytes = optimizer
-            .into_bytes()
-            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
-        run.checkpoint(&state, |dir| {
-            run::save_checkpoint_model(&model, &dir.join("model.bpk"))?;
-            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
-                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
-        })?;
-        run.log(&metrics)?;
-        loss_curves(
-            &run.path("curves.png"),
-            &format!("reconstruction {}: Chamfer loss (m²)", setting.name()),
-            &run.metrics()?,
-        )?;
-        progress(&format!(
-            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.2} instances/s)",
-            if improved { " (best)" } else { "" },
-            metrics.seconds,
-            metrics.examples_per_second
-        ));
-        if stop_after == Some(epoch) {
-            return Ok(ReconReport {
-                run: out.to_path_buf(),
-                setting,
-                epochs_done: state.epochs_done,
-                best_epoch: state.best_epoch,
-                best_validation_loss: state.best_validation_loss,
-                train_objects: train_objects.len(),
-                validation_objects: validation_objects.len(),
-                test: None,
-            });
-        }
+            train_objects: train_objects.len(),
+            validation_objects: validation_objects.len(),
+            test: None,
+        });
     }
     let (_, best) = load_run(out, &device)?;
     let test_objects = load("test", config.max_test_objects)?;
