@@ -1,0 +1,231 @@
+//! The environment over shards: an episode is one object, 5 actions out of
+//! 50 never repeated; the state's shape is the reconstruction model's
+//! prediction from the touch charts of the actions taken; the reward of a
+//! step is CD_t − CD_{t+1}, normalised by the initial or the current CD.
+//! Reconstructions are the cost: [`ReconEnvironment`] caches the CD of
+//! every (object, action set) and computes the uncached candidates of a
+//! step in one forward pass.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use activetouch_geometry::rng::derive_seed_path;
+use activetouch_learning::burn::tensor::Device;
+use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
+use activetouch_learning::recon::graph::MeshGraph;
+use activetouch_learning::recon::model::{ReconModel, setting_graph};
+use activetouch_learning::recon::train::{ReconConfig, load_run, mesh_chamfer, predict_meshes};
+use activetouch_shards::Dataset;
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::policy::{BUDGET, Policy, State};
+
+/// Where CDs come from: the reconstruction model (the environment) or, in
+/// tests, a table.
+pub trait ChamferSource {
+    /// The CD (m²) of the prediction of `object` after `actions` (order
+    /// does not matter).
+    fn chamfer(&mut self, object: u64, actions: &[usize]) -> Result<f64>;
+
+    /// The CDs of several action sets of one object (the environment
+    /// batches them).
+    fn chamfers(&mut self, object: u64, sets: &[Vec<usize>]) -> Result<Vec<f64>> {
+        sets.iter().map(|s| self.chamfer(object, s)).collect()
+    }
+}
+
+/// Reward normalisation (the appendix's grid choice).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardNormalisation {
+    None,
+    Initial,
+    Current,
+}
+
+/// The reward of a step from CD_t to CD_{t+1}, with CD_0 the initial CD.
+pub fn reward(initial: f64, current: f64, next: f64, normalisation: RewardNormalisation) -> f64 {
+    let gain = current - next;
+    match normalisation {
+        RewardNormalisation::None => gain,
+        RewardNormalisation::Initial => gain / initial,
+        RewardNormalisation::Current => gain / current,
+    }
+}
+
+/// A played episode: the actions and the CD after 0..=5 of them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub object: u64,
+    pub actions: Vec<usize>,
+    pub chamfer: Vec<f64>,
+}
+
+/// The autoencoder latent of the prediction of `object` after `actions`.
+pub type LatentFn<'a> = dyn FnMut(u64, &[usize]) -> Result<Vec<f32>> + 'a;
+
+/// Plays `policy` on `object` for the budget of 5 actions; a policy that
+/// repeats an action or leaves 0..50 is an error.
+pub fn play(
+    policy: &mut dyn Policy,
+    source: &mut dyn ChamferSource,
+    object: u64,
+) -> Result<Episode> {
+    play_with_latents(policy, source, object, None)
+}
+
+/// As [`play`], filling the state's latents (current and initial
+/// prediction) with `latent` for the policies that read them.
+pub fn play_with_latents(
+    policy: &mut dyn Policy,
+    source: &mut dyn ChamferSource,
+    object: u64,
+    mut latent: Option<&mut LatentFn>,
+) -> Result<Episode> {
+    policy.start(object);
+    let mut state = State::new(object);
+    if let Some(f) = latent.as_mut() {
+        let z = f(object, &[])?;
+        state.initial_latent = Some(z.clone());
+        state.latent = Some(z);
+    }
+    let mut chamfer = vec![source.chamfer(object, &[])?];
+    for step in 0..BUDGET {
+        if step > 0
+            && let Some(f) = latent.as_mut()
+        {
+            state.latent = Some(f(object, &state.actions)?);
+        }
+        let a = policy.choose(&state);
+        if a >= crate::policy::ACTIONS || state.actions.contains(&a) {
+            bail!(
+                "policy {} chose action {a} after {:?}",
+                policy.name(),
+                state.actions
+            );
+        }
+        state.actions.push(a);
+        chamfer.push(source.chamfer(object, &state.actions)?);
+    }
+    Ok(Episode {
+        object,
+        actions: state.actions,
+        chamfer,
+    })
+}
+
+/// The environment: a trained reconstruction run over a dataset's shards.
+pub struct ReconEnvironment {
+    pub config: ReconConfig,
+    model: ReconModel,
+    graph: MeshGraph,
+    dataset: Dataset,
+    device: Device,
+    objects: HashMap<u64, ObjectData>,
+    cache: HashMap<(u64, Vec<usize>), f64>,
+    /// Reconstructions computed (cache misses) and answered from the cache.
+    pub computed: u64,
+    pub cached: u64,
+}
+
+/// Stream of the environment's CD samplings ("envr").
+const ENV_STREAM: u64 = 0x656e7672;
+
+impl ReconEnvironment {
+    pub fn open(dataset: &Path, recon_run: &Path) -> Result<Self> {
+        let device = Device::flex();
+        let (config, model) = load_run(recon_run, &device)?;
+        Ok(ReconEnvironment {
+            graph: setting_graph(config.setting),
+            model: activetouch_learning::burn::module::Module::valid(&model),
+            dataset: Dataset::open(dataset)?,
+            config,
+            device,
+            objects: HashMap::new(),
+            cache: HashMap::new(),
+            computed: 0,
+            cached: 0,
+        })
+    }
+
+    fn object(&mut self, id: u64) -> Result<&ObjectData> {
+        if !self.objects.contains_key(&id) {
+            let data = load_object(&self.dataset, id, self.config.setting)?;
+            self.objects.insert(id, data);
+        }
+        Ok(&self.objects[&id])
+    }
+}
+
+fn key(object: u64, actions: &[usize]) -> (u64, Vec<usize>) {
+    let mut a = actions.to_vec();
+    a.sort_unstable();
+    (object, a)
+}
+
+impl ChamferSource for ReconEnvironment {
+    fn chamfer(&mut self, object: u64, actions: &[usize]) -> Result<f64> {
+        Ok(self.chamfers(object, &[actions.to_vec()])?[0])
+    }
+
+    fn chamfers(&mut self, object: u64, sets: &[Vec<usize>]) -> Result<Vec<f64>> {
+        let missing: Vec<Vec<usize>> = sets
+            .iter()
+            .filter(|s| !self.cache.contains_key(&key(object, s)))
+            .cloned()
+            .collect();
+        self.cached += (sets.len() - missing.len()) as u64;
+        if !missing.is_empty() {
+            let data = self.object(object)?.clone();
+            let instances: Vec<Instance> = missing
+                .iter()
+                .map(|s| Instance {
+                    object: 0,
+                    actions: s.clone(),
+                })
+                .collect();
+            let meshes = predict_meshes(
+                &self.model,
+                &self.graph,
+                self.config.setting,
+                std::slice::from_ref(&data),
+                &instances,
+                &self.device,
+            );
+            for (set, mesh) in missing.iter().zip(meshes) {
+                let (o, sorted) = key(object, set);
+                let mut path = vec![ENV_STREAM, o];
+                path.extend(sorted.iter().map(|&a| a as u64));
+                let cd = mesh_chamfer(
+                    &mesh,
+                    &data.ground_truth,
+                    &self.config,
+                    derive_seed_path(self.config.seed, &path),
+                );
+                self.cache.insert((o, sorted), cd);
+                self.computed += 1;
+            }
+        }
+        Ok(sets.iter().map(|s| self.cache[&key(object, s)]).collect())
+    }
+}
+
+/// A table of CDs by (object, sorted action set): a [`ChamferSource`] for
+/// tests and for replaying stored results.
+#[derive(Clone, Debug, Default)]
+pub struct TableSource {
+    pub table: HashMap<(u64, Vec<usize>), f64>,
+    /// CD for a set the table does not hold (None: an error).
+    pub default: Option<f64>,
+}
+
+impl ChamferSource for TableSource {
+    fn chamfer(&mut self, object: u64, actions: &[usize]) -> Result<f64> {
+        match (self.table.get(&key(object, actions)), self.default) {
+            (Some(&v), _) => Ok(v),
+            (None, Some(v)) => Ok(v),
+            (None, None) => bail!("no CD for object {object} after {actions:?}"),
+        }
+    }
+}

@@ -1,0 +1,9 @@
+//! Active touch policies, all over shards and checkpoints (no simulator):
+//! the common interface (`policy`), the environment whose cost is the
+//! reconstructions (`environment`), and the baselines of facts §8
+//! (`baselines`).
+
+pub mod baselines;
+pub mod environment;
+pub mod evaluate;
+pub mod policy;

@@ -1,0 +1,209 @@
+//! `train-policy`: fits a policy on the policy-train split and plays it on
+//! the test split, all from shards and checkpoints (the environment is the
+//! trained reconstruction model; no simulator). This version has the
+//! baselines of facts §8: random, even and oracle (no fitting), mfba,
+//! leba and nn (fitted). DDQN_m, DDQN_l and the supervised policy are not
+//! built yet.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use activetouch_learning::autoencoder::train::{Shapes, latents, load_run as load_ae};
+use activetouch_learning::burn::tensor::Device;
+use activetouch_learning::recon::data::{Instance, load_object};
+use activetouch_policies::baselines::{
+    EvenPolicy, NearestNeighbourPolicy, RandomPolicy, StoredGreedy, fit_leba, fit_mfba,
+};
+use activetouch_policies::environment::{LatentFn, ReconEnvironment};
+use activetouch_policies::evaluate::evaluate_policy;
+use activetouch_policies::policy::Policy;
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(
+    name = "train-policy",
+    version,
+    about = "Fit and evaluate an active-touch policy from shards"
+)]
+struct Cli {
+    /// random, even, oracle, mfba, leba or nn.
+    #[arg(long)]
+    policy: String,
+    /// The train-recon run (the environment; its setting is the policy's).
+    #[arg(long)]
+    recon: PathBuf,
+    /// The train-ae run (for nn).
+    #[arg(long)]
+    ae: Option<PathBuf>,
+    /// The dataset [default: the reconstruction run's].
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Run folder [default: runs/policy_POLICY_SETTING].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Most policy-train / test objects used (0 = all).
+    #[arg(long, default_value_t = 0)]
+    max_train_objects: usize,
+    #[arg(long, default_value_t = 0)]
+    max_test_objects: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn ids(dataset: &activetouch_shards::Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+    let mut v = dataset.split(split)?.to_vec();
+    if max > 0 {
+        v.truncate(max);
+    }
+    Ok(v)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let recon_config =
+        activetouch_learning::recon::train::ReconConfig::load(&cli.recon.join("config.toml"))?;
+    let setting = recon_config.setting;
+    let dataset_dir = cli.dataset.clone().unwrap_or(recon_config.dataset.clone());
+    let out = cli
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/policy_{}_{}", cli.policy, setting.name())));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let dataset = activetouch_shards::Dataset::open(&dataset_dir)?;
+    let train = ids(&dataset, "policy_train", cli.max_train_objects)?;
+    let test = ids(&dataset, "test", cli.max_test_objects)?;
+    let mut env = ReconEnvironment::open(&dataset_dir, &cli.recon)?;
+    let greedy = |objects: &[u64]| -> Result<HashMap<u64, Vec<usize>>> {
+        objects
+            .iter()
+            .map(|&o| {
+                let t = dataset.oracle(setting.name(), o).with_context(|| {
+                    format!(
+                        "the oracle stage of {} (run `gen-dataset oracle {} --recon {}`)",
+                        setting.name(),
+                        dataset_dir.display(),
+                        cli.recon.display()
+                    )
+                })?;
+                Ok((
+                    o,
+                    t.steps.iter().map(|s| s.chosen_action as usize).collect(),
+                ))
+            })
+            .collect()
+    };
+    let start = Instant::now();
+    let device = Device::flex();
+    let ae = match &cli.ae {
+        Some(run) => {
+            let (config, ae) = load_ae(run, &device)?;
+            Some((Shapes::load(&config.recon, &device)?, ae))
+        }
+        None => None,
+    };
+    let mut latent_of = |object: u64, actions: &[usize]| -> Result<Vec<f32>> {
+        let (shapes, ae) = ae.as_ref().expect("checked: nn has --ae");
+        let data = load_object(&dataset, object, setting)?;
+        Ok(latents(
+            ae,
+            shapes,
+            &[data],
+            &[Instance {
+                object: 0,
+                actions: actions.to_vec(),
+            }],
+            &device,
+        )
+        .remove(0))
+    };
+    let (mut policy, fitted): (Box<dyn Policy>, serde_json::Value) = match cli.policy.as_str() {
+        "random" => (Box::new(RandomPolicy::new(cli.seed)), serde_json::json!({})),
+        "even" => (Box::new(EvenPolicy::new(cli.seed)), serde_json::json!({})),
+        "oracle" => (
+            Box::new(StoredGreedy {
+                sequences: greedy(&test)?,
+            }),
+            serde_json::json!({}),
+        ),
+        "mfba" => {
+            let p = fit_mfba(&mut env, &train)?;
+            let v = serde_json::json!({ "sequence": p.sequence });
+            (Box::new(p), v)
+        }
+        "leba" => {
+            let p = fit_leba(&mut env, &train)?;
+            let v = serde_json::json!({ "sequence": p.sequence });
+            (Box::new(p), v)
+        }
+        "nn" => {
+            if ae.is_none() {
+                bail!("--policy nn needs --ae RUN (a train-ae run)");
+            }
+            let p = NearestNeighbourPolicy::fit(&greedy(&train)?, &mut latent_of)?;
+            let v = serde_json::json!({ "memory": p.memory });
+            (Box::new(p), v)
+        }
+        other => bail!(
+            "unknown policy {other:?}: random, even, oracle, mfba, leba or nn (DDQN and supervised are not built yet)"
+        ),
+    };
+    let fit_seconds = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let latent: Option<&mut LatentFn> = if cli.policy == "nn" {
+        Some(&mut latent_of)
+    } else {
+        None
+    };
+    let (result, episodes) = evaluate_policy(policy.as_mut(), &mut env, &test, latent)?;
+    let seconds = fit_seconds + start.elapsed().as_secs_f64();
+    std::fs::write(
+        out.join("policy.json"),
+        serde_json::to_string_pretty(&fitted)?,
+    )?;
+    let report = serde_json::json!({
+        "policy": result.policy,
+        "setting": setting.name(),
+        "recon": cli.recon,
+        "test": result,
+        "episodes": episodes.iter().map(|e| serde_json::json!({"object": e.object, "actions": e.actions, "chamfer": e.chamfer})).collect::<Vec<_>>(),
+        "reconstructions_computed": env.computed,
+        "reconstructions_cached": env.cached,
+        "seconds": seconds,
+    });
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    let cells: Vec<String> = result
+        .percent_of_initial
+        .iter()
+        .map(|p| format!("{p:.2}"))
+        .collect();
+    println!(
+        "train-policy {} {}: test ({} objects) CD after 0..5 actions, % of 0: {}",
+        result.policy,
+        setting.name(),
+        result.objects,
+        cells.join(" | ")
+    );
+    println!(
+        "  {} reconstructions computed ({:.1}/s), {} from the cache; {}",
+        env.computed,
+        env.computed as f64 / seconds.max(1e-9),
+        env.cached,
+        out.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train-policy: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
