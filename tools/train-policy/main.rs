@@ -1,21 +1,22 @@
 //! `train-policy`: fits a policy on the policy-train split and plays it on
 //! the test split, all from shards and checkpoints (the environment is the
-//! trained reconstruction model; no simulator). This version has the
-//! baselines of facts §8: random, even and oracle (no fitting), mfba,
-//! leba and nn (fitted). DDQN_m, DDQN_l and the supervised policy are not
-//! built yet.
+//! trained reconstruction model; no simulator): the baselines of facts §8
+//! (random, even and oracle need no fitting; mfba, leba, nn) and DDQN_l.
+//! DDQN_m and the supervised policy are not built yet.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+use activetouch_learning::autoencoder::model::LATENT;
 use activetouch_learning::autoencoder::train::{Shapes, latents, load_run as load_ae};
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{Instance, load_object};
 use activetouch_policies::baselines::{
     EvenPolicy, NearestNeighbourPolicy, RandomPolicy, StoredGreedy, fit_leba, fit_mfba,
 };
+use activetouch_policies::ddqn::{DdqnConfig, train_ddqn};
 use activetouch_policies::environment::{LatentFn, ReconEnvironment};
 use activetouch_policies::evaluate::evaluate_policy;
 use activetouch_policies::policy::Policy;
@@ -35,9 +36,13 @@ struct Cli {
     /// The train-recon run (the environment; its setting is the policy's).
     #[arg(long)]
     recon: PathBuf,
-    /// The train-ae run (for nn).
+    /// The train-ae run (for nn and ddqn_l).
     #[arg(long)]
     ae: Option<PathBuf>,
+    /// DDQN hyper-parameters (TOML) [default: the appendix's; preset:
+    /// assets/configs/ddqn_quickstart.toml].
+    #[arg(long)]
+    ddqn_config: Option<PathBuf>,
     /// The dataset [default: the reconstruction run's].
     #[arg(long)]
     dataset: Option<PathBuf>,
@@ -103,20 +108,23 @@ fn run(cli: Cli) -> Result<()> {
         }
         None => None,
     };
+    // Latents of predictions, cached by (object, action set) like the CDs.
+    let mut latent_cache: HashMap<(u64, Vec<usize>), Vec<f32>> = HashMap::new();
     let mut latent_of = |object: u64, actions: &[usize]| -> Result<Vec<f32>> {
-        let (shapes, ae) = ae.as_ref().expect("checked: nn has --ae");
+        let (shapes, ae) = ae.as_ref().expect("checked: the policy has --ae");
+        let mut key = actions.to_vec();
+        key.sort_unstable();
+        if let Some(z) = latent_cache.get(&(object, key.clone())) {
+            return Ok(z.clone());
+        }
         let data = load_object(&dataset, object, setting)?;
-        Ok(latents(
-            ae,
-            shapes,
-            &[data],
-            &[Instance {
-                object: 0,
-                actions: actions.to_vec(),
-            }],
-            &device,
-        )
-        .remove(0))
+        let instance = Instance {
+            object: 0,
+            actions: actions.to_vec(),
+        };
+        let z = latents(ae, shapes, &[data], &[instance], &device).remove(0);
+        latent_cache.insert((object, key), z.clone());
+        Ok(z)
     };
     let (mut policy, fitted): (Box<dyn Policy>, serde_json::Value) = match cli.policy.as_str() {
         "random" => (Box::new(RandomPolicy::new(cli.seed)), serde_json::json!({})),
@@ -145,13 +153,34 @@ fn run(cli: Cli) -> Result<()> {
             let v = serde_json::json!({ "memory": p.memory });
             (Box::new(p), v)
         }
+        "ddqn_l" => {
+            if ae.is_none() {
+                bail!("--policy ddqn_l needs --ae RUN (a train-ae run)");
+            }
+            let config: DdqnConfig = match &cli.ddqn_config {
+                Some(p) => activetouch_learning::run::load_config(p)?,
+                None => DdqnConfig::default(),
+            };
+            std::fs::write(
+                out.join("config.toml"),
+                activetouch_learning::run::config_toml(&config),
+            )?;
+            let (p, report) =
+                train_ddqn(&config, &mut env, &train, &mut latent_of, LATENT, &device)?;
+            activetouch_learning::run::save_weights(&p.network, &out.join("network.safetensors"))?;
+            eprintln!(
+                "train-policy: DDQN_l {} episodes, {} updates, final ε {:.3}, late mean return {:.4}",
+                report.episodes, report.updates, report.final_epsilon, report.late_return
+            );
+            (Box::new(p), serde_json::to_value(&report)?)
+        }
         other => bail!(
-            "unknown policy {other:?}: random, even, oracle, mfba, leba or nn (DDQN and supervised are not built yet)"
+            "unknown policy {other:?}: random, even, oracle, mfba, leba, nn or ddqn_l (DDQN_m and supervised are not built yet)"
         ),
     };
     let fit_seconds = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    let latent: Option<&mut LatentFn> = if cli.policy == "nn" {
+    let latent: Option<&mut LatentFn> = if ["nn", "ddqn_l"].contains(&cli.policy.as_str()) {
         Some(&mut latent_of)
     } else {
         None

@@ -4,6 +4,7 @@
 //! (`baselines`).
 
 pub mod baselines;
+pub mod ddqn;
 pub mod environment;
 pub mod evaluate;
 pub mod policy;
