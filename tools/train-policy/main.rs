@@ -1,8 +1,8 @@
 //! `train-policy`: fits a policy on the policy-train split and plays it on
 //! the test split, all from shards and checkpoints (the environment is the
 //! trained reconstruction model; no simulator): the baselines of facts §8
-//! (random, even and oracle need no fitting; mfba, leba, nn) and DDQN_l.
-//! DDQN_m and the supervised policy are not built yet.
+//! (random, even and oracle need no fitting; mfba, leba, nn), DDQN_l and
+//! the supervised policy. DDQN_m is not built yet.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -20,6 +20,7 @@ use activetouch_policies::ddqn::{DdqnConfig, train_ddqn};
 use activetouch_policies::environment::{LatentFn, ReconEnvironment};
 use activetouch_policies::evaluate::evaluate_policy;
 use activetouch_policies::policy::Policy;
+use activetouch_policies::supervised::{SupervisedConfig, train_supervised};
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 
@@ -43,6 +44,10 @@ struct Cli {
     /// assets/configs/ddqn_quickstart.toml].
     #[arg(long)]
     ddqn_config: Option<PathBuf>,
+    /// Supervised-policy hyper-parameters (TOML) [default: the appendix's;
+    /// preset: assets/configs/supervised_quickstart.toml].
+    #[arg(long)]
+    supervised_config: Option<PathBuf>,
     /// The dataset [default: the reconstruction run's].
     #[arg(long)]
     dataset: Option<PathBuf>,
@@ -174,17 +179,48 @@ fn run(cli: Cli) -> Result<()> {
             );
             (Box::new(p), serde_json::to_value(&report)?)
         }
+        "supervised" => {
+            if ae.is_none() {
+                bail!("--policy supervised needs --ae RUN (a train-ae run)");
+            }
+            let config: SupervisedConfig = match &cli.supervised_config {
+                Some(p) => activetouch_learning::run::load_config(p)?,
+                None => SupervisedConfig::default(),
+            };
+            std::fs::write(
+                out.join("config.toml"),
+                activetouch_learning::run::config_toml(&config),
+            )?;
+            let validation = ids(&dataset, "validation", cli.max_test_objects)?;
+            let p = train_supervised(
+                &config,
+                &mut env,
+                &train,
+                &validation,
+                &mut latent_of,
+                LATENT,
+                &device,
+            )?;
+            for (t, net) in p.networks.iter().enumerate() {
+                activetouch_learning::run::save_weights(
+                    net,
+                    &out.join(format!("network_step{}.safetensors", t + 1)),
+                )?;
+            }
+            (Box::new(p), serde_json::json!({}))
+        }
         other => bail!(
-            "unknown policy {other:?}: random, even, oracle, mfba, leba, nn or ddqn_l (DDQN_m and supervised are not built yet)"
+            "unknown policy {other:?}: random, even, oracle, mfba, leba, nn, ddqn_l or supervised (DDQN_m is not built yet)"
         ),
     };
     let fit_seconds = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    let latent: Option<&mut LatentFn> = if ["nn", "ddqn_l"].contains(&cli.policy.as_str()) {
-        Some(&mut latent_of)
-    } else {
-        None
-    };
+    let latent: Option<&mut LatentFn> =
+        if ["nn", "ddqn_l", "supervised"].contains(&cli.policy.as_str()) {
+            Some(&mut latent_of)
+        } else {
+            None
+        };
     let (result, episodes) = evaluate_policy(policy.as_mut(), &mut env, &test, latent)?;
     let seconds = fit_seconds + start.elapsed().as_secs_f64();
     std::fs::write(

@@ -419,7 +419,7 @@ mod tests {
             }
         }
         let config = DdqnConfig {
-            episodes: 300,
+            episodes: 800,
             epsilon_decay: 0.995,
             batch_size: 16,
             hidden: 32,

@@ -8,3 +8,4 @@ pub mod ddqn;
 pub mod environment;
 pub mod evaluate;
 pub mod policy;
+pub mod supervised;

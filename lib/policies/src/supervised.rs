@@ -1,0 +1,418 @@
+//! The supervised policy (appendix C.5): one network per step t = 1..5
+//! predicting, for every action, the improvement CD_{t}/CD_{t−1} it would
+//! bring from the current belief. The k-hot mask → 2 FC (hidden 100) → 50,
+//! concatenated with the current and initial latents → L FC layers of
+//! width H → 50. Networks are trained in sequence: step t's examples follow
+//! the actions chosen by networks 1..t−1 on each training object; MSE over
+//! the unused actions; Adam; early stopping on the validation objects.
+//! The policy takes the unused action of the lowest predicted ratio (the
+//! largest improvement).
+
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_learning::burn;
+use activetouch_learning::burn::module::Module;
+use activetouch_learning::burn::nn::{Linear, LinearConfig};
+use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
+use activetouch_learning::burn::tensor::activation::relu;
+use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+
+use crate::environment::{ChamferSource, LatentFn};
+use crate::policy::{ACTIONS, BUDGET, Policy, State};
+
+/// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
+/// 200}, learning rate {1e-3, 3e-4}).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisedConfig {
+    pub epochs: u64,
+    pub patience: u64,
+    pub batch_size: usize,
+    pub layers: usize,
+    pub hidden: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+}
+
+impl Default for SupervisedConfig {
+    fn default() -> Self {
+        SupervisedConfig {
+            epochs: 300,
+            patience: 20,
+            batch_size: 64,
+            layers: 3,
+            hidden: 100,
+            learning_rate: 1e-3,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct ImprovementNetwork {
+    action: Vec<Linear>,
+    value: Vec<Linear>,
+}
+
+fn run(layers: &[Linear], x: Tensor<2>) -> Tensor<2> {
+    let mut h = x;
+    for (i, l) in layers.iter().enumerate() {
+        h = l.forward(h);
+        if i + 1 < layers.len() {
+            h = relu(h);
+        }
+    }
+    h
+}
+
+impl ImprovementNetwork {
+    pub fn new(latent: usize, config: &SupervisedConfig, device: &Device) -> Self {
+        let action = [ACTIONS, 100, 50]
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
+        let mut widths = vec![50 + 2 * latent];
+        widths.extend(std::iter::repeat_n(config.hidden, config.layers.max(1)));
+        widths.push(ACTIONS);
+        let value = widths
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
+        ImprovementNetwork { action, value }
+    }
+
+    /// Predicted ratios [B, 50] of masks [B, 50] and latents [B, 2·L].
+    pub fn forward(&self, masks: Tensor<2>, latents: Tensor<2>) -> Tensor<2> {
+        run(
+            &self.value,
+            Tensor::cat(vec![relu(run(&self.action, masks)), latents], 1),
+        )
+    }
+}
+
+/// One example: the state and, per action, the target ratio and whether
+/// it counts (unused actions only).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Example {
+    pub mask: [bool; ACTIONS],
+    pub latents: Vec<f32>,
+    pub targets: [f32; ACTIONS],
+    pub valid: [bool; ACTIONS],
+}
+
+/// The improvement targets of `object` after `prefix`: CD(prefix + a) /
+/// CD(prefix) for every unused action a (the 50 candidates in one batch).
+pub fn improvement_targets(
+    source: &mut dyn ChamferSource,
+    object: u64,
+    prefix: &[usize],
+) -> Result<([f32; ACTIONS], [bool; ACTIONS])> {
+    let state = State {
+        object,
+        actions: prefix.to_vec(),
+        ..Default::default()
+    };
+    let unused = state.unused();
+    let before = source.chamfer(object, prefix)?;
+    let sets: Vec<Vec<usize>> = unused
+        .iter()
+        .map(|&a| prefix.iter().copied().chain([a]).collect())
+        .collect();
+    let after = source.chamfers(object, &sets)?;
+    let mut targets = [0.0f32; ACTIONS];
+    let mut valid = [false; ACTIONS];
+    for (&a, cd) in unused.iter().zip(after) {
+        targets[a] = (cd / before) as f32;
+        valid[a] = true;
+    }
+    Ok((targets, valid))
+}
+
+fn tensors(examples: &[&Example], device: &Device) -> (Tensor<2>, Tensor<2>, Tensor<2>, Tensor<2>) {
+    let b = examples.len();
+    let width = examples[0].latents.len();
+    let f = |it: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(it, [b, w]), device);
+    (
+        f(
+            examples
+                .iter()
+                .flat_map(|e| e.mask.map(|m| m as u8 as f32))
+                .collect(),
+            ACTIONS,
+        ),
+        f(
+            examples
+                .iter()
+                .flat_map(|e| e.latents.iter().copied())
+                .collect(),
+            width,
+        ),
+        f(examples.iter().flat_map(|e| e.targets).collect(), ACTIONS),
+        f(
+            examples
+                .iter()
+                .flat_map(|e| e.valid.map(|v| v as u8 as f32))
+                .collect(),
+            ACTIONS,
+        ),
+    )
+}
+
+/// Mean squared error over the valid entries, per batch.
+fn loss(net: &ImprovementNetwork, examples: &[&Example], device: &Device) -> Tensor<1> {
+    let (m, l, t, v) = tensors(examples, device);
+    let count = v.clone().sum();
+    ((net.forward(m, l) - t).powf_scalar(2.0) * v).sum() / count
+}
+
+/// The trained networks, one per step.
+pub struct SupervisedPolicy {
+    pub networks: Vec<ImprovementNetwork>,
+    pub device: Device,
+}
+
+impl SupervisedPolicy {
+    fn predict(&self, state: &State) -> Vec<f32> {
+        let t = state.actions.len().min(self.networks.len() - 1);
+        let latents: Vec<f32> = state
+            .latent
+            .iter()
+            .chain(state.initial_latent.iter())
+            .flatten()
+            .copied()
+            .collect();
+        let e = Example {
+            mask: state.taken_mask(),
+            latents,
+            targets: [0.0; ACTIONS],
+            valid: [false; ACTIONS],
+        };
+        let (m, l, _, _) = tensors(&[&e], &self.device);
+        self.networks[t]
+            .forward(m, l)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32")
+    }
+}
+
+impl Policy for SupervisedPolicy {
+    fn name(&self) -> &str {
+        "Supervised"
+    }
+    fn choose(&mut self, state: &State) -> usize {
+        let p = self.predict(state);
+        state
+            .unused()
+            .into_iter()
+            .min_by(|&a, &b| p[a].total_cmp(&p[b]).then(a.cmp(&b)))
+            .expect("an unused action")
+    }
+}
+
+/// The examples of step t: each object's state after `prefixes[o]`.
+fn examples(
+    source: &mut dyn ChamferSource,
+    objects: &[u64],
+    prefixes: &[Vec<usize>],
+    latent: &mut LatentFn,
+) -> Result<Vec<Example>> {
+    objects
+        .iter()
+        .zip(prefixes)
+        .map(|(&o, prefix)| {
+            let (targets, valid) = improvement_targets(source, o, prefix)?;
+            let state = State {
+                object: o,
+                actions: prefix.clone(),
+                ..Default::default()
+            };
+            let latents: Vec<f32> = latent(o, prefix)?
+                .into_iter()
+                .chain(latent(o, &[])?)
+                .collect();
+            Ok(Example {
+                mask: state.taken_mask(),
+                latents,
+                targets,
+                valid,
+            })
+        })
+        .collect()
+}
+
+/// Trains the five networks in sequence.
+pub fn train_supervised(
+    config: &SupervisedConfig,
+    source: &mut dyn ChamferSource,
+    train: &[u64],
+    validation: &[u64],
+    latent: &mut LatentFn,
+    latent_width: usize,
+    device: &Device,
+) -> Result<SupervisedPolicy> {
+    let ad = device.clone().autodiff();
+    ad.seed(config.seed);
+    let mut networks = Vec::with_capacity(BUDGET);
+    let mut train_prefixes = vec![Vec::new(); train.len()];
+    let mut validation_prefixes = vec![Vec::new(); validation.len()];
+    for t in 0..BUDGET {
+        let train_examples = examples(source, train, &train_prefixes, latent)?;
+        let validation_examples = examples(source, validation, &validation_prefixes, latent)?;
+        let mut net = ImprovementNetwork::new(latent_width, config, &ad);
+        let mut optimizer = AdamConfig::new().init();
+        let (mut best, mut best_loss, mut since) = (net.valid(), f64::INFINITY, 0);
+        for epoch in 0..config.epochs {
+            let mut order: Vec<&Example> = train_examples.iter().collect();
+            shuffle(
+                &mut order,
+                &mut rng(derive_seed_path(
+                    config.seed,
+                    &[0x73757076, t as u64, epoch],
+                )),
+            );
+            for chunk in order.chunks(config.batch_size.max(1)) {
+                let l = loss(&net, chunk, &ad);
+                let grads = GradientsParams::from_grads(l.backward(), &net);
+                net = optimizer.step(config.learning_rate, net, grads);
+            }
+            let check: Vec<&Example> = if validation_examples.is_empty() {
+                train_examples.iter().collect()
+            } else {
+                validation_examples.iter().collect()
+            };
+            let v = loss(&net.valid(), &check, device).into_scalar::<f32>() as f64;
+            if v < best_loss {
+                (best, best_loss, since) = (net.valid(), v, 0);
+            } else {
+                since += 1;
+                if since >= config.patience {
+                    break;
+                }
+            }
+        }
+        // Step t + 1's examples follow this network's choices.
+        let step_policy = SupervisedPolicy {
+            networks: vec![best.clone()],
+            device: device.clone(),
+        };
+        for (prefixes, objects) in [
+            (&mut train_prefixes, train),
+            (&mut validation_prefixes, validation),
+        ] {
+            for (prefix, &o) in prefixes.iter_mut().zip(objects) {
+                let state = State {
+                    object: o,
+                    actions: prefix.clone(),
+                    latent: Some(latent(o, prefix)?),
+                    initial_latent: Some(latent(o, &[])?),
+                };
+                let values = step_policy.predict(&state);
+                let next = state
+                    .unused()
+                    .into_iter()
+                    .min_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)))
+                    .expect("an unused action");
+                prefix.push(next);
+            }
+        }
+        networks.push(best);
+    }
+    Ok(SupervisedPolicy {
+        networks,
+        device: device.clone(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::environment::TableSource;
+    use std::collections::HashMap;
+
+    /// An oracle table (initial CD, then per greedy step the CD of every
+    /// unused action) as a CD source; along the table's own sequence the
+    /// supervised targets are its rows divided by the previous step's CD.
+    #[test]
+    fn the_targets_match_the_oracle_table_on_its_sequence() {
+        let object = 4u64;
+        let sequence = [12usize, 30, 7, 41, 2];
+        let initial = 0.02f64;
+        let mut table = HashMap::new();
+        table.insert((object, vec![]), initial);
+        let mut rows = Vec::new();
+        let mut prefix: Vec<usize> = Vec::new();
+        for (t, &chosen) in sequence.iter().enumerate() {
+            let mut row = [f64::NAN; ACTIONS];
+            for a in (0..ACTIONS).filter(|a| !prefix.contains(a)) {
+                // Any values; the chosen action is the smallest.
+                row[a] = if a == chosen {
+                    0.01 - 0.001 * t as f64
+                } else {
+                    0.015 + 0.0001 * a as f64
+                };
+                let mut set: Vec<usize> = prefix.iter().copied().chain([a]).collect();
+                set.sort_unstable();
+                table.insert((object, set), row[a]);
+            }
+            rows.push(row);
+            prefix.push(chosen);
+        }
+        let mut source = TableSource {
+            table,
+            default: None,
+        };
+        let mut before = initial;
+        for (t, row) in rows.iter().enumerate() {
+            let (targets, valid) =
+                improvement_targets(&mut source, object, &sequence[..t]).unwrap();
+            for a in 0..ACTIONS {
+                assert_eq!(valid[a], !sequence[..t].contains(&a));
+                if valid[a] {
+                    assert!((targets[a] as f64 - row[a] / before).abs() < 1e-6);
+                }
+            }
+            before = row[sequence[t]];
+        }
+    }
+
+    /// On a table where action 17 always helps most, the trained policy
+    /// takes it first.
+    #[test]
+    fn the_supervised_policy_learns_the_best_action() {
+        struct Toy;
+        impl ChamferSource for Toy {
+            fn chamfer(&mut self, _o: u64, actions: &[usize]) -> Result<f64> {
+                Ok(1.0
+                    - actions
+                        .iter()
+                        .map(|&a| if a == 17 { 0.5 } else { 0.01 })
+                        .sum::<f64>())
+            }
+        }
+        let config = SupervisedConfig {
+            epochs: 300,
+            patience: 300,
+            batch_size: 4,
+            hidden: 32,
+            layers: 2,
+            ..Default::default()
+        };
+        let mut latent =
+            |o: u64, _: &[usize]| -> Result<Vec<f32>> { Ok(vec![o as f32 * 0.1, 1.0]) };
+        let mut policy = train_supervised(
+            &config,
+            &mut Toy,
+            &[0, 1, 2, 3],
+            &[4],
+            &mut latent,
+            2,
+            &Device::flex(),
+        )
+        .unwrap();
+        let e = crate::environment::play_with_latents(&mut policy, &mut Toy, 7, Some(&mut latent))
+            .unwrap();
+        assert_eq!(e.actions[0], 17, "{:?}", e.actions);
+    }
+}
