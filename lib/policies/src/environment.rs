@@ -149,12 +149,12 @@ impl ReconEnvironment {
         })
     }
 
-    fn object(&mut self, id: u64) -> Result<&ObjectData> {
-        if !self.objects.contains_key(&id) {
-            let data = load_object(&self.dataset, id, self.config.setting)?;
-            self.objects.insert(id, data);
+    /// Object `id`, loaded once (taken out of the map while in use).
+    fn take_object(&mut self, id: u64) -> Result<ObjectData> {
+        match self.objects.remove(&id) {
+            Some(data) => Ok(data),
+            None => Ok(load_object(&self.dataset, id, self.config.setting)?),
         }
-        Ok(&self.objects[&id])
     }
 }
 
@@ -177,7 +177,7 @@ impl ChamferSource for ReconEnvironment {
             .collect();
         self.cached += (sets.len() - missing.len()) as u64;
         if !missing.is_empty() {
-            let data = self.object(object)?.clone();
+            let data = self.take_object(object)?;
             let instances: Vec<Instance> = missing
                 .iter()
                 .map(|s| Instance {
@@ -206,6 +206,7 @@ impl ChamferSource for ReconEnvironment {
                 self.cache.insert((o, sorted), cd);
                 self.computed += 1;
             }
+            self.objects.insert(object, data);
         }
         Ok(sets.iter().map(|s| self.cache[&key(object, s)]).collect())
     }

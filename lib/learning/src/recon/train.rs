@@ -159,7 +159,6 @@ const TRUTH_STREAM: u64 = 0x67726e64;
 /// by area (from the current values), uniform barycentric weights.
 fn sample_predicted(
     vertices: Tensor<3>,
-    graph: &MeshGraph,
     faces: &[Vec<[u32; 3]>],
     points: usize,
     seed: u64,
@@ -206,7 +205,6 @@ fn sample_predicted(
             index[i * points + k] = faces[t].map(|c| (i * v + c as usize) as i64);
         }
     }
-    let _ = graph;
     let flat: Tensor<2> = vertices.reshape([b * v, 3]);
     let mut out: Option<Tensor<2>> = None;
     for corner in 0..3 {
@@ -223,8 +221,9 @@ fn sample_predicted(
     out.expect("three corners").reshape([b, points, 3])
 }
 
-/// `count` ground-truth points per instance, drawn without replacement
-/// when the cloud is large enough.
+/// `count` ground-truth points per instance: for validation (`stream` =
+/// u64::MAX) evenly spaced through the cloud, so every epoch compares
+/// against the same points; for training, a seeded draw per epoch.
 fn truth_batch(
     objects: &[ObjectData],
     instances: &[Instance],
@@ -275,7 +274,6 @@ fn batch_loss(
         .collect();
     let points = sample_predicted(
         predicted,
-        graph,
         &faces,
         config.mesh_points,
         config.seed,
