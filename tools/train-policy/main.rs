@@ -1,8 +1,8 @@
 //! `train-policy`: fits a policy on the policy-train split and plays it on
 //! the test split, all from shards and checkpoints (the environment is the
 //! trained reconstruction model; no simulator): the baselines of facts §8
-//! (random, even and oracle need no fitting; mfba, leba, nn), DDQN_l and
-//! the supervised policy. DDQN_m is not built yet.
+//! (random, even and oracle need no fitting; mfba, leba, nn), DDQN_l,
+//! DDQN_m and the supervised policy.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -13,12 +13,15 @@ use activetouch_learning::autoencoder::model::LATENT;
 use activetouch_learning::autoencoder::train::{Shapes, latents, load_run as load_ae};
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{Instance, load_object};
+use activetouch_learning::recon::layers::GcnShape;
 use activetouch_policies::baselines::{
     EvenPolicy, NearestNeighbourPolicy, RandomPolicy, StoredGreedy, fit_leba, fit_mfba,
 };
-use activetouch_policies::ddqn::{DdqnConfig, train_ddqn};
-use activetouch_policies::environment::{LatentFn, ReconEnvironment};
-use activetouch_policies::evaluate::evaluate_policy;
+use activetouch_policies::ddqn::{
+    DdqnConfig, DdqnReport, LatentQNetwork, MeshQNetwork, mesh_state, train_ddqn,
+};
+use activetouch_policies::environment::{Episode, LatentFn, ReconEnvironment};
+use activetouch_policies::evaluate::{PolicyResult, evaluate_policy};
 use activetouch_policies::policy::Policy;
 use activetouch_policies::supervised::{SupervisedConfig, train_supervised};
 use anyhow::{Context, Result, bail};
@@ -170,14 +173,66 @@ fn run(cli: Cli) -> Result<()> {
                 out.join("config.toml"),
                 activetouch_learning::run::config_toml(&config),
             )?;
-            let (p, report) =
-                train_ddqn(&config, &mut env, &train, &mut latent_of, LATENT, &device)?;
+            let (hidden, layers) = (config.hidden, config.layers);
+            let (p, report) = train_ddqn(
+                &config,
+                &mut env,
+                &train,
+                &mut latent_of,
+                |d| LatentQNetwork::new(LATENT, hidden, layers, d),
+                "DDQN_l",
+                &device,
+            )?;
             activetouch_learning::run::save_weights(&p.network, &out.join("network.safetensors"))?;
-            eprintln!(
-                "train-policy: DDQN_l {} episodes, {} updates, final ε {:.3}, late mean return {:.4}",
-                report.episodes, report.updates, report.final_epsilon, report.late_return
-            );
+            report_ddqn(&report);
             (Box::new(p), serde_json::to_value(&report)?)
+        }
+        "ddqn_m" => {
+            let config: DdqnConfig = match &cli.ddqn_config {
+                Some(p) => activetouch_learning::run::load_config(p)?,
+                None => DdqnConfig::default(),
+            };
+            std::fs::write(
+                out.join("config.toml"),
+                activetouch_learning::run::config_toml(&config),
+            )?;
+            // A second environment gives the states (predicted meshes) while
+            // the first gives the CDs.
+            let mut meshes = ReconEnvironment::open(&dataset_dir, &cli.recon)?;
+            let graph = meshes.graph().clone();
+            let mut mesh_of = |object: u64, actions: &[usize]| -> Result<Vec<f32>> {
+                let (v, c) = meshes.prediction(object, actions)?;
+                Ok(mesh_state(&v, &c))
+            };
+            let shape = GcnShape {
+                layers: config.gcn_layers,
+                hidden: config.hidden,
+                shared: config.gcn_shared,
+            };
+            let (p, report) = train_ddqn(
+                &config,
+                &mut env,
+                &train,
+                &mut mesh_of,
+                |d| MeshQNetwork::new(graph.clone(), shape, d),
+                "DDQN_m",
+                &device,
+            )?;
+            activetouch_learning::run::save_weights(&p.network, &out.join("network.safetensors"))?;
+            report_ddqn(&report);
+            let mut p = p;
+            let (result, episodes) = evaluate_policy(&mut p, &mut env, &test, Some(&mut mesh_of))?;
+            let seconds = start.elapsed().as_secs_f64();
+            return finish(
+                &out,
+                &cli,
+                setting.name(),
+                serde_json::to_value(&report)?,
+                result,
+                &episodes,
+                &env,
+                seconds,
+            );
         }
         "supervised" => {
             if ae.is_none() {
@@ -210,7 +265,7 @@ fn run(cli: Cli) -> Result<()> {
             (Box::new(p), serde_json::json!({}))
         }
         other => bail!(
-            "unknown policy {other:?}: random, even, oracle, mfba, leba, nn, ddqn_l or supervised (DDQN_m is not built yet)"
+            "unknown policy {other:?}: random, even, oracle, mfba, leba, nn, ddqn_l, ddqn_m or supervised"
         ),
     };
     let fit_seconds = start.elapsed().as_secs_f64();
@@ -223,13 +278,37 @@ fn run(cli: Cli) -> Result<()> {
         };
     let (result, episodes) = evaluate_policy(policy.as_mut(), &mut env, &test, latent)?;
     let seconds = fit_seconds + start.elapsed().as_secs_f64();
+    finish(
+        &out,
+        &cli,
+        setting.name(),
+        fitted,
+        result,
+        &episodes,
+        &env,
+        seconds,
+    )
+}
+
+/// Writes `policy.json` and `report.json` and prints the test row.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    out: &std::path::Path,
+    cli: &Cli,
+    setting: &str,
+    fitted: serde_json::Value,
+    result: PolicyResult,
+    episodes: &[Episode],
+    env: &ReconEnvironment,
+    seconds: f64,
+) -> Result<()> {
     std::fs::write(
         out.join("policy.json"),
         serde_json::to_string_pretty(&fitted)?,
     )?;
     let report = serde_json::json!({
         "policy": result.policy,
-        "setting": setting.name(),
+        "setting": setting,
         "recon": cli.recon,
         "test": result,
         "episodes": episodes.iter().map(|e| serde_json::json!({"object": e.object, "actions": e.actions, "chamfer": e.chamfer})).collect::<Vec<_>>(),
@@ -249,7 +328,7 @@ fn run(cli: Cli) -> Result<()> {
     println!(
         "train-policy {} {}: test ({} objects) CD after 0..5 actions, % of 0: {}",
         result.policy,
-        setting.name(),
+        setting,
         result.objects,
         cells.join(" | ")
     );
@@ -261,6 +340,13 @@ fn run(cli: Cli) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+fn report_ddqn(report: &DdqnReport) {
+    eprintln!(
+        "train-policy: DDQN {} episodes, {} updates, final ε {:.3}, late mean return {:.4}",
+        report.episodes, report.updates, report.final_epsilon, report.late_return
+    );
 }
 
 fn main() -> ExitCode {

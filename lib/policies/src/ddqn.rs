@@ -1,11 +1,12 @@
-//! DDQN over latents (DDQN_l, appendix C.4): the k-hot mask of taken
+//! DDQN over latents (DDQN_l, appendix C.4) and over meshes (DDQN_m). DDQN_l: the k-hot mask of taken
 //! actions → 3 FC (ReLU) → 50, concatenated with the latents of the current
 //! and of the initial prediction → L FC layers of width H (ReLU) → the 50
 //! action values. Trained with a replay memory, a target network copied
 //! every `target_every` updates, ε-greedy exploration with a per-step
 //! decay, and the double-Q target
 //! y = r + γ·(1 − done)·Q_target(s′, argmax over unused a′ of Q_online(s′, a′)).
-//! DDQN_m (values from the mesh through a GCN) is not built yet.
+//! DDQN_m (`MeshQNetwork`) reads the predicted mesh instead, through the
+//! GCN of Table 7 (appendix C.4); both train with [`train_ddqn`].
 
 use std::collections::VecDeque;
 
@@ -19,6 +20,12 @@ use activetouch_learning::burn::tensor::{Device, Int, Tensor, TensorData};
 use anyhow::Result;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
+
+use activetouch_learning::recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
+use activetouch_learning::recon::layers::{
+    GcnShape, MASK_EMPTY, MASK_TOUCH, MaskEmbedding, PositionalEmbedding, ZnGcn,
+};
+use activetouch_learning::recon::model::mask_classes;
 
 use crate::environment::{ChamferSource, LatentFn, RewardNormalisation, reward};
 use crate::policy::{ACTIONS, BUDGET, Policy, State};
@@ -45,6 +52,10 @@ pub struct DdqnConfig {
     /// Updates between copies of the online network into the target.
     pub target_every: u64,
     pub reward: RewardNormalisation,
+    /// DDQN_m's GCN: layers and shared share (the appendix gives only the
+    /// hidden width, `hidden`, grid {100, 200}).
+    pub gcn_layers: usize,
+    pub gcn_shared: f64,
     pub seed: u64,
 }
 
@@ -62,6 +73,8 @@ impl Default for DdqnConfig {
             memory: 100_000,
             target_every: 1000,
             reward: RewardNormalisation::Initial,
+            gcn_layers: 8,
+            gcn_shared: 0.33,
             seed: 0,
         }
     }
@@ -108,6 +121,109 @@ impl LatentQNetwork {
     }
 }
 
+/// A Q-network over states given as float vectors (the state's `latent`
+/// ∥ `initial_latent`, whatever a network reads from them).
+pub trait QNetwork: Module + Clone {
+    /// Values [B, 50] of masks [B, 50] (1 = taken) and states.
+    fn values(&self, masks: Tensor<2>, states: &[&[f32]]) -> Tensor<2>;
+}
+
+impl QNetwork for LatentQNetwork {
+    fn values(&self, masks: Tensor<2>, states: &[&[f32]]) -> Tensor<2> {
+        let device = masks.device();
+        let width = states[0].len();
+        let l: Vec<f32> = states.iter().flat_map(|s| s.iter().copied()).collect();
+        let latents = Tensor::<2>::from_data(TensorData::new(l, [states.len(), width]), &device);
+        self.forward(masks, latents)
+    }
+}
+
+/// DDQN_m's network (appendix C.4): the k-hot mask → 3 FC → 100 (the
+/// action embedding, given to every vertex), the mask embedding (100) and
+/// the positional embedding (γ(p) → 3 FC → 100) concatenated per vertex →
+/// the GCN of Table 7 → 50 per vertex → max over the mesh's vertices → the
+/// 50 action values. Its state vector is the predicted mesh (see
+/// [`mesh_state`]).
+#[derive(Module, Debug)]
+pub struct MeshQNetwork {
+    action: Vec<Linear>,
+    mask: MaskEmbedding,
+    positional: PositionalEmbedding,
+    gcn: ZnGcn,
+    #[module(skip)]
+    graph: MeshGraph,
+}
+
+/// DDQN_m's state vector: the predicted vertices (V × 3) followed by the
+/// slot classes (K, as floats), then the same for the initial prediction.
+pub fn mesh_state(vertices: &[f32], slot_classes: &[i64]) -> Vec<f32> {
+    vertices
+        .iter()
+        .copied()
+        .chain(slot_classes.iter().map(|&c| c as f32))
+        .collect()
+}
+
+impl MeshQNetwork {
+    pub fn new(graph: MeshGraph, gcn: GcnShape, device: &Device) -> Self {
+        MeshQNetwork {
+            action: [ACTIONS, 100, 100, 100]
+                .windows(2)
+                .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+                .collect(),
+            mask: MaskEmbedding::new(100, device),
+            positional: PositionalEmbedding::new(100, device),
+            gcn: ZnGcn::new(300, 50, gcn, device),
+            graph,
+        }
+    }
+}
+
+impl QNetwork for MeshQNetwork {
+    fn values(&self, masks: Tensor<2>, states: &[&[f32]]) -> Tensor<2> {
+        let device = masks.device();
+        let (v, k) = (self.graph.vertices(), self.graph.slots);
+        let b = states.len();
+        let mut vertices = Vec::with_capacity(b * v * 3);
+        let mut classes = Vec::with_capacity(b);
+        let mut present = vec![0.0f32; b * v];
+        for (i, s) in states.iter().enumerate() {
+            vertices.extend_from_slice(&s[..v * 3]);
+            let c: Vec<i64> = s[v * 3..v * 3 + k].iter().map(|&x| x as i64).collect();
+            present[i * v..i * v + self.graph.vision_vertices].fill(1.0);
+            for (slot, &class) in c.iter().enumerate() {
+                if class == MASK_TOUCH {
+                    let at = i * v + self.graph.vision_vertices + slot * SLOT_VERTICES;
+                    present[at..at + SLOT_VERTICES].fill(1.0);
+                }
+            }
+            classes.push(c);
+        }
+        let filled: Vec<Vec<bool>> = classes
+            .iter()
+            .map(|c| c.iter().map(|&x| x != MASK_EMPTY).collect())
+            .collect();
+        let graph = BatchGraph::new(&self.graph, &filled, false, &device);
+        let points = Tensor::<3>::from_data(TensorData::new(vertices, [b, v, 3]), &device);
+        let action: Tensor<3> = relu(run(&self.action, masks))
+            .unsqueeze_dim::<3>(1)
+            .repeat_dim(1, v);
+        let features = Tensor::cat(
+            vec![
+                action,
+                self.mask
+                    .forward(mask_classes(&self.graph, &classes, &device)),
+                self.positional.forward(points),
+            ],
+            2,
+        );
+        let per_vertex = self.gcn.forward(features, &graph);
+        let present = Tensor::<3>::from_data(TensorData::new(present, [b, v, 1]), &device);
+        let pooled: Tensor<3> = (per_vertex + (present - 1.0).mul_scalar(1e6)).max_dim(1);
+        pooled.reshape([b, ACTIONS])
+    }
+}
+
 /// One stored step.
 #[derive(Clone, Debug)]
 pub struct Transition {
@@ -149,49 +265,44 @@ fn mask_values(mask: &[bool; ACTIONS]) -> impl Iterator<Item = f32> + '_ {
     mask.iter().map(|&m| m as u8 as f32)
 }
 
-fn batch_tensors(
-    masks: &[&[bool; ACTIONS]],
-    latents: &[&[f32]],
-    device: &Device,
-) -> (Tensor<2>, Tensor<2>) {
-    let b = masks.len();
-    let width = latents[0].len();
+fn mask_tensor(masks: &[&[bool; ACTIONS]], device: &Device) -> Tensor<2> {
     let m: Vec<f32> = masks.iter().flat_map(|m| mask_values(m)).collect();
-    let l: Vec<f32> = latents.iter().flat_map(|l| l.iter().copied()).collect();
-    (
-        Tensor::<2>::from_data(TensorData::new(m, [b, ACTIONS]), device),
-        Tensor::<2>::from_data(TensorData::new(l, [b, width]), device),
-    )
+    Tensor::<2>::from_data(TensorData::new(m, [masks.len(), ACTIONS]), device)
 }
 
 /// The greedy policy of a trained network.
-pub struct DdqnPolicy {
-    pub network: LatentQNetwork,
+pub struct DdqnPolicy<Q: QNetwork> {
+    pub network: Q,
     pub device: Device,
+    pub name: String,
 }
 
-impl DdqnPolicy {
+/// The state vector of a state: its `latent` ∥ `initial_latent`.
+fn state_vector(state: &State) -> Vec<f32> {
+    state
+        .latent
+        .iter()
+        .chain(state.initial_latent.iter())
+        .flatten()
+        .copied()
+        .collect()
+}
+
+impl<Q: QNetwork> DdqnPolicy<Q> {
     fn values(&self, state: &State) -> Vec<f32> {
-        let latents: Vec<f32> = state
-            .latent
-            .iter()
-            .chain(state.initial_latent.iter())
-            .flatten()
-            .copied()
-            .collect();
         let mask = state.taken_mask();
-        let (m, l) = batch_tensors(&[&mask], &[&latents], &self.device);
+        let vector = state_vector(state);
         self.network
-            .forward(m, l)
+            .values(mask_tensor(&[&mask], &self.device), &[&vector])
             .into_data()
             .try_to_vec::<f32>()
             .expect("f32 values")
     }
 }
 
-impl Policy for DdqnPolicy {
+impl<Q: QNetwork> Policy for DdqnPolicy<Q> {
     fn name(&self) -> &str {
-        "DDQN_l"
+        &self.name
     }
     fn choose(&mut self, state: &State) -> usize {
         let v = self.values(state);
@@ -213,19 +324,21 @@ pub struct DdqnReport {
     pub late_return: f64,
 }
 
-/// Trains DDQN_l on `objects` (episodes draw objects uniformly), with
-/// latents from `latent` (width `latent_width`).
-pub fn train_ddqn(
+/// Trains a DDQN on `objects` (episodes draw objects uniformly); the
+/// states come from `features` (the latent for DDQN_l, [`mesh_state`] for
+/// DDQN_m), the network from `network` on the training device.
+pub fn train_ddqn<Q: QNetwork>(
     config: &DdqnConfig,
     source: &mut dyn ChamferSource,
     objects: &[u64],
-    latent: &mut LatentFn,
-    latent_width: usize,
+    features: &mut LatentFn,
+    network: impl Fn(&Device) -> Q,
+    name: &str,
     device: &Device,
-) -> Result<(DdqnPolicy, DdqnReport)> {
+) -> Result<(DdqnPolicy<Q>, DdqnReport)> {
     let ad = device.clone().autodiff();
     ad.seed(config.seed);
-    let mut online = LatentQNetwork::new(latent_width, config.hidden, config.layers, &ad);
+    let mut online = network(&ad);
     let mut target = online.clone().valid();
     let mut optimizer = AdamConfig::new().init();
     let mut memory: VecDeque<Transition> = VecDeque::with_capacity(config.memory.min(1 << 20));
@@ -234,7 +347,7 @@ pub fn train_ddqn(
     let (mut updates, mut returns) = (0u64, Vec::new());
     for _ in 0..config.episodes {
         let object = objects[r.random_range(0..objects.len())];
-        let initial_latent = latent(object, &[])?;
+        let initial_latent = features(object, &[])?;
         let mut state = State {
             object,
             actions: vec![],
@@ -257,10 +370,9 @@ pub fn train_ddqn(
             let action = if r.random_range(0.0..1.0) < epsilon {
                 unused[r.random_range(0..unused.len())]
             } else {
-                let (m, l) = batch_tensors(&[&mask], &[&latents], device);
                 let v: Vec<f32> = online
                     .valid()
-                    .forward(m, l)
+                    .values(mask_tensor(&[&mask], device), &[&latents])
                     .into_data()
                     .try_to_vec::<f32>()
                     .expect("f32");
@@ -276,7 +388,7 @@ pub fn train_ddqn(
             current = next;
             let done = step + 1 == BUDGET;
             if !done {
-                state.latent = Some(latent(object, &state.actions)?);
+                state.latent = Some(features(object, &state.actions)?);
             }
             let next_latents: Vec<f32> = state
                 .latent
@@ -303,38 +415,30 @@ pub fn train_ddqn(
                     .map(|_| &memory[r.random_range(0..memory.len())])
                     .collect();
                 let owned: Vec<Transition> = picks.iter().map(|t| (*t).clone()).collect();
-                let (nm, nl) = batch_tensors(
+                let nm = mask_tensor(
                     &owned.iter().map(|t| &t.next_mask).collect::<Vec<_>>(),
-                    &owned
-                        .iter()
-                        .map(|t| t.next_latents.as_slice())
-                        .collect::<Vec<_>>(),
                     device,
                 );
+                let next_states: Vec<&[f32]> =
+                    owned.iter().map(|t| t.next_latents.as_slice()).collect();
                 let online_next: Vec<f32> = online
                     .valid()
-                    .forward(nm.clone(), nl.clone())
+                    .values(nm.clone(), &next_states)
                     .into_data()
                     .try_to_vec::<f32>()
                     .expect("f32");
                 let target_next: Vec<f32> = target
-                    .forward(nm, nl)
+                    .values(nm, &next_states)
                     .into_data()
                     .try_to_vec::<f32>()
                     .expect("f32");
                 let y = double_q_targets(&owned, &online_next, &target_next, config.discount);
-                let (m, l) = batch_tensors(
-                    &owned.iter().map(|t| &t.mask).collect::<Vec<_>>(),
-                    &owned
-                        .iter()
-                        .map(|t| t.latents.as_slice())
-                        .collect::<Vec<_>>(),
-                    &ad,
-                );
+                let m = mask_tensor(&owned.iter().map(|t| &t.mask).collect::<Vec<_>>(), &ad);
+                let states: Vec<&[f32]> = owned.iter().map(|t| t.latents.as_slice()).collect();
                 let b = owned.len();
                 let actions: Vec<i64> = owned.iter().map(|t| t.action as i64).collect();
                 let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [b, 1]), &ad);
-                let q = online.forward(m, l).gather(1, idx);
+                let q = online.values(m, &states).gather(1, idx);
                 let y = Tensor::<2>::from_data(TensorData::new(y, [b, 1]), &ad);
                 let loss = (q - y).powf_scalar(2.0).mean();
                 let grads = GradientsParams::from_grads(loss.backward(), &online);
@@ -353,6 +457,7 @@ pub fn train_ddqn(
         DdqnPolicy {
             network: online.valid(),
             device: device.clone(),
+            name: name.into(),
         },
         DdqnReport {
             episodes: config.episodes,
@@ -404,6 +509,32 @@ mod tests {
         assert_eq!(y[1], -0.2);
     }
 
+    /// DDQN_m's values: 50 per state, and vertices of empty slots (at the
+    /// origin) do not take part in the max.
+    #[test]
+    fn the_mesh_network_gives_50_values_per_state() {
+        use activetouch_learning::recon::sphere::ChartSphere;
+        let device = Device::flex();
+        let graph = MeshGraph::new(&ChartSphere::with(12, 0.25), 2);
+        let net = MeshQNetwork::new(
+            graph.clone(),
+            GcnShape {
+                layers: 3,
+                hidden: 16,
+                shared: 0.33,
+            },
+            &device,
+        );
+        let vertices: Vec<f32> = graph.initial.iter().flatten().copied().collect();
+        let touched = mesh_state(&vertices, &[MASK_TOUCH, MASK_EMPTY]);
+        let empty = mesh_state(&vertices, &[MASK_EMPTY, MASK_EMPTY]);
+        let masks = mask_tensor(&[&[false; ACTIONS], &[false; ACTIONS]], &device);
+        let v = net.values(masks, &[&touched, &empty]);
+        assert_eq!(v.dims(), [2, ACTIONS]);
+        let values: Vec<f32> = v.into_data().try_to_vec::<f32>().unwrap();
+        assert!(values.iter().all(|x| x.is_finite() && x.abs() < 1e5));
+    }
+
     /// A toy table where action 17 always lowers the CD most: DDQN_l learns
     /// to take it first.
     #[test]
@@ -431,8 +562,16 @@ mod tests {
         let device = Device::flex();
         let mut latent =
             |o: u64, _: &[usize]| -> Result<Vec<f32>> { Ok(vec![o as f32 * 0.1, 1.0]) };
-        let (mut policy, report) =
-            train_ddqn(&config, &mut Toy, &[0, 1, 2], &mut latent, 2, &device).unwrap();
+        let (mut policy, report) = train_ddqn(
+            &config,
+            &mut Toy,
+            &[0, 1, 2],
+            &mut latent,
+            |d| LatentQNetwork::new(2, 32, 2, d),
+            "DDQN_l",
+            &device,
+        )
+        .unwrap();
         assert!(report.updates > 1000);
         for object in 0..3 {
             let e = play_with_latents(&mut policy, &mut Toy, object, Some(&mut latent)).unwrap();

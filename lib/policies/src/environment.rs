@@ -11,10 +11,13 @@ use std::path::Path;
 
 use activetouch_geometry::rng::derive_seed_path;
 use activetouch_learning::burn::tensor::Device;
+use activetouch_learning::recon::data::slot_classes;
 use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ReconModel, setting_graph};
-use activetouch_learning::recon::train::{ReconConfig, load_run, mesh_chamfer, predict_meshes};
+use activetouch_learning::recon::train::{
+    ReconConfig, load_run, mesh_chamfer, predict_meshes, predict_vertices,
+};
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
@@ -209,6 +212,33 @@ impl ChamferSource for ReconEnvironment {
             self.objects.insert(object, data);
         }
         Ok(sets.iter().map(|s| self.cache[&key(object, s)]).collect())
+    }
+}
+
+impl ReconEnvironment {
+    /// The prediction of `object` after `actions`: vertices [V·3] (object
+    /// frame) and the slot classes [K] (DDQN_m's state).
+    pub fn prediction(&mut self, object: u64, actions: &[usize]) -> Result<(Vec<f32>, Vec<i64>)> {
+        let data = self.take_object(object)?;
+        let instance = Instance {
+            object: 0,
+            actions: actions.to_vec(),
+        };
+        let vertices = predict_vertices(
+            &self.model,
+            &self.graph,
+            self.config.setting,
+            std::slice::from_ref(&data),
+            &[instance],
+            &self.device,
+        );
+        let classes = slot_classes(&self.graph, &data, actions);
+        self.objects.insert(object, data);
+        Ok((vertices, classes))
+    }
+
+    pub fn graph(&self) -> &MeshGraph {
+        &self.graph
     }
 }
 
