@@ -10,6 +10,7 @@ pub mod chart;
 pub mod conv;
 pub mod data;
 pub mod device;
+pub mod mlp;
 pub mod plot;
 pub mod recon;
 pub mod run;

@@ -426,3 +426,21 @@ pub fn load_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 pub fn config_toml<T: Serialize>(config: &T) -> String {
     toml::to_string(config).expect("a config serialises")
 }
+
+/// The mean of per-example losses [B] over `batches` (no gradients are
+/// needed; evaluate on a plain device); NaN when there is no example.
+pub fn mean_loss<B>(
+    batches: impl IntoIterator<Item = Result<B>>,
+    loss: impl Fn(&B) -> burn::tensor::Tensor<1>,
+) -> Result<f64> {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for batch in batches {
+        let losses: Vec<f32> = loss(&batch?)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 losses");
+        sum += losses.iter().map(|&l| l as f64).sum::<f64>();
+        n += losses.len();
+    }
+    Ok(if n == 0 { f64::NAN } else { sum / n as f64 })
+}

@@ -234,24 +234,17 @@ fn evaluate(
     }
     let model = model.valid();
     let plain = device.clone().inner();
-    let (mut sum, mut n) = (0.0f64, 0usize);
-    for batch in prefetch(
-        dataset.clone(),
-        keys.to_vec(),
-        config.batch_size,
-        config.ground_truth_points,
-        config.seed,
-        u64::MAX,
-    ) {
-        let batch = batch?;
-        let losses: Vec<f32> = batch_loss(&model, &batch, config, u64::MAX, &plain)
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 losses");
-        sum += losses.iter().map(|&l| l as f64).sum::<f64>();
-        n += losses.len();
-    }
-    Ok(sum / n as f64)
+    run::mean_loss(
+        prefetch(
+            dataset.clone(),
+            keys.to_vec(),
+            config.batch_size,
+            config.ground_truth_points,
+            config.seed,
+            u64::MAX,
+        ),
+        |batch| batch_loss(&model, batch, config, u64::MAX, &plain),
+    )
 }
 
 fn limit(mut keys: Vec<TouchKey>, max: usize, seed: u64) -> Vec<TouchKey> {

@@ -13,10 +13,11 @@ use std::collections::VecDeque;
 use activetouch_geometry::rng::{Rng, derive_seed_path, rng};
 use activetouch_learning::burn;
 use activetouch_learning::burn::module::Module;
-use activetouch_learning::burn::nn::{Linear, LinearConfig};
+use activetouch_learning::burn::nn::Linear;
 use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
 use activetouch_learning::burn::tensor::activation::relu;
 use activetouch_learning::burn::tensor::{Device, Int, Tensor, TensorData};
+use activetouch_learning::mlp::{forward_mlp, mlp};
 use anyhow::Result;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -86,38 +87,21 @@ pub struct LatentQNetwork {
     value: Vec<Linear>,
 }
 
-fn run(layers: &[Linear], x: Tensor<2>) -> Tensor<2> {
-    let mut h = x;
-    for (i, l) in layers.iter().enumerate() {
-        h = l.forward(h);
-        if i + 1 < layers.len() {
-            h = relu(h);
-        }
-    }
-    h
-}
-
 impl LatentQNetwork {
     pub fn new(latent: usize, hidden: usize, layers: usize, device: &Device) -> Self {
-        let action = [ACTIONS, 50, 50, 50]
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
+        let action = mlp(&[ACTIONS, 50, 50, 50], device);
         let mut widths = vec![50 + 2 * latent];
         widths.extend(std::iter::repeat_n(hidden, layers.max(1)));
         widths.push(ACTIONS);
-        let value = widths
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
+        let value = mlp(&widths, device);
         LatentQNetwork { action, value }
     }
 
     /// Values [B, 50] of masks [B, 50] (1 = taken) and latents [B, 2·L]
     /// (current ∥ initial).
     pub fn forward(&self, masks: Tensor<2>, latents: Tensor<2>) -> Tensor<2> {
-        let a = relu(run(&self.action, masks));
-        run(&self.value, Tensor::cat(vec![a, latents], 1))
+        let a = relu(forward_mlp(&self.action, masks));
+        forward_mlp(&self.value, Tensor::cat(vec![a, latents], 1))
     }
 }
 
@@ -167,10 +151,7 @@ pub fn mesh_state(vertices: &[f32], slot_classes: &[i64]) -> Vec<f32> {
 impl MeshQNetwork {
     pub fn new(graph: MeshGraph, gcn: GcnShape, device: &Device) -> Self {
         MeshQNetwork {
-            action: [ACTIONS, 100, 100, 100]
-                .windows(2)
-                .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-                .collect(),
+            action: mlp(&[ACTIONS, 100, 100, 100], device),
             mask: MaskEmbedding::new(100, device),
             positional: PositionalEmbedding::new(100, device),
             gcn: ZnGcn::new(300, 50, gcn, device),
@@ -205,7 +186,7 @@ impl QNetwork for MeshQNetwork {
             .collect();
         let graph = BatchGraph::new(&self.graph, &filled, false, &device);
         let points = Tensor::<3>::from_data(TensorData::new(vertices, [b, v, 3]), &device);
-        let action: Tensor<3> = relu(run(&self.action, masks))
+        let action: Tensor<3> = relu(forward_mlp(&self.action, masks))
             .unsqueeze_dim::<3>(1)
             .repeat_dim(1, v);
         let features = Tensor::cat(

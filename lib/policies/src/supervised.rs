@@ -11,10 +11,11 @@
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_learning::burn;
 use activetouch_learning::burn::module::Module;
-use activetouch_learning::burn::nn::{Linear, LinearConfig};
+use activetouch_learning::burn::nn::Linear;
 use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
 use activetouch_learning::burn::tensor::activation::relu;
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_learning::mlp::{forward_mlp, mlp};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
@@ -55,38 +56,21 @@ pub struct ImprovementNetwork {
     value: Vec<Linear>,
 }
 
-fn run(layers: &[Linear], x: Tensor<2>) -> Tensor<2> {
-    let mut h = x;
-    for (i, l) in layers.iter().enumerate() {
-        h = l.forward(h);
-        if i + 1 < layers.len() {
-            h = relu(h);
-        }
-    }
-    h
-}
-
 impl ImprovementNetwork {
     pub fn new(latent: usize, config: &SupervisedConfig, device: &Device) -> Self {
-        let action = [ACTIONS, 100, 50]
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
+        let action = mlp(&[ACTIONS, 100, 50], device);
         let mut widths = vec![50 + 2 * latent];
         widths.extend(std::iter::repeat_n(config.hidden, config.layers.max(1)));
         widths.push(ACTIONS);
-        let value = widths
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
+        let value = mlp(&widths, device);
         ImprovementNetwork { action, value }
     }
 
     /// Predicted ratios [B, 50] of masks [B, 50] and latents [B, 2·L].
     pub fn forward(&self, masks: Tensor<2>, latents: Tensor<2>) -> Tensor<2> {
-        run(
+        forward_mlp(
             &self.value,
-            Tensor::cat(vec![relu(run(&self.action, masks)), latents], 1),
+            Tensor::cat(vec![relu(forward_mlp(&self.action, masks)), latents], 1),
         )
     }
 }

@@ -4,10 +4,10 @@
 //! → 2,024 points.
 
 use burn::module::Module;
-use burn::nn::{Linear, LinearConfig};
-use burn::tensor::activation::relu;
+use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
 
+use crate::mlp::{forward_mlp, mlp};
 use crate::recon::graph::BatchGraph;
 use crate::recon::layers::{GcnShape, ZnGcn};
 
@@ -18,25 +18,6 @@ pub const GRID: [usize; 2] = [44, 46];
 pub const POINTS: usize = GRID[0] * GRID[1];
 /// Width of the folding MLPs' hidden layers.
 const FOLD_HIDDEN: usize = 512;
-
-fn mlp(widths: &[usize], device: &Device) -> Vec<Linear> {
-    widths
-        .windows(2)
-        .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-        .collect()
-}
-
-/// Layers with ReLU between them (none after the last).
-fn run_mlp(layers: &[Linear], x: Tensor<3>) -> Tensor<3> {
-    let mut h = x;
-    for (i, layer) in layers.iter().enumerate() {
-        h = layer.forward(h);
-        if i + 1 < layers.len() {
-            h = relu(h);
-        }
-    }
-    h
-}
 
 #[derive(Module, Debug)]
 pub struct Autoencoder {
@@ -66,14 +47,7 @@ impl Autoencoder {
         let masked = h + (present - 1.0).mul_scalar(1e6);
         let pooled: Tensor<3> = masked.max_dim(1); // [B, 1, H]
         let [_, _, width] = pooled.dims();
-        let mut z: Tensor<2> = pooled.reshape([b, width]);
-        for (i, layer) in self.encoder.iter().enumerate() {
-            z = layer.forward(z);
-            if i + 1 < self.encoder.len() {
-                z = relu(z);
-            }
-        }
-        z
+        forward_mlp(&self.encoder, pooled.reshape([b, width]))
     }
 
     /// Points [B, 2024, 3] of latents [B, 200].
@@ -90,8 +64,8 @@ impl Autoencoder {
         let grid =
             Tensor::<3>::from_data(TensorData::new(grid, [1, POINTS, 2]), &device).repeat_dim(0, b);
         let z: Tensor<3> = latent.unsqueeze_dim::<3>(1).repeat_dim(1, POINTS);
-        let folded = run_mlp(&self.first_fold, Tensor::cat(vec![z.clone(), grid], 2));
-        run_mlp(&self.second_fold, Tensor::cat(vec![z, folded], 2))
+        let folded = forward_mlp(&self.first_fold, Tensor::cat(vec![z.clone(), grid], 2));
+        forward_mlp(&self.second_fold, Tensor::cat(vec![z, folded], 2))
     }
 }
 

@@ -23,7 +23,8 @@ use super::model::{Autoencoder, LATENT, POINTS, nearest};
 use crate::chamfer::chamfer;
 use crate::device::device;
 use crate::recon::data::{
-    Instance, MAX_ACTIONS, ObjectData, epoch_instances, load_objects, random_actions, slot_classes,
+    Instance, MAX_ACTIONS, ObjectData, load_objects, random_actions, shuffled_batches,
+    slot_classes, validation_batches,
 };
 use crate::recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use crate::recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
@@ -224,22 +225,13 @@ fn validation_loss(
     objects: &[ObjectData],
     device: &Device,
 ) -> f64 {
-    if objects.is_empty() {
-        return f64::NAN;
-    }
     let valid = ae.valid();
     let plain = device.clone().inner();
-    let instances = epoch_instances(objects, config.seed, u64::MAX);
-    let (mut s, mut k) = (0.0f64, 0usize);
-    for chunk in instances.chunks(config.batch_size) {
-        let losses: Vec<f32> = batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain)
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 losses");
-        s += losses.iter().map(|&l| l as f64).sum::<f64>();
-        k += losses.len();
-    }
-    s / k as f64
+    run::mean_loss(
+        validation_batches(objects, config.seed, config.batch_size),
+        |chunk| batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain),
+    )
+    .expect("batches from memory")
 }
 
 /// Latents (200 each) of the predicted meshes of `instances`.
@@ -437,16 +429,7 @@ pub fn train(
         Autoencoder::new(config.gcn, &device),
         &settings,
         |epoch| {
-            let mut instances = epoch_instances(&train_objects, config.seed, epoch);
-            shuffle(
-                &mut instances,
-                &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
-            );
-            let batches: Vec<Result<Vec<Instance>>> = instances
-                .chunks(config.batch_size)
-                .map(|c| Ok(c.to_vec()))
-                .collect();
-            Ok(batches.into_iter())
+            Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
         },
         |ae, chunk, epoch| batch_loss(ae, &shapes, config, &train_objects, chunk, epoch, &device),
         |ae| {

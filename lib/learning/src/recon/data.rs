@@ -197,6 +197,38 @@ pub fn epoch_instances(objects: &[ObjectData], seed: u64, epoch: u64) -> Vec<Ins
         .collect()
 }
 
+/// An epoch's training batches: [`epoch_instances`] in a seeded shuffled
+/// order, `batch_size` at a time.
+pub fn shuffled_batches(
+    objects: &[ObjectData],
+    seed: u64,
+    epoch: u64,
+    batch_size: usize,
+) -> Vec<Result<Vec<Instance>>> {
+    let mut instances = epoch_instances(objects, seed, epoch);
+    shuffle(
+        &mut instances,
+        &mut rng(derive_seed_path(seed, &[0x73687566, epoch])),
+    );
+    instances
+        .chunks(batch_size.max(1))
+        .map(|c| Ok(c.to_vec()))
+        .collect()
+}
+
+/// The validation batches: every object with its seeded random actions
+/// (the same every epoch).
+pub fn validation_batches(
+    objects: &[ObjectData],
+    seed: u64,
+    batch_size: usize,
+) -> Vec<Result<Vec<Instance>>> {
+    epoch_instances(objects, seed, u64::MAX)
+        .chunks(batch_size.max(1))
+        .map(|c| Ok(c.to_vec()))
+        .collect()
+}
+
 /// The model's inputs for `instances`: touch slots filled action by action
 /// (fingers in order), the rest empty; images and cameras with vision.
 pub fn batch_input(

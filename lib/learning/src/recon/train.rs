@@ -17,7 +17,7 @@ use std::sync::Arc;
 
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{chamfer_distance, f1_score};
-use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
@@ -27,8 +27,8 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::data::{
-    Instance, ObjectData, batch_input, epoch_instances, load_objects, random_actions, slot_classes,
-    surface_faces,
+    Instance, ObjectData, batch_input, load_objects, random_actions, shuffled_batches,
+    slot_classes, surface_faces, validation_batches,
 };
 use super::graph::MeshGraph;
 use super::layers::{GcnGrid, GcnShape};
@@ -298,22 +298,13 @@ fn validation_loss(
     objects: &[ObjectData],
     device: &Device,
 ) -> f64 {
-    if objects.is_empty() {
-        return f64::NAN;
-    }
     let model = model.valid();
     let plain = device.clone().inner();
-    let instances = epoch_instances(objects, config.seed, u64::MAX);
-    let (mut sum, mut n) = (0.0f64, 0usize);
-    for chunk in instances.chunks(config.batch_size) {
-        let losses: Vec<f32> = batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain)
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 losses");
-        sum += losses.iter().map(|&l| l as f64).sum::<f64>();
-        n += losses.len();
-    }
-    sum / n as f64
+    run::mean_loss(
+        validation_batches(objects, config.seed, config.batch_size),
+        |chunk| batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain),
+    )
+    .expect("batches from memory")
 }
 
 fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
@@ -534,16 +525,7 @@ pub fn train_until(
         ReconModel::new(setting, config.gcn, &device),
         &settings,
         |epoch| {
-            let mut instances = epoch_instances(&train_objects, config.seed, epoch);
-            shuffle(
-                &mut instances,
-                &mut rng(derive_seed_path(config.seed, &[0x73687566, epoch])),
-            );
-            let batches: Vec<Result<Vec<Instance>>> = instances
-                .chunks(config.batch_size)
-                .map(|c| Ok(c.to_vec()))
-                .collect();
-            Ok(batches.into_iter())
+            Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
         },
         |model, chunk, epoch| {
             batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device)
