@@ -165,14 +165,7 @@ fn run(cli: Cli) -> Result<()> {
             if ae.is_none() {
                 bail!("--policy ddqn_l needs --ae RUN (a train-ae run)");
             }
-            let config: DdqnConfig = match &cli.ddqn_config {
-                Some(p) => activetouch_learning::run::load_config(p)?,
-                None => DdqnConfig::default(),
-            };
-            std::fs::write(
-                out.join("config.toml"),
-                activetouch_learning::run::config_toml(&config),
-            )?;
+            let config: DdqnConfig = run_config(&cli.ddqn_config, &out)?;
             let (hidden, layers) = (config.hidden, config.layers);
             let (p, report) = train_ddqn(
                 &config,
@@ -188,14 +181,7 @@ fn run(cli: Cli) -> Result<()> {
             (Box::new(p), serde_json::to_value(&report)?)
         }
         "ddqn_m" => {
-            let config: DdqnConfig = match &cli.ddqn_config {
-                Some(p) => activetouch_learning::run::load_config(p)?,
-                None => DdqnConfig::default(),
-            };
-            std::fs::write(
-                out.join("config.toml"),
-                activetouch_learning::run::config_toml(&config),
-            )?;
+            let config: DdqnConfig = run_config(&cli.ddqn_config, &out)?;
             // A second environment gives the states (predicted meshes) while
             // the first gives the CDs.
             let mut meshes = ReconEnvironment::open(&dataset_dir, &cli.recon)?;
@@ -238,14 +224,7 @@ fn run(cli: Cli) -> Result<()> {
             if ae.is_none() {
                 bail!("--policy supervised needs --ae RUN (a train-ae run)");
             }
-            let config: SupervisedConfig = match &cli.supervised_config {
-                Some(p) => activetouch_learning::run::load_config(p)?,
-                None => SupervisedConfig::default(),
-            };
-            std::fs::write(
-                out.join("config.toml"),
-                activetouch_learning::run::config_toml(&config),
-            )?;
+            let config: SupervisedConfig = run_config(&cli.supervised_config, &out)?;
             let validation = ids(&dataset, "validation", cli.max_test_objects)?;
             let p = train_supervised(
                 &config,
@@ -340,6 +319,23 @@ fn finish(
         out.display()
     );
     Ok(())
+}
+
+/// The hyper-parameters from `path` (the appendix's defaults without
+/// one), written beside the run as `config.toml`.
+fn run_config<T: Default + serde::Serialize + serde::de::DeserializeOwned>(
+    path: &Option<PathBuf>,
+    out: &std::path::Path,
+) -> Result<T> {
+    let config = match path {
+        Some(p) => activetouch_learning::run::load_config(p)?,
+        None => T::default(),
+    };
+    std::fs::write(
+        out.join("config.toml"),
+        activetouch_learning::run::config_toml(&config),
+    )?;
+    Ok(config)
 }
 
 fn report_ddqn(report: &DdqnReport) {
