@@ -313,4 +313,20 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     );
     // (NaN ≠ NaN, so compare the printed tables: every digit of every CD.)
     assert_eq!(format!("{recomputed:?}"), format!("{table:?}"));
+
+    // The policies' environment scores a set of actions as the oracle did
+    // (one sampling seed per object: common random numbers), so the
+    // oracle's numbers and the environment's rewards are one measurement.
+    use activetouch_policies::environment::{ChamferSource, ReconEnvironment};
+    let mut env = ReconEnvironment::open(&recon.dataset, &run).unwrap();
+    let curve = greedy_curve(&table);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs();
+    let initial = env.chamfer(validation[0], &[]).unwrap();
+    assert!(close(initial, curve[0]), "{initial} vs {}", curve[0]);
+    let mut prefix = Vec::new();
+    for (step, expected) in table.steps.iter().zip(&curve[1..]) {
+        prefix.push(step.chosen_action as usize);
+        let cd = env.chamfer(validation[0], &prefix).unwrap();
+        assert!(close(cd, *expected), "after {prefix:?}: {cd} vs {expected}");
+    }
 }

@@ -9,14 +9,13 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use activetouch_geometry::rng::derive_seed_path;
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::slot_classes;
 use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ReconModel, setting_graph};
 use activetouch_learning::recon::train::{
-    ReconConfig, load_run, mesh_chamfer, predict_meshes, predict_vertices,
+    ReconConfig, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes, predict_vertices,
 };
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
@@ -132,9 +131,6 @@ pub struct ReconEnvironment {
     pub cached: u64,
 }
 
-/// Stream of the environment's CD samplings ("envr").
-const ENV_STREAM: u64 = 0x656e7672;
-
 impl ReconEnvironment {
     pub fn open(dataset: &Path, recon_run: &Path) -> Result<Self> {
         let device = Device::flex();
@@ -198,13 +194,11 @@ impl ChamferSource for ReconEnvironment {
             );
             for (set, mesh) in missing.iter().zip(meshes) {
                 let (o, sorted) = key(object, set);
-                let mut path = vec![ENV_STREAM, o];
-                path.extend(sorted.iter().map(|&a| a as u64));
                 let cd = mesh_chamfer(
                     &mesh,
                     &data.ground_truth,
                     &self.config,
-                    derive_seed_path(self.config.seed, &path),
+                    object_chamfer_seed(&self.config, o),
                 );
                 self.cache.insert((o, sorted), cd);
                 self.computed += 1;

@@ -6,7 +6,10 @@
 //! adding each unused action (the whole 5 × 50 table, NaN for actions
 //! already taken), computed by the model against the ground truth with the
 //! run's evaluation settings (`eval_points` per side, mean of
-//! `eval_samplings`; appendix: 30,000 and 3); the step takes the smallest.
+//! `eval_samplings`; appendix: 30,000 and 3) with one sampling seed per
+//! object for every candidate of every step (common random numbers, the
+//! same seed as the policy environment's: a set's CD here equals the
+//! environment's); the step takes the smallest.
 //! The candidates of a step are one forward pass. Reads only the objects,
 //! vision and touch-chart shards and the run's weights; distributable and
 //! resumable like the other stages (a shard is kept only if it was made
@@ -17,12 +20,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use activetouch_geometry::rng::derive_seed_path;
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{ACTIONS, Instance, MAX_ACTIONS, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ReconModel, setting_graph};
-use activetouch_learning::recon::train::{ReconConfig, load_run, mesh_chamfer, predict_meshes};
+use activetouch_learning::recon::train::{
+    ReconConfig, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes,
+};
 use activetouch_shards::Dataset;
 use activetouch_shards::layout::{Stage, object_time_ns, shard_objects, topic};
 use activetouch_shards::manifest::file_sha256;
@@ -38,9 +42,6 @@ use crate::stages::generate::{
 
 /// The splits the oracle labels.
 pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencoder_train"];
-
-/// Stream of the oracle's CD samplings ("orcl").
-const ORACLE_STREAM: u64 = 0x6f72636c;
 
 /// What the stage did.
 pub struct OracleReport {
@@ -61,25 +62,18 @@ pub fn greedy_table(
     device: &Device,
 ) -> OracleTable {
     let objects = std::slice::from_ref(object);
-    let cd = |instances: &[Instance], step: u64| -> Vec<f64> {
+    let seed = object_chamfer_seed(config, object.id);
+    let cd = |instances: &[Instance]| -> Vec<f64> {
         let meshes = predict_meshes(model, graph, config.setting, objects, instances, device);
         meshes
             .par_iter()
-            .zip(instances)
-            .map(|(mesh, inst)| {
-                let last = inst.actions.last().map_or(u64::MAX, |&a| a as u64);
-                let seed = derive_seed_path(config.seed, &[ORACLE_STREAM, object.id, step, last]);
-                mesh_chamfer(mesh, &object.ground_truth, config, seed)
-            })
+            .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
             .collect()
     };
-    let initial = cd(
-        &[Instance {
-            object: 0,
-            actions: Vec::new(),
-        }],
-        0,
-    )[0];
+    let initial = cd(&[Instance {
+        object: 0,
+        actions: Vec::new(),
+    }])[0];
     let mut taken: Vec<usize> = Vec::new();
     let mut steps = Vec::with_capacity(MAX_ACTIONS);
     for step in 0..MAX_ACTIONS {
@@ -91,7 +85,7 @@ pub fn greedy_table(
                 actions: taken.iter().copied().chain([a]).collect(),
             })
             .collect();
-        let values = cd(&instances, step as u64 + 1);
+        let values = cd(&instances);
         let mut chamfer = vec![f64::NAN; ACTIONS];
         for (&a, &v) in candidates.iter().zip(&values) {
             chamfer[a] = v;
@@ -169,7 +163,7 @@ pub fn run(
     let weights = run.join("best.safetensors");
     let (sha, _) = file_sha256(&weights)?;
     let model_id = format!(
-        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}",
+        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}, one seed per object",
         weights.display(),
         config.eval_points,
         config.eval_samplings,

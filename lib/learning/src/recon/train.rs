@@ -420,6 +420,20 @@ pub fn evaluate(
     }
 }
 
+/// Stream of the CDs that compare predictions of one object ("cdob").
+const OBJECT_CHAMFER_STREAM: u64 = 0x63646f62;
+
+/// The seed of every CD that ranks predictions of one object against each
+/// other (the oracle's candidates, the policy environment's states): one
+/// seed per object, so that all of them see the same ground-truth subsample
+/// and the same uniform draws on their surfaces (common random numbers).
+/// A greedy step then compares meshes, not sampling noise: with a fresh
+/// seed per candidate the minimum of 45–50 noisy CDs is biased low and the
+/// greedy curve rises where nothing improved.
+pub fn object_chamfer_seed(config: &ReconConfig, object_id: u64) -> u64 {
+    derive_seed_path(config.seed, &[OBJECT_CHAMFER_STREAM, object_id])
+}
+
 /// The evaluation CD (m²) of a predicted mesh against a ground-truth
 /// cloud: `eval_points` on each side, the mean of `eval_samplings`
 /// samplings (appendix: 30,000 and 3), seeded by `seed`.
