@@ -76,7 +76,7 @@ pub fn greedy_table(
     }])[0];
     let mut taken: Vec<usize> = Vec::new();
     let mut steps = Vec::with_capacity(MAX_ACTIONS);
-    for step in 0..MAX_ACTIONS {
+    for _ in 0..MAX_ACTIONS {
         let candidates: Vec<usize> = (0..ACTIONS).filter(|a| !taken.contains(a)).collect();
         let instances: Vec<Instance> = candidates
             .iter()
