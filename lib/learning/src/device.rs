@@ -16,3 +16,16 @@ pub fn device(name: &str) -> Result<Device> {
         other => bail!("unknown device {other:?}: use \"cpu\" or \"wgpu\""),
     }
 }
+
+/// A process-wide lock around "seed the generator, then draw from it".
+static SEEDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `init` (a network's initialisation) right after seeding
+/// `device`'s generator with `seed`, holding a process-wide lock: burn's
+/// generator is global, so two threads that seed and initialise at once
+/// (parallel tests, a grid run in threads) would otherwise mix streams.
+pub fn seeded<T>(device: &Device, seed: u64, init: impl FnOnce() -> T) -> T {
+    let _guard = SEEDING.lock().unwrap_or_else(|e| e.into_inner());
+    device.seed(seed);
+    init()
+}

@@ -15,10 +15,15 @@ use activetouch_learning::burn;
 use activetouch_learning::burn::module::Module;
 use activetouch_learning::burn::nn::Linear;
 use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
+use activetouch_learning::burn::store::ModuleSnapshot;
 use activetouch_learning::burn::tensor::activation::relu;
 use activetouch_learning::burn::tensor::{Device, Int, Tensor, TensorData};
+use activetouch_learning::device::seeded;
 use activetouch_learning::mlp::{forward_mlp, mlp};
-use anyhow::Result;
+use activetouch_learning::run::{
+    RunFolder, TrainState, load_checkpoint_model, load_weights, save_checkpoint_model, save_weights,
+};
+use anyhow::{Context, Result, bail};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -57,6 +62,10 @@ pub struct DdqnConfig {
     /// hidden width, `hidden`, grid {100, 200}).
     pub gcn_layers: usize,
     pub gcn_shared: f64,
+    /// Episodes between checkpoints (networks, optimizer, replay memory,
+    /// ε): a killed run resumed with `--resume` continues from the last one
+    /// and ends with the same weights as an uninterrupted run.
+    pub checkpoint_every: u64,
     pub seed: u64,
 }
 
@@ -76,6 +85,7 @@ impl Default for DdqnConfig {
             reward: RewardNormalisation::Initial,
             gcn_layers: 8,
             gcn_shared: 0.33,
+            checkpoint_every: 5000,
             seed: 0,
         }
     }
@@ -305,10 +315,22 @@ pub struct DdqnReport {
     pub late_return: f64,
 }
 
+/// Where training stands between episodes (`checkpoint/ddqn.json`; the
+/// episode count is the run folder's `state.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct DdqnProgress {
+    epsilon: f64,
+    updates: u64,
+}
+
 /// Trains a DDQN on `objects` (episodes draw objects uniformly); the
 /// states come from `features` (the latent for DDQN_l, [`mesh_state`] for
-/// DDQN_m), the network from `network` on the training device.
-pub fn train_ddqn<Q: QNetwork>(
+/// DDQN_m), the network from `network` on the training device. With a
+/// `run`, a checkpoint is written every `checkpoint_every` episodes and a
+/// resumed run continues from it (each episode draws from its own seeded
+/// stream, so the result does not depend on where the run was cut).
+#[allow(clippy::too_many_arguments)]
+pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     config: &DdqnConfig,
     source: &mut dyn ChamferSource,
     objects: &[u64],
@@ -316,17 +338,38 @@ pub fn train_ddqn<Q: QNetwork>(
     network: impl Fn(&Device) -> Q,
     name: &str,
     device: &Device,
+    run: Option<TrainingRun>,
 ) -> Result<(DdqnPolicy<Q>, DdqnReport)> {
     let ad = device.clone().autodiff();
-    ad.seed(config.seed);
-    let mut online = network(&ad);
+    let mut online = seeded(&ad, config.seed, || network(&ad));
     let mut target = online.clone().valid();
     let mut optimizer = AdamConfig::new().init();
     let mut memory: VecDeque<Transition> = VecDeque::with_capacity(config.memory.min(1 << 20));
-    let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e]));
     let mut epsilon = 1.0f64;
     let (mut updates, mut returns) = (0u64, Vec::new());
-    for _ in 0..config.episodes {
+    let mut first_episode = 0;
+    if let Some(TrainingRun {
+        folder,
+        state: Some(state),
+        ..
+    }) = &run
+    {
+        let dir = folder.path("checkpoint");
+        online = load_checkpoint_model(online, &dir.join("model.bpk"), name)?;
+        target = load_weights(network(device), &dir.join("target.safetensors"), name)?;
+        let path = dir.join("optimizer.bin");
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        optimizer = optimizer
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+            .map_err(|e| anyhow::anyhow!("{}: bad optimizer state: {e:?}", path.display()))?;
+        let progress: DdqnProgress = read_json(&dir.join("ddqn.json"))?;
+        (memory, returns) = read_memory(&dir.join("memory.safetensors"))?;
+        (epsilon, updates) = (progress.epsilon, progress.updates);
+        first_episode = state.epochs_done;
+    }
+    for episode in first_episode..config.episodes {
+        let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e, episode]));
         let object = objects[r.random_range(0..objects.len())];
         let initial_latent = features(object, &[])?;
         let mut state = State {
@@ -431,6 +474,34 @@ pub fn train_ddqn<Q: QNetwork>(
             }
         }
         returns.push(total);
+        if let Some(run) = &run {
+            let done = episode + 1;
+            if done % config.checkpoint_every.max(1) == 0 || done == config.episodes {
+                let state = TrainState {
+                    epochs_done: done,
+                    best_validation_loss: 0.0,
+                    best_epoch: episode,
+                    epochs_since_best: 0,
+                };
+                let bytes = optimizer
+                    .into_bytes()
+                    .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
+                run.folder.checkpoint(&state, |dir| {
+                    save_checkpoint_model(&online, &dir.join("model.bpk"))?;
+                    save_weights(&target, &dir.join("target.safetensors"))?;
+                    write_file(&dir.join("optimizer.bin"), &bytes[..])?;
+                    write_file(
+                        &dir.join("ddqn.json"),
+                        serde_json::to_string_pretty(&DdqnProgress { epsilon, updates })?
+                            .as_bytes(),
+                    )?;
+                    write_memory(&dir.join("memory.safetensors"), &memory, &returns)
+                })?;
+                if run.stop_after.is_some_and(|s| done >= s) {
+                    break;
+                }
+            }
+        }
     }
     let tail = (returns.len() / 10).max(1);
     let late_return = returns[returns.len() - tail..].iter().sum::<f64>() / tail as f64;
@@ -441,12 +512,186 @@ pub fn train_ddqn<Q: QNetwork>(
             name: name.into(),
         },
         DdqnReport {
-            episodes: config.episodes,
+            episodes: returns.len() as u64,
             updates,
             final_epsilon: epsilon,
             late_return,
         },
     ))
+}
+
+/// A trainer's run folder: where checkpoints go, the state a resumed run
+/// starts from ([`RunFolder::open`]), and (for tests) where to stop as a
+/// killed run would.
+pub struct TrainingRun<'a> {
+    pub folder: &'a RunFolder,
+    pub state: Option<TrainState>,
+    pub stop_after: Option<u64>,
+}
+
+pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a valid state", path.display()))
+}
+
+/// The replay memory and the episode returns as safetensors (one row per
+/// transition: masks, states, actions, rewards, next masks, next states,
+/// done flags).
+fn write_memory(
+    path: &std::path::Path,
+    memory: &VecDeque<Transition>,
+    returns: &[f64],
+) -> Result<()> {
+    use safetensors::tensor::{Dtype, TensorView};
+    let n = memory.len();
+    let width = memory.front().map_or(0, |t| t.latents.len());
+    let masks = |f: fn(&Transition) -> &[bool; ACTIONS]| -> Vec<u8> {
+        memory
+            .iter()
+            .flat_map(|t| f(t).iter().map(|&m| m as u8))
+            .collect()
+    };
+    let floats = |f: fn(&Transition) -> &[f32]| -> Vec<u8> {
+        memory
+            .iter()
+            .flat_map(|t| f(t).iter().flat_map(|x| x.to_le_bytes()))
+            .collect()
+    };
+    let columns: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
+        ("mask", Dtype::U8, vec![n, ACTIONS], masks(|t| &t.mask)),
+        ("state", Dtype::F32, vec![n, width], floats(|t| &t.latents)),
+        (
+            "action",
+            Dtype::I64,
+            vec![n],
+            memory
+                .iter()
+                .flat_map(|t| (t.action as i64).to_le_bytes())
+                .collect(),
+        ),
+        (
+            "reward",
+            Dtype::F32,
+            vec![n],
+            memory.iter().flat_map(|t| t.reward.to_le_bytes()).collect(),
+        ),
+        (
+            "next_mask",
+            Dtype::U8,
+            vec![n, ACTIONS],
+            masks(|t| &t.next_mask),
+        ),
+        (
+            "next_state",
+            Dtype::F32,
+            vec![n, width],
+            floats(|t| &t.next_latents),
+        ),
+        (
+            "done",
+            Dtype::U8,
+            vec![n],
+            memory.iter().map(|t| t.done as u8).collect(),
+        ),
+        (
+            "returns",
+            Dtype::F64,
+            vec![returns.len()],
+            returns.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        ),
+    ];
+    let views = columns
+        .iter()
+        .map(|(name, dtype, shape, bytes)| {
+            Ok((*name, TensorView::new(*dtype, shape.clone(), bytes)?))
+        })
+        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    safetensors::serialize_to_file(views, None, path)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
+}
+
+/// Reads what [`write_memory`] wrote.
+fn read_memory(path: &std::path::Path) -> Result<(VecDeque<Transition>, Vec<f64>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let file = safetensors::SafeTensors::deserialize(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: not a replay memory: {e}", path.display()))?;
+    let column = |name: &str| -> Result<(Vec<usize>, &[u8])> {
+        let t = file
+            .tensor(name)
+            .map_err(|e| anyhow::anyhow!("{}: not a replay memory: {e}", path.display()))?;
+        Ok((t.shape().to_vec(), t.data()))
+    };
+    let f32s = |b: &[u8]| -> Vec<f32> {
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect()
+    };
+    let (shape, state) = column("state")?;
+    let (n, width) = (shape[0], shape[1]);
+    let state = f32s(state);
+    let next_state = f32s(column("next_state")?.1);
+    let (mask, next_mask) = (column("mask")?.1, column("next_mask")?.1);
+    let action = column("action")?.1;
+    let reward = f32s(column("reward")?.1);
+    let done = column("done")?.1;
+    if [
+        next_state.len(),
+        reward.len() * width,
+        done.len() * width,
+        mask.len() / ACTIONS * width,
+    ]
+    .iter()
+    .any(|&l| l != n * width)
+    {
+        bail!(
+            "{}: the replay memory's columns disagree in length",
+            path.display()
+        );
+    }
+    let to_mask = |m: &[u8]| -> [bool; ACTIONS] { std::array::from_fn(|a| m[a] != 0) };
+    let memory = (0..n)
+        .map(|i| Transition {
+            mask: to_mask(&mask[i * ACTIONS..]),
+            latents: state[i * width..(i + 1) * width].to_vec(),
+            action: i64::from_le_bytes(action[i * 8..i * 8 + 8].try_into().expect("8 bytes"))
+                as usize,
+            reward: reward[i],
+            next_mask: to_mask(&next_mask[i * ACTIONS..]),
+            next_latents: next_state[i * width..(i + 1) * width].to_vec(),
+            done: done[i] != 0,
+        })
+        .collect();
+    let returns = column("returns")?
+        .1
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    Ok((memory, returns))
+}
+
+/// Whether two safetensors files hold the same tensors, bit for bit (their
+/// headers' metadata may be ordered differently).
+#[cfg(test)]
+pub(crate) fn same_tensors(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+    let (a, b) = (
+        safetensors::SafeTensors::deserialize(&a).unwrap(),
+        safetensors::SafeTensors::deserialize(&b).unwrap(),
+    );
+    let mut names = a.names();
+    names.sort();
+    let mut other = b.names();
+    other.sort();
+    names == other
+        && names
+            .iter()
+            .all(|n| a.tensor(n).unwrap().data() == b.tensor(n).unwrap().data())
 }
 
 #[cfg(test)]
@@ -497,15 +742,19 @@ mod tests {
         use activetouch_learning::recon::sphere::ChartSphere;
         let device = Device::flex();
         let graph = MeshGraph::new(&ChartSphere::with(12, 0.25), 2);
-        let net = MeshQNetwork::new(
-            graph.clone(),
-            GcnShape {
-                layers: 3,
-                hidden: 16,
-                shared: 0.33,
-            },
-            &device,
-        );
+        // (Seeded under the process-wide lock like every initialisation
+        // here, so that it does not draw from another test's stream.)
+        let net = seeded(&device, 1, || {
+            MeshQNetwork::new(
+                graph.clone(),
+                GcnShape {
+                    layers: 3,
+                    hidden: 16,
+                    shared: 0.33,
+                },
+                &device,
+            )
+        });
         let vertices: Vec<f32> = graph.initial.iter().flatten().copied().collect();
         let touched = mesh_state(&vertices, &[MASK_TOUCH, MASK_EMPTY]);
         let empty = mesh_state(&vertices, &[MASK_EMPTY, MASK_EMPTY]);
@@ -551,6 +800,7 @@ mod tests {
             |d| LatentQNetwork::new(2, 32, 2, d),
             "DDQN_l",
             &device,
+            None,
         )
         .unwrap();
         assert!(report.updates > 1000);
@@ -558,5 +808,120 @@ mod tests {
             let e = play_with_latents(&mut policy, &mut Toy, object, Some(&mut latent)).unwrap();
             assert_eq!(e.actions[0], 17, "{:?}", e.actions);
         }
+    }
+
+    /// The same toy for DDQN_m: the mesh network (a small GCN over a small
+    /// chart sphere, the state's mesh the sphere itself) learns to take
+    /// action 17 first.
+    #[test]
+    fn ddqn_m_learns_the_always_best_action() {
+        use activetouch_learning::recon::sphere::ChartSphere;
+        struct Toy;
+        impl ChamferSource for Toy {
+            fn chamfer(&mut self, _object: u64, actions: &[usize]) -> Result<f64> {
+                Ok(1.0
+                    - actions
+                        .iter()
+                        .map(|&a| if a == 17 { 0.5 } else { 0.01 })
+                        .sum::<f64>())
+            }
+        }
+        let graph = MeshGraph::new(&ChartSphere::with(6, 0.25), 1);
+        let vertices: Vec<f32> = graph.initial.iter().flatten().copied().collect();
+        let config = DdqnConfig {
+            episodes: 300,
+            epsilon_decay: 0.99,
+            batch_size: 8,
+            hidden: 16,
+            target_every: 25,
+            memory: 1000,
+            discount: 0.9,
+            ..Default::default()
+        };
+        let device = Device::flex();
+        let mut mesh = |_: u64, a: &[usize]| -> Result<Vec<f32>> {
+            let class = if a.is_empty() { MASK_EMPTY } else { MASK_TOUCH };
+            Ok(mesh_state(&vertices, &[class]))
+        };
+        let shape = GcnShape {
+            layers: 2,
+            hidden: 16,
+            shared: 0.33,
+        };
+        let (mut policy, _) = train_ddqn(
+            &config,
+            &mut Toy,
+            &[0, 1],
+            &mut mesh,
+            |d| MeshQNetwork::new(graph.clone(), shape, d),
+            "DDQN_m",
+            &device,
+            None,
+        )
+        .unwrap();
+        let e = play_with_latents(&mut policy, &mut Toy, 0, Some(&mut mesh)).unwrap();
+        assert_eq!(e.actions[0], 17, "{:?}", e.actions);
+    }
+
+    /// A run stopped after 30 episodes (a checkpoint every 10) and resumed
+    /// ends with the same weights as an uninterrupted run of 60.
+    #[test]
+    fn a_resumed_run_equals_an_uninterrupted_one() {
+        struct Toy;
+        impl ChamferSource for Toy {
+            fn chamfer(&mut self, o: u64, actions: &[usize]) -> Result<f64> {
+                Ok(1.0
+                    - actions
+                        .iter()
+                        .map(|&a| ((a as u64 * 7 + o) % 11) as f64 * 0.01)
+                        .sum::<f64>())
+            }
+        }
+        let config = DdqnConfig {
+            episodes: 60,
+            epsilon_decay: 0.99,
+            batch_size: 4,
+            hidden: 8,
+            target_every: 7,
+            memory: 100,
+            checkpoint_every: 10,
+            ..Default::default()
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let train = |dir: &std::path::Path, resume: bool, stop_after: Option<u64>| {
+            let (folder, state) = RunFolder::open(dir, "ddqn", resume).unwrap();
+            let mut latent = |o: u64, a: &[usize]| -> Result<Vec<f32>> {
+                Ok(vec![o as f32 * 0.1, a.len() as f32])
+            };
+            let (policy, report) = train_ddqn(
+                &config,
+                &mut Toy,
+                &[0, 1, 2],
+                &mut latent,
+                |d| LatentQNetwork::new(2, 8, 2, d),
+                "DDQN_l",
+                &Device::flex(),
+                Some(TrainingRun {
+                    folder: &folder,
+                    state,
+                    stop_after,
+                }),
+            )
+            .unwrap();
+            let path = dir.join("final.safetensors");
+            save_weights(&policy.network, &path).unwrap();
+            (path, report)
+        };
+        let (whole, whole_report) = train(&tmp.path().join("whole"), false, None);
+        let (_, cut) = train(&tmp.path().join("cut"), false, Some(30));
+        assert_eq!(cut.episodes, 30);
+        let (resumed, resumed_report) = train(&tmp.path().join("cut"), true, None);
+        assert_eq!(resumed_report.episodes, 60);
+        assert_eq!(resumed_report.updates, whole_report.updates);
+        assert_eq!(resumed_report.late_return, whole_report.late_return);
+        assert!(
+            same_tensors(&whole, &resumed),
+            "the resumed run's weights differ"
+        );
     }
 }

@@ -57,7 +57,7 @@ pub fn reward(initial: f64, current: f64, next: f64, normalisation: RewardNormal
 }
 
 /// A played episode: the actions and the CD after 0..=5 of them.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
     pub object: u64,
     pub actions: Vec<usize>,

@@ -7,5 +7,6 @@ pub mod baselines;
 pub mod ddqn;
 pub mod environment;
 pub mod evaluate;
+pub mod fit;
 pub mod policy;
 pub mod supervised;

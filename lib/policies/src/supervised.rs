@@ -19,8 +19,11 @@ use activetouch_learning::mlp::{forward_mlp, mlp};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
+use crate::ddqn::TrainingRun;
 use crate::environment::{ChamferSource, LatentFn};
 use crate::policy::{ACTIONS, BUDGET, Policy, State};
+use activetouch_learning::device::seeded;
+use activetouch_learning::run::{TrainState, load_weights, save_weights};
 
 /// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
 /// 200}, learning rate {1e-3, 3e-4}).
@@ -226,7 +229,68 @@ fn examples(
         .collect()
 }
 
-/// Trains the five networks in sequence.
+/// `network_step{t + 1}.safetensors`.
+pub fn network_file(t: usize) -> String {
+    format!("network_step{}.safetensors", t + 1)
+}
+
+/// Trains the network of step `t` on the states after the prefixes.
+#[allow(clippy::too_many_arguments)]
+fn train_step(
+    mut net: ImprovementNetwork,
+    config: &SupervisedConfig,
+    source: &mut dyn ChamferSource,
+    train: &[u64],
+    validation: &[u64],
+    train_prefixes: &[Vec<usize>],
+    validation_prefixes: &[Vec<usize>],
+    latent: &mut LatentFn,
+    t: usize,
+    ad: &Device,
+    device: &Device,
+) -> Result<ImprovementNetwork> {
+    let train_examples = examples(source, train, train_prefixes, latent)?;
+    let validation_examples = examples(source, validation, validation_prefixes, latent)?;
+    let mut optimizer = AdamConfig::new().init();
+    let (mut best, mut best_loss, mut since) = (net.valid(), f64::INFINITY, 0);
+    for epoch in 0..config.epochs {
+        let mut order: Vec<&Example> = train_examples.iter().collect();
+        shuffle(
+            &mut order,
+            &mut rng(derive_seed_path(
+                config.seed,
+                &[0x73757076, t as u64, epoch],
+            )),
+        );
+        for chunk in order.chunks(config.batch_size.max(1)) {
+            let l = loss(&net, chunk, ad);
+            let grads = GradientsParams::from_grads(l.backward(), &net);
+            net = optimizer.step(config.learning_rate, net, grads);
+        }
+        let check: Vec<&Example> = if validation_examples.is_empty() {
+            train_examples.iter().collect()
+        } else {
+            validation_examples.iter().collect()
+        };
+        let v = loss(&net.valid(), &check, device).into_scalar::<f32>() as f64;
+        if v < best_loss {
+            (best, best_loss, since) = (net.valid(), v, 0);
+        } else {
+            since += 1;
+            if since >= config.patience {
+                break;
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// Trains the five networks in sequence. With a `run`, a checkpoint is
+/// written after each network (all networks so far); a resumed run loads
+/// them, replays their choices and trains the next (each network's
+/// initialisation and shuffles have their own seeds, so a resumed run
+/// equals an uninterrupted one).
+#[allow(clippy::too_many_arguments)]
 pub fn train_supervised(
     config: &SupervisedConfig,
     source: &mut dyn ChamferSource,
@@ -235,47 +299,46 @@ pub fn train_supervised(
     latent: &mut LatentFn,
     latent_width: usize,
     device: &Device,
+    run: Option<TrainingRun>,
 ) -> Result<SupervisedPolicy> {
     let ad = device.clone().autodiff();
-    ad.seed(config.seed);
-    let mut networks = Vec::with_capacity(BUDGET);
+    let mut networks: Vec<ImprovementNetwork> = Vec::with_capacity(BUDGET);
+    let done = match &run {
+        Some(TrainingRun {
+            state: Some(state), ..
+        }) => state.epochs_done as usize,
+        _ => 0,
+    };
     let mut train_prefixes = vec![Vec::new(); train.len()];
     let mut validation_prefixes = vec![Vec::new(); validation.len()];
     for t in 0..BUDGET {
-        let train_examples = examples(source, train, &train_prefixes, latent)?;
-        let validation_examples = examples(source, validation, &validation_prefixes, latent)?;
-        let mut net = ImprovementNetwork::new(latent_width, config, &ad);
-        let mut optimizer = AdamConfig::new().init();
-        let (mut best, mut best_loss, mut since) = (net.valid(), f64::INFINITY, 0);
-        for epoch in 0..config.epochs {
-            let mut order: Vec<&Example> = train_examples.iter().collect();
-            shuffle(
-                &mut order,
-                &mut rng(derive_seed_path(
-                    config.seed,
-                    &[0x73757076, t as u64, epoch],
-                )),
-            );
-            for chunk in order.chunks(config.batch_size.max(1)) {
-                let l = loss(&net, chunk, &ad);
-                let grads = GradientsParams::from_grads(l.backward(), &net);
-                net = optimizer.step(config.learning_rate, net, grads);
-            }
-            let check: Vec<&Example> = if validation_examples.is_empty() {
-                train_examples.iter().collect()
-            } else {
-                validation_examples.iter().collect()
-            };
-            let v = loss(&net.valid(), &check, device).into_scalar::<f32>() as f64;
-            if v < best_loss {
-                (best, best_loss, since) = (net.valid(), v, 0);
-            } else {
-                since += 1;
-                if since >= config.patience {
-                    break;
-                }
-            }
-        }
+        let best = if t < done {
+            let folder = run.as_ref().expect("resumed from a run").folder;
+            let path = folder.path("checkpoint").join(network_file(t));
+            load_weights(
+                ImprovementNetwork::new(latent_width, config, device),
+                &path,
+                "supervised improvement network",
+            )?
+        } else {
+            let seed = derive_seed_path(config.seed, &[0x73757069, t as u64]);
+            let net = seeded(&ad, seed, || {
+                ImprovementNetwork::new(latent_width, config, &ad)
+            });
+            train_step(
+                net,
+                config,
+                source,
+                train,
+                validation,
+                &train_prefixes,
+                &validation_prefixes,
+                latent,
+                t,
+                &ad,
+                device,
+            )?
+        };
         // Step t + 1's examples follow this network's choices.
         let step_policy = SupervisedPolicy {
             networks: vec![best.clone()],
@@ -302,6 +365,25 @@ pub fn train_supervised(
             }
         }
         networks.push(best);
+        if let Some(run) = &run
+            && t >= done
+        {
+            let state = TrainState {
+                epochs_done: t as u64 + 1,
+                best_validation_loss: 0.0,
+                best_epoch: t as u64,
+                epochs_since_best: 0,
+            };
+            run.folder.checkpoint(&state, |dir| {
+                for (i, net) in networks.iter().enumerate() {
+                    save_weights(net, &dir.join(network_file(i)))?;
+                }
+                Ok(())
+            })?;
+            if run.stop_after.is_some_and(|s| t as u64 + 1 >= s) {
+                break;
+            }
+        }
     }
     Ok(SupervisedPolicy {
         networks,
@@ -393,10 +475,72 @@ mod tests {
             &mut latent,
             2,
             &Device::flex(),
+            None,
         )
         .unwrap();
         let e = crate::environment::play_with_latents(&mut policy, &mut Toy, 7, Some(&mut latent))
             .unwrap();
         assert_eq!(e.actions[0], 17, "{:?}", e.actions);
+    }
+
+    /// A run stopped after its second network and resumed ends with the
+    /// same five networks as an uninterrupted run.
+    #[test]
+    fn a_resumed_run_equals_an_uninterrupted_one() {
+        use activetouch_learning::run::RunFolder;
+        struct Toy;
+        impl ChamferSource for Toy {
+            fn chamfer(&mut self, o: u64, actions: &[usize]) -> Result<f64> {
+                Ok(1.0
+                    - actions
+                        .iter()
+                        .map(|&a| ((a as u64 * 7 + o) % 11) as f64 * 0.01)
+                        .sum::<f64>())
+            }
+        }
+        let config = SupervisedConfig {
+            epochs: 20,
+            patience: 5,
+            batch_size: 2,
+            hidden: 8,
+            layers: 2,
+            ..Default::default()
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let train = |dir: &std::path::Path, resume: bool, stop_after: Option<u64>| {
+            let (folder, state) = RunFolder::open(dir, "supervised", resume).unwrap();
+            let mut latent = |o: u64, a: &[usize]| -> Result<Vec<f32>> {
+                Ok(vec![o as f32 * 0.1, a.len() as f32])
+            };
+            train_supervised(
+                &config,
+                &mut Toy,
+                &[0, 1, 2, 3],
+                &[4],
+                &mut latent,
+                2,
+                &Device::flex(),
+                Some(TrainingRun {
+                    folder: &folder,
+                    state,
+                    stop_after,
+                }),
+            )
+            .unwrap()
+        };
+        let whole = train(&tmp.path().join("whole"), false, None);
+        let cut = train(&tmp.path().join("cut"), false, Some(2));
+        assert_eq!(cut.networks.len(), 2);
+        let resumed = train(&tmp.path().join("cut"), true, None);
+        assert_eq!(resumed.networks.len(), 5);
+        for (t, (a, b)) in whole.networks.iter().zip(&resumed.networks).enumerate() {
+            let (pa, pb) = (
+                tmp.path().join(format!("a{t}.safetensors")),
+                tmp.path().join(format!("b{t}.safetensors")),
+            );
+            save_weights(a, &pa).unwrap();
+            save_weights(b, &pb).unwrap();
+            assert!(crate::ddqn::same_tensors(&pa, &pb), "network {t} differs");
+        }
     }
 }

@@ -1,0 +1,570 @@
+//! Fitting a policy of any kind and playing it on a split: what
+//! `train-policy` runs. The baselines of facts §8 (random, even and oracle
+//! need no fitting; mfba, leba, nn), DDQN_l, DDQN_m and the supervised
+//! policy, all from shards and checkpoints (the environment is a trained
+//! reconstruction run; no simulator). A run folder holds `config.toml`,
+//! the weights, `policy.json` (what was fitted) and `report.json` (the
+//! test row, every test episode and the validation row when asked).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use activetouch_learning::autoencoder::model::LATENT;
+use activetouch_learning::autoencoder::train::{Shapes, latents, load_run as load_ae};
+use activetouch_learning::burn::tensor::Device;
+use activetouch_learning::recon::data::{Instance, load_object};
+use activetouch_learning::recon::layers::GcnShape;
+use activetouch_learning::recon::train::ReconConfig;
+use activetouch_learning::run::{RunFolder, config_toml, run_grid, save_weights};
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::baselines::{
+    EvenPolicy, NearestNeighbourPolicy, RandomPolicy, StoredGreedy, fit_leba, fit_mfba,
+};
+use crate::ddqn::{
+    DdqnConfig, DdqnReport, LatentQNetwork, MeshQNetwork, TrainingRun, mesh_state, train_ddqn,
+};
+use crate::environment::{Episode, RewardNormalisation};
+use crate::environment::{LatentFn, ReconEnvironment};
+use crate::evaluate::{PolicyResult, evaluate_policy};
+use crate::policy::Policy;
+use crate::supervised::{SupervisedConfig, network_file, train_supervised};
+
+/// Every policy `train-policy` knows, by its command-line name.
+pub const POLICIES: [&str; 9] = [
+    "random",
+    "even",
+    "oracle",
+    "mfba",
+    "leba",
+    "nn",
+    "ddqn_l",
+    "ddqn_m",
+    "supervised",
+];
+
+/// The policies that train networks (they have checkpoints, `--resume`
+/// and a grid).
+pub const LEARNED: [&str; 3] = ["ddqn_l", "ddqn_m", "supervised"];
+
+/// One policy run: what to fit, on what, and where to write it.
+#[derive(Clone, Debug)]
+pub struct PolicyJob {
+    /// One of [`POLICIES`].
+    pub policy: String,
+    /// The train-recon run (the environment; its setting is the policy's).
+    pub recon: PathBuf,
+    /// The train-ae run (nn, ddqn_l and supervised read latents).
+    pub ae: Option<PathBuf>,
+    /// The dataset [default: the reconstruction run's].
+    pub dataset: Option<PathBuf>,
+    pub out: PathBuf,
+    pub ddqn: DdqnConfig,
+    pub supervised: SupervisedConfig,
+    /// Most policy-train / validation / test objects used (0 = all).
+    pub max_train_objects: usize,
+    pub max_test_objects: usize,
+    /// The seed of Random and Even.
+    pub seed: u64,
+    /// Continue a learned policy's run in `out` from its checkpoint.
+    pub resume: bool,
+    /// Also play the policy on the validation split (the grid's criterion).
+    pub validate: bool,
+    /// Stop a learned policy's training after this many episodes (DDQN) or
+    /// networks (supervised), as a killed run would (for tests).
+    pub stop_after: Option<u64>,
+}
+
+impl PolicyJob {
+    pub fn new(policy: &str, recon: &Path, out: &Path) -> Self {
+        PolicyJob {
+            policy: policy.into(),
+            recon: recon.into(),
+            ae: None,
+            dataset: None,
+            out: out.into(),
+            ddqn: DdqnConfig::default(),
+            supervised: SupervisedConfig::default(),
+            max_train_objects: 0,
+            max_test_objects: 0,
+            seed: 0,
+            resume: false,
+            validate: false,
+            stop_after: None,
+        }
+    }
+
+    /// The hyper-parameters this policy reads, as TOML (`config.toml`).
+    pub fn config_text(&self) -> String {
+        match self.policy.as_str() {
+            "ddqn_l" | "ddqn_m" => config_toml(&self.ddqn),
+            "supervised" => config_toml(&self.supervised),
+            _ => format!("seed = {}\n", self.seed),
+        }
+    }
+}
+
+/// What a run wrote (also `report.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PolicyReport {
+    pub policy: String,
+    pub setting: String,
+    pub recon: PathBuf,
+    pub test: PolicyResult,
+    pub validation: Option<PolicyResult>,
+    pub episodes: Vec<Episode>,
+    pub training: Option<DdqnReport>,
+    pub reconstructions_computed: u64,
+    pub reconstructions_cached: u64,
+    pub seconds: f64,
+    /// Reconstructions computed per second of the run.
+    pub reconstructions_per_second: f64,
+}
+
+fn ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+    let mut v = dataset.split(split)?.to_vec();
+    if max > 0 {
+        v.truncate(max);
+    }
+    Ok(v)
+}
+
+/// Latents of predictions through a trained autoencoder, cached by
+/// (object, action set) like the CDs.
+struct LatentCache {
+    dataset: Dataset,
+    setting: activetouch_learning::recon::model::Setting,
+    shapes: Shapes,
+    ae: activetouch_learning::autoencoder::model::Autoencoder,
+    device: Device,
+    cache: HashMap<(u64, Vec<usize>), Vec<f32>>,
+}
+
+impl LatentCache {
+    fn latent(&mut self, object: u64, actions: &[usize]) -> Result<Vec<f32>> {
+        let mut key = actions.to_vec();
+        key.sort_unstable();
+        if let Some(z) = self.cache.get(&(object, key.clone())) {
+            return Ok(z.clone());
+        }
+        let data = load_object(&self.dataset, object, self.setting)?;
+        let instance = Instance {
+            object: 0,
+            actions: actions.to_vec(),
+        };
+        let z = latents(&self.ae, &self.shapes, &[data], &[instance], &self.device).remove(0);
+        self.cache.insert((object, key), z.clone());
+        Ok(z)
+    }
+}
+
+/// Fits the job's policy on the policy-train split, plays it on the test
+/// split (and the validation split when `validate`), and writes the run
+/// folder. `progress` receives one line per stage.
+pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyReport> {
+    if !POLICIES.contains(&job.policy.as_str()) {
+        bail!(
+            "unknown policy {:?}: one of {}",
+            job.policy,
+            POLICIES.join(", ")
+        );
+    }
+    let needs_ae = ["nn", "ddqn_l", "supervised"].contains(&job.policy.as_str());
+    if needs_ae && job.ae.is_none() {
+        bail!(
+            "--policy {} needs --ae RUN (a train-ae run of the same setting)",
+            job.policy
+        );
+    }
+    let recon_config = ReconConfig::load(&job.recon.join("config.toml"))?;
+    let setting = recon_config.setting;
+    let dataset_dir = job.dataset.clone().unwrap_or(recon_config.dataset.clone());
+    let learned = LEARNED.contains(&job.policy.as_str());
+    // Learned policies get a run folder (refusing to overwrite another
+    // run, resuming with `resume`); baselines are cheap and rewritten.
+    let folder = if learned {
+        let (folder, state) = RunFolder::open(&job.out, &job.config_text(), job.resume)?;
+        Some((folder, state))
+    } else {
+        std::fs::create_dir_all(&job.out)
+            .with_context(|| format!("cannot create {}", job.out.display()))?;
+        std::fs::write(job.out.join("config.toml"), job.config_text())
+            .with_context(|| format!("cannot write {}", job.out.join("config.toml").display()))?;
+        None
+    };
+    let training_run = folder.as_ref().map(|(f, s)| TrainingRun {
+        folder: f,
+        state: s.clone(),
+        stop_after: job.stop_after,
+    });
+    let dataset = Dataset::open(&dataset_dir)?;
+    let train = ids(&dataset, "policy_train", job.max_train_objects)?;
+    let validation = ids(&dataset, "validation", job.max_test_objects)?;
+    let test = ids(&dataset, "test", job.max_test_objects)?;
+    let mut env = ReconEnvironment::open(&dataset_dir, &job.recon)?;
+    let greedy = |objects: &[u64]| -> Result<HashMap<u64, Vec<usize>>> {
+        objects
+            .iter()
+            .map(|&o| {
+                let t = dataset.oracle(setting.name(), o).with_context(|| {
+                    format!(
+                        "the oracle stage of {} (run `gen-dataset oracle {} --recon {}`)",
+                        setting.name(),
+                        dataset_dir.display(),
+                        job.recon.display()
+                    )
+                })?;
+                Ok((
+                    o,
+                    t.steps.iter().map(|s| s.chosen_action as usize).collect(),
+                ))
+            })
+            .collect()
+    };
+    let start = Instant::now();
+    let device = Device::flex();
+    let mut latent_cache = match &job.ae {
+        Some(run) if needs_ae => {
+            let (config, ae) = load_ae(run, &device)?;
+            let ae_setting = ReconConfig::load(&config.recon.join("config.toml"))?.setting;
+            if ae_setting != setting {
+                bail!(
+                    "{}: an autoencoder of setting {}, but {} is {}",
+                    run.display(),
+                    ae_setting.name(),
+                    job.recon.display(),
+                    setting.name()
+                );
+            }
+            Some(LatentCache {
+                dataset: Dataset::open(&dataset_dir)?,
+                setting,
+                shapes: Shapes::load(&config.recon, &device)?,
+                ae,
+                device: device.clone(),
+                cache: HashMap::new(),
+            })
+        }
+        _ => None,
+    };
+    // A second environment gives DDQN_m's states (predicted meshes) while
+    // the first gives the CDs.
+    let mut meshes = if job.policy == "ddqn_m" {
+        Some(ReconEnvironment::open(&dataset_dir, &job.recon)?)
+    } else {
+        None
+    };
+    let mesh_graph = meshes.as_ref().map(|m| m.graph().clone());
+    let mut features = |object: u64, actions: &[usize]| -> Result<Vec<f32>> {
+        if let Some(m) = meshes.as_mut() {
+            let (v, c) = m.prediction(object, actions)?;
+            Ok(mesh_state(&v, &c))
+        } else {
+            latent_cache
+                .as_mut()
+                .expect("checked: the policy has --ae")
+                .latent(object, actions)
+        }
+    };
+    progress(&format!(
+        "fitting {} on {} policy-train objects ({})",
+        job.policy,
+        train.len(),
+        setting.name()
+    ));
+    let mut training = None;
+    let (mut policy, fitted): (Box<dyn Policy>, serde_json::Value) = match job.policy.as_str() {
+        "random" => (Box::new(RandomPolicy::new(job.seed)), serde_json::json!({})),
+        "even" => (Box::new(EvenPolicy::new(job.seed)), serde_json::json!({})),
+        "oracle" => {
+            let mut sequences = greedy(&test)?;
+            if job.validate {
+                sequences.extend(greedy(&validation)?);
+            }
+            (Box::new(StoredGreedy { sequences }), serde_json::json!({}))
+        }
+        "mfba" => {
+            let p = fit_mfba(&mut env, &train)?;
+            let v = serde_json::json!({ "sequence": p.sequence });
+            (Box::new(p), v)
+        }
+        "leba" => {
+            let p = fit_leba(&mut env, &train)?;
+            let v = serde_json::json!({ "sequence": p.sequence });
+            (Box::new(p), v)
+        }
+        "nn" => {
+            let p = NearestNeighbourPolicy::fit(&greedy(&train)?, &mut features)?;
+            let v = serde_json::json!({ "memory": p.memory });
+            (Box::new(p), v)
+        }
+        "ddqn_l" => {
+            let config = &job.ddqn;
+            let (hidden, layers) = (config.hidden, config.layers);
+            let (p, report) = train_ddqn(
+                config,
+                &mut env,
+                &train,
+                &mut features,
+                |d| LatentQNetwork::new(LATENT, hidden, layers, d),
+                "DDQN_l",
+                &device,
+                training_run,
+            )?;
+            save_weights(&p.network, &job.out.join("network.safetensors"))?;
+            progress(&ddqn_line(&report));
+            training = Some(report.clone());
+            (Box::new(p), serde_json::to_value(&report)?)
+        }
+        "ddqn_m" => {
+            let config = &job.ddqn;
+            let graph = mesh_graph.clone().expect("ddqn_m has a mesh environment");
+            let shape = GcnShape {
+                layers: config.gcn_layers,
+                hidden: config.hidden,
+                shared: config.gcn_shared,
+            };
+            let (p, report) = train_ddqn(
+                config,
+                &mut env,
+                &train,
+                &mut features,
+                |d| MeshQNetwork::new(graph.clone(), shape, d),
+                "DDQN_m",
+                &device,
+                training_run,
+            )?;
+            save_weights(&p.network, &job.out.join("network.safetensors"))?;
+            progress(&ddqn_line(&report));
+            training = Some(report.clone());
+            (Box::new(p), serde_json::to_value(&report)?)
+        }
+        "supervised" => {
+            let p = train_supervised(
+                &job.supervised,
+                &mut env,
+                &train,
+                &validation,
+                &mut features,
+                LATENT,
+                &device,
+                training_run,
+            )?;
+            for (t, net) in p.networks.iter().enumerate() {
+                save_weights(net, &job.out.join(network_file(t)))?;
+            }
+            (Box::new(p), serde_json::json!({}))
+        }
+        _ => unreachable!("checked above"),
+    };
+    let stateful = job.policy != "random"
+        && job.policy != "even"
+        && job.policy != "oracle"
+        && job.policy != "mfba"
+        && job.policy != "leba";
+    let mut play = |policy: &mut dyn Policy, objects: &[u64]| {
+        let f: Option<&mut LatentFn> = if stateful { Some(&mut features) } else { None };
+        evaluate_policy(policy, &mut env, objects, f)
+    };
+    progress(&format!("playing on {} test objects", test.len()));
+    let (result, episodes) = play(policy.as_mut(), &test)?;
+    let validation_result = if job.validate {
+        Some(play(policy.as_mut(), &validation)?.0)
+    } else {
+        None
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    std::fs::write(
+        job.out.join("policy.json"),
+        serde_json::to_string_pretty(&fitted)?,
+    )
+    .with_context(|| format!("cannot write {}", job.out.join("policy.json").display()))?;
+    let report = PolicyReport {
+        policy: result.policy.clone(),
+        setting: setting.name().into(),
+        recon: job.recon.clone(),
+        test: result,
+        validation: validation_result,
+        episodes,
+        training,
+        reconstructions_computed: env.computed,
+        reconstructions_cached: env.cached,
+        seconds,
+        reconstructions_per_second: env.computed as f64 / seconds.max(1e-9),
+    };
+    std::fs::write(
+        job.out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )
+    .with_context(|| format!("cannot write {}", job.out.join("report.json").display()))?;
+    Ok(report)
+}
+
+fn ddqn_line(report: &DdqnReport) -> String {
+    format!(
+        "DDQN {} episodes, {} updates, final ε {:.3}, late mean return {:.4}",
+        report.episodes, report.updates, report.final_epsilon, report.late_return
+    )
+}
+
+/// The DDQN grid of the appendix (C.4): ε decay × discount × hidden ×
+/// memory × reward normalisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DdqnGrid {
+    pub epsilon_decay: Vec<f64>,
+    pub discount: Vec<f64>,
+    pub hidden: Vec<usize>,
+    pub memory: Vec<usize>,
+    pub reward: Vec<RewardNormalisation>,
+}
+
+impl Default for DdqnGrid {
+    fn default() -> Self {
+        DdqnGrid {
+            epsilon_decay: vec![0.999993, 0.999996],
+            discount: vec![0.9, 0.99],
+            hidden: vec![35, 75, 100, 200],
+            memory: vec![100_000, 300_000],
+            reward: vec![RewardNormalisation::Initial, RewardNormalisation::Current],
+        }
+    }
+}
+
+impl DdqnGrid {
+    pub fn combinations(&self, base: &DdqnConfig) -> Vec<DdqnConfig> {
+        let mut v = Vec::new();
+        for &epsilon_decay in &self.epsilon_decay {
+            for &discount in &self.discount {
+                for &hidden in &self.hidden {
+                    for &memory in &self.memory {
+                        for &reward in &self.reward {
+                            v.push(DdqnConfig {
+                                epsilon_decay,
+                                discount,
+                                hidden,
+                                memory,
+                                reward,
+                                ..base.clone()
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        v
+    }
+}
+
+/// The supervised grid of the appendix (C.5): layers × hidden × learning
+/// rate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisedGrid {
+    pub layers: Vec<usize>,
+    pub hidden: Vec<usize>,
+    pub learning_rate: Vec<f64>,
+}
+
+impl Default for SupervisedGrid {
+    fn default() -> Self {
+        SupervisedGrid {
+            layers: vec![2, 3, 4],
+            hidden: vec![50, 100, 200],
+            learning_rate: vec![1e-3, 3e-4],
+        }
+    }
+}
+
+impl SupervisedGrid {
+    pub fn combinations(&self, base: &SupervisedConfig) -> Vec<SupervisedConfig> {
+        let mut v = Vec::new();
+        for &layers in &self.layers {
+            for &hidden in &self.hidden {
+                for &learning_rate in &self.learning_rate {
+                    v.push(SupervisedConfig {
+                        layers,
+                        hidden,
+                        learning_rate,
+                        ..base.clone()
+                    });
+                }
+            }
+        }
+        v
+    }
+}
+
+/// A learned policy's grid search: one run per combination under
+/// `job.out` (each played on the validation split), the best by the
+/// validation CD after 5 actions as % of the initial; `grid.tsv` and the
+/// `best` link as the other trainers. Returns the best run's report (its
+/// test row was measured like every run's; the choice saw only the
+/// validation split).
+pub fn train_policy_grid(
+    job: &PolicyJob,
+    ddqn_grid: &DdqnGrid,
+    supervised_grid: &SupervisedGrid,
+    progress: &dyn Fn(&str),
+) -> Result<(PathBuf, PolicyReport)> {
+    let jobs: Vec<PolicyJob> = match job.policy.as_str() {
+        "ddqn_l" | "ddqn_m" => ddqn_grid
+            .combinations(&job.ddqn)
+            .into_iter()
+            .map(|ddqn| PolicyJob {
+                ddqn,
+                ..job.clone()
+            })
+            .collect(),
+        "supervised" => supervised_grid
+            .combinations(&job.supervised)
+            .into_iter()
+            .map(|supervised| PolicyJob {
+                supervised,
+                ..job.clone()
+            })
+            .collect(),
+        other => bail!(
+            "--grid is for the learned policies ({}), not {other}",
+            LEARNED.join(", ")
+        ),
+    };
+    let name = |j: &PolicyJob| match j.policy.as_str() {
+        "supervised" => format!(
+            "l{}_h{}_lr{:e}",
+            j.supervised.layers, j.supervised.hidden, j.supervised.learning_rate
+        ),
+        _ => format!(
+            "eps{}_g{}_h{}_m{}_{:?}",
+            j.ddqn.epsilon_decay, j.ddqn.discount, j.ddqn.hidden, j.ddqn.memory, j.ddqn.reward
+        )
+        .to_lowercase(),
+    };
+    let mut reports = HashMap::new();
+    let (best, _) = run_grid(
+        &job.out,
+        &jobs,
+        name,
+        |j, dir| {
+            let run = PolicyJob {
+                out: dir.to_path_buf(),
+                validate: true,
+                ..j.clone()
+            };
+            let report = train_policy(&run, progress)?;
+            let criterion = report
+                .validation
+                .as_ref()
+                .map(|v| v.percent_of_initial[crate::policy::BUDGET])
+                .unwrap_or(f64::NAN);
+            reports.insert(dir.to_path_buf(), report);
+            Ok(criterion)
+        },
+        progress,
+    )?;
+    let report = reports.remove(&best).expect("the best run was trained");
+    Ok((best, report))
+}
