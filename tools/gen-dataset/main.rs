@@ -102,6 +102,10 @@ enum Command {
         /// The train-recon run folder (its config.toml and best.safetensors).
         #[arg(long)]
         recon: PathBuf,
+        /// The splits labelled (comma-separated) [default: policy_train,
+        /// validation, test, autoencoder_train].
+        #[arg(long, value_delimiter = ',')]
+        splits: Vec<String>,
         /// This worker's index, with --num-shards (as for generation).
         #[arg(long, requires = "num_shards")]
         shard_index: Option<u64>,
@@ -272,11 +276,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Oracle {
             dir,
             recon,
+            splits,
             shard_index,
             num_shards,
         } => {
             let selection = selection(shard_index, num_shards)?;
-            let report = stages::oracle::run(&dir, &recon, selection, 1)?;
+            let splits: Vec<&str> = if splits.is_empty() {
+                stages::oracle::SPLITS.to_vec()
+            } else {
+                splits.iter().map(String::as_str).collect()
+            };
+            let report = stages::oracle::run(&dir, &recon, selection, 1, &splits)?;
             println!(
                 "oracle {}: {} shards made ({} objects, {:.2} objects/s), {} kept{}",
                 report.setting,
@@ -292,7 +302,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             if report.manifest.is_some() {
                 let dataset = activetouch_shards::Dataset::open(&dir)?;
-                if !dataset.split("test")?.is_empty() {
+                if splits.contains(&"test") && !dataset.split("test")?.is_empty() {
                     let row =
                         stages::oracle::greedy_percentages(&dataset, &report.setting, "test")?;
                     let cells: Vec<String> = row.iter().map(|p| format!("{p:.2}")).collect();

@@ -58,6 +58,7 @@ fn input(
         classes: mask_classes(&graph, &classes, device),
         filled: vec![vec![true; k]; BATCH],
         images,
+        image_index: None,
         cameras,
     };
     (graph, input)

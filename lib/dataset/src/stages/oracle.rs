@@ -153,7 +153,16 @@ pub fn run(
     run: &Path,
     selection: ShardSelection,
     chunk_bytes: u64,
+    splits: &[&str],
 ) -> Result<OracleReport> {
+    for split in splits {
+        if !SPLITS.contains(split) {
+            anyhow::bail!(
+                "oracle: unknown split {split:?}: one of {}",
+                SPLITS.join(", ")
+            );
+        }
+    }
     let plan = Plan::load(dir)?;
     let dataset = Arc::new(Dataset::open(dir)?);
     let device = Device::flex();
@@ -163,15 +172,16 @@ pub fn run(
     let weights = run.join("best.safetensors");
     let (sha, _) = file_sha256(&weights)?;
     let model_id = format!(
-        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}, one seed per object",
+        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}, one seed per object; splits {}",
         weights.display(),
         config.eval_points,
         config.eval_samplings,
-        config.seed
+        config.seed,
+        splits.join(",")
     );
     let graph = setting_graph(setting);
     let mut labelled = BTreeSet::new();
-    for split in SPLITS {
+    for split in splits {
         labelled.extend(dataset.split(split)?.iter().copied());
     }
     let shards: Vec<u64> = (0..plan.num_shards)

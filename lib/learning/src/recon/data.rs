@@ -260,14 +260,36 @@ pub fn batch_input(
         .iter()
         .map(|s| s.iter().map(|&c| c != MASK_EMPTY).collect())
         .collect();
+    let mut image_index = None;
     let (images, cameras) = if setting.uses_vision() {
         let mut images = Vec::with_capacity(b * 3 * IMAGE * IMAGE);
         let mut rotation = Vec::with_capacity(b * 9);
         let mut translation = Vec::with_capacity(b * 3);
         let mut tan_half_fov = 0.0;
+        // Each object's image once (the oracle's and the environment's
+        // candidates share one object): the CNN runs per image, and
+        // `image_index` maps instances to their image.
+        let mut unique: Vec<usize> = Vec::new();
+        let mut index = Vec::with_capacity(b);
+        for inst in instances {
+            let u = match unique.iter().position(|&o| o == inst.object) {
+                Some(u) => u,
+                None => {
+                    unique.push(inst.object);
+                    unique.len() - 1
+                }
+            };
+            index.push(u as i64);
+        }
+        for &o in &unique {
+            images.extend_from_slice(objects[o].image.as_ref().expect("vision data loaded"));
+        }
+        let image_count = unique.len();
+        image_index = (image_count < b).then(|| {
+            Tensor::<1, burn::tensor::Int>::from_data(TensorData::new(index, [b]), device)
+        });
         for inst in instances {
             let o = &objects[inst.object];
-            images.extend_from_slice(o.image.as_ref().expect("vision data loaded"));
             let c = o.camera.as_ref().expect("vision data loaded");
             rotation.extend_from_slice(&c.rotation);
             translation.extend_from_slice(&c.translation);
@@ -275,7 +297,7 @@ pub fn batch_input(
         }
         (
             Some(Tensor::<4>::from_data(
-                TensorData::new(images, [b, 3, IMAGE, IMAGE]),
+                TensorData::new(images, [image_count, 3, IMAGE, IMAGE]),
                 device,
             )),
             Some(VisionCameras {
@@ -295,6 +317,7 @@ pub fn batch_input(
         classes: mask_classes(graph, &slot_classes, device),
         filled,
         images,
+        image_index,
         cameras,
     }
 }

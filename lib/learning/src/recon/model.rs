@@ -97,8 +97,26 @@ pub struct ReconInput {
     pub classes: Tensor<2, Int>,
     /// Per instance and slot: whether the slot holds a chart.
     pub filled: Vec<Vec<bool>>,
+    /// [U, 3, H, W]: the images, one per instance or, with `image_index`,
+    /// one per distinct object.
     pub images: Option<Tensor<4>>,
+    /// [B]: instance → its image in `images`, when instances share them.
+    pub image_index: Option<Tensor<1, Int>>,
     pub cameras: Option<VisionCameras>,
+}
+
+impl ReconInput {
+    /// A CNN's feature maps of the images, one per instance.
+    fn maps(&self, cnn: &ImageCnn, images: &Tensor<4>) -> Vec<Tensor<4>> {
+        let maps = cnn.forward(images.clone());
+        match &self.image_index {
+            Some(index) => maps
+                .into_iter()
+                .map(|m| m.select(0, index.clone()))
+                .collect(),
+            None => maps,
+        }
+    }
 }
 
 #[derive(Module, Debug)]
@@ -148,7 +166,7 @@ impl ReconModel {
         ) {
             (Some(cnn1), Some(cnn2), Some(images), Some(cameras)) => {
                 let vision_graph = BatchGraph::new(graph, &input.filled, true, &device);
-                let maps = cnn1.forward(images.clone());
+                let maps = input.maps(cnn1, images);
                 let features = Tensor::cat(
                     vec![
                         vision::pool(&maps, vision_vertices.clone(), cameras),
@@ -158,7 +176,7 @@ impl ReconModel {
                 );
                 vision_vertices = vision_vertices + self.first.forward(features, &vision_graph);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
-                let maps = cnn2.forward(images.clone());
+                let maps = input.maps(cnn2, images);
                 for _ in 0..2 {
                     let features = vision::pool(&maps, x.clone(), cameras)
                         + self.positional.forward(x.clone())
@@ -262,6 +280,7 @@ mod tests {
                 .map(|s| s.iter().map(|&c| c != MASK_EMPTY).collect())
                 .collect(),
             images,
+            image_index: None,
             cameras,
         }
     }

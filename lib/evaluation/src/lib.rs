@@ -1,0 +1,358 @@
+//! `evaluate --run DIR`: the paper's tables and figures from a folder of
+//! trained runs and a dataset, on the test split. Every number comes from
+//! what the stages and trainers wrote (their `report.json` files and the
+//! oracle stages' shards); the figures that need a model (Figure 4) load
+//! the reconstruction run's weights. Writes `DIR/report/report.md`,
+//! `results.json` (every number of the report) and the PNGs.
+//!
+//! A run folder is discovered by what it holds: a dataset (`manifest.json`
+//! of format `activetouch-dataset`), a touch run (`report.json` with
+//! `test_loss`), reconstruction runs (`setting` and `chamfer_by_actions`),
+//! autoencoder runs (`chamfer_by_grasps`) and policy runs (`policy` and a
+//! test row); several policy runs of one policy and setting (different
+//! seeds) give a mean ± std.
+
+pub mod figures;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use activetouch_learning::autoencoder::train::AeReport;
+use activetouch_learning::recon::train::ReconReport;
+use activetouch_learning::touch_train::TouchReport;
+use activetouch_policies::fit::PolicyReport;
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// The settings in the paper's order.
+pub const SETTINGS: [&str; 4] = ["t_p", "t_g", "vt_p", "vt_g"];
+
+/// The policies in the paper's column order.
+pub const POLICY_ORDER: [&str; 9] = [
+    "Oracle",
+    "Random",
+    "Even",
+    "MFBA",
+    "LEBA",
+    "NN",
+    "DDQN_m",
+    "DDQN_l",
+    "Supervised",
+];
+
+/// What a run folder holds.
+#[derive(Debug, Default)]
+pub struct Runs {
+    pub dataset: Option<PathBuf>,
+    pub touch: Option<(PathBuf, TouchReport)>,
+    pub recon: BTreeMap<String, (PathBuf, ReconReport)>,
+    pub autoencoders: BTreeMap<String, (PathBuf, AeReport)>,
+    pub policies: Vec<(PathBuf, PolicyReport)>,
+}
+
+fn read_json(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// Finds the dataset and the runs in `dir` (its sub-folders, and a
+/// `best` grid link's target once).
+pub fn discover(dir: &Path) -> Result<Runs> {
+    if !dir.is_dir() {
+        bail!("{}: no such run folder", dir.display());
+    }
+    let mut runs = Runs::default();
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    entries.sort();
+    for path in entries {
+        if let Some(m) = read_json(&path.join("manifest.json"))
+            && m["format"] == "activetouch-dataset"
+        {
+            runs.dataset = Some(path);
+            continue;
+        }
+        let Some(report) = read_json(&path.join("report.json")) else {
+            continue;
+        };
+        if report.get("policy").is_some() && report.get("test").is_some() {
+            let r: PolicyReport = serde_json::from_value(report)
+                .with_context(|| format!("{}: not a policy report", path.display()))?;
+            runs.policies.push((path, r));
+        } else if report["test"].get("chamfer_by_grasps").is_some() {
+            let r: AeReport = serde_json::from_value(report)
+                .with_context(|| format!("{}: not an autoencoder report", path.display()))?;
+            runs.autoencoders
+                .insert(r.setting.name().to_string(), (path, r));
+        } else if report.get("setting").is_some() {
+            let r: ReconReport = serde_json::from_value(report)
+                .with_context(|| format!("{}: not a reconstruction report", path.display()))?;
+            runs.recon.insert(r.setting.name().to_string(), (path, r));
+        } else if report.get("train_touches").is_some() {
+            let r: TouchReport = serde_json::from_value(report)
+                .with_context(|| format!("{}: not a touch report", path.display()))?;
+            runs.touch = Some((path, r));
+        }
+    }
+    Ok(runs)
+}
+
+/// One cell of the policy table: a policy in a setting over seeds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PolicyCell {
+    pub setting: String,
+    pub policy: String,
+    /// Final CD after 5 actions as % of the initial CD, per run (seed).
+    pub runs: Vec<f64>,
+    pub mean: f64,
+    /// Sample standard deviation over runs (0 for one run).
+    pub std: f64,
+    /// Mean CD (m²) after 0..=5 actions, averaged over runs.
+    pub chamfer: Vec<f64>,
+    /// Test objects per run.
+    pub objects: usize,
+}
+
+/// Every number of the report.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Results {
+    pub run: PathBuf,
+    pub dataset: Option<PathBuf>,
+    /// Touch CNN test CD (m²) of the predicted charts.
+    pub touch_test_chamfer: Option<f64>,
+    /// Table 1: % of the initial CD after 0..=5 random actions, by setting.
+    pub random: BTreeMap<String, Vec<f64>>,
+    /// Table 2: the same for the greedy oracle (from the oracle stage).
+    pub greedy: BTreeMap<String, Vec<f64>>,
+    /// Table 3's columns: F1^τ and F1^2τ (%) with vision and no touch.
+    pub f1: BTreeMap<String, [f64; 2]>,
+    /// Table 4: autoencoder CD (m²) after 0..=5 grasps, by setting.
+    pub autoencoder: BTreeMap<String, Vec<f64>>,
+    /// The policy table.
+    pub policies: Vec<PolicyCell>,
+    /// The PNGs written, relative to the report folder.
+    pub figures: Vec<String>,
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n.max(1.0);
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// Collects the numbers of `runs`.
+pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
+    let mut r = Results {
+        run: dir.to_path_buf(),
+        dataset: runs.dataset.clone(),
+        touch_test_chamfer: runs.touch.as_ref().and_then(|(_, t)| t.test_loss),
+        ..Default::default()
+    };
+    let dataset = match &runs.dataset {
+        Some(d) => Some(Dataset::open(d)?),
+        None => None,
+    };
+    for (setting, (_, report)) in &runs.recon {
+        if let Some(test) = &report.test {
+            r.random
+                .insert(setting.clone(), test.percent_of_initial.clone());
+            if let (Some(a), Some(b)) = (test.f1_tau, test.f1_2tau) {
+                r.f1.insert(setting.clone(), [a, b]);
+            }
+        }
+        if let Some(d) = &dataset
+            && d.manifest()
+                .stages
+                .contains_key(&format!("oracle_{setting}"))
+        {
+            let curve =
+                activetouch_dataset::stages::oracle::greedy_percentages(d, setting, "test")?;
+            r.greedy.insert(setting.clone(), curve);
+        }
+    }
+    for (setting, (_, report)) in &runs.autoencoders {
+        if let Some(test) = &report.test {
+            r.autoencoder
+                .insert(setting.clone(), test.chamfer_by_grasps.clone());
+        }
+    }
+    let mut groups: BTreeMap<(String, String), Vec<&PolicyReport>> = BTreeMap::new();
+    for (_, p) in &runs.policies {
+        groups
+            .entry((p.setting.clone(), p.policy.clone()))
+            .or_default()
+            .push(p);
+    }
+    for ((setting, policy), reports) in groups {
+        let finals: Vec<f64> = reports
+            .iter()
+            .map(|p| p.test.percent_of_initial[activetouch_policies::policy::BUDGET])
+            .collect();
+        let (mean, std) = mean_std(&finals);
+        let steps = reports[0].test.chamfer.len();
+        let chamfer = (0..steps)
+            .map(|i| reports.iter().map(|p| p.test.chamfer[i]).sum::<f64>() / reports.len() as f64)
+            .collect();
+        r.policies.push(PolicyCell {
+            setting,
+            policy,
+            runs: finals,
+            mean,
+            std,
+            chamfer,
+            objects: reports[0].test.objects,
+        });
+    }
+    r.policies.sort_by_key(|c| {
+        (
+            SETTINGS.iter().position(|s| *s == c.setting),
+            POLICY_ORDER.iter().position(|p| *p == c.policy),
+        )
+    });
+    Ok(r)
+}
+
+fn row(values: &[f64], digits: usize) -> String {
+    values
+        .iter()
+        .map(|v| format!("{v:.digits$}"))
+        .collect::<Vec<_>>()
+        .join(" | ")
+}
+
+/// `report.md`'s text.
+pub fn markdown(r: &Results) -> String {
+    let mut md = String::new();
+    md.push_str("# activetouch evaluation report\n\n");
+    md.push_str(&format!(
+        "Run folder `{}`; dataset `{}`; every number on the test split (`results.json` has them all).\n\n",
+        r.run.display(),
+        r.dataset
+            .as_ref()
+            .map_or("(none found)".into(), |d| d.display().to_string())
+    ));
+    if !r.policies.is_empty() {
+        let settings: Vec<&str> = SETTINGS
+            .iter()
+            .copied()
+            .filter(|s| r.policies.iter().any(|c| c.setting == *s))
+            .collect();
+        let policies: Vec<&str> = POLICY_ORDER
+            .iter()
+            .copied()
+            .filter(|p| r.policies.iter().any(|c| c.policy == *p))
+            .collect();
+        md.push_str(
+            "## Policies: CD after 5 actions, % of the initial CD (mean ± std over runs)\n\n",
+        );
+        md.push_str(&format!("| setting | {} |\n", policies.join(" | ")));
+        md.push_str(&format!("|---|{}\n", "---|".repeat(policies.len())));
+        for s in &settings {
+            let cells: Vec<String> = policies
+                .iter()
+                .map(|p| {
+                    r.policies
+                        .iter()
+                        .find(|c| c.setting == *s && c.policy == *p)
+                        .map_or("–".into(), |c| {
+                            if c.runs.len() > 1 {
+                                format!("{:.2} ± {:.2}", c.mean, c.std)
+                            } else {
+                                format!("{:.2}", c.mean)
+                            }
+                        })
+                })
+                .collect();
+            md.push_str(&format!(
+                "| {} | {} |\n",
+                s.to_uppercase(),
+                cells.join(" | ")
+            ));
+        }
+        let runs = r.policies.iter().map(|c| c.runs.len()).max().unwrap_or(0);
+        let objects = r.policies.iter().map(|c| c.objects).max().unwrap_or(0);
+        md.push_str(&format!(
+            "\nUp to {runs} run(s) per cell, {objects} test objects per run. The paper's values are in `../shared/spec/reference-facts.md` §10.\n\n"
+        ));
+    }
+    for (title, table) in [
+        ("Table 1: random actions", &r.random),
+        ("Table 2: greedy oracle", &r.greedy),
+    ] {
+        if table.is_empty() {
+            continue;
+        }
+        md.push_str(&format!(
+            "## {title}: CD after 0..5 actions, % of the initial CD\n\n| setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n"
+        ));
+        for s in SETTINGS {
+            if let Some(v) = table.get(s) {
+                md.push_str(&format!("| {} | {} |\n", s.to_uppercase(), row(v, 2)));
+            }
+        }
+        md.push('\n');
+    }
+    if !r.f1.is_empty() {
+        md.push_str("## Table 3's columns: vision only (no touch), F1 (%)\n\n| setting | F1^τ | F1^2τ |\n|---|---|---|\n");
+        for (s, [a, b]) in &r.f1 {
+            md.push_str(&format!("| {} | {a:.2} | {b:.2} |\n", s.to_uppercase()));
+        }
+        md.push_str("\nτ = the reconstruction config's `f1_threshold` (metres).\n\n");
+    }
+    if !r.autoencoder.is_empty() {
+        md.push_str("## Table 4: autoencoder CD (m²) after 0..5 grasps\n\n| setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n");
+        for (s, v) in &r.autoencoder {
+            md.push_str(&format!(
+                "| {} | {} |\n",
+                s.to_uppercase(),
+                v.iter()
+                    .map(|x| format!("{x:.4e}"))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            ));
+        }
+        md.push('\n');
+    }
+    if let Some(t) = r.touch_test_chamfer {
+        md.push_str(&format!(
+            "## Touch CNN\n\nTest CD of the predicted touch charts: {t:.4e} m².\n\n"
+        ));
+    }
+    if !r.figures.is_empty() {
+        md.push_str("## Figures\n\n");
+        for f in &r.figures {
+            md.push_str(&format!("![{f}]({f})\n\n"));
+        }
+        md.push_str(figures::LEGEND);
+    }
+    md
+}
+
+/// Runs the whole evaluation of `dir`; returns the report folder and the
+/// results.
+pub fn evaluate(dir: &Path, figure_policy: Option<&str>) -> Result<(PathBuf, Results)> {
+    let runs = discover(dir)?;
+    if runs.recon.is_empty() && runs.policies.is_empty() {
+        bail!(
+            "{}: no reconstruction or policy runs found (sub-folders with a report.json)",
+            dir.display()
+        );
+    }
+    let mut r = results(dir, &runs)?;
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    r.figures = figures::write_all(&out, &runs, &r, figure_policy)?;
+    std::fs::write(out.join("results.json"), serde_json::to_string_pretty(&r)?)
+        .with_context(|| format!("cannot write {}", out.join("results.json").display()))?;
+    std::fs::write(out.join("report.md"), markdown(&r))
+        .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
+    Ok((out, r))
+}

@@ -1,0 +1,123 @@
+//! The whole pipeline end to end at toy scale: `tools/quickstart.sh` with
+//! a 6-object recipe and tiny presets, on the tools this test build made;
+//! then the report's files exist and its numbers are finite.
+
+use std::path::Path;
+
+fn write(path: &Path, text: &str) {
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path();
+    let recipe = root.join("toy.toml");
+    write(
+        &recipe,
+        "name = \"toy\"\nseed = 7\n[objects]\ncount = 6\nground_truth_points = 400\n[shards]\nobjects_per_shard = 3\n[splits]\nreconstruction_train = 1\nautoencoder_train = 1\npolicy_train = 1\nvalidation = 1\ntest = 2\n",
+    );
+    let configs = root.join("configs");
+    std::fs::create_dir_all(&configs).unwrap();
+    write(
+        &configs.join("touch_quickstart.toml"),
+        "epochs = 1\nbatch_size = 8\npatience = 1\nchart_points = 100\nground_truth_points = 100\nmax_train_touches = 16\nmax_validation_touches = 8\n",
+    );
+    write(
+        &configs.join("recon_quickstart.toml"),
+        "epochs = 1\nbatch_size = 2\npatience = 1\nmesh_points = 200\nground_truth_points = 200\neval_points = 200\neval_samplings = 1\n[gcn]\nlayers = 2\nhidden = 16\nshared = 0.33\n",
+    );
+    write(
+        &configs.join("ae_quickstart.toml"),
+        "epochs = 1\nbatch_size = 2\npatience = 1\ninput_points = 200\n[gcn]\nlayers = 2\nhidden = 16\nshared = 0.15\n",
+    );
+    write(
+        &configs.join("ddqn_quickstart.toml"),
+        "episodes = 4\nbatch_size = 2\nepsilon_decay = 0.9\nhidden = 8\nmemory = 50\ntarget_every = 2\ncheckpoint_every = 2\n",
+    );
+    write(
+        &configs.join("ddqn_m_quickstart.toml"),
+        "episodes = 2\nbatch_size = 2\nepsilon_decay = 0.9\nhidden = 8\nmemory = 50\ntarget_every = 2\ngcn_layers = 2\n",
+    );
+    write(
+        &configs.join("supervised_quickstart.toml"),
+        "epochs = 2\npatience = 2\nbatch_size = 2\nlayers = 2\nhidden = 8\n",
+    );
+    let bin = Path::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .parent()
+        .unwrap();
+    let out = root.join("run");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/quickstart.sh");
+    let run = std::process::Command::new("bash")
+        .arg(&script)
+        .env("RECIPE", &recipe)
+        .env("OUT", &out)
+        .env("CONFIGS", &configs)
+        .env("BIN", bin)
+        .env("SEEDS", "0 1")
+        .output()
+        .unwrap();
+    let log = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(run.status.success(), "{log}");
+    assert!(log.contains("the report is"), "{log}");
+
+    let report = out.join("report");
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("results.json")).unwrap())
+            .unwrap();
+    println!("{md}");
+    // Every setting's random and greedy rows, the T_G policy row with every
+    // policy, the autoencoder row and the touch CD, all finite.
+    for setting in ["t_p", "t_g", "vt_p", "vt_g"] {
+        for table in ["random", "greedy"] {
+            let row = results[table][setting].as_array().unwrap_or_else(|| {
+                panic!("results.json has no {table} row for {setting}: {results}")
+            });
+            assert_eq!(row.len(), 6);
+            assert!(row.iter().all(|v| v.as_f64().unwrap().is_finite()));
+        }
+    }
+    let cells = results["policies"].as_array().unwrap();
+    for policy in [
+        "Oracle",
+        "Random",
+        "Even",
+        "MFBA",
+        "LEBA",
+        "NN",
+        "DDQN_m",
+        "DDQN_l",
+        "Supervised",
+    ] {
+        let cell = cells
+            .iter()
+            .find(|c| c["setting"] == "t_g" && c["policy"] == policy)
+            .unwrap_or_else(|| panic!("no T_G cell for {policy}"));
+        assert!(cell["mean"].as_f64().unwrap().is_finite(), "{cell}");
+    }
+    let random = cells
+        .iter()
+        .find(|c| c["setting"] == "t_g" && c["policy"] == "Random")
+        .unwrap();
+    assert_eq!(random["runs"].as_array().unwrap().len(), 2, "two seeds");
+    assert!(results["autoencoder"]["t_g"].as_array().unwrap().len() == 6);
+    assert!(results["touch_test_chamfer"].as_f64().unwrap().is_finite());
+    for f in results["figures"].as_array().unwrap() {
+        let path = report.join(f.as_str().unwrap());
+        assert!(
+            std::fs::metadata(&path).unwrap().len() > 1000,
+            "{}",
+            path.display()
+        );
+    }
+    assert!(
+        results["figures"].as_array().unwrap().len() >= 6,
+        "Figure 1, four Figure 3 panels and Figure 4"
+    );
+    assert!(md.contains("| T_G |"), "{md}");
+}

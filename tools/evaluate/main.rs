@@ -1,0 +1,42 @@
+//! `evaluate --run DIR`: the paper's tables and figures for a folder of
+//! trained runs and a dataset (see `activetouch_evaluation`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(
+    name = "evaluate",
+    version,
+    about = "The paper's tables and figures (report.md, results.json, PNGs) for a folder of trained runs and a dataset"
+)]
+struct Cli {
+    /// The folder holding the dataset and the runs (as `quickstart.sh` makes).
+    #[arg(long)]
+    run: PathBuf,
+    /// The policy whose shapes Figure 4 shows [default: DDQN_l, else Oracle].
+    #[arg(long)]
+    figure_policy: Option<String>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref()) {
+        Ok((out, results)) => {
+            eprintln!(
+                "evaluate: {} policy cells, {} settings, {} figures",
+                results.policies.len(),
+                results.random.len(),
+                results.figures.len()
+            );
+            println!("{}", out.join("report.md").display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("evaluate: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

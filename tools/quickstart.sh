@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# The whole pipeline on one recipe, every stage and trainer, then the
+# evaluation report:
+#
+#   tools/quickstart.sh                      # datasets/quickstart.toml → output/quickstart_run/
+#
+# Environment (all optional): RECIPE (the dataset recipe), OUT (the run
+# folder), CONFIGS (a folder with touch/recon/ae/ddqn/ddqn_m/supervised
+# *_quickstart.toml presets), BIN (a folder of built tools; default: build
+# them with cargo --release), FULL_SETTINGS (settings that get every
+# policy; the others get the untrained baselines), SEEDS (seeds of the
+# random and even baselines).
+#
+# Resumable: a stage whose output is already there is skipped, so an
+# interrupted run continues where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RECIPE=${RECIPE:-datasets/quickstart.toml}
+OUT=${OUT:-output/quickstart_run}
+CONFIGS=${CONFIGS:-assets/configs}
+FULL_SETTINGS=${FULL_SETTINGS:-t_g}
+SEEDS=${SEEDS:-0 1 2}
+SETTINGS="t_p t_g vt_p vt_g"
+# (wgpu, which the generator tries for rendering, wants a runtime dir.)
+export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}
+if [ -z "${BIN:-}" ]; then
+    echo "== building the tools (cargo build --release)"
+    cargo build --release --bins
+    BIN=target/release
+fi
+DATA="$OUT/dataset"
+START=$(date +%s)
+step() { echo; echo "== [$(( $(date +%s) - START )) s] $*"; }
+done_run() { [ -f "$1/report.json" ]; }
+mkdir -p "$OUT"
+
+step "gen-dataset: objects, ground truth, vision images, grasp/touch tables ($RECIPE)"
+"$BIN/gen-dataset" --recipe "$RECIPE" --out "$DATA"
+
+step "train-touch: the touch CNN"
+done_run "$OUT/touch" || "$BIN/train-touch" --config "$CONFIGS/touch_quickstart.toml" \
+    --dataset "$DATA" --out "$OUT/touch"
+
+step "gen-dataset touch-charts: the touch CNN's chart of every touch"
+"$BIN/gen-dataset" touch-charts "$DATA" --touch-model "$OUT/touch"
+
+for s in $SETTINGS; do
+    step "train-recon $s: the chart-based reconstruction model"
+    done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
+        --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s"
+done
+
+for s in $SETTINGS; do
+    # Every setting's test split (Table 2); the policy-train split too
+    # where the learned policies train (NN reads its greedy sequences).
+    splits=test
+    case " $FULL_SETTINGS " in *" $s "*) splits=test,policy_train ;; esac
+    step "gen-dataset oracle $s: greedy-oracle tables ($splits)"
+    "$BIN/gen-dataset" oracle "$DATA" --recon "$OUT/recon_$s" --splits "$splits"
+done
+
+for s in $FULL_SETTINGS; do
+    step "train-ae $s: the autoencoder of predicted shapes"
+    done_run "$OUT/ae_$s" || "$BIN/train-ae" --config "$CONFIGS/ae_quickstart.toml" \
+        --recon "$OUT/recon_$s" --dataset "$DATA" --out "$OUT/ae_$s"
+done
+
+policy() { # policy SETTING NAME SEED [extra train-policy arguments]
+    local s=$1 p=$2 seed=$3; shift 3
+    local out="$OUT/policy_${p}_${s}_seed${seed}"
+    step "train-policy $p ($s, seed $seed)"
+    done_run "$out" || "$BIN/train-policy" --policy "$p" --recon "$OUT/recon_$s" \
+        --dataset "$DATA" --out "$out" --seed "$seed" "$@"
+}
+for s in $SETTINGS; do
+    for seed in $SEEDS; do
+        policy "$s" random "$seed"
+        policy "$s" even "$seed"
+    done
+    policy "$s" oracle 0
+done
+for s in $FULL_SETTINGS; do
+    policy "$s" mfba 0
+    policy "$s" leba 0
+    policy "$s" nn 0 --ae "$OUT/ae_$s"
+    policy "$s" ddqn_l 0 --ae "$OUT/ae_$s" --config "$CONFIGS/ddqn_quickstart.toml"
+    policy "$s" supervised 0 --ae "$OUT/ae_$s" --config "$CONFIGS/supervised_quickstart.toml"
+    policy "$s" ddqn_m 0 --config "$CONFIGS/ddqn_m_quickstart.toml"
+done
+
+step "evaluate: the paper's tables and figures"
+report=$("$BIN/evaluate" --run "$OUT")
+step "done: the report is $report"
