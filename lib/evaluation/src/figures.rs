@@ -22,6 +22,7 @@ use crate::{Results, Runs, SETTINGS};
 
 /// What the figures show, for the report.
 pub const LEGEND: &str = "Figure 1: mean CD after 0..5 actions as % of the initial CD, random actions (blue) and the greedy oracle (red), one panel per setting. \
+Figure 2: test objects (orange) and their nearest neighbours in the autoencoder's latent space (grey-blue). \
 Figure 3: how often each of the 50 actions was taken on the test split, on the action sphere unrolled by azimuth (x, 0..360°) and polar angle (y, 0..180° from +z); \
 orange tint = the half of the sphere the vision camera sees, blue = the hidden half; brighter = more often; one row per policy in the order of the policy table. \
 Figure 4: test objects (ground truth, left) and the prediction after the policy's 5 actions (right).\n";
@@ -38,6 +39,17 @@ pub fn write_all(
         let name = "figure1_curves.png".to_string();
         curves(&out.join(&name), results)?;
         written.push(name);
+    }
+    // Figure 2 as train-ae drew it (test objects and their nearest
+    // neighbours in latent space).
+    for (setting, (dir, _)) in &runs.autoencoders {
+        let drawn = dir.join("latent_neighbours.png");
+        if drawn.exists() {
+            let name = format!("figure2_neighbours_{setting}.png");
+            std::fs::copy(&drawn, out.join(&name))
+                .with_context(|| format!("cannot copy {}", drawn.display()))?;
+            written.push(name);
+        }
     }
     for setting in SETTINGS {
         let cells: Vec<(&str, &[u64])> = runs
