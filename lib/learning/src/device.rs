@@ -20,12 +20,28 @@ pub fn device(name: &str) -> Result<Device> {
 /// A process-wide lock around "seed the generator, then draw from it".
 static SEEDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// Draws every parameter of a module now: burn initialises parameters
+/// lazily, at their first use.
+struct Materialise;
+
+impl burn::module::ModuleVisitor for Materialise {
+    fn visit_float<const D: usize>(
+        &mut self,
+        param: &burn::module::Param<burn::tensor::Tensor<D>>,
+    ) {
+        let _ = param.val();
+    }
+}
+
 /// Runs `init` (a network's initialisation) right after seeding
-/// `device`'s generator with `seed`, holding a process-wide lock: burn's
-/// generator is global, so two threads that seed and initialise at once
-/// (parallel tests, a grid run in threads) would otherwise mix streams.
-pub fn seeded<T>(device: &Device, seed: u64, init: impl FnOnce() -> T) -> T {
+/// `device`'s generator with `seed`, and draws all its parameters, holding
+/// a process-wide lock: burn's generator is global and its parameters are
+/// initialised lazily, so two threads that initialise at once (parallel
+/// tests, a grid run in threads) would otherwise mix streams.
+pub fn seeded<M: burn::module::Module>(device: &Device, seed: u64, init: impl FnOnce() -> M) -> M {
     let _guard = SEEDING.lock().unwrap_or_else(|e| e.into_inner());
     device.seed(seed);
-    init()
+    let module = init();
+    module.visit(&mut Materialise);
+    module
 }

@@ -356,7 +356,8 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     {
         let dir = folder.path("checkpoint");
         online = load_checkpoint_model(online, &dir.join("model.bpk"), name)?;
-        target = load_weights(network(device), &dir.join("target.safetensors"), name)?;
+        let fresh = seeded(device, config.seed, || network(device));
+        target = load_weights(fresh, &dir.join("target.safetensors"), name)?;
         let path = dir.join("optimizer.bin");
         let bytes =
             std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;

@@ -316,7 +316,9 @@ pub fn train_supervised(
             let folder = run.as_ref().expect("resumed from a run").folder;
             let path = folder.path("checkpoint").join(network_file(t));
             load_weights(
-                ImprovementNetwork::new(latent_width, config, device),
+                seeded(device, 0, || {
+                    ImprovementNetwork::new(latent_width, config, device)
+                }),
                 &path,
                 "supervised improvement network",
             )?
