@@ -48,22 +48,26 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         .unwrap();
     let out = root.join("run");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/quickstart.sh");
-    let run = std::process::Command::new("bash")
-        .arg(&script)
-        .env("RECIPE", &recipe)
-        .env("OUT", &out)
-        .env("CONFIGS", &configs)
-        .env("BIN", bin)
-        .env("SEEDS", "0 1")
-        .output()
-        .unwrap();
-    let log = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(run.status.success(), "{log}");
-    assert!(log.contains("the report is"), "{log}");
+    let pipeline = || {
+        let run = std::process::Command::new("bash")
+            .arg(&script)
+            .env("RECIPE", &recipe)
+            .env("OUT", &out)
+            .env("CONFIGS", &configs)
+            .env("BIN", bin)
+            .env("SEEDS", "0 1")
+            .output()
+            .unwrap();
+        let log = format!(
+            "{}\n{}",
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(run.status.success(), "{log}");
+        assert!(log.contains("the report is"), "{log}");
+        log
+    };
+    pipeline();
 
     let report = out.join("report");
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
@@ -120,4 +124,21 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         "Figure 1, four Figure 3 panels and Figure 4"
     );
     assert!(md.contains("| T_G |"), "{md}");
+
+    // A second run finds every stage done: nothing is retrained, and the
+    // report's numbers are the same.
+    let log = pipeline();
+    for trainer in [
+        "train-touch: epoch",
+        "train-recon: epoch",
+        "train-ae: epoch",
+        "fitting",
+    ] {
+        assert!(!log.contains(trainer), "{trainer} ran again:\n{log}");
+    }
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(again["policies"], results["policies"]);
+    assert_eq!(again["greedy"], results["greedy"]);
 }

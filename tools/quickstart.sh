@@ -11,8 +11,9 @@
 # policy; the others get the untrained baselines), SEEDS (seeds of the
 # random and even baselines).
 #
-# Resumable: a stage whose output is already there is skipped, so an
-# interrupted run continues where it stopped.
+# Resumable: a stage whose output is already there is skipped and an
+# interrupted trainer continues from its checkpoint (--resume), so a
+# rerun continues where the last one stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RECIPE=${RECIPE:-datasets/quickstart.toml}
@@ -32,6 +33,8 @@ DATA="$OUT/dataset"
 START=$(date +%s)
 step() { echo; echo "== [$(( $(date +%s) - START )) s] $*"; }
 done_run() { [ -f "$1/report.json" ]; }
+# A run folder without a report was interrupted: continue it.
+resume() { if [ -d "$1" ]; then echo --resume; fi; }
 mkdir -p "$OUT"
 
 step "gen-dataset: objects, ground truth, vision images, grasp/touch tables ($RECIPE)"
@@ -39,7 +42,7 @@ step "gen-dataset: objects, ground truth, vision images, grasp/touch tables ($RE
 
 step "train-touch: the touch CNN"
 done_run "$OUT/touch" || "$BIN/train-touch" --config "$CONFIGS/touch_quickstart.toml" \
-    --dataset "$DATA" --out "$OUT/touch"
+    --dataset "$DATA" --out "$OUT/touch" $(resume "$OUT/touch")
 
 step "gen-dataset touch-charts: the touch CNN's chart of every touch"
 "$BIN/gen-dataset" touch-charts "$DATA" --touch-model "$OUT/touch"
@@ -47,7 +50,7 @@ step "gen-dataset touch-charts: the touch CNN's chart of every touch"
 for s in $SETTINGS; do
     step "train-recon $s: the chart-based reconstruction model"
     done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
-        --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s"
+        --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s" $(resume "$OUT/recon_$s")
 done
 
 for s in $SETTINGS; do
@@ -62,7 +65,7 @@ done
 for s in $FULL_SETTINGS; do
     step "train-ae $s: the autoencoder of predicted shapes"
     done_run "$OUT/ae_$s" || "$BIN/train-ae" --config "$CONFIGS/ae_quickstart.toml" \
-        --recon "$OUT/recon_$s" --dataset "$DATA" --out "$OUT/ae_$s"
+        --recon "$OUT/recon_$s" --dataset "$DATA" --out "$OUT/ae_$s" $(resume "$OUT/ae_$s")
 done
 
 policy() { # policy SETTING NAME SEED [extra train-policy arguments]
@@ -70,7 +73,7 @@ policy() { # policy SETTING NAME SEED [extra train-policy arguments]
     local out="$OUT/policy_${p}_${s}_seed${seed}"
     step "train-policy $p ($s, seed $seed)"
     done_run "$out" || "$BIN/train-policy" --policy "$p" --recon "$OUT/recon_$s" \
-        --dataset "$DATA" --out "$out" --seed "$seed" "$@"
+        --dataset "$DATA" --out "$out" --seed "$seed" $(resume "$out") "$@"
 }
 for s in $SETTINGS; do
     for seed in $SEEDS; do

@@ -770,16 +770,7 @@ mod tests {
     /// to take it first.
     #[test]
     fn ddqn_learns_the_always_best_action() {
-        struct Toy;
-        impl ChamferSource for Toy {
-            fn chamfer(&mut self, _object: u64, actions: &[usize]) -> Result<f64> {
-                Ok(1.0
-                    - actions
-                        .iter()
-                        .map(|&a| if a == 17 { 0.5 } else { 0.01 })
-                        .sum::<f64>())
-            }
-        }
+        use crate::toys::AlwaysBest as Toy;
         let config = DdqnConfig {
             episodes: 800,
             epsilon_decay: 0.995,
@@ -816,17 +807,8 @@ mod tests {
     /// action 17 first.
     #[test]
     fn ddqn_m_learns_the_always_best_action() {
+        use crate::toys::AlwaysBest as Toy;
         use activetouch_learning::recon::sphere::ChartSphere;
-        struct Toy;
-        impl ChamferSource for Toy {
-            fn chamfer(&mut self, _object: u64, actions: &[usize]) -> Result<f64> {
-                Ok(1.0
-                    - actions
-                        .iter()
-                        .map(|&a| if a == 17 { 0.5 } else { 0.01 })
-                        .sum::<f64>())
-            }
-        }
         let graph = MeshGraph::new(&ChartSphere::with(6, 0.25), 1);
         let vertices: Vec<f32> = graph.initial.iter().flatten().copied().collect();
         let config = DdqnConfig {
@@ -868,16 +850,7 @@ mod tests {
     /// ends with the same weights as an uninterrupted run of 60.
     #[test]
     fn a_resumed_run_equals_an_uninterrupted_one() {
-        struct Toy;
-        impl ChamferSource for Toy {
-            fn chamfer(&mut self, o: u64, actions: &[usize]) -> Result<f64> {
-                Ok(1.0
-                    - actions
-                        .iter()
-                        .map(|&a| ((a as u64 * 7 + o) % 11) as f64 * 0.01)
-                        .sum::<f64>())
-            }
-        }
+        use crate::toys::Scattered as Toy;
         let config = DdqnConfig {
             episodes: 60,
             epsilon_decay: 0.99,

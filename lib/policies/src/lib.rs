@@ -10,3 +10,5 @@ pub mod evaluate;
 pub mod fit;
 pub mod policy;
 pub mod supervised;
+#[cfg(test)]
+mod toys;

@@ -449,16 +449,7 @@ mod tests {
     /// takes it first.
     #[test]
     fn the_supervised_policy_learns_the_best_action() {
-        struct Toy;
-        impl ChamferSource for Toy {
-            fn chamfer(&mut self, _o: u64, actions: &[usize]) -> Result<f64> {
-                Ok(1.0
-                    - actions
-                        .iter()
-                        .map(|&a| if a == 17 { 0.5 } else { 0.01 })
-                        .sum::<f64>())
-            }
-        }
+        use crate::toys::AlwaysBest as Toy;
         let config = SupervisedConfig {
             epochs: 300,
             patience: 300,
@@ -489,17 +480,8 @@ mod tests {
     /// same five networks as an uninterrupted run.
     #[test]
     fn a_resumed_run_equals_an_uninterrupted_one() {
+        use crate::toys::Scattered as Toy;
         use activetouch_learning::run::RunFolder;
-        struct Toy;
-        impl ChamferSource for Toy {
-            fn chamfer(&mut self, o: u64, actions: &[usize]) -> Result<f64> {
-                Ok(1.0
-                    - actions
-                        .iter()
-                        .map(|&a| ((a as u64 * 7 + o) % 11) as f64 * 0.01)
-                        .sum::<f64>())
-            }
-        }
         let config = SupervisedConfig {
             epochs: 20,
             patience: 5,
