@@ -204,8 +204,7 @@ fn shapes(
     let device = Device::flex();
     let (config, model) = load_run(recon, &device)?;
     let graph = setting_graph(config.setting);
-    let mut setup = VisionSetup::default();
-    setup.pose.translation.vector *= 0.7 / activetouch_rendering::vision::CAMERA_DISTANCE;
+    let setup = activetouch_dataset::figures::whole_object_view();
     let mut images = Vec::new();
     for episode in policy.episodes.iter().take(4) {
         let object = load_object(dataset, episode.object, config.setting)?;

@@ -248,6 +248,25 @@ pub fn load_checkpoint_model<M: ModuleSnapshot>(model: M, path: &Path, what: &st
     load_with(model, BurnpackStore::from_file(path), path, what)
 }
 
+/// Saves an optimizer's state (Adam's moments, by parameter id) at `path`.
+pub fn save_optimizer(optimizer: &burn::optim::ModuleOptimizer, path: &Path) -> Result<()> {
+    let bytes = optimizer
+        .into_bytes()
+        .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
+    std::fs::write(path, &bytes[..]).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Loads into `optimizer` the state [`save_optimizer`] wrote at `path`.
+pub fn load_optimizer(
+    optimizer: burn::optim::ModuleOptimizer,
+    path: &Path,
+) -> Result<burn::optim::ModuleOptimizer> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    optimizer
+        .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+        .map_err(|e| anyhow::anyhow!("{}: bad optimizer state: {e:?}", path.display()))
+}
+
 /// Grid search (appendix): one run folder per combination under `out`
 /// (named by `name`), each trained by `train`, which returns the run's
 /// best validation loss; writes `out/grid.tsv` (best first) and links
@@ -328,12 +347,7 @@ where
         Some(s) => {
             let checkpoint = run.path("checkpoint");
             model = load_checkpoint_model(model, &checkpoint.join("model.bpk"), &settings.what)?;
-            let path = checkpoint.join("optimizer.bin");
-            let bytes =
-                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-            optimizer = optimizer
-                .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-                .map_err(|e| anyhow::anyhow!("{}: bad optimizer state: {e:?}", path.display()))?;
+            optimizer = load_optimizer(optimizer, &checkpoint.join("optimizer.bin"))?;
             progress(&format!(
                 "resuming after epoch {} (best validation {:.4e})",
                 s.epochs_done, s.best_validation_loss
@@ -392,13 +406,9 @@ where
             seconds: start.elapsed().as_secs_f64(),
             examples_per_second: n as f64 / train_seconds,
         };
-        let bytes = optimizer
-            .into_bytes()
-            .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
         run.checkpoint(&state, |dir| {
             save_checkpoint_model(&model, &dir.join("model.bpk"))?;
-            std::fs::write(dir.join("optimizer.bin"), &bytes[..])
-                .with_context(|| format!("cannot write {}", dir.join("optimizer.bin").display()))
+            save_optimizer(&optimizer, &dir.join("optimizer.bin"))
         })?;
         run.log(&metrics)?;
         crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;

@@ -21,7 +21,8 @@ use activetouch_learning::burn::tensor::{Device, Int, Tensor, TensorData};
 use activetouch_learning::device::seeded;
 use activetouch_learning::mlp::{forward_mlp, mlp};
 use activetouch_learning::run::{
-    RunFolder, TrainState, load_checkpoint_model, load_weights, save_checkpoint_model, save_weights,
+    RunFolder, TrainState, load_checkpoint_model, load_optimizer, load_weights,
+    save_checkpoint_model, save_optimizer, save_weights,
 };
 use anyhow::{Context, Result, bail};
 use rand::RngExt;
@@ -230,7 +231,7 @@ pub struct Transition {
 /// Double-Q targets: for each transition, r + γ·(1 − done)·Q_target(s′, a*)
 /// with a* the unused action of the highest online value at s′.
 pub fn double_q_targets(
-    transitions: &[Transition],
+    transitions: &[&Transition],
     online_next: &[f32],
     target_next: &[f32],
     discount: f64,
@@ -358,12 +359,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         online = load_checkpoint_model(online, &dir.join("model.bpk"), name)?;
         let fresh = seeded(device, config.seed, || network(device));
         target = load_weights(fresh, &dir.join("target.safetensors"), name)?;
-        let path = dir.join("optimizer.bin");
-        let bytes =
-            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        optimizer = optimizer
-            .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-            .map_err(|e| anyhow::anyhow!("{}: bad optimizer state: {e:?}", path.display()))?;
+        optimizer = load_optimizer(optimizer, &dir.join("optimizer.bin"))?;
         let progress: DdqnProgress = read_json(&dir.join("ddqn.json"))?;
         (memory, returns) = read_memory(&dir.join("memory.safetensors"))?;
         (epsilon, updates) = (progress.epsilon, progress.updates);
@@ -383,13 +379,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         let mut current = initial;
         let mut total = 0.0;
         for step in 0..BUDGET {
-            let latents: Vec<f32> = state
-                .latent
-                .iter()
-                .chain(state.initial_latent.iter())
-                .flatten()
-                .copied()
-                .collect();
+            let latents = state_vector(&state);
             let mask = state.taken_mask();
             let unused = state.unused();
             let action = if r.random_range(0.0..1.0) < epsilon {
@@ -415,13 +405,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             if !done {
                 state.latent = Some(features(object, &state.actions)?);
             }
-            let next_latents: Vec<f32> = state
-                .latent
-                .iter()
-                .chain(state.initial_latent.iter())
-                .flatten()
-                .copied()
-                .collect();
+            let next_latents = state_vector(&state);
             if memory.len() == config.memory {
                 memory.pop_front();
             }
@@ -436,16 +420,15 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             });
             epsilon = (epsilon * config.epsilon_decay).max(config.epsilon_min);
             if memory.len() >= config.batch_size {
-                let picks: Vec<&Transition> = (0..config.batch_size)
+                let batch: Vec<&Transition> = (0..config.batch_size)
                     .map(|_| &memory[r.random_range(0..memory.len())])
                     .collect();
-                let owned: Vec<Transition> = picks.iter().map(|t| (*t).clone()).collect();
                 let nm = mask_tensor(
-                    &owned.iter().map(|t| &t.next_mask).collect::<Vec<_>>(),
+                    &batch.iter().map(|t| &t.next_mask).collect::<Vec<_>>(),
                     device,
                 );
                 let next_states: Vec<&[f32]> =
-                    owned.iter().map(|t| t.next_latents.as_slice()).collect();
+                    batch.iter().map(|t| t.next_latents.as_slice()).collect();
                 let online_next: Vec<f32> = online
                     .valid()
                     .values(nm.clone(), &next_states)
@@ -457,11 +440,11 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                     .into_data()
                     .try_to_vec::<f32>()
                     .expect("f32");
-                let y = double_q_targets(&owned, &online_next, &target_next, config.discount);
-                let m = mask_tensor(&owned.iter().map(|t| &t.mask).collect::<Vec<_>>(), &ad);
-                let states: Vec<&[f32]> = owned.iter().map(|t| t.latents.as_slice()).collect();
-                let b = owned.len();
-                let actions: Vec<i64> = owned.iter().map(|t| t.action as i64).collect();
+                let y = double_q_targets(&batch, &online_next, &target_next, config.discount);
+                let m = mask_tensor(&batch.iter().map(|t| &t.mask).collect::<Vec<_>>(), &ad);
+                let states: Vec<&[f32]> = batch.iter().map(|t| t.latents.as_slice()).collect();
+                let b = batch.len();
+                let actions: Vec<i64> = batch.iter().map(|t| t.action as i64).collect();
                 let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [b, 1]), &ad);
                 let q = online.values(m, &states).gather(1, idx);
                 let y = Tensor::<2>::from_data(TensorData::new(y, [b, 1]), &ad);
@@ -484,13 +467,10 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                     best_epoch: episode,
                     epochs_since_best: 0,
                 };
-                let bytes = optimizer
-                    .into_bytes()
-                    .map_err(|e| anyhow::anyhow!("cannot serialise the optimizer: {e:?}"))?;
                 run.folder.checkpoint(&state, |dir| {
                     save_checkpoint_model(&online, &dir.join("model.bpk"))?;
                     save_weights(&target, &dir.join("target.safetensors"))?;
-                    write_file(&dir.join("optimizer.bin"), &bytes[..])?;
+                    save_optimizer(&optimizer, &dir.join("optimizer.bin"))?;
                     write_file(
                         &dir.join("ddqn.json"),
                         serde_json::to_string_pretty(&DdqnProgress { epsilon, updates })?
@@ -731,7 +711,7 @@ mod tests {
         target[5] = 0.4;
         target[9] = 7.0;
         let t = [transition(0.5, false, &[3]), transition(-0.2, true, &[])];
-        let y = double_q_targets(&t, &online, &target, 0.9);
+        let y = double_q_targets(&[&t[0], &t[1]], &online, &target, 0.9);
         assert!((y[0] - 0.86).abs() < 1e-6, "{}", y[0]);
         assert_eq!(y[1], -0.2);
     }

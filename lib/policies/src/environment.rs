@@ -126,6 +126,8 @@ pub struct ReconEnvironment {
     device: Device,
     objects: HashMap<u64, ObjectData>,
     cache: HashMap<(u64, Vec<usize>), f64>,
+    /// Each object's prediction with no action, for [`Self::prediction`].
+    initial_predictions: HashMap<u64, (Vec<f32>, Vec<i64>)>,
     /// Reconstructions computed (cache misses) and answered from the cache.
     pub computed: u64,
     pub cached: u64,
@@ -143,6 +145,7 @@ impl ReconEnvironment {
             device,
             objects: HashMap::new(),
             cache: HashMap::new(),
+            initial_predictions: HashMap::new(),
             computed: 0,
             cached: 0,
         })
@@ -213,6 +216,15 @@ impl ReconEnvironment {
     /// The prediction of `object` after `actions`: vertices [V·3] (object
     /// frame) and the slot classes [K] (DDQN_m's state).
     pub fn prediction(&mut self, object: u64, actions: &[usize]) -> Result<(Vec<f32>, Vec<i64>)> {
+        // Every DDQN_m episode starts from an object's initial
+        // prediction: those are kept (one mesh per object; longer paths
+        // are too many to keep at the appendix's 500k episodes).
+        if actions.is_empty()
+            && let Some(p) = self.initial_predictions.get(&object)
+        {
+            self.cached += 1;
+            return Ok(p.clone());
+        }
         let data = self.take_object(object)?;
         let instance = Instance {
             object: 0,
@@ -228,6 +240,11 @@ impl ReconEnvironment {
         );
         let classes = slot_classes(&self.graph, &data, actions);
         self.objects.insert(object, data);
+        self.computed += 1;
+        if actions.is_empty() {
+            self.initial_predictions
+                .insert(object, (vertices.clone(), classes.clone()));
+        }
         Ok((vertices, classes))
     }
 

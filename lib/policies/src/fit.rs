@@ -360,11 +360,8 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         }
         _ => unreachable!("checked above"),
     };
-    let stateful = job.policy != "random"
-        && job.policy != "even"
-        && job.policy != "oracle"
-        && job.policy != "mfba"
-        && job.policy != "leba";
+    // Policies whose choices read the state's latent or mesh.
+    let stateful = needs_ae || job.policy == "ddqn_m";
     let mut play = |policy: &mut dyn Policy, objects: &[u64]| {
         let f: Option<&mut LatentFn> = if stateful { Some(&mut features) } else { None };
         evaluate_policy(policy, &mut env, objects, f)
