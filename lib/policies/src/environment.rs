@@ -19,6 +19,7 @@ use activetouch_learning::recon::train::{
 };
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::policy::{BUDGET, Policy, State};
@@ -195,15 +196,13 @@ impl ChamferSource for ReconEnvironment {
                 &instances,
                 &self.device,
             );
-            for (set, mesh) in missing.iter().zip(meshes) {
-                let (o, sorted) = key(object, set);
-                let cd = mesh_chamfer(
-                    &mesh,
-                    &data.ground_truth,
-                    &self.config,
-                    object_chamfer_seed(&self.config, o),
-                );
-                self.cache.insert((o, sorted), cd);
+            let seed = object_chamfer_seed(&self.config, object);
+            let cds: Vec<f64> = meshes
+                .par_iter()
+                .map(|mesh| mesh_chamfer(mesh, &data.ground_truth, &self.config, seed))
+                .collect();
+            for (set, cd) in missing.iter().zip(cds) {
+                self.cache.insert(key(object, set), cd);
                 self.computed += 1;
             }
             self.objects.insert(object, data);

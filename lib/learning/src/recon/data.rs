@@ -238,6 +238,64 @@ pub fn batch_input(
     instances: &[Instance],
     device: &Device,
 ) -> ReconInput {
+    // Each object's image once (the oracle's and the environment's
+    // candidates share one object): the CNNs run per image, and
+    // `image_index` maps instances to their image.
+    let (unique, image_of) = distinct_objects(instances);
+    let mut input =
+        batch_input_sharing_images(graph, setting, objects, instances, &image_of, device);
+    if setting.uses_vision() {
+        input.images = Some(images_of(objects, &unique, device));
+        if unique.len() == instances.len() {
+            input.image_index = None;
+        }
+    }
+    input
+}
+
+/// The distinct objects of `instances` in order of appearance, and each
+/// instance's position in that list.
+pub fn distinct_objects(instances: &[Instance]) -> (Vec<usize>, Vec<i64>) {
+    let mut unique: Vec<usize> = Vec::new();
+    let mut index = Vec::with_capacity(instances.len());
+    for inst in instances {
+        let u = match unique.iter().position(|&o| o == inst.object) {
+            Some(u) => u,
+            None => {
+                unique.push(inst.object);
+                unique.len() - 1
+            }
+        };
+        index.push(u as i64);
+    }
+    (unique, index)
+}
+
+/// The vision images of `objects[o]` for `o` in `which`: [U, 3, H, W].
+pub fn images_of(objects: &[ObjectData], which: &[usize], device: &Device) -> Tensor<4> {
+    let mut images = Vec::with_capacity(which.len() * 3 * IMAGE * IMAGE);
+    for &o in which {
+        images.extend_from_slice(objects[o].image.as_ref().expect("vision data loaded"));
+    }
+    Tensor::<4>::from_data(
+        TensorData::new(images, [which.len(), 3, IMAGE, IMAGE]),
+        device,
+    )
+}
+
+/// The inputs of `instances` without their images, for a model run with
+/// image maps computed elsewhere ([`ReconModel::forward_with_maps`]):
+/// with vision, instance i shows image `image_of[i]` of those maps.
+///
+/// [`ReconModel::forward_with_maps`]: super::model::ReconModel::forward_with_maps
+pub fn batch_input_sharing_images(
+    graph: &MeshGraph,
+    setting: Setting,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    image_of: &[i64],
+    device: &Device,
+) -> ReconInput {
     let b = instances.len();
     let k = graph.slots;
     let mut slot_vertices = vec![0.0f32; b * k * SLOT_VERTICES * 3];
@@ -260,34 +318,11 @@ pub fn batch_input(
         .iter()
         .map(|s| s.iter().map(|&c| c != MASK_EMPTY).collect())
         .collect();
-    let mut image_index = None;
-    let (images, cameras) = if setting.uses_vision() {
-        let mut images = Vec::with_capacity(b * 3 * IMAGE * IMAGE);
+    let (image_index, cameras) = if setting.uses_vision() {
+        assert_eq!(image_of.len(), b, "one image per instance");
         let mut rotation = Vec::with_capacity(b * 9);
         let mut translation = Vec::with_capacity(b * 3);
         let mut tan_half_fov = 0.0;
-        // Each object's image once (the oracle's and the environment's
-        // candidates share one object): the CNN runs per image, and
-        // `image_index` maps instances to their image.
-        let mut unique: Vec<usize> = Vec::new();
-        let mut index = Vec::with_capacity(b);
-        for inst in instances {
-            let u = match unique.iter().position(|&o| o == inst.object) {
-                Some(u) => u,
-                None => {
-                    unique.push(inst.object);
-                    unique.len() - 1
-                }
-            };
-            index.push(u as i64);
-        }
-        for &o in &unique {
-            images.extend_from_slice(objects[o].image.as_ref().expect("vision data loaded"));
-        }
-        let image_count = unique.len();
-        image_index = (image_count < b).then(|| {
-            Tensor::<1, burn::tensor::Int>::from_data(TensorData::new(index, [b]), device)
-        });
         for inst in instances {
             let o = &objects[inst.object];
             let c = o.camera.as_ref().expect("vision data loaded");
@@ -296,10 +331,7 @@ pub fn batch_input(
             tan_half_fov = c.tan_half_fov;
         }
         (
-            Some(Tensor::<4>::from_data(
-                TensorData::new(images, [image_count, 3, IMAGE, IMAGE]),
-                device,
-            )),
+            Some(image_of.to_vec()),
             Some(VisionCameras {
                 rotation: Tensor::<3>::from_data(TensorData::new(rotation, [b, 3, 3]), device),
                 translation: Tensor::<2>::from_data(TensorData::new(translation, [b, 3]), device),
@@ -316,7 +348,7 @@ pub fn batch_input(
         ),
         classes: mask_classes(graph, &slot_classes, device),
         filled,
-        images,
+        images: None,
         image_index,
         cameras,
     }

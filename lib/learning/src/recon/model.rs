@@ -100,23 +100,19 @@ pub struct ReconInput {
     /// [U, 3, H, W]: the images, one per instance or, with `image_index`,
     /// one per distinct object.
     pub images: Option<Tensor<4>>,
-    /// [B]: instance → its image in `images`, when instances share them.
-    pub image_index: Option<Tensor<1, Int>>,
+    /// [B]: instance → its image in `images` (or in the image maps given
+    /// to [`ReconModel::forward_with_maps`]), when instances share them.
+    pub image_index: Option<Vec<i64>>,
     pub cameras: Option<VisionCameras>,
 }
 
-impl ReconInput {
-    /// A CNN's feature maps of the images, one per instance.
-    fn maps(&self, cnn: &ImageCnn, images: &Tensor<4>) -> Vec<Tensor<4>> {
-        let maps = cnn.forward(images.clone());
-        match &self.image_index {
-            Some(index) => maps
-                .into_iter()
-                .map(|m| m.select(0, index.clone()))
-                .collect(),
-            None => maps,
-        }
-    }
+/// The two image CNNs' feature maps of a set of images (a V&T model's
+/// vision input), computed once and shared by every instance that shows
+/// one of those images (see [`ReconInput::image_index`]).
+#[derive(Clone, Debug)]
+pub struct ImageMaps {
+    first: Vec<Tensor<4>>,
+    second: Vec<Tensor<4>>,
 }
 
 #[derive(Module, Debug)]
@@ -143,9 +139,37 @@ impl ReconModel {
         }
     }
 
+    /// The image CNNs' maps of `images` [U, 3, H, W]; `None` for a
+    /// touch-only model.
+    pub fn image_maps(&self, images: Tensor<4>) -> Option<ImageMaps> {
+        match (&self.first_cnn, &self.second_cnn) {
+            (Some(first), Some(second)) => Some(ImageMaps {
+                first: first.forward(images.clone()),
+                second: second.forward(images),
+            }),
+            _ => None,
+        }
+    }
+
     /// Predicted vertices [B, V, 3] (object frame, metres): the vision
     /// charts deformed, then the slots as given.
     pub fn forward(&self, graph: &MeshGraph, input: &ReconInput) -> Tensor<3> {
+        let maps = input
+            .images
+            .as_ref()
+            .and_then(|images| self.image_maps(images.clone()));
+        self.forward_with_maps(graph, input, maps.as_ref())
+    }
+
+    /// [`forward`](Self::forward) with the image maps already computed
+    /// (`input.images` is then not read; `input.image_index` maps
+    /// instances to the maps' images).
+    pub fn forward_with_maps(
+        &self,
+        graph: &MeshGraph,
+        input: &ReconInput,
+        maps: Option<&ImageMaps>,
+    ) -> Tensor<3> {
         let device = input.slot_vertices.device();
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
@@ -158,34 +182,28 @@ impl ReconModel {
             m[..vv].fill(1.0);
             Tensor::<3>::from_data(TensorData::new(m, [1, graph.vertices(), 1]), &device)
         };
-        match (
-            &self.first_cnn,
-            &self.second_cnn,
-            &input.images,
-            &input.cameras,
-        ) {
-            (Some(cnn1), Some(cnn2), Some(images), Some(cameras)) => {
+        match (maps, &input.cameras, self.first_cnn.is_some()) {
+            (Some(image_maps), Some(cameras), true) => {
                 let vision_graph = BatchGraph::new(graph, &input.filled, true, &device);
-                let maps = input.maps(cnn1, images);
+                let index = input.image_index.as_deref();
                 let features = Tensor::cat(
                     vec![
-                        vision::pool(&maps, vision_vertices.clone(), cameras),
+                        vision::pool(&image_maps.first, index, vision_vertices.clone(), cameras),
                         vision_vertices.clone(),
                     ],
                     2,
                 );
                 vision_vertices = vision_vertices + self.first.forward(features, &vision_graph);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
-                let maps = input.maps(cnn2, images);
                 for _ in 0..2 {
-                    let features = vision::pool(&maps, x.clone(), cameras)
+                    let features = vision::pool(&image_maps.second, index, x.clone(), cameras)
                         + self.positional.forward(x.clone())
                         + self.mask.forward(input.classes.clone());
                     x = x + self.second.forward(features, &full) * movable.clone();
                 }
                 x
             }
-            (None, None, _, _) => {
+            (_, _, false) => {
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for step in 0..3 {
                     let features = self.positional.forward(x.clone())

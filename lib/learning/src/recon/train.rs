@@ -24,11 +24,13 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::RngExt;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::data::{
-    Instance, ObjectData, batch_input, load_objects, random_actions, shuffled_batches,
-    slot_classes, surface_faces, validation_batches,
+    Instance, ObjectData, batch_input, batch_input_sharing_images, distinct_objects, images_of,
+    load_objects, random_actions, shuffled_batches, slot_classes, surface_faces,
+    validation_batches,
 };
 use super::graph::MeshGraph;
 use super::layers::{GcnGrid, GcnShape};
@@ -328,7 +330,14 @@ pub fn predict_meshes(
     meshes_of(graph, objects, instances, &values)
 }
 
+/// Instances per forward pass at inference. A batch is cut into chunks of
+/// this size that run in parallel (burn's CPU kernels of this model's
+/// sizes mostly run on one thread); the size is fixed, so predictions do
+/// not depend on the thread count.
+pub const INFERENCE_CHUNK: usize = 10;
+
 /// The predicted vertices of `instances`: [B·V·3] (object frame, metres).
+/// With vision, the image CNNs run once per distinct object.
 pub fn predict_vertices(
     model: &ReconModel,
     graph: &MeshGraph,
@@ -337,12 +346,26 @@ pub fn predict_vertices(
     instances: &[Instance],
     device: &Device,
 ) -> Vec<f32> {
-    let input = batch_input(graph, setting, objects, instances, device);
-    model
-        .forward(graph, &input)
-        .into_data()
-        .try_to_vec::<f32>()
-        .expect("f32 vertices")
+    let (unique, image_of) = distinct_objects(instances);
+    let maps = if setting.uses_vision() {
+        model.image_maps(images_of(objects, &unique, device))
+    } else {
+        None
+    };
+    let chunks: Vec<Vec<f32>> = instances
+        .par_chunks(INFERENCE_CHUNK)
+        .zip(image_of.par_chunks(INFERENCE_CHUNK))
+        .map(|(chunk, image_of)| {
+            let input =
+                batch_input_sharing_images(graph, setting, objects, chunk, image_of, device);
+            model
+                .forward_with_maps(graph, &input, maps.as_ref())
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 vertices")
+        })
+        .collect();
+    chunks.concat()
 }
 
 /// The meshes (vision charts + touch charts) of predicted vertices.
@@ -607,4 +630,106 @@ pub fn train_until(
         serde_json::to_string_pretty(&report)?,
     )?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recon::data::{CameraPose, SlotChart};
+    use crate::recon::layers::{MASK_NO_TOUCH, MASK_TOUCH};
+    use crate::recon::vision::IMAGE;
+
+    /// An object with a random image, a camera 0.6 m away and a random
+    /// chart (touch or no-touch) for every action and finger.
+    fn object(id: u64, setting: Setting) -> ObjectData {
+        let mut r = rng(id);
+        let charts = (0..super::super::data::ACTIONS)
+            .map(|_| {
+                setting
+                    .fingers()
+                    .iter()
+                    .map(|_| SlotChart {
+                        class: if r.random_bool(0.7) {
+                            MASK_TOUCH
+                        } else {
+                            MASK_NO_TOUCH
+                        },
+                        vertices: (0..25)
+                            .map(|_| {
+                                [
+                                    r.random_range(-0.1..0.1),
+                                    r.random_range(-0.1..0.1),
+                                    r.random_range(-0.1..0.1),
+                                ]
+                            })
+                            .collect(),
+                    })
+                    .collect()
+            })
+            .collect();
+        ObjectData {
+            id,
+            ground_truth: vec![[0.0; 3]],
+            image: setting
+                .uses_vision()
+                .then(|| (0..3 * IMAGE * IMAGE).map(|_| r.random::<f32>()).collect()),
+            camera: setting.uses_vision().then(|| CameraPose {
+                rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                translation: [0.0, 0.0, -0.6],
+                tan_half_fov: 0.577,
+            }),
+            charts,
+        }
+    }
+
+    /// Inference in parallel chunks with the image CNNs run once per
+    /// object gives what the model gives each instance alone.
+    #[test]
+    fn chunked_inference_equals_one_instance_at_a_time() {
+        let device = Device::flex();
+        device.seed(11);
+        let gcn = GcnShape {
+            layers: 2,
+            hidden: 16,
+            shared: 0.33,
+        };
+        for setting in [Setting::TG, Setting::VtP] {
+            let graph = setting_graph(setting);
+            let model = ReconModel::new(setting, gcn, &device);
+            let objects = vec![object(1, setting), object(2, setting)];
+            // 23 instances: the objects interleaved, so that chunks of 10
+            // hold both and the last chunk is short.
+            let instances: Vec<Instance> = (0..23)
+                .map(|i| Instance {
+                    object: (i * 7 / 3) % 2,
+                    actions: (0..i % 6).map(|a| (3 * a + i) % 50).collect(),
+                })
+                .collect();
+            let together = predict_vertices(&model, &graph, setting, &objects, &instances, &device);
+            let alone: Vec<f32> = instances
+                .iter()
+                .flat_map(|inst| {
+                    let input = batch_input(
+                        &graph,
+                        setting,
+                        &objects,
+                        std::slice::from_ref(inst),
+                        &device,
+                    );
+                    model
+                        .forward(&graph, &input)
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .unwrap()
+                })
+                .collect();
+            assert_eq!(together.len(), alone.len());
+            let worst = together
+                .iter()
+                .zip(&alone)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "{setting:?}: differs by {worst}");
+        }
+    }
 }

@@ -114,23 +114,38 @@ pub fn project(points: Tensor<3>, cameras: &VisionCameras) -> (Tensor<2>, Tensor
     (col, row)
 }
 
-/// Bilinear samples of `map [B, C, H, W]` at image pixels (col, row)
+/// Bilinear samples of `maps [U, C, H, W]` at image pixels (col, row)
 /// [B, N] (rescaled to the map, corners aligned, clamped to its edges) →
-/// [B, N, C]. Differentiable in the map and in the coordinates.
-pub fn bilinear(map: Tensor<4>, col: Tensor<2>, row: Tensor<2>) -> Tensor<3> {
-    let [b, c, h, w] = map.dims();
-    let [_, n] = col.dims();
+/// [B, N, C]; instance b samples map `image_of[b]` (`None`: map b).
+/// Differentiable in the map and in the coordinates.
+pub fn bilinear(
+    map: Tensor<4>,
+    image_of: Option<&[i64]>,
+    col: Tensor<2>,
+    row: Tensor<2>,
+) -> Tensor<3> {
+    let [u, c, h, w] = map.dims();
+    let [b, n] = col.dims();
     let device = map.device();
+    let images: Vec<i64> = match image_of {
+        Some(index) => index.to_vec(),
+        None => (0..b as i64).collect(),
+    };
+    assert_eq!(images.len(), b, "one image per instance");
+    assert!(
+        images.iter().all(|&i| (0..u as i64).contains(&i)),
+        "an image index outside the {u} maps"
+    );
     let sx = (w as f64 - 1.0) / (IMAGE as f64 - 1.0);
     let sy = (h as f64 - 1.0) / (IMAGE as f64 - 1.0);
-    let u = col.mul_scalar(sx).clamp(0.0, w as f64 - 1.0);
-    let v = row.mul_scalar(sy).clamp(0.0, h as f64 - 1.0);
-    let uv: Vec<f32> = u
+    let u_px = col.mul_scalar(sx).clamp(0.0, w as f64 - 1.0);
+    let v_px = row.mul_scalar(sy).clamp(0.0, h as f64 - 1.0);
+    let uv: Vec<f32> = u_px
         .clone()
         .into_data()
         .try_to_vec::<f32>()
         .expect("f32 coordinates");
-    let vv: Vec<f32> = v
+    let vv: Vec<f32> = v_px
         .clone()
         .into_data()
         .try_to_vec::<f32>()
@@ -144,37 +159,46 @@ pub fn bilinear(map: Tensor<4>, col: Tensor<2>, row: Tensor<2>) -> Tensor<3> {
         .iter()
         .map(|y| y.floor().min(h as f32 - 2.0).max(0.0))
         .collect();
-    let corner = |du: usize, dv: usize| -> Tensor<3, Int> {
+    // The maps as rows of C features, one per (image, pixel).
+    let rows: Tensor<2> = map.permute([0, 2, 3, 1]).reshape([u * h * w, c]);
+    let corner = |du: usize, dv: usize| -> Tensor<1, Int> {
         let idx: Vec<i64> = u0
             .iter()
             .zip(&v0)
-            .map(|(&x, &y)| {
-                ((y as usize + dv).min(h - 1) * w + (x as usize + du).min(w - 1)) as i64
+            .enumerate()
+            .map(|(k, (&x, &y))| {
+                let pixel = (y as usize + dv).min(h - 1) * w + (x as usize + du).min(w - 1);
+                images[k / n] * (h * w) as i64 + pixel as i64
             })
             .collect();
-        Tensor::<3, Int>::from_data(TensorData::new(idx, [b, 1, n]), &device).repeat_dim(1, c)
+        Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n]), &device)
     };
-    let fu = u - Tensor::<2>::from_data(TensorData::new(u0.clone(), [b, n]), &device);
-    let fv = v - Tensor::<2>::from_data(TensorData::new(v0.clone(), [b, n]), &device);
-    let flat: Tensor<3> = map.reshape([b, c, h * w]);
-    let sample = |du, dv| flat.clone().gather(2, corner(du, dv));
-    let (fu, fv) = (fu.unsqueeze_dim::<3>(1), fv.unsqueeze_dim::<3>(1));
+    let fu = u_px - Tensor::<2>::from_data(TensorData::new(u0.clone(), [b, n]), &device);
+    let fv = v_px - Tensor::<2>::from_data(TensorData::new(v0.clone(), [b, n]), &device);
+    let sample =
+        |du, dv| -> Tensor<3> { rows.clone().select(0, corner(du, dv)).reshape([b, n, c]) };
+    let (fu, fv) = (fu.unsqueeze_dim::<3>(2), fv.unsqueeze_dim::<3>(2));
     let one_u = fu.clone().neg().add_scalar(1.0);
     let one_v = fv.clone().neg().add_scalar(1.0);
-    let value = sample(0, 0) * (one_u.clone() * one_v.clone())
+    sample(0, 0) * (one_u.clone() * one_v.clone())
         + sample(1, 0) * (fu.clone() * one_v)
         + sample(0, 1) * (one_u * fv.clone())
-        + sample(1, 1) * (fu * fv);
-    value.swap_dims(1, 2)
+        + sample(1, 1) * (fu * fv)
 }
 
 /// Perceptual feature pooling: the 118 features of every vertex
-/// [B, N, 3] → [B, N, 118].
-pub fn pool(maps: &[Tensor<4>], points: Tensor<3>, cameras: &VisionCameras) -> Tensor<3> {
+/// [B, N, 3] → [B, N, 118], instance b reading the maps of image
+/// `image_of[b]` (`None`: image b).
+pub fn pool(
+    maps: &[Tensor<4>],
+    image_of: Option<&[i64]>,
+    points: Tensor<3>,
+    cameras: &VisionCameras,
+) -> Tensor<3> {
     let (col, row) = project(points, cameras);
     let parts = maps
         .iter()
-        .map(|m| bilinear(m.clone(), col.clone(), row.clone()))
+        .map(|m| bilinear(m.clone(), image_of, col.clone(), row.clone()))
         .collect();
     Tensor::cat(parts, 2)
 }
@@ -227,7 +251,7 @@ mod tests {
         let y = -(row - 127.5) / 127.5 * 0.5;
         let mid = (200.5f32 - 127.5) / 127.5 * 0.5;
         let points = Tensor::<3>::from_floats([[[x, y, 0.0], [mid, y, 0.0]]], &device);
-        let got: Vec<f32> = pool(&[map], points, &cameras)
+        let got: Vec<f32> = pool(&[map], None, points, &cameras)
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();
