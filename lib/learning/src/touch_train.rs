@@ -315,7 +315,9 @@ pub fn train_until(
         train_touches: train_keys.len(),
         validation_touches: validation_keys.len(),
     };
-    device.seed(config.seed);
+    // Seeded and drawn in module order (burn draws parameters lazily,
+    // at first use, which would tie them to the forward pass's order).
+    let model = crate::device::seeded(&device, config.seed, || TouchCnn::new(&device));
     let settings = FitSettings {
         learning_rate: config.learning_rate,
         epochs: config.epochs,
@@ -329,7 +331,7 @@ pub fn train_until(
     let (_, state, stopped) = fit(
         &run,
         state,
-        TouchCnn::new(&device),
+        model,
         &settings,
         |epoch| {
             Ok(prefetch(

@@ -412,7 +412,11 @@ pub fn train(
         train_objects.len(),
         validation_objects.len()
     ));
-    device.seed(config.seed);
+    // Seeded and drawn in module order (burn draws parameters lazily,
+    // at first use, which would tie them to the forward pass's order).
+    let model = crate::device::seeded(&device, config.seed, || {
+        Autoencoder::new(config.gcn, &device)
+    });
     let settings = FitSettings {
         learning_rate: config.learning_rate,
         epochs: config.epochs,
@@ -426,7 +430,7 @@ pub fn train(
     let (_, state, _) = fit(
         &run,
         state,
-        Autoencoder::new(config.gcn, &device),
+        model,
         &settings,
         |epoch| {
             Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())

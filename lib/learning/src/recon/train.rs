@@ -545,7 +545,11 @@ pub fn train_until(
         graph.vertices(),
         graph.slots
     ));
-    device.seed(config.seed);
+    // Seeded and drawn in module order (burn draws parameters lazily,
+    // at first use, which would tie them to the forward pass's order).
+    let model = crate::device::seeded(&device, config.seed, || {
+        ReconModel::new(setting, config.gcn, &device)
+    });
     let settings = FitSettings {
         learning_rate: config.learning_rate,
         epochs: config.epochs,
@@ -559,7 +563,7 @@ pub fn train_until(
     let (_, state, stopped) = fit(
         &run,
         state,
-        ReconModel::new(setting, config.gcn, &device),
+        model,
         &settings,
         |epoch| {
             Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())

@@ -159,24 +159,24 @@ pub fn bilinear(
         .iter()
         .map(|y| y.floor().min(h as f32 - 2.0).max(0.0))
         .collect();
-    // The maps as rows of C features, one per (image, pixel).
-    let rows: Tensor<2> = map.permute([0, 2, 3, 1]).reshape([u * h * w, c]);
+    // One flat index per (instance, vertex, channel) into the maps as
+    // they lie in memory, so that sampling and its gradient need no
+    // per-instance copy of the maps (nor a permuted view: gradients stay
+    // contiguous).
+    let flat: Tensor<1> = map.reshape([u * c * h * w]);
     let corner = |du: usize, dv: usize| -> Tensor<1, Int> {
-        let idx: Vec<i64> = u0
-            .iter()
-            .zip(&v0)
-            .enumerate()
-            .map(|(k, (&x, &y))| {
-                let pixel = (y as usize + dv).min(h - 1) * w + (x as usize + du).min(w - 1);
-                images[k / n] * (h * w) as i64 + pixel as i64
-            })
-            .collect();
-        Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n]), &device)
+        let mut idx: Vec<i64> = Vec::with_capacity(b * n * c);
+        for (k, (&x, &y)) in u0.iter().zip(&v0).enumerate() {
+            let pixel = (y as usize + dv).min(h - 1) * w + (x as usize + du).min(w - 1);
+            let first = images[k / n] * (c * h * w) as i64 + pixel as i64;
+            idx.extend((0..c).map(|ch| first + (ch * h * w) as i64));
+        }
+        Tensor::<1, Int>::from_data(TensorData::new(idx, [b * n * c]), &device)
     };
     let fu = u_px - Tensor::<2>::from_data(TensorData::new(u0.clone(), [b, n]), &device);
     let fv = v_px - Tensor::<2>::from_data(TensorData::new(v0.clone(), [b, n]), &device);
     let sample =
-        |du, dv| -> Tensor<3> { rows.clone().select(0, corner(du, dv)).reshape([b, n, c]) };
+        |du, dv| -> Tensor<3> { flat.clone().select(0, corner(du, dv)).reshape([b, n, c]) };
     let (fu, fv) = (fu.unsqueeze_dim::<3>(2), fv.unsqueeze_dim::<3>(2));
     let one_u = fu.clone().neg().add_scalar(1.0);
     let one_v = fv.clone().neg().add_scalar(1.0);
@@ -257,5 +257,99 @@ mod tests {
             .unwrap();
         assert!((got[0] - 40_200.0).abs() < 0.05, "{}", got[0]);
         assert!((got[1] - 40_200.5).abs() < 0.05, "{}", got[1]);
+    }
+}
+
+#[cfg(test)]
+mod gradient_tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    /// The old formulation (maps per instance, gather along pixels) as a
+    /// reference for values and gradients.
+    fn bilinear_gather(map: Tensor<4>, col: Tensor<2>, row: Tensor<2>) -> Tensor<3> {
+        let [b, c, h, w] = map.dims();
+        let [_, n] = col.dims();
+        let device = map.device();
+        let sx = (w as f64 - 1.0) / (IMAGE as f64 - 1.0);
+        let sy = (h as f64 - 1.0) / (IMAGE as f64 - 1.0);
+        let u = col.mul_scalar(sx).clamp(0.0, w as f64 - 1.0);
+        let v = row.mul_scalar(sy).clamp(0.0, h as f64 - 1.0);
+        let uv: Vec<f32> = u.clone().into_data().try_to_vec::<f32>().unwrap();
+        let vv: Vec<f32> = v.clone().into_data().try_to_vec::<f32>().unwrap();
+        let u0: Vec<f32> = uv
+            .iter()
+            .map(|x| x.floor().min(w as f32 - 2.0).max(0.0))
+            .collect();
+        let v0: Vec<f32> = vv
+            .iter()
+            .map(|y| y.floor().min(h as f32 - 2.0).max(0.0))
+            .collect();
+        let corner = |du: usize, dv: usize| -> Tensor<3, Int> {
+            let idx: Vec<i64> = u0
+                .iter()
+                .zip(&v0)
+                .map(|(&x, &y)| {
+                    ((y as usize + dv).min(h - 1) * w + (x as usize + du).min(w - 1)) as i64
+                })
+                .collect();
+            Tensor::<3, Int>::from_data(TensorData::new(idx, [b, 1, n]), &device).repeat_dim(1, c)
+        };
+        let fu = u - Tensor::<2>::from_data(TensorData::new(u0.clone(), [b, n]), &device);
+        let fv = v - Tensor::<2>::from_data(TensorData::new(v0.clone(), [b, n]), &device);
+        let flat: Tensor<3> = map.reshape([b, c, h * w]);
+        let sample = |du, dv| flat.clone().gather(2, corner(du, dv));
+        let (fu, fv) = (fu.unsqueeze_dim::<3>(1), fv.unsqueeze_dim::<3>(1));
+        let one_u = fu.clone().neg().add_scalar(1.0);
+        let one_v = fv.clone().neg().add_scalar(1.0);
+        let value = sample(0, 0) * (one_u.clone() * one_v.clone())
+            + sample(1, 0) * (fu.clone() * one_v)
+            + sample(0, 1) * (one_u * fv.clone())
+            + sample(1, 1) * (fu * fv);
+        value.swap_dims(1, 2)
+    }
+
+    #[test]
+    fn bilinear_values_and_gradients_equal_the_gather_formulation() {
+        let device = Device::flex().autodiff();
+        device.seed(3);
+        let map = Tensor::<4>::random([2, 3, 9, 7], Distribution::Uniform(-1.0, 1.0), &device);
+        let col = Tensor::<2>::random([2, 11], Distribution::Uniform(-5.0, 260.0), &device);
+        let row = Tensor::<2>::random([2, 11], Distribution::Uniform(-5.0, 260.0), &device);
+        let weights = Tensor::<3>::random([2, 11, 3], Distribution::Uniform(-1.0, 1.0), &device);
+        let grads_of = |f: &dyn Fn(Tensor<4>, Tensor<2>, Tensor<2>) -> Tensor<3>| {
+            let m = map.clone().detach().require_grad();
+            let c = col.clone().detach().require_grad();
+            let r = row.clone().detach().require_grad();
+            // The map as a network makes it: not a leaf, and read twice.
+            let inner = m.clone().mul_scalar(2.0).exp();
+            let out = f(inner.clone(), c.clone(), r.clone());
+            let values: Vec<f32> = out.clone().into_data().try_to_vec().unwrap();
+            let grads = ((out * weights.clone()).sum()
+                + inner.powf_scalar(2.0).sum().mul_scalar(0.1))
+            .backward();
+            let g = |t: Vec<f32>| t;
+            (
+                values,
+                g(m.grad(&grads).unwrap().into_data().try_to_vec().unwrap()),
+                g(c.grad(&grads).unwrap().into_data().try_to_vec().unwrap()),
+                g(r.grad(&grads).unwrap().into_data().try_to_vec().unwrap()),
+            )
+        };
+        let new = grads_of(&|m, c, r| bilinear(m, None, c, r));
+        let old = grads_of(&|m, c, r| bilinear_gather(m, c, r));
+        let close = |a: &[f32], b: &[f32], what: &str| {
+            assert_eq!(a.len(), b.len());
+            let worst = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "{what}: differs by {worst}");
+        };
+        close(&new.0, &old.0, "values");
+        close(&new.1, &old.1, "map gradient");
+        close(&new.2, &old.2, "column gradient");
+        close(&new.3, &old.3, "row gradient");
     }
 }
