@@ -6,16 +6,17 @@
 //! every (object, action set) and computes the uncached candidates of a
 //! step in one forward pass.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
 use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::slot_classes;
 use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
-use activetouch_learning::recon::model::{ReconModel, setting_graph};
+use activetouch_learning::recon::model::{ImageMaps, ReconModel, setting_graph};
 use activetouch_learning::recon::train::{
-    ReconConfig, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes, predict_vertices,
+    ReconConfig, load_run, mesh_chamfer, meshes_of, object_chamfer_seed, object_image_maps,
+    predict_object_vertices,
 };
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
@@ -118,6 +119,9 @@ pub fn play_with_latents(
     })
 }
 
+/// Objects whose image maps (V&T, about 6 MB each) the environment keeps.
+const IMAGE_MAPS_KEPT: usize = 8;
+
 /// The environment: a trained reconstruction run over a dataset's shards.
 pub struct ReconEnvironment {
     pub config: ReconConfig,
@@ -129,6 +133,8 @@ pub struct ReconEnvironment {
     cache: HashMap<(u64, Vec<usize>), f64>,
     /// Each object's prediction with no action, for [`Self::prediction`].
     initial_predictions: HashMap<u64, (Vec<f32>, Vec<i64>)>,
+    /// The image maps (V&T) of the objects used last, newest last.
+    image_maps: VecDeque<(u64, ImageMaps)>,
     /// Reconstructions computed (cache misses) and answered from the cache.
     pub computed: u64,
     pub cached: u64,
@@ -147,9 +153,48 @@ impl ReconEnvironment {
             objects: HashMap::new(),
             cache: HashMap::new(),
             initial_predictions: HashMap::new(),
+            image_maps: VecDeque::new(),
             computed: 0,
             cached: 0,
         })
+    }
+
+    /// The predicted vertices of `data` after each of `sets`, its image
+    /// maps (V&T) computed once while it is among the objects used last.
+    fn predict(&mut self, data: &ObjectData, sets: &[Vec<usize>]) -> Vec<f32> {
+        let maps = if self.config.setting.uses_vision() {
+            let at = self.image_maps.iter().position(|(id, _)| *id == data.id);
+            let entry = match at {
+                Some(i) => self.image_maps.remove(i).expect("a cached entry"),
+                None => {
+                    let maps = object_image_maps(
+                        &self.model,
+                        &self.graph,
+                        self.config.setting,
+                        data,
+                        &self.device,
+                    )
+                    .expect("a V&T model has image CNNs");
+                    (data.id, maps)
+                }
+            };
+            if self.image_maps.len() >= IMAGE_MAPS_KEPT {
+                self.image_maps.pop_front();
+            }
+            self.image_maps.push_back(entry);
+            self.image_maps.back().map(|(_, m)| m.clone())
+        } else {
+            None
+        };
+        predict_object_vertices(
+            &self.model,
+            &self.graph,
+            self.config.setting,
+            data,
+            maps.as_ref(),
+            sets,
+            &self.device,
+        )
     }
 
     /// Object `id`, loaded once (taken out of the map while in use).
@@ -181,6 +226,7 @@ impl ChamferSource for ReconEnvironment {
         self.cached += (sets.len() - missing.len()) as u64;
         if !missing.is_empty() {
             let data = self.take_object(object)?;
+            let values = self.predict(&data, &missing);
             let instances: Vec<Instance> = missing
                 .iter()
                 .map(|s| Instance {
@@ -188,13 +234,11 @@ impl ChamferSource for ReconEnvironment {
                     actions: s.clone(),
                 })
                 .collect();
-            let meshes = predict_meshes(
-                &self.model,
+            let meshes = meshes_of(
                 &self.graph,
-                self.config.setting,
                 std::slice::from_ref(&data),
                 &instances,
-                &self.device,
+                &values,
             );
             let seed = object_chamfer_seed(&self.config, object);
             let cds: Vec<f64> = meshes
@@ -225,18 +269,7 @@ impl ReconEnvironment {
             return Ok(p.clone());
         }
         let data = self.take_object(object)?;
-        let instance = Instance {
-            object: 0,
-            actions: actions.to_vec(),
-        };
-        let vertices = predict_vertices(
-            &self.model,
-            &self.graph,
-            self.config.setting,
-            std::slice::from_ref(&data),
-            &[instance],
-            &self.device,
-        );
+        let vertices = self.predict(&data, &[actions.to_vec()]);
         let classes = slot_classes(&self.graph, &data, actions);
         self.objects.insert(object, data);
         self.computed += 1;

@@ -16,8 +16,9 @@ pub const LATENT: usize = 200;
 /// The folding grid: 44 × 46 = 2,024 points.
 pub const GRID: [usize; 2] = [44, 46];
 pub const POINTS: usize = GRID[0] * GRID[1];
-/// Width of the folding MLPs' hidden layers.
-const FOLD_HIDDEN: usize = 512;
+/// Width of the folding MLPs' hidden layers (FoldingNet's; the
+/// autoencoder config's `fold_hidden` default).
+pub const FOLD_HIDDEN: usize = 512;
 
 #[derive(Module, Debug)]
 pub struct Autoencoder {
@@ -28,13 +29,14 @@ pub struct Autoencoder {
 }
 
 impl Autoencoder {
-    pub fn new(gcn: GcnShape, device: &Device) -> Self {
+    /// `fold_hidden`: width of the folding MLPs' hidden layers.
+    pub fn new(gcn: GcnShape, fold_hidden: usize, device: &Device) -> Self {
         let h = gcn.hidden;
         Autoencoder {
             gcn: ZnGcn::new(3, h, gcn, device),
             encoder: mlp(&[h, h, h, h, LATENT], device),
-            first_fold: mlp(&[LATENT + 2, FOLD_HIDDEN, FOLD_HIDDEN, 3], device),
-            second_fold: mlp(&[LATENT + 3, FOLD_HIDDEN, FOLD_HIDDEN, 3], device),
+            first_fold: mlp(&[LATENT + 2, fold_hidden, fold_hidden, 3], device),
+            second_fold: mlp(&[LATENT + 3, fold_hidden, fold_hidden, 3], device),
         }
     }
 
@@ -111,6 +113,7 @@ mod tests {
                 hidden: 32,
                 shared: 0.15,
             },
+            FOLD_HIDDEN,
             &device,
         );
         let v = graph.vertices();
@@ -148,6 +151,7 @@ mod tests {
                 hidden: 32,
                 shared: 0.15,
             },
+            FOLD_HIDDEN,
             &device,
         );
         let mut optimizer = AdamConfig::new().init();

@@ -19,7 +19,7 @@ use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
-use super::model::{Autoencoder, LATENT, POINTS, nearest};
+use super::model::{Autoencoder, FOLD_HIDDEN, LATENT, POINTS, nearest};
 use crate::chamfer::chamfer;
 use crate::device::device;
 use crate::recon::data::{
@@ -47,6 +47,8 @@ pub struct AeConfig {
     pub patience: u64,
     /// Table 7's K, H, C (grid {8, 10, 12, 15} × {300, 350, 400} × {8%, 15%}).
     pub gcn: GcnShape,
+    /// Width of the FoldingNet decoder's hidden layers (FoldingNet: 512).
+    pub fold_hidden: usize,
     /// Points sampled on the input mesh for the loss.
     pub input_points: usize,
     pub max_train_objects: usize,
@@ -73,6 +75,7 @@ impl Default for AeConfig {
                 hidden: 350,
                 shared: 0.15,
             },
+            fold_hidden: FOLD_HIDDEN,
             input_points: POINTS,
             max_train_objects: 0,
             max_validation_objects: 0,
@@ -352,7 +355,7 @@ pub fn evaluate(
 pub fn load_run(run_dir: &Path, device: &Device) -> Result<(AeConfig, Autoencoder)> {
     let config = AeConfig::load(&run_dir.join("config.toml"))?;
     let ae = run::load_weights(
-        Autoencoder::new(config.gcn, device),
+        Autoencoder::new(config.gcn, config.fold_hidden, device),
         &run_dir.join("best.safetensors"),
         "autoencoder",
     )?;
@@ -415,7 +418,7 @@ pub fn train(
     // Seeded and drawn in module order (burn draws parameters lazily,
     // at first use, which would tie them to the forward pass's order).
     let model = crate::device::seeded(&device, config.seed, || {
-        Autoencoder::new(config.gcn, &device)
+        Autoencoder::new(config.gcn, config.fold_hidden, &device)
     });
     let settings = FitSettings {
         learning_rate: config.learning_rate,

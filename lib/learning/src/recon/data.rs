@@ -283,6 +283,25 @@ pub fn images_of(objects: &[ObjectData], which: &[usize], device: &Device) -> Te
     )
 }
 
+/// The vision cameras of `objects[o]` for `o` in `which`: [U].
+pub fn cameras_of(objects: &[ObjectData], which: &[usize], device: &Device) -> VisionCameras {
+    let u = which.len();
+    let mut rotation = Vec::with_capacity(u * 9);
+    let mut translation = Vec::with_capacity(u * 3);
+    let mut tan_half_fov = 0.0;
+    for &o in which {
+        let c = objects[o].camera.as_ref().expect("vision data loaded");
+        rotation.extend_from_slice(&c.rotation);
+        translation.extend_from_slice(&c.translation);
+        tan_half_fov = c.tan_half_fov;
+    }
+    VisionCameras {
+        rotation: Tensor::<3>::from_data(TensorData::new(rotation, [u, 3, 3]), device),
+        translation: Tensor::<2>::from_data(TensorData::new(translation, [u, 3]), device),
+        tan_half_fov,
+    }
+}
+
 /// The inputs of `instances` without their images, for a model run with
 /// image maps computed elsewhere ([`ReconModel::forward_with_maps`]):
 /// with vision, instance i shows image `image_of[i]` of those maps.
@@ -320,23 +339,10 @@ pub fn batch_input_sharing_images(
         .collect();
     let (image_index, cameras) = if setting.uses_vision() {
         assert_eq!(image_of.len(), b, "one image per instance");
-        let mut rotation = Vec::with_capacity(b * 9);
-        let mut translation = Vec::with_capacity(b * 3);
-        let mut tan_half_fov = 0.0;
-        for inst in instances {
-            let o = &objects[inst.object];
-            let c = o.camera.as_ref().expect("vision data loaded");
-            rotation.extend_from_slice(&c.rotation);
-            translation.extend_from_slice(&c.translation);
-            tan_half_fov = c.tan_half_fov;
-        }
+        let which: Vec<usize> = instances.iter().map(|inst| inst.object).collect();
         (
             Some(image_of.to_vec()),
-            Some(VisionCameras {
-                rotation: Tensor::<3>::from_data(TensorData::new(rotation, [b, 3, 3]), device),
-                translation: Tensor::<2>::from_data(TensorData::new(translation, [b, 3]), device),
-                tan_half_fov,
-            }),
+            Some(cameras_of(objects, &which, device)),
         )
     } else {
         (None, None)

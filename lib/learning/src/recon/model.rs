@@ -113,6 +113,10 @@ pub struct ReconInput {
 pub struct ImageMaps {
     first: Vec<Tensor<4>>,
     second: Vec<Tensor<4>>,
+    /// [U, vision vertices, 3]: the vision charts after the first
+    /// deformation, which reads only an image and its camera (`None`:
+    /// computed per instance).
+    deformed: Option<Tensor<3>>,
 }
 
 #[derive(Module, Debug)]
@@ -146,9 +150,55 @@ impl ReconModel {
             (Some(first), Some(second)) => Some(ImageMaps {
                 first: first.forward(images.clone()),
                 second: second.forward(images),
+                deformed: None,
             }),
             _ => None,
         }
+    }
+
+    /// The vision stage of images [U, 3, H, W] seen by `cameras` [U]: the
+    /// CNNs' maps and the first deformation of the vision charts, shared
+    /// by every instance showing one of the images; `None` for a
+    /// touch-only model.
+    pub fn vision_stage(
+        &self,
+        graph: &MeshGraph,
+        images: Tensor<4>,
+        cameras: &VisionCameras,
+    ) -> Option<ImageMaps> {
+        let [u, _, _, _] = images.dims();
+        let mut maps = self.image_maps(images)?;
+        maps.deformed = Some(self.first_deformation(graph, &maps, None, cameras, u));
+        Some(maps)
+    }
+
+    /// The vision charts [B, vision vertices, 3] after the first
+    /// deformation: the sphere moved by the first GCN from the first CNN's
+    /// pooled features and the positions.
+    fn first_deformation(
+        &self,
+        graph: &MeshGraph,
+        maps: &ImageMaps,
+        index: Option<&[i64]>,
+        cameras: &VisionCameras,
+        b: usize,
+    ) -> Tensor<3> {
+        let device = cameras.translation.device();
+        let vv = graph.vision_vertices;
+        let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
+        let vision_vertices: Tensor<3> =
+            Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device).repeat_dim(0, b);
+        // (The vision charts' graph does not depend on the slots.)
+        let vision_graph =
+            BatchGraph::new(graph, &vec![vec![false; graph.slots]; b], true, &device);
+        let features = Tensor::cat(
+            vec![
+                vision::pool(&maps.first, index, vision_vertices.clone(), cameras),
+                vision_vertices.clone(),
+            ],
+            2,
+        );
+        vision_vertices + self.first.forward(features, &vision_graph)
     }
 
     /// Predicted vertices [B, V, 3] (object frame, metres): the vision
@@ -173,9 +223,6 @@ impl ReconModel {
         let device = input.slot_vertices.device();
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
-        let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
-        let mut vision_vertices: Tensor<3> =
-            Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device).repeat_dim(0, b);
         let full = BatchGraph::new(graph, &input.filled, false, &device);
         let movable = {
             let mut m = vec![0.0f32; graph.vertices()];
@@ -184,16 +231,15 @@ impl ReconModel {
         };
         match (maps, &input.cameras, self.first_cnn.is_some()) {
             (Some(image_maps), Some(cameras), true) => {
-                let vision_graph = BatchGraph::new(graph, &input.filled, true, &device);
                 let index = input.image_index.as_deref();
-                let features = Tensor::cat(
-                    vec![
-                        vision::pool(&image_maps.first, index, vision_vertices.clone(), cameras),
-                        vision_vertices.clone(),
-                    ],
-                    2,
-                );
-                vision_vertices = vision_vertices + self.first.forward(features, &vision_graph);
+                let vision_vertices = match (&image_maps.deformed, index) {
+                    (Some(deformed), Some(index)) => deformed.clone().select(
+                        0,
+                        Tensor::<1, Int>::from_data(TensorData::new(index.to_vec(), [b]), &device),
+                    ),
+                    (Some(deformed), None) => deformed.clone(),
+                    (None, _) => self.first_deformation(graph, image_maps, index, cameras, b),
+                };
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for _ in 0..2 {
                     let features = vision::pool(&image_maps.second, index, x.clone(), cameras)
@@ -204,6 +250,10 @@ impl ReconModel {
                 x
             }
             (_, _, false) => {
+                let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
+                let vision_vertices =
+                    Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device)
+                        .repeat_dim(0, b);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for step in 0..3 {
                     let features = self.positional.forward(x.clone())

@@ -28,13 +28,13 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::data::{
-    Instance, ObjectData, batch_input, batch_input_sharing_images, distinct_objects, images_of,
-    load_objects, random_actions, shuffled_batches, slot_classes, surface_faces,
+    Instance, ObjectData, batch_input, batch_input_sharing_images, cameras_of, distinct_objects,
+    images_of, load_objects, random_actions, shuffled_batches, slot_classes, surface_faces,
     validation_batches,
 };
 use super::graph::MeshGraph;
 use super::layers::{GcnGrid, GcnShape};
-use super::model::{ReconModel, Setting, setting_graph};
+use super::model::{ImageMaps, ReconModel, Setting, setting_graph};
 use crate::chamfer::chamfer;
 use crate::device::device;
 use crate::run::{self, FitSettings, RunFolder, fit};
@@ -348,10 +348,93 @@ pub fn predict_vertices(
 ) -> Vec<f32> {
     let (unique, image_of) = distinct_objects(instances);
     let maps = if setting.uses_vision() {
-        model.image_maps(images_of(objects, &unique, device))
+        model.vision_stage(
+            graph,
+            images_of(objects, &unique, device),
+            &cameras_of(objects, &unique, device),
+        )
     } else {
         None
     };
+    predict_chunks(
+        model,
+        graph,
+        setting,
+        objects,
+        instances,
+        &image_of,
+        maps.as_ref(),
+        device,
+    )
+}
+
+/// The vision stage of one object (image maps and first deformation;
+/// `None` without vision), to be
+/// reused by [`predict_object_vertices`] for every prediction of it.
+pub fn object_image_maps(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    setting: Setting,
+    object: &ObjectData,
+    device: &Device,
+) -> Option<ImageMaps> {
+    if setting.uses_vision() {
+        let objects = std::slice::from_ref(object);
+        model.vision_stage(
+            graph,
+            images_of(objects, &[0], device),
+            &cameras_of(objects, &[0], device),
+        )
+    } else {
+        None
+    }
+}
+
+/// [`predict_vertices`] of one object after each of `action_sets`, with
+/// its image maps from [`object_image_maps`].
+pub fn predict_object_vertices(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    setting: Setting,
+    object: &ObjectData,
+    maps: Option<&ImageMaps>,
+    action_sets: &[Vec<usize>],
+    device: &Device,
+) -> Vec<f32> {
+    let instances: Vec<Instance> = action_sets
+        .iter()
+        .map(|actions| Instance {
+            object: 0,
+            actions: actions.clone(),
+        })
+        .collect();
+    let image_of = vec![0i64; instances.len()];
+    predict_chunks(
+        model,
+        graph,
+        setting,
+        std::slice::from_ref(object),
+        &instances,
+        &image_of,
+        maps,
+        device,
+    )
+}
+
+/// The forward passes of [`predict_vertices`], `INFERENCE_CHUNK`
+/// instances at a time in parallel; instance i shows image `image_of[i]`
+/// of `maps`.
+#[allow(clippy::too_many_arguments)]
+fn predict_chunks(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    setting: Setting,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    image_of: &[i64],
+    maps: Option<&ImageMaps>,
+    device: &Device,
+) -> Vec<f32> {
     let chunks: Vec<Vec<f32>> = instances
         .par_chunks(INFERENCE_CHUNK)
         .zip(image_of.par_chunks(INFERENCE_CHUNK))
@@ -359,7 +442,7 @@ pub fn predict_vertices(
             let input =
                 batch_input_sharing_images(graph, setting, objects, chunk, image_of, device);
             model
-                .forward_with_maps(graph, &input, maps.as_ref())
+                .forward_with_maps(graph, &input, maps)
                 .into_data()
                 .try_to_vec::<f32>()
                 .expect("f32 vertices")
@@ -734,6 +817,36 @@ mod tests {
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0f32, f32::max);
             assert!(worst < 1e-5, "{setting:?}: differs by {worst}");
+            // One object's predictions with its vision stage kept (as the
+            // policy environment runs them).
+            let maps = object_image_maps(&model, &graph, setting, &objects[1], &device);
+            let sets: Vec<Vec<usize>> = instances
+                .iter()
+                .filter(|i| i.object == 1)
+                .map(|i| i.actions.clone())
+                .collect();
+            let kept = predict_object_vertices(
+                &model,
+                &graph,
+                setting,
+                &objects[1],
+                maps.as_ref(),
+                &sets,
+                &device,
+            );
+            let v3 = graph.vertices() * 3;
+            let alone_of_1: Vec<f32> = instances
+                .iter()
+                .enumerate()
+                .filter(|(_, i)| i.object == 1)
+                .flat_map(|(n, _)| alone[n * v3..(n + 1) * v3].to_vec())
+                .collect();
+            let worst = kept
+                .iter()
+                .zip(&alone_of_1)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "{setting:?}, one object: differs by {worst}");
         }
     }
 }
