@@ -75,10 +75,27 @@ policy() { # policy SETTING NAME SEED [extra train-policy arguments]
     done_run "$out" || "$BIN/train-policy" --policy "$p" --recon "$OUT/recon_$s" \
         --dataset "$DATA" --out "$out" --seed "$seed" $(resume "$out") "$@"
 }
+# Two runs at once where each keeps about one core busy (the baselines'
+# short runs, the two DDQN trainers): `lane` starts one in the background,
+# its lines prefixed with its name; `lanes_done` waits for them and fails
+# if one failed.
+LANES=()
+lane() { # lane SETTING NAME SEED [extra train-policy arguments]
+    local tag="[$2 $1 seed $3]"
+    ( policy "$@" 2>&1 | sed -u "s/^/$tag /" ) &
+    LANES+=("$!")
+}
+lanes_done() {
+    local failed=0
+    for pid in "${LANES[@]}"; do wait "$pid" || failed=1; done
+    LANES=()
+    if [ "$failed" != 0 ]; then echo "quickstart: a policy run failed (its lines above)"; exit 1; fi
+}
 for s in $SETTINGS; do
     for seed in $SEEDS; do
-        policy "$s" random "$seed"
-        policy "$s" even "$seed"
+        lane "$s" random "$seed"
+        lane "$s" even "$seed"
+        lanes_done
     done
     policy "$s" oracle 0
 done
@@ -86,9 +103,10 @@ for s in $FULL_SETTINGS; do
     policy "$s" mfba 0
     policy "$s" leba 0
     policy "$s" nn 0 --ae "$OUT/ae_$s"
-    policy "$s" ddqn_l 0 --ae "$OUT/ae_$s" --config "$CONFIGS/ddqn_quickstart.toml"
     policy "$s" supervised 0 --ae "$OUT/ae_$s" --config "$CONFIGS/supervised_quickstart.toml"
-    policy "$s" ddqn_m 0 --config "$CONFIGS/ddqn_m_quickstart.toml"
+    lane "$s" ddqn_l 0 --ae "$OUT/ae_$s" --config "$CONFIGS/ddqn_quickstart.toml"
+    lane "$s" ddqn_m 0 --config "$CONFIGS/ddqn_m_quickstart.toml"
+    lanes_done
 done
 
 step "evaluate: the paper's tables and figures"
