@@ -315,8 +315,7 @@ pub fn train_until(
         train_touches: train_keys.len(),
         validation_touches: validation_keys.len(),
     };
-    // Seeded and drawn in module order (burn draws parameters lazily,
-    // at first use, which would tie them to the forward pass's order).
+    // (Every parameter drawn now, in module order: see `seeded`.)
     let model = crate::device::seeded(&device, config.seed, || TouchCnn::new(&device));
     let settings = FitSettings {
         learning_rate: config.learning_rate,

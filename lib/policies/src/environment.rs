@@ -3,8 +3,9 @@
 //! prediction from the touch charts of the actions taken; the reward of a
 //! step is CD_t − CD_{t+1}, normalised by the initial or the current CD.
 //! Reconstructions are the cost: [`ReconEnvironment`] caches the CD of
-//! every (object, action set) and computes the uncached candidates of a
-//! step in one forward pass.
+//! every (object, action set), computes the uncached candidates of a step
+//! together (in parallel chunks) and keeps the vision stage of the objects
+//! used last.
 
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
@@ -15,12 +16,10 @@ use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ImageMaps, ReconModel, setting_graph};
 use activetouch_learning::recon::train::{
-    ReconConfig, load_run, mesh_chamfer, meshes_of, object_chamfer_seed, object_image_maps,
-    predict_object_vertices,
+    ReconConfig, load_run, meshes_of, object_chamfers, object_image_maps, predict_object_vertices,
 };
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::policy::{BUDGET, Policy, State};
@@ -159,9 +158,10 @@ impl ReconEnvironment {
         })
     }
 
-    /// The predicted vertices of `data` after each of `sets`, its image
-    /// maps (V&T) computed once while it is among the objects used last.
-    fn predict(&mut self, data: &ObjectData, sets: &[Vec<usize>]) -> Vec<f32> {
+    /// The predicted vertices of `instances` of `data` (`Instance::object`
+    /// 0), its image maps (V&T) computed once while it is among the
+    /// objects used last.
+    fn predict(&mut self, data: &ObjectData, instances: &[Instance]) -> Vec<f32> {
         let maps = if self.config.setting.uses_vision() {
             let at = self.image_maps.iter().position(|(id, _)| *id == data.id);
             let entry = match at {
@@ -192,7 +192,7 @@ impl ReconEnvironment {
             self.config.setting,
             data,
             maps.as_ref(),
-            sets,
+            instances,
             &self.device,
         )
     }
@@ -226,7 +226,6 @@ impl ChamferSource for ReconEnvironment {
         self.cached += (sets.len() - missing.len()) as u64;
         if !missing.is_empty() {
             let data = self.take_object(object)?;
-            let values = self.predict(&data, &missing);
             let instances: Vec<Instance> = missing
                 .iter()
                 .map(|s| Instance {
@@ -234,17 +233,14 @@ impl ChamferSource for ReconEnvironment {
                     actions: s.clone(),
                 })
                 .collect();
+            let values = self.predict(&data, &instances);
             let meshes = meshes_of(
                 &self.graph,
                 std::slice::from_ref(&data),
                 &instances,
                 &values,
             );
-            let seed = object_chamfer_seed(&self.config, object);
-            let cds: Vec<f64> = meshes
-                .par_iter()
-                .map(|mesh| mesh_chamfer(mesh, &data.ground_truth, &self.config, seed))
-                .collect();
+            let cds = object_chamfers(&meshes, &data, &self.config);
             for (set, cd) in missing.iter().zip(cds) {
                 self.cache.insert(key(object, set), cd);
                 self.computed += 1;
@@ -269,7 +265,13 @@ impl ReconEnvironment {
             return Ok(p.clone());
         }
         let data = self.take_object(object)?;
-        let vertices = self.predict(&data, &[actions.to_vec()]);
+        let vertices = self.predict(
+            &data,
+            &[Instance {
+                object: 0,
+                actions: actions.to_vec(),
+            }],
+        );
         let classes = slot_classes(&self.graph, &data, actions);
         self.objects.insert(object, data);
         self.computed += 1;

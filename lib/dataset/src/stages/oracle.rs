@@ -24,15 +24,12 @@ use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{ACTIONS, Instance, MAX_ACTIONS, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ReconModel, setting_graph};
-use activetouch_learning::recon::train::{
-    ReconConfig, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes,
-};
+use activetouch_learning::recon::train::{ReconConfig, load_run, object_chamfers, predict_meshes};
 use activetouch_shards::Dataset;
 use activetouch_shards::layout::{Stage, object_time_ns, shard_objects, topic};
 use activetouch_shards::manifest::file_sha256;
 use activetouch_shards::schema::{OracleStep, OracleTable};
 use anyhow::{Context, Result};
-use rayon::prelude::*;
 
 use crate::progress::Progress;
 use crate::stages::generate::{
@@ -62,13 +59,9 @@ pub fn greedy_table(
     device: &Device,
 ) -> OracleTable {
     let objects = std::slice::from_ref(object);
-    let seed = object_chamfer_seed(config, object.id);
     let cd = |instances: &[Instance]| -> Vec<f64> {
         let meshes = predict_meshes(model, graph, config.setting, objects, instances, device);
-        meshes
-            .par_iter()
-            .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
-            .collect()
+        object_chamfers(&meshes, object, config)
     };
     let initial = cd(&[Instance {
         object: 0,

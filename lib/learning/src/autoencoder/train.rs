@@ -415,8 +415,7 @@ pub fn train(
         train_objects.len(),
         validation_objects.len()
     ));
-    // Seeded and drawn in module order (burn draws parameters lazily,
-    // at first use, which would tie them to the forward pass's order).
+    // (Every parameter drawn now, in module order: see `seeded`.)
     let model = crate::device::seeded(&device, config.seed, || {
         Autoencoder::new(config.gcn, config.fold_hidden, &device)
     });

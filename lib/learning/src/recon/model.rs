@@ -184,10 +184,7 @@ impl ReconModel {
         b: usize,
     ) -> Tensor<3> {
         let device = cameras.translation.device();
-        let vv = graph.vision_vertices;
-        let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
-        let vision_vertices: Tensor<3> =
-            Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device).repeat_dim(0, b);
+        let vision_vertices = initial_vision_vertices(graph, b, &device);
         // (The vision charts' graph does not depend on the slots.)
         let vision_graph =
             BatchGraph::new(graph, &vec![vec![false; graph.slots]; b], true, &device);
@@ -250,10 +247,7 @@ impl ReconModel {
                 x
             }
             (_, _, false) => {
-                let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
-                let vision_vertices =
-                    Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), &device)
-                        .repeat_dim(0, b);
+                let vision_vertices = initial_vision_vertices(graph, b, &device);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for step in 0..3 {
                     let features = self.positional.forward(x.clone())
@@ -266,6 +260,14 @@ impl ReconModel {
             _ => panic!("a vision-and-touch model needs images and cameras"),
         }
     }
+}
+
+/// The undeformed vision charts (the sphere) for a batch of `b`:
+/// [B, vision vertices, 3].
+fn initial_vision_vertices(graph: &MeshGraph, b: usize, device: &Device) -> Tensor<3> {
+    let vv = graph.vision_vertices;
+    let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
+    Tensor::<3>::from_data(TensorData::new(sphere, [1, vv, 3]), device).repeat_dim(0, b)
 }
 
 /// The mask classes of a batch: vision vertices, then every slot's class

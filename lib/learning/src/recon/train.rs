@@ -390,32 +390,28 @@ pub fn object_image_maps(
     }
 }
 
-/// [`predict_vertices`] of one object after each of `action_sets`, with
-/// its image maps from [`object_image_maps`].
+/// [`predict_vertices`] of instances of one object (`Instance::object`
+/// 0), with its image maps from [`object_image_maps`].
 pub fn predict_object_vertices(
     model: &ReconModel,
     graph: &MeshGraph,
     setting: Setting,
     object: &ObjectData,
     maps: Option<&ImageMaps>,
-    action_sets: &[Vec<usize>],
+    instances: &[Instance],
     device: &Device,
 ) -> Vec<f32> {
-    let instances: Vec<Instance> = action_sets
-        .iter()
-        .map(|actions| Instance {
-            object: 0,
-            actions: actions.clone(),
-        })
-        .collect();
-    let image_of = vec![0i64; instances.len()];
+    assert!(
+        instances.iter().all(|i| i.object == 0),
+        "instances of the one object given"
+    );
     predict_chunks(
         model,
         graph,
         setting,
         std::slice::from_ref(object),
-        &instances,
-        &image_of,
+        instances,
+        &vec![0i64; instances.len()],
         maps,
         device,
     )
@@ -540,6 +536,18 @@ pub fn object_chamfer_seed(config: &ReconConfig, object_id: u64) -> u64 {
     derive_seed_path(config.seed, &[OBJECT_CHAMFER_STREAM, object_id])
 }
 
+/// The evaluation CDs (m²) of predicted meshes of `object`, in parallel,
+/// every one drawn with the object's one sampling seed
+/// ([`object_chamfer_seed`]: common random numbers, so that candidates
+/// differ by their meshes, not their sampling).
+pub fn object_chamfers(meshes: &[TriMesh], object: &ObjectData, config: &ReconConfig) -> Vec<f64> {
+    let seed = object_chamfer_seed(config, object.id);
+    meshes
+        .par_iter()
+        .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
+        .collect()
+}
+
 /// The evaluation CD (m²) of a predicted mesh against a ground-truth
 /// cloud: `eval_points` on each side, the mean of `eval_samplings`
 /// samplings (appendix: 30,000 and 3), seeded by `seed`.
@@ -628,8 +636,7 @@ pub fn train_until(
         graph.vertices(),
         graph.slots
     ));
-    // Seeded and drawn in module order (burn draws parameters lazily,
-    // at first use, which would tie them to the forward pass's order).
+    // (Every parameter drawn now, in module order: see `seeded`.)
     let model = crate::device::seeded(&device, config.seed, || {
         ReconModel::new(setting, config.gcn, &device)
     });
@@ -769,6 +776,14 @@ mod tests {
         }
     }
 
+    fn max_abs_difference(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max)
+    }
+
     /// Inference in parallel chunks with the image CNNs run once per
     /// object gives what the model gives each instance alone.
     #[test]
@@ -810,20 +825,18 @@ mod tests {
                         .unwrap()
                 })
                 .collect();
-            assert_eq!(together.len(), alone.len());
-            let worst = together
-                .iter()
-                .zip(&alone)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
+            let worst = max_abs_difference(&together, &alone);
             assert!(worst < 1e-5, "{setting:?}: differs by {worst}");
             // One object's predictions with its vision stage kept (as the
             // policy environment runs them).
             let maps = object_image_maps(&model, &graph, setting, &objects[1], &device);
-            let sets: Vec<Vec<usize>> = instances
+            let of_1: Vec<Instance> = instances
                 .iter()
                 .filter(|i| i.object == 1)
-                .map(|i| i.actions.clone())
+                .map(|i| Instance {
+                    object: 0,
+                    actions: i.actions.clone(),
+                })
                 .collect();
             let kept = predict_object_vertices(
                 &model,
@@ -831,7 +844,7 @@ mod tests {
                 setting,
                 &objects[1],
                 maps.as_ref(),
-                &sets,
+                &of_1,
                 &device,
             );
             let v3 = graph.vertices() * 3;
@@ -841,11 +854,7 @@ mod tests {
                 .filter(|(_, i)| i.object == 1)
                 .flat_map(|(n, _)| alone[n * v3..(n + 1) * v3].to_vec())
                 .collect();
-            let worst = kept
-                .iter()
-                .zip(&alone_of_1)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
+            let worst = max_abs_difference(&kept, &alone_of_1);
             assert!(worst < 1e-5, "{setting:?}, one object: differs by {worst}");
         }
     }
