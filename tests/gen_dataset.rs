@@ -49,6 +49,35 @@ fn dataset_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     files
 }
 
+/// Runs the generator until it reaches `point` (`ACTIVETOUCH_PAUSE_AT`),
+/// then kills it with SIGKILL.
+fn kill_at(recipe: &Path, out: &Path, point: &str) {
+    use std::io::BufRead;
+    let mut child = gen_dataset()
+        .arg("--recipe")
+        .arg(recipe)
+        .arg("--out")
+        .arg(out)
+        .args(["--threads", "1"])
+        .env("ACTIVETOUCH_PAUSE_AT", point)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    for line in stderr.lines() {
+        let line = line.unwrap();
+        if line.contains("activetouch: paused at") {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            return;
+        }
+        seen.push(line);
+    }
+    panic!("never paused at {point}: {}", seen.join("\n"));
+}
+
 const TINY: &str = "name = \"tiny\"\nseed = 7\n[objects]\ncount = 3\nground_truth_points = 500\n[shards]\nobjects_per_shard = 1\n";
 
 fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
@@ -117,37 +146,33 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         "3 workers × 1 thread vs 1 process × 2 threads"
     );
 
-    // Killed at several points, then rerun: the same dataset.
-    let mut interrupted = 0;
-    for delay_ms in [200u64, 500, 1000] {
-        let resumed = tmp.path().join(format!("resumed_{delay_ms}"));
-        let mut child = gen_dataset()
-            .arg("--recipe")
-            .arg(&recipe)
-            .arg("--out")
-            .arg(&resumed)
-            .args(["--threads", "1"])
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
-        let _ = child.kill();
-        child.wait().unwrap();
-        interrupted += usize::from(!resumed.join("manifest.json").exists());
+    // Killed (SIGKILL) at points the test chooses — while the 1st, 4th and
+    // 8th shards are half written, right after the 2nd and the 6th — then
+    // rerun: the same dataset, byte for byte.
+    for point in [
+        "writing:1",
+        "written:2",
+        "writing:4",
+        "written:6",
+        "writing:8",
+    ] {
+        let resumed = tmp
+            .path()
+            .join(format!("resumed_{}", point.replace(':', "_")));
+        kill_at(&recipe, &resumed, point);
+        assert!(
+            !resumed.join("manifest.json").exists(),
+            "killed at {point}: interrupted"
+        );
         let out = generate(&recipe, &resumed, &["--threads", "2"]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(stdout.contains("dataset ready"), "{stdout}");
         assert_eq!(
             dataset_files(&resumed),
             expected,
-            "killed after {delay_ms} ms, then rerun"
+            "killed at {point}, then rerun"
         );
     }
-    assert!(
-        interrupted >= 2,
-        "only {interrupted} of the kills interrupted the run"
-    );
     // A rerun of a complete dataset keeps every shard.
     let again = generate(&recipe, &reference, &[]);
     assert!(

@@ -1,19 +1,17 @@
 //! The official Python `mcap` reader with `mcap-protobuf-support` opens a
 //! generated dataset and decodes every message from the embedded schemas
-//! (tests/python/read_dataset.py). Runs when `ACTIVETOUCH_PYTHON` names a
-//! Python with those packages (CI sets it up in a venv, see .ci/run); skips
-//! with a message otherwise.
+//! (tests/python/read_dataset.py). `#[ignore]`d, since it needs
+//! `ACTIVETOUCH_PYTHON` naming a Python with those packages: `.ci/run` sets
+//! one up in a venv and runs it with `--include-ignored`, where a missing
+//! interpreter fails it.
 
 use std::process::Command;
 
 #[test]
+#[ignore = "needs ACTIVETOUCH_PYTHON (a Python with mcap, mcap-protobuf-support); .ci/run runs it"]
 fn python_mcap_reads_a_generated_dataset() {
-    let Some(python) = std::env::var_os("ACTIVETOUCH_PYTHON") else {
-        eprintln!(
-            "skipped: set ACTIVETOUCH_PYTHON to a python with mcap and mcap-protobuf-support"
-        );
-        return;
-    };
+    let python = std::env::var_os("ACTIVETOUCH_PYTHON")
+        .expect("ACTIVETOUCH_PYTHON must name a python with mcap and mcap-protobuf-support");
     let tmp = tempfile::tempdir().unwrap();
     let recipe = tmp.path().join("py.toml");
     std::fs::write(

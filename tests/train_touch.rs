@@ -85,6 +85,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // Stopped after epoch 1 (as a kill after its checkpoint), then resumed.
     let resumed = tmp.path().join("resumed");
     train_until(&config, &resumed, false, &quiet, Some(1)).unwrap();
+    let logged_before = std::fs::read_to_string(resumed.join("metrics.jsonl")).unwrap();
     let refused = train_until(&config, &resumed, false, &quiet, None)
         .unwrap_err()
         .to_string();
@@ -101,6 +102,51 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
             .collect()
     };
     assert_eq!(strip(metrics(&resumed)), strip(metrics(&whole)));
+    // The resumed run kept the lines it had, byte for byte, and its best
+    // weights are the uninterrupted run's, byte for byte.
+    let logged_after = std::fs::read_to_string(resumed.join("metrics.jsonl")).unwrap();
+    assert!(logged_after.starts_with(&logged_before));
+    assert_eq!(
+        std::fs::read(resumed.join("best.safetensors")).unwrap(),
+        std::fs::read(whole.join("best.safetensors")).unwrap()
+    );
+    // The run folder names its dataset relative to itself.
+    let stored = std::fs::read_to_string(whole.join("config.toml")).unwrap();
+    assert!(stored.contains("dataset = \"../ds\""), "{stored}");
+
+    // A checkpoint whose state was edited is refused on --resume, naming
+    // the file, and nothing is trained on it.
+    let edited = tmp.path().join("edited");
+    train_until(&config, &edited, false, &quiet, Some(0)).unwrap();
+    let state_path = edited.join("checkpoint/state.json");
+    let state = std::fs::read_to_string(&state_path).unwrap();
+    std::fs::write(
+        &state_path,
+        state.replace("\"epochs_done\": 1", "\"epochs_done\": 99"),
+    )
+    .unwrap();
+    let e = format!(
+        "{:#}",
+        train_until(&config, &edited, true, &quiet, None).unwrap_err()
+    );
+    assert!(e.contains("state.json") && e.contains("digest"), "{e}");
+    // Weights swapped for another run's are refused too.
+    std::fs::write(&state_path, &state).unwrap();
+    std::fs::copy(
+        resumed.join("checkpoint/model.bpk"),
+        edited.join("checkpoint/model.bpk"),
+    )
+    .unwrap();
+    let e = format!(
+        "{:#}",
+        train_until(&config, &edited, true, &quiet, None).unwrap_err()
+    );
+    assert!(e.contains("model.bpk") && e.contains("SHA-256"), "{e}");
+    assert_eq!(
+        metrics(&edited).len(),
+        1,
+        "nothing trained on a refused checkpoint"
+    );
     // The best weights are the same: equal outputs on the same input.
     let device = Device::flex();
     let input: Tensor<4> = Tensor::from_data(
@@ -313,6 +359,22 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     );
     // (NaN ≠ NaN, so compare the printed tables: every digit of every CD.)
     assert_eq!(format!("{recomputed:?}"), format!("{table:?}"));
+
+    // A run folder moved together with its dataset still works: its paths
+    // are relative to it.
+    let moved = tmp.path().join("moved");
+    std::fs::create_dir_all(&moved).unwrap();
+    std::fs::rename(&recon.dataset, moved.join("ds")).unwrap();
+    std::fs::rename(&run, moved.join("recon")).unwrap();
+    let (config_moved, _) = load_run(&moved.join("recon"), &Device::flex()).unwrap();
+    assert!(
+        activetouch_shards::Dataset::open(&config_moved.dataset).is_ok(),
+        "{}",
+        config_moved.dataset.display()
+    );
+    assert!(ReconEnvironment::open(&config_moved.dataset, &moved.join("recon")).is_ok());
+    std::fs::rename(moved.join("ds"), &recon.dataset).unwrap();
+    std::fs::rename(moved.join("recon"), &run).unwrap();
 
     // The policies' environment scores a set of actions as the oracle did
     // (one sampling seed per object: common random numbers), so the

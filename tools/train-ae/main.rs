@@ -119,9 +119,7 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(d) = cli.dataset {
         config.dataset = d;
     }
-    let setting =
-        activetouch_learning::recon::train::ReconConfig::load(&config.recon.join("config.toml"))?
-            .setting;
+    let setting = activetouch_learning::recon::train::ReconConfig::from_run(&config.recon)?.setting;
     let out = cli
         .out
         .unwrap_or_else(|| PathBuf::from(format!("runs/ae_{}", setting.name())));

@@ -11,7 +11,7 @@ use activetouch_policies::fit::{
     DdqnGrid, PolicyJob, PolicyReport, SupervisedGrid, train_policy, train_policy_grid,
 };
 use activetouch_policies::supervised::SupervisedConfig;
-use anyhow::Result;
+use anyhow::{Result, bail};
 use clap::Parser;
 
 #[derive(Parser)]
@@ -61,11 +61,12 @@ struct Cli {
     seed: u64,
 }
 
-/// A policy config file: the policy's fields and an optional [grid].
+/// A policy config file: the policy's fields and an optional [grid], each
+/// field checked against its range (one error naming the file and field).
 fn load<C, G>(path: &Option<PathBuf>) -> Result<(C, G)>
 where
-    C: Default + serde::de::DeserializeOwned,
-    G: Default + serde::de::DeserializeOwned,
+    C: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
+    G: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
 {
     match path {
         None => Ok((C::default(), G::default())),
@@ -81,18 +82,20 @@ where
                     .map_err(|e| anyhow::anyhow!("{}: [grid]: {e}", p.display()))?,
                 None => G::default(),
             };
-            let config = toml::Value::Table(table)
+            let config: C = toml::Value::Table(table)
                 .try_into()
                 .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            let mut checks = activetouch_config::Checks::new();
+            config.validate(&mut checks);
+            checks.table("grid", &grid);
+            checks.into_result(p)?;
             Ok((config, grid))
         }
     }
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let setting =
-        activetouch_learning::recon::train::ReconConfig::load(&cli.recon.join("config.toml"))?
-            .setting;
+    let setting = activetouch_learning::recon::train::ReconConfig::from_run(&cli.recon)?.setting;
     let out = cli
         .out
         .clone()
@@ -114,7 +117,15 @@ fn run(cli: Cli) -> Result<()> {
             (job.supervised, supervised_grid) =
                 load::<SupervisedConfig, SupervisedGrid>(&cli.config)?;
         }
-        _ => {}
+        other => {
+            if let Some(p) = &cli.config {
+                bail!(
+                    "--config {}: policy {other} has no hyper-parameters to read (only {} do)",
+                    p.display(),
+                    activetouch_policies::fit::LEARNED.join(", ")
+                );
+            }
+        }
     }
     let progress = |line: &str| eprintln!("train-policy: {line}");
     let report = if cli.grid {

@@ -76,6 +76,47 @@ impl Recipe {
     }
 }
 
+impl activetouch_config::Validate for Recipe {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
+            c.fail(
+                "name",
+                format!("{:?}", self.name),
+                "must be a non-empty folder name",
+            );
+        }
+        // seed: any.
+        c.table("objects", &self.objects);
+        c.table("hand", &self.hand);
+        c.table("grasps", &self.grasps);
+        c.table("shards", &self.shards);
+        // Folder sources are checked against the files found, when generating.
+        if let Some(splits) = &self.splits
+            && self.objects.source == activetouch_objects::SourceKind::Procedural
+            && splits.total() != self.objects.count as u64
+        {
+            c.fail(
+                "splits",
+                format!("{} objects in all", splits.total()),
+                &format!(
+                    "[splits] must add up to [objects] count = {}",
+                    self.objects.count
+                ),
+            );
+        }
+    }
+}
+
+impl activetouch_config::Validate for ShardSettings {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.at_least("objects_per_shard", self.objects_per_shard, 1);
+        // Readers refuse chunks over 256 MiB uncompressed (a damaged size
+        // field must not allocate exabytes): a chunk closes after this many
+        // bytes plus one message.
+        c.between("chunk_bytes", self.chunk_bytes, 1, 64 << 20);
+    }
+}
+
 /// How objects are grouped into shards.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -198,32 +239,13 @@ pub fn load_recipe(path: &Path) -> Result<LoadedRecipe, RecipeError> {
         error,
     })?;
     let recipe = Recipe::parse(&text, path)?;
-    if recipe.name.trim().is_empty() || recipe.name.contains(['/', '\\']) {
-        return Err(RecipeError::Invalid {
-            path: path.to_path_buf(),
-            message: format!("name {:?} must be a non-empty folder name", recipe.name),
-        });
-    }
-    // Folder sources are checked against the files found, when generating.
-    if let Some(splits) = &recipe.splits
-        && recipe.objects.source == activetouch_objects::SourceKind::Procedural
-        && splits.total() != recipe.objects.count as u64
-    {
-        return Err(RecipeError::Invalid {
-            path: path.to_path_buf(),
-            message: format!(
-                "[splits] add up to {} objects but [objects] count is {}",
-                splits.total(),
-                recipe.objects.count
-            ),
-        });
-    }
-    if recipe.shards.objects_per_shard == 0 || recipe.shards.chunk_bytes == 0 {
-        return Err(RecipeError::Invalid {
-            path: path.to_path_buf(),
-            message: "[shards] objects_per_shard and chunk_bytes must be positive".into(),
-        });
-    }
+    activetouch_config::check(&recipe, path).map_err(|e| RecipeError::Invalid {
+        path: path.to_path_buf(),
+        message: match e {
+            activetouch_config::ConfigError::Fields { problems, .. } => problems.join("; "),
+            other => other.to_string(),
+        },
+    })?;
     let hash = recipe.hash();
     Ok(LoadedRecipe {
         recipe,
@@ -262,7 +284,7 @@ mod tests {
         assert_eq!((s.reconstruction_train, s.validation, s.test), (12, 3, 1));
         let e =
             load_recipe_text("name = \"x\"\nseed = 1\n[objects]\ncount = 5\n[splits]\ntest = 4\n");
-        assert!(e.contains("[splits] add up to"), "{e}");
+        assert!(e.contains("[splits] must add up to"), "{e}");
     }
 
     fn load_recipe_text(text: &str) -> String {
@@ -270,6 +292,134 @@ mod tests {
         let path = dir.path().join("r.toml");
         std::fs::write(&path, text).unwrap();
         load_recipe(&path).unwrap_err().to_string()
+    }
+
+    /// Every numeric field of a recipe has a refusal case naming the file,
+    /// the field and its range (and a field added without one fails here).
+    #[test]
+    fn every_recipe_field_is_checked_at_load() {
+        let cases: &[(&str, &str, &str)] = &[
+            (
+                "objects",
+                "count = 0",
+                "objects.count = 0: must be at least 1",
+            ),
+            (
+                "objects",
+                "vertex_budget = 3",
+                "objects.vertex_budget = 3: must be at least 4",
+            ),
+            (
+                "objects",
+                "ground_truth_points = 0",
+                "objects.ground_truth_points = 0",
+            ),
+            (
+                "objects",
+                "grid_resolution = 2",
+                "objects.grid_resolution = 2: must be at least 4",
+            ),
+            (
+                "objects",
+                "union_probability = 1.5",
+                "objects.union_probability = 1.5: must be within 0 ..= 1",
+            ),
+            (
+                "objects",
+                "families = []",
+                "objects.families = []: must list at least one value",
+            ),
+            (
+                "objects",
+                "max_attempts = 0",
+                "objects.max_attempts = 0: must be at least 1",
+            ),
+            ("objects", "source = \"folder\"", "objects.folder = (none)"),
+            (
+                "grasps",
+                "dt = 0.0",
+                "grasps.dt = 0: must be a finite number above 0",
+            ),
+            (
+                "grasps",
+                "steps = 0",
+                "grasps.steps = 0: must be at least 1",
+            ),
+            (
+                "grasps",
+                "substeps = 0",
+                "grasps.substeps = 0: must be at least 1",
+            ),
+            ("grasps", "standoff = -0.01", "grasps.standoff = -0.01"),
+            ("grasps", "friction = -1.0", "grasps.friction = -1"),
+            ("grasps", "motor_gain = 0.0", "grasps.motor_gain = 0"),
+            (
+                "grasps",
+                "motor_max_torque = 0.0",
+                "grasps.motor_max_torque = 0",
+            ),
+            (
+                "grasps",
+                "prediction_distance = -1.0",
+                "grasps.prediction_distance = -1",
+            ),
+            (
+                "grasps",
+                "solver_iterations = 0",
+                "grasps.solver_iterations = 0",
+            ),
+            ("grasps", "backoff_step = 0.0", "grasps.backoff_step = 0"),
+            ("grasps", "max_backoff = -1.0", "grasps.max_backoff = -1"),
+            ("grasps", "min_link_mass = 0.0", "grasps.min_link_mass = 0"),
+            (
+                "shards",
+                "objects_per_shard = 0",
+                "shards.objects_per_shard = 0: must be at least 1",
+            ),
+            (
+                "shards",
+                "chunk_bytes = 0",
+                "shards.chunk_bytes = 0: must be within 1 ..= 67108864",
+            ),
+            (
+                "hand",
+                "sensor_frames = [\"\", \"b\", \"c\", \"d\"]",
+                "hand.sensor_frames[0]",
+            ),
+            ("hand", "open_pose = [100.0]", "hand.open_pose[0] = 100"),
+        ];
+        for (table, line, expected) in cases {
+            let e = load_recipe_text(&format!("name = \"x\"\nseed = 1\n[{table}]\n{line}\n"));
+            assert!(e.contains("r.toml") && e.contains(expected), "{line}: {e}");
+        }
+        // Fields that take any value.
+        let any = ["seed", "objects.count", "grasps.settle_steps"];
+        let recipe = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("x")).unwrap();
+        let value = toml::Value::try_from(&recipe).unwrap();
+        let mut fields = Vec::new();
+        for (table, v) in value.as_table().unwrap() {
+            match v.as_table() {
+                Some(t) => fields.extend(t.keys().map(|k| format!("{table}.{k}"))),
+                None => fields.push(table.clone()),
+            }
+        }
+        for field in fields {
+            let short = field.rsplit('.').next().unwrap();
+            let numeric_or_list = !["source", "name", "urdf", "require_closed"].contains(&short);
+            assert!(
+                !numeric_or_list
+                    || any.contains(&field.as_str())
+                    || cases
+                        .iter()
+                        .any(|(t, l, _)| field == format!("{t}.{}", l.split(' ').next().unwrap())),
+                "no refusal case for {field}"
+            );
+        }
+        let e = load_recipe_text("name = \"\"\nseed = 1\n");
+        assert!(
+            e.contains("name = \"\": must be a non-empty folder name"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -17,6 +17,29 @@ pub fn device(name: &str) -> Result<Device> {
     }
 }
 
+/// The device names this build accepts.
+#[cfg(feature = "wgpu")]
+pub const DEVICES: [&str; 3] = ["cpu", "flex", "wgpu"];
+#[cfg(not(feature = "wgpu"))]
+pub const DEVICES: [&str; 2] = ["cpu", "flex"];
+
+/// Checks a config's device field against [`DEVICES`] (a build without the
+/// `wgpu` feature refuses "wgpu" at load, before any work).
+pub fn check_name(c: &mut activetouch_config::Checks, field: &str, name: &str) {
+    if !DEVICES.contains(&name) {
+        let hint = if name == "wgpu" {
+            " (this build has no GPU backend: build with `--features wgpu`)"
+        } else {
+            ""
+        };
+        c.fail(
+            field,
+            format!("{name:?}"),
+            &format!("must be one of {}{hint}", DEVICES.join(", ")),
+        );
+    }
+}
+
 /// A process-wide lock around "seed the generator, then draw from it".
 static SEEDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 

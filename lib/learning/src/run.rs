@@ -82,19 +82,11 @@ impl RunFolder {
             if !state_path.exists() {
                 return Ok((run, None));
             }
-            let state: TrainState = serde_json::from_str(
-                &std::fs::read_to_string(&state_path)
-                    .with_context(|| format!("cannot read {}", state_path.display()))?,
-            )
-            .with_context(|| format!("{}: not a valid training state", state_path.display()))?;
+            let state = read_checkpoint_state(&dir.join("checkpoint"))?;
             // Metrics of epochs after the checkpoint (a kill between the two
-            // writes) are dropped so the log matches the state.
-            let metrics = run.metrics()?;
-            let kept: Vec<_> = metrics
-                .into_iter()
-                .filter(|m| m.epoch < state.epochs_done)
-                .collect();
-            run.write_metrics(&kept)?;
+            // writes) are dropped so the log matches the state; the lines
+            // kept are kept byte for byte.
+            run.truncate_metrics(state.epochs_done)?;
             return Ok((run, Some(state)));
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -126,14 +118,46 @@ impl RunFolder {
             .collect()
     }
 
-    fn write_metrics(&self, metrics: &[EpochMetrics]) -> Result<()> {
-        let mut text = String::new();
-        for m in metrics {
-            text.push_str(&serde_json::to_string(m)?);
-            text.push('\n');
-        }
+    /// Keeps the lines of `metrics.jsonl` of epochs before `epochs_done`,
+    /// unchanged. A trainer whose checkpoint says `epochs_done` epochs must
+    /// have logged each of them (a state edited by hand, or one from
+    /// another run, is refused).
+    fn truncate_metrics(&self, epochs_done: u64) -> Result<()> {
         let path = self.path("metrics.jsonl");
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+        if !path.exists() {
+            return Ok(());
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut kept = String::new();
+        let mut epochs = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let m: EpochMetrics = serde_json::from_str(line).with_context(|| {
+                format!("{}: line {}: not a metrics record", path.display(), i + 1)
+            })?;
+            if m.epoch < epochs_done {
+                kept.push_str(line);
+                kept.push('\n');
+                epochs.push(m.epoch);
+            }
+        }
+        if epochs != (0..epochs_done).collect::<Vec<_>>() {
+            bail!(
+                "{}: the checkpoint says {epochs_done} epochs are done, but {} logs epochs {}: \
+                 the checkpoint and the log disagree (start the run again in another --out)",
+                self.path("checkpoint").join("state.json").display(),
+                path.display(),
+                summarise(&epochs)
+            );
+        }
+        if kept != text {
+            std::fs::write(&path, kept)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        Ok(())
     }
 
     /// Appends one epoch to `metrics.jsonl`.
@@ -165,8 +189,12 @@ impl RunFolder {
         std::fs::create_dir_all(&tmp)
             .with_context(|| format!("cannot create {}", tmp.display()))?;
         write(&tmp)?;
-        std::fs::write(tmp.join("state.json"), serde_json::to_string_pretty(state)?)
-            .with_context(|| format!("cannot write {}", tmp.join("state.json").display()))?;
+        let record = CheckpointRecord::new(state.clone(), &tmp)?;
+        std::fs::write(
+            tmp.join("state.json"),
+            serde_json::to_string_pretty(&record)?,
+        )
+        .with_context(|| format!("cannot write {}", tmp.join("state.json").display()))?;
         let old = self.path("checkpoint.old");
         if dest.exists() {
             if old.exists() {
@@ -181,6 +209,99 @@ impl RunFolder {
         }
         Ok(())
     }
+}
+
+/// `checkpoint/state.json`: the state, the SHA-256 of every file of the
+/// checkpoint, and a digest over both, so a state edited by hand or paired
+/// with other weights is refused on `--resume` instead of being believed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointRecord {
+    #[serde(flatten)]
+    state: TrainState,
+    /// File name → SHA-256 (hex) of the files the checkpoint holds.
+    files: std::collections::BTreeMap<String, String>,
+    /// SHA-256 of the state and the files' hashes (see [`Self::digest`]).
+    digest: String,
+}
+
+impl CheckpointRecord {
+    fn new(state: TrainState, dir: &Path) -> Result<Self> {
+        let mut files = std::collections::BTreeMap::new();
+        for entry in
+            std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
+            let path = entry?.path();
+            let name = path
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            if path.is_file() && name != "state.json" {
+                files.insert(name, sha256_file(&path)?);
+            }
+        }
+        let mut record = CheckpointRecord {
+            state,
+            files,
+            digest: String::new(),
+        };
+        record.digest = record.digest();
+        Ok(record)
+    }
+
+    fn digest(&self) -> String {
+        use sha2::Digest;
+        let text = serde_json::to_string(&(&self.state, &self.files)).expect("a state serialises");
+        hex(&sha2::Sha256::digest(text.as_bytes()))
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(hex(&sha2::Sha256::digest(&bytes)))
+}
+
+/// `0..=4` style summary of epoch numbers for messages.
+fn summarise(epochs: &[u64]) -> String {
+    match (epochs.first(), epochs.last()) {
+        (None, _) | (_, None) => "none".into(),
+        (Some(a), Some(b)) if epochs.len() as u64 == b - a + 1 => format!("{a}..={b}"),
+        _ => format!("{epochs:?}"),
+    }
+}
+
+/// Reads and checks `checkpoint/state.json` against the files it names.
+fn read_checkpoint_state(checkpoint: &Path) -> Result<TrainState> {
+    let path = checkpoint.join("state.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let record: CheckpointRecord = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a valid training state", path.display()))?;
+    if record.digest != record.digest() {
+        bail!(
+            "{}: the state does not match its digest (edited by hand?): start the run again in another --out",
+            path.display()
+        );
+    }
+    for (name, sha) in &record.files {
+        let file = checkpoint.join(name);
+        let actual =
+            sha256_file(&file).with_context(|| format!("{} names {name}", path.display()))?;
+        if &actual != sha {
+            bail!(
+                "{}: SHA-256 {actual}, but {} recorded {sha}: the checkpoint's files were changed or \
+                 mixed with another checkpoint's",
+                file.display(),
+                path.display()
+            );
+        }
+    }
+    Ok(record.state)
 }
 
 /// Saves `model` into `store` (the file at `path`).
@@ -228,7 +349,47 @@ pub fn save_weights<M: ModuleSnapshot>(model: &M, path: &Path) -> Result<()> {
         model,
         SafetensorsStore::from_file(path).overwrite(true),
         path,
-    )
+    )?;
+    canonical_safetensors_header(path)
+}
+
+/// Rewrites a safetensors file's JSON header with its keys sorted (burn
+/// writes the `__metadata__` table from a hash map, in a different order
+/// each run): same weights, same bytes. The tensor data is untouched (its
+/// offsets are relative to the end of the header).
+fn canonical_safetensors_header(path: &Path) -> Result<()> {
+    use std::collections::BTreeMap;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bad = || anyhow::anyhow!("{}: not a safetensors file", path.display());
+    let n =
+        u64::from_le_bytes(bytes.get(..8).ok_or_else(bad)?.try_into().expect("8 bytes")) as usize;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    let value: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(header).map_err(|_| bad())?;
+    let sorted: BTreeMap<&String, serde_json::Value> = value
+        .iter()
+        .map(|(k, v)| {
+            let v = match v.as_object() {
+                Some(o) => serde_json::to_value(o.iter().collect::<BTreeMap<_, _>>())
+                    .expect("a JSON object"),
+                None => v.clone(),
+            };
+            (k, v)
+        })
+        .collect();
+    let mut text = serde_json::to_vec(&sorted)?;
+    // The format pads the header with spaces to a multiple of 8 bytes.
+    while text.len() % 8 != 0 {
+        text.push(b' ');
+    }
+    let mut out = Vec::with_capacity(bytes.len());
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    if out != bytes {
+        std::fs::write(path, out).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// Loads weights saved by [`save_weights`] into `model`; a file whose
@@ -425,11 +586,104 @@ where
     Ok((model, state, false))
 }
 
-/// Reads a TOML config file (every missing field takes its default).
-pub fn load_config<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read config {}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("config {} is not valid", path.display()))
+/// Reads a TOML config file (every missing field takes its default) and
+/// checks every field (one error naming the file and each bad field).
+pub fn load_config<T: serde::de::DeserializeOwned + activetouch_config::Validate>(
+    path: &Path,
+) -> Result<T> {
+    Ok(activetouch_config::load(path)?)
+}
+
+/// Checks a config built in code or changed by command-line flags (a
+/// trainer checks its config before any work).
+pub fn check_config<T: activetouch_config::Validate>(config: &T) -> Result<()> {
+    Ok(activetouch_config::check(
+        config,
+        Path::new("(the configuration with its command-line overrides)"),
+    )?)
+}
+
+/// A config's fields that name other folders (the dataset, an upstream
+/// run). A run folder stores them relative to itself, so it works from any
+/// directory and after being moved together with its siblings.
+pub trait FolderPaths {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf>;
+}
+
+/// `path` made absolute (against the current directory) and lexically
+/// normalised (`.` and `..` resolved without following links).
+pub fn absolute(path: &Path) -> Result<PathBuf> {
+    use std::path::Component;
+    let abs = std::path::absolute(path)
+        .with_context(|| format!("cannot make {} absolute", path.display()))?;
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    Ok(out)
+}
+
+/// `path` relative to the folder `base` (both made absolute first).
+pub fn relative_to(path: &Path, base: &Path) -> Result<PathBuf> {
+    let (path, base) = (absolute(path)?, absolute(base)?);
+    let (p, b): (Vec<_>, Vec<_>) = (path.components().collect(), base.components().collect());
+    let common = p.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return Ok(path);
+    }
+    let mut out = PathBuf::new();
+    for _ in common..b.len() {
+        out.push("..");
+    }
+    for c in &p[common..] {
+        out.push(c);
+    }
+    if out.as_os_str().is_empty() {
+        out.push(".");
+    }
+    Ok(out)
+}
+
+/// The config text a run folder stores: `config` with its folder paths
+/// relative to `run_dir`.
+pub fn stored_config<T: Clone + Serialize + FolderPaths>(
+    config: &T,
+    run_dir: &Path,
+) -> Result<String> {
+    let mut stored = config.clone();
+    for p in stored.folder_paths() {
+        *p = relative_to(p, run_dir)?;
+    }
+    Ok(config_toml(&stored))
+}
+
+/// The config of the run folder `run_dir` (`run_dir/config.toml`), its
+/// folder paths resolved against `run_dir`.
+pub fn load_run_config<T>(run_dir: &Path) -> Result<T>
+where
+    T: serde::de::DeserializeOwned + activetouch_config::Validate + FolderPaths,
+{
+    let path = run_dir.join("config.toml");
+    if !path.exists() {
+        bail!(
+            "{}: no such file ({} is not a run folder of this trainer)",
+            path.display(),
+            run_dir.display()
+        );
+    }
+    let mut config: T = load_config(&path)?;
+    for p in config.folder_paths() {
+        if p.is_relative() {
+            *p = run_dir.join(&*p);
+        }
+    }
+    Ok(config)
 }
 
 /// A config as TOML text (written beside every run).

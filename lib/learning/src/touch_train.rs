@@ -101,18 +101,44 @@ impl TouchConfig {
         crate::run::load_config(path)
     }
 
+    /// The config of the run folder `run_dir` (its paths resolved against it).
+    pub fn from_run(run_dir: &Path) -> Result<TouchConfig> {
+        crate::run::load_run_config(run_dir)
+    }
+
     pub fn to_toml(&self) -> String {
         crate::run::config_toml(self)
     }
+}
 
-    fn check(&self) -> Result<()> {
-        if self.batch_size == 0 || self.chart_points == 0 || self.ground_truth_points == 0 {
-            bail!("batch_size, chart_points and ground_truth_points must be positive");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            bail!("learning_rate must be positive");
-        }
-        Ok(())
+impl crate::run::FolderPaths for TouchConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset]
+    }
+}
+
+impl activetouch_config::Validate for TouchConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.positive("learning_rate", self.learning_rate);
+        c.at_least("epochs", self.epochs, 1);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.at_least("patience", self.patience, 1);
+        c.at_least("chart_points", self.chart_points, 1);
+        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        // max_train_touches, max_validation_touches: any (0 = all); seed: any.
+        crate::device::check_name(c, "device", &self.device);
+        c.table("grid", &self.grid);
+    }
+}
+
+impl activetouch_config::Validate for Grid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
+            c.positive(f, v)
+        });
+        c.each("batch_size", &self.batch_size, |c, f, &v| {
+            c.at_least(f, v, 1)
+        });
     }
 }
 
@@ -286,8 +312,8 @@ pub fn train_until(
     progress: &dyn Fn(&str),
     stop_after: Option<u64>,
 ) -> Result<TouchReport> {
-    config.check()?;
-    let (run, state) = RunFolder::open(out, &config.to_toml(), resume)?;
+    crate::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let train_keys = limit(

@@ -67,6 +67,32 @@ impl Default for ObjectsConfig {
     }
 }
 
+impl activetouch_config::Validate for ObjectsConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        match self.source {
+            SourceKind::Procedural => {
+                c.at_least("count", self.count, 1);
+                c.non_empty("families", &self.families);
+            }
+            SourceKind::Folder => {
+                // count: any (0 = every file of the folder).
+                if self.folder.is_none() {
+                    c.fail(
+                        "folder",
+                        "(none)",
+                        "source = \"folder\" needs folder = \"PATH\"",
+                    );
+                }
+            }
+        }
+        c.at_least("vertex_budget", self.vertex_budget, 4);
+        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        c.at_least("grid_resolution", self.grid_resolution, 4);
+        c.within("union_probability", self.union_probability, 0.0, 1.0);
+        c.at_least("max_attempts", self.max_attempts, 1);
+    }
+}
+
 impl ObjectsConfig {
     pub fn procedural_settings(&self) -> ProceduralSettings {
         ProceduralSettings {
@@ -142,33 +168,13 @@ pub struct ObjectCatalog {
 impl ObjectCatalog {
     /// `recipe_dir` resolves a relative `folder`.
     pub fn new(config: &ObjectsConfig, seed: u64, recipe_dir: &Path) -> Result<Self, ObjectError> {
-        if config.vertex_budget < 4 {
-            return Err(ObjectError::Config(format!(
-                "vertex_budget = {} is too small (at least 4)",
-                config.vertex_budget
-            )));
-        }
-        if config.ground_truth_points == 0 {
-            return Err(ObjectError::Config(
-                "ground_truth_points must be positive".into(),
-            ));
-        }
-        if !(0.0..=1.0).contains(&config.union_probability) {
-            return Err(ObjectError::Config(format!(
-                "union_probability = {} is not in [0, 1]",
-                config.union_probability
-            )));
+        let mut checks = activetouch_config::Checks::new();
+        activetouch_config::Validate::validate(config, &mut checks);
+        if !checks.problems().is_empty() {
+            return Err(ObjectError::Config(checks.problems().join("; ")));
         }
         let files = match config.source {
-            SourceKind::Procedural => {
-                if config.families.is_empty() {
-                    return Err(ObjectError::Config("families is empty".into()));
-                }
-                if config.count == 0 {
-                    return Err(ObjectError::Config("count must be positive".into()));
-                }
-                Vec::new()
-            }
+            SourceKind::Procedural => Vec::new(),
             SourceKind::Folder => {
                 let folder = config.folder.as_ref().ok_or_else(|| {
                     ObjectError::Config("source = \"folder\" needs folder = \"PATH\"".into())

@@ -24,7 +24,7 @@ use activetouch_learning::run::{
     RunFolder, TrainState, load_checkpoint_model, load_optimizer, load_weights,
     save_checkpoint_model, save_optimizer, save_weights,
 };
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -92,6 +92,42 @@ impl Default for DdqnConfig {
     }
 }
 
+impl activetouch_config::Validate for DdqnConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.at_least("episodes", self.episodes, 1);
+        c.positive("learning_rate", self.learning_rate);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.within_open_below("epsilon_decay", self.epsilon_decay, 0.0, 1.0);
+        c.within("epsilon_min", self.epsilon_min, 0.0, 1.0);
+        c.within("discount", self.discount, 0.0, 1.0);
+        c.at_least("hidden", self.hidden, 1);
+        c.at_least("layers", self.layers, 1);
+        // The memory holds at least one batch (no value means "unlimited").
+        c.at_least("memory", self.memory, self.batch_size.max(1));
+        c.at_least("target_every", self.target_every, 1);
+        // reward: an enum, checked by the parser.
+        c.at_least("gcn_layers", self.gcn_layers, 1);
+        let gcn = GcnShape {
+            layers: self.gcn_layers.max(1),
+            hidden: self.hidden.max(1),
+            shared: self.gcn_shared,
+        };
+        let mut inner = activetouch_config::Checks::new();
+        activetouch_config::Validate::validate(&gcn, &mut inner);
+        if !inner.problems().is_empty() {
+            c.fail(
+                "gcn_shared",
+                self.gcn_shared,
+                &format!(
+                    "must be within 0 < x ≤ 1 and share at least one of the {} features",
+                    gcn.hidden
+                ),
+            );
+        }
+        c.at_least("checkpoint_every", self.checkpoint_every, 1);
+    }
+}
+
 #[derive(Module, Debug)]
 pub struct LatentQNetwork {
     action: Vec<Linear>,
@@ -102,7 +138,7 @@ impl LatentQNetwork {
     pub fn new(latent: usize, hidden: usize, layers: usize, device: &Device) -> Self {
         let action = mlp(&[ACTIONS, 50, 50, 50], device);
         let mut widths = vec![50 + 2 * latent];
-        widths.extend(std::iter::repeat_n(hidden, layers.max(1)));
+        widths.extend(std::iter::repeat_n(hidden, layers));
         widths.push(ACTIONS);
         let value = mlp(&widths, device);
         LatentQNetwork { action, value }
@@ -217,7 +253,7 @@ impl QNetwork for MeshQNetwork {
 }
 
 /// One stored step.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Transition {
     pub mask: [bool; ACTIONS],
     pub latents: Vec<f32>,
@@ -460,7 +496,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         returns.push(total);
         if let Some(run) = &run {
             let done = episode + 1;
-            if done % config.checkpoint_every.max(1) == 0 || done == config.episodes {
+            if done % config.checkpoint_every == 0 || done == config.episodes {
                 let state = TrainState {
                     epochs_done: done,
                     best_validation_loss: 0.0,
@@ -597,15 +633,24 @@ fn write_memory(
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }
 
-/// Reads what [`write_memory`] wrote.
+/// Reads what [`write_memory`] wrote; a file whose columns do not have
+/// the layout `write_memory` gives them (names, types, shapes, one row per
+/// transition, actions below 50) is a clear error, never an out-of-bounds
+/// read.
 fn read_memory(path: &std::path::Path) -> Result<(VecDeque<Transition>, Vec<f64>)> {
+    use safetensors::tensor::Dtype;
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let file = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| anyhow::anyhow!("{}: not a replay memory: {e}", path.display()))?;
-    let column = |name: &str| -> Result<(Vec<usize>, &[u8])> {
-        let t = file
-            .tensor(name)
-            .map_err(|e| anyhow::anyhow!("{}: not a replay memory: {e}", path.display()))?;
+    let bad = |what: String| anyhow::anyhow!("{}: not a replay memory: {what}", path.display());
+    let file = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
+    let column = |name: &str, dtype: Dtype, rank: usize| -> Result<(Vec<usize>, &[u8])> {
+        let t = file.tensor(name).map_err(|e| bad(e.to_string()))?;
+        if t.dtype() != dtype || t.shape().len() != rank {
+            return Err(bad(format!(
+                "column {name} is {:?} {:?}, expected {dtype:?} of rank {rank}",
+                t.dtype(),
+                t.shape()
+            )));
+        }
         Ok((t.shape().to_vec(), t.data()))
     };
     let f32s = |b: &[u8]| -> Vec<f32> {
@@ -613,43 +658,52 @@ fn read_memory(path: &std::path::Path) -> Result<(VecDeque<Transition>, Vec<f64>
             .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
             .collect()
     };
-    let (shape, state) = column("state")?;
+    let (shape, state) = column("state", Dtype::F32, 2)?;
     let (n, width) = (shape[0], shape[1]);
-    let state = f32s(state);
-    let next_state = f32s(column("next_state")?.1);
-    let (mask, next_mask) = (column("mask")?.1, column("next_mask")?.1);
-    let action = column("action")?.1;
-    let reward = f32s(column("reward")?.1);
-    let done = column("done")?.1;
-    if [
-        next_state.len(),
-        reward.len() * width,
-        done.len() * width,
-        mask.len() / ACTIONS * width,
-    ]
-    .iter()
-    .any(|&l| l != n * width)
-    {
-        bail!(
-            "{}: the replay memory's columns disagree in length",
-            path.display()
-        );
+    let expect = |name: &str, got: &[usize], want: &[usize]| -> Result<()> {
+        if got != want {
+            return Err(bad(format!(
+                "column {name} has shape {got:?}, expected {want:?} (one row per transition)"
+            )));
+        }
+        Ok(())
+    };
+    let (s, next_state) = column("next_state", Dtype::F32, 2)?;
+    expect("next_state", &s, &[n, width])?;
+    let (s, mask) = column("mask", Dtype::U8, 2)?;
+    expect("mask", &s, &[n, ACTIONS])?;
+    let (s, next_mask) = column("next_mask", Dtype::U8, 2)?;
+    expect("next_mask", &s, &[n, ACTIONS])?;
+    let (s, action) = column("action", Dtype::I64, 1)?;
+    expect("action", &s, &[n])?;
+    let (s, reward) = column("reward", Dtype::F32, 1)?;
+    expect("reward", &s, &[n])?;
+    let (s, done) = column("done", Dtype::U8, 1)?;
+    expect("done", &s, &[n])?;
+    let (_, returns) = column("returns", Dtype::F64, 1)?;
+    let (state, next_state, reward) = (f32s(state), f32s(next_state), f32s(reward));
+    let actions: Vec<i64> = action
+        .chunks_exact(8)
+        .map(|c| i64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    if let Some(a) = actions.iter().find(|&&a| !(0..ACTIONS as i64).contains(&a)) {
+        return Err(bad(format!(
+            "action {a} is not one of the {ACTIONS} actions"
+        )));
     }
     let to_mask = |m: &[u8]| -> [bool; ACTIONS] { std::array::from_fn(|a| m[a] != 0) };
     let memory = (0..n)
         .map(|i| Transition {
             mask: to_mask(&mask[i * ACTIONS..]),
             latents: state[i * width..(i + 1) * width].to_vec(),
-            action: i64::from_le_bytes(action[i * 8..i * 8 + 8].try_into().expect("8 bytes"))
-                as usize,
+            action: actions[i] as usize,
             reward: reward[i],
             next_mask: to_mask(&next_mask[i * ACTIONS..]),
             next_latents: next_state[i * width..(i + 1) * width].to_vec(),
             done: done[i] != 0,
         })
         .collect();
-    let returns = column("returns")?
-        .1
+    let returns = returns
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
         .collect();
@@ -700,6 +754,62 @@ mod tests {
     /// taken, so a* = 5 (the next highest); the target network's value of 5
     /// is 0.4: y = 0.5 + 0.9·0.4 = 0.86. A terminal transition's target is
     /// its reward.
+    /// A replay memory read back equals what was written; a truncated,
+    /// garbage or inconsistent one is a clear error naming the file (never
+    /// an out-of-bounds read).
+    #[test]
+    fn a_damaged_replay_memory_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("memory.safetensors");
+        let mut memory = VecDeque::new();
+        for i in 0..5 {
+            let mut t = transition(i as f32, i == 4, &[i, 7]);
+            t.latents = vec![i as f32; 3];
+            t.next_latents = vec![-(i as f32); 3];
+            t.action = i;
+            memory.push_back(t);
+        }
+        write_memory(&path, &memory, &[1.0, 2.0]).unwrap();
+        let (back, returns) = read_memory(&path).unwrap();
+        assert_eq!(back, memory);
+        assert_eq!(returns, [1.0, 2.0]);
+        let bytes = std::fs::read(&path).unwrap();
+        let damaged = dir.path().join("damaged.safetensors");
+        let mut cases: Vec<(&str, Vec<u8>)> = vec![
+            ("truncated", bytes[..bytes.len() / 2].to_vec()),
+            ("garbage", b"not a replay memory at all".to_vec()),
+            ("empty", Vec::new()),
+        ];
+        // Valid safetensors whose columns disagree: one row fewer of actions.
+        {
+            use safetensors::tensor::{Dtype, TensorView};
+            let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+            let mut views = Vec::new();
+            for name in file.names() {
+                let t = file.tensor(name).unwrap();
+                let (shape, data) = if name == "action" {
+                    (vec![4], &t.data()[..32])
+                } else {
+                    (t.shape().to_vec(), t.data())
+                };
+                views.push((
+                    name.to_string(),
+                    TensorView::new(t.dtype(), shape, data).unwrap(),
+                ));
+            }
+            cases.push(("short column", safetensors::serialize(views, None).unwrap()));
+            let _ = Dtype::U8;
+        }
+        for (what, b) in cases {
+            std::fs::write(&damaged, b).unwrap();
+            let e = read_memory(&damaged).unwrap_err().to_string();
+            assert!(
+                e.contains("damaged.safetensors") && e.contains("not a replay memory"),
+                "{what}: {e}"
+            );
+        }
+    }
+
     #[test]
     fn the_double_q_target_equals_a_hand_computation() {
         let mut online = vec![0.0f32; 2 * ACTIONS];

@@ -97,6 +97,18 @@ impl PolicyJob {
         }
     }
 
+    /// Checks the hyper-parameters this policy reads (every field in its
+    /// range), before any work.
+    pub fn check(&self) -> Result<()> {
+        let source = Path::new("(the policy's hyper-parameters)");
+        match self.policy.as_str() {
+            "ddqn_l" | "ddqn_m" => activetouch_config::check(&self.ddqn, source)?,
+            "supervised" => activetouch_config::check(&self.supervised, source)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
     /// The hyper-parameters this policy reads, as TOML (`config.toml`).
     pub fn config_text(&self) -> String {
         match self.policy.as_str() {
@@ -112,6 +124,7 @@ impl PolicyJob {
 pub struct PolicyReport {
     pub policy: String,
     pub setting: String,
+    /// The reconstruction run, relative to this run's folder.
     pub recon: PathBuf,
     pub test: PolicyResult,
     pub validation: Option<PolicyResult>,
@@ -172,6 +185,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             POLICIES.join(", ")
         );
     }
+    job.check()?;
     let needs_ae = ["nn", "ddqn_l", "supervised"].contains(&job.policy.as_str());
     if needs_ae && job.ae.is_none() {
         bail!(
@@ -179,7 +193,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             job.policy
         );
     }
-    let recon_config = ReconConfig::load(&job.recon.join("config.toml"))?;
+    let recon_config = ReconConfig::from_run(&job.recon)?;
     let setting = recon_config.setting;
     let dataset_dir = job.dataset.clone().unwrap_or(recon_config.dataset.clone());
     let learned = LEARNED.contains(&job.policy.as_str());
@@ -229,7 +243,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     let mut latent_cache = match &job.ae {
         Some(run) if needs_ae => {
             let (config, ae) = load_ae(run, &device)?;
-            let ae_setting = ReconConfig::load(&config.recon.join("config.toml"))?.setting;
+            let ae_setting = ReconConfig::from_run(&config.recon)?.setting;
             if ae_setting != setting {
                 bail!(
                     "{}: an autoencoder of setting {}, but {} is {}",
@@ -382,7 +396,8 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     let report = PolicyReport {
         policy: result.policy.clone(),
         setting: setting.name().into(),
-        recon: job.recon.clone(),
+        // Relative to the run folder, like every run folder's paths.
+        recon: activetouch_learning::run::relative_to(&job.recon, &job.out)?,
         test: result,
         validation: validation_result,
         episodes,
@@ -431,6 +446,20 @@ impl Default for DdqnGrid {
     }
 }
 
+impl activetouch_config::Validate for DdqnGrid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("epsilon_decay", &self.epsilon_decay, |c, f, &v| {
+            c.within_open_below(f, v, 0.0, 1.0)
+        });
+        c.each("discount", &self.discount, |c, f, &v| {
+            c.within(f, v, 0.0, 1.0)
+        });
+        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("memory", &self.memory, |c, f, &v| c.at_least(f, v, 1));
+        c.non_empty("reward", &self.reward);
+    }
+}
+
 impl DdqnGrid {
     pub fn combinations(&self, base: &DdqnConfig) -> Vec<DdqnConfig> {
         let mut v = Vec::new();
@@ -473,6 +502,16 @@ impl Default for SupervisedGrid {
             hidden: vec![50, 100, 200],
             learning_rate: vec![1e-3, 3e-4],
         }
+    }
+}
+
+impl activetouch_config::Validate for SupervisedGrid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
+        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
+            c.positive(f, v)
+        });
     }
 }
 
@@ -540,6 +579,10 @@ pub fn train_policy_grid(
         )
         .to_lowercase(),
     };
+    // Every combination is checked before the first run starts.
+    for j in &jobs {
+        j.check().with_context(|| format!("grid run {}", name(j)))?;
+    }
     let mut reports = HashMap::new();
     let (best, _) = run_grid(
         &job.out,

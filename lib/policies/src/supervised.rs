@@ -53,6 +53,18 @@ impl Default for SupervisedConfig {
     }
 }
 
+impl activetouch_config::Validate for SupervisedConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.at_least("epochs", self.epochs, 1);
+        c.at_least("patience", self.patience, 1);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.at_least("layers", self.layers, 1);
+        c.at_least("hidden", self.hidden, 1);
+        c.positive("learning_rate", self.learning_rate);
+        // seed: any.
+    }
+}
+
 #[derive(Module, Debug)]
 pub struct ImprovementNetwork {
     action: Vec<Linear>,
@@ -63,7 +75,7 @@ impl ImprovementNetwork {
     pub fn new(latent: usize, config: &SupervisedConfig, device: &Device) -> Self {
         let action = mlp(&[ACTIONS, 100, 50], device);
         let mut widths = vec![50 + 2 * latent];
-        widths.extend(std::iter::repeat_n(config.hidden, config.layers.max(1)));
+        widths.extend(std::iter::repeat_n(config.hidden, config.layers));
         widths.push(ACTIONS);
         let value = mlp(&widths, device);
         ImprovementNetwork { action, value }

@@ -1,7 +1,9 @@
 //! The wgpu depth renderer against the ray-cast renderer (its independent
-//! reference) on many random sensor poses around generated objects. With
-//! `ACTIVETOUCH_REQUIRE_GPU=1` (as CI sets it) a missing adapter fails the
-//! test instead of skipping it.
+//! reference) on many random sensor poses around generated objects. They
+//! need a Vulkan adapter (on a CPU machine Mesa's lavapipe, from
+//! `mesa-vulkan-drivers`), so they are `#[ignore]`d: a plain `cargo test`
+//! says they were skipped, and `.ci/run` installs the driver and runs them
+//! with `--include-ignored`, where a missing adapter fails them.
 
 use activetouch_geometry::rng::rng;
 use activetouch_objects::{ProceduralSettings, generate_object};
@@ -11,19 +13,15 @@ use activetouch_rendering::raycast::RayCaster;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::RngExt;
 
-fn renderer() -> Option<GpuRenderer> {
+const NEEDS_VULKAN: &str = "needs a Vulkan adapter (lavapipe: apt-get install mesa-vulkan-drivers; .ci/run runs these tests with --include-ignored)";
+
+fn renderer() -> GpuRenderer {
     match GpuRenderer::new() {
         Ok(r) => {
             eprintln!("wgpu adapter: {}", r.adapter);
-            Some(r)
+            r
         }
-        Err(e) if std::env::var("ACTIVETOUCH_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("ACTIVETOUCH_REQUIRE_GPU=1 but {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping: {e}");
-            None
-        }
+        Err(e) => panic!("no Vulkan adapter ({e}): {NEEDS_VULKAN}"),
     }
 }
 
@@ -59,6 +57,7 @@ fn sensor_poses(
 }
 
 #[test]
+#[ignore = "needs a Vulkan adapter (lavapipe); .ci/run runs it"]
 fn wgpu_depth_agrees_with_ray_casting() {
     depth_agrees(&Camera::TOUCH, 1.0 / 3.0);
 }
@@ -66,12 +65,13 @@ fn wgpu_depth_agrees_with_ray_casting() {
 /// The far plane cut to the sensing range, as touch readings render (and
 /// the per-view triangle culling that makes cheap).
 #[test]
+#[ignore = "needs a Vulkan adapter (lavapipe); .ci/run runs it"]
 fn wgpu_depth_agrees_with_ray_casting_at_the_sensing_range() {
     depth_agrees(&activetouch_rendering::touch::SENSING_CAMERA, 0.05);
 }
 
 fn depth_agrees(camera: &Camera, min_hit_share: f64) {
-    let Some(gpu) = renderer() else { return };
+    let gpu = renderer();
     let camera = *camera;
     let (mut pixels, mut disagree, mut worst, mut both) = (0usize, 0usize, 0f32, 0usize);
     for index in 0..4 {
@@ -109,9 +109,10 @@ fn depth_agrees(camera: &Camera, min_hit_share: f64) {
 }
 
 #[test]
+#[ignore = "needs a Vulkan adapter (lavapipe); .ci/run runs it"]
 fn vision_image_shows_the_object_and_its_silhouette_matches_ray_casting() {
     use activetouch_rendering::vision::VisionSetup;
-    let Some(gpu) = renderer() else { return };
+    let gpu = renderer();
     let setup = VisionSetup::default();
     for index in 0..4 {
         let o = generate_object(7, index, &ProceduralSettings::default()).unwrap();

@@ -170,17 +170,128 @@ impl Manifest {
     }
 }
 
-/// Writes `bytes` to `path` by a synced temporary file and a rename.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ManifestError> {
-    let tmp = path.with_extension("json.tmp");
-    let io = |p: &Path, e: std::io::Error| err(p, e.to_string());
+/// An I/O error's text, naming a full disk as such (the plain message of
+/// `ENOSPC` reaches users through layers that say only "I/O error").
+pub fn describe_io(e: &std::io::Error) -> String {
+    if e.kind() == std::io::ErrorKind::StorageFull || e.raw_os_error() == Some(28) {
+        format!("the disk is full ({e}): free space and run again (nothing written before is lost)")
+    } else {
+        e.to_string()
+    }
+}
+
+/// A temporary name beside `path`, unique to this process and call, so any
+/// number of workers may write the same file at once (each renames its own
+/// complete copy into place). Hidden (`.NAME.PID-N.tmp`); `gen-dataset
+/// manifest` removes any left by a killed worker.
+fn unique_tmp(path: &Path) -> PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.{}-{n}.tmp", std::process::id()))
+}
+
+/// Writes `bytes` to a fresh unique temporary file beside `path`, synced;
+/// removed again on any error.
+fn write_tmp(path: &Path, bytes: &[u8]) -> Result<PathBuf, ManifestError> {
+    let io = |p: &Path, e: std::io::Error| err(p, describe_io(&e));
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     }
-    let mut file = std::fs::File::create(&tmp).map_err(|e| io(&tmp, e))?;
-    std::io::Write::write_all(&mut file, bytes).map_err(|e| io(&tmp, e))?;
-    file.sync_all().map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+    let tmp = unique_tmp(path);
+    let written = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        std::io::Write::write_all(&mut file, bytes)?;
+        file.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(&tmp, e));
+    }
+    Ok(tmp)
+}
+
+/// Writes `bytes` to `path` by a synced temporary file (unique to this
+/// writer) and a rename: readers see the old file or the new one, never
+/// part of either, whatever the number of writers.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ManifestError> {
+    let tmp = write_tmp(path, bytes)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(path, describe_io(&e))
+    })
+}
+
+/// Whether [`publish_once`] wrote the file or found it there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Published {
+    Written,
+    AlreadyThere,
+}
+
+/// Creates `path` with `bytes` if it does not exist, atomically: of any
+/// number of writers started at once exactly one creates it (a hard link of
+/// its complete temporary copy, which fails if the name exists), and no
+/// reader sees a partial file. The others get [`Published::AlreadyThere`]
+/// and must compare what is there with what they meant to write.
+pub fn publish_once(path: &Path, bytes: &[u8]) -> Result<Published, ManifestError> {
+    if path.exists() {
+        return Ok(Published::AlreadyThere);
+    }
+    let tmp = write_tmp(path, bytes)?;
+    let linked = std::fs::hard_link(&tmp, path);
+    let _ = std::fs::remove_file(&tmp);
+    match linked {
+        Ok(()) => Ok(Published::Written),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(Published::AlreadyThere),
+        // A file system without hard links: exclusive creation instead.
+        Err(_) => {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(path)
+            {
+                Ok(mut file) => {
+                    let written =
+                        std::io::Write::write_all(&mut file, bytes).and_then(|()| file.sync_all());
+                    if let Err(e) = written {
+                        let _ = std::fs::remove_file(path);
+                        return Err(err(path, describe_io(&e)));
+                    }
+                    Ok(Published::Written)
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    Ok(Published::AlreadyThere)
+                }
+                Err(e) => Err(err(path, describe_io(&e))),
+            }
+        }
+    }
+}
+
+/// Removes temporary files that killed writers left in `dir` (the
+/// `.NAME.PID-N.tmp` files of [`write_atomically`]). Only for a moment when
+/// no writer runs, such as `gen-dataset manifest` after every worker.
+pub fn remove_stale_tmp_files(dir: &Path) -> Result<usize, ManifestError> {
+    let mut removed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(0);
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if path.is_dir() && !name.starts_with('.') {
+            removed += remove_stale_tmp_files(&path)?;
+        } else if name.starts_with('.') && name.ends_with(".tmp") && path.is_file() {
+            std::fs::remove_file(&path).map_err(|e| err(&path, describe_io(&e)))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 /// Reads a shard's sidecar.

@@ -2,6 +2,11 @@
 //! indexes loaded once into a (topic, log time) → message map, so a message
 //! is found without scanning and decompresses at most one chunk. Shared
 //! freely between threads (`&ShardReader` is `Sync`).
+//!
+//! The chunks themselves are read here rather than by the MCAP library:
+//! every length in them is checked against the file before anything is
+//! allocated, and their CRCs before any record is parsed, so a damaged
+//! shard is an error naming it, never an aborted process.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -14,6 +19,41 @@ use mcap::read::Summary;
 pub struct ReadError {
     pub path: PathBuf,
     pub problem: String,
+}
+
+/// The most uncompressed bytes a chunk may declare (a shard's largest
+/// message, a grasp's touch points, is a few MB; chunks close after
+/// `chunk_bytes`).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 28;
+
+/// Little-endian fields read from a byte slice, `None` past its end.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len())?;
+        let out = &self.bytes[self.at..end];
+        self.at = end;
+        Some(out)
+    }
+    fn u8(&mut self) -> Option<u8> {
+        self.take(1).map(|b| b[0])
+    }
+    fn u16(&mut self) -> Option<u16> {
+        self.take(2)
+            .map(|b| u16::from_le_bytes(b.try_into().expect("2 bytes")))
+    }
+    fn u32(&mut self) -> Option<u32> {
+        self.take(4)
+            .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Option<u64> {
+        self.take(8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+    }
 }
 
 /// One message: topic, log time (ns) and protobuf bytes.
@@ -113,6 +153,162 @@ impl ShardReader {
         counts
     }
 
+    /// The uncompressed records of a chunk, read with every length checked
+    /// against the file: a damaged file could otherwise declare an
+    /// uncompressed size or a record length of exabytes (a reader that
+    /// allocates it up front aborts the process) or an extent outside the
+    /// file. The chunk's CRC is checked when it has one, so damaged
+    /// compressed bytes are found before any record is parsed.
+    fn chunk_records(&self, chunk: &mcap::records::ChunkIndex) -> Result<Vec<u8>, ReadError> {
+        let at = chunk.chunk_start_offset;
+        let bad = |what: String| self.fail(format!("chunk at byte {at}: {what} (damaged file?)"));
+        let end = at
+            .checked_add(chunk.chunk_length)
+            .filter(|&e| e <= self.map.len() as u64)
+            .ok_or_else(|| {
+                bad(format!(
+                    "extent of {} bytes runs past the file's end",
+                    chunk.chunk_length
+                ))
+            })? as usize;
+        let mut cursor = Cursor {
+            bytes: &self.map[..end],
+            at: at as usize,
+        };
+        let short = |what: &str| bad(format!("ends inside its {what}"));
+        let opcode = cursor.u8().ok_or_else(|| short("opcode"))?;
+        if opcode != mcap::records::op::CHUNK {
+            return Err(bad(format!(
+                "record opcode {opcode:#04x} where the index has a chunk"
+            )));
+        }
+        let length = cursor.u64().ok_or_else(|| short("length"))?;
+        if cursor.at as u64 + length != end as u64 {
+            return Err(bad(format!(
+                "record length {length} disagrees with its index"
+            )));
+        }
+        let (_start, _end) = (cursor.u64(), cursor.u64());
+        let declared = cursor.u64().ok_or_else(|| short("header"))?;
+        let crc = cursor.u32().ok_or_else(|| short("header"))?;
+        let name_len = cursor.u32().ok_or_else(|| short("header"))? as usize;
+        let compression = cursor
+            .take(name_len)
+            .ok_or_else(|| short("compression name"))?;
+        let records_len = cursor.u64().ok_or_else(|| short("header"))?;
+        let compressed = usize::try_from(records_len)
+            .ok()
+            .and_then(|n| cursor.take(n))
+            .ok_or_else(|| {
+                bad(format!(
+                    "declares {records_len} bytes of records, past its end"
+                ))
+            })?;
+        if declared != chunk.uncompressed_size {
+            return Err(bad(format!(
+                "declares {declared} uncompressed bytes, its index {}",
+                chunk.uncompressed_size
+            )));
+        }
+        if declared > MAX_CHUNK_BYTES {
+            return Err(bad(format!(
+                "declares {declared} uncompressed bytes, more than the {MAX_CHUNK_BYTES} any shard chunk holds"
+            )));
+        }
+        let records = match compression {
+            b"" => compressed.to_vec(),
+            b"zstd" => zstd::bulk::decompress(compressed, declared as usize)
+                .map_err(|e| bad(format!("zstd: {e}")))?,
+            other => {
+                return Err(bad(format!(
+                    "compression {:?}: shards are written with zstd",
+                    String::from_utf8_lossy(other)
+                )));
+            }
+        };
+        if records.len() as u64 != declared {
+            return Err(bad(format!(
+                "{} uncompressed bytes, it declares {declared}",
+                records.len()
+            )));
+        }
+        if crc != 0 && crc32fast::hash(&records) != crc {
+            return Err(bad("CRC of the uncompressed records does not match".into()));
+        }
+        Ok(records)
+    }
+
+    /// The message records of a chunk's uncompressed `records` from byte
+    /// `from` on (all of them, or the one at `from` when `one`).
+    fn parse_messages(
+        &self,
+        records: &[u8],
+        from: usize,
+        one: bool,
+        at: u64,
+    ) -> Result<Vec<RawMessage>, ReadError> {
+        let bad = |what: String| self.fail(format!("chunk at byte {at}: {what} (damaged file?)"));
+        let mut cursor = Cursor {
+            bytes: records,
+            at: from,
+        };
+        let mut out = Vec::new();
+        while cursor.at < records.len() {
+            let record_at = cursor.at;
+            let opcode = cursor
+                .u8()
+                .ok_or_else(|| bad("a record's opcode is cut".into()))?;
+            let length = cursor
+                .u64()
+                .ok_or_else(|| bad("a record's length is cut".into()))?;
+            let content = usize::try_from(length)
+                .ok()
+                .and_then(|n| cursor.take(n))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "a record of {length} bytes at offset {record_at} runs past the chunk"
+                    ))
+                })?;
+            if opcode != mcap::records::op::MESSAGE {
+                if one {
+                    return Err(bad(format!("no message at offset {record_at}")));
+                }
+                continue;
+            }
+            let mut m = Cursor {
+                bytes: content,
+                at: 0,
+            };
+            let (Some(channel), Some(_sequence), Some(log_time), Some(_publish)) =
+                (m.u16(), m.u32(), m.u64(), m.u64())
+            else {
+                return Err(bad(format!(
+                    "a message record of {length} bytes is too short"
+                )));
+            };
+            let topic = self
+                .summary
+                .channels
+                .get(&channel)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "a message names channel {channel}, which the file does not have"
+                    ))
+                })?
+                .topic
+                .clone();
+            out.push(RawMessage {
+                topic,
+                log_time,
+                data: content[m.at..].to_vec(),
+            });
+            if one {
+                break;
+            }
+        }
+        Ok(out)
+    }
+
     /// The protobuf bytes of the message on `topic` at `log_time`, or
     /// `None` when the shard has none there.
     pub fn raw(&self, topic: &str, log_time: u64) -> Result<Option<Vec<u8>>, ReadError> {
@@ -120,17 +316,26 @@ impl ShardReader {
             return Ok(None);
         };
         let chunk_index = &self.summary.chunk_indexes[chunk];
-        let entry = mcap::records::MessageIndexEntry { log_time, offset };
-        let message = self
-            .summary
-            .seek_message(&self.map, chunk_index, &entry)
-            .map_err(|e| {
+        let at = chunk_index.chunk_start_offset;
+        let records = self.chunk_records(chunk_index)?;
+        let from = usize::try_from(offset)
+            .ok()
+            .filter(|&o| o < records.len())
+            .ok_or_else(|| {
                 self.fail(format!(
-                    "message {topic} at {log_time} ns (chunk at byte {}): {e}",
-                    chunk_index.chunk_start_offset
+                    "message {topic} at {log_time} ns: index offset {offset} is outside its chunk at byte {at} (damaged file?)"
                 ))
             })?;
-        Ok(Some(message.data.into_owned()))
+        let message = self
+            .parse_messages(&records, from, true, at)?
+            .pop()
+            .filter(|m| m.topic == topic && m.log_time == log_time)
+            .ok_or_else(|| {
+                self.fail(format!(
+                    "message {topic} at {log_time} ns: the index points at another record (chunk at byte {at}; damaged file?)"
+                ))
+            })?;
+        Ok(Some(message.data))
     }
 
     /// The message on `topic` at `log_time`, decoded; a missing or
@@ -150,24 +355,17 @@ impl ShardReader {
         })
     }
 
-    /// Every message in file order, one chunk decompressed at a time.
+    /// Every message in file order, one chunk decompressed at a time; a
+    /// chunk that cannot be read ends the sequence with its error.
     pub fn messages(&self) -> impl Iterator<Item = Result<RawMessage, ReadError>> + '_ {
         self.chunk_order.iter().flat_map(move |&c| {
             let chunk = &self.summary.chunk_indexes[c];
-            let at = chunk.chunk_start_offset;
-            match self.summary.stream_chunk(&self.map, chunk) {
-                Ok(stream) => Box::new(stream.map(move |m| {
-                    m.map(|m| RawMessage {
-                        topic: m.channel.topic.clone(),
-                        log_time: m.log_time,
-                        data: m.data.into_owned(),
-                    })
-                    .map_err(|e| self.fail(format!("chunk at byte {at}: {e}")))
-                }))
-                    as Box<dyn Iterator<Item = Result<RawMessage, ReadError>>>,
-                Err(e) => Box::new(std::iter::once(Err(
-                    self.fail(format!("chunk at byte {at}: {e}"))
-                ))),
+            let parsed = self
+                .chunk_records(chunk)
+                .and_then(|r| self.parse_messages(&r, 0, false, chunk.chunk_start_offset));
+            match parsed {
+                Ok(messages) => messages.into_iter().map(Ok).collect::<Vec<_>>(),
+                Err(e) => vec![Err(e)],
             }
         })
     }

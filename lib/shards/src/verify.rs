@@ -2,7 +2,9 @@
 //! SHA-256, the MCAP structure, message counts per topic, every message
 //! decoded with its schema, object ids inside the shard's range — and the
 //! manifest against itself (all shards present, splits disjoint and in
-//! range). Every problem is reported with its file and position; nothing
+//! range), and each shard's sidecar against the manifest. A shard whose
+//! size or hash is wrong is not decoded (its bytes are known to be
+//! damaged); nothing in a damaged file can crash the check. Every problem is reported with its file and position; nothing
 //! stops at the first.
 
 use std::collections::{BTreeMap, HashSet};
@@ -11,8 +13,8 @@ use std::path::{Path, PathBuf};
 use foxglove::messages::{CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate};
 use prost::Message;
 
-use crate::layout::{Stage, key_of_time, shard_count, topic};
-use crate::manifest::{Manifest, ManifestError, file_sha256};
+use crate::layout::{Stage, key_of_time, shard_count, sidecar_file, topic};
+use crate::manifest::{Manifest, ManifestError, ShardEntry, file_sha256, load_sidecar};
 use crate::reader::ShardReader;
 use crate::schema::{CameraModel, GraspOutcome, ObjectInfo};
 
@@ -65,17 +67,146 @@ fn decode_as(topic_name: &str, data: &[u8]) -> Result<(), prost::DecodeError> {
     }
 }
 
+/// What checking one shard found.
+struct ShardCheck {
+    bytes: u64,
+    messages: u64,
+    problems: Vec<Problem>,
+}
+
+fn problem(file: &Path, position: &str, text: String) -> Problem {
+    Problem {
+        file: file.to_path_buf(),
+        position: position.to_string(),
+        problem: text,
+    }
+}
+
+/// The shard's sidecar (what a rerun of the generator trusts) must be the
+/// manifest's entry.
+fn check_sidecar(dir: &Path, stage: &str, entry: &ShardEntry, problems: &mut Vec<Problem>) {
+    let Some(stage_kind) = Stage::from_name(stage) else {
+        return;
+    };
+    let path = dir.join(sidecar_file(stage_kind, entry.index));
+    match load_sidecar(&path) {
+        Err(e) => problems.push(problem(&path, "sidecar", e.problem)),
+        Ok(side) if &side != entry => problems.push(problem(
+            &path,
+            "sidecar",
+            "differs from the manifest's entry for this shard (run `gen-dataset manifest` again, or remake the shard)".into(),
+        )),
+        Ok(_) => {}
+    }
+}
+
+/// Size, hash, structure and (when the hash matches) every message of one
+/// shard. A file whose size or hash is wrong is not decoded: its bytes are
+/// known to be damaged.
+fn check_shard(path: &Path, stage: &str, entry: &ShardEntry) -> ShardCheck {
+    let mut found = ShardCheck {
+        bytes: 0,
+        messages: 0,
+        problems: Vec::new(),
+    };
+    let problems = &mut found.problems;
+    let damaged = match file_sha256(path) {
+        Err(e) => {
+            problems.push(problem(path, "whole file", e.problem));
+            return found;
+        }
+        Ok((sha, bytes)) => {
+            found.bytes = bytes;
+            if bytes != entry.bytes {
+                problems.push(problem(
+                    path,
+                    "whole file",
+                    format!(
+                        "{bytes} bytes, the manifest says {} (truncated or replaced)",
+                        entry.bytes
+                    ),
+                ));
+            }
+            if sha != entry.sha256 {
+                problems.push(problem(
+                    path,
+                    "whole file",
+                    format!("SHA-256 {sha}, the manifest says {}", entry.sha256),
+                ));
+            }
+            bytes != entry.bytes || sha != entry.sha256
+        }
+    };
+    let reader = match ShardReader::open(path) {
+        Ok(r) => r,
+        Err(e) => {
+            problems.push(problem(path, "MCAP structure", e.problem));
+            return found;
+        }
+    };
+    if damaged {
+        problems.push(problem(
+            path,
+            "messages",
+            "not decoded: the file's bytes are damaged (make the shard again)".into(),
+        ));
+        return found;
+    }
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    for message in reader.messages() {
+        let m = match message {
+            Ok(m) => m,
+            Err(e) => {
+                problems.push(problem(path, "chunk", e.problem));
+                break;
+            }
+        };
+        found.messages += 1;
+        *counts.entry(m.topic.clone()).or_insert(0) += 1;
+        let position = format!("message {} at {} ns", m.topic, m.log_time);
+        if let Err(e) = decode_as(&m.topic, &m.data) {
+            problems.push(problem(path, &position, format!("does not decode: {e}")));
+        }
+        let (object, _) = key_of_time(m.log_time);
+        if !(entry.first_object..entry.end_object).contains(&object) {
+            problems.push(problem(
+                path,
+                &position,
+                format!(
+                    "object {object} is outside the shard's objects {}..{}",
+                    entry.first_object, entry.end_object
+                ),
+            ));
+        }
+    }
+    if counts != entry.messages {
+        for topic_name in counts
+            .keys()
+            .chain(entry.messages.keys())
+            .collect::<std::collections::BTreeSet<_>>()
+        {
+            let (found_n, listed) = (
+                counts.get(topic_name).copied().unwrap_or(0),
+                entry.messages.get(topic_name).copied().unwrap_or(0),
+            );
+            if found_n != listed {
+                problems.push(problem(
+                    path,
+                    &format!("topic {topic_name}"),
+                    format!("{found_n} messages, the manifest says {listed} (stage {stage})"),
+                ));
+            }
+        }
+    }
+    found
+}
+
 /// Verifies the dataset in `dir`. The error is only for an unreadable
 /// manifest; everything else is a [`Problem`] in the report.
 pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
     let manifest = Manifest::load(dir)?;
     let manifest_path = dir.join("manifest.json");
     let mut report = VerifyReport::default();
-    let problem = |file: &Path, position: &str, text: String| Problem {
-        file: file.to_path_buf(),
-        position: position.to_string(),
-        problem: text,
-    };
     let mut problems = Vec::new();
     // The manifest itself.
     let expected_shards = shard_count(manifest.objects, manifest.objects_per_shard);
@@ -147,84 +278,23 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
         for entry in shards {
             let path = dir.join(&entry.file);
             report.shards += 1;
-            match file_sha256(&path) {
-                Err(e) => {
-                    problems.push(problem(&path, "whole file", e.problem));
-                    continue;
+            check_sidecar(dir, stage, entry, &mut problems);
+            // The MCAP library is not built for hostile input: a panic in it
+            // is reported as a problem of the file, never a crash.
+            let checked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                check_shard(&path, stage, entry)
+            }));
+            match checked {
+                Ok(found) => {
+                    report.bytes += found.bytes;
+                    report.messages += found.messages;
+                    problems.extend(found.problems);
                 }
-                Ok((sha, bytes)) => {
-                    report.bytes += bytes;
-                    if bytes != entry.bytes {
-                        problems.push(problem(
-                            &path,
-                            "whole file",
-                            format!(
-                                "{bytes} bytes, the manifest says {} (truncated or replaced)",
-                                entry.bytes
-                            ),
-                        ));
-                    }
-                    if sha != entry.sha256 {
-                        problems.push(problem(
-                            &path,
-                            "whole file",
-                            format!("SHA-256 {sha}, the manifest says {}", entry.sha256),
-                        ));
-                    }
-                }
-            }
-            let reader = match ShardReader::open(&path) {
-                Ok(r) => r,
-                Err(e) => {
-                    problems.push(problem(&path, "MCAP structure", e.problem));
-                    continue;
-                }
-            };
-            let mut counts: BTreeMap<String, u64> = BTreeMap::new();
-            for message in reader.messages() {
-                let m = match message {
-                    Ok(m) => m,
-                    Err(e) => {
-                        problems.push(problem(&path, "chunk", e.problem));
-                        break;
-                    }
-                };
-                report.messages += 1;
-                *counts.entry(m.topic.clone()).or_insert(0) += 1;
-                let position = format!("message {} at {} ns", m.topic, m.log_time);
-                if let Err(e) = decode_as(&m.topic, &m.data) {
-                    problems.push(problem(&path, &position, format!("does not decode: {e}")));
-                }
-                let (object, _) = key_of_time(m.log_time);
-                if !(entry.first_object..entry.end_object).contains(&object) {
-                    problems.push(problem(
-                        &path,
-                        &position,
-                        format!(
-                            "object {object} is outside the shard's objects {}..{}",
-                            entry.first_object, entry.end_object
-                        ),
-                    ));
-                }
-            }
-            if counts != entry.messages {
-                for topic_name in counts
-                    .keys()
-                    .chain(entry.messages.keys())
-                    .collect::<std::collections::BTreeSet<_>>()
-                {
-                    let (found, listed) = (
-                        counts.get(topic_name).copied().unwrap_or(0),
-                        entry.messages.get(topic_name).copied().unwrap_or(0),
-                    );
-                    if found != listed {
-                        problems.push(problem(
-                            &path,
-                            &format!("topic {topic_name}"),
-                            format!("{found} messages, the manifest says {listed} (stage {stage})"),
-                        ));
-                    }
-                }
+                Err(_) => problems.push(problem(
+                    &path,
+                    "whole file",
+                    "the MCAP reader failed on malformed data (damaged file)".into(),
+                )),
             }
         }
     }

@@ -18,11 +18,27 @@ pub enum ShardError {
     Mcap { path: PathBuf, message: String },
 }
 
+/// An MCAP error naming its cause (the library's I/O variant says only
+/// "I/O error"; a full disk is named as such).
+fn mcap_error(path: &Path, e: mcap::McapError) -> ShardError {
+    match e {
+        mcap::McapError::Io(io) => ShardError::Io {
+            path: path.to_path_buf(),
+            message: crate::manifest::describe_io(&io),
+        },
+        other => ShardError::Mcap {
+            path: path.to_path_buf(),
+            message: other.to_string(),
+        },
+    }
+}
+
 /// An MCAP file being written.
 pub struct McapFile {
     path: PathBuf,
     tmp: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+    /// `None` once finished.
+    writer: Option<mcap::Writer<BufWriter<File>>>,
     channels: BTreeMap<String, u16>,
     counts: BTreeMap<String, u64>,
     sequence: u32,
@@ -43,7 +59,7 @@ impl McapFile {
         let tmp = path.with_extension("mcap.tmp");
         let io = |e: std::io::Error| ShardError::Io {
             path: tmp.clone(),
-            message: e.to_string(),
+            message: crate::manifest::describe_io(&e),
         };
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
@@ -54,16 +70,17 @@ impl McapFile {
             .compression_threads(0)
             .chunk_size(Some(chunk_size))
             .profile("activetouch");
-        let writer = mcap::Writer::with_options(BufWriter::new(file), options).map_err(|e| {
-            ShardError::Mcap {
-                path: tmp.clone(),
-                message: e.to_string(),
+        let writer = match mcap::Writer::with_options(BufWriter::new(file), options) {
+            Ok(w) => w,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(mcap_error(&tmp, e));
             }
-        })?;
+        };
         Ok(Self {
             path: path.to_path_buf(),
             tmp,
-            writer,
+            writer: Some(writer),
             channels: BTreeMap::new(),
             counts: BTreeMap::new(),
             sequence: 0,
@@ -71,10 +88,7 @@ impl McapFile {
     }
 
     fn mcap_error(&self, e: mcap::McapError) -> ShardError {
-        ShardError::Mcap {
-            path: self.tmp.clone(),
-            message: e.to_string(),
-        }
+        mcap_error(&self.tmp, e)
     }
 
     /// The channel for messages of type `T` on `topic` (created on first use,
@@ -85,11 +99,11 @@ impl McapFile {
         }
         let schema = T::get_schema().expect("Foxglove messages have schemas");
         let schema_id = self
-            .writer
+            .writer()
             .add_schema(&schema.name, &schema.encoding, &schema.data)
             .map_err(|e| self.mcap_error(e))?;
         let id = self
-            .writer
+            .writer()
             .add_channel(
                 schema_id,
                 topic,
@@ -122,9 +136,15 @@ impl McapFile {
         };
         self.sequence += 1;
         *self.counts.entry(topic.to_string()).or_insert(0) += 1;
-        self.writer
+        self.writer()
             .write_to_known_channel(&header, &data)
             .map_err(|e| self.mcap_error(e))
+    }
+
+    fn writer(&mut self) -> &mut mcap::Writer<BufWriter<File>> {
+        self.writer
+            .as_mut()
+            .expect("an unfinished file has its writer")
     }
 
     /// Messages written so far, per topic.
@@ -134,19 +154,36 @@ impl McapFile {
 
     /// Finishes the file (summary and index), syncs it and renames it to its
     /// final name. Returns that name.
+    /// On any error the temporary file is removed (see `Drop`).
     pub fn finish(mut self) -> Result<PathBuf, ShardError> {
-        self.writer.finish().map_err(|e| self.mcap_error(e))?;
+        self.writer().finish().map_err(|e| self.mcap_error(e))?;
         let io = |p: &Path, e: std::io::Error| ShardError::Io {
             path: p.to_path_buf(),
-            message: e.to_string(),
+            message: crate::manifest::describe_io(&e),
         };
-        let file = self
+        let writer = self
             .writer
+            .take()
+            .expect("an unfinished file has its writer");
+        let file = writer
             .into_inner()
             .into_inner()
             .map_err(|e| io(&self.tmp, e.into_error()))?;
         file.sync_all().map_err(|e| io(&self.tmp, e))?;
         std::fs::rename(&self.tmp, &self.path).map_err(|e| io(&self.path, e))?;
-        Ok(self.path)
+        Ok(self.path.clone())
+    }
+}
+
+/// A file dropped before [`McapFile::finish`] succeeded (an error while
+/// writing: a full disk, a bad message) leaves nothing behind: its
+/// temporary file is removed, so a rerun starts clean.
+impl Drop for McapFile {
+    fn drop(&mut self) {
+        if self.tmp.exists() {
+            // Drop the writer first: it may still hold buffered bytes.
+            self.writer.take();
+            let _ = std::fs::remove_file(&self.tmp);
+        }
     }
 }

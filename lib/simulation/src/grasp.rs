@@ -83,6 +83,24 @@ impl Default for GraspSettings {
     }
 }
 
+impl activetouch_config::Validate for GraspSettings {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.positive("dt", self.dt);
+        c.at_least("steps", self.steps, 1);
+        c.at_least("substeps", self.substeps, 1);
+        // settle_steps: any (0 = none).
+        c.non_negative("standoff", self.standoff);
+        c.non_negative("friction", self.friction);
+        c.positive("motor_gain", self.motor_gain);
+        c.positive("motor_max_torque", self.motor_max_torque);
+        c.non_negative("prediction_distance", self.prediction_distance);
+        c.at_least("solver_iterations", self.solver_iterations, 1);
+        c.positive("backoff_step", self.backoff_step);
+        c.non_negative("max_backoff", self.max_backoff);
+        c.positive("min_link_mass", self.min_link_mass);
+    }
+}
+
 /// Touch setting: which fingers' sensors count.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

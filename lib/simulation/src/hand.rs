@@ -128,10 +128,13 @@ pub struct HandModel {
     pub open_pose: Option<Vec<f32>>,
 }
 
-/// The path of the shipped right Allegro hand.
-pub fn default_hand_urdf() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/hand/allegro_right.urdf")
-}
+/// The shipped right Allegro hand's URDF (`assets/hand/allegro_right.urdf`),
+/// embedded in the binary: a tool copied to cluster nodes needs no
+/// repository beside it.
+pub const DEFAULT_HAND_URDF: &str = include_str!("../../../assets/hand/allegro_right.urdf");
+
+/// How errors and the dataset's provenance name the embedded hand.
+pub const DEFAULT_HAND_SOURCE: &str = "(built in) assets/hand/allegro_right.urdf";
 
 /// The shipped hand's open pose: fingers straight (all zeros); the thumb,
 /// which at zero stands 26 mm in front of the fingers' pads and would start
@@ -161,8 +164,9 @@ fn pose_of(p: &urdf_rs::Pose) -> Isometry3<f32> {
 impl HandModel {
     /// The shipped right Allegro hand.
     pub fn allegro_right() -> Result<Self, HandError> {
-        let mut hand = Self::load(
-            &default_hand_urdf(),
+        let mut hand = Self::load_text(
+            DEFAULT_HAND_URDF,
+            Path::new(DEFAULT_HAND_SOURCE),
             &DEFAULT_SENSOR_FRAMES.map(String::from),
         )?;
         hand.set_open_pose(&ALLEGRO_OPEN_POSE)?;
@@ -176,7 +180,17 @@ impl HandModel {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let robot = urdf_rs::read_from_string(&text).map_err(|e| HandError::Read {
+        Self::load_text(&text, path, sensor_frames)
+    }
+
+    /// As [`Self::load`], from the URDF's text (`path` names it in errors
+    /// and in the model's `source`).
+    pub fn load_text(
+        text: &str,
+        path: &Path,
+        sensor_frames: &[String; 4],
+    ) -> Result<Self, HandError> {
+        let robot = urdf_rs::read_from_string(text).map_err(|e| HandError::Read {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -491,12 +505,40 @@ impl Default for HandConfig {
     }
 }
 
+impl activetouch_config::Validate for HandConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        for (f, name) in self.sensor_frames.iter().enumerate() {
+            if name.trim().is_empty() {
+                c.fail(
+                    &format!("sensor_frames[{f}]"),
+                    "\"\"",
+                    "must name a link of the URDF",
+                );
+            }
+        }
+        if let Some(pose) = &self.open_pose {
+            for (j, &a) in pose.iter().enumerate() {
+                c.within(
+                    &format!("open_pose[{j}]"),
+                    a,
+                    -std::f64::consts::TAU,
+                    std::f64::consts::TAU,
+                );
+            }
+        }
+    }
+}
+
 impl HandConfig {
     /// Loads the configured hand; `base_dir` resolves a relative URDF path.
     pub fn load(&self, base_dir: &Path) -> Result<HandModel, HandError> {
         let mut hand = match &self.urdf {
             None => {
-                let mut h = HandModel::load(&default_hand_urdf(), &self.sensor_frames)?;
+                let mut h = HandModel::load_text(
+                    DEFAULT_HAND_URDF,
+                    Path::new(DEFAULT_HAND_SOURCE),
+                    &self.sensor_frames,
+                )?;
                 h.set_open_pose(&ALLEGRO_OPEN_POSE)?;
                 h
             }

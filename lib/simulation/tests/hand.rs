@@ -161,8 +161,9 @@ fn finger_chains_end_at_their_sensors() {
 
 #[test]
 fn a_hand_without_the_named_sensor_frames_is_refused() {
-    let e = HandModel::load(
-        &activetouch_simulation::hand::default_hand_urdf(),
+    let e = HandModel::load_text(
+        activetouch_simulation::hand::DEFAULT_HAND_URDF,
+        std::path::Path::new(activetouch_simulation::hand::DEFAULT_HAND_SOURCE),
         &[
             "index_sensor",
             "middle_sensor",
@@ -183,9 +184,7 @@ fn a_hand_without_the_named_sensor_frames_is_refused() {
 fn another_urdf_hand_can_be_swapped_in_by_config() {
     use activetouch_simulation::hand::HandConfig;
     // The shipped hand with its sensor links renamed, as a user's own file.
-    let text = std::fs::read_to_string(activetouch_simulation::hand::default_hand_urdf())
-        .unwrap()
-        .replace("_sensor\"", "_cam\"");
+    let text = activetouch_simulation::hand::DEFAULT_HAND_URDF.replace("_sensor\"", "_cam\"");
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("my_hand.urdf"), text).unwrap();
     let config: HandConfig = toml::from_str(

@@ -36,7 +36,8 @@ use activetouch_shards::layout::{
     sidecar_file, topic,
 };
 use activetouch_shards::manifest::{
-    Manifest, ShardEntry, SkippedObject, file_sha256, load_sidecar, write_atomically,
+    Manifest, Published, ShardEntry, SkippedObject, file_sha256, load_sidecar, publish_once,
+    remove_stale_tmp_files, write_atomically,
 };
 use activetouch_shards::schema::{
     CameraModel, FingerTouch, GraspOutcome, ObjectInfo, Outcome, Pose,
@@ -261,12 +262,16 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     })
 }
 
-/// Creates `out`, writes `plan.json` and `recipe.toml`, or checks that an
-/// existing folder holds the same recipe's dataset.
+/// Creates `out` and its `plan.json` and `recipe.toml`, or checks that an
+/// existing folder holds the same plan. Safe for any number of workers
+/// started at once on one folder: each file is created once, atomically
+/// (`publish_once`), and every other worker compares what it finds with
+/// what it would have written.
 fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let plan_path = out.join("plan.json");
-    if plan_path.exists() {
+    let text = serde_json::to_string_pretty(plan).expect("a plan serialises");
+    if publish_once(&plan_path, text.as_bytes())? == Published::AlreadyThere {
         let existing = Plan::load(out)?;
         if existing.recipe_hash != plan.recipe_hash {
             bail!(
@@ -279,10 +284,25 @@ fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
                 plan.recipe_hash
             );
         }
+        if &existing != plan {
+            bail!(
+                "{}: the same recipe, but another plan (objects, shards or splits differ: made by \
+                 another version of gen-dataset?); choose another --out",
+                plan_path.display()
+            );
+        }
     }
-    let text = serde_json::to_string_pretty(plan).expect("a plan serialises");
-    write_atomically(&plan_path, text.as_bytes())?;
-    write_atomically(&out.join("recipe.toml"), plan.recipe.as_bytes())?;
+    let recipe_path = out.join("recipe.toml");
+    if publish_once(&recipe_path, plan.recipe.as_bytes())? == Published::AlreadyThere {
+        let existing = std::fs::read_to_string(&recipe_path)
+            .with_context(|| format!("cannot read {}", recipe_path.display()))?;
+        if existing != plan.recipe {
+            bail!(
+                "{}: differs from the plan's recipe (edited by hand?); restore it or choose another --out",
+                recipe_path.display()
+            );
+        }
+    }
     Ok(())
 }
 
@@ -355,8 +375,30 @@ pub(crate) struct ShardTarget<'a> {
     pub model: Option<String>,
 }
 
+/// Shards this process has started writing (for [`pause_point`]).
+static SHARDS_STARTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A test hook: with `ACTIVETOUCH_PAUSE_AT=writing:K` the process stops
+/// while its K-th shard is half written (its temporary file open), with
+/// `ACTIVETOUCH_PAUSE_AT=written:K` right after the K-th shard and its
+/// sidecar are complete. It prints `activetouch: paused at …` on stderr
+/// and sleeps until killed, so a test can SIGKILL the generator at a point
+/// it chooses rather than after a delay (which depends on the machine).
+fn pause_point(kind: &str, shard: u64) {
+    let Ok(at) = std::env::var("ACTIVETOUCH_PAUSE_AT") else {
+        return;
+    };
+    if at == format!("{kind}:{shard}") {
+        eprintln!("activetouch: paused at {at}");
+        loop {
+            std::thread::sleep(Duration::from_secs(3600));
+        }
+    }
+}
+
 /// Writes a shard: `write` fills the file (returning the objects it
-/// skipped); then it is finished, hashed and its sidecar written.
+/// skipped); then it is finished, hashed and its sidecar written. On an
+/// error nothing of the shard is left (the temporary file is removed).
 pub(crate) fn write_shard_file(
     target: ShardTarget,
     write: impl FnOnce(&mut McapFile) -> Result<Vec<SkippedObject>>,
@@ -364,8 +406,10 @@ pub(crate) fn write_shard_file(
     let (stage, index) = (target.stage, target.index);
     let rel = shard_file(stage, index);
     let path = target.out.join(&rel);
+    let started = SHARDS_STARTED.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
     let mut file = McapFile::create_with_chunk_size(&path, target.chunk_bytes)?;
     let skipped = write(&mut file)?;
+    pause_point("writing", started);
     let messages = file.counts().clone();
     file.finish()?;
     let (sha256, bytes) = file_sha256(&path)?;
@@ -390,6 +434,7 @@ pub(crate) fn write_shard_file(
         &target.out.join(sidecar_file(stage, index)),
         text.as_bytes(),
     )?;
+    pause_point("written", started);
     Ok(entry)
 }
 
@@ -831,6 +876,22 @@ pub fn merge_manifest(dir: &Path) -> Result<PathBuf> {
         .flat_map(|e| e.skipped.clone())
         .collect();
     let skipped_ids: Vec<u64> = skipped.iter().map(|s| s.id).collect();
+    if stages.contains_key(Stage::Objects.name()) && skipped_ids.len() as u64 == plan.objects {
+        let reasons: Vec<String> = skipped
+            .iter()
+            .take(3)
+            .map(|s| format!("object {}: {}", s.id, s.reason))
+            .collect();
+        bail!(
+            "{}: no usable object: all {} were skipped ({}{}); fix the meshes or the recipe",
+            dir.display(),
+            plan.objects,
+            reasons.join("; "),
+            if skipped.len() > 3 { "; …" } else { "" }
+        );
+    }
+    // Every worker is done: temporary files of killed ones can go.
+    remove_stale_tmp_files(dir)?;
     let mut manifest = Manifest::new(
         &plan.recipe_name,
         &plan.recipe_hash,

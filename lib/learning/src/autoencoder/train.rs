@@ -92,8 +92,34 @@ impl AeConfig {
         crate::run::load_config(path)
     }
 
+    /// The config of the run folder `run_dir` (its paths resolved against it).
+    pub fn from_run(run_dir: &Path) -> Result<AeConfig> {
+        crate::run::load_run_config(run_dir)
+    }
+
     pub fn to_toml(&self) -> String {
         crate::run::config_toml(self)
+    }
+}
+
+impl crate::run::FolderPaths for AeConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset, &mut self.recon]
+    }
+}
+
+impl activetouch_config::Validate for AeConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.positive("learning_rate", self.learning_rate);
+        c.at_least("epochs", self.epochs, 1);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.at_least("patience", self.patience, 1);
+        c.table("gcn", &self.gcn);
+        c.at_least("fold_hidden", self.fold_hidden, 1);
+        c.at_least("input_points", self.input_points, 1);
+        // max_*_objects: any (0 = all); seed: any.
+        crate::device::check_name(c, "device", &self.device);
+        c.table("grid", &self.grid);
     }
 }
 
@@ -353,7 +379,7 @@ pub fn evaluate(
 
 /// Loads a trained autoencoder from its run folder (config, best weights).
 pub fn load_run(run_dir: &Path, device: &Device) -> Result<(AeConfig, Autoencoder)> {
-    let config = AeConfig::load(&run_dir.join("config.toml"))?;
+    let config = AeConfig::from_run(run_dir)?;
     let ae = run::load_weights(
         Autoencoder::new(config.gcn, config.fold_hidden, device),
         &run_dir.join("best.safetensors"),
@@ -382,10 +408,8 @@ pub fn train(
     resume: bool,
     progress: &dyn Fn(&str),
 ) -> Result<AeReport> {
-    if config.batch_size == 0 || config.input_points == 0 || config.learning_rate <= 0.0 {
-        bail!("batch_size, input_points and learning_rate must be positive");
-    }
-    let (run, state) = RunFolder::open(out, &config.to_toml(), resume)?;
+    crate::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let shapes = Shapes::load(&config.recon, &device.clone().inner())

@@ -73,6 +73,48 @@ impl Default for GcnGrid {
     }
 }
 
+impl activetouch_config::Validate for GcnShape {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.at_least("layers", self.layers, 1);
+        c.at_least("hidden", self.hidden, 1);
+        c.within_open_below("shared", self.shared, 0.0, 1.0);
+        if self.hidden >= 1 && self.shared > 0.0 && (self.shared * self.hidden as f64).round() < 1.0
+        {
+            c.fail(
+                "shared",
+                self.shared,
+                &format!(
+                    "shares round({} × hidden {}) = 0 features: must share at least one",
+                    self.shared, self.hidden
+                ),
+            );
+        }
+    }
+}
+
+impl activetouch_config::Validate for GcnGrid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
+        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("shared", &self.shared, |c, f, &v| {
+            c.within_open_below(f, v, 0.0, 1.0)
+        });
+        for &shared in &self.shared {
+            for &hidden in &self.hidden {
+                if hidden >= 1 && shared > 0.0 && (shared * hidden as f64).round() < 1.0 {
+                    c.fail(
+                        "shared",
+                        shared,
+                        &format!(
+                            "with hidden {hidden} it shares 0 features: must share at least one"
+                        ),
+                    );
+                }
+            }
+        }
+    }
+}
+
 impl GcnShape {
     /// A run folder's name for this shape.
     pub fn label(&self) -> String {
@@ -104,6 +146,7 @@ impl ZnGcn {
             .windows(2)
             .map(|w| LinearConfig::new(w[0], w[1]).init(device))
             .collect();
+        // (Configs are checked at load: `shared` keeps at least one feature.)
         let k = ((shape.shared * shape.hidden as f64).round() as usize).clamp(1, shape.hidden);
         ZnGcn {
             layers,

@@ -109,21 +109,38 @@ impl ReconConfig {
         crate::run::load_config(path)
     }
 
+    /// The config of the run folder `run_dir` (its paths resolved against it).
+    pub fn from_run(run_dir: &Path) -> Result<ReconConfig> {
+        crate::run::load_run_config(run_dir)
+    }
+
     pub fn to_toml(&self) -> String {
         crate::run::config_toml(self)
     }
+}
 
-    fn check(&self) -> Result<()> {
-        if self.batch_size == 0 || self.mesh_points == 0 || self.ground_truth_points == 0 {
-            bail!("batch_size, mesh_points and ground_truth_points must be positive");
-        }
-        if self.gcn.layers == 0 || self.gcn.hidden == 0 || !(0.0..=1.0).contains(&self.gcn.shared) {
-            bail!("gcn: layers and hidden must be positive, shared within 0..1");
-        }
-        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
-            bail!("learning_rate must be positive");
-        }
-        Ok(())
+impl crate::run::FolderPaths for ReconConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset]
+    }
+}
+
+impl activetouch_config::Validate for ReconConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        // setting: an enum, checked by the parser.
+        c.positive("learning_rate", self.learning_rate);
+        c.at_least("epochs", self.epochs, 1);
+        c.at_least("batch_size", self.batch_size, 1);
+        c.at_least("patience", self.patience, 1);
+        c.table("gcn", &self.gcn);
+        c.at_least("mesh_points", self.mesh_points, 1);
+        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        c.at_least("eval_points", self.eval_points, 1);
+        c.at_least("eval_samplings", self.eval_samplings, 1);
+        c.positive("f1_threshold", self.f1_threshold);
+        // max_*_objects: any (0 = all); seed: any.
+        crate::device::check_name(c, "device", &self.device);
+        c.table("grid", &self.grid);
     }
 }
 
@@ -582,7 +599,7 @@ fn subsample(cloud: &[[f32; 3]], count: usize, seed: u64) -> Vec<[f32; 3]> {
 
 /// Loads a trained model from a run folder (its config and best weights).
 pub fn load_run(run_dir: &Path, device: &Device) -> Result<(ReconConfig, ReconModel)> {
-    let config = ReconConfig::load(&run_dir.join("config.toml"))?;
+    let config = ReconConfig::from_run(run_dir)?;
     let model = run::load_weights(
         ReconModel::new(config.setting, config.gcn, device),
         &run_dir.join("best.safetensors"),
@@ -609,8 +626,8 @@ pub fn train_until(
     progress: &dyn Fn(&str),
     stop_after: Option<u64>,
 ) -> Result<ReconReport> {
-    config.check()?;
-    let (run, state) = RunFolder::open(out, &config.to_toml(), resume)?;
+    crate::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let setting = config.setting;

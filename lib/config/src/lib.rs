@@ -1,0 +1,365 @@
+//! Configs checked before any work. Every config type implements
+//! [`Validate`], listing each of its fields with the range it allows;
+//! [`load`] parses a TOML file (unknown fields refused, missing ones
+//! defaulted) and then checks it, so a bad value is one error naming the
+//! file, every bad field and its allowed range:
+//!
+//! ```text
+//! config assets/configs/recon.toml: 2 bad fields:
+//!   gcn.layers = 0: must be at least 1
+//!   eval_points = 0: must be at least 1
+//! ```
+//!
+//! Nothing is silently changed: a value outside its range is refused, never
+//! clamped.
+
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+
+/// A config that can check its own fields.
+pub trait Validate {
+    /// Reports every field outside its allowed range to `checks`.
+    fn validate(&self, checks: &mut Checks);
+}
+
+/// A config that cannot be used: the file (or where the values came from)
+/// and every bad field.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("config {path} is not valid: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("config {path}: {} bad field{}:\n  {}", problems.len(), if problems.len() == 1 { "" } else { "s" }, problems.join("\n  "))]
+    Fields {
+        path: PathBuf,
+        problems: Vec<String>,
+    },
+}
+
+/// The problems found in one config, each `field = value: allowed range`.
+#[derive(Debug, Default)]
+pub struct Checks {
+    prefix: String,
+    problems: Vec<String>,
+}
+
+impl Checks {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The problems found so far.
+    pub fn problems(&self) -> &[String] {
+        &self.problems
+    }
+
+    fn name(&self, field: &str) -> String {
+        format!("{}{field}", self.prefix)
+    }
+
+    /// Records a problem with `field` (its value shown as given).
+    pub fn fail(&mut self, field: &str, value: impl Display, allowed: &str) {
+        let name = self.name(field);
+        self.problems.push(format!("{name} = {value}: {allowed}"));
+    }
+
+    /// `value ≥ min` (counts, sizes, epochs).
+    pub fn at_least<T: PartialOrd + Display + Copy>(&mut self, field: &str, value: T, min: T) {
+        if value < min {
+            self.fail(field, value, &format!("must be at least {min}"));
+        }
+    }
+
+    /// `min ≤ value ≤ max`.
+    pub fn between<T: PartialOrd + Display + Copy>(
+        &mut self,
+        field: &str,
+        value: T,
+        min: T,
+        max: T,
+    ) {
+        if !(value >= min && value <= max) {
+            self.fail(field, value, &format!("must be within {min} ..= {max}"));
+        }
+    }
+
+    /// A finite number above zero (learning rates, lengths, masses).
+    pub fn positive<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
+        let v: f64 = value.into();
+        if !(v.is_finite() && v > 0.0) {
+            self.fail(field, value, "must be a finite number above 0");
+        }
+    }
+
+    /// A finite number at or above zero.
+    pub fn non_negative<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
+        let v: f64 = value.into();
+        if !(v.is_finite() && v >= 0.0) {
+            self.fail(field, value, "must be a finite number at or above 0");
+        }
+    }
+
+    /// A finite number within `min ..= max`.
+    pub fn within<T: Into<f64> + Display + Copy>(
+        &mut self,
+        field: &str,
+        value: T,
+        min: f64,
+        max: f64,
+    ) {
+        let v: f64 = value.into();
+        if !(v.is_finite() && v >= min && v <= max) {
+            self.fail(field, value, &format!("must be within {min} ..= {max}"));
+        }
+    }
+
+    /// A finite number within `min < value ≤ max`.
+    pub fn within_open_below<T: Into<f64> + Display + Copy>(
+        &mut self,
+        field: &str,
+        value: T,
+        min: f64,
+        max: f64,
+    ) {
+        let v: f64 = value.into();
+        if !(v.is_finite() && v > min && v <= max) {
+            self.fail(field, value, &format!("must be within {min} < x ≤ {max}"));
+        }
+    }
+
+    /// One of `allowed`.
+    pub fn one_of(&mut self, field: &str, value: &str, allowed: &[&str]) {
+        if !allowed.contains(&value) {
+            self.fail(
+                field,
+                format!("{value:?}"),
+                &format!("must be one of {}", allowed.join(", ")),
+            );
+        }
+    }
+
+    /// A list that is not empty.
+    pub fn non_empty<T>(&mut self, field: &str, list: &[T]) {
+        if list.is_empty() {
+            self.fail(field, "[]", "must list at least one value");
+        }
+    }
+
+    /// A non-empty list whose every item passes `check` (named
+    /// `field[i]`).
+    pub fn each<T>(
+        &mut self,
+        field: &str,
+        list: &[T],
+        mut check: impl FnMut(&mut Checks, &str, &T),
+    ) {
+        self.non_empty(field, list);
+        for (i, item) in list.iter().enumerate() {
+            check(self, &format!("{field}[{i}]"), item);
+        }
+    }
+
+    /// Checks a nested table, its fields named `table.field`.
+    pub fn table(&mut self, table: &str, value: &impl Validate) {
+        let nested = format!("{}{table}.", self.prefix);
+        let saved = std::mem::replace(&mut self.prefix, nested);
+        value.validate(self);
+        self.prefix = saved;
+    }
+
+    /// The error for `path`, if any field failed.
+    pub fn into_result(self, path: &Path) -> Result<(), ConfigError> {
+        if self.problems.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Fields {
+                path: path.to_path_buf(),
+                problems: self.problems,
+            })
+        }
+    }
+}
+
+/// Checks `config`; `source` names where it came from in the error (its
+/// file, or e.g. "the built-in defaults").
+pub fn check<T: Validate>(config: &T, source: &Path) -> Result<(), ConfigError> {
+    let mut checks = Checks::new();
+    config.validate(&mut checks);
+    checks.into_result(source)
+}
+
+/// Parses `text` as a config (`path` only names it in errors) and checks it.
+pub fn parse<T: serde::de::DeserializeOwned + Validate>(
+    text: &str,
+    path: &Path,
+) -> Result<T, ConfigError> {
+    let config: T = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    check(&config, path)?;
+    Ok(config)
+}
+
+/// Reads a TOML config file and checks every field.
+pub fn load<T: serde::de::DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    parse(&text, path)
+}
+
+/// For tests of a config type: parses `text` (a snippet of TOML) and
+/// returns the error's text, or panics when the config is accepted.
+pub fn refusal<T: serde::de::DeserializeOwned + Validate>(text: &str) -> String {
+    match parse::<T>(text, Path::new("case.toml")) {
+        Ok(_) => panic!("accepted: {text}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// For tests of a config type: `T`'s defaults with the dotted `field` set
+/// to `value`, as a config file would give it, parsed and checked; the
+/// error's text, or a panic when the config is accepted.
+pub fn refusal_of_field<T>(field: &str, value: toml::Value) -> String
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
+    let mut root = toml::Value::try_from(T::default()).expect("a config serialises");
+    let mut at = &mut root;
+    let parts: Vec<&str> = field.split('.').collect();
+    for part in &parts[..parts.len() - 1] {
+        at = at
+            .get_mut(*part)
+            .unwrap_or_else(|| panic!("no table {part} in {field}"));
+    }
+    let table = at.as_table_mut().expect("a table");
+    let last = parts[parts.len() - 1];
+    assert!(table.contains_key(last), "no field {field} in the defaults");
+    table.insert(last.to_string(), value);
+    refusal::<T>(&toml::to_string(&root).expect("TOML"))
+}
+
+/// For tests of a config type: every field (`table.field` for nested
+/// tables, dotted) that holds a number or a list of numbers in `T`'s
+/// defaults, so a test can check that each of them has a refusal case.
+pub fn numeric_fields<T: serde::Serialize + Default>() -> Vec<String> {
+    let value = toml::Value::try_from(T::default()).expect("a config serialises");
+    let mut out = Vec::new();
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let name = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&name, v, out);
+                }
+            }
+            toml::Value::Integer(_) | toml::Value::Float(_) => out.push(prefix.to_string()),
+            toml::Value::Array(a)
+                if a.iter()
+                    .any(|x| matches!(x, toml::Value::Integer(_) | toml::Value::Float(_))) =>
+            {
+                out.push(prefix.to_string())
+            }
+            _ => {}
+        }
+    }
+    walk("", &value, &mut out);
+    out.sort();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(serde::Deserialize, serde::Serialize, Default)]
+    #[serde(deny_unknown_fields, default)]
+    struct Inner {
+        layers: usize,
+    }
+    impl Validate for Inner {
+        fn validate(&self, c: &mut Checks) {
+            c.at_least("layers", self.layers, 1);
+        }
+    }
+
+    #[derive(serde::Deserialize, serde::Serialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Example {
+        rate: f64,
+        epochs: u64,
+        device: String,
+        grid: Vec<f64>,
+        inner: Inner,
+    }
+    impl Default for Example {
+        fn default() -> Self {
+            Example {
+                rate: 0.1,
+                epochs: 3,
+                device: "cpu".into(),
+                grid: vec![0.5],
+                inner: Inner { layers: 2 },
+            }
+        }
+    }
+    impl Validate for Example {
+        fn validate(&self, c: &mut Checks) {
+            c.positive("rate", self.rate);
+            c.at_least("epochs", self.epochs, 1);
+            c.one_of("device", &self.device, &["cpu", "wgpu"]);
+            c.each("grid", &self.grid, |c, f, &v| c.within(f, v, 0.0, 1.0));
+            c.table("inner", &self.inner);
+        }
+    }
+
+    #[test]
+    fn every_bad_field_is_named_with_its_range_in_one_error() {
+        let e = refusal::<Example>(
+            "rate = -1.0\nepochs = 0\ndevice = \"gpu\"\ngrid = [2.0]\n[inner]\nlayers = 0\n",
+        );
+        assert!(e.starts_with("config case.toml: 5 bad fields"), "{e}");
+        for part in [
+            "rate = -1: must be a finite number above 0",
+            "epochs = 0: must be at least 1",
+            "device = \"gpu\": must be one of cpu, wgpu",
+            "grid[0] = 2: must be within 0 ..= 1",
+            "inner.layers = 0: must be at least 1",
+        ] {
+            assert!(e.contains(part), "{part} in {e}");
+        }
+        assert!(
+            refusal::<Example>("grid = []").contains("grid = []: must list at least one value")
+        );
+        assert!(refusal::<Example>("rate = nan").contains("rate = NaN"));
+        assert!(refusal::<Example>("rats = 1").contains("unknown field"));
+        assert!(parse::<Example>("", Path::new("x")).is_ok());
+    }
+
+    #[test]
+    fn numeric_fields_lists_nested_and_list_fields() {
+        assert_eq!(
+            numeric_fields::<Example>(),
+            ["epochs", "grid", "inner.layers", "rate"]
+        );
+    }
+
+    #[test]
+    fn a_missing_file_is_named() {
+        let e = load::<Example>(Path::new("no/such.toml"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("no/such.toml"), "{e}");
+    }
+}

@@ -1,0 +1,193 @@
+//! Every field of the policies' configs is checked at load: one error naming
+//! the file, the field and its range; nothing is silently changed (a DDQN
+//! memory of 0 is not "unlimited", 0 layers do not become 1, a checkpoint
+//! interval of 0 does not become 1).
+
+use activetouch_config::{Validate, check, numeric_fields, refusal_of_field};
+use activetouch_policies::ddqn::DdqnConfig;
+use activetouch_policies::fit::{DdqnGrid, SupervisedGrid};
+use activetouch_policies::supervised::SupervisedConfig;
+use std::path::Path;
+use toml::Value;
+
+type Case = (&'static str, Value, &'static str);
+
+fn int(v: i64) -> Value {
+    Value::Integer(v)
+}
+fn float(v: f64) -> Value {
+    Value::Float(v)
+}
+fn list(v: Vec<Value>) -> Value {
+    Value::Array(v)
+}
+
+fn run_cases<T>(cases: &[Case])
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
+    for (field, value, expected) in cases {
+        let e = refusal_of_field::<T>(field, value.clone());
+        assert!(
+            e.contains("config case.toml") && e.contains(expected),
+            "{field} = {value}: expected {expected:?} in {e}"
+        );
+    }
+    for field in numeric_fields::<T>() {
+        assert!(
+            field == "seed" || cases.iter().any(|c| c.0 == field),
+            "{} has no refusal case for {field}",
+            std::any::type_name::<T>()
+        );
+    }
+}
+
+#[test]
+fn ddqn_config_fields_are_checked() {
+    run_cases::<DdqnConfig>(&[
+        ("episodes", int(0), "episodes = 0: must be at least 1"),
+        (
+            "learning_rate",
+            float(0.0),
+            "learning_rate = 0: must be a finite number above 0",
+        ),
+        ("batch_size", int(0), "batch_size = 0: must be at least 1"),
+        (
+            "epsilon_decay",
+            float(0.0),
+            "epsilon_decay = 0: must be within 0 < x ≤ 1",
+        ),
+        ("epsilon_decay", float(1.01), "epsilon_decay = 1.01"),
+        (
+            "epsilon_min",
+            float(-0.1),
+            "epsilon_min = -0.1: must be within 0 ..= 1",
+        ),
+        (
+            "discount",
+            float(1.5),
+            "discount = 1.5: must be within 0 ..= 1",
+        ),
+        ("hidden", int(0), "hidden = 0: must be at least 1"),
+        ("layers", int(0), "layers = 0: must be at least 1"),
+        ("memory", int(0), "memory = 0: must be at least 12"),
+        ("memory", int(11), "memory = 11: must be at least 12"),
+        (
+            "target_every",
+            int(0),
+            "target_every = 0: must be at least 1",
+        ),
+        ("gcn_layers", int(0), "gcn_layers = 0: must be at least 1"),
+        ("gcn_shared", float(0.0), "gcn_shared = 0"),
+        ("gcn_shared", float(0.001), "share at least one"),
+        (
+            "checkpoint_every",
+            int(0),
+            "checkpoint_every = 0: must be at least 1",
+        ),
+    ]);
+}
+
+#[test]
+fn supervised_config_fields_are_checked() {
+    run_cases::<SupervisedConfig>(&[
+        ("epochs", int(0), "epochs = 0: must be at least 1"),
+        ("patience", int(0), "patience = 0: must be at least 1"),
+        ("batch_size", int(0), "batch_size = 0: must be at least 1"),
+        ("layers", int(0), "layers = 0: must be at least 1"),
+        ("hidden", int(0), "hidden = 0: must be at least 1"),
+        (
+            "learning_rate",
+            float(f64::INFINITY),
+            "learning_rate = inf: must be a finite number",
+        ),
+    ]);
+}
+
+#[test]
+fn grid_fields_are_checked() {
+    run_cases::<DdqnGrid>(&[
+        (
+            "epsilon_decay",
+            list(vec![float(0.0)]),
+            "epsilon_decay[0] = 0",
+        ),
+        (
+            "discount",
+            list(vec![]),
+            "discount = []: must list at least one value",
+        ),
+        (
+            "hidden",
+            list(vec![int(0)]),
+            "hidden[0] = 0: must be at least 1",
+        ),
+        (
+            "memory",
+            list(vec![int(0)]),
+            "memory[0] = 0: must be at least 1",
+        ),
+        (
+            "reward",
+            list(vec![]),
+            "reward = []: must list at least one value",
+        ),
+    ]);
+    run_cases::<SupervisedGrid>(&[
+        (
+            "layers",
+            list(vec![int(0)]),
+            "layers[0] = 0: must be at least 1",
+        ),
+        ("hidden", list(vec![]), "hidden = []"),
+        (
+            "learning_rate",
+            list(vec![float(-1.0)]),
+            "learning_rate[0] = -1",
+        ),
+    ]);
+}
+
+#[test]
+fn the_defaults_and_the_shipped_presets_are_valid() {
+    check(&DdqnConfig::default(), Path::new("defaults")).unwrap();
+    check(&SupervisedConfig::default(), Path::new("defaults")).unwrap();
+    check(&DdqnGrid::default(), Path::new("defaults")).unwrap();
+    check(&SupervisedGrid::default(), Path::new("defaults")).unwrap();
+    let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/configs");
+    for name in ["ddqn_quickstart", "ddqn_m_quickstart"] {
+        let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
+        let mut table: toml::Table = text.parse().unwrap();
+        let grid: DdqnGrid = table
+            .remove("grid")
+            .map(|g| g.try_into().unwrap())
+            .unwrap_or_default();
+        let config: DdqnConfig = Value::Table(table).try_into().unwrap();
+        check(&config, Path::new(name)).unwrap();
+        check(&grid, Path::new(name)).unwrap();
+    }
+}
+
+/// A job built in code is checked before any work, and a grid's every
+/// combination before its first run (a memory smaller than a batch).
+#[test]
+fn a_policy_job_with_a_bad_config_is_refused_before_any_work() {
+    use activetouch_policies::fit::{PolicyJob, train_policy, train_policy_grid};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut job = PolicyJob::new("ddqn_l", &dir.path().join("no_recon"), &out);
+    job.ddqn.hidden = 0;
+    let e = train_policy(&job, &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("hidden = 0"), "{e}");
+    job.ddqn.hidden = 10;
+    let grid = DdqnGrid {
+        memory: vec![100, 5],
+        ..DdqnGrid::default()
+    };
+    let e = format!(
+        "{:#}",
+        train_policy_grid(&job, &grid, &SupervisedGrid::default(), &|_| {}).unwrap_err()
+    );
+    assert!(e.contains("memory = 5: must be at least 12"), "{e}");
+    assert!(!out.exists(), "nothing written");
+}
