@@ -4,6 +4,10 @@
 
 use std::path::Path;
 
+#[path = "support/fuzz.rs"]
+mod fuzz;
+use fuzz::fuzz_dataset;
+
 fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
 }
@@ -141,4 +145,21 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
             .unwrap();
     assert_eq!(again["policies"], results["policies"]);
     assert_eq!(again["greedy"], results["greedy"]);
+
+    // Every stage's shards of the pipeline's dataset (touch charts and the
+    // four oracle stages too) damaged at random: verify and the reader
+    // report, never crash.
+    let dataset = out.join("dataset");
+    let (crashes, reported) = fuzz_dataset(&dataset, 120, 0x0dd);
+    println!(
+        "fuzz: 120 damaged shards of every stage, {} crashes, {reported} reported",
+        crashes.len()
+    );
+    assert!(crashes.is_empty(), "{}", crashes.join("\n"));
+    let verify = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+        .arg("verify")
+        .arg(&dataset)
+        .output()
+        .unwrap();
+    assert!(verify.status.success(), "the loop restored every file");
 }

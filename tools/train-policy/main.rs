@@ -95,6 +95,27 @@ where
 }
 
 fn run(cli: Cli) -> Result<()> {
+    // The hyper-parameters first: a bad field is reported before anything
+    // else is read.
+    let (mut ddqn_grid, mut supervised_grid) = (DdqnGrid::default(), SupervisedGrid::default());
+    let (mut ddqn, mut supervised) = (DdqnConfig::default(), SupervisedConfig::default());
+    match cli.policy.as_str() {
+        "ddqn_l" | "ddqn_m" => {
+            (ddqn, ddqn_grid) = load::<DdqnConfig, DdqnGrid>(&cli.config)?;
+        }
+        "supervised" => {
+            (supervised, supervised_grid) = load::<SupervisedConfig, SupervisedGrid>(&cli.config)?;
+        }
+        other => {
+            if let Some(p) = &cli.config {
+                bail!(
+                    "--config {}: policy {other} has no hyper-parameters to read (only {} do)",
+                    p.display(),
+                    activetouch_policies::fit::LEARNED.join(", ")
+                );
+            }
+        }
+    }
     let setting = activetouch_learning::recon::train::ReconConfig::from_run(&cli.recon)?.setting;
     let out = cli
         .out
@@ -108,25 +129,8 @@ fn run(cli: Cli) -> Result<()> {
     job.seed = cli.seed;
     job.resume = cli.resume;
     job.validate = cli.validate;
-    let (mut ddqn_grid, mut supervised_grid) = (DdqnGrid::default(), SupervisedGrid::default());
-    match cli.policy.as_str() {
-        "ddqn_l" | "ddqn_m" => {
-            (job.ddqn, ddqn_grid) = load::<DdqnConfig, DdqnGrid>(&cli.config)?;
-        }
-        "supervised" => {
-            (job.supervised, supervised_grid) =
-                load::<SupervisedConfig, SupervisedGrid>(&cli.config)?;
-        }
-        other => {
-            if let Some(p) = &cli.config {
-                bail!(
-                    "--config {}: policy {other} has no hyper-parameters to read (only {} do)",
-                    p.display(),
-                    activetouch_policies::fit::LEARNED.join(", ")
-                );
-            }
-        }
-    }
+    job.ddqn = ddqn;
+    job.supervised = supervised;
     let progress = |line: &str| eprintln!("train-policy: {line}");
     let report = if cli.grid {
         let (best, report) = train_policy_grid(&job, &ddqn_grid, &supervised_grid, &progress)?;

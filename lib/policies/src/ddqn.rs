@@ -107,22 +107,26 @@ impl activetouch_config::Validate for DdqnConfig {
         c.at_least("target_every", self.target_every, 1);
         // reward: an enum, checked by the parser.
         c.at_least("gcn_layers", self.gcn_layers, 1);
-        let gcn = GcnShape {
-            layers: self.gcn_layers.max(1),
-            hidden: self.hidden.max(1),
-            shared: self.gcn_shared,
-        };
-        let mut inner = activetouch_config::Checks::new();
-        activetouch_config::Validate::validate(&gcn, &mut inner);
-        if !inner.problems().is_empty() {
-            c.fail(
-                "gcn_shared",
-                self.gcn_shared,
-                &format!(
-                    "must be within 0 < x ≤ 1 and share at least one of the {} features",
-                    gcn.hidden
-                ),
-            );
+        // DDQN_m's GCN is `hidden` wide: `gcn_shared` must keep at least one
+        // of its features aggregated (checked once `hidden` itself is valid).
+        if self.hidden >= 1 {
+            let gcn = GcnShape {
+                layers: self.gcn_layers.max(1),
+                hidden: self.hidden,
+                shared: self.gcn_shared,
+            };
+            let mut inner = activetouch_config::Checks::new();
+            activetouch_config::Validate::validate(&gcn, &mut inner);
+            if !inner.problems().is_empty() {
+                c.fail(
+                    "gcn_shared",
+                    self.gcn_shared,
+                    &format!(
+                        "must be within 0 < x ≤ 1 and share at least one of the {} features",
+                        gcn.hidden
+                    ),
+                );
+            }
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
     }
