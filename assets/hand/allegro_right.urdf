@@ -5,7 +5,7 @@
   - link lengths, joint origins and axes, collision box sizes and the 12 mm
     fingertip spheres: SimLab's allegro_hand_ros package,
     allegro_hand_description/allegro_hand_description_right.urdf (BSD-2-Clause);
-  - joint limits (rad): reference-facts section 2 (the same values);
+  - joint limits (rad): assets/paper.md §2 (the same values);
   - link masses: estimates of the order of the hand's published weight
     (about 1.1 kg with its motors); inertia tensors are those of the collision
     boxes (spheres for the tips). The grasp is position-driven, so masses only

@@ -280,7 +280,7 @@ pub fn markdown(r: &Results) -> String {
         let runs = r.policies.iter().map(|c| c.runs.len()).max().unwrap_or(0);
         let objects = r.policies.iter().map(|c| c.objects).max().unwrap_or(0);
         md.push_str(&format!(
-            "\nUp to {runs} run(s) per cell, {objects} test objects per run. The paper's values are in `../shared/spec/reference-facts.md` §10.\n\n"
+            "\nUp to {runs} run(s) per cell, {objects} test objects per run. The paper's values are in `assets/paper.md` §10 of the activetouch repository.\n\n"
         ));
     }
     for (title, table) in [

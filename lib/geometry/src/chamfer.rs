@@ -1,4 +1,4 @@
-//! Chamfer distance and F1 scores between point clouds (reference facts §7):
+//! Chamfer distance and F1 scores between point clouds (assets/paper.md §7):
 //!
 //! CD(S, Ŝ) = mean_{p∈S} min_{q∈Ŝ} ‖p − q‖² + mean_{q∈Ŝ} min_{p∈S} ‖q − p‖²
 //!

@@ -1,5 +1,5 @@
 //! Area-weighted uniform sampling of points on a mesh surface (reference
-//! facts §7): a triangle is drawn with probability proportional to its area,
+//! assets/paper.md §7): a triangle is drawn with probability proportional to its area,
 //! then a point uniformly inside it. Seeded and reproducible.
 
 use rand::RngExt;

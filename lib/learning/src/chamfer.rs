@@ -1,4 +1,4 @@
-//! The differentiable Chamfer distance of facts §7 between batches of point
+//! The differentiable Chamfer distance of assets/paper.md §7 between batches of point
 //! sets: mean over a of the squared distance to the nearest b, plus the
 //! reverse. Pairwise squared distances come from one batched matmul
 //! (|a|² + |b|² − 2 a·bᵀ, clamped at 0), reduced by min along each side;

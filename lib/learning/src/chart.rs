@@ -1,4 +1,4 @@
-//! The touch chart (facts §4): 25 vertices on a 5 × 5 grid, 4.36 mm apart
+//! The touch chart (assets/paper.md §4): 25 vertices on a 5 × 5 grid, 4.36 mm apart
 //! (≈ 1.74 cm square), 32 triangles, in the sensor frame. The touch CNN
 //! predicts offsets of these vertices from the template; the sensor pose
 //! moves the chart to the object frame.

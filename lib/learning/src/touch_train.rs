@@ -3,7 +3,7 @@
 //! stopping with patience, a checkpoint every epoch that `--resume`
 //! continues from, metrics per epoch and the loss curves.
 //!
-//! Loss: the Chamfer distance (facts §7, m²) between points sampled
+//! Loss: the Chamfer distance (assets/paper.md §7, m²) between points sampled
 //! uniformly by area on the predicted chart (object frame) and points drawn
 //! from the touch's ground-truth local points, `chart_points` and
 //! `ground_truth_points` of each (the appendix: 4,000 and 4,000).

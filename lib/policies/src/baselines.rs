@@ -1,4 +1,4 @@
-//! The baselines of facts §8: Random, Even, the greedy Oracle, MFBA, LEBA
+//! The baselines of assets/paper.md §8: Random, Even, the greedy Oracle, MFBA, LEBA
 //! and NN. The data-driven ones are fitted on training objects through a
 //! [`ChamferSource`] (the environment, or a table in tests).
 

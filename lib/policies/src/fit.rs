@@ -1,5 +1,5 @@
 //! Fitting a policy of any kind and playing it on a split: what
-//! `train-policy` runs. The baselines of facts §8 (random, even and oracle
+//! `train-policy` runs. The baselines of assets/paper.md §8 (random, even and oracle
 //! need no fitting; mfba, leba, nn), DDQN_l, DDQN_m and the supervised
 //! policy, all from shards and checkpoints (the environment is a trained
 //! reconstruction run; no simulator). A run folder holds `config.toml`,

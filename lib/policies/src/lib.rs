@@ -1,6 +1,6 @@
 //! Active touch policies, all over shards and checkpoints (no simulator):
 //! the common interface (`policy`), the environment whose cost is the
-//! reconstructions (`environment`), and the baselines of facts §8
+//! reconstructions (`environment`), and the baselines of assets/paper.md §8
 //! (`baselines`).
 
 pub mod baselines;

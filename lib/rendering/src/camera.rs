@@ -18,7 +18,7 @@ pub struct Camera {
 }
 
 impl Camera {
-    /// The DIGIT-like touch sensor camera (facts §3): 40°, 121 × 121 pixels,
+    /// The DIGIT-like touch sensor camera (assets/paper.md §3): 40°, 121 × 121 pixels,
     /// near 0.0001 m, far 10 m.
     pub const TOUCH: Camera = Camera {
         fov_y_degrees: 40.0,
@@ -28,7 +28,7 @@ impl Camera {
         far: 10.0,
     };
 
-    /// The vision camera (facts §6): 60°, 256 × 256, near 0.01 m, far 10 m.
+    /// The vision camera (assets/paper.md §6): 60°, 256 × 256, near 0.01 m, far 10 m.
     pub const VISION: Camera = Camera {
         fov_y_degrees: 60.0,
         width: 256,
@@ -45,7 +45,7 @@ impl Camera {
     /// Direction (camera frame, unnormalised, z = −1) through the centre of
     /// pixel (row, col): with c = (width − 1)/2 and r = (height − 1)/2,
     /// x = (col − c)/c·tan(fov/2)·aspect, y = −(row − r)/r·tan(fov/2), as the
-    /// release's back-projection (facts §3: (col − 60)/60·tan 20° for 121 px).
+    /// release's back-projection (assets/paper.md §3: (col − 60)/60·tan 20° for 121 px).
     /// A point at depth d along the ray is `d · direction`.
     pub fn pixel_direction(&self, row: usize, col: usize) -> Vector3<f32> {
         let t = self.tan_half_fov();
@@ -67,7 +67,7 @@ impl Camera {
 }
 
 /// A depth image: metres along the camera's view axis, row-major, 0 where
-/// nothing was hit (facts §3: background 0).
+/// nothing was hit (assets/paper.md §3: background 0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthImage {
     pub width: usize,
@@ -83,7 +83,7 @@ impl DepthImage {
 
 /// Back-projects the pixels with 0 < depth < `max_depth` into the object
 /// frame through `pose` (camera → object): the ground-truth local points of
-/// a touch (facts §3).
+/// a touch (assets/paper.md §3).
 pub fn contact_points(
     camera: &Camera,
     image: &DepthImage,

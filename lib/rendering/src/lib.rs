@@ -1,5 +1,5 @@
 //! Rendering of activetouch: sensor and vision cameras, the touch signal
-//! computed from a sensor's depth image (reference facts §3), the touch's
+//! computed from a sensor's depth image (assets/paper.md §3), the touch's
 //! ground-truth local points, and a CPU depth renderer by ray casting
 //! against parry's BVH (the reference a GPU renderer is checked against,
 //! and the fallback when no GPU adapter exists).

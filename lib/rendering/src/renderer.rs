@@ -60,7 +60,7 @@ impl DepthRenderer {
 /// One touch sensor's reading.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TouchReading {
-    /// 121 × 121 × 3 RGB, row-major (facts §3).
+    /// 121 × 121 × 3 RGB, row-major (assets/paper.md §3).
     pub image: Vec<u8>,
     /// Ground-truth local surface points (object frame, metres).
     pub local_points: Vec<Point3<f32>>,

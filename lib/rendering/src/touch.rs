@@ -1,5 +1,5 @@
-//! The touch signal from a sensor's depth image, exactly as reference facts
-//! §3 give it:
+//! The touch signal from a sensor's depth image, exactly as `assets/paper.md` §3
+//! gives it (the release's renderer):
 //!
 //! 1. d := 1 where d > m or d = 0; Z = mask of d ≥ m (no contact);
 //! 2. g = (m − d)·6/m, g = 0 on Z; h = g/30 + 0.4 (h ∈ [0.4, 0.6]);
@@ -202,7 +202,7 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 
 /// The touch image (row-major RGB, `width × height × 3` bytes) of a depth
 /// image (metres, 0 = background) with maximum sensing depth `max_depth`:
-/// the formula of facts §3, evaluated only where it can differ from the
+/// the formula of assets/paper.md §3, evaluated only where it can differ from the
 /// no-contact image.
 ///
 /// Far from contact every height is h = 0.4 (the no-contact value, and the

@@ -1,4 +1,4 @@
-//! Vision images (appendix A.2, facts §6): 256 × 256 RGB of the object
+//! Vision images (appendix A.2, assets/paper.md §6): 256 × 256 RGB of the object
 //! alone, 60° vertical field of view, the camera 0.42 m from the object's
 //! centre at 45° elevation looking at it, ambient 0.3 plus 4 point lights of
 //! intensity 1 at fixed positions (see [`VisionSetup::shade`]), flat shading in the object's

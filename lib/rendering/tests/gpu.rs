@@ -139,7 +139,7 @@ fn vision_image_shows_the_object_and_its_silhouette_matches_ray_casting() {
         }
         // In the frame: the camera looks at the object's centre, so the
         // image centre shows the object, and it covers a sizeable share.
-        // (At the facts' 0.42 m and 60° a 0.5 m object may overflow the frame.)
+        // (At assets/paper.md §6's 0.42 m and 60° a 0.5 m object may overflow the frame.)
         assert!(
             g.is_object(h / 2, w / 2),
             "object {index}: not at the image centre"

@@ -1,5 +1,5 @@
 //! The action space: points on the unit sphere around the object by
-//! Deserno's regular placement (reference facts §1). For N = 50 it gives 6
+//! Deserno's regular placement (assets/paper.md §1). For N = 50 it gives 6
 //! rings (θ = 15°, 45°, …, 165°) of 3, 9, 13, 13, 9, 3 points. Action `k`
 //! approaches the object along −p_k.
 

@@ -1,4 +1,4 @@
-//! Hand placement for an action (appendix A.1, reference facts §2): the line
+//! Hand placement for an action (appendix A.1, assets/paper.md §2): the line
 //! from the action point (radius 1 around the object centre) towards the
 //! centre meets the object's convex hull first at `x` with outward normal
 //! `n`; the hand is oriented with its palm tangent there (palm facing −n),

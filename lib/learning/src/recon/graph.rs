@@ -1,4 +1,4 @@
-//! The reconstruction model's graph (facts §4): the 76 vision charts, then
+//! The reconstruction model's graph (assets/paper.md §4): the 76 vision charts, then
 //! K touch-chart slots of 25 vertices each.
 //!
 //! Adjacency = identity + every face edge (both directions) + edges

@@ -1,4 +1,4 @@
-//! The layers of facts §5: the Zero-Neighbour GCN stack of Table 7, the
+//! The layers of assets/paper.md §5: the Zero-Neighbour GCN stack of Table 7, the
 //! NeRF positional embedding, the mask embedding.
 
 use burn::module::Module;
@@ -215,7 +215,7 @@ impl PositionalEmbedding {
     }
 }
 
-/// Mask classes (facts §4).
+/// Mask classes (assets/paper.md §4).
 pub const MASK_EMPTY: i64 = 0;
 pub const MASK_NO_TOUCH: i64 = 1;
 pub const MASK_TOUCH: i64 = 2;

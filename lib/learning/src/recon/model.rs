@@ -64,7 +64,7 @@ impl Setting {
     }
 
     /// Fingers read per action: the middle finger when poking, all when
-    /// grasping (facts §2).
+    /// grasping (assets/paper.md §2).
     pub fn fingers(self) -> &'static [usize] {
         match self {
             Setting::TP | Setting::VtP => &[1],

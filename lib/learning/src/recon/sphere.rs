@@ -1,4 +1,4 @@
-//! The initial shape of the reconstruction model (facts §4): 76 vision
+//! The initial shape of the reconstruction model (assets/paper.md §4): 76 vision
 //! charts covering a sphere of radius 0.25 m (object frame).
 //!
 //! Layout (ours): 76 centres on a spherical Fibonacci lattice, evened out

@@ -1,5 +1,5 @@
 //! Training the reconstruction model (appendix C.2) from shards: the loss
-//! is the Chamfer distance (m², facts §7) between points sampled uniformly
+//! is the Chamfer distance (m², assets/paper.md §7) between points sampled uniformly
 //! by area on the predicted surface (vision charts + touch charts) and the
 //! ground-truth cloud; per instance a random number of grasps in 0..=5
 //! with random actions. Adam, validation every epoch, best weights kept,

@@ -1,5 +1,5 @@
 //! The image side of the V&T model: the VGG-like CNN of Table 6 and
-//! perceptual feature pooling (facts §5) with the vision camera.
+//! perceptual feature pooling (assets/paper.md §5) with the vision camera.
 //!
 //! Table 6 read with the stated output sizes: every convolution 5 × 5 with
 //! batch norm and ReLU; layer 1 padding 2, the others padding 1; stride 2
