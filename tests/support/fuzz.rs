@@ -103,6 +103,10 @@ pub fn fuzz_dataset(dataset: &Path, trials: u64, seed: u64) -> (Vec<String>, usi
                 format!("u64 at {at}")
             }
         };
+        if bytes == original {
+            // A random byte equal to the one it replaced: nothing damaged.
+            continue;
+        }
         let consistent = trial % 2 == 1;
         std::fs::write(&path, &bytes).unwrap();
         if consistent {

@@ -465,9 +465,24 @@ pub fn run_grid<T>(
     Ok((best, best_loss))
 }
 
+/// PyTorch's (and the authors' release's) Adam ε. burn's default is
+/// 1e-5, which is above the gradients' RMS of our raw m² losses (a touch
+/// CD is about 1e-5–1e-4) and shrinks Adam's steps several-fold.
+pub const ADAM_EPSILON: f64 = 1e-8;
+
+/// The one Adam every trainer uses: β = (0.9, 0.999), the given ε (a
+/// config field of every trainer, [`ADAM_EPSILON`] by default).
+pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
+    burn::optim::AdamConfig::new()
+        .with_epsilon(epsilon as f32)
+        .init()
+}
+
 /// What the shared training loop needs to know of a trainer.
 pub struct FitSettings<'a> {
     pub learning_rate: f64,
+    /// Adam's ε.
+    pub adam_epsilon: f64,
     pub epochs: u64,
     pub patience: u64,
     pub batch_size: usize,
@@ -501,9 +516,9 @@ where
     M: burn::module::Module + ModuleSnapshot,
     I: Iterator<Item = Result<B>>,
 {
-    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::optim::GradientsParams;
     let progress = settings.progress;
-    let mut optimizer = AdamConfig::new().init();
+    let mut optimizer = adam(settings.adam_epsilon);
     let mut state = match state {
         Some(s) => {
             let checkpoint = run.path("checkpoint");

@@ -35,6 +35,8 @@ pub struct TouchConfig {
     pub dataset: PathBuf,
     /// Adam's learning rate (appendix: 0.001; grid {0.0001, 0.001}).
     pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
     /// Appendix: 300.
     pub epochs: u64,
     /// Appendix: 256 (grid {128, 256}).
@@ -80,6 +82,7 @@ impl Default for TouchConfig {
         TouchConfig {
             dataset: PathBuf::from("output/paper"),
             learning_rate: 1e-3,
+            adam_epsilon: crate::run::ADAM_EPSILON,
             epochs: 300,
             batch_size: 256,
             patience: 300,
@@ -120,6 +123,7 @@ impl crate::run::FolderPaths for TouchConfig {
 impl activetouch_config::Validate for TouchConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
         c.at_least("epochs", self.epochs, 1);
         c.at_least("batch_size", self.batch_size, 1);
         c.at_least("patience", self.patience, 1);
@@ -345,6 +349,7 @@ pub fn train_until(
     let model = crate::device::seeded(&device, config.seed, || TouchCnn::new(&device));
     let settings = FitSettings {
         learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
         epochs: config.epochs,
         patience: config.patience,
         batch_size: config.batch_size,

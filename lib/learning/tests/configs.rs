@@ -78,6 +78,11 @@ fn common_cases() -> Vec<Case> {
             float(f64::NAN),
             "learning_rate = NaN: must be a finite number above 0",
         ),
+        (
+            "adam_epsilon",
+            float(0.0),
+            "adam_epsilon = 0: must be a finite number above 0",
+        ),
         ("epochs", int(0), "epochs = 0: must be at least 1"),
         ("batch_size", int(0), "batch_size = 0: must be at least 1"),
         ("patience", int(0), "patience = 0: must be at least 1"),

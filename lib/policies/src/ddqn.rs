@@ -14,7 +14,7 @@ use activetouch_geometry::rng::{Rng, derive_seed_path, rng};
 use activetouch_learning::burn;
 use activetouch_learning::burn::module::Module;
 use activetouch_learning::burn::nn::Linear;
-use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
+use activetouch_learning::burn::optim::GradientsParams;
 use activetouch_learning::burn::store::ModuleSnapshot;
 use activetouch_learning::burn::tensor::activation::relu;
 use activetouch_learning::burn::tensor::{Device, Int, Tensor, TensorData};
@@ -44,6 +44,8 @@ pub struct DdqnConfig {
     /// Appendix: 500k.
     pub episodes: u64,
     pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
     /// Appendix (DDQN_l): 12.
     pub batch_size: usize,
     /// Appendix grid {0.999993, 0.999996}, per step.
@@ -75,6 +77,7 @@ impl Default for DdqnConfig {
         DdqnConfig {
             episodes: 500_000,
             learning_rate: 1e-3,
+            adam_epsilon: activetouch_learning::run::ADAM_EPSILON,
             batch_size: 12,
             epsilon_decay: 0.999993,
             epsilon_min: 0.05,
@@ -96,6 +99,7 @@ impl activetouch_config::Validate for DdqnConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.at_least("episodes", self.episodes, 1);
         c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
         c.at_least("batch_size", self.batch_size, 1);
         c.within_open_below("epsilon_decay", self.epsilon_decay, 0.0, 1.0);
         c.within("epsilon_min", self.epsilon_min, 0.0, 1.0);
@@ -384,7 +388,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     let ad = device.clone().autodiff();
     let mut online = seeded(&ad, config.seed, || network(&ad));
     let mut target = online.clone().valid();
-    let mut optimizer = AdamConfig::new().init();
+    let mut optimizer = activetouch_learning::run::adam(config.adam_epsilon);
     let mut memory: VecDeque<Transition> = VecDeque::with_capacity(config.memory.min(1 << 20));
     let mut epsilon = 1.0f64;
     let (mut updates, mut returns) = (0u64, Vec::new());

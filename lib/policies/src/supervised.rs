@@ -12,7 +12,7 @@ use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_learning::burn;
 use activetouch_learning::burn::module::Module;
 use activetouch_learning::burn::nn::Linear;
-use activetouch_learning::burn::optim::{AdamConfig, GradientsParams};
+use activetouch_learning::burn::optim::GradientsParams;
 use activetouch_learning::burn::tensor::activation::relu;
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
 use activetouch_learning::mlp::{forward_mlp, mlp};
@@ -36,6 +36,8 @@ pub struct SupervisedConfig {
     pub layers: usize,
     pub hidden: usize,
     pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
     pub seed: u64,
 }
 
@@ -48,6 +50,7 @@ impl Default for SupervisedConfig {
             layers: 3,
             hidden: 100,
             learning_rate: 1e-3,
+            adam_epsilon: activetouch_learning::run::ADAM_EPSILON,
             seed: 0,
         }
     }
@@ -61,6 +64,7 @@ impl activetouch_config::Validate for SupervisedConfig {
         c.at_least("layers", self.layers, 1);
         c.at_least("hidden", self.hidden, 1);
         c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
         // seed: any.
     }
 }
@@ -263,7 +267,7 @@ fn train_step(
 ) -> Result<ImprovementNetwork> {
     let train_examples = examples(source, train, train_prefixes, latent)?;
     let validation_examples = examples(source, validation, validation_prefixes, latent)?;
-    let mut optimizer = AdamConfig::new().init();
+    let mut optimizer = activetouch_learning::run::adam(config.adam_epsilon);
     let (mut best, mut best_loss, mut since) = (net.valid(), f64::INFINITY, 0);
     for epoch in 0..config.epochs {
         let mut order: Vec<&Example> = train_examples.iter().collect();

@@ -47,6 +47,11 @@ fn ddqn_config_fields_are_checked() {
     run_cases::<DdqnConfig>(&[
         ("episodes", int(0), "episodes = 0: must be at least 1"),
         (
+            "adam_epsilon",
+            float(-1.0),
+            "adam_epsilon = -1: must be a finite number above 0",
+        ),
+        (
             "learning_rate",
             float(0.0),
             "learning_rate = 0: must be a finite number above 0",
@@ -96,6 +101,11 @@ fn supervised_config_fields_are_checked() {
         ("batch_size", int(0), "batch_size = 0: must be at least 1"),
         ("layers", int(0), "layers = 0: must be at least 1"),
         ("hidden", int(0), "hidden = 0: must be at least 1"),
+        (
+            "adam_epsilon",
+            float(0.0),
+            "adam_epsilon = 0: must be a finite number above 0",
+        ),
         (
             "learning_rate",
             float(f64::INFINITY),

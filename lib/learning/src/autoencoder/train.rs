@@ -42,6 +42,8 @@ pub struct AeConfig {
     pub recon: PathBuf,
     /// Appendix: 0.0001, 1000 epochs, batch 12, patience 70.
     pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
     pub epochs: u64,
     pub batch_size: usize,
     pub patience: u64,
@@ -67,6 +69,7 @@ impl Default for AeConfig {
             dataset: PathBuf::from("output/paper"),
             recon: PathBuf::from("runs/recon_vt_g"),
             learning_rate: 1e-4,
+            adam_epsilon: crate::run::ADAM_EPSILON,
             epochs: 1000,
             batch_size: 12,
             patience: 70,
@@ -111,6 +114,7 @@ impl crate::run::FolderPaths for AeConfig {
 impl activetouch_config::Validate for AeConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
         c.at_least("epochs", self.epochs, 1);
         c.at_least("batch_size", self.batch_size, 1);
         c.at_least("patience", self.patience, 1);
@@ -445,6 +449,7 @@ pub fn train(
     });
     let settings = FitSettings {
         learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
         epochs: config.epochs,
         patience: config.patience,
         batch_size: config.batch_size,

@@ -48,6 +48,8 @@ pub struct ReconConfig {
     pub setting: Setting,
     /// Appendix: 0.0001.
     pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
     /// Appendix: 1000.
     pub epochs: u64,
     /// Appendix: 12.
@@ -81,6 +83,7 @@ impl Default for ReconConfig {
             dataset: PathBuf::from("output/paper"),
             setting: Setting::VtG,
             learning_rate: 1e-4,
+            adam_epsilon: crate::run::ADAM_EPSILON,
             epochs: 1000,
             batch_size: 12,
             patience: 70,
@@ -129,6 +132,7 @@ impl activetouch_config::Validate for ReconConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         // setting: an enum, checked by the parser.
         c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
         c.at_least("epochs", self.epochs, 1);
         c.at_least("batch_size", self.batch_size, 1);
         c.at_least("patience", self.patience, 1);
@@ -659,6 +663,7 @@ pub fn train_until(
     });
     let settings = FitSettings {
         learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
         epochs: config.epochs,
         patience: config.patience,
         batch_size: config.batch_size,
