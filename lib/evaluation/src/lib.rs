@@ -123,10 +123,22 @@ pub struct Results {
     pub dataset: Option<PathBuf>,
     /// Touch CNN test CD (m²) of the predicted charts.
     pub touch_test_chamfer: Option<f64>,
-    /// Table 1: % of the initial CD after 0..=5 random actions, by setting.
+    /// Table 1: % of the initial CD after 0..=5 random actions, by setting
+    /// (the paper's measure: the mean over test objects of each object's
+    /// ratio).
     pub random: BTreeMap<String, Vec<f64>>,
     /// Table 2: the same for the greedy oracle (from the oracle stage).
     pub greedy: BTreeMap<String, Vec<f64>>,
+    /// Beside Tables 1 and 2: the mean CDs (m²) after 0..=5 actions and
+    /// their ratio, 100·mean(CD_k)/mean(CD_0), by setting.
+    #[serde(default)]
+    pub random_mean_chamfer: BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub random_percent_of_mean_initial: BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub greedy_mean_chamfer: BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub greedy_percent_of_mean_initial: BTreeMap<String, Vec<f64>>,
     /// Table 3's columns: F1^τ and F1^2τ (%) with vision and no touch.
     pub f1: BTreeMap<String, [f64; 2]>,
     /// Table 4: autoencoder CD (m²) after 0..=5 grasps, by setting.
@@ -164,6 +176,10 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
         if let Some(test) = &report.test {
             r.random
                 .insert(setting.clone(), test.percent_of_initial.clone());
+            r.random_mean_chamfer
+                .insert(setting.clone(), test.chamfer_by_actions.clone());
+            r.random_percent_of_mean_initial
+                .insert(setting.clone(), test.percent_of_mean_initial.clone());
             if let (Some(a), Some(b)) = (test.f1_tau, test.f1_2tau) {
                 r.f1.insert(setting.clone(), [a, b]);
             }
@@ -173,9 +189,20 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
                 .stages
                 .contains_key(&format!("oracle_{setting}"))
         {
-            let curve =
-                activetouch_dataset::stages::oracle::greedy_percentages(d, setting, "test")?;
-            r.greedy.insert(setting.clone(), curve);
+            use activetouch_geometry::chamfer::{mean_percent_of_initial, percent_of_mean_initial};
+            let curves = activetouch_dataset::stages::oracle::greedy_curves(d, setting, "test")?;
+            let n = curves.len().max(1) as f64;
+            let steps = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+            r.greedy
+                .insert(setting.clone(), mean_percent_of_initial(&curves));
+            r.greedy_mean_chamfer.insert(
+                setting.clone(),
+                (0..steps)
+                    .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / n)
+                    .collect(),
+            );
+            r.greedy_percent_of_mean_initial
+                .insert(setting.clone(), percent_of_mean_initial(&curves));
         }
     }
     for (setting, (_, report)) in &runs.autoencoders {
@@ -233,7 +260,10 @@ pub fn markdown(r: &Results) -> String {
     let mut md = String::new();
     md.push_str("# activetouch evaluation report\n\n");
     md.push_str(&format!(
-        "Run folder `{}`; dataset `{}`; every number on the test split (`results.json` has them all).\n\n",
+        "Run folder `{}`; dataset `{}`; every number on the test split (`results.json` has them all). \
+         A percentage of the initial CD is the paper's measure: the mean over test objects of each \
+         object's CD after k actions divided by its own initial CD (`results.json` also keeps the \
+         mean CDs and their ratio).\n\n",
         r.run.display(),
         r.dataset
             .as_ref()

@@ -268,3 +268,27 @@ pub fn chamfer_mesh_to_cloud(
     }
     total / protocol.samplings.max(1) as f64
 }
+
+/// The paper's measure of CD curves, one per object (its CD after 0, 1, …
+/// actions): the mean over objects of each object's 100·CD_k / CD_0, as the
+/// authors' release computes "CD after k actions as % of the initial CD".
+/// Objects whose initial CD is not a positive number are left out; no
+/// object gives an empty curve.
+pub fn mean_percent_of_initial(curves: &[Vec<f64>]) -> Vec<f64> {
+    let used: Vec<&Vec<f64>> = curves
+        .iter()
+        .filter(|c| c.first().is_some_and(|&c0| c0.is_finite() && c0 > 0.0))
+        .collect();
+    let len = used.iter().map(|c| c.len()).min().unwrap_or(0);
+    (0..len)
+        .map(|k| used.iter().map(|c| 100.0 * c[k] / c[0]).sum::<f64>() / used.len() as f64)
+        .collect()
+}
+
+/// The ratio of the mean CDs, 100·mean(CD_k) / mean(CD_0): not the paper's
+/// measure (a few objects with large CDs dominate it), kept beside it.
+pub fn percent_of_mean_initial(curves: &[Vec<f64>]) -> Vec<f64> {
+    let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+    let mean = |k: usize| curves.iter().map(|c| c[k]).sum::<f64>() / curves.len() as f64;
+    (0..len).map(|k| 100.0 * mean(k) / mean(0)).collect()
+}

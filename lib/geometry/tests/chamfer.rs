@@ -141,3 +141,16 @@ fn results_do_not_depend_on_the_thread_count() {
     let y = two.install(|| chamfer_distance(&a, &b));
     assert_eq!(x.to_bits(), y.to_bits());
 }
+
+#[test]
+fn the_papers_percentage_is_the_mean_of_per_object_ratios() {
+    use activetouch_geometry::chamfer::{mean_percent_of_initial, percent_of_mean_initial};
+    // Object a halves its CD; object b, with three times a's CD, keeps it.
+    let curves = vec![vec![1.0, 0.5], vec![3.0, 3.0]];
+    assert_eq!(mean_percent_of_initial(&curves), [100.0, 75.0]);
+    assert_eq!(percent_of_mean_initial(&curves), [100.0, 87.5]);
+    // An object without a positive initial CD is left out.
+    let with_zero = vec![vec![1.0, 0.5], vec![0.0, 0.0]];
+    assert_eq!(mean_percent_of_initial(&with_zero), [100.0, 50.0]);
+    assert!(mean_percent_of_initial(&[]).is_empty());
+}

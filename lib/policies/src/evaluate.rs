@@ -1,6 +1,7 @@
-//! Playing a policy over a split: the mean CD after 0..=5 actions and its
-//! percentage of the initial CD (the layout of the paper's tables).
+//! Playing a policy over a split: the mean CD after 0..=5 actions and the
+//! paper's percentage of the initial CD (the mean of per-object ratios).
 
+use activetouch_geometry::chamfer::{mean_percent_of_initial, percent_of_mean_initial};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
@@ -14,8 +15,13 @@ pub struct PolicyResult {
     pub objects: usize,
     /// Mean CD (m²) after 0..=5 actions.
     pub chamfer: Vec<f64>,
-    /// The same as % of the mean initial CD.
+    /// The paper's measure: the mean over objects of each object's CD after
+    /// 0..=5 actions as % of its own initial CD.
     pub percent_of_initial: Vec<f64>,
+    /// The mean CDs' ratio, 100·`chamfer[k]`/`chamfer[0]` (not the paper's
+    /// measure; kept beside it).
+    #[serde(default)]
+    pub percent_of_mean_initial: Vec<f64>,
     /// How often each action was taken (Figure 3's data).
     pub action_counts: Vec<u64>,
 }
@@ -42,13 +48,14 @@ pub fn evaluate_policy(
     }
     let n = objects.len().max(1) as f64;
     let chamfer: Vec<f64> = sums.iter().map(|s| s / n).collect();
-    let percent_of_initial = chamfer.iter().map(|c| 100.0 * c / chamfer[0]).collect();
+    let curves: Vec<Vec<f64>> = episodes.iter().map(|e| e.chamfer.clone()).collect();
     Ok((
         PolicyResult {
             policy: policy.name().to_string(),
             objects: objects.len(),
             chamfer,
-            percent_of_initial,
+            percent_of_initial: mean_percent_of_initial(&curves),
+            percent_of_mean_initial: percent_of_mean_initial(&curves),
             action_counts: counts,
         },
         episodes,

@@ -122,21 +122,23 @@ pub fn greedy_curve(table: &OracleTable) -> Vec<f64> {
         .collect()
 }
 
-/// The analogue of the appendix's Table 2 from the stage alone: the mean
-/// CD after 0..=5 greedy actions over a split's objects, as % of the mean
-/// CD with none.
+/// The analogue of the appendix's Table 2 from the stage alone: the CD
+/// after 0..=5 greedy actions as % of the CD with none, the paper's measure
+/// (the mean over a split's objects of each object's ratio).
 pub fn greedy_percentages(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<f64>> {
-    let mut sums = [0.0f64; MAX_ACTIONS + 1];
-    let ids = dataset.split(split)?;
-    for &id in ids {
-        for (s, v) in sums
-            .iter_mut()
-            .zip(greedy_curve(&dataset.oracle(setting, id)?))
-        {
-            *s += v;
-        }
-    }
-    Ok(sums.iter().map(|s| 100.0 * s / sums[0]).collect())
+    let curves = greedy_curves(dataset, setting, split)?;
+    Ok(activetouch_geometry::chamfer::mean_percent_of_initial(
+        &curves,
+    ))
+}
+
+/// Every greedy curve (CD after 0..=5 actions) of a split's objects.
+pub fn greedy_curves(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<Vec<f64>>> {
+    dataset
+        .split(split)?
+        .iter()
+        .map(|&id| Ok(greedy_curve(&dataset.oracle(setting, id)?)))
+        .collect()
 }
 
 /// Runs the stage for `dir` with the reconstruction model of run folder

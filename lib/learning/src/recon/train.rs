@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use activetouch_geometry::TriMesh;
-use activetouch_geometry::chamfer::{chamfer_distance, f1_score};
+use activetouch_geometry::chamfer::{
+    chamfer_distance, f1_score, mean_percent_of_initial, percent_of_mean_initial,
+};
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_shards::Dataset;
@@ -153,8 +155,12 @@ impl activetouch_config::Validate for ReconConfig {
 pub struct ReconEvaluation {
     /// Mean CD (m²) after 0..=5 random actions.
     pub chamfer_by_actions: Vec<f64>,
-    /// The same as % of the CD with none (Table 1's layout).
+    /// The paper's measure (Table 1's layout): the mean over objects of
+    /// each object's CD after 0..=5 actions as % of its CD with none.
     pub percent_of_initial: Vec<f64>,
+    /// The mean CDs' ratio (not the paper's measure; kept beside it).
+    #[serde(default)]
+    pub percent_of_mean_initial: Vec<f64>,
     /// With vision and no touch: F1^τ and F1^2τ (%).
     pub f1_tau: Option<f64>,
     pub f1_2tau: Option<f64>,
@@ -506,7 +512,7 @@ pub fn evaluate(
     let graph = setting_graph(config.setting);
     let model = model.valid();
     let plain = device.clone().inner();
-    let mut sums = [0.0f64; super::data::MAX_ACTIONS + 1];
+    let mut curves: Vec<Vec<f64>> = Vec::with_capacity(objects.len());
     let (mut f1, mut f1_2) = (0.0f64, 0.0f64);
     for (o, object) in objects.iter().enumerate() {
         let instances: Vec<Instance> = (0..=super::data::MAX_ACTIONS)
@@ -516,9 +522,10 @@ pub fn evaluate(
             })
             .collect();
         let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
+        let mut curve = Vec::with_capacity(meshes.len());
         for (n, mesh) in meshes.iter().enumerate() {
             let seed = derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]);
-            sums[n] += mesh_chamfer(mesh, &object.ground_truth, config, seed);
+            curve.push(mesh_chamfer(mesh, &object.ground_truth, config, seed));
             if n == 0 && config.setting.uses_vision() {
                 let predicted = sample_surface(mesh, config.eval_points, seed);
                 let truth = subsample(&object.ground_truth, config.eval_points, seed);
@@ -526,17 +533,19 @@ pub fn evaluate(
                 f1_2 += f1_score(&predicted, &truth, 2.0 * config.f1_threshold).f1;
             }
         }
+        curves.push(curve);
     }
     let count = objects.len().max(1) as f64;
-    let chamfer_by_actions: Vec<f64> = sums.iter().map(|s| s / count).collect();
-    let percent_of_initial = chamfer_by_actions
-        .iter()
-        .map(|c| 100.0 * c / chamfer_by_actions[0])
+    let chamfer_by_actions: Vec<f64> = (0..=super::data::MAX_ACTIONS)
+        .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / count)
         .collect();
+    let percent_of_initial = mean_percent_of_initial(&curves);
+    let percent_of_mean_initial = percent_of_mean_initial(&curves);
     let vision = config.setting.uses_vision();
     ReconEvaluation {
         chamfer_by_actions,
         percent_of_initial,
+        percent_of_mean_initial,
         f1_tau: vision.then(|| 100.0 * f1 / count),
         f1_2tau: vision.then(|| 100.0 * f1_2 / count),
         objects: objects.len(),
