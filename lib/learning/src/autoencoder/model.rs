@@ -1,15 +1,20 @@
-//! The autoencoder of appendix C.3: a predicted mesh as a graph → the GCN
-//! of Table 7 → max over vertices → 4 fully connected layers (ReLU between)
-//! → a latent of 200; a FoldingNet decoder (two foldings of a 44 × 46 grid)
-//! → 2,024 points.
+//! The autoencoder of appendix C.3: a predicted mesh as a graph, each
+//! vertex's positional embedding plus its mask embedding (width 50, as the
+//! release's `reconstruction/autoencoder/model.py`, so touch and vision
+//! charts differ) → the GCN of Table 7 → max over vertices → 4 fully
+//! connected layers (ReLU between) → a latent of 200; a FoldingNet decoder
+//! (two foldings of a 44 × 46 grid) → 2,024 points.
 
 use burn::module::Module;
 use burn::nn::Linear;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use crate::mlp::{forward_mlp, mlp};
 use crate::recon::graph::BatchGraph;
-use crate::recon::layers::{GcnShape, ZnGcn};
+use crate::recon::layers::{GcnShape, MaskEmbedding, PositionalEmbedding, ZnGcn};
+
+/// Width of the vertex features the encoder's GCN reads (the release's).
+pub const EMBEDDING: usize = 50;
 
 /// Latent size.
 pub const LATENT: usize = 200;
@@ -22,6 +27,8 @@ pub const FOLD_HIDDEN: usize = 512;
 
 #[derive(Module, Debug)]
 pub struct Autoencoder {
+    positional: PositionalEmbedding,
+    mask: MaskEmbedding,
     gcn: ZnGcn,
     encoder: Vec<Linear>,
     first_fold: Vec<Linear>,
@@ -33,19 +40,28 @@ impl Autoencoder {
     pub fn new(gcn: GcnShape, fold_hidden: usize, device: &Device) -> Self {
         let h = gcn.hidden;
         Autoencoder {
-            gcn: ZnGcn::new(3, h, gcn, device),
+            positional: PositionalEmbedding::new(EMBEDDING, device),
+            mask: MaskEmbedding::new(EMBEDDING, device),
+            gcn: ZnGcn::new(EMBEDDING, h, gcn, device),
             encoder: mlp(&[h, h, h, h, LATENT], device),
             first_fold: mlp(&[LATENT + 2, fold_hidden, fold_hidden, 3], device),
             second_fold: mlp(&[LATENT + 3, fold_hidden, fold_hidden, 3], device),
         }
     }
 
-    /// Latents [B, 200] of meshes with vertices [B, V, 3] on `graph`;
-    /// `present` [B, V, 1] is 1 for vertices of the mesh (0 for empty touch
-    /// slots, left out of the max).
-    pub fn encode(&self, vertices: Tensor<3>, present: Tensor<3>, graph: &BatchGraph) -> Tensor<2> {
+    /// Latents [B, 200] of meshes with vertices [B, V, 3] and mask classes
+    /// [B, V] on `graph`; `present` [B, V, 1] is 1 for vertices of the mesh
+    /// (0 for empty touch slots, left out of the max).
+    pub fn encode(
+        &self,
+        vertices: Tensor<3>,
+        classes: Tensor<2, Int>,
+        present: Tensor<3>,
+        graph: &BatchGraph,
+    ) -> Tensor<2> {
         let [b, _, _] = vertices.dims();
-        let h = self.gcn.forward(vertices, graph);
+        let features = self.positional.forward(vertices) + self.mask.forward(classes);
+        let h = self.gcn.forward(features, graph);
         let masked = h + (present - 1.0).mul_scalar(1e6);
         let pooled: Tensor<3> = masked.max_dim(1); // [B, 1, H]
         let [_, _, width] = pooled.dims();
@@ -118,7 +134,13 @@ mod tests {
         );
         let v = graph.vertices();
         let vertices = Tensor::<3>::random([2, v, 3], Distribution::Uniform(-0.2, 0.2), &device);
-        let latent = ae.encode(vertices, Tensor::<3>::ones([2, v, 1], &device), &batch);
+        let classes = Tensor::<2, burn::tensor::Int>::zeros([2, v], &device);
+        let latent = ae.encode(
+            vertices,
+            classes,
+            Tensor::<3>::ones([2, v, 1], &device),
+            &batch,
+        );
         assert_eq!(latent.dims(), [2, LATENT]);
         assert_eq!(ae.decode(latent).dims(), [2, 2024, 3]);
     }
@@ -157,7 +179,8 @@ mod tests {
         let mut optimizer = AdamConfig::new().init();
         let mut losses = Vec::new();
         for _ in 0..20 {
-            let decoded = ae.decode(ae.encode(vertices.clone(), present.clone(), &batch));
+            let classes = Tensor::<2, burn::tensor::Int>::zeros([2, v], &device);
+            let decoded = ae.decode(ae.encode(vertices.clone(), classes, present.clone(), &batch));
             let loss = crate::chamfer::chamfer(decoded, vertices.clone()).mean();
             losses.push(loss.clone().into_scalar::<f32>());
             let grads = GradientsParams::from_grads(loss.backward(), &ae);

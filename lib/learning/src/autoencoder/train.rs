@@ -153,6 +153,8 @@ impl Shapes {
 /// the present-vertex mask [B, V, 1], the graph, and the predicted meshes.
 pub struct AeBatch {
     pub vertices: Tensor<3>,
+    /// [B, V]: every vertex's mask class (vision, no touch, touch, empty).
+    pub classes: Tensor<2, burn::tensor::Int>,
     pub present: Tensor<3>,
     pub graph: BatchGraph,
     pub meshes: Vec<activetouch_geometry::TriMesh>,
@@ -177,6 +179,7 @@ pub fn ae_batch(
     let (b, v) = (instances.len(), shapes.graph.vertices());
     let mut present = vec![0.0f32; b * v];
     let mut filled = Vec::with_capacity(b);
+    let mut all_classes = Vec::with_capacity(b);
     for (i, inst) in instances.iter().enumerate() {
         let classes = slot_classes(&shapes.graph, &objects[inst.object], &inst.actions);
         present[i * v..i * v + shapes.graph.vision_vertices].fill(1.0);
@@ -187,9 +190,11 @@ pub fn ae_batch(
             }
         }
         filled.push(classes.iter().map(|&c| c != MASK_EMPTY).collect());
+        all_classes.push(classes);
     }
     AeBatch {
         vertices: Tensor::<3>::from_data(TensorData::new(values, [b, v, 3]), device),
+        classes: crate::recon::model::mask_classes(&shapes.graph, &all_classes, device),
         present: Tensor::<3>::from_data(TensorData::new(present, [b, v, 1]), device),
         graph: BatchGraph::new(&shapes.graph, &filled, false, device),
         meshes,
@@ -237,7 +242,7 @@ fn batch_loss(
     device: &Device,
 ) -> Tensor<1> {
     let batch = ae_batch(shapes, objects, instances, device);
-    let decoded = ae.decode(ae.encode(batch.vertices, batch.present, &batch.graph));
+    let decoded = ae.decode(ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph));
     let truth = targets(
         &batch.meshes,
         instances,
@@ -277,7 +282,7 @@ pub fn latents(
 ) -> Vec<Vec<f32>> {
     let batch = ae_batch(shapes, objects, instances, device);
     let z: Vec<f32> = ae
-        .encode(batch.vertices, batch.present, &batch.graph)
+        .encode(batch.vertices, batch.classes, batch.present, &batch.graph)
         .into_data()
         .try_to_vec::<f32>()
         .expect("f32 latents");
@@ -328,7 +333,7 @@ pub fn evaluate(
             })
             .collect();
         let batch = ae_batch(shapes, objects, &instances, &plain);
-        let z = ae.encode(batch.vertices, batch.present, &batch.graph);
+        let z = ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph);
         none.push(
             z.clone()
                 .slice([0..1, 0..LATENT])

@@ -105,37 +105,60 @@ pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<Objec
     let mut charts = Vec::with_capacity(ACTIONS);
     for action in 0..ACTIONS {
         let stage = dataset.touch_charts(id, action)?;
-        let per_finger = setting
-            .fingers()
-            .iter()
-            .map(|&f| {
-                let chart = stage.charts.iter().find(|c| c.finger as usize == f);
-                match chart {
-                    // A finger that touched nothing has no chart: its slot is
-                    // marked "no touch" (vertices at the origin, unmoved).
-                    Some(c) if Outcome::try_from(c.outcome) == Ok(Outcome::NoTouch) => SlotChart {
-                        class: MASK_NO_TOUCH,
-                        vertices: vec![[0.0; 3]; SLOT_VERTICES],
-                    },
-                    Some(c) if c.vertices.len() == 3 * SLOT_VERTICES => {
-                        let class = match Outcome::try_from(c.outcome) {
-                            Ok(Outcome::Touch) => MASK_TOUCH,
-                            _ => MASK_EMPTY,
-                        };
-                        let vertices = if class == MASK_EMPTY {
-                            vec![[0.0; 3]; SLOT_VERTICES]
-                        } else {
-                            c.vertices.chunks(3).map(|v| [v[0], v[1], v[2]]).collect()
-                        };
-                        SlotChart { class, vertices }
+        // Read only when a finger of this action touched nothing.
+        let mut grasp = None;
+        let mut per_finger = Vec::with_capacity(setting.fingers().len());
+        for &f in setting.fingers() {
+            let chart = stage.charts.iter().find(|c| c.finger as usize == f);
+            let slot = match chart {
+                // A finger that touched nothing: its slot holds the flat
+                // template chart at the finger's sensor pose (as the
+                // authors' release does), marked "no touch". It tells the
+                // model where the object is *not*: nothing lies within the
+                // sensing depth in front of that sensor. (At the origin it
+                // told the model nothing.)
+                Some(c) if Outcome::try_from(c.outcome) == Ok(Outcome::NoTouch) => {
+                    if grasp.is_none() {
+                        grasp = Some(dataset.grasp(id, action)?);
                     }
-                    _ => SlotChart {
-                        class: MASK_EMPTY,
-                        vertices: vec![[0.0; 3]; SLOT_VERTICES],
-                    },
+                    let pose = grasp
+                        .as_ref()
+                        .and_then(|g| g.fingers.iter().find(|t| t.finger as usize == f))
+                        .and_then(|t| t.sensor_to_object.as_ref())
+                        .with_context(|| {
+                            format!("object {id} action {action} finger {f}: no sensor pose")
+                        })?
+                        .to_isometry();
+                    SlotChart {
+                        class: MASK_NO_TOUCH,
+                        vertices: crate::chart::template()
+                            .iter()
+                            .map(|v| {
+                                let p = pose * nalgebra::Point3::new(v[0], v[1], v[2]);
+                                [p.x, p.y, p.z]
+                            })
+                            .collect(),
+                    }
                 }
-            })
-            .collect();
+                Some(c) if c.vertices.len() == 3 * SLOT_VERTICES => {
+                    let class = match Outcome::try_from(c.outcome) {
+                        Ok(Outcome::Touch) => MASK_TOUCH,
+                        _ => MASK_EMPTY,
+                    };
+                    let vertices = if class == MASK_EMPTY {
+                        vec![[0.0; 3]; SLOT_VERTICES]
+                    } else {
+                        c.vertices.chunks(3).map(|v| [v[0], v[1], v[2]]).collect()
+                    };
+                    SlotChart { class, vertices }
+                }
+                _ => SlotChart {
+                    class: MASK_EMPTY,
+                    vertices: vec![[0.0; 3]; SLOT_VERTICES],
+                },
+            };
+            per_finger.push(slot);
+        }
         charts.push(per_finger);
     }
     Ok(ObjectData {

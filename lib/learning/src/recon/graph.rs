@@ -5,8 +5,11 @@
 //! between coincident border vertices of neighbouring vision charts + an
 //! edge, both ways, between the centre vertex of every *filled* touch slot
 //! and every border vertex of every vision chart; row-normalised (D⁻¹A).
-//! Empty slots (vertices at the origin) keep only their own chart's edges,
-//! so they neither see nor disturb the rest.
+//! A slot that is not filled keeps only its own chart's edges. The
+//! reconstruction model passes every slot as filled (the release's fixed
+//! adjacency: an empty slot's mask embedding, not a missing edge, says it
+//! is empty); the graphs of predicted meshes (autoencoder, DDQN_m) join
+//! only the slots that hold a chart.
 //!
 //! The touch-to-border edges are dense (K × ~900 pairs), so they are never
 //! listed: every border vertex gets the sum over filled centres, and every

@@ -1,5 +1,5 @@
 //! The layers of assets/paper.md §5: the Zero-Neighbour GCN stack of Table 7, the
-//! NeRF positional embedding, the mask embedding.
+//! positional embedding (the release's frequencies), the mask embedding.
 
 use burn::module::Module;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
@@ -173,25 +173,39 @@ impl ZnGcn {
     }
 }
 
-/// NeRF frequencies: γ(p) = (p, sin(2^i π p), cos(2^i π p)), i < 10.
+/// Frequencies of the positional embedding (length 10, appendix C.2).
 pub const FREQUENCIES: usize = 10;
 /// Width of γ(p) for 3-D p.
 pub const POSITIONAL_WIDTH: usize = 3 + 3 * 2 * FREQUENCIES;
 
-/// γ(p) of `points [B, N, 3]` → `[B, N, 63]`.
+/// The i-th frequency (rad per metre) as the authors' release has it
+/// (`reconstruction/vision/model.py`, `Positional_Encoder`): π, then 2πi for
+/// i = 1..9 (up to 18π). NeRF's 2^i·π reaches 512π rad/m, where a 2.6 mm
+/// shift moved the features by half their spread across touches and
+/// finite differences at 1 mm disagreed with the gradient: on objects 0.5 m
+/// across the release's frequencies are the usable ones (assets/paper.md §5).
+pub fn frequency(i: usize) -> f64 {
+    if i == 0 {
+        std::f64::consts::PI
+    } else {
+        2.0 * std::f64::consts::PI * i as f64
+    }
+}
+
+/// γ(p) = (p, sin(f_i p), cos(f_i p)) of `points [B, N, 3]` → `[B, N, 63]`.
 pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
     let mut parts = vec![points.clone()];
     for i in 0..FREQUENCIES {
-        let scaled = points
-            .clone()
-            .mul_scalar((1u64 << i) as f64 * std::f64::consts::PI);
+        let scaled = points.clone().mul_scalar(frequency(i));
         parts.push(scaled.clone().sin());
         parts.push(scaled.cos());
     }
     Tensor::cat(parts, 2)
 }
 
-/// γ(p) through 3 fully connected layers with ReLU, to `width` features.
+/// γ(p) through 3 fully connected layers to `width` features, widths
+/// width/4, width/2, width with ReLU between them and none after the last,
+/// as the release's `Positional_Encoder`.
 #[derive(Module, Debug)]
 pub struct PositionalEmbedding {
     layers: Vec<Linear>,
@@ -199,17 +213,26 @@ pub struct PositionalEmbedding {
 
 impl PositionalEmbedding {
     pub fn new(width: usize, device: &Device) -> Self {
-        let layers = [POSITIONAL_WIDTH, width, width, width]
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
+        let layers = [
+            POSITIONAL_WIDTH,
+            (width / 4).max(1),
+            (width / 2).max(1),
+            width,
+        ]
+        .windows(2)
+        .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+        .collect();
         PositionalEmbedding { layers }
     }
 
     pub fn forward(&self, points: Tensor<3>) -> Tensor<3> {
         let mut h = nerf_embedding(points);
-        for layer in &self.layers {
-            h = relu(layer.forward(h));
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = layer.forward(h);
+            if i < last {
+                h = relu(h);
+            }
         }
         h
     }
@@ -251,8 +274,9 @@ mod tests {
         let e: Vec<f32> = nerf_embedding(p).into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(e.len(), POSITIONAL_WIDTH);
         assert_eq!(&e[..3], &[0.1, -0.2, 0.3]);
-        // Frequency i = 3 for the y coordinate: sin(8π·(−0.2)), cos(…).
-        let x = 8.0 * std::f32::consts::PI * -0.2;
+        // Frequency i = 3 (6π, the release's 2πi) for the y coordinate:
+        // sin(6π·(−0.2)), cos(…).
+        let x = 6.0 * std::f32::consts::PI * -0.2;
         let at = 3 + 3 * 6;
         assert!((e[at + 1] - x.sin()).abs() < 1e-5);
         assert!((e[at + 4] - x.cos()).abs() < 1e-5);

@@ -220,7 +220,15 @@ impl ReconModel {
         let device = input.slot_vertices.device();
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
-        let full = BatchGraph::new(graph, &input.filled, false, &device);
+        // Every slot's centre is joined to the vision charts' borders,
+        // filled or not, as the release's fixed adjacency does
+        // (assets/paper.md §4): a border vertex then always aggregates over
+        // the same neighbours, and an empty slot's mask embedding, not a
+        // missing edge, tells it the slot is empty. (Joining only filled
+        // slots made "no touch yet" a separate regime the model fitted
+        // badly: a border vertex's degree went from 6 to 6 + 20.)
+        let all_slots = vec![vec![true; graph.slots]; b];
+        let full = BatchGraph::new(graph, &all_slots, false, &device);
         let movable = {
             let mut m = vec![0.0f32; graph.vertices()];
             m[..vv].fill(1.0);
