@@ -358,6 +358,13 @@ pub struct DdqnReport {
     pub final_epsilon: f64,
     /// Mean return of the last 10% of episodes.
     pub late_return: f64,
+    /// With validation objects: the episode count of the network kept
+    /// (the best on the validation split) and its validation CD after 5
+    /// actions (% of the initial, the paper's measure).
+    #[serde(default)]
+    pub best_episode: Option<u64>,
+    #[serde(default)]
+    pub best_validation: Option<f64>,
 }
 
 /// Where training stands between episodes (`checkpoint/ddqn.json`; the
@@ -366,6 +373,54 @@ pub struct DdqnReport {
 struct DdqnProgress {
     epsilon: f64,
     updates: u64,
+    /// The best validation score so far and the episode count of its
+    /// network (`checkpoint/best.safetensors`).
+    #[serde(default)]
+    best: Option<(f64, u64)>,
+}
+
+/// The greedy rollout of a Q-network on `objects`: CD after 5 actions as %
+/// of the initial CD, the paper's measure (the mean of per-object ratios).
+fn validation_score<Q: QNetwork>(
+    network: &Q,
+    source: &mut dyn ChamferSource,
+    features: &mut LatentFn,
+    objects: &[u64],
+    device: &Device,
+) -> Result<f64> {
+    let mut curves = Vec::with_capacity(objects.len());
+    for &object in objects {
+        let initial_latent = features(object, &[])?;
+        let mut state = State {
+            object,
+            actions: vec![],
+            latent: Some(initial_latent.clone()),
+            initial_latent: Some(initial_latent),
+        };
+        let mut curve = vec![source.chamfer(object, &[])?];
+        for step in 0..BUDGET {
+            let v: Vec<f32> = network
+                .values(
+                    mask_tensor(&[&state.taken_mask()], device),
+                    &[&state_vector(&state)],
+                )
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32");
+            let action = *state
+                .unused()
+                .iter()
+                .max_by(|&&a, &&b| v[a].total_cmp(&v[b]).then(b.cmp(&a)))
+                .expect("unused");
+            state.actions.push(action);
+            curve.push(source.chamfer(object, &state.actions)?);
+            if step + 1 < BUDGET {
+                state.latent = Some(features(object, &state.actions)?);
+            }
+        }
+        curves.push(curve);
+    }
+    Ok(activetouch_geometry::chamfer::mean_percent_of_initial(&curves)[BUDGET])
 }
 
 /// Trains a DDQN on `objects` (episodes draw objects uniformly); the
@@ -373,12 +428,17 @@ struct DdqnProgress {
 /// DDQN_m), the network from `network` on the training device. With a
 /// `run`, a checkpoint is written every `checkpoint_every` episodes and a
 /// resumed run continues from it (each episode draws from its own seeded
-/// stream, so the result does not depend on where the run was cut).
+/// stream, so the result does not depend on where the run was cut). With
+/// `validation` objects, the network is played greedily on them every
+/// `checkpoint_every` episodes and at the end, and the best one is returned
+/// (appendix C.4: "validation was regularly performed … to identify the
+/// best models"); without, the last one.
 #[allow(clippy::too_many_arguments)]
 pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     config: &DdqnConfig,
     source: &mut dyn ChamferSource,
     objects: &[u64],
+    validation: &[u64],
     features: &mut LatentFn,
     network: impl Fn(&Device) -> Q,
     name: &str,
@@ -393,6 +453,8 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     let mut epsilon = 1.0f64;
     let (mut updates, mut returns) = (0u64, Vec::new());
     let mut first_episode = 0;
+    // The best network on the validation split: (score, episodes, network).
+    let mut best: Option<(f64, u64, Q)> = None;
     if let Some(TrainingRun {
         folder,
         state: Some(state),
@@ -408,6 +470,11 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         (memory, returns) = read_memory(&dir.join("memory.safetensors"))?;
         (epsilon, updates) = (progress.epsilon, progress.updates);
         first_episode = state.epochs_done;
+        if let Some((score, episodes)) = progress.best {
+            let fresh = seeded(device, config.seed, || network(device));
+            let network = load_weights(fresh, &dir.join("best.safetensors"), name)?;
+            best = Some((score, episodes, network.valid()));
+        }
     }
     for episode in first_episode..config.episodes {
         let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e, episode]));
@@ -502,9 +569,17 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             }
         }
         returns.push(total);
+        let done = episode + 1;
+        let at_checkpoint = done % config.checkpoint_every == 0 || done == config.episodes;
+        if at_checkpoint && !validation.is_empty() {
+            let current = online.valid();
+            let score = validation_score(&current, source, features, validation, device)?;
+            if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
+                best = Some((score, done, current));
+            }
+        }
         if let Some(run) = &run {
-            let done = episode + 1;
-            if done % config.checkpoint_every == 0 || done == config.episodes {
+            if at_checkpoint {
                 let state = TrainState {
                     epochs_done: done,
                     best_validation_loss: 0.0,
@@ -515,10 +590,17 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                     save_checkpoint_model(&online, &dir.join("model.bpk"))?;
                     save_weights(&target, &dir.join("target.safetensors"))?;
                     save_optimizer(&optimizer, &dir.join("optimizer.bin"))?;
+                    if let Some((_, _, network)) = &best {
+                        save_weights(network, &dir.join("best.safetensors"))?;
+                    }
                     write_file(
                         &dir.join("ddqn.json"),
-                        serde_json::to_string_pretty(&DdqnProgress { epsilon, updates })?
-                            .as_bytes(),
+                        serde_json::to_string_pretty(&DdqnProgress {
+                            epsilon,
+                            updates,
+                            best: best.as_ref().map(|(s, e, _)| (*s, *e)),
+                        })?
+                        .as_bytes(),
                     )?;
                     write_memory(&dir.join("memory.safetensors"), &memory, &returns)
                 })?;
@@ -530,9 +612,13 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     }
     let tail = (returns.len() / 10).max(1);
     let late_return = returns[returns.len() - tail..].iter().sum::<f64>() / tail as f64;
+    let (network, best_episode, best_validation) = match best {
+        Some((score, episodes, network)) => (network, Some(episodes), Some(score)),
+        None => (online.valid(), None, None),
+    };
     Ok((
         DdqnPolicy {
-            network: online.valid(),
+            network,
             device: device.clone(),
             name: name.into(),
         },
@@ -541,6 +627,8 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             updates,
             final_epsilon: epsilon,
             late_return,
+            best_episode,
+            best_validation,
         },
     ))
 }
@@ -886,6 +974,7 @@ mod tests {
             &config,
             &mut Toy,
             &[0, 1, 2],
+            &[],
             &mut latent,
             |d| LatentQNetwork::new(2, 32, 2, d),
             "DDQN_l",
@@ -929,9 +1018,11 @@ mod tests {
             hidden: 16,
             shared: 0.33,
         };
-        let (mut policy, _) = train_ddqn(
+        // With validation objects: the network kept is the best one there.
+        let (mut policy, report) = train_ddqn(
             &config,
             &mut Toy,
+            &[0, 1],
             &[0, 1],
             &mut mesh,
             |d| MeshQNetwork::new(graph.clone(), shape, d),
@@ -940,6 +1031,7 @@ mod tests {
             None,
         )
         .unwrap();
+        assert!(report.best_episode.is_some() && report.best_validation.is_some());
         let e = play_with_latents(&mut policy, &mut Toy, 0, Some(&mut mesh)).unwrap();
         assert_eq!(e.actions[0], 17, "{:?}", e.actions);
     }
@@ -965,10 +1057,13 @@ mod tests {
             let mut latent = |o: u64, a: &[usize]| -> Result<Vec<f32>> {
                 Ok(vec![o as f32 * 0.1, a.len() as f32])
             };
+            // Validated on two objects: the best network and its score are
+            // kept across the cut too.
             let (policy, report) = train_ddqn(
                 &config,
                 &mut Toy,
                 &[0, 1, 2],
+                &[1, 2],
                 &mut latent,
                 |d| LatentQNetwork::new(2, 8, 2, d),
                 "DDQN_l",
@@ -991,6 +1086,9 @@ mod tests {
         assert_eq!(resumed_report.episodes, 60);
         assert_eq!(resumed_report.updates, whole_report.updates);
         assert_eq!(resumed_report.late_return, whole_report.late_return);
+        assert_eq!(resumed_report.best_episode, whole_report.best_episode);
+        assert_eq!(resumed_report.best_validation, whole_report.best_validation);
+        assert!(whole_report.best_episode.is_some());
         assert!(
             same_tensors(&whole, &resumed),
             "the resumed run's weights differ"

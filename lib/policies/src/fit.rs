@@ -322,6 +322,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 config,
                 &mut env,
                 &train,
+                &validation,
                 &mut features,
                 |d| LatentQNetwork::new(LATENT, hidden, layers, d),
                 "DDQN_l",
@@ -345,6 +346,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 config,
                 &mut env,
                 &train,
+                &validation,
                 &mut features,
                 |d| MeshQNetwork::new(graph.clone(), shape, d),
                 "DDQN_m",
@@ -430,6 +432,9 @@ pub struct DdqnGrid {
     pub epsilon_decay: Vec<f64>,
     pub discount: Vec<f64>,
     pub hidden: Vec<usize>,
+    /// DDQN_l's hidden layers L (appendix C.4: {2, 3}); DDQN_m's network
+    /// does not read it (list one value).
+    pub layers: Vec<usize>,
     pub memory: Vec<usize>,
     pub reward: Vec<RewardNormalisation>,
 }
@@ -440,6 +445,7 @@ impl Default for DdqnGrid {
             epsilon_decay: vec![0.999993, 0.999996],
             discount: vec![0.9, 0.99],
             hidden: vec![35, 75, 100, 200],
+            layers: vec![2, 3],
             memory: vec![100_000, 300_000],
             reward: vec![RewardNormalisation::Initial, RewardNormalisation::Current],
         }
@@ -455,6 +461,7 @@ impl activetouch_config::Validate for DdqnGrid {
             c.within(f, v, 0.0, 1.0)
         });
         c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
         c.each("memory", &self.memory, |c, f, &v| c.at_least(f, v, 1));
         c.non_empty("reward", &self.reward);
     }
@@ -466,16 +473,19 @@ impl DdqnGrid {
         for &epsilon_decay in &self.epsilon_decay {
             for &discount in &self.discount {
                 for &hidden in &self.hidden {
-                    for &memory in &self.memory {
-                        for &reward in &self.reward {
-                            v.push(DdqnConfig {
-                                epsilon_decay,
-                                discount,
-                                hidden,
-                                memory,
-                                reward,
-                                ..base.clone()
-                            });
+                    for &layers in &self.layers {
+                        for &memory in &self.memory {
+                            for &reward in &self.reward {
+                                v.push(DdqnConfig {
+                                    epsilon_decay,
+                                    discount,
+                                    hidden,
+                                    layers,
+                                    memory,
+                                    reward,
+                                    ..base.clone()
+                                });
+                            }
                         }
                     }
                 }
@@ -574,8 +584,13 @@ pub fn train_policy_grid(
             j.supervised.layers, j.supervised.hidden, j.supervised.learning_rate
         ),
         _ => format!(
-            "eps{}_g{}_h{}_m{}_{:?}",
-            j.ddqn.epsilon_decay, j.ddqn.discount, j.ddqn.hidden, j.ddqn.memory, j.ddqn.reward
+            "eps{}_g{}_h{}_l{}_m{}_{:?}",
+            j.ddqn.epsilon_decay,
+            j.ddqn.discount,
+            j.ddqn.hidden,
+            j.ddqn.layers,
+            j.ddqn.memory,
+            j.ddqn.reward
         )
         .to_lowercase(),
     };

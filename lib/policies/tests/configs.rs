@@ -118,6 +118,11 @@ fn supervised_config_fields_are_checked() {
 fn grid_fields_are_checked() {
     run_cases::<DdqnGrid>(&[
         (
+            "layers",
+            list(vec![int(0)]),
+            "layers[0] = 0: must be at least 1",
+        ),
+        (
             "epsilon_decay",
             list(vec![float(0.0)]),
             "epsilon_decay[0] = 0",
@@ -165,7 +170,12 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     check(&DdqnGrid::default(), Path::new("defaults")).unwrap();
     check(&SupervisedGrid::default(), Path::new("defaults")).unwrap();
     let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/configs");
-    for name in ["ddqn_quickstart", "ddqn_m_quickstart"] {
+    for name in [
+        "ddqn_quickstart",
+        "ddqn_m_quickstart",
+        "ddqn_paper",
+        "ddqn_m_paper",
+    ] {
         let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
         let mut table: toml::Table = text.parse().unwrap();
         let grid: DdqnGrid = table
@@ -176,6 +186,30 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
         check(&config, Path::new(name)).unwrap();
         check(&grid, Path::new(name)).unwrap();
     }
+    for name in ["supervised_quickstart", "supervised_paper"] {
+        let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
+        let mut table: toml::Table = text.parse().unwrap();
+        let grid: SupervisedGrid = table
+            .remove("grid")
+            .map(|g| g.try_into().unwrap())
+            .unwrap_or_default();
+        let config: SupervisedConfig = Value::Table(table).try_into().unwrap();
+        check(&config, Path::new(name)).unwrap();
+        check(&grid, Path::new(name)).unwrap();
+    }
+    // The paper files hold the appendix's values and grids.
+    let paper = |name: &str| -> toml::Table {
+        std::fs::read_to_string(configs.join(name))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (l, m) = (paper("ddqn_paper.toml"), paper("ddqn_m_paper.toml"));
+    assert_eq!(l["batch_size"].as_integer(), Some(12));
+    assert_eq!(m["batch_size"].as_integer(), Some(128));
+    assert_eq!(l["grid"]["layers"].as_array().unwrap().len(), 2);
+    assert_eq!(m["grid"]["hidden"].as_array().unwrap().len(), 2);
+    assert_eq!(l["episodes"].as_integer(), Some(500_000));
 }
 
 /// A job built in code is checked before any work, and a grid's every
