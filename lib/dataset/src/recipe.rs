@@ -422,6 +422,31 @@ mod tests {
         );
     }
 
+    /// `datasets/paper.toml` spells out every field of every table, each
+    /// with its default value.
+    #[test]
+    fn the_paper_recipe_spells_out_every_default() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/paper.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let paper = load_recipe(&path).unwrap().recipe;
+        let defaults = Recipe::parse("name = \"paper\"\nseed = 2021\n", &path).unwrap();
+        let (p, d) = (
+            toml::Value::try_from(&paper).unwrap(),
+            toml::Value::try_from(&defaults).unwrap(),
+        );
+        let written: toml::Table = text.parse().unwrap();
+        for table in ["objects", "hand", "grasps", "shards"] {
+            assert_eq!(p[table], d[table], "[{table}] differs from the defaults");
+            for key in d[table].as_table().unwrap().keys() {
+                assert!(
+                    written[table].get(key).is_some(),
+                    "[{table}] {key} is not spelled out in paper.toml"
+                );
+            }
+        }
+        assert_eq!(paper.splits, Some(SplitSizes::default()));
+    }
+
     #[test]
     fn the_hash_ignores_formatting_but_not_values() {
         let a = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("a")).unwrap();
