@@ -278,6 +278,49 @@ pub fn numeric_fields<T: serde::Serialize + Default>() -> Vec<String> {
     out
 }
 
+/// For the config tests of other crates: refusal cases and the check that
+/// every numeric field of a config type has one.
+pub mod testing {
+    use super::{Validate, numeric_fields, refusal_of_field};
+    pub use toml::Value;
+
+    /// A refusal case: (dotted field, bad value, what the error must say).
+    pub type Case = (&'static str, Value, &'static str);
+
+    pub fn int(v: i64) -> Value {
+        Value::Integer(v)
+    }
+    pub fn float(v: f64) -> Value {
+        Value::Float(v)
+    }
+    pub fn list(v: Vec<Value>) -> Value {
+        Value::Array(v)
+    }
+
+    /// Every case is refused with its text and the file named, and every
+    /// numeric field of `T`'s defaults has a case or is in `any` (fields
+    /// that take any value, such as seeds).
+    pub fn check_cases<T>(cases: &[Case], any: &[&str])
+    where
+        T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+    {
+        for (field, value, expected) in cases {
+            let e = refusal_of_field::<T>(field, value.clone());
+            assert!(
+                e.contains("config case.toml") && e.contains(expected),
+                "{field} = {value}: expected {expected:?} in {e}"
+            );
+        }
+        for field in numeric_fields::<T>() {
+            assert!(
+                any.contains(&field.as_str()) || cases.iter().any(|c| c.0 == field),
+                "{} has no refusal case for {field}",
+                std::any::type_name::<T>()
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -478,6 +478,24 @@ pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
         .init()
 }
 
+/// Checks the fields every trainer of [`fit`] has, by their config names:
+/// `learning_rate`, `adam_epsilon` (finite, above 0), `epochs`,
+/// `batch_size`, `patience` (at least 1) and `device`.
+pub fn check_fit_fields(
+    c: &mut activetouch_config::Checks,
+    learning_rate: f64,
+    adam_epsilon: f64,
+    [epochs, batch_size, patience]: [u64; 3],
+    device: &str,
+) {
+    c.positive("learning_rate", learning_rate);
+    c.positive("adam_epsilon", adam_epsilon);
+    c.at_least("epochs", epochs, 1);
+    c.at_least("batch_size", batch_size, 1);
+    c.at_least("patience", patience, 1);
+    crate::device::check_name(c, "device", device);
+}
+
 /// What the shared training loop needs to know of a trainer.
 pub struct FitSettings<'a> {
     pub learning_rate: f64,

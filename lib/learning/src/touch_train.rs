@@ -122,15 +122,16 @@ impl crate::run::FolderPaths for TouchConfig {
 
 impl activetouch_config::Validate for TouchConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
-        c.at_least("epochs", self.epochs, 1);
-        c.at_least("batch_size", self.batch_size, 1);
-        c.at_least("patience", self.patience, 1);
+        crate::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
         c.at_least("chart_points", self.chart_points, 1);
         c.at_least("ground_truth_points", self.ground_truth_points, 1);
         // max_train_touches, max_validation_touches: any (0 = all); seed: any.
-        crate::device::check_name(c, "device", &self.device);
         c.table("grid", &self.grid);
     }
 }

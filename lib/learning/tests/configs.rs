@@ -1,27 +1,14 @@
 //! Every field of every trainer's config is checked at load: a value outside
 //! its range is one error naming the file, the field and the range; none is
 //! silently changed. Each numeric field has a refusal case here, and a
-//! field added without one fails `every_numeric_field_has_a_case`.
+//! field added without one fails its type's test.
 
-use activetouch_config::{Validate, check, numeric_fields, refusal_of_field};
+use activetouch_config::check;
+use activetouch_config::testing::{Case, Value, check_cases, float, int, list};
 use activetouch_learning::autoencoder::train::AeConfig;
 use activetouch_learning::recon::train::ReconConfig;
 use activetouch_learning::touch_train::TouchConfig;
 use std::path::Path;
-use toml::Value;
-
-fn int(v: i64) -> Value {
-    Value::Integer(v)
-}
-fn float(v: f64) -> Value {
-    Value::Float(v)
-}
-fn list(v: Vec<Value>) -> Value {
-    Value::Array(v)
-}
-
-/// Refusal cases: (field, bad value, what the error must say).
-type Case = (&'static str, Value, &'static str);
 
 fn gcn_cases() -> Vec<Case> {
     vec![
@@ -94,19 +81,6 @@ fn common_cases() -> Vec<Case> {
     ]
 }
 
-fn run_cases<T>(cases: &[Case])
-where
-    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
-{
-    for (field, value, expected) in cases {
-        let e = refusal_of_field::<T>(field, value.clone());
-        assert!(
-            e.contains("config case.toml") && e.contains(expected),
-            "{field} = {value}: expected {expected:?} in {e}"
-        );
-    }
-}
-
 /// Fields that take any value (seeds; `max_*` limits where 0 means all).
 const ANY: &[&str] = &[
     "seed",
@@ -116,16 +90,6 @@ const ANY: &[&str] = &[
     "max_validation_objects",
     "max_test_objects",
 ];
-
-fn assert_every_numeric_field_has_a_case<T: serde::Serialize + Default>(cases: &[Case]) {
-    for field in numeric_fields::<T>() {
-        assert!(
-            ANY.contains(&field.as_str()) || cases.iter().any(|c| c.0 == field),
-            "{} has no refusal case for {field}",
-            std::any::type_name::<T>()
-        );
-    }
-}
 
 fn touch_cases() -> Vec<Case> {
     let mut cases = common_cases();
@@ -215,26 +179,20 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     }
 }
 
+/// (Each also fails on a numeric field without a refusal case.)
 #[test]
 fn touch_config_fields_are_checked() {
-    run_cases::<TouchConfig>(&touch_cases());
+    check_cases::<TouchConfig>(&touch_cases(), ANY);
 }
 
 #[test]
 fn recon_config_fields_are_checked() {
-    run_cases::<ReconConfig>(&recon_cases());
+    check_cases::<ReconConfig>(&recon_cases(), ANY);
 }
 
 #[test]
 fn autoencoder_config_fields_are_checked() {
-    run_cases::<AeConfig>(&ae_cases());
-}
-
-#[test]
-fn every_numeric_field_has_a_case() {
-    assert_every_numeric_field_has_a_case::<TouchConfig>(&touch_cases());
-    assert_every_numeric_field_has_a_case::<ReconConfig>(&recon_cases());
-    assert_every_numeric_field_has_a_case::<AeConfig>(&ae_cases());
+    check_cases::<AeConfig>(&ae_cases(), ANY);
 }
 
 #[test]

@@ -3,43 +3,18 @@
 //! memory of 0 is not "unlimited", 0 layers do not become 1, a checkpoint
 //! interval of 0 does not become 1).
 
-use activetouch_config::{Validate, check, numeric_fields, refusal_of_field};
+use activetouch_config::testing::{Case, Value, check_cases, float, int, list};
+use activetouch_config::{Validate, check};
 use activetouch_policies::ddqn::DdqnConfig;
 use activetouch_policies::fit::{DdqnGrid, SupervisedGrid};
 use activetouch_policies::supervised::SupervisedConfig;
 use std::path::Path;
-use toml::Value;
-
-type Case = (&'static str, Value, &'static str);
-
-fn int(v: i64) -> Value {
-    Value::Integer(v)
-}
-fn float(v: f64) -> Value {
-    Value::Float(v)
-}
-fn list(v: Vec<Value>) -> Value {
-    Value::Array(v)
-}
 
 fn run_cases<T>(cases: &[Case])
 where
     T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
 {
-    for (field, value, expected) in cases {
-        let e = refusal_of_field::<T>(field, value.clone());
-        assert!(
-            e.contains("config case.toml") && e.contains(expected),
-            "{field} = {value}: expected {expected:?} in {e}"
-        );
-    }
-    for field in numeric_fields::<T>() {
-        assert!(
-            field == "seed" || cases.iter().any(|c| c.0 == field),
-            "{} has no refusal case for {field}",
-            std::any::type_name::<T>()
-        );
-    }
+    check_cases::<T>(cases, &["seed"]);
 }
 
 #[test]

@@ -113,16 +113,17 @@ impl crate::run::FolderPaths for AeConfig {
 
 impl activetouch_config::Validate for AeConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
-        c.at_least("epochs", self.epochs, 1);
-        c.at_least("batch_size", self.batch_size, 1);
-        c.at_least("patience", self.patience, 1);
+        crate::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
         c.table("gcn", &self.gcn);
         c.at_least("fold_hidden", self.fold_hidden, 1);
         c.at_least("input_points", self.input_points, 1);
         // max_*_objects: any (0 = all); seed: any.
-        crate::device::check_name(c, "device", &self.device);
         c.table("grid", &self.grid);
     }
 }

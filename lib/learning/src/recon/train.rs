@@ -133,11 +133,13 @@ impl crate::run::FolderPaths for ReconConfig {
 impl activetouch_config::Validate for ReconConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         // setting: an enum, checked by the parser.
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
-        c.at_least("epochs", self.epochs, 1);
-        c.at_least("batch_size", self.batch_size, 1);
-        c.at_least("patience", self.patience, 1);
+        crate::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
         c.table("gcn", &self.gcn);
         c.at_least("mesh_points", self.mesh_points, 1);
         c.at_least("ground_truth_points", self.ground_truth_points, 1);
@@ -145,7 +147,6 @@ impl activetouch_config::Validate for ReconConfig {
         c.at_least("eval_samplings", self.eval_samplings, 1);
         c.positive("f1_threshold", self.f1_threshold);
         // max_*_objects: any (0 = all); seed: any.
-        crate::device::check_name(c, "device", &self.device);
         c.table("grid", &self.grid);
     }
 }
