@@ -75,6 +75,8 @@ fn kill_at(recipe: &Path, out: &Path, point: &str) {
         }
         seen.push(line);
     }
+    let _ = child.kill();
+    child.wait().unwrap();
     panic!("never paused at {point}: {}", seen.join("\n"));
 }
 

@@ -578,35 +578,35 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 best = Some((score, done, current));
             }
         }
-        if let Some(run) = &run {
-            if at_checkpoint {
-                let state = TrainState {
-                    epochs_done: done,
-                    best_validation_loss: 0.0,
-                    best_epoch: episode,
-                    epochs_since_best: 0,
-                };
-                run.folder.checkpoint(&state, |dir| {
-                    save_checkpoint_model(&online, &dir.join("model.bpk"))?;
-                    save_weights(&target, &dir.join("target.safetensors"))?;
-                    save_optimizer(&optimizer, &dir.join("optimizer.bin"))?;
-                    if let Some((_, _, network)) = &best {
-                        save_weights(network, &dir.join("best.safetensors"))?;
-                    }
-                    write_file(
-                        &dir.join("ddqn.json"),
-                        serde_json::to_string_pretty(&DdqnProgress {
-                            epsilon,
-                            updates,
-                            best: best.as_ref().map(|(s, e, _)| (*s, *e)),
-                        })?
-                        .as_bytes(),
-                    )?;
-                    write_memory(&dir.join("memory.safetensors"), &memory, &returns)
-                })?;
-                if run.stop_after.is_some_and(|s| done >= s) {
-                    break;
+        if let Some(run) = &run
+            && at_checkpoint
+        {
+            let state = TrainState {
+                epochs_done: done,
+                best_validation_loss: 0.0,
+                best_epoch: episode,
+                epochs_since_best: 0,
+            };
+            run.folder.checkpoint(&state, |dir| {
+                save_checkpoint_model(&online, &dir.join("model.bpk"))?;
+                save_weights(&target, &dir.join("target.safetensors"))?;
+                save_optimizer(&optimizer, &dir.join("optimizer.bin"))?;
+                if let Some((_, _, network)) = &best {
+                    save_weights(network, &dir.join("best.safetensors"))?;
                 }
+                write_file(
+                    &dir.join("ddqn.json"),
+                    serde_json::to_string_pretty(&DdqnProgress {
+                        epsilon,
+                        updates,
+                        best: best.as_ref().map(|(s, e, _)| (*s, *e)),
+                    })?
+                    .as_bytes(),
+                )?;
+                write_memory(&dir.join("memory.safetensors"), &memory, &returns)
+            })?;
+            if run.stop_after.is_some_and(|s| done >= s) {
+                break;
             }
         }
     }
