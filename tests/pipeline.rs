@@ -114,6 +114,14 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         .unwrap();
     assert_eq!(random["runs"].as_array().unwrap().len(), 2, "two seeds");
     assert!(results["autoencoder"]["t_g"].as_array().unwrap().len() == 6);
+    // Each setting's touch model against its touch-blind twin.
+    for setting in ["t_p", "t_g", "vt_p", "vt_g"] {
+        let row = results["touch_vs_blind"][setting]
+            .as_array()
+            .unwrap_or_else(|| panic!("no touch-vs-blind row for {setting}"));
+        assert_eq!(row.len(), 6);
+        assert!(row.iter().all(|v| v.as_f64().unwrap().is_finite()));
+    }
     assert!(results["touch_test_chamfer"].as_f64().unwrap().is_finite());
     for f in results["figures"].as_array().unwrap() {
         let path = report.join(f.as_str().unwrap());

@@ -51,6 +51,10 @@ for s in $SETTINGS; do
     step "train-recon $s: the chart-based reconstruction model"
     done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
         --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s" $(resume "$OUT/recon_$s")
+    step "train-recon $s --touch-blind: the same model blind to touches (the baseline)"
+    done_run "$OUT/recon_blind_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
+        --setting "$s" --dataset "$DATA" --out "$OUT/recon_blind_$s" --touch-blind \
+        $(resume "$OUT/recon_blind_$s")
 done
 
 for s in $SETTINGS; do

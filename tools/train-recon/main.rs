@@ -42,6 +42,10 @@ struct Cli {
     /// shared; one run folder each under --out) and report the best.
     #[arg(long)]
     grid: bool,
+    /// Train a model blind to touches (no touch in training or testing):
+    /// the baseline `evaluate` compares the touch model's CDs with.
+    #[arg(long)]
+    touch_blind: bool,
     /// Worker threads [default: all cores].
     #[arg(long)]
     threads: Option<usize>,
@@ -91,6 +95,9 @@ fn run(cli: Cli) -> Result<()> {
     }
     if let Some(d) = cli.device {
         config.device = d;
+    }
+    if cli.touch_blind {
+        config.touch_blind = true;
     }
     let out = cli
         .out

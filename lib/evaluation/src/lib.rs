@@ -47,6 +47,8 @@ pub struct Runs {
     pub dataset: Option<PathBuf>,
     pub touch: Option<(PathBuf, TouchReport)>,
     pub recon: BTreeMap<String, (PathBuf, ReconReport)>,
+    /// Reconstruction runs blind to touches, by setting.
+    pub blind: BTreeMap<String, (PathBuf, ReconReport)>,
     pub autoencoders: BTreeMap<String, (PathBuf, AeReport)>,
     pub policies: Vec<(PathBuf, PolicyReport)>,
 }
@@ -90,7 +92,12 @@ pub fn discover(dir: &Path) -> Result<Runs> {
         } else if report.get("setting").is_some() {
             let r: ReconReport = serde_json::from_value(report)
                 .with_context(|| format!("{}: not a reconstruction report", path.display()))?;
-            runs.recon.insert(r.setting.name().to_string(), (path, r));
+            let runs_of = if r.touch_blind {
+                &mut runs.blind
+            } else {
+                &mut runs.recon
+            };
+            runs_of.insert(r.setting.name().to_string(), (path, r));
         } else if report.get("train_touches").is_some() {
             let r: TouchReport = serde_json::from_value(report)
                 .with_context(|| format!("{}: not a touch report", path.display()))?;
@@ -139,6 +146,12 @@ pub struct Results {
     pub greedy_mean_chamfer: BTreeMap<String, Vec<f64>>,
     #[serde(default)]
     pub greedy_percent_of_mean_initial: BTreeMap<String, Vec<f64>>,
+    /// Against a model blind to touches (same setting, test objects and
+    /// sampling seeds): the mean over test objects of CD_k(touch model) /
+    /// CD_k(touch-blind model), %, after 0..=5 random actions; below 100
+    /// means touches help beyond what the shape prior alone gives.
+    #[serde(default)]
+    pub touch_vs_blind: BTreeMap<String, Vec<f64>>,
     /// Table 3's columns: F1^τ and F1^2τ (%) with vision and no touch.
     pub f1: BTreeMap<String, [f64; 2]>,
     /// Table 4: autoencoder CD (m²) after 0..=5 grasps, by setting.
@@ -158,6 +171,20 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
         0.0
     };
     (mean, var.sqrt())
+}
+
+/// The mean over objects of 100·a_k / b_k, k = 0..: paired per-object
+/// curves of two models on the same objects.
+pub fn ratio_to(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<f64> {
+    let len = a.iter().chain(b).map(|c| c.len()).min().unwrap_or(0);
+    let pairs: Vec<(&Vec<f64>, &Vec<f64>)> = a
+        .iter()
+        .zip(b)
+        .filter(|(_, y)| y.iter().take(len).all(|&v| v.is_finite() && v > 0.0))
+        .collect();
+    (0..len)
+        .map(|k| pairs.iter().map(|(x, y)| 100.0 * x[k] / y[k]).sum::<f64>() / pairs.len() as f64)
+        .collect()
 }
 
 /// Collects the numbers of `runs`.
@@ -203,6 +230,18 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
             );
             r.greedy_percent_of_mean_initial
                 .insert(setting.clone(), percent_of_mean_initial(&curves));
+        }
+    }
+    for (setting, (_, report)) in &runs.recon {
+        if let (Some(touch), Some((_, blind))) = (&report.test, runs.blind.get(setting))
+            && let Some(blind) = &blind.test
+            && !touch.per_object.is_empty()
+            && touch.per_object.len() == blind.per_object.len()
+        {
+            r.touch_vs_blind.insert(
+                setting.clone(),
+                ratio_to(&touch.per_object, &blind.per_object),
+            );
         }
     }
     for (setting, (_, report)) in &runs.autoencoders {
@@ -330,6 +369,21 @@ pub fn markdown(r: &Results) -> String {
         }
         md.push('\n');
     }
+    if !r.touch_vs_blind.is_empty() {
+        md.push_str(
+            "## Against a model blind to touches: CD after 0..5 random actions, % of the touch-blind model's CD\n\n\
+             The same architecture trained and tested with no touch (`train-recon --touch-blind`); \
+             mean over test objects of each object's ratio, same sampling seeds. Below 100: touches \
+             (and training with them) help beyond the shape prior.\n\n\
+             | setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n",
+        );
+        for s in SETTINGS {
+            if let Some(v) = r.touch_vs_blind.get(s) {
+                md.push_str(&format!("| {} | {} |\n", s.to_uppercase(), row(v, 2)));
+            }
+        }
+        md.push('\n');
+    }
     if !r.f1.is_empty() {
         md.push_str("## Table 3's columns: vision only (no touch), F1 (%)\n\n| setting | F1^τ | F1^2τ |\n|---|---|---|\n");
         for (s, [a, b]) in &r.f1 {
@@ -385,4 +439,21 @@ pub fn evaluate(dir: &Path, figure_policy: Option<&str>) -> Result<(PathBuf, Res
     std::fs::write(out.join("report.md"), markdown(&r))
         .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
     Ok((out, r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paired_ratios_are_the_mean_of_per_object_ratios() {
+        // Object a: touches halve the blind model's CD at k = 1; object b:
+        // level. Mean of 50% and 100%.
+        let touch = vec![vec![2.0, 1.0], vec![4.0, 4.0]];
+        let blind = vec![vec![2.0, 2.0], vec![4.0, 4.0]];
+        assert_eq!(ratio_to(&touch, &blind), [100.0, 75.0]);
+        // A pair whose blind CD is not positive is left out.
+        let blind = vec![vec![2.0, 2.0], vec![0.0, 4.0]];
+        assert_eq!(ratio_to(&touch, &blind), [100.0, 50.0]);
+    }
 }

@@ -77,6 +77,12 @@ pub struct ReconConfig {
     pub seed: u64,
     pub device: String,
     pub grid: GcnGrid,
+    /// A model blind to touches: trained and evaluated with no touch at all
+    /// (every instance's actions dropped). The baseline the touch model's
+    /// CDs are compared with (`evaluate`'s "touch vs blind" table), besides
+    /// its own prediction with no touch.
+    #[serde(default)]
+    pub touch_blind: bool,
 }
 
 impl Default for ReconConfig {
@@ -105,6 +111,7 @@ impl Default for ReconConfig {
             seed: 0,
             device: "cpu".into(),
             grid: GcnGrid::reconstruction(),
+            touch_blind: false,
         }
     }
 }
@@ -162,6 +169,10 @@ pub struct ReconEvaluation {
     /// The mean CDs' ratio (not the paper's measure; kept beside it).
     #[serde(default)]
     pub percent_of_mean_initial: Vec<f64>,
+    /// Every test object's CD after 0..=5 random actions (m²), in the
+    /// split's order.
+    #[serde(default)]
+    pub per_object: Vec<Vec<f64>>,
     /// With vision and no touch: F1^τ and F1^2τ (%).
     pub f1_tau: Option<f64>,
     pub f1_2tau: Option<f64>,
@@ -173,6 +184,9 @@ pub struct ReconEvaluation {
 pub struct ReconReport {
     pub run: PathBuf,
     pub setting: Setting,
+    /// Whether the model is blind to touches (`ReconConfig::touch_blind`).
+    #[serde(default)]
+    pub touch_blind: bool,
     pub epochs_done: u64,
     pub best_epoch: u64,
     pub best_validation_loss: f64,
@@ -331,10 +345,37 @@ fn validation_loss(
     let model = model.valid();
     let plain = device.clone().inner();
     run::mean_loss(
-        validation_batches(objects, config.seed, config.batch_size),
+        as_configured(
+            config,
+            validation_batches(objects, config.seed, config.batch_size),
+        ),
         |chunk| batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain),
     )
     .expect("batches from memory")
+}
+
+/// `batches` as `config` trains on them: a touch-blind model sees no
+/// action at all.
+fn as_configured(
+    config: &ReconConfig,
+    batches: Vec<Result<Vec<Instance>>>,
+) -> Vec<Result<Vec<Instance>>> {
+    if !config.touch_blind {
+        return batches;
+    }
+    batches
+        .into_iter()
+        .map(|b| {
+            b.map(|v| {
+                v.into_iter()
+                    .map(|i| Instance {
+                        actions: Vec::new(),
+                        ..i
+                    })
+                    .collect()
+            })
+        })
+        .collect()
 }
 
 fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
@@ -516,10 +557,16 @@ pub fn evaluate(
     let mut curves: Vec<Vec<f64>> = Vec::with_capacity(objects.len());
     let (mut f1, mut f1_2) = (0.0f64, 0.0f64);
     for (o, object) in objects.iter().enumerate() {
+        // (A touch-blind model gets no touch at any k; each k keeps its
+        // sampling seed, so its CDs pair with a touch model's.)
         let instances: Vec<Instance> = (0..=super::data::MAX_ACTIONS)
             .map(|n| Instance {
                 object: o,
-                actions: random_actions(config.seed, EVAL_STREAM, object.id, n),
+                actions: if config.touch_blind {
+                    Vec::new()
+                } else {
+                    random_actions(config.seed, EVAL_STREAM, object.id, n)
+                },
             })
             .collect();
         let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
@@ -547,6 +594,7 @@ pub fn evaluate(
         chamfer_by_actions,
         percent_of_initial,
         percent_of_mean_initial,
+        per_object: curves,
         f1_tau: vision.then(|| 100.0 * f1 / count),
         f1_2tau: vision.then(|| 100.0 * f1_2 / count),
         objects: objects.len(),
@@ -688,7 +736,11 @@ pub fn train_until(
         model,
         &settings,
         |epoch| {
-            Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
+            Ok(as_configured(
+                config,
+                shuffled_batches(&train_objects, config.seed, epoch, config.batch_size),
+            )
+            .into_iter())
         },
         |model, chunk, epoch| {
             batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device)
@@ -707,6 +759,7 @@ pub fn train_until(
         return Ok(ReconReport {
             run: out.to_path_buf(),
             setting,
+            touch_blind: config.touch_blind,
             epochs_done: state.epochs_done,
             best_epoch: state.best_epoch,
             best_validation_loss: state.best_validation_loss,
@@ -744,6 +797,7 @@ pub fn train_until(
     let report = ReconReport {
         run: out.to_path_buf(),
         setting,
+        touch_blind: config.touch_blind,
         epochs_done: state.epochs_done,
         best_epoch: state.best_epoch,
         best_validation_loss: state.best_validation_loss,
