@@ -185,38 +185,27 @@ fn verify_checks_the_sidecars() {
         .unwrap());
     let sidecar = dataset.join("objects/shard-00001.json");
     std::fs::write(&sidecar, "garbage {").unwrap();
-    let out = gen_dataset().arg("verify").arg(&dataset).output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(!out.status.success(), "{stdout}");
+    // `verify` must fail, and say why.
+    let verify = || {
+        let out = gen_dataset().arg("verify").arg(&dataset).output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(!out.status.success(), "{stdout}");
+        stdout
+    };
+    let stdout = verify();
     assert!(
         stdout.contains("objects/shard-00001.json: sidecar: not a valid shard entry"),
         "{stdout}"
     );
     // Valid JSON of another shard's entry.
     std::fs::copy(dataset.join("objects/shard-00000.json"), &sidecar).unwrap();
-    let stdout = String::from_utf8_lossy(
-        &gen_dataset()
-            .arg("verify")
-            .arg(&dataset)
-            .output()
-            .unwrap()
-            .stdout,
-    )
-    .into_owned();
+    let stdout = verify();
     assert!(
         stdout.contains("differs from the manifest's entry"),
         "{stdout}"
     );
     std::fs::remove_file(&sidecar).unwrap();
-    let stdout = String::from_utf8_lossy(
-        &gen_dataset()
-            .arg("verify")
-            .arg(&dataset)
-            .output()
-            .unwrap()
-            .stdout,
-    )
-    .into_owned();
+    let stdout = verify();
     assert!(stdout.contains("shard-00001.json: sidecar"), "{stdout}");
 }
 

@@ -216,18 +216,14 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
                 .stages
                 .contains_key(&format!("oracle_{setting}"))
         {
-            use activetouch_geometry::chamfer::{mean_percent_of_initial, percent_of_mean_initial};
+            use activetouch_geometry::chamfer::{
+                mean_curve, mean_percent_of_initial, percent_of_mean_initial,
+            };
             let curves = activetouch_dataset::stages::oracle::greedy_curves(d, setting, "test")?;
-            let n = curves.len().max(1) as f64;
-            let steps = curves.iter().map(|c| c.len()).min().unwrap_or(0);
             r.greedy
                 .insert(setting.clone(), mean_percent_of_initial(&curves));
-            r.greedy_mean_chamfer.insert(
-                setting.clone(),
-                (0..steps)
-                    .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / n)
-                    .collect(),
-            );
+            r.greedy_mean_chamfer
+                .insert(setting.clone(), mean_curve(&curves));
             r.greedy_percent_of_mean_initial
                 .insert(setting.clone(), percent_of_mean_initial(&curves));
         }

@@ -285,10 +285,17 @@ pub fn mean_percent_of_initial(curves: &[Vec<f64>]) -> Vec<f64> {
         .collect()
 }
 
+/// The mean curve: mean over objects of CD_k, k up to the shortest curve.
+pub fn mean_curve(curves: &[Vec<f64>]) -> Vec<f64> {
+    let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+    (0..len)
+        .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / curves.len() as f64)
+        .collect()
+}
+
 /// The ratio of the mean CDs, 100·mean(CD_k) / mean(CD_0): not the paper's
 /// measure (a few objects with large CDs dominate it), kept beside it.
 pub fn percent_of_mean_initial(curves: &[Vec<f64>]) -> Vec<f64> {
-    let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
-    let mean = |k: usize| curves.iter().map(|c| c[k]).sum::<f64>() / curves.len() as f64;
-    (0..len).map(|k| 100.0 * mean(k) / mean(0)).collect()
+    let mean = mean_curve(curves);
+    mean.iter().map(|m| 100.0 * m / mean[0]).collect()
 }

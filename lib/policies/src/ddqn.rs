@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use activetouch_learning::recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use activetouch_learning::recon::layers::{
-    GcnShape, MASK_EMPTY, MASK_TOUCH, MaskEmbedding, PositionalEmbedding, ZnGcn,
+    GcnShape, MASK_EMPTY, MASK_TOUCH, MaskEmbedding, PositionalEmbedding, ZnGcn, shares_no_feature,
 };
 use activetouch_learning::recon::model::mask_classes;
 
@@ -112,25 +112,14 @@ impl activetouch_config::Validate for DdqnConfig {
         // reward: an enum, checked by the parser.
         c.at_least("gcn_layers", self.gcn_layers, 1);
         // DDQN_m's GCN is `hidden` wide: `gcn_shared` must keep at least one
-        // of its features aggregated (checked once `hidden` itself is valid).
-        if self.hidden >= 1 {
-            let gcn = GcnShape {
-                layers: self.gcn_layers.max(1),
-                hidden: self.hidden,
-                shared: self.gcn_shared,
-            };
-            let mut inner = activetouch_config::Checks::new();
-            activetouch_config::Validate::validate(&gcn, &mut inner);
-            if !inner.problems().is_empty() {
-                c.fail(
-                    "gcn_shared",
-                    self.gcn_shared,
-                    &format!(
-                        "must be within 0 < x ≤ 1 and share at least one of the {} features",
-                        gcn.hidden
-                    ),
-                );
-            }
+        // of its features aggregated.
+        c.within_open_below("gcn_shared", self.gcn_shared, 0.0, 1.0);
+        if shares_no_feature(self.gcn_shared, self.hidden) {
+            c.fail(
+                "gcn_shared",
+                self.gcn_shared,
+                &format!("must share at least one of the {} features", self.hidden),
+            );
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
     }
@@ -379,8 +368,8 @@ struct DdqnProgress {
     best: Option<(f64, u64)>,
 }
 
-/// The greedy rollout of a Q-network on `objects`: CD after 5 actions as %
-/// of the initial CD, the paper's measure (the mean of per-object ratios).
+/// The Q-network played greedily on `objects` (as the policy it will be):
+/// CD after 5 actions as % of the initial CD, the paper's measure.
 fn validation_score<Q: QNetwork>(
     network: &Q,
     source: &mut dyn ChamferSource,
@@ -388,39 +377,14 @@ fn validation_score<Q: QNetwork>(
     objects: &[u64],
     device: &Device,
 ) -> Result<f64> {
-    let mut curves = Vec::with_capacity(objects.len());
-    for &object in objects {
-        let initial_latent = features(object, &[])?;
-        let mut state = State {
-            object,
-            actions: vec![],
-            latent: Some(initial_latent.clone()),
-            initial_latent: Some(initial_latent),
-        };
-        let mut curve = vec![source.chamfer(object, &[])?];
-        for step in 0..BUDGET {
-            let v: Vec<f32> = network
-                .values(
-                    mask_tensor(&[&state.taken_mask()], device),
-                    &[&state_vector(&state)],
-                )
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32");
-            let action = *state
-                .unused()
-                .iter()
-                .max_by(|&&a, &&b| v[a].total_cmp(&v[b]).then(b.cmp(&a)))
-                .expect("unused");
-            state.actions.push(action);
-            curve.push(source.chamfer(object, &state.actions)?);
-            if step + 1 < BUDGET {
-                state.latent = Some(features(object, &state.actions)?);
-            }
-        }
-        curves.push(curve);
-    }
-    Ok(activetouch_geometry::chamfer::mean_percent_of_initial(&curves)[BUDGET])
+    let mut policy = DdqnPolicy {
+        network: network.clone(),
+        device: device.clone(),
+        name: "validation".into(),
+    };
+    let (result, _) =
+        crate::evaluate::evaluate_policy(&mut policy, source, objects, Some(features))?;
+    Ok(result.percent_of_initial[BUDGET])
 }
 
 /// Trains a DDQN on `objects` (episodes draw objects uniformly); the

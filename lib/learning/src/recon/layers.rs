@@ -73,6 +73,13 @@ impl Default for GcnGrid {
     }
 }
 
+/// Whether a ZN-GCN layer of `hidden` features with share `shared` (valid:
+/// 0 < shared ≤ 1) would aggregate none of them: round(shared·hidden) = 0.
+/// (Invalid values are reported by their own checks.)
+pub fn shares_no_feature(shared: f64, hidden: usize) -> bool {
+    hidden >= 1 && shared > 0.0 && (shared * hidden as f64).round() < 1.0
+}
+
 impl activetouch_config::Validate for GcnShape {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.at_least("layers", self.layers, 1);
@@ -101,7 +108,7 @@ impl activetouch_config::Validate for GcnGrid {
         });
         for &shared in &self.shared {
             for &hidden in &self.hidden {
-                if hidden >= 1 && shared > 0.0 && (shared * hidden as f64).round() < 1.0 {
+                if shares_no_feature(shared, hidden) {
                     c.fail(
                         "shared",
                         shared,

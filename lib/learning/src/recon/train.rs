@@ -17,7 +17,7 @@ use std::sync::Arc;
 
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{
-    chamfer_distance, f1_score, mean_percent_of_initial, percent_of_mean_initial,
+    chamfer_distance, f1_score, mean_curve, mean_percent_of_initial, percent_of_mean_initial,
 };
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
@@ -584,9 +584,7 @@ pub fn evaluate(
         curves.push(curve);
     }
     let count = objects.len().max(1) as f64;
-    let chamfer_by_actions: Vec<f64> = (0..=super::data::MAX_ACTIONS)
-        .map(|k| curves.iter().map(|c| c[k]).sum::<f64>() / count)
-        .collect();
+    let chamfer_by_actions = mean_curve(&curves);
     let percent_of_initial = mean_percent_of_initial(&curves);
     let percent_of_mean_initial = percent_of_mean_initial(&curves);
     let vision = config.setting.uses_vision();
