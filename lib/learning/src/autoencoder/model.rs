@@ -146,12 +146,12 @@ mod tests {
     }
 
     /// A few Adam steps on two fixed shapes (a 12-chart sphere squashed two
-    /// ways) lower the CD between the decoded points and the shapes.
+    /// ways) lower the CD between the decoded points and the shapes (to
+    /// 0.58–0.65 of the first step's for seeds 0–7 here; 0.8 required).
     #[test]
     fn a_tiny_autoencoder_run_lowers_its_chamfer_distance() {
-        use burn::optim::{AdamConfig, GradientsParams};
+        use burn::optim::GradientsParams;
         let device = Device::flex().autodiff();
-        device.seed(9);
         let graph = MeshGraph::new(&ChartSphere::with(12, 0.25), 0);
         let filled = vec![Vec::new(); 2];
         let batch = BatchGraph::new(&graph, &filled, false, &device);
@@ -167,16 +167,21 @@ mod tests {
             .collect();
         let vertices = Tensor::<3>::from_data(TensorData::new(shapes, [2, v, 3]), &device);
         let present = Tensor::<3>::ones([2, v, 1], &device);
-        let mut ae = Autoencoder::new(
-            GcnShape {
-                layers: 3,
-                hidden: 32,
-                shared: 0.15,
-            },
-            FOLD_HIDDEN,
-            &device,
-        );
-        let mut optimizer = AdamConfig::new().init();
+        // Seeded under the process-wide lock: parallel tests draw from the
+        // same global generator, and an unlocked init made this run depend
+        // on which other tests ran beside it.
+        let mut ae = crate::device::seeded(&device, 9, || {
+            Autoencoder::new(
+                GcnShape {
+                    layers: 3,
+                    hidden: 32,
+                    shared: 0.15,
+                },
+                FOLD_HIDDEN,
+                &device,
+            )
+        });
+        let mut optimizer = crate::run::adam(crate::run::ADAM_EPSILON);
         let mut losses = Vec::new();
         for _ in 0..20 {
             let classes = Tensor::<2, burn::tensor::Int>::zeros([2, v], &device);
@@ -187,7 +192,7 @@ mod tests {
             ae = optimizer.step(1e-3, ae, grads);
         }
         assert!(
-            losses[19] < 0.9 * losses[0],
+            losses[19] < 0.8 * losses[0],
             "CD {} → {}",
             losses[0],
             losses[19]
