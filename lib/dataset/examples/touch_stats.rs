@@ -1,5 +1,7 @@
 //! Sensor touches against physics contacts over a recipe's first objects:
-//! how many physics contacts the sensor sees, and how big the patches are.
+//! how many physics contacts the sensor sees, how often each finger touches
+//! (share of all grasps, failed placements included) and how big the
+//! patches are.
 //! `touch_stats RECIPE [OBJECTS]`.
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_geometry::MeshSource;
@@ -21,13 +23,21 @@ fn main() -> anyhow::Result<()> {
     let (mut physics, mut sensor, mut both) = ([0usize; 4], [0usize; 4], [0usize; 4]);
     let mut sizes: Vec<usize> = Vec::new();
     let mut nearest: Vec<f32> = Vec::new();
+    let mut grasps = 0usize;
+    // Grasps whose open hand was still inside the object after the longest
+    // back-off: they start penetrating, and their touches mean little.
+    let mut started_inside = 0usize;
     for id in 0..count {
         let o = catalog.object(id)?;
         let mut world = GraspWorld::new(&hand, &o.mesh, &MeshSource::generated("o"), &r.grasps)?;
         for a in paper_actions() {
             let g = world.grasp(&a);
+            grasps += 1;
             if g.placement.is_none() {
                 continue;
+            }
+            if g.backoff >= r.grasps.max_backoff {
+                started_inside += 1;
             }
             let depths = renderer.depths(&o.mesh, &SENSING_CAMERA, &g.sensor_poses);
             for f in 0..4 {
@@ -44,6 +54,18 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
+    let pct = sensor.map(|t| 100.0 * t as f64 / grasps.max(1) as f64);
+    println!(
+        "sensor touches per finger over {grasps} grasps: index {:.1}%, middle {:.1}%, ring {:.1}%, thumb {:.1}%; {:.2} touches per grasp",
+        pct[0],
+        pct[1],
+        pct[2],
+        pct[3],
+        sensor.iter().sum::<usize>() as f64 / grasps.max(1) as f64
+    );
+    println!(
+        "grasps whose open hand started inside the object (back-off at its maximum): {started_inside}"
+    );
     sizes.sort();
     nearest.sort_by(f32::total_cmp);
     let q = |v: &[usize], p: f64| v.get((v.len() as f64 * p) as usize).copied().unwrap_or(0);

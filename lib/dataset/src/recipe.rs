@@ -351,6 +351,7 @@ mod tests {
                 "grasps.substeps = 0: must be at least 1",
             ),
             ("grasps", "standoff = -0.01", "grasps.standoff = -0.01"),
+            ("grasps", "aim = [0.0, 0.7]", "grasps.aim[1] = 0.7"),
             ("grasps", "friction = -1.0", "grasps.friction = -1"),
             ("grasps", "motor_gain = 0.0", "grasps.motor_gain = 0"),
             (

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::actions::Action;
 use crate::hand::{HandModel, JointKind, LinkGeometry, MIDDLE_FINGER};
-use crate::placement::{DEFAULT_STANDOFF, Placement, place_hand};
+use crate::placement::{DEFAULT_AIM, DEFAULT_STANDOFF, Placement, place_hand};
 
 /// Parameters of a grasp (the `[grasps]` table of a recipe holds them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,8 +35,13 @@ pub struct GraspSettings {
     /// contacts are resolved (without them a fast finger ends up to ~2 mm
     /// inside the object).
     pub settle_steps: u32,
-    /// Middle fingertip sensor's distance from the hull hit point (metres).
+    /// Distance of the middle fingertip sensor's plane from the hull hit
+    /// point along its normal (metres), before any back-off.
     pub standoff: f32,
+    /// The point of the open hand put over the hit point, as an offset
+    /// from the middle fingertip's sensor in the palm's plane (hand frame
+    /// y, z; metres).
+    pub aim: [f32; 2],
     /// Friction coefficient of the object (and the hand).
     pub friction: f32,
     /// Velocity gain of the joint motors (N·m·s/rad).
@@ -69,6 +74,7 @@ impl Default for GraspSettings {
             dt: 1.0 / 240.0,
             steps: 5,
             standoff: DEFAULT_STANDOFF,
+            aim: DEFAULT_AIM,
             friction: 0.5,
             substeps: 1,
             settle_steps: 4,
@@ -90,6 +96,7 @@ impl activetouch_config::Validate for GraspSettings {
         c.at_least("substeps", self.substeps, 1);
         // settle_steps: any (0 = none).
         c.non_negative("standoff", self.standoff);
+        c.each("aim", &self.aim, |c, name, &v| c.within(name, v, -0.5, 0.5));
         c.non_negative("friction", self.friction);
         c.positive("motor_gain", self.motor_gain);
         c.positive("motor_max_torque", self.motor_max_torque);
@@ -510,7 +517,13 @@ impl<'h> GraspWorld<'h> {
     /// Performs `action`: placement, reset, closing, read-out.
     pub fn grasp(&mut self, action: &Action) -> GraspRecord {
         let hand = self.hand;
-        let Some(placement) = place_hand(hand, &self.hull, action, self.settings.standoff) else {
+        let Some(placement) = place_hand(
+            hand,
+            &self.hull,
+            action,
+            self.settings.standoff,
+            self.settings.aim,
+        ) else {
             let open = hand.open_angles();
             let poses = hand.link_poses(&open);
             return GraspRecord {

@@ -3,7 +3,8 @@
 //! centre meets the object's convex hull first at `x` with outward normal
 //! `n`; the hand is oriented with its palm tangent there (palm facing −n),
 //! fingers along the action's meridian tangent, and placed so the middle
-//! fingertip's sensor sits at `x + standoff·n`.
+//! fingertip's sensor plus an offset in the palm's plane (`aim`, none by
+//! default, as the release) sits at `x + standoff·n`.
 
 use activetouch_geometry::hull::ConvexHull;
 use nalgebra::{
@@ -13,8 +14,17 @@ use nalgebra::{
 use crate::actions::Action;
 use crate::hand::{HandModel, MIDDLE_FINGER};
 
-/// The release's standoff of the middle fingertip from the hit point (metres).
+/// The middle fingertip sensor's plane's distance from the surface at the
+/// hit point before any back-off (metres): the release's 13 mm.
 pub const DEFAULT_STANDOFF: f32 = 0.013;
+
+/// The point of the open hand put over the hit point, from the middle
+/// fingertip's sensor in the palm's plane (hand frame y towards the thumb,
+/// z along the fingers; metres): none, the middle fingertip itself (the
+/// release). A recipe can aim between the fingertips and a spread thumb
+/// instead; `README.md` ("The hand and the grasp") has the measured
+/// touch rates of both.
+pub const DEFAULT_AIM: [f32; 2] = [0.0, 0.0];
 
 /// Where the hand goes for one action.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,18 +68,23 @@ fn palm_rotation(n: &Unit<Vector3<f32>>, fingers: &Vector3<f32>) -> UnitQuaterni
 
 /// Places the hand for `action`, or `None` when the approach line misses the
 /// hull (the grasp then fails: every finger reports "no intersection").
+/// `aim` shifts the point of the hand put over the hit point from the
+/// middle fingertip's sensor, in the palm's plane (hand frame y and z,
+/// metres); the palm's distance from the surface is unchanged.
 pub fn place_hand(
     hand: &HandModel,
     hull: &ConvexHull,
     action: &Action,
     standoff: f32,
+    aim: [f32; 2],
 ) -> Option<Placement> {
     let start = Point3::from(action.direction.into_inner());
     let hit = hull.cast_ray(&start, &(-action.direction.into_inner()))?;
     let rotation = palm_rotation(&hit.normal, &action.meridian_tangent());
     let sensor_in_hand = hand.sensor_poses(&hand.open_angles())[MIDDLE_FINGER]
         .translation
-        .vector;
+        .vector
+        + Vector3::new(0.0, aim[0], aim[1]);
     let target = hit.point + hit.normal.into_inner() * standoff;
     let translation = target.coords - rotation * sensor_in_hand;
     Some(Placement {

@@ -53,7 +53,7 @@ fn placement_puts_the_palm_tangent_to_the_surface() {
             activetouch_geometry::hull::ConvexHull::of_mesh(&mesh, &MeshSource::generated(name))
                 .unwrap();
         for action in paper_actions() {
-            let p = place_hand(&hand, &hull, &action, DEFAULT_STANDOFF)
+            let p = place_hand(&hand, &hull, &action, DEFAULT_STANDOFF, [0.0, 0.0])
                 .expect("a centred object is always hit");
             let normals = mesh_normals_at(&mesh, &p.hit_point);
             assert!(

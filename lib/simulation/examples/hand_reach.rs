@@ -1,0 +1,71 @@
+//! Where the four sensor pads go while the hand closes, in the hand frame
+//! (palm normal +x, fingers +z): for an open pose, the pad centre and the
+//! direction the sensor looks at 0, 25, 50, 75 and 100% of the way from open
+//! to closed (joint angles interpolated linearly, as the motors drive them),
+//! and the open hand's most protruding point along +x. A planning aid for
+//! placements: a finger can only touch a surface its pad's sweep reaches.
+//! `hand_reach [16 open angles]` (default: the shipped open pose).
+use activetouch_simulation::hand::{FINGER_NAMES, HandModel, LinkGeometry};
+use nalgebra::{Point3, Vector3};
+
+fn main() {
+    let mut hand = HandModel::allegro_right().unwrap();
+    let args: Vec<f32> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().unwrap())
+        .collect();
+    if !args.is_empty() {
+        hand.set_open_pose(&args).unwrap();
+    }
+    let open = hand.open_angles();
+    let closed = hand.closed_angles();
+    for t in [0.0f32, 0.25, 0.5, 0.75, 1.0] {
+        let q: Vec<f32> = open
+            .iter()
+            .zip(&closed)
+            .map(|(o, c)| o + t * (c - o))
+            .collect();
+        let poses = hand.sensor_poses(&q);
+        println!("closing {:.0}%:", t * 100.0);
+        for (f, p) in poses.iter().enumerate() {
+            let c = p.translation.vector;
+            let look = p.rotation * -Vector3::z();
+            println!(
+                "  {:<6} pad ({:+.3}, {:+.3}, {:+.3}) looks ({:+.2}, {:+.2}, {:+.2})",
+                FINGER_NAMES[f], c.x, c.y, c.z, look.x, look.y, look.z
+            );
+        }
+    }
+    let links = hand.link_poses(&open);
+    let mut front: (f32, String) = (f32::MIN, String::new());
+    for (l, link) in hand.links.iter().enumerate() {
+        for s in &link.shapes {
+            let pose = links[l] * s.pose;
+            let extent = match s.geometry {
+                LinkGeometry::Box { half_extents: h } => {
+                    let mut best = f32::MIN;
+                    for sx in [-1.0, 1.0] {
+                        for sy in [-1.0, 1.0] {
+                            for sz in [-1.0, 1.0] {
+                                let p = pose * Point3::new(sx * h.x, sy * h.y, sz * h.z);
+                                best = best.max(p.x);
+                            }
+                        }
+                    }
+                    best
+                }
+                LinkGeometry::Sphere { radius } => pose.translation.vector.x + radius,
+                LinkGeometry::Cylinder { radius, .. } | LinkGeometry::Capsule { radius, .. } => {
+                    pose.translation.vector.x + radius
+                }
+            };
+            if extent > front.0 {
+                front = (extent, link.name.clone());
+            }
+        }
+    }
+    println!(
+        "open hand's front (largest x): {:+.3} m ({})",
+        front.0, front.1
+    );
+}
