@@ -5,8 +5,10 @@
 //! and the open hand's most protruding point along +x. A planning aid for
 //! placements: a finger can only touch a surface its pad's sweep reaches.
 //! `hand_reach [16 open angles]` (default: the shipped open pose).
-use activetouch_simulation::hand::{FINGER_NAMES, HandModel, LinkGeometry};
-use nalgebra::{Point3, Vector3};
+use activetouch_geometry::math::isometry_to_parry;
+use activetouch_simulation::grasp::link_shape;
+use activetouch_simulation::hand::{FINGER_NAMES, HandModel};
+use nalgebra::Vector3;
 
 fn main() {
     let mut hand = HandModel::allegro_right().unwrap();
@@ -36,29 +38,15 @@ fn main() {
             );
         }
     }
+    // The open hand's collision shapes as the physics builds them, each
+    // one's bounding box in the hand frame.
     let links = hand.link_poses(&open);
     let mut front: (f32, String) = (f32::MIN, String::new());
     for (l, link) in hand.links.iter().enumerate() {
         for s in &link.shapes {
-            let pose = links[l] * s.pose;
-            let extent = match s.geometry {
-                LinkGeometry::Box { half_extents: h } => {
-                    let mut best = f32::MIN;
-                    for sx in [-1.0, 1.0] {
-                        for sy in [-1.0, 1.0] {
-                            for sz in [-1.0, 1.0] {
-                                let p = pose * Point3::new(sx * h.x, sy * h.y, sz * h.z);
-                                best = best.max(p.x);
-                            }
-                        }
-                    }
-                    best
-                }
-                LinkGeometry::Sphere { radius } => pose.translation.vector.x + radius,
-                LinkGeometry::Cylinder { radius, .. } | LinkGeometry::Capsule { radius, .. } => {
-                    pose.translation.vector.x + radius
-                }
-            };
+            let (shape, correction) = link_shape(&s.geometry);
+            let pose = isometry_to_parry(&(links[l] * s.pose * correction));
+            let extent = shape.compute_aabb(&pose).maxs.x;
             if extent > front.0 {
                 front = (extent, link.name.clone());
             }

@@ -213,7 +213,7 @@ type Group32 = rapier3d::geometry::Group;
 /// The rapier shape of a URDF geometry, and the rotation from the rapier
 /// shape's frame to the URDF shape frame (rapier's cylinder runs along y,
 /// URDF's along z).
-fn link_shape(geometry: &LinkGeometry) -> (SharedShape, Isometry3<f32>) {
+pub fn link_shape(geometry: &LinkGeometry) -> (SharedShape, Isometry3<f32>) {
     match *geometry {
         LinkGeometry::Box { half_extents: h } => {
             (SharedShape::cuboid(h.x, h.y, h.z), Isometry3::identity())

@@ -72,8 +72,20 @@ fn placement_puts_the_palm_tangent_to_the_surface() {
                 action.index
             );
             // The middle fingertip's sensor sits at the standoff above the hit point.
-            let sensor = p.base_pose * hand.sensor_poses(&hand.open_angles())[MIDDLE_FINGER];
+            let sensor_in_hand = hand.sensor_poses(&hand.open_angles())[MIDDLE_FINGER];
+            let sensor = p.base_pose * sensor_in_hand;
             let offset = sensor.translation.vector - p.hit_point.coords;
+            assert!((offset - p.hit_normal.into_inner() * DEFAULT_STANDOFF).norm() < 1e-5);
+            // With an aim, the aimed point (the sensor shifted in the palm's
+            // plane) sits there instead, the palm turned the same way.
+            let aim = [0.02, -0.05];
+            let q = place_hand(&hand, &hull, &action, DEFAULT_STANDOFF, aim).unwrap();
+            assert!(q.base_pose.rotation.angle_to(&p.base_pose.rotation) < 1e-5);
+            let aimed = q.base_pose
+                * nalgebra::Point3::from(
+                    sensor_in_hand.translation.vector + Vector3::new(0.0, aim[0], aim[1]),
+                );
+            let offset = aimed - p.hit_point;
             assert!((offset - p.hit_normal.into_inner() * DEFAULT_STANDOFF).norm() < 1e-5);
         }
     }

@@ -117,21 +117,26 @@ mod tests {
     use crate::recon::sphere::ChartSphere;
     use burn::tensor::Distribution;
 
-    #[test]
-    fn the_latent_has_200_dimensions_and_foldingnet_2024_points() {
-        let device = Device::flex();
-        let graph = MeshGraph::new(&ChartSphere::new(), 5);
-        let filled = vec![vec![true, false, false, false, false]; 2];
-        let batch = BatchGraph::new(&graph, &filled, false, &device);
-        let ae = Autoencoder::new(
+    /// The small autoencoder both tests train or run.
+    fn tiny_autoencoder(device: &Device) -> Autoencoder {
+        Autoencoder::new(
             GcnShape {
                 layers: 3,
                 hidden: 32,
                 shared: 0.15,
             },
             FOLD_HIDDEN,
-            &device,
-        );
+            device,
+        )
+    }
+
+    #[test]
+    fn the_latent_has_200_dimensions_and_foldingnet_2024_points() {
+        let device = Device::flex();
+        let graph = MeshGraph::new(&ChartSphere::new(), 5);
+        let filled = vec![vec![true, false, false, false, false]; 2];
+        let batch = BatchGraph::new(&graph, &filled, false, &device);
+        let ae = tiny_autoencoder(&device);
         let v = graph.vertices();
         let vertices = Tensor::<3>::random([2, v, 3], Distribution::Uniform(-0.2, 0.2), &device);
         let classes = Tensor::<2, burn::tensor::Int>::zeros([2, v], &device);
@@ -170,17 +175,7 @@ mod tests {
         // Seeded under the process-wide lock: parallel tests draw from the
         // same global generator, and an unlocked init made this run depend
         // on which other tests ran beside it.
-        let mut ae = crate::device::seeded(&device, 9, || {
-            Autoencoder::new(
-                GcnShape {
-                    layers: 3,
-                    hidden: 32,
-                    shared: 0.15,
-                },
-                FOLD_HIDDEN,
-                &device,
-            )
-        });
+        let mut ae = crate::device::seeded(&device, 9, || tiny_autoencoder(&device));
         let mut optimizer = crate::run::adam(crate::run::ADAM_EPSILON);
         let mut losses = Vec::new();
         for _ in 0..20 {
