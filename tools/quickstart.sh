@@ -3,10 +3,13 @@
 # evaluation report:
 #
 #   tools/quickstart.sh                      # datasets/quickstart.toml → output/quickstart_run/
+#   PRESET=mid tools/quickstart.sh           # datasets/mid.toml → output/mid_run/ (about 2 h
+#                                            # on 2 cores: the mid-scale reproduction)
 #
-# Environment (all optional): RECIPE (the dataset recipe), OUT (the run
-# folder), CONFIGS (a folder with touch/recon/ae/ddqn/ddqn_m/supervised
-# *_quickstart.toml presets), BIN (a folder of built tools; default: build
+# Environment (all optional): PRESET (quickstart or mid: the recipe, the
+# run folder and the *_PRESET.toml configs below default to it), RECIPE
+# (the dataset recipe), OUT (the run folder), CONFIGS (a folder with
+# touch/recon/ae/ddqn/ddqn_m/supervised *_PRESET.toml presets), BIN (a folder of built tools; default: build
 # them with cargo --release), FULL_SETTINGS (settings that get every
 # policy; the others get the untrained baselines), SEEDS (seeds of the
 # random and even baselines).
@@ -16,8 +19,13 @@
 # rerun continues where the last one stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RECIPE=${RECIPE:-datasets/quickstart.toml}
-OUT=${OUT:-output/quickstart_run}
+PRESET=${PRESET:-quickstart}
+case "$PRESET" in
+    quickstart | mid) ;;
+    *) echo "quickstart.sh: PRESET must be quickstart or mid, not '$PRESET'" >&2; exit 2 ;;
+esac
+RECIPE=${RECIPE:-datasets/$PRESET.toml}
+OUT=${OUT:-output/${PRESET}_run}
 CONFIGS=${CONFIGS:-assets/configs}
 FULL_SETTINGS=${FULL_SETTINGS:-t_g}
 SEEDS=${SEEDS:-0 1 2}
@@ -32,27 +40,39 @@ fi
 DATA="$OUT/dataset"
 START=$(date +%s)
 step() { echo; echo "== [$(( $(date +%s) - START )) s] $*"; }
+# Wall-clock seconds per phase, appended to $OUT/stage_times.tsv (a rerun
+# appends its own lines; `evaluate` sums them per phase for the report).
+PHASE="" PHASE_START=$START
+phase() {
+    local now; now=$(date +%s)
+    if [ -n "$PHASE" ]; then printf '%s\t%s\n' "$PHASE" $(( now - PHASE_START )) >> "$OUT/stage_times.tsv"; fi
+    PHASE="$1" PHASE_START=$now
+}
 done_run() { [ -f "$1/report.json" ]; }
 # A run folder without a report was interrupted: continue it.
 resume() { if [ -d "$1" ]; then echo --resume; fi; }
 mkdir -p "$OUT"
 
+phase "gen-dataset (objects, vision, grasps)"
 step "gen-dataset: objects, ground truth, vision images, grasp/touch tables ($RECIPE)"
 "$BIN/gen-dataset" --recipe "$RECIPE" --out "$DATA"
 
+phase "train-touch"
 step "train-touch: the touch CNN"
-done_run "$OUT/touch" || "$BIN/train-touch" --config "$CONFIGS/touch_quickstart.toml" \
+done_run "$OUT/touch" || "$BIN/train-touch" --config "$CONFIGS/touch_${PRESET}.toml" \
     --dataset "$DATA" --out "$OUT/touch" $(resume "$OUT/touch")
 
+phase "gen-dataset touch-charts"
 step "gen-dataset touch-charts: the touch CNN's chart of every touch"
 "$BIN/gen-dataset" touch-charts "$DATA" --touch-model "$OUT/touch"
 
 for s in $SETTINGS; do
+    phase "train-recon $s (and touch-blind)"
     step "train-recon $s: the chart-based reconstruction model"
-    done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
+    done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_${PRESET}.toml" \
         --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s" $(resume "$OUT/recon_$s")
     step "train-recon $s --touch-blind: the same model blind to touches (the baseline)"
-    done_run "$OUT/recon_blind_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_quickstart.toml" \
+    done_run "$OUT/recon_blind_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_${PRESET}.toml" \
         --setting "$s" --dataset "$DATA" --out "$OUT/recon_blind_$s" --touch-blind \
         $(resume "$OUT/recon_blind_$s")
 done
@@ -62,13 +82,15 @@ for s in $SETTINGS; do
     # where the learned policies train (NN reads its greedy sequences).
     splits=test
     case " $FULL_SETTINGS " in *" $s "*) splits=test,policy_train ;; esac
+    phase "gen-dataset oracle $s"
     step "gen-dataset oracle $s: greedy-oracle tables ($splits)"
     "$BIN/gen-dataset" oracle "$DATA" --recon "$OUT/recon_$s" --splits "$splits"
 done
 
 for s in $FULL_SETTINGS; do
+    phase "train-ae $s"
     step "train-ae $s: the autoencoder of predicted shapes"
-    done_run "$OUT/ae_$s" || "$BIN/train-ae" --config "$CONFIGS/ae_quickstart.toml" \
+    done_run "$OUT/ae_$s" || "$BIN/train-ae" --config "$CONFIGS/ae_${PRESET}.toml" \
         --recon "$OUT/recon_$s" --dataset "$DATA" --out "$OUT/ae_$s" $(resume "$OUT/ae_$s")
 done
 
@@ -96,6 +118,7 @@ lanes_done() {
     if [ "$failed" != 0 ]; then echo "quickstart: a policy run failed (its lines above)"; exit 1; fi
 }
 for s in $SETTINGS; do
+    phase "train-policy $s: baselines and oracle"
     for seed in $SEEDS; do
         lane "$s" random "$seed"
         lane "$s" even "$seed"
@@ -104,15 +127,19 @@ for s in $SETTINGS; do
     policy "$s" oracle 0
 done
 for s in $FULL_SETTINGS; do
+    phase "train-policy $s: learned policies"
     policy "$s" mfba 0
     policy "$s" leba 0
     policy "$s" nn 0 --ae "$OUT/ae_$s"
-    policy "$s" supervised 0 --ae "$OUT/ae_$s" --config "$CONFIGS/supervised_quickstart.toml"
-    lane "$s" ddqn_l 0 --ae "$OUT/ae_$s" --config "$CONFIGS/ddqn_quickstart.toml"
-    lane "$s" ddqn_m 0 --config "$CONFIGS/ddqn_m_quickstart.toml"
+    policy "$s" supervised 0 --ae "$OUT/ae_$s" --config "$CONFIGS/supervised_${PRESET}.toml"
+    lane "$s" ddqn_l 0 --ae "$OUT/ae_$s" --config "$CONFIGS/ddqn_${PRESET}.toml"
+    lane "$s" ddqn_m 0 --config "$CONFIGS/ddqn_m_${PRESET}.toml"
     lanes_done
 done
 
 step "evaluate: the paper's tables and figures"
+phase "evaluate"
 report=$("$BIN/evaluate" --run "$OUT")
+phase ""
+# (The report lists every phase but its own, which is short.)
 step "done: the report is $report"

@@ -168,13 +168,13 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     check(&ReconConfig::default(), Path::new("defaults")).unwrap();
     check(&AeConfig::default(), Path::new("defaults")).unwrap();
     let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/configs");
-    for name in ["touch_paper", "touch_quickstart"] {
+    for name in ["touch_paper", "touch_quickstart", "touch_mid"] {
         TouchConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
-    for name in ["recon_paper", "recon_quickstart"] {
+    for name in ["recon_paper", "recon_quickstart", "recon_mid"] {
         ReconConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
-    for name in ["ae_paper", "ae_quickstart"] {
+    for name in ["ae_paper", "ae_quickstart", "ae_mid"] {
         AeConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
 }

@@ -148,6 +148,8 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     for name in [
         "ddqn_quickstart",
         "ddqn_m_quickstart",
+        "ddqn_mid",
+        "ddqn_m_mid",
         "ddqn_paper",
         "ddqn_m_paper",
     ] {
@@ -161,7 +163,11 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
         check(&config, Path::new(name)).unwrap();
         check(&grid, Path::new(name)).unwrap();
     }
-    for name in ["supervised_quickstart", "supervised_paper"] {
+    for name in [
+        "supervised_quickstart",
+        "supervised_mid",
+        "supervised_paper",
+    ] {
         let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
         let mut table: toml::Table = text.parse().unwrap();
         let grid: SupervisedGrid = table

@@ -5,6 +5,7 @@
 //! in its four settings (`model`), batches from shards (`data`), training
 //! and evaluation (`train`).
 
+pub mod ablation;
 pub mod data;
 pub mod graph;
 pub mod layers;

@@ -29,6 +29,7 @@ use rand::RngExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::ablation::{ReconAblation, apply_slot_source};
 use super::data::{
     Instance, ObjectData, batch_input, batch_input_sharing_images, cameras_of, distinct_objects,
     images_of, load_objects, random_actions, shuffled_batches, slot_classes, surface_faces,
@@ -83,6 +84,10 @@ pub struct ReconConfig {
     /// its own prediction with no touch.
     #[serde(default)]
     pub touch_blind: bool,
+    /// Diagnostics, not the paper's method (`recon::ablation`): what fills
+    /// the slots, and a memorisation test.
+    #[serde(default)]
+    pub ablation: ReconAblation,
 }
 
 impl Default for ReconConfig {
@@ -112,6 +117,7 @@ impl Default for ReconConfig {
             device: "cpu".into(),
             grid: GcnGrid::reconstruction(),
             touch_blind: false,
+            ablation: ReconAblation::default(),
         }
     }
 }
@@ -694,11 +700,20 @@ pub fn train_until(
     let graph = setting_graph(setting);
     let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
         let ids = split_ids(&dataset, split, max)?;
-        load_objects(&dataset, &ids, setting)
-            .with_context(|| format!("loading the {split} split of {}", config.dataset.display()))
+        let mut objects = load_objects(&dataset, &ids, setting).with_context(|| {
+            format!("loading the {split} split of {}", config.dataset.display())
+        })?;
+        for object in &mut objects {
+            apply_slot_source(object, config.ablation.slots, setting.fingers());
+        }
+        Ok(objects)
     };
     let train_objects = load("reconstruction_train", config.max_train_objects)?;
-    let validation_objects = load("validation", config.max_validation_objects)?;
+    let validation_objects = if config.ablation.validate_on_training {
+        train_objects.clone()
+    } else {
+        load("validation", config.max_validation_objects)?
+    };
     if train_objects.is_empty() {
         bail!(
             "{}: the reconstruction_train split has no objects",
