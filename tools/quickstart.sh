@@ -11,8 +11,11 @@
 # (the dataset recipe), OUT (the run folder), CONFIGS (a folder with
 # touch/recon/ae/ddqn/ddqn_m/supervised *_PRESET.toml presets), BIN (a folder of built tools; default: build
 # them with cargo --release), FULL_SETTINGS (settings that get every
-# policy; the others get the untrained baselines), SEEDS (seeds of the
-# random and even baselines).
+# policy; the others get the untrained baselines), BLIND_SETTINGS
+# (settings whose touch-blind baseline model is trained; default: all for
+# the quickstart, t_g for mid), SEEDS (seeds of the random and even
+# baselines). A setting's reconstruction config is
+# recon_PRESET_SETTING.toml where there is one, else recon_PRESET.toml.
 #
 # Resumable: a stage whose output is already there is skipped and an
 # interrupted trainer continues from its checkpoint (--resume), so a
@@ -28,6 +31,10 @@ RECIPE=${RECIPE:-datasets/$PRESET.toml}
 OUT=${OUT:-output/${PRESET}_run}
 CONFIGS=${CONFIGS:-assets/configs}
 FULL_SETTINGS=${FULL_SETTINGS:-t_g}
+case "$PRESET" in
+    mid) BLIND_SETTINGS=${BLIND_SETTINGS-t_g} ;;
+    *) BLIND_SETTINGS=${BLIND_SETTINGS-t_p t_g vt_p vt_g} ;;
+esac
 SEEDS=${SEEDS:-0 1 2}
 SETTINGS="t_p t_g vt_p vt_g"
 # (wgpu, which the generator tries for rendering, wants a runtime dir.)
@@ -66,13 +73,19 @@ phase "gen-dataset touch-charts"
 step "gen-dataset touch-charts: the touch CNN's chart of every touch"
 "$BIN/gen-dataset" touch-charts "$DATA" --touch-model "$OUT/touch"
 
+recon_config() { # recon_config SETTING
+    if [ -f "$CONFIGS/recon_${PRESET}_$1.toml" ]; then echo "$CONFIGS/recon_${PRESET}_$1.toml"
+    else echo "$CONFIGS/recon_${PRESET}.toml"; fi
+}
 for s in $SETTINGS; do
-    phase "train-recon $s (and touch-blind)"
+    phase "train-recon $s"
     step "train-recon $s: the chart-based reconstruction model"
-    done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_${PRESET}.toml" \
+    done_run "$OUT/recon_$s" || "$BIN/train-recon" --config "$(recon_config "$s")" \
         --setting "$s" --dataset "$DATA" --out "$OUT/recon_$s" $(resume "$OUT/recon_$s")
+    case " $BLIND_SETTINGS " in *" $s "*) ;; *) continue ;; esac
+    phase "train-recon $s --touch-blind"
     step "train-recon $s --touch-blind: the same model blind to touches (the baseline)"
-    done_run "$OUT/recon_blind_$s" || "$BIN/train-recon" --config "$CONFIGS/recon_${PRESET}.toml" \
+    done_run "$OUT/recon_blind_$s" || "$BIN/train-recon" --config "$(recon_config "$s")" \
         --setting "$s" --dataset "$DATA" --out "$OUT/recon_blind_$s" --touch-blind \
         $(resume "$OUT/recon_blind_$s")
 done

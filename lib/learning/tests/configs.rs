@@ -144,6 +144,16 @@ fn recon_cases() -> Vec<Case> {
             float(0.0),
             "f1_threshold = 0: must be a finite number above 0",
         ),
+        (
+            "architecture.touch_locality_m",
+            float(-0.05),
+            "architecture.touch_locality_m = -0.05: must be 0 (off) or a positive length in metres",
+        ),
+        (
+            "architecture.mask_init_std",
+            float(0.0),
+            "architecture.mask_init_std = 0: must be a finite number above 0",
+        ),
     ]);
     cases
 }

@@ -19,6 +19,7 @@ use std::collections::{BTreeSet, HashMap};
 
 use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
 
+use super::locality::LocalTouch;
 use super::sphere::{BorderKey, ChartSphere};
 use crate::chart;
 
@@ -237,6 +238,14 @@ impl BatchGraph {
 
     /// `Â · y` for `y [B, N, F]`.
     pub fn aggregate(&self, y: Tensor<3>) -> Tensor<3> {
+        self.aggregate_local(y, None)
+    }
+
+    /// `Â · y`, with `local` the touch locality's extra neighbour of every
+    /// vision vertex (`recon::locality`): its weighted sum of the touched
+    /// slot centres' features joins the vertex's sum, and the weights' row
+    /// sum (1) its degree.
+    pub fn aggregate_local(&self, y: Tensor<3>, local: Option<&LocalTouch>) -> Tensor<3> {
         let [b, n, f] = y.dims();
         let flat: Tensor<2> = y.clone().reshape([b * n, f]);
         let gathered = flat.clone().select(0, self.sources.clone());
@@ -244,10 +253,18 @@ impl BatchGraph {
         let mut total: Tensor<3> = summed.reshape([b, n, f]);
         if let (Some(centres), Some(borders)) = (&self.centres, &self.borders) {
             let over_centres = (y.clone() * centres.clone()).sum_dim(1); // [B, 1, F]
-            let over_borders = (y * borders.clone()).sum_dim(1); // [B, 1, F]
+            let over_borders = (y.clone() * borders.clone()).sum_dim(1); // [B, 1, F]
             total = total + borders.clone() * over_centres + centres.clone() * over_borders;
         }
-        total * self.inverse_degree.clone()
+        match local {
+            Some(local) => {
+                let at_centres = y.select(1, local.centres.clone()); // [B, K, F]
+                let heard = local.weights.clone().matmul(at_centres); // [B, N, F]
+                let degree = self.inverse_degree.clone().recip() + local.row_sums.clone();
+                (total + heard) / degree
+            }
+            None => total * self.inverse_degree.clone(),
+        }
     }
 }
 

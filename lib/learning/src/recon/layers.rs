@@ -8,6 +8,7 @@ use burn::tensor::{Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::graph::BatchGraph;
+use super::locality::LocalTouch;
 
 /// Table 7's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,17 +164,28 @@ impl ZnGcn {
 
     /// `x [B, N, input]` → `[B, N, output]`.
     pub fn forward(&self, x: Tensor<3>, graph: &BatchGraph) -> Tensor<3> {
+        self.forward_local(x, graph, None)
+    }
+
+    /// [`forward`](Self::forward) with the touch locality's extra
+    /// neighbours in every aggregation (`recon::locality`).
+    pub fn forward_local(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
         let mut h = x;
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
             let y = layer.forward(h);
             if i == last {
-                return graph.aggregate(y);
+                return graph.aggregate_local(y, local);
             }
             let [b, n, f] = y.dims();
             let k = self.shared[i];
             let own = y.clone().slice([0..b, 0..n, k..f]);
-            let shared = graph.aggregate(y.slice([0..b, 0..n, 0..k]));
+            let shared = graph.aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
             h = relu(Tensor::cat(vec![shared, own], 2));
         }
         unreachable!("the last layer returns")
@@ -259,8 +271,15 @@ pub struct MaskEmbedding {
 
 impl MaskEmbedding {
     pub fn new(width: usize, device: &Device) -> Self {
+        Self::with_std(width, 1.0, device)
+    }
+
+    /// Initialised N(0, std²) per entry (burn's and PyTorch's default: 1).
+    pub fn with_std(width: usize, std: f64, device: &Device) -> Self {
         MaskEmbedding {
-            embedding: EmbeddingConfig::new(4, width).init(device),
+            embedding: EmbeddingConfig::new(4, width)
+                .with_initializer(burn::nn::Initializer::Normal { mean: 0.0, std })
+                .init(device),
         }
     }
 

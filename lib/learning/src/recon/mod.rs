@@ -2,13 +2,15 @@
 //! the chart sphere (`sphere`), the graph over vision charts and touch
 //! slots (`graph`), the layers of Table 7 and the embeddings (`layers`),
 //! the image CNN of Table 6 with perceptual pooling (`vision`), the model
-//! in its four settings (`model`), batches from shards (`data`), training
+//! in its four settings (`model`), an optional touch locality that is not
+//! the paper's (`locality`), batches from shards (`data`), training
 //! and evaluation (`train`).
 
 pub mod ablation;
 pub mod data;
 pub mod graph;
 pub mod layers;
+pub mod locality;
 pub mod model;
 pub mod sphere;
 pub mod train;

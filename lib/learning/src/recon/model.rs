@@ -15,11 +15,13 @@
 //! vertices only.
 
 use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
+use super::locality::{LocalTouch, ReconArchitecture, local_touch};
 use super::sphere::ChartSphere;
 use super::vision::{self, ImageCnn, VisionCameras};
 
@@ -127,20 +129,73 @@ pub struct ReconModel {
     second: ZnGcn,
     first_cnn: Option<ImageCnn>,
     second_cnn: Option<ImageCnn>,
+    /// The touch locality's σ (metres; 0: off) and paths
+    /// (`recon::locality`).
+    locality: f64,
+    local_messages: bool,
+    /// The locality's offset feature (3 → features), when on.
+    offsets: Option<Linear>,
 }
 
 impl ReconModel {
+    /// The paper's model.
     pub fn new(setting: Setting, gcn: GcnShape, device: &Device) -> ReconModel {
+        Self::with(setting, gcn, ReconArchitecture::default(), device)
+    }
+
+    /// The model with the departures of `architecture` (the paper's model
+    /// for its defaults, with the same parameters drawn in the same order).
+    pub fn with(
+        setting: Setting,
+        gcn: GcnShape,
+        architecture: ReconArchitecture,
+        device: &Device,
+    ) -> ReconModel {
         let f = setting.features();
         let vision = setting.uses_vision();
+        let local = architecture.local();
         ReconModel {
             positional: PositionalEmbedding::new(f, device),
-            mask: MaskEmbedding::new(f, device),
+            mask: MaskEmbedding::with_std(f, architecture.mask_init_std, device),
             first: ZnGcn::new(if vision { f + 3 } else { f }, 3, gcn, device),
             second: ZnGcn::new(f, 3, gcn, device),
             first_cnn: vision.then(|| ImageCnn::new(device)),
             second_cnn: vision.then(|| ImageCnn::new(device)),
+            locality: if local {
+                architecture.touch_locality_m
+            } else {
+                0.0
+            },
+            local_messages: local && architecture.locality_paths.messages(),
+            offsets: (local && architecture.locality_paths.offsets())
+                .then(|| LinearConfig::new(3, f).init(device)),
         }
+    }
+
+    /// One deformation's touch locality (`None` when off): its extra
+    /// neighbours (if the messages are on) and the offset features
+    /// `[B, V, features]` to add to the vertex features (if on).
+    fn locality_of(
+        &self,
+        graph: &MeshGraph,
+        x: &Tensor<3>,
+        classes: &Tensor<2, Int>,
+    ) -> (Option<LocalTouch>, Option<Tensor<3>>) {
+        if self.locality <= 0.0 {
+            return (None, None);
+        }
+        let local = local_touch(graph, x.clone(), classes.clone(), self.locality);
+        let features = self.offsets.as_ref().map(|linear| {
+            let [b, n, _] = x.dims();
+            let vv = graph.vision_vertices;
+            let on_vision = linear.forward(local.offsets.clone());
+            let f = on_vision.dims()[2];
+            Tensor::cat(
+                vec![on_vision, Tensor::<3>::zeros([b, n - vv, f], &x.device())],
+                1,
+            )
+        });
+        (self.local_messages.then_some(local), features)
     }
 
     /// The image CNNs' maps of `images` [U, 3, H, W]; `None` for a
@@ -247,10 +302,15 @@ impl ReconModel {
                 };
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for _ in 0..2 {
-                    let features = vision::pool(&image_maps.second, index, x.clone(), cameras)
+                    let (local, offsets) = self.locality_of(graph, &x, &input.classes);
+                    let mut features = vision::pool(&image_maps.second, index, x.clone(), cameras)
                         + self.positional.forward(x.clone())
                         + self.mask.forward(input.classes.clone());
-                    x = x + self.second.forward(features, &full) * movable.clone();
+                    if let Some(offsets) = offsets {
+                        features = features + offsets;
+                    }
+                    x = x + self.second.forward_local(features, &full, local.as_ref())
+                        * movable.clone();
                 }
                 x
             }
@@ -258,10 +318,14 @@ impl ReconModel {
                 let vision_vertices = initial_vision_vertices(graph, b, &device);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for step in 0..3 {
-                    let features = self.positional.forward(x.clone())
+                    let (local, offsets) = self.locality_of(graph, &x, &input.classes);
+                    let mut features = self.positional.forward(x.clone())
                         + self.mask.forward(input.classes.clone());
+                    if let Some(offsets) = offsets {
+                        features = features + offsets;
+                    }
                     let gcn = if step == 0 { &self.first } else { &self.second };
-                    x = x + gcn.forward(features, &full) * movable.clone();
+                    x = x + gcn.forward_local(features, &full, local.as_ref()) * movable.clone();
                 }
                 x
             }
@@ -363,6 +427,56 @@ mod tests {
         }
     }
 
+    /// The architecture's defaults are the paper's model (the same
+    /// parameters: the paper's weights load into it and give the same
+    /// output); the locality's messages add no parameter and change nothing
+    /// for an instance without a touch.
+    #[test]
+    fn default_architecture_is_the_papers_model() {
+        let device = Device::flex();
+        let gcn = GcnShape {
+            layers: 3,
+            hidden: 16,
+            shared: 0.33,
+        };
+        let messages_only = ReconArchitecture {
+            touch_locality_m: 0.05,
+            locality_paths: crate::recon::locality::LocalityPaths::Messages,
+            ..ReconArchitecture::default()
+        };
+        for setting in [Setting::TG, Setting::VtP] {
+            let graph = setting_graph(setting);
+            let input = input(setting, &graph, &device);
+            let paper = ReconModel::new(setting, gcn, &device);
+            let with = ReconModel::with(setting, gcn, ReconArchitecture::default(), &device);
+            let local = ReconModel::with(setting, gcn, messages_only, &device);
+            assert_eq!(paper.num_params(), with.num_params());
+            assert_eq!(paper.num_params(), local.num_params());
+            let with = with.load_record(paper.clone().into_record());
+            let local = local.load_record(paper.clone().into_record());
+            let paper = paper.forward(&graph, &input);
+            let d = (paper.clone() - with.forward(&graph, &input))
+                .abs()
+                .max()
+                .into_scalar::<f32>();
+            assert_eq!(d, 0.0, "{setting:?}");
+            let local = local.forward(&graph, &input);
+            // Instance 1 has no touch: the messages-only model is the paper's.
+            let [_, v, _] = paper.dims();
+            let none = (paper.clone().slice([1..2, 0..v, 0..3])
+                - local.clone().slice([1..2, 0..v, 0..3]))
+            .abs()
+            .max()
+            .into_scalar::<f32>();
+            assert!(none < 1e-6, "{setting:?}: {none}");
+            let touched = (paper.slice([0..1, 0..v, 0..3]) - local.slice([0..1, 0..v, 0..3]))
+                .abs()
+                .max()
+                .into_scalar::<f32>();
+            assert!(touched > 1e-6, "{setting:?}: the locality changed nothing");
+        }
+    }
+
     struct AllHaveGradients<'a> {
         grads: &'a Gradients,
         missing: usize,
@@ -396,13 +510,21 @@ mod tests {
             hidden: 16,
             shared: 0.33,
         };
-        for setting in Setting::ALL {
+        let local = ReconArchitecture {
+            touch_locality_m: 0.05,
+            ..ReconArchitecture::default()
+        };
+        for (setting, architecture) in Setting::ALL
+            .into_iter()
+            .map(|s| (s, ReconArchitecture::default()))
+            .chain(Setting::ALL.into_iter().map(|s| (s, local)))
+        {
             let graph = setting_graph(setting);
-            let model = ReconModel::new(setting, gcn, &device);
+            let model = ReconModel::with(setting, gcn, architecture, &device);
             let input = input(setting, &graph, &device);
             let out = model.forward(&graph, &input);
             let v = graph.vertices();
-            assert_eq!(out.dims(), [2, v, 3], "{setting:?}");
+            assert_eq!(out.dims(), [2, v, 3], "{setting:?} {architecture:?}");
             let vv = graph.vision_vertices;
             let slots_out = out.clone().slice([0..2, vv..v, 0..3]);
             let moved = (slots_out - input.slot_vertices.clone())

@@ -37,6 +37,7 @@ use super::data::{
 };
 use super::graph::MeshGraph;
 use super::layers::{GcnGrid, GcnShape};
+use super::locality::ReconArchitecture;
 use super::model::{ImageMaps, ReconModel, Setting, setting_graph};
 use crate::chamfer::chamfer;
 use crate::device::device;
@@ -88,6 +89,10 @@ pub struct ReconConfig {
     /// the slots, and a memorisation test.
     #[serde(default)]
     pub ablation: ReconAblation,
+    /// Departures from the paper's model (`recon::locality`), off by
+    /// default.
+    #[serde(default)]
+    pub architecture: ReconArchitecture,
 }
 
 impl Default for ReconConfig {
@@ -118,6 +123,7 @@ impl Default for ReconConfig {
             grid: GcnGrid::reconstruction(),
             touch_blind: false,
             ablation: ReconAblation::default(),
+            architecture: ReconArchitecture::default(),
         }
     }
 }
@@ -161,6 +167,7 @@ impl activetouch_config::Validate for ReconConfig {
         c.positive("f1_threshold", self.f1_threshold);
         // max_*_objects: any (0 = all); seed: any.
         c.table("grid", &self.grid);
+        c.table("architecture", &self.architecture);
     }
 }
 
@@ -667,7 +674,7 @@ fn subsample(cloud: &[[f32; 3]], count: usize, seed: u64) -> Vec<[f32; 3]> {
 pub fn load_run(run_dir: &Path, device: &Device) -> Result<(ReconConfig, ReconModel)> {
     let config = ReconConfig::from_run(run_dir)?;
     let model = run::load_weights(
-        ReconModel::new(config.setting, config.gcn, device),
+        ReconModel::with(config.setting, config.gcn, config.architecture, device),
         &run_dir.join("best.safetensors"),
         &format!("reconstruction model ({})", config.setting.name()),
     )?;
@@ -730,7 +737,7 @@ pub fn train_until(
     ));
     // (Every parameter drawn now, in module order: see `seeded`.)
     let model = crate::device::seeded(&device, config.seed, || {
-        ReconModel::new(setting, config.gcn, &device)
+        ReconModel::with(setting, config.gcn, config.architecture, &device)
     });
     let settings = FitSettings {
         learning_rate: config.learning_rate,
