@@ -181,7 +181,13 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     for name in ["touch_paper", "touch_quickstart", "touch_mid"] {
         TouchConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
-    for name in ["recon_paper", "recon_quickstart", "recon_mid"] {
+    for name in [
+        "recon_paper",
+        "recon_quickstart",
+        "recon_mid",
+        "recon_mid_vt_p",
+        "recon_mid_vt_g",
+    ] {
         ReconConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
     for name in ["ae_paper", "ae_quickstart", "ae_mid"] {
