@@ -147,7 +147,7 @@ fn recon_cases() -> Vec<Case> {
         (
             "architecture.touch_locality_m",
             float(-0.05),
-            "architecture.touch_locality_m = -0.05: must be 0 (off) or a positive length in metres",
+            "architecture.touch_locality_m = -0.05: must be a finite number at or above 0",
         ),
         (
             "architecture.mask_init_std",

@@ -247,19 +247,22 @@ impl BatchGraph {
     /// sum (1) its degree.
     pub fn aggregate_local(&self, y: Tensor<3>, local: Option<&LocalTouch>) -> Tensor<3> {
         let [b, n, f] = y.dims();
+        // [B, N, F]: what the vision vertices hear of the touched centres.
+        let heard = local.map(|l| {
+            let at_centres = y.clone().select(1, l.centres.clone()); // [B, K, F]
+            (l, l.weights.clone().matmul(at_centres))
+        });
         let flat: Tensor<2> = y.clone().reshape([b * n, f]);
         let gathered = flat.clone().select(0, self.sources.clone());
         let summed = flat.select_assign(0, self.targets.clone(), gathered, IndexingUpdateOp::Add);
         let mut total: Tensor<3> = summed.reshape([b, n, f]);
         if let (Some(centres), Some(borders)) = (&self.centres, &self.borders) {
             let over_centres = (y.clone() * centres.clone()).sum_dim(1); // [B, 1, F]
-            let over_borders = (y.clone() * borders.clone()).sum_dim(1); // [B, 1, F]
+            let over_borders = (y * borders.clone()).sum_dim(1); // [B, 1, F]
             total = total + borders.clone() * over_centres + centres.clone() * over_borders;
         }
-        match local {
-            Some(local) => {
-                let at_centres = y.select(1, local.centres.clone()); // [B, K, F]
-                let heard = local.weights.clone().matmul(at_centres); // [B, N, F]
+        match heard {
+            Some((local, heard)) => {
                 let degree = self.inverse_degree.clone().recip() + local.row_sums.clone();
                 (total + heard) / degree
             }

@@ -79,13 +79,8 @@ impl ReconArchitecture {
 
 impl activetouch_config::Validate for ReconArchitecture {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        if !(self.touch_locality_m >= 0.0 && self.touch_locality_m.is_finite()) {
-            c.fail(
-                "touch_locality_m",
-                self.touch_locality_m,
-                "must be 0 (off) or a positive length in metres",
-            );
-        }
+        // 0: off.
+        c.non_negative("touch_locality_m", self.touch_locality_m);
         c.positive("mask_init_std", self.mask_init_std);
     }
 }
@@ -164,12 +159,23 @@ mod tests {
     use crate::recon::layers::{MASK_EMPTY, MASK_NO_TOUCH, MASK_VISION};
     use crate::recon::sphere::ChartSphere;
 
+    /// The locality of one instance with positions `x` and mask `classes`.
+    fn of_one(graph: &MeshGraph, x: &[[f32; 3]], classes: Vec<i64>, sigma: f64) -> LocalTouch {
+        let device = Device::flex();
+        let n = graph.vertices();
+        let flat: Vec<f32> = x.iter().flatten().copied().collect();
+        local_touch(
+            graph,
+            Tensor::<3>::from_data(TensorData::new(flat, [1, n, 3]), &device),
+            Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device),
+            sigma,
+        )
+    }
+
     /// Hand-computed weights: two touched slots, one no-touch, one empty.
     #[test]
     fn weights_follow_the_softmax_over_touched_slots() {
         let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 4);
-        let device = Device::flex();
-        let n = graph.vertices();
         let vv = graph.vision_vertices;
         let mut x = graph.initial.clone();
         let centres = [
@@ -185,13 +191,8 @@ mod tests {
         for class in [MASK_TOUCH, MASK_TOUCH, MASK_NO_TOUCH, MASK_EMPTY] {
             classes.extend(std::iter::repeat_n(class, 25));
         }
-        let xt = Tensor::<3>::from_data(
-            TensorData::new(x.iter().flatten().copied().collect::<Vec<f32>>(), [1, n, 3]),
-            &device,
-        );
-        let ct = Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device);
         let sigma = 0.1f64;
-        let local = local_touch(&graph, xt, ct, sigma);
+        let local = of_one(&graph, &x, classes, sigma);
         let w: Vec<f32> = local.weights.into_data().try_to_vec().unwrap();
         let off: Vec<f32> = local.offsets.into_data().try_to_vec().unwrap();
         for v in [0, vv / 2, vv - 1] {
@@ -220,26 +221,11 @@ mod tests {
     #[test]
     fn no_touch_no_locality() {
         let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 2);
-        let device = Device::flex();
-        let n = graph.vertices();
         let vv = graph.vision_vertices;
         let mut classes = vec![MASK_VISION; vv];
         classes.extend(std::iter::repeat_n(MASK_NO_TOUCH, 25));
         classes.extend(std::iter::repeat_n(MASK_EMPTY, 25));
-        let xt = Tensor::<3>::from_data(
-            TensorData::new(
-                graph
-                    .initial
-                    .iter()
-                    .flatten()
-                    .copied()
-                    .collect::<Vec<f32>>(),
-                [1, n, 3],
-            ),
-            &device,
-        );
-        let ct = Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device);
-        let local = local_touch(&graph, xt, ct, 0.05);
+        let local = of_one(&graph, &graph.initial, classes, 0.05);
         assert_eq!(local.weights.abs().sum().into_scalar::<f32>(), 0.0);
         assert_eq!(local.offsets.abs().sum().into_scalar::<f32>(), 0.0);
     }

@@ -161,11 +161,7 @@ impl ReconModel {
             second: ZnGcn::new(f, 3, gcn, device),
             first_cnn: vision.then(|| ImageCnn::new(device)),
             second_cnn: vision.then(|| ImageCnn::new(device)),
-            locality: if local {
-                architecture.touch_locality_m
-            } else {
-                0.0
-            },
+            locality: architecture.touch_locality_m,
             local_messages: local && architecture.locality_paths.messages(),
             offsets: (local && architecture.locality_paths.offsets())
                 .then(|| LinearConfig::new(3, f).init(device)),
@@ -373,6 +369,22 @@ mod tests {
     use burn::tensor::Distribution;
     use burn::tensor::Gradients;
 
+    /// The tests' GCN.
+    const SMALL_GCN: GcnShape = GcnShape {
+        layers: 3,
+        hidden: 16,
+        shared: 0.33,
+    };
+
+    /// The locality at 5 cm on the given paths.
+    fn locality(paths: crate::recon::locality::LocalityPaths) -> ReconArchitecture {
+        ReconArchitecture {
+            touch_locality_m: 0.05,
+            locality_paths: paths,
+            ..ReconArchitecture::default()
+        }
+    }
+
     fn input(setting: Setting, graph: &MeshGraph, device: &Device) -> ReconInput {
         let k = graph.slots;
         // Instance 0: slots 0 and 1 hold charts (a touch, a no-touch),
@@ -434,16 +446,8 @@ mod tests {
     #[test]
     fn default_architecture_is_the_papers_model() {
         let device = Device::flex();
-        let gcn = GcnShape {
-            layers: 3,
-            hidden: 16,
-            shared: 0.33,
-        };
-        let messages_only = ReconArchitecture {
-            touch_locality_m: 0.05,
-            locality_paths: crate::recon::locality::LocalityPaths::Messages,
-            ..ReconArchitecture::default()
-        };
+        let gcn = SMALL_GCN;
+        let messages_only = locality(crate::recon::locality::LocalityPaths::Messages);
         for setting in [Setting::TG, Setting::VtP] {
             let graph = setting_graph(setting);
             let input = input(setting, &graph, &device);
@@ -505,15 +509,8 @@ mod tests {
     fn forward_shapes_unmoved_slots_and_gradients_everywhere() {
         let device = Device::flex().autodiff();
         device.seed(5);
-        let gcn = GcnShape {
-            layers: 3,
-            hidden: 16,
-            shared: 0.33,
-        };
-        let local = ReconArchitecture {
-            touch_locality_m: 0.05,
-            ..ReconArchitecture::default()
-        };
+        let gcn = SMALL_GCN;
+        let local = locality(crate::recon::locality::LocalityPaths::Both);
         for (setting, architecture) in Setting::ALL
             .into_iter()
             .map(|s| (s, ReconArchitecture::default()))
