@@ -7,12 +7,18 @@ use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
-use activetouch_dataset::stages::oracle::{best_action, greedy_curve, greedy_table};
+use activetouch_dataset::stages::oracle::{
+    best_action, greedy_curve, greedy_table, greedy_table_with,
+};
 use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
 use activetouch_learning::recon::data::load_objects;
 use activetouch_learning::recon::layers::GcnShape;
-use activetouch_learning::recon::model::Setting;
-use activetouch_learning::recon::train::{ReconConfig, evaluate, load_run, train as recon_train};
+use activetouch_learning::recon::locality::ReconArchitecture;
+use activetouch_learning::recon::model::{ReconModel, Setting, setting_graph};
+use activetouch_learning::recon::train::{
+    ReconConfig, evaluate, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes,
+    train as recon_train,
+};
 use activetouch_learning::touch_cnn::TouchCnn;
 use activetouch_learning::touch_train::{TouchConfig, load_weights, train_until};
 use activetouch_shards::Stage;
@@ -359,6 +365,40 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     );
     // (NaN ≠ NaN, so compare the printed tables: every digit of every CD.)
     assert_eq!(format!("{recomputed:?}"), format!("{table:?}"));
+    // The oracle's shortcuts (the vision stage once per object, the truth's
+    // draws and trees once per object) change no digit: the same greedy
+    // search with every candidate through `predict_meshes` and
+    // `mesh_chamfer`, in T_G with the trained model and in V&T_G with an
+    // untrained one with the touch locality (its vision stage is reused).
+    let plain = |model: &ReconModel, config: &ReconConfig, setting: Setting| {
+        let object = load_objects(&std::sync::Arc::new(
+            activetouch_shards::Dataset::open(&config.dataset).unwrap()), &validation, setting)
+        .unwrap()
+        .remove(0);
+        let graph = setting_graph(setting);
+        let fast = greedy_table(model, &graph, config, &object, &Device::flex());
+        let seed = object_chamfer_seed(config, object.id);
+        let objects = std::slice::from_ref(&object);
+        let reference = greedy_table_with(object.id, config, |instances| {
+            predict_meshes(model, &graph, setting, objects, instances, &Device::flex())
+                .iter()
+                .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
+                .collect()
+        });
+        assert_eq!(format!("{fast:?}"), format!("{reference:?}"), "{}", setting.name());
+    };
+    plain(&model, &recon, Setting::TG);
+    let vt = ReconConfig {
+        setting: Setting::VtG,
+        eval_samplings: 2,
+        architecture: ReconArchitecture {
+            touch_locality_m: 0.05,
+            ..Default::default()
+        },
+        ..recon.clone()
+    };
+    let untrained = ReconModel::with(vt.setting, vt.gcn, vt.architecture, &Device::flex());
+    plain(&untrained, &vt, Setting::VtG);
 
     // A run folder moved together with its dataset still works: its paths
     // are relative to it.

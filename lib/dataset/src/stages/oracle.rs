@@ -24,12 +24,16 @@ use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::data::{ACTIONS, Instance, MAX_ACTIONS, ObjectData, load_object};
 use activetouch_learning::recon::graph::MeshGraph;
 use activetouch_learning::recon::model::{ReconModel, setting_graph};
-use activetouch_learning::recon::train::{ReconConfig, load_run, object_chamfers, predict_meshes};
+use activetouch_learning::recon::train::{
+    ReconConfig, TruthDraws, load_run, meshes_of, object_chamfer_seed, object_image_maps,
+    predict_object_vertices,
+};
 use activetouch_shards::Dataset;
 use activetouch_shards::layout::{Stage, object_time_ns, shard_objects, topic};
 use activetouch_shards::manifest::file_sha256;
 use activetouch_shards::schema::{OracleStep, OracleTable};
 use anyhow::{Context, Result};
+use rayon::prelude::*;
 
 use crate::progress::Progress;
 use crate::stages::generate::{
@@ -51,6 +55,15 @@ pub struct OracleReport {
 }
 
 /// The greedy table of one object.
+///
+/// What every candidate of every step shares is computed once per object:
+/// the vision stage (image maps and first deformation, with vision) and the
+/// ground truth's draws and k-d trees for the object's one sampling seed.
+/// The CDs equal those of [`predict_meshes`] + [`object_chamfers`] digit for
+/// digit (`tests/train_touch.rs` checks it).
+///
+/// [`predict_meshes`]: activetouch_learning::recon::train::predict_meshes
+/// [`object_chamfers`]: activetouch_learning::recon::train::object_chamfers
 pub fn greedy_table(
     model: &ReconModel,
     graph: &MeshGraph,
@@ -59,10 +72,36 @@ pub fn greedy_table(
     device: &Device,
 ) -> OracleTable {
     let objects = std::slice::from_ref(object);
+    let maps = object_image_maps(model, graph, config.setting, object, device);
+    let draws = TruthDraws::new(
+        &object.ground_truth,
+        config,
+        object_chamfer_seed(config, object.id),
+    );
+    let truth = draws.index();
     let cd = |instances: &[Instance]| -> Vec<f64> {
-        let meshes = predict_meshes(model, graph, config.setting, objects, instances, device);
-        object_chamfers(&meshes, object, config)
+        let values = predict_object_vertices(
+            model,
+            graph,
+            config.setting,
+            object,
+            maps.as_ref(),
+            instances,
+            device,
+        );
+        truth.chamfers(&meshes_of(graph, objects, instances, &values))
     };
+    greedy_table_with(object.id, config, cd)
+}
+
+/// The greedy search of [`greedy_table`] with `cd` the CDs of a set of
+/// instances of object `object_id` (`Instance::object` 0): the CD with no
+/// action, then 5 steps, each taking the unused action of the smallest CD.
+pub fn greedy_table_with(
+    object_id: u64,
+    config: &ReconConfig,
+    cd: impl Fn(&[Instance]) -> Vec<f64>,
+) -> OracleTable {
     let initial = cd(&[Instance {
         object: 0,
         actions: Vec::new(),
@@ -91,7 +130,7 @@ pub fn greedy_table(
         });
     }
     OracleTable {
-        object_id: object.id,
+        object_id,
         setting: config.setting.name().into(),
         initial_chamfer: initial,
         steps,
@@ -211,13 +250,24 @@ pub fn run(
             model: Some(model_id.clone()),
         };
         write_shard_file(target, |file| {
-            for &id in &ids {
-                let object =
-                    load_object(&dataset, id, setting).with_context(|| format!("object {id}"))?;
-                let table = greedy_table(&model, &graph, &config, &object, &device);
-                file.write(topic::ORACLE, object_time_ns(id), &table)?;
+            // The shard's objects in parallel (each table is one object's
+            // own computation, so the bytes do not depend on the thread
+            // count): whole objects keep both cores busy where one
+            // object's 45–50 candidates, cut into chunks of
+            // INFERENCE_CHUNK, leave one idle part of the time.
+            let tables: Vec<OracleTable> = ids
+                .par_iter()
+                .map(|&id| {
+                    let object = load_object(&dataset, id, setting)
+                        .with_context(|| format!("object {id}"))?;
+                    let table = greedy_table(&model, &graph, &config, &object, &device);
+                    progress.inc(1);
+                    Ok(table)
+                })
+                .collect::<Result<_>>()?;
+            for (&id, table) in ids.iter().zip(&tables) {
+                file.write(topic::ORACLE, object_time_ns(id), table)?;
                 objects += 1;
-                progress.inc(1);
             }
             Ok(Vec::new())
         })?;

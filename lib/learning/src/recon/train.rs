@@ -17,7 +17,8 @@ use std::sync::Arc;
 
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{
-    chamfer_distance, f1_score, mean_curve, mean_percent_of_initial, percent_of_mean_initial,
+    IndexedCloud, chamfer_distance, chamfer_parts, f1_score, mean_curve, mean_percent_of_initial,
+    percent_of_mean_initial,
 };
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
@@ -631,11 +632,78 @@ pub fn object_chamfer_seed(config: &ReconConfig, object_id: u64) -> u64 {
 /// ([`object_chamfer_seed`]: common random numbers, so that candidates
 /// differ by their meshes, not their sampling).
 pub fn object_chamfers(meshes: &[TriMesh], object: &ObjectData, config: &ReconConfig) -> Vec<f64> {
-    let seed = object_chamfer_seed(config, object.id);
-    meshes
-        .par_iter()
-        .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
-        .collect()
+    let truth = TruthDraws::new(
+        &object.ground_truth,
+        config,
+        object_chamfer_seed(config, object.id),
+    );
+    truth.index().chamfers(meshes)
+}
+
+/// The ground-truth side of [`mesh_chamfer`] for one seed, drawn once: the
+/// subsample of each of the `eval_samplings` samplings. Many predictions
+/// of one object under one seed (the oracle's candidates, the policy
+/// environment's states) share it; [`TruthDraws::index`] builds its k-d
+/// trees once for all of them.
+pub struct TruthDraws {
+    eval_points: usize,
+    /// (the sampling's seed, the truth's subsample), in sampling order.
+    draws: Vec<(u64, Vec<[f32; 3]>)>,
+}
+
+impl TruthDraws {
+    /// The draws [`mesh_chamfer`] makes of `ground_truth` with `seed`.
+    pub fn new(ground_truth: &[[f32; 3]], config: &ReconConfig, seed: u64) -> Self {
+        let draws = (0..config.eval_samplings.max(1))
+            .map(|s| {
+                let seed = derive_seed_path(seed, &[s as u64]);
+                (seed, subsample(ground_truth, config.eval_points, seed))
+            })
+            .collect();
+        TruthDraws {
+            eval_points: config.eval_points,
+            draws,
+        }
+    }
+
+    /// The draws with their k-d trees.
+    pub fn index(&self) -> IndexedTruth<'_> {
+        IndexedTruth {
+            eval_points: self.eval_points,
+            samplings: self
+                .draws
+                .iter()
+                .map(|(seed, cloud)| (*seed, IndexedCloud::new(cloud)))
+                .collect(),
+        }
+    }
+}
+
+/// [`TruthDraws`] with their k-d trees.
+pub struct IndexedTruth<'a> {
+    eval_points: usize,
+    samplings: Vec<(u64, IndexedCloud<'a>)>,
+}
+
+impl IndexedTruth<'_> {
+    /// [`mesh_chamfer`] of `mesh` with the draws' seed, digit for digit:
+    /// the same surface samples, the same nearest neighbours, the same
+    /// sums in the same order (only the truth's draws and trees are reused).
+    pub fn chamfer(&self, mesh: &TriMesh) -> f64 {
+        self.samplings
+            .iter()
+            .map(|(seed, truth)| {
+                let predicted = sample_surface(mesh, self.eval_points, *seed);
+                chamfer_parts(&IndexedCloud::new(&predicted), truth).total()
+            })
+            .sum::<f64>()
+            / self.samplings.len() as f64
+    }
+
+    /// [`IndexedTruth::chamfer`] of every mesh, in parallel.
+    pub fn chamfers(&self, meshes: &[TriMesh]) -> Vec<f64> {
+        meshes.par_iter().map(|mesh| self.chamfer(mesh)).collect()
+    }
 }
 
 /// The evaluation CD (m²) of a predicted mesh against a ground-truth
