@@ -412,7 +412,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         "{}",
         config_moved.dataset.display()
     );
-    assert!(ReconEnvironment::open(&config_moved.dataset, &moved.join("recon")).is_ok());
+    assert!(ReconEnvironment::open(&config_moved.dataset, &moved.join("recon"), &Device::flex()).is_ok());
     std::fs::rename(moved.join("ds"), &recon.dataset).unwrap();
     std::fs::rename(moved.join("recon"), &run).unwrap();
 
@@ -420,7 +420,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // (one sampling seed per object: common random numbers), so the
     // oracle's numbers and the environment's rewards are one measurement.
     use activetouch_policies::environment::{ChamferSource, ReconEnvironment};
-    let mut env = ReconEnvironment::open(&recon.dataset, &run).unwrap();
+    let mut env = ReconEnvironment::open(&recon.dataset, &run, &Device::flex()).unwrap();
     let curve = greedy_curve(&table);
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs();
     let initial = env.chamfer(validation[0], &[]).unwrap();

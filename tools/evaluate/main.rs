@@ -19,11 +19,22 @@ struct Cli {
     /// The policy whose shapes Figure 4 shows [default: DDQN_l, else Oracle].
     #[arg(long)]
     figure_policy: Option<String>,
+    /// Where Figure 4's reconstructions run: "cpu" or "wgpu" (a build with
+    /// `--features gpu`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref()) {
+    let device = match activetouch_learning::device::device(&cli.device) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("evaluate: error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref(), &device) {
         Ok((out, results)) => {
             eprintln!(
                 "evaluate: {} policy cells, {} settings, {} figures",

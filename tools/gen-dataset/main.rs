@@ -91,6 +91,9 @@ enum Command {
         shard_index: Option<u64>,
         #[arg(long, requires = "shard_index")]
         num_shards: Option<u64>,
+        /// Where the model runs: "cpu" or "wgpu" (a build with `--features gpu`).
+        #[arg(long, default_value = "cpu")]
+        device: String,
     },
     /// Adds an oracle stage: the greedy oracle's 5 × 50 table of CDs of a
     /// trained reconstruction model (one setting) for every object of the
@@ -111,6 +114,9 @@ enum Command {
         shard_index: Option<u64>,
         #[arg(long, requires = "shard_index")]
         num_shards: Option<u64>,
+        /// Where the model runs: "cpu" or "wgpu" (a build with `--features gpu`).
+        #[arg(long, default_value = "cpu")]
+        device: String,
     },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
@@ -259,9 +265,11 @@ fn run(cli: Cli) -> Result<()> {
             touch_model,
             shard_index,
             num_shards,
+            device,
         } => {
             let selection = selection(shard_index, num_shards)?;
-            let report = stages::touch_charts::run(&dir, &touch_model, selection, 1)?;
+            let device = activetouch_learning::device::device(&device)?;
+            let report = stages::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
             println!(
                 "touch-charts: {} shards made ({} charts), {} kept{}",
                 report.made,
@@ -279,14 +287,16 @@ fn run(cli: Cli) -> Result<()> {
             splits,
             shard_index,
             num_shards,
+            device,
         } => {
             let selection = selection(shard_index, num_shards)?;
+            let device = activetouch_learning::device::device(&device)?;
             let splits: Vec<&str> = if splits.is_empty() {
                 stages::oracle::SPLITS.to_vec()
             } else {
                 splits.iter().map(String::as_str).collect()
             };
-            let report = stages::oracle::run(&dir, &recon, selection, 1, &splits)?;
+            let report = stages::oracle::run(&dir, &recon, selection, 1, &splits, &device)?;
             println!(
                 "oracle {}: {} shards made ({} objects, {:.2} objects/s), {} kept{}",
                 report.setting,

@@ -36,6 +36,9 @@ struct Cli {
     out: Option<PathBuf>,
     #[arg(long)]
     resume: bool,
+    /// "cpu" or "wgpu" [default: the config's].
+    #[arg(long)]
+    device: Option<String>,
     /// Every combination of the config's [grid], one run folder each.
     #[arg(long)]
     grid: bool,
@@ -118,6 +121,9 @@ fn run(cli: Cli) -> Result<()> {
     }
     if let Some(d) = cli.dataset {
         config.dataset = d;
+    }
+    if let Some(d) = cli.device {
+        config.device = d;
     }
     let setting = activetouch_learning::recon::train::ReconConfig::from_run(&config.recon)?.setting;
     let out = cli

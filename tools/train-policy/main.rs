@@ -59,6 +59,9 @@ struct Cli {
     /// The seed of random and even.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Where the models run: "cpu" or "wgpu" (a build with `--features gpu`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 /// A policy config file: the policy's fields and an optional [grid], each
@@ -131,6 +134,7 @@ fn run(cli: Cli) -> Result<()> {
     job.validate = cli.validate;
     job.ddqn = ddqn;
     job.supervised = supervised;
+    job.device = activetouch_learning::device::device(&cli.device)?;
     let progress = |line: &str| eprintln!("train-policy: {line}");
     let report = if cli.grid {
         let (best, report) = train_policy_grid(&job, &ddqn_grid, &supervised_grid, &progress)?;

@@ -33,6 +33,7 @@ pub fn write_all(
     runs: &Runs,
     results: &Results,
     figure_policy: Option<&str>,
+    device: &Device,
 ) -> Result<Vec<String>> {
     let mut written = Vec::new();
     if !results.random.is_empty() {
@@ -87,7 +88,7 @@ pub fn write_all(
                 policy.policy.to_lowercase(),
                 policy.setting
             );
-            shapes(&out.join(&name), &dataset, recon, policy)?;
+            shapes(&out.join(&name), &dataset, recon, policy, device)?;
             written.push(name);
         }
     }
@@ -200,9 +201,9 @@ fn shapes(
     dataset: &Dataset,
     recon: &Path,
     policy: &activetouch_policies::fit::PolicyReport,
+    device: &Device,
 ) -> Result<()> {
-    let device = Device::flex();
-    let (config, model) = load_run(recon, &device)?;
+    let (config, model) = load_run(recon, device)?;
     let graph = setting_graph(config.setting);
     let setup = activetouch_dataset::figures::whole_object_view();
     let mut images = Vec::new();
@@ -218,7 +219,7 @@ fn shapes(
                 object: 0,
                 actions: episode.actions.clone(),
             }],
-            &device,
+            device,
         )
         .remove(0);
         images.push(RayCaster::new(&truth).vision(&setup, [0.95, 0.6, 0.25]));

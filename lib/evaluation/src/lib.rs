@@ -18,6 +18,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use activetouch_learning::autoencoder::train::AeReport;
+use activetouch_learning::burn::tensor::Device;
 use activetouch_learning::recon::train::ReconReport;
 use activetouch_learning::touch_train::TouchReport;
 use activetouch_policies::fit::PolicyReport;
@@ -633,7 +634,11 @@ pub fn markdown(r: &Results) -> String {
 
 /// Runs the whole evaluation of `dir`; returns the report folder and the
 /// results.
-pub fn evaluate(dir: &Path, figure_policy: Option<&str>) -> Result<(PathBuf, Results)> {
+pub fn evaluate(
+    dir: &Path,
+    figure_policy: Option<&str>,
+    device: &Device,
+) -> Result<(PathBuf, Results)> {
     let runs = discover(dir)?;
     if runs.recon.is_empty() && runs.policies.is_empty() {
         bail!(
@@ -645,7 +650,7 @@ pub fn evaluate(dir: &Path, figure_policy: Option<&str>) -> Result<(PathBuf, Res
     r.stage_seconds = stage_seconds(dir)?;
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    r.figures = figures::write_all(&out, &runs, &r, figure_policy)?;
+    r.figures = figures::write_all(&out, &runs, &r, figure_policy, device)?;
     std::fs::write(out.join("results.json"), serde_json::to_string_pretty(&r)?)
         .with_context(|| format!("cannot write {}", out.join("results.json").display()))?;
     std::fs::write(out.join("report.md"), markdown(&r))

@@ -1,6 +1,7 @@
 //! The compute device, chosen at run time: `cpu` (burn's flex backend, the
 //! fastest CPU backend tried) or `wgpu` (burn's wgpu backend on any Vulkan
-//! GPU, or lavapipe; needs the `wgpu` cargo feature).
+//! GPU, or lavapipe; needs the root package's `gpu` feature, which turns on
+//! this crate's `wgpu`).
 
 use anyhow::{Result, bail};
 use burn::tensor::Device;
@@ -12,7 +13,7 @@ pub fn device(name: &str) -> Result<Device> {
         #[cfg(feature = "wgpu")]
         "wgpu" => Ok(Device::wgpu(Default::default())),
         #[cfg(not(feature = "wgpu"))]
-        "wgpu" => bail!("device \"wgpu\" needs a build with `--features wgpu`"),
+        "wgpu" => bail!("device \"wgpu\" needs a build with `--features gpu` (cargo build --release --features gpu)"),
         other => bail!("unknown device {other:?}: use \"cpu\" or \"wgpu\""),
     }
 }
@@ -28,7 +29,7 @@ pub const DEVICES: [&str; 2] = ["cpu", "flex"];
 pub fn check_name(c: &mut activetouch_config::Checks, field: &str, name: &str) {
     if !DEVICES.contains(&name) {
         let hint = if name == "wgpu" {
-            " (this build has no GPU backend: build with `--features wgpu`)"
+            " (this build has no GPU backend: build with `--features gpu`)"
         } else {
             ""
         };

@@ -140,8 +140,10 @@ pub struct ReconEnvironment {
 }
 
 impl ReconEnvironment {
-    pub fn open(dataset: &Path, recon_run: &Path) -> Result<Self> {
-        let device = Device::flex();
+    /// The environment of reconstruction run `recon_run` on `dataset`,
+    /// its model on `device`.
+    pub fn open(dataset: &Path, recon_run: &Path, device: &Device) -> Result<Self> {
+        let device = device.clone();
         let (config, model) = load_run(recon_run, &device)?;
         Ok(ReconEnvironment {
             graph: setting_graph(config.setting),

@@ -76,6 +76,9 @@ pub struct PolicyJob {
     /// Stop a learned policy's training after this many episodes (DDQN) or
     /// networks (supervised), as a killed run would (for tests).
     pub stop_after: Option<u64>,
+    /// Where the reconstruction model, the autoencoder and the policy's
+    /// networks run.
+    pub device: Device,
 }
 
 impl PolicyJob {
@@ -94,6 +97,7 @@ impl PolicyJob {
             resume: false,
             validate: false,
             stop_after: None,
+            device: Device::flex(),
         }
     }
 
@@ -218,7 +222,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     let train = ids(&dataset, "policy_train", job.max_train_objects)?;
     let validation = ids(&dataset, "validation", job.max_test_objects)?;
     let test = ids(&dataset, "test", job.max_test_objects)?;
-    let mut env = ReconEnvironment::open(&dataset_dir, &job.recon)?;
+    let mut env = ReconEnvironment::open(&dataset_dir, &job.recon, &job.device)?;
     let greedy = |objects: &[u64]| -> Result<HashMap<u64, Vec<usize>>> {
         objects
             .iter()
@@ -239,7 +243,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             .collect()
     };
     let start = Instant::now();
-    let device = Device::flex();
+    let device = job.device.clone();
     let mut latent_cache = match &job.ae {
         Some(run) if needs_ae => {
             let (config, ae) = load_ae(run, &device)?;
@@ -267,7 +271,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     // A second environment gives DDQN_m's states (predicted meshes) while
     // the first gives the CDs.
     let mut meshes = if job.policy == "ddqn_m" {
-        Some(ReconEnvironment::open(&dataset_dir, &job.recon)?)
+        Some(ReconEnvironment::open(&dataset_dir, &job.recon, &job.device)?)
     } else {
         None
     };

@@ -188,6 +188,7 @@ pub fn run(
     selection: ShardSelection,
     chunk_bytes: u64,
     splits: &[&str],
+    device: &Device,
 ) -> Result<OracleReport> {
     for split in splits {
         if !SPLITS.contains(split) {
@@ -199,8 +200,7 @@ pub fn run(
     }
     let plan = Plan::load(dir)?;
     let dataset = Arc::new(Dataset::open(dir)?);
-    let device = Device::flex();
-    let (config, model) = load_run(run, &device)?;
+    let (config, model) = load_run(run, device)?;
     let setting = config.setting;
     let stage = Stage::oracle(setting.name()).expect("every setting has an oracle stage");
     let weights = run.join("best.safetensors");
@@ -260,7 +260,7 @@ pub fn run(
                 .map(|&id| {
                     let object = load_object(&dataset, id, setting)
                         .with_context(|| format!("object {id}"))?;
-                    let table = greedy_table(&model, &graph, &config, &object, &device);
+                    let table = greedy_table(&model, &graph, &config, &object, device);
                     progress.inc(1);
                     Ok(table)
                 })

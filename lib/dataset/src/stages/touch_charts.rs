@@ -41,12 +41,12 @@ pub fn run(
     run: &Path,
     selection: ShardSelection,
     chunk_bytes: u64,
+    device: &Device,
 ) -> Result<TouchChartsReport> {
     let plan = Plan::load(dir)?;
     let dataset = Dataset::open(dir)?;
     let weights = run.join("best.safetensors");
-    let device = Device::flex();
-    let model = load_weights(TouchCnn::new(&device), &weights)?;
+    let model = load_weights(TouchCnn::new(device), &weights)?;
     let (sha, _) = file_sha256(&weights)?;
     let model_id = format!("touch CNN {} sha256 {sha}", weights.display());
     let shards: Vec<u64> = (0..plan.num_shards)
@@ -103,7 +103,7 @@ pub fn run(
                     }
                     grasps.push(g);
                 }
-                let vertices = predict(&model, &dataset, object, &touches, &device)?;
+                let vertices = predict(&model, &dataset, object, &touches, device)?;
                 for (action, g) in grasps.iter().enumerate() {
                     let charts_of_action = g
                         .fingers

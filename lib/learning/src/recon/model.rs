@@ -481,6 +481,97 @@ mod tests {
         }
     }
 
+    /// `input` with every tensor moved to `device`.
+    #[cfg(feature = "wgpu")]
+    fn moved(input: &ReconInput, device: &Device) -> ReconInput {
+        ReconInput {
+            slot_vertices: input.slot_vertices.clone().to_device(device),
+            classes: input.classes.clone().to_device(device),
+            filled: input.filled.clone(),
+            images: input.images.clone().map(|t| t.to_device(device)),
+            image_index: input.image_index.clone(),
+            cameras: input.cameras.clone().map(|c| VisionCameras {
+                rotation: c.rotation.to_device(device),
+                translation: c.translation.to_device(device),
+                tan_half_fov: c.tan_half_fov,
+            }),
+        }
+    }
+
+    /// Every parameter's gradient, in visiting order.
+    #[cfg(feature = "wgpu")]
+    struct CollectGradients<'a> {
+        grads: &'a Gradients,
+        values: Vec<Vec<f32>>,
+    }
+
+    #[cfg(feature = "wgpu")]
+    impl ModuleVisitor for CollectGradients<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if let Some(g) = param.val().grad(self.grads) {
+                self.values.push(g.into_data().convert::<f32>().to_vec().unwrap());
+            }
+        }
+    }
+
+    /// The largest difference of two arrays relative to the larger of
+    /// their largest magnitudes.
+    #[cfg(feature = "wgpu")]
+    fn relative_difference(a: &[f32], b: &[f32]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        let scale = a.iter().chain(b).fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
+        a.iter().zip(b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+    }
+
+    /// The GPU backend (burn's wgpu: lavapipe on a machine without a GPU,
+    /// as in CI) computes what the CPU backend does: the same weights and
+    /// inputs give the same forward pass and the same gradient of every
+    /// parameter, within 1e-4 of each array's largest magnitude (f32 sums
+    /// in another order), in a touch-only and a vision-and-touch setting,
+    /// with the touch locality on.
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn the_gpu_backend_computes_what_the_cpu_backend_does() {
+        let cpu = Device::flex().autodiff();
+        let gpu = Device::wgpu(Default::default()).autodiff();
+        let architecture = locality(crate::recon::locality::LocalityPaths::Both);
+        for setting in [Setting::TG, Setting::VtG] {
+            let graph = setting_graph(setting);
+            let model = crate::device::seeded(&cpu, 11, || {
+                ReconModel::with(setting, SMALL_GCN, architecture, &cpu)
+            });
+            let on_gpu = model.clone().to_device(&gpu);
+            let input_cpu = input(setting, &graph, &cpu);
+            let input_gpu = moved(&input_cpu, &gpu);
+            let run = |model: &ReconModel, input: &ReconInput| {
+                let out = model.forward(&graph, input);
+                let values: Vec<f32> = out.clone().into_data().convert::<f32>().to_vec().unwrap();
+                let grads = out.powf_scalar(2.0).mean().backward();
+                let mut collect = CollectGradients {
+                    grads: &grads,
+                    values: Vec::new(),
+                };
+                model.visit(&mut collect);
+                (values, collect.values)
+            };
+            let (out_cpu, grads_cpu) = run(&model, &input_cpu);
+            let (out_gpu, grads_gpu) = run(&on_gpu, &input_gpu);
+            let forward = relative_difference(&out_cpu, &out_gpu);
+            assert!(forward < 1e-4, "{setting:?}: forward differs by {forward}");
+            assert_eq!(grads_cpu.len(), grads_gpu.len(), "{setting:?}");
+            assert!(!grads_cpu.is_empty());
+            let backward = grads_cpu
+                .iter()
+                .zip(&grads_gpu)
+                .map(|(a, b)| relative_difference(a, b))
+                .fold(0.0f32, f32::max);
+            assert!(backward < 1e-4, "{setting:?}: gradients differ by {backward}");
+            println!(
+                "{setting:?}: forward within {forward:.2e}, gradients within {backward:.2e} (relative)"
+            );
+        }
+    }
+
     struct AllHaveGradients<'a> {
         grads: &'a Gradients,
         missing: usize,
