@@ -6,6 +6,13 @@
 //! vertex position, so only the model is timed.
 //! Run: `cargo bench -p activetouch-learning --bench recon`
 //! (`ACTIVETOUCH_BENCH_STEPS` timed repetitions after one warm-up, default 3).
+//!
+//! `ACTIVETOUCH_BENCH_TWIN=DIR` times instead what `tools/bench-vs-pytorch.sh`
+//! compares with PyTorch: one training step (forward, backward, Adam) of the
+//! mid preset's model (`assets/configs/recon_mid.toml`: GCN 4 × 64, the
+//! touch locality at 5 cm) in T_G and V&T_G, printing `burn S s per step`
+//! lines, and writes each setting's graph to DIR/graph_SETTING.json for
+//! the PyTorch twin (`tests/python/recon_torch.py`).
 
 use std::time::Instant;
 
@@ -64,11 +71,78 @@ fn input(
     (graph, input)
 }
 
+/// The graph as the PyTorch twin reads it.
+fn graph_json(graph: &activetouch_learning::recon::graph::MeshGraph) -> serde_json::Value {
+    serde_json::json!({
+        "vertices": graph.vertices(),
+        "vision_vertices": graph.vision_vertices,
+        "slots": graph.slots,
+        "edges": graph.edges,
+        "vision_edges": graph.vision_edges,
+        "vision_border": graph.vision_border,
+        "slot_centres": (0..graph.slots).map(|s| graph.slot_centre(s)).collect::<Vec<_>>(),
+        "initial": graph.initial,
+    })
+}
+
+/// One training step (forward, backward, Adam; lr 1e-3) of the mid preset's
+/// model, mean seconds over `steps` after one warm-up.
+fn twin(dir: &std::path::Path, steps: usize) {
+    use activetouch_learning::recon::locality::ReconArchitecture;
+    use burn::optim::{AdamConfig, GradientsParams, Optimizer};
+    std::fs::create_dir_all(dir).expect("the twin's folder");
+    let gcn = GcnShape {
+        layers: 4,
+        hidden: 64,
+        shared: 0.33,
+    };
+    let architecture = ReconArchitecture {
+        touch_locality_m: 0.05,
+        ..Default::default()
+    };
+    println!(
+        "reconstruction model (the mid preset: GCN 4 × 64, locality 5 cm), batch {BATCH}, burn flex on {} threads, {steps} steps after one warm-up:",
+        rayon::current_num_threads()
+    );
+    for setting in [Setting::TG, Setting::VtG] {
+        let device = Device::flex().autodiff();
+        device.seed(0);
+        let mut model = ReconModel::with(setting, gcn, architecture, &device);
+        let (graph, input) = input(setting, &device);
+        std::fs::write(
+            dir.join(format!("graph_{}.json", setting.name())),
+            graph_json(&graph).to_string(),
+        )
+        .expect("the graph file");
+        let mut optimizer = AdamConfig::new().init();
+        let mut total = 0.0;
+        for step in 0..steps + 1 {
+            let start = Instant::now();
+            let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optimizer.step(1e-3, model, grads);
+            let t = start.elapsed().as_secs_f64();
+            if step > 0 {
+                total += t / steps as f64;
+            }
+        }
+        println!(
+            "  {:5} burn {total:.3} s per step ({} vertices)",
+            setting.name(),
+            graph.vertices()
+        );
+    }
+}
+
 fn main() {
     let steps = std::env::var("ACTIVETOUCH_BENCH_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(3usize);
+    if let Ok(dir) = std::env::var("ACTIVETOUCH_BENCH_TWIN") {
+        twin(std::path::Path::new(&dir), steps);
+        return;
+    }
     println!(
         "reconstruction model, batch {BATCH}, burn flex on {} threads, {steps} repetitions after one warm-up:",
         rayon::current_num_threads()

@@ -1,0 +1,244 @@
+"""The reconstruction model of the mid preset (assets/configs/recon_mid.toml:
+GCN 4 x 64, shared 0.33, the touch locality at 5 cm) in PyTorch, timed like
+`ACTIVETOUCH_BENCH_TWIN=DIR cargo bench -p activetouch-learning --bench recon`:
+one training step (forward, backward, Adam, lr 1e-3) on a batch of 12 with
+every one of the 20 touch slots filled by a random chart, random images, and
+the mean squared vertex position as the loss. The graph (vertices, edges,
+borders, slot centres, initial sphere) is the one the Rust bench writes to
+DIR/graph_SETTING.json, so both sides run the same network on the same
+shapes. Not part of the test suite; `tools/bench-vs-pytorch.sh` runs it:
+
+    python recon_torch.py DIR [threads]
+"""
+
+import json
+import math
+import sys
+import time
+
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+BATCH = 12
+SLOT_VERTICES = 25
+FREQUENCIES = 10
+SIGMA = 0.05
+MASK_EMPTY, MASK_TOUCH, MASK_NO_TOUCH, MASK_VISION = 0, 1, 2, 3
+# Table 6: (in, out, padding, stride); the outputs of layers 1, 5, 9, 13 pooled.
+IMAGE_LAYERS = [(3, 6, 2, 1), (6, 6, 1, 1), (6, 16, 1, 2), (16, 16, 1, 1), (16, 6, 1, 1),
+                (6, 16, 1, 1), (16, 32, 1, 2), (32, 32, 1, 1), (32, 32, 1, 1), (32, 32, 1, 1),
+                (32, 64, 1, 2), (64, 64, 1, 1), (64, 64, 1, 1), (64, 64, 1, 1)]
+POOLED = [1, 5, 9, 13]
+IMAGE = 256
+
+
+def frequency(i):
+    return math.pi if i == 0 else 2.0 * math.pi * i
+
+
+class Graph:
+    """The row-normalised adjacency of lib/learning/src/recon/graph.rs: self
+    loops, the charts' edges, and every slot centre joined to every vision
+    border vertex (all slots filled)."""
+
+    def __init__(self, g, vision_only=False):
+        n = g["vision_vertices"] if vision_only else g["vertices"]
+        edges = g["edges"][: g["vision_edges"]] if vision_only else g["edges"]
+        self.n = n
+        e = torch.tensor(edges, dtype=torch.long).t()
+        rows = torch.cat([torch.arange(n), e[1]])
+        cols = torch.cat([torch.arange(n), e[0]])
+        self.adjacency = torch.sparse_coo_tensor(
+            torch.stack([rows, cols]), torch.ones(rows.shape[0]), (n, n),
+            check_invariants=False).coalesce()
+        degree = torch.ones(n).index_add_(0, e[1], torch.ones(e.shape[1]))
+        self.border = None
+        if not vision_only:
+            border = torch.tensor(g["vision_border"][:n], dtype=torch.float32)
+            centres = torch.zeros(n)
+            centres[torch.tensor(g["slot_centres"])] = 1.0
+            degree += border * len(g["slot_centres"]) + centres * border.sum()
+            self.border = border.view(1, n, 1)
+            self.centres = centres.view(1, n, 1)
+            self.centre_index = torch.tensor(g["slot_centres"])
+        self.degree = degree.view(1, n, 1)
+
+    def aggregate(self, y, local=None):
+        b, n, f = y.shape
+        flat = y.transpose(0, 1).reshape(n, b * f)
+        total = torch.sparse.mm(self.adjacency, flat).reshape(n, b, f).transpose(0, 1)
+        if self.border is not None:
+            over_centres = (y * self.centres).sum(1, keepdim=True)
+            over_borders = (y * self.border).sum(1, keepdim=True)
+            total = total + self.border * over_centres + self.centres * over_borders
+        if local is None:
+            return total / self.degree
+        weights, row_sums = local
+        heard = weights @ y[:, self.centre_index]
+        return (total + heard) / (self.degree + row_sums)
+
+
+def nerf(points):
+    parts = [points]
+    for i in range(FREQUENCIES):
+        scaled = points * frequency(i)
+        parts += [torch.sin(scaled), torch.cos(scaled)]
+    return torch.cat(parts, 2)
+
+
+class Positional(nn.Module):
+    def __init__(self, width):
+        super().__init__()
+        widths = [3 + 6 * FREQUENCIES, max(width // 4, 1), max(width // 2, 1), width]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths, widths[1:]))
+
+    def forward(self, p):
+        h = nerf(p)
+        for i, layer in enumerate(self.layers):
+            h = layer(h)
+            if i < len(self.layers) - 1:
+                h = F.relu(h)
+        return h
+
+
+class ZnGcn(nn.Module):
+    def __init__(self, inputs, outputs, layers=4, hidden=64, shared=0.33):
+        super().__init__()
+        widths = [inputs] + [hidden] * (layers - 1) + [outputs]
+        self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths, widths[1:]))
+        self.k = min(max(round(shared * hidden), 1), hidden)
+
+    def forward(self, x, graph, local=None):
+        h = x
+        for i, layer in enumerate(self.layers):
+            y = layer(h)
+            if i == len(self.layers) - 1:
+                return graph.aggregate(y, local)
+            h = F.relu(torch.cat([graph.aggregate(y[..., : self.k], local), y[..., self.k:]], 2))
+
+
+class ImageCnn(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.convs = nn.ModuleList(nn.Conv2d(i, o, 5, stride=s, padding=p) for i, o, p, s in IMAGE_LAYERS)
+        self.norms = nn.ModuleList(nn.BatchNorm2d(o) for _, o, _, _ in IMAGE_LAYERS)
+
+    def forward(self, x):
+        maps = []
+        for i, (conv, norm) in enumerate(zip(self.convs, self.norms)):
+            x = F.relu(norm(conv(x)))
+            if i in POOLED:
+                maps.append(x)
+        return maps
+
+
+def pool(maps, points, rotation, translation, tan_half_fov):
+    cam = points @ rotation.transpose(1, 2) + translation.unsqueeze(1)
+    depth = (-cam[..., 2]).clamp_min(1e-3)
+    c = (IMAGE - 1) / 2.0
+    scale = c / tan_half_fov
+    col = cam[..., 0] / depth * scale + c
+    row = -cam[..., 1] / depth * scale + c
+    # grid_sample's coordinates, align_corners=True: -1 and 1 are the corner pixels.
+    grid = torch.stack([col / (IMAGE - 1) * 2 - 1, row / (IMAGE - 1) * 2 - 1], 2).unsqueeze(2)
+    parts = [F.grid_sample(m, grid.clamp(-1, 1), align_corners=True).squeeze(3).transpose(1, 2)
+             for m in maps]
+    return torch.cat(parts, 2)
+
+
+class Recon(nn.Module):
+    def __init__(self, g, vision):
+        super().__init__()
+        f = 118 if vision else 50
+        self.vision = vision
+        self.g = g
+        self.graph = Graph(g)
+        self.vision_graph = Graph(g, vision_only=True) if vision else None
+        self.positional = Positional(f)
+        self.mask = nn.Embedding(4, f)
+        self.first = ZnGcn(f + 3 if vision else f, 3)
+        self.second = ZnGcn(f, 3)
+        self.offsets = nn.Linear(3, f)
+        if vision:
+            self.first_cnn, self.second_cnn = ImageCnn(), ImageCnn()
+        vv = g["vision_vertices"]
+        movable = torch.zeros(1, g["vertices"], 1)
+        movable[:, :vv] = 1.0
+        self.movable = movable
+        self.sphere = torch.tensor(g["initial"][:vv], dtype=torch.float32).unsqueeze(0)
+
+    def locality(self, x, touched):
+        vv = self.g["vision_vertices"]
+        p = x.detach()[:, :vv]
+        c = x.detach()[:, self.graph.centre_index]
+        d2 = (p * p).sum(2, keepdim=True) + (c * c).sum(2).unsqueeze(1) - 2 * p @ c.transpose(1, 2)
+        logits = -d2 / SIGMA ** 2 + (touched - 1.0) * 1e9
+        any_touch = touched.sum(2, keepdim=True).clamp_max(1.0)
+        w = torch.softmax(logits, 2) * any_touch
+        offsets = (w @ c - p * any_touch) / SIGMA
+        b, n = x.shape[0], x.shape[1]
+        weights = torch.cat([w, torch.zeros(b, n - vv, w.shape[2])], 1)
+        on_vision = self.offsets(offsets)
+        features = torch.cat([on_vision, torch.zeros(b, n - vv, on_vision.shape[2])], 1)
+        return (weights, weights.sum(2, keepdim=True)), features
+
+    def forward(self, slots, classes, touched, images=None, rotation=None, translation=None, tan=None):
+        b = slots.shape[0]
+        vision = self.sphere.expand(b, -1, -1)
+        if self.vision:
+            first_maps, second_maps = self.first_cnn(images), self.second_cnn(images)
+            features = torch.cat([pool(first_maps, vision, rotation, translation, tan), vision], 2)
+            vision = vision + self.first(features, self.vision_graph)
+            steps = [self.second, self.second]
+        else:
+            steps = [self.first, self.second, self.second]
+        x = torch.cat([vision, slots], 1)
+        for gcn in steps:
+            local, offsets = self.locality(x, touched)
+            features = self.positional(x) + self.mask(classes) + offsets
+            if self.vision:
+                features = features + pool(second_maps, x, rotation, translation, tan)
+            x = x + gcn(features, self.graph, local) * self.movable
+        return x
+
+
+def main():
+    folder = sys.argv[1]
+    threads = int(sys.argv[2]) if len(sys.argv) > 2 else 2
+    steps = 3
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    print(f"reconstruction model (the mid preset: GCN 4 x 64, locality 5 cm), batch {BATCH}, "
+          f"PyTorch {torch.__version__} on {threads} threads, {steps} steps after one warm-up:")
+    for setting in ["t_g", "vt_g"]:
+        with open(f"{folder}/graph_{setting}.json") as f:
+            g = json.load(f)
+        vision = setting.startswith("vt")
+        model = Recon(g, vision)
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        vv, n, k = g["vision_vertices"], g["vertices"], g["slots"]
+        slots = (torch.rand(BATCH, k * SLOT_VERTICES, 3) - 0.5) * 0.5
+        classes = torch.full((BATCH, n), MASK_TOUCH, dtype=torch.long)
+        classes[:, :vv] = MASK_VISION
+        touched = torch.ones(BATCH, 1, k)
+        extra = {}
+        if vision:
+            extra = dict(images=torch.rand(BATCH, 3, IMAGE, IMAGE),
+                         rotation=torch.eye(3).expand(BATCH, 3, 3),
+                         translation=torch.tensor([0.0, 0.0, -0.42]).expand(BATCH, 3),
+                         tan=0.577)
+        times = []
+        for step in range(steps + 1):
+            t = time.perf_counter()
+            loss = model(slots, classes, touched, **extra).pow(2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if step > 0:
+                times.append(time.perf_counter() - t)
+        print(f"  {setting:5} pytorch {sum(times) / len(times):.3f} s per step ({n} vertices)")
+
+
+if __name__ == "__main__":
+    main()
