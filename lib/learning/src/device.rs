@@ -41,6 +41,14 @@ pub fn check_name(c: &mut activetouch_config::Checks, field: &str, name: &str) {
     }
 }
 
+/// Whether `device` is the CPU backend without autodiff (inference): where
+/// a few of the reconstruction model's operations take a host path that
+/// computes the same numbers, digit for digit, with less memory traffic
+/// (`recon::layers::nerf_embedding`, `recon::graph::BatchGraph`).
+pub fn is_plain_cpu(device: &Device) -> bool {
+    !device.is_autodiff() && *device == Device::flex()
+}
+
 /// A process-wide lock around "seed the generator, then draw from it".
 static SEEDING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 

@@ -156,6 +156,8 @@ pub struct BatchGraph {
     pub vertices: usize,
     sources: Tensor<1, Int>,
     targets: Tensor<1, Int>,
+    /// `sources` and `targets` on the host (the CPU inference path).
+    host_edges: Vec<(usize, usize)>,
     inverse_degree: Tensor<3>,
     /// [B, N, 1]: 1 at the centres of filled slots.
     centres: Option<Tensor<3>>,
@@ -225,15 +227,48 @@ impl BatchGraph {
                 )),
             )
         };
+        let host_edges = sources
+            .iter()
+            .zip(&targets)
+            .map(|(&s, &t)| (s as usize, t as usize))
+            .collect();
         BatchGraph {
             batch,
             vertices: n,
+            host_edges,
             sources: int(sources),
             targets: int(targets),
             inverse_degree: Tensor::<3>::from_data(TensorData::new(inverse, [batch, n, 1]), device),
             centres,
             borders,
         }
+    }
+
+    /// Every row of `flat [B·N, F]` plus its graph neighbours' rows (the
+    /// self-loop and the charts' edges, in edge order). At inference on the
+    /// CPU backend, one pass on the host: the same additions in the same
+    /// order as the gather and scatter-add, so the same digits (a test
+    /// checks it), without the [edges, F] copy of the gathered rows.
+    fn neighbour_sums(&self, flat: Tensor<2>) -> Tensor<2> {
+        if !crate::device::is_plain_cpu(&flat.device()) {
+            return self.neighbour_sums_tensors(flat);
+        }
+        let [rows, f] = flat.dims();
+        let device = flat.device();
+        let values: Vec<f32> = flat.into_data().try_to_vec::<f32>().expect("f32 features");
+        let mut out = values.clone();
+        for &(s, t) in &self.host_edges {
+            let (s, t) = (s * f, t * f);
+            for j in 0..f {
+                out[t + j] += values[s + j];
+            }
+        }
+        Tensor::from_data(TensorData::new(out, [rows, f]), &device)
+    }
+
+    fn neighbour_sums_tensors(&self, flat: Tensor<2>) -> Tensor<2> {
+        let gathered = flat.clone().select(0, self.sources.clone());
+        flat.select_assign(0, self.targets.clone(), gathered, IndexingUpdateOp::Add)
     }
 
     /// `Â · y` for `y [B, N, F]`.
@@ -252,9 +287,7 @@ impl BatchGraph {
             let at_centres = y.clone().select(1, l.centres.clone()); // [B, K, F]
             (l, l.weights.clone().matmul(at_centres))
         });
-        let flat: Tensor<2> = y.clone().reshape([b * n, f]);
-        let gathered = flat.clone().select(0, self.sources.clone());
-        let summed = flat.select_assign(0, self.targets.clone(), gathered, IndexingUpdateOp::Add);
+        let summed = self.neighbour_sums(y.clone().reshape([b * n, f]));
         let mut total: Tensor<3> = summed.reshape([b, n, f]);
         if let (Some(centres), Some(borders)) = (&self.centres, &self.borders) {
             let over_centres = (y.clone() * centres.clone()).sum_dim(1); // [B, 1, F]
@@ -275,6 +308,26 @@ impl BatchGraph {
 mod tests {
     use super::*;
     use burn::tensor::Distribution;
+
+    /// The host path of the neighbour sums gives the tensors' numbers,
+    /// every bit.
+    #[test]
+    fn neighbour_sums_host_path_equals_the_tensor_path() {
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 3);
+        let device = Device::flex();
+        let filled = vec![vec![true, false, true], vec![true, true, true]];
+        let batch = BatchGraph::new(&graph, &filled, false, &device);
+        let n = graph.vertices();
+        let y = Tensor::<2>::random([2 * n, 7], Distribution::Uniform(-1.0, 1.0), &device);
+        let host: Vec<f32> = batch.neighbour_sums(y.clone()).into_data().try_to_vec::<f32>().unwrap();
+        let tensors: Vec<f32> = batch
+            .neighbour_sums_tensors(y)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(host.len(), tensors.len());
+        assert!(host.iter().zip(&tensors).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
 
     /// The operator equals a dense row-normalised adjacency built by hand.
     #[test]

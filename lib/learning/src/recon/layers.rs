@@ -212,7 +212,17 @@ pub fn frequency(i: usize) -> f64 {
 }
 
 /// γ(p) = (p, sin(f_i p), cos(f_i p)) of `points [B, N, 3]` → `[B, N, 63]`.
+/// At inference on the CPU backend, one pass over the points on the host
+/// (the same products and the same `sin`/`cos`, so the same digits as the
+/// 21 tensors concatenated; a test checks it).
 pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
+    if crate::device::is_plain_cpu(&points.device()) {
+        return nerf_embedding_host(points);
+    }
+    nerf_embedding_tensors(points)
+}
+
+fn nerf_embedding_tensors(points: Tensor<3>) -> Tensor<3> {
     let mut parts = vec![points.clone()];
     for i in 0..FREQUENCIES {
         let scaled = points.clone().mul_scalar(frequency(i));
@@ -220,6 +230,27 @@ pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
         parts.push(scaled.cos());
     }
     Tensor::cat(parts, 2)
+}
+
+fn nerf_embedding_host(points: Tensor<3>) -> Tensor<3> {
+    let [b, n, _] = points.dims();
+    let device = points.device();
+    let p: Vec<f32> = points.into_data().try_to_vec::<f32>().expect("f32 points");
+    // (burn multiplies by the scalar cast to f32.)
+    let frequencies: Vec<f32> = (0..FREQUENCIES).map(|i| frequency(i) as f32).collect();
+    let mut out = Vec::with_capacity(b * n * POSITIONAL_WIDTH);
+    for q in p.chunks_exact(3) {
+        out.extend_from_slice(q);
+        for &w in &frequencies {
+            let scaled = [q[0] * w, q[1] * w, q[2] * w];
+            out.extend(scaled.iter().map(|x| x.sin()));
+            out.extend(scaled.iter().map(|x| x.cos()));
+        }
+    }
+    Tensor::from_data(
+        burn::tensor::TensorData::new(out, [b, n, POSITIONAL_WIDTH]),
+        &device,
+    )
 }
 
 /// γ(p) through 3 fully connected layers to `width` features, widths
@@ -292,6 +323,18 @@ impl MaskEmbedding {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The host path gives the tensors' numbers, every bit.
+    #[test]
+    fn nerf_embedding_host_path_equals_the_tensor_path() {
+        use burn::tensor::Distribution;
+        let device = Device::flex();
+        let p = Tensor::<3>::random([3, 200, 3], Distribution::Uniform(-0.6, 0.6), &device);
+        let host: Vec<f32> = nerf_embedding_host(p.clone()).into_data().try_to_vec::<f32>().unwrap();
+        let tensors: Vec<f32> = nerf_embedding_tensors(p).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(host.len(), tensors.len());
+        assert!(host.iter().zip(&tensors).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
 
     #[test]
     fn nerf_embedding_follows_its_formula() {

@@ -509,7 +509,7 @@ mod tests {
     impl ModuleVisitor for CollectGradients<'_> {
         fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
             if let Some(g) = param.val().grad(self.grads) {
-                self.values.push(g.into_data().convert::<f32>().to_vec().unwrap());
+                self.values.push(g.into_data().convert::<f32>().try_to_vec::<f32>().unwrap());
             }
         }
     }
@@ -545,7 +545,7 @@ mod tests {
             let input_gpu = moved(&input_cpu, &gpu);
             let run = |model: &ReconModel, input: &ReconInput| {
                 let out = model.forward(&graph, input);
-                let values: Vec<f32> = out.clone().into_data().convert::<f32>().to_vec().unwrap();
+                let values: Vec<f32> = out.clone().into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
                 let grads = out.powf_scalar(2.0).mean().backward();
                 let mut collect = CollectGradients {
                     grads: &grads,
