@@ -371,8 +371,11 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // `mesh_chamfer`, in T_G with the trained model and in V&T_G with an
     // untrained one with the touch locality (its vision stage is reused).
     let plain = |model: &ReconModel, config: &ReconConfig, setting: Setting| {
-        let object = load_objects(&std::sync::Arc::new(
-            activetouch_shards::Dataset::open(&config.dataset).unwrap()), &validation, setting)
+        let object = load_objects(
+            &std::sync::Arc::new(activetouch_shards::Dataset::open(&config.dataset).unwrap()),
+            &validation,
+            setting,
+        )
         .unwrap()
         .remove(0);
         let graph = setting_graph(setting);
@@ -385,7 +388,12 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
                 .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
                 .collect()
         });
-        assert_eq!(format!("{fast:?}"), format!("{reference:?}"), "{}", setting.name());
+        assert_eq!(
+            format!("{fast:?}"),
+            format!("{reference:?}"),
+            "{}",
+            setting.name()
+        );
     };
     plain(&model, &recon, Setting::TG);
     let vt = ReconConfig {
@@ -412,7 +420,10 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         "{}",
         config_moved.dataset.display()
     );
-    assert!(ReconEnvironment::open(&config_moved.dataset, &moved.join("recon"), &Device::flex()).is_ok());
+    assert!(
+        ReconEnvironment::open(&config_moved.dataset, &moved.join("recon"), &Device::flex())
+            .is_ok()
+    );
     std::fs::rename(moved.join("ds"), &recon.dataset).unwrap();
     std::fs::rename(moved.join("recon"), &run).unwrap();
 

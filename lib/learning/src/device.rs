@@ -13,7 +13,9 @@ pub fn device(name: &str) -> Result<Device> {
         #[cfg(feature = "wgpu")]
         "wgpu" => Ok(Device::wgpu(Default::default())),
         #[cfg(not(feature = "wgpu"))]
-        "wgpu" => bail!("device \"wgpu\" needs a build with `--features gpu` (cargo build --release --features gpu)"),
+        "wgpu" => bail!(
+            "device \"wgpu\" needs a build with `--features gpu` (cargo build --release --features gpu)"
+        ),
         other => bail!("unknown device {other:?}: use \"cpu\" or \"wgpu\""),
     }
 }

@@ -271,7 +271,11 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     // A second environment gives DDQN_m's states (predicted meshes) while
     // the first gives the CDs.
     let mut meshes = if job.policy == "ddqn_m" {
-        Some(ReconEnvironment::open(&dataset_dir, &job.recon, &job.device)?)
+        Some(ReconEnvironment::open(
+            &dataset_dir,
+            &job.recon,
+            &job.device,
+        )?)
     } else {
         None
     };

@@ -509,7 +509,8 @@ mod tests {
     impl ModuleVisitor for CollectGradients<'_> {
         fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
             if let Some(g) = param.val().grad(self.grads) {
-                self.values.push(g.into_data().convert::<f32>().try_to_vec::<f32>().unwrap());
+                self.values
+                    .push(g.into_data().convert::<f32>().try_to_vec::<f32>().unwrap());
             }
         }
     }
@@ -519,8 +520,15 @@ mod tests {
     #[cfg(feature = "wgpu")]
     fn relative_difference(a: &[f32], b: &[f32]) -> f32 {
         assert_eq!(a.len(), b.len());
-        let scale = a.iter().chain(b).fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
-        a.iter().zip(b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+        let scale = a
+            .iter()
+            .chain(b)
+            .fold(0.0f32, |m, v| m.max(v.abs()))
+            .max(1e-12);
+        a.iter()
+            .zip(b)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()))
+            / scale
     }
 
     /// The GPU backend (burn's wgpu: lavapipe on a machine without a GPU,
@@ -545,7 +553,12 @@ mod tests {
             let input_gpu = moved(&input_cpu, &gpu);
             let run = |model: &ReconModel, input: &ReconInput| {
                 let out = model.forward(&graph, input);
-                let values: Vec<f32> = out.clone().into_data().convert::<f32>().try_to_vec::<f32>().unwrap();
+                let values: Vec<f32> = out
+                    .clone()
+                    .into_data()
+                    .convert::<f32>()
+                    .try_to_vec::<f32>()
+                    .unwrap();
                 let grads = out.powf_scalar(2.0).mean().backward();
                 let mut collect = CollectGradients {
                     grads: &grads,
@@ -565,7 +578,10 @@ mod tests {
                 .zip(&grads_gpu)
                 .map(|(a, b)| relative_difference(a, b))
                 .fold(0.0f32, f32::max);
-            assert!(backward < 1e-4, "{setting:?}: gradients differ by {backward}");
+            assert!(
+                backward < 1e-4,
+                "{setting:?}: gradients differ by {backward}"
+            );
             println!(
                 "{setting:?}: forward within {forward:.2e}, gradients within {backward:.2e} (relative)"
             );
