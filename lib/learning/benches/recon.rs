@@ -89,7 +89,7 @@ fn graph_json(graph: &activetouch_learning::recon::graph::MeshGraph) -> serde_js
 /// model, mean seconds over `steps` after one warm-up.
 fn twin(dir: &std::path::Path, steps: usize) {
     use activetouch_learning::recon::locality::ReconArchitecture;
-    use burn::optim::{AdamConfig, GradientsParams, Optimizer};
+    use burn::optim::{AdamConfig, GradientsParams};
     std::fs::create_dir_all(dir).expect("the twin's folder");
     let gcn = GcnShape {
         layers: 4,
