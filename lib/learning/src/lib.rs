@@ -14,6 +14,20 @@ pub mod mlp;
 pub mod plot;
 pub mod recon;
 pub mod run;
+
+/// Helpers of the unit tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    use burn::tensor::Tensor;
+
+    /// `a` and `b` hold the same f32 values, every bit.
+    pub fn assert_same_bits<const D: usize>(a: Tensor<D>, b: Tensor<D>) {
+        let a: Vec<f32> = a.into_data().try_to_vec::<f32>().unwrap();
+        let b: Vec<f32> = b.into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(a.len(), b.len());
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+}
 pub mod touch_cnn;
 pub mod touch_train;
 

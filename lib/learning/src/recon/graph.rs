@@ -319,21 +319,9 @@ mod tests {
         let batch = BatchGraph::new(&graph, &filled, false, &device);
         let n = graph.vertices();
         let y = Tensor::<2>::random([2 * n, 7], Distribution::Uniform(-1.0, 1.0), &device);
-        let host: Vec<f32> = batch
-            .neighbour_sums(y.clone())
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let tensors: Vec<f32> = batch
-            .neighbour_sums_tensors(y)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        assert_eq!(host.len(), tensors.len());
-        assert!(
-            host.iter()
-                .zip(&tensors)
-                .all(|(a, b)| a.to_bits() == b.to_bits())
+        crate::testing::assert_same_bits(
+            batch.neighbour_sums(y.clone()),
+            batch.neighbour_sums_tensors(y),
         );
     }
 

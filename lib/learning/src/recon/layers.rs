@@ -330,20 +330,7 @@ mod tests {
         use burn::tensor::Distribution;
         let device = Device::flex();
         let p = Tensor::<3>::random([3, 200, 3], Distribution::Uniform(-0.6, 0.6), &device);
-        let host: Vec<f32> = nerf_embedding_host(p.clone())
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let tensors: Vec<f32> = nerf_embedding_tensors(p)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        assert_eq!(host.len(), tensors.len());
-        assert!(
-            host.iter()
-                .zip(&tensors)
-                .all(|(a, b)| a.to_bits() == b.to_bits())
-        );
+        crate::testing::assert_same_bits(nerf_embedding_host(p.clone()), nerf_embedding_tensors(p));
     }
 
     #[test]
