@@ -185,6 +185,44 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     );
     assert_eq!(dataset_files(&reference), expected);
 
+    // A later stage interrupted half way (one oracle shard of three made)
+    // does not stop a rerun of the base stages: the manifest leaves it out
+    // with a note; `gen-dataset manifest`, told every worker is done,
+    // refuses and lists the missing shards.
+    let partial = tmp.path().join("partial");
+    std::fs::create_dir_all(&partial).unwrap();
+    for (name, bytes) in &expected {
+        let path = partial.join(name.trim_start_matches('/'));
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, bytes).unwrap();
+    }
+    std::fs::create_dir_all(partial.join("oracle_t_g")).unwrap();
+    std::fs::copy(
+        partial.join("grasps/shard-00000.json"),
+        partial.join("oracle_t_g/shard-00000.json"),
+    )
+    .unwrap();
+    let rerun = generate(&recipe, &partial, &[]);
+    let stderr = String::from_utf8_lossy(&rerun.stderr);
+    assert!(
+        stderr.contains("left out") && stderr.contains("oracle_t_g: shards [1, 2]"),
+        "{stderr}"
+    );
+    assert_eq!(dataset_files(&partial), expected, "the manifest as before");
+    let strict = gen_dataset()
+        .arg("manifest")
+        .arg(&partial)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&strict.stderr);
+    assert!(
+        !strict.status.success()
+            && stderr.contains("not every shard is made yet")
+            && stderr.contains("oracle_t_g: shards [1, 2]"),
+        "{stderr}"
+    );
+    assert_eq!(dataset_files(&partial), expected, "nothing touched");
+
     // Verify passes; inspect prints and writes the object's files.
     let verify = gen_dataset()
         .arg("verify")

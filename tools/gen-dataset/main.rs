@@ -233,7 +233,8 @@ fn run(cli: Cli) -> Result<()> {
     };
     match command {
         Command::Manifest { dir } => {
-            let path = stages::generate::merge_manifest(&dir)?;
+            let path =
+                stages::generate::merge_manifest(&dir, stages::generate::IncompleteStages::Refuse)?;
             println!("gen-dataset: {}", path.display());
         }
         Command::Verify { dir } => {

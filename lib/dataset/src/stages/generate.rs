@@ -247,7 +247,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     }
     ctx.progress.finish();
     let manifest = if options.selection == ShardSelection::All {
-        Some(merge_manifest(&ctx.out)?)
+        Some(merge_manifest(&ctx.out, IncompleteStages::LeaveOut)?)
     } else {
         None
     };
@@ -828,9 +828,25 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
     })
 }
 
-/// Merges the sidecars of `dir` into `manifest.json`. Every stage with at
-/// least one shard must have all of them; missing shards are listed.
-pub fn merge_manifest(dir: &Path) -> Result<PathBuf> {
+/// What [`merge_manifest`] does with a stage that has some of its shards
+/// but not all.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IncompleteStages {
+    /// Fail, listing the missing shards (`gen-dataset manifest`: the user
+    /// says every worker is done).
+    Refuse,
+    /// Leave the stage out of the manifest with a note on stderr: a stage
+    /// that finished its own shards merges what is complete, so a later
+    /// stage interrupted half way (or still running on other workers) does
+    /// not stop an earlier one. The stage joins the manifest when it
+    /// finishes.
+    LeaveOut,
+}
+
+/// Merges the sidecars of `dir` into `manifest.json`. A stage with some of
+/// its shards but not all is refused (the missing shards are listed) or
+/// left out, as `incomplete` says.
+pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBuf> {
     let plan = Plan::load(dir)?;
     let mut stages: BTreeMap<String, Vec<ShardEntry>> = BTreeMap::new();
     let mut missing = Vec::new();
@@ -859,10 +875,18 @@ pub fn merge_manifest(dir: &Path) -> Result<PathBuf> {
         }
         if !absent.is_empty() {
             missing.push(format!("{}: shards {absent:?}", stage.name()));
+            if incomplete == IncompleteStages::LeaveOut {
+                continue;
+            }
         }
         stages.insert(stage.name().into(), entries);
     }
-    if !missing.is_empty() {
+    if !missing.is_empty() && incomplete == IncompleteStages::LeaveOut {
+        eprintln!(
+            "manifest: left out, not every shard made yet: {}; each joins the manifest when its stage finishes",
+            missing.join("; ")
+        );
+    } else if !missing.is_empty() {
         bail!(
             "{}: not every shard is made yet ({}); rerun the missing workers, then `gen-dataset manifest`",
             dir.display(),
@@ -890,8 +914,11 @@ pub fn merge_manifest(dir: &Path) -> Result<PathBuf> {
             if skipped.len() > 3 { "; …" } else { "" }
         );
     }
-    // Every worker is done: temporary files of killed ones can go.
-    remove_stale_tmp_files(dir)?;
+    // Every worker is done: temporary files of killed ones can go (not
+    // while a stage left out may still have workers writing).
+    if missing.is_empty() {
+        remove_stale_tmp_files(dir)?;
+    }
     let mut manifest = Manifest::new(
         &plan.recipe_name,
         &plan.recipe_hash,

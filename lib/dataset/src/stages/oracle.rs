@@ -37,8 +37,8 @@ use rayon::prelude::*;
 
 use crate::progress::Progress;
 use crate::stages::generate::{
-    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_manifest,
-    write_shard_file,
+    Completeness, IncompleteStages, Plan, ShardSelection, ShardTarget, check_complete_with,
+    merge_manifest, write_shard_file,
 };
 
 /// The splits the oracle labels.
@@ -275,7 +275,7 @@ pub fn run(
     }
     progress.finish();
     let manifest = if selection == ShardSelection::All {
-        Some(merge_manifest(dir)?)
+        Some(merge_manifest(dir, IncompleteStages::LeaveOut)?)
     } else {
         None
     };

@@ -20,8 +20,8 @@ use anyhow::{Context, Result};
 
 use crate::progress::Progress;
 use crate::stages::generate::{
-    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_manifest,
-    write_shard_file,
+    Completeness, IncompleteStages, Plan, ShardSelection, ShardTarget, check_complete_with,
+    merge_manifest, write_shard_file,
 };
 
 /// Touches per forward pass.
@@ -139,7 +139,7 @@ pub fn run(
     }
     progress.finish();
     let manifest = if selection == ShardSelection::All {
-        Some(merge_manifest(dir)?)
+        Some(merge_manifest(dir, IncompleteStages::LeaveOut)?)
     } else {
         None
     };
