@@ -252,7 +252,7 @@ fn map_to_block(g: &ConvGeometry, map: &[f32], seg: &Segment, width: usize, bloc
 /// `dst [m, n] (= dst if accumulate) + lhs · rhs` with explicit strides
 /// (row stride, column stride) for each operand.
 #[allow(clippy::too_many_arguments)]
-fn matmul(
+pub(crate) fn matmul(
     m: usize,
     n: usize,
     k: usize,

@@ -25,7 +25,19 @@ pub(crate) mod testing {
         let a: Vec<f32> = a.into_data().try_to_vec::<f32>().unwrap();
         let b: Vec<f32> = b.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(a.len(), b.len());
-        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        if let Some((i, (x, y))) = a
+            .iter()
+            .zip(&b)
+            .enumerate()
+            .find(|(_, (x, y))| x.to_bits() != y.to_bits())
+        {
+            let differ = a.iter().zip(&b).filter(|(x, y)| x.to_bits() != y.to_bits());
+            panic!(
+                "{} of {} values differ; the first, at {i}: {x:e} vs {y:e}",
+                differ.count(),
+                a.len()
+            );
+        }
     }
 }
 pub mod touch_cnn;

@@ -158,6 +158,10 @@ pub struct BatchGraph {
     targets: Tensor<1, Int>,
     /// `sources` and `targets` on the host (the CPU inference path).
     host_edges: Vec<(usize, usize)>,
+    /// `inverse_degree`, `centres` and `borders` on the host.
+    host_inverse_degree: Vec<f32>,
+    host_centres: Vec<f32>,
+    host_borders: Vec<f32>,
     inverse_degree: Tensor<3>,
     /// [B, N, 1]: 1 at the centres of filled slots.
     centres: Option<Tensor<3>>,
@@ -208,21 +212,23 @@ impl BatchGraph {
             let len = v.len();
             Tensor::<1, Int>::from_data(TensorData::new(v, [len]), device)
         };
+        let host_centres = centres.clone();
+        let host_borders: Vec<f32> = graph
+            .vision_border
+            .iter()
+            .take(n)
+            .map(|&b| b as u8 as f32)
+            .collect();
         let (centres, borders) = if vision_only {
             (None, None)
         } else {
-            let borders: Vec<f32> = graph
-                .vision_border
-                .iter()
-                .map(|&b| b as u8 as f32)
-                .collect();
             (
                 Some(Tensor::<3>::from_data(
                     TensorData::new(centres, [batch, n, 1]),
                     device,
                 )),
                 Some(Tensor::<3>::from_data(
-                    TensorData::new(borders, [1, n, 1]),
+                    TensorData::new(host_borders.clone(), [1, n, 1]),
                     device,
                 )),
             )
@@ -236,6 +242,9 @@ impl BatchGraph {
             batch,
             vertices: n,
             host_edges,
+            host_inverse_degree: inverse.clone(),
+            host_centres,
+            host_borders,
             sources: int(sources),
             targets: int(targets),
             inverse_degree: Tensor::<3>::from_data(TensorData::new(inverse, [batch, n, 1]), device),
@@ -301,6 +310,143 @@ impl BatchGraph {
             }
             None => total * self.inverse_degree.clone(),
         }
+    }
+}
+
+/// A [`LocalTouch`] on the host (the CPU inference path).
+pub(crate) struct HostLocal {
+    /// [B, N, K].
+    weights: Vec<f32>,
+    slots: usize,
+    /// [K]: the slot centres' vertex indices.
+    centres: Vec<usize>,
+    /// [B, N].
+    row_sums: Vec<f32>,
+}
+
+impl HostLocal {
+    pub(crate) fn new(local: &LocalTouch) -> HostLocal {
+        let slots = local.weights.dims()[2];
+        HostLocal {
+            weights: local
+                .weights
+                .clone()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 weights"),
+            slots,
+            centres: local
+                .centres
+                .clone()
+                .into_data()
+                .convert::<i64>()
+                .try_to_vec::<i64>()
+                .expect("int centres")
+                .into_iter()
+                .map(|c| c as usize)
+                .collect(),
+            row_sums: local
+                .row_sums
+                .clone()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 row sums"),
+        }
+    }
+}
+
+impl BatchGraph {
+    /// [`aggregate_local`](Self::aggregate_local) of `y [B, N, F]` on the
+    /// host: each step the tensor path's operation, in its order (the
+    /// locality's weighted sum a `gemm` per instance of burn's sizes and
+    /// strides; the reductions over vertices in vertex order from zero, as
+    /// burn's flex sums a middle dimension).
+    pub(crate) fn aggregate_local_host(
+        &self,
+        y: Vec<f32>,
+        b: usize,
+        n: usize,
+        f: usize,
+        local: Option<&HostLocal>,
+    ) -> Vec<f32> {
+        assert_eq!((b, n), (self.batch, self.vertices), "batch graph shape");
+        assert_eq!(y.len(), b * n * f);
+        // [B, N, F]: what the vision vertices hear of the touched centres.
+        let heard = local.map(|l| {
+            let k = l.slots;
+            let mut heard = vec![0.0f32; b * n * f];
+            let mut at_centres = vec![0.0f32; k * f];
+            for bi in 0..b {
+                for (j, &c) in l.centres.iter().enumerate() {
+                    at_centres[j * f..(j + 1) * f]
+                        .copy_from_slice(&y[(bi * n + c) * f..(bi * n + c + 1) * f]);
+                }
+                crate::conv::matmul(
+                    n,
+                    f,
+                    k,
+                    &mut heard[bi * n * f..(bi + 1) * n * f],
+                    (f as isize, 1),
+                    false,
+                    &l.weights[bi * n * k..(bi + 1) * n * k],
+                    (k as isize, 1),
+                    &at_centres,
+                    (f as isize, 1),
+                );
+            }
+            heard
+        });
+        let mut total = y.clone();
+        for &(s, t) in &self.host_edges {
+            let (s, t) = (s * f, t * f);
+            for j in 0..f {
+                total[t + j] += y[s + j];
+            }
+        }
+        if self.centres.is_some() && self.borders.is_some() {
+            for bi in 0..b {
+                let mut over_centres = vec![0.0f32; f];
+                let mut over_borders = vec![0.0f32; f];
+                for v in 0..n {
+                    let row = &y[(bi * n + v) * f..(bi * n + v + 1) * f];
+                    let (c, border) = (self.host_centres[bi * n + v], self.host_borders[v]);
+                    for j in 0..f {
+                        over_centres[j] += row[j] * c;
+                        over_borders[j] += row[j] * border;
+                    }
+                }
+                for v in 0..n {
+                    let (c, border) = (self.host_centres[bi * n + v], self.host_borders[v]);
+                    let row = &mut total[(bi * n + v) * f..(bi * n + v + 1) * f];
+                    for j in 0..f {
+                        row[j] = row[j] + border * over_centres[j] + c * over_borders[j];
+                    }
+                }
+            }
+        }
+        match (heard, local) {
+            (Some(heard), Some(local)) => {
+                for (r, (row, heard)) in total
+                    .chunks_exact_mut(f)
+                    .zip(heard.chunks_exact(f))
+                    .enumerate()
+                {
+                    let degree = self.host_inverse_degree[r].recip() + local.row_sums[r];
+                    for (t, h) in row.iter_mut().zip(heard) {
+                        *t = (*t + h) / degree;
+                    }
+                }
+            }
+            _ => {
+                for (r, row) in total.chunks_exact_mut(f).enumerate() {
+                    let inverse = self.host_inverse_degree[r];
+                    for t in row {
+                        *t *= inverse;
+                    }
+                }
+            }
+        }
+        total
     }
 }
 

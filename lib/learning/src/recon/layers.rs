@@ -4,7 +4,7 @@
 use burn::module::Module;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::activation::relu;
-use burn::tensor::{Device, Int, Tensor};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::graph::BatchGraph;
@@ -168,8 +168,91 @@ impl ZnGcn {
     }
 
     /// [`forward`](Self::forward) with the touch locality's extra
-    /// neighbours in every aggregation (`recon::locality`).
+    /// neighbours in every aggregation (`recon::locality`). At inference on
+    /// the CPU backend, on the host: the same matrix products (the `gemm`
+    /// calls burn's flex makes, with the same sizes and strides), sums and
+    /// products in the same order, so the same digits (a test checks it),
+    /// without a tensor allocated and filled per operation.
     pub fn forward_local(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        if crate::device::is_plain_cpu(&x.device()) {
+            return self.forward_local_host(x, graph, local);
+        }
+        self.forward_local_tensors(x, graph, local)
+    }
+
+    fn forward_local_host(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        let device = x.device();
+        let [b, n, mut width] = x.dims();
+        let rows = b * n;
+        let mut h: Vec<f32> = x.into_data().try_to_vec::<f32>().expect("f32 features");
+        let local = local.map(super::graph::HostLocal::new);
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let weight: Vec<f32> = layer
+                .weight
+                .val()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 weight");
+            let out = weight.len() / width;
+            // burn's linear: the batches merged into rows·width × width·out
+            // (x contiguous), then the bias added.
+            let mut y = vec![0.0f32; rows * out];
+            crate::conv::matmul(
+                rows,
+                out,
+                width,
+                &mut y,
+                (out as isize, 1),
+                false,
+                &h,
+                (width as isize, 1),
+                &weight,
+                (out as isize, 1),
+            );
+            if let Some(bias) = &layer.bias {
+                let bias: Vec<f32> = bias
+                    .val()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32 bias");
+                for row in y.chunks_exact_mut(out) {
+                    for (v, b) in row.iter_mut().zip(&bias) {
+                        *v += b;
+                    }
+                }
+            }
+            if i == last {
+                let total = graph.aggregate_local_host(y, b, n, out, local.as_ref());
+                return Tensor::from_data(TensorData::new(total, [b, n, out]), &device);
+            }
+            let k = self.shared[i];
+            let shared_part: Vec<f32> = y
+                .chunks_exact(out)
+                .flat_map(|row| row[..k].iter().copied())
+                .collect();
+            let shared = graph.aggregate_local_host(shared_part, b, n, k, local.as_ref());
+            h = Vec::with_capacity(rows * out);
+            for (own, heard) in y.chunks_exact(out).zip(shared.chunks_exact(k)) {
+                h.extend(heard.iter().map(|&v| v.max(0.0)));
+                h.extend(own[k..].iter().map(|&v| v.max(0.0)));
+            }
+            width = out;
+        }
+        unreachable!("the last layer returns")
+    }
+
+    fn forward_local_tensors(
         &self,
         x: Tensor<3>,
         graph: &BatchGraph,
@@ -331,6 +414,62 @@ mod tests {
         let device = Device::flex();
         let p = Tensor::<3>::random([3, 200, 3], Distribution::Uniform(-0.6, 0.6), &device);
         crate::testing::assert_same_bits(nerf_embedding_host(p.clone()), nerf_embedding_tensors(p));
+    }
+
+    /// The GCN's host path gives the tensors' numbers, every bit: with and
+    /// without the touch locality, and with one shared feature (burn's
+    /// matrix-vector case).
+    #[test]
+    fn gcn_host_path_equals_the_tensor_path() {
+        use super::super::graph::MeshGraph;
+        use super::super::locality::local_touch;
+        use super::super::sphere::ChartSphere;
+        use burn::tensor::Distribution;
+        let device = Device::flex();
+        device.seed(3);
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 3);
+        let (n, vv) = (graph.vertices(), graph.vision_vertices);
+        let batch = BatchGraph::new(&graph, &[vec![true; 3], vec![true; 3]], false, &device);
+        let mut x: Vec<f32> = Vec::new();
+        let mut classes: Vec<i64> = Vec::new();
+        for b in 0..2 {
+            let mut p = graph.initial.clone();
+            for s in 0..3 {
+                p[graph.slot_centre(s)] = [0.2 * (s as f32 - 1.0), 0.1 * b as f32, 0.2];
+            }
+            x.extend(p.iter().flatten());
+            classes.extend(std::iter::repeat_n(MASK_VISION, vv));
+            for s in 0..3 {
+                let class = if s == 1 && b == 0 {
+                    MASK_EMPTY
+                } else {
+                    MASK_TOUCH
+                };
+                classes.extend(std::iter::repeat_n(class, 25));
+            }
+        }
+        let local = local_touch(
+            &graph,
+            Tensor::<3>::from_data(TensorData::new(x, [2, n, 3]), &device),
+            Tensor::<2, Int>::from_data(TensorData::new(classes, [2, n]), &device),
+            0.1,
+        );
+        for shared in [0.33, 0.05] {
+            let shape = GcnShape {
+                layers: 3,
+                hidden: 16,
+                shared,
+            };
+            let gcn = ZnGcn::new(7, 3, shape, &device);
+            let features =
+                Tensor::<3>::random([2, n, 7], Distribution::Uniform(-1.0, 1.0), &device);
+            for local in [None, Some(&local)] {
+                crate::testing::assert_same_bits(
+                    gcn.forward_local_host(features.clone(), &batch, local),
+                    gcn.forward_local_tensors(features.clone(), &batch, local),
+                );
+            }
+        }
     }
 
     #[test]
