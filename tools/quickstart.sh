@@ -13,7 +13,9 @@
 # them with cargo --release), FULL_SETTINGS (settings that get every
 # policy; the others get the untrained baselines), BLIND_SETTINGS
 # (settings whose touch-blind baseline model is trained; default: all for
-# the quickstart, t_g for mid), SEEDS (seeds of the random and even
+# the quickstart, none for mid, where it would add about 24 minutes: the
+# Random curve against the same model's CD with no touch is the mid run's
+# comparison), SEEDS (seeds of the random and even
 # baselines). A setting's reconstruction config is
 # recon_PRESET_SETTING.toml where there is one, else recon_PRESET.toml.
 #
@@ -32,7 +34,7 @@ OUT=${OUT:-output/${PRESET}_run}
 CONFIGS=${CONFIGS:-assets/configs}
 FULL_SETTINGS=${FULL_SETTINGS:-t_g}
 case "$PRESET" in
-    mid) BLIND_SETTINGS=${BLIND_SETTINGS-t_g} ;;
+    mid) BLIND_SETTINGS=${BLIND_SETTINGS-} ;;
     *) BLIND_SETTINGS=${BLIND_SETTINGS-t_p t_g vt_p vt_g} ;;
 esac
 SEEDS=${SEEDS:-0 1 2}
