@@ -192,56 +192,41 @@ impl ZnGcn {
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
         let device = x.device();
-        let [b, n, mut width] = x.dims();
-        let rows = b * n;
-        let mut h: Vec<f32> = x.into_data().try_to_vec::<f32>().expect("f32 features");
+        let [b, n, width] = x.dims();
         let local = local.map(super::graph::HostLocal::new);
+        let (total, out) =
+            self.forward_values(super::host::values(x), b, n, width, graph, local.as_ref());
+        Tensor::from_data(TensorData::new(total, [b, n, out]), &device)
+    }
+
+    /// The host path of [`forward_local`](Self::forward_local) on the
+    /// values of `x [B, N, width]`: the output's values and width.
+    pub(crate) fn forward_values(
+        &self,
+        x: Vec<f32>,
+        b: usize,
+        n: usize,
+        mut width: usize,
+        graph: &BatchGraph,
+        local: Option<&super::graph::HostLocal>,
+    ) -> (Vec<f32>, usize) {
+        let rows = b * n;
+        let mut h = x;
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
-            let weight: Vec<f32> = layer
-                .weight
-                .val()
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32 weight");
-            let out = weight.len() / width;
-            // burn's linear: the batches merged into rows·width × width·out
-            // (x contiguous), then the bias added.
-            let mut y = vec![0.0f32; rows * out];
-            crate::conv::matmul(
-                rows,
-                out,
-                width,
-                &mut y,
-                (out as isize, 1),
-                false,
-                &h,
-                (width as isize, 1),
-                &weight,
-                (out as isize, 1),
-            );
-            if let Some(bias) = &layer.bias {
-                let bias: Vec<f32> = bias
-                    .val()
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .expect("f32 bias");
-                for row in y.chunks_exact_mut(out) {
-                    for (v, b) in row.iter_mut().zip(&bias) {
-                        *v += b;
-                    }
-                }
-            }
+            let layer = super::host::HostLinear::new(layer);
+            debug_assert_eq!(layer.input, width);
+            let out = layer.output;
+            let y = layer.forward(&h, rows);
             if i == last {
-                let total = graph.aggregate_local_host(y, b, n, out, local.as_ref());
-                return Tensor::from_data(TensorData::new(total, [b, n, out]), &device);
+                return (graph.aggregate_local_host(y, b, n, out, local), out);
             }
             let k = self.shared[i];
             let shared_part: Vec<f32> = y
                 .chunks_exact(out)
                 .flat_map(|row| row[..k].iter().copied())
                 .collect();
-            let shared = graph.aggregate_local_host(shared_part, b, n, k, local.as_ref());
+            let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
             h = Vec::with_capacity(rows * out);
             for (own, heard) in y.chunks_exact(out).zip(shared.chunks_exact(k)) {
                 h.extend(heard.iter().map(|&v| v.max(0.0)));
@@ -319,9 +304,17 @@ fn nerf_embedding_host(points: Tensor<3>) -> Tensor<3> {
     let [b, n, _] = points.dims();
     let device = points.device();
     let p: Vec<f32> = points.into_data().try_to_vec::<f32>().expect("f32 points");
+    Tensor::from_data(
+        burn::tensor::TensorData::new(nerf_values(&p), [b, n, POSITIONAL_WIDTH]),
+        &device,
+    )
+}
+
+/// γ of the points `p` (x, y, z each): `[points, 63]` on the host.
+pub(crate) fn nerf_values(p: &[f32]) -> Vec<f32> {
     // (burn multiplies by the scalar cast to f32.)
     let frequencies: Vec<f32> = (0..FREQUENCIES).map(|i| frequency(i) as f32).collect();
-    let mut out = Vec::with_capacity(b * n * POSITIONAL_WIDTH);
+    let mut out = Vec::with_capacity(p.len() / 3 * POSITIONAL_WIDTH);
     for q in p.chunks_exact(3) {
         out.extend_from_slice(q);
         for &w in &frequencies {
@@ -330,10 +323,7 @@ fn nerf_embedding_host(points: Tensor<3>) -> Tensor<3> {
             out.extend(scaled.iter().map(|x| x.cos()));
         }
     }
-    Tensor::from_data(
-        burn::tensor::TensorData::new(out, [b, n, POSITIONAL_WIDTH]),
-        &device,
-    )
+    out
 }
 
 /// γ(p) through 3 fully connected layers to `width` features, widths
@@ -356,6 +346,21 @@ impl PositionalEmbedding {
         .map(|w| LinearConfig::new(w[0], w[1]).init(device))
         .collect();
         PositionalEmbedding { layers }
+    }
+
+    /// The host path of [`forward`](Self::forward) on points `p`
+    /// (x, y, z each): `[points, width]`.
+    pub(crate) fn forward_values(&self, p: &[f32]) -> Vec<f32> {
+        let rows = p.len() / 3;
+        let mut h = nerf_values(p);
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = super::host::HostLinear::new(layer).forward(&h, rows);
+            if i < last {
+                super::host::relu_in_place(&mut h);
+            }
+        }
+        h
     }
 
     pub fn forward(&self, points: Tensor<3>) -> Tensor<3> {
@@ -400,6 +405,19 @@ impl MaskEmbedding {
     /// `classes [B, N]` → `[B, N, width]`.
     pub fn forward(&self, classes: Tensor<2, Int>) -> Tensor<3> {
         self.embedding.forward(classes)
+    }
+
+    /// The host path of [`forward`](Self::forward): each class's row of
+    /// the table, `[classes, width]`.
+    pub(crate) fn forward_values(&self, classes: &[i64]) -> Vec<f32> {
+        let [_, width] = self.embedding.weight.dims();
+        let table = super::host::values(self.embedding.weight.val());
+        let mut out = Vec::with_capacity(classes.len() * width);
+        for &c in classes {
+            let c = c as usize;
+            out.extend_from_slice(&table[c * width..(c + 1) * width]);
+        }
+        out
     }
 }
 

@@ -9,6 +9,7 @@
 pub mod ablation;
 pub mod data;
 pub mod graph;
+mod host;
 pub mod layers;
 pub mod locality;
 pub mod model;

@@ -296,6 +296,16 @@ impl ReconModel {
                     (Some(deformed), None) => deformed.clone(),
                     (None, _) => self.first_deformation(graph, image_maps, index, cameras, b),
                 };
+                if crate::device::is_plain_cpu(&device) {
+                    return self.deform_host(
+                        graph,
+                        input,
+                        &full,
+                        super::host::values(vision_vertices),
+                        &[&self.second, &self.second],
+                        Some((image_maps, index, cameras)),
+                    );
+                }
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 for _ in 0..2 {
                     let (local, offsets) = self.locality_of(graph, &x, &input.classes);
@@ -309,6 +319,9 @@ impl ReconModel {
                         * movable.clone();
                 }
                 x
+            }
+            (_, _, false) if crate::device::is_plain_cpu(&device) => {
+                self.forward_touch_host(graph, input, &full)
             }
             (_, _, false) => {
                 let vision_vertices = initial_vision_vertices(graph, b, &device);
@@ -327,6 +340,118 @@ impl ReconModel {
             }
             _ => panic!("a vision-and-touch model needs images and cameras"),
         }
+    }
+}
+
+impl ReconModel {
+    /// The touch-only branch of [`forward_with_maps`](Self::forward_with_maps)
+    /// on the host (`recon::host`): the same three deformations, the same
+    /// digits.
+    fn forward_touch_host(
+        &self,
+        graph: &MeshGraph,
+        input: &ReconInput,
+        full: &BatchGraph,
+    ) -> Tensor<3> {
+        let [b, _, _] = input.slot_vertices.dims();
+        let vv = graph.vision_vertices;
+        let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
+        let vision: Vec<f32> = (0..b).flat_map(|_| sphere.iter().copied()).collect();
+        self.deform_host(
+            graph,
+            input,
+            full,
+            vision,
+            &[&self.first, &self.second, &self.second],
+            None,
+        )
+    }
+
+    /// Deformations on the host (`recon::host`) from the vision charts'
+    /// vertices `vision [B, vision vertices, 3]` and the input's slots: one
+    /// per GCN of `gcns`, each with the second image CNN's pooled features
+    /// when `pooled` is given. The same operations, in the same order, as
+    /// the tensor path of [`forward_with_maps`](Self::forward_with_maps).
+    fn deform_host(
+        &self,
+        graph: &MeshGraph,
+        input: &ReconInput,
+        full: &BatchGraph,
+        vision: Vec<f32>,
+        gcns: &[&ZnGcn],
+        pooled: Option<(&ImageMaps, Option<&[i64]>, &VisionCameras)>,
+    ) -> Tensor<3> {
+        let device = input.slot_vertices.device();
+        let [b, slot_rows, _] = input.slot_vertices.dims();
+        let vv = graph.vision_vertices;
+        let n = vv + slot_rows;
+        let slots = super::host::values(input.slot_vertices.clone());
+        let mut x = Vec::with_capacity(b * n * 3);
+        for i in 0..b {
+            x.extend_from_slice(&vision[i * vv * 3..(i + 1) * vv * 3]);
+            x.extend_from_slice(&slots[i * slot_rows * 3..(i + 1) * slot_rows * 3]);
+        }
+        let classes: Vec<i64> = input
+            .classes
+            .clone()
+            .into_data()
+            .convert::<i64>()
+            .try_to_vec::<i64>()
+            .expect("int classes");
+        let mask = self.mask.forward_values(&classes);
+        let positions =
+            |x: &[f32]| Tensor::<3>::from_data(TensorData::new(x.to_vec(), [b, n, 3]), &device);
+        for gcn in gcns {
+            let positional = self.positional.forward_values(&x);
+            let mut features = match pooled {
+                Some((maps, index, cameras)) => {
+                    let mut f = super::host::values(vision::pool(
+                        &maps.second,
+                        index,
+                        positions(&x),
+                        cameras,
+                    ));
+                    super::host::add_in_place(&mut f, &positional);
+                    f
+                }
+                None => positional,
+            };
+            super::host::add_in_place(&mut features, &mask);
+            let width = features.len() / (b * n);
+            let mut local = None;
+            if self.locality > 0.0 {
+                let touch = local_touch(graph, positions(&x), input.classes.clone(), self.locality);
+                if let Some(linear) = &self.offsets {
+                    let offsets = super::host::HostLinear::new(linear)
+                        .forward(&super::host::values(touch.offsets.clone()), b * vv);
+                    // (burn adds the offsets concatenated with zeros for the
+                    // slot vertices.)
+                    for i in 0..b {
+                        let rows = &mut features[i * n * width..(i + 1) * n * width];
+                        let (on_vision, on_slots) = rows.split_at_mut(vv * width);
+                        super::host::add_in_place(
+                            on_vision,
+                            &offsets[i * vv * width..(i + 1) * vv * width],
+                        );
+                        for v in on_slots {
+                            *v += 0.0;
+                        }
+                    }
+                }
+                if self.local_messages {
+                    local = Some(super::graph::HostLocal::new(&touch));
+                }
+            }
+            let (moved, _) = gcn.forward_values(features, b, n, width, full, local.as_ref());
+            // x + offset · movable (1 on the vision charts, 0 on the slots).
+            for (r, (p, d)) in x.chunks_exact_mut(3).zip(moved.chunks_exact(3)).enumerate() {
+                let movable = if r % n < vv { 1.0f32 } else { 0.0 };
+                for (p, d) in p.iter_mut().zip(d) {
+                    *p += d * movable;
+                }
+            }
+        }
+        Tensor::from_data(TensorData::new(x, [b, n, 3]), &device)
     }
 }
 
@@ -481,8 +606,60 @@ mod tests {
         }
     }
 
+    /// On the plain CPU backend the forward pass runs on the host
+    /// (`recon::host`); it gives the tensor path's numbers (the autodiff
+    /// backend's forward, which takes no host path), every bit: in all four
+    /// settings, with and without the locality, with and without shared
+    /// image maps.
+    #[test]
+    fn host_forward_equals_the_tensor_forward() {
+        let plain = Device::flex();
+        let tensors = Device::flex().autodiff();
+        let architectures = [
+            ReconArchitecture::default(),
+            locality(crate::recon::locality::LocalityPaths::Both),
+        ];
+        for setting in Setting::ALL {
+            let graph = setting_graph(setting);
+            for (a, architecture) in architectures.into_iter().enumerate() {
+                let model = crate::device::seeded(&plain, 5 + a as u64, || {
+                    ReconModel::with(setting, SMALL_GCN, architecture, &plain)
+                });
+                let on_tensors = model.clone().to_device(&tensors);
+                let input_plain = input(setting, &graph, &plain);
+                let input_tensors = moved(&input_plain, &tensors);
+                crate::testing::assert_same_bits(
+                    model.forward(&graph, &input_plain),
+                    on_tensors.forward(&graph, &input_tensors),
+                );
+                if let Some(images) = &input_plain.images {
+                    // Shared maps with the first deformation precomputed,
+                    // as the oracle uses them.
+                    let cameras = input_plain.cameras.as_ref().unwrap();
+                    let maps = model.vision_stage(&graph, images.clone(), cameras);
+                    let maps_tensors = on_tensors.vision_stage(
+                        &graph,
+                        input_tensors.images.clone().unwrap(),
+                        input_tensors.cameras.as_ref().unwrap(),
+                    );
+                    let index = ReconInput {
+                        image_index: Some(vec![1, 0]),
+                        ..input_plain.clone()
+                    };
+                    let index_tensors = ReconInput {
+                        image_index: Some(vec![1, 0]),
+                        ..input_tensors.clone()
+                    };
+                    crate::testing::assert_same_bits(
+                        model.forward_with_maps(&graph, &index, maps.as_ref()),
+                        on_tensors.forward_with_maps(&graph, &index_tensors, maps_tensors.as_ref()),
+                    );
+                }
+            }
+        }
+    }
+
     /// `input` with every tensor moved to `device`.
-    #[cfg(feature = "wgpu")]
     fn moved(input: &ReconInput, device: &Device) -> ReconInput {
         ReconInput {
             slot_vertices: input.slot_vertices.clone().to_device(device),
