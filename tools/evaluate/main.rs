@@ -6,6 +6,12 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+// mimalloc: the model stages allocate and free buffers of megabytes per
+// operation; the system allocator hands them back to the kernel each time
+// (page faults were a third of the oracle stage's time).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "evaluate",

@@ -12,6 +12,12 @@ use activetouch_learning::run::run_grid;
 use anyhow::{Result, bail};
 use clap::Parser;
 
+// mimalloc: the model stages allocate and free buffers of megabytes per
+// operation; the system allocator hands them back to the kernel each time
+// (page faults were a third of the oracle stage's time).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "train-recon",
