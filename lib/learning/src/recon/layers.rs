@@ -348,6 +348,11 @@ impl PositionalEmbedding {
         PositionalEmbedding { layers }
     }
 
+    /// Features per point.
+    pub fn width(&self) -> usize {
+        self.layers.last().expect("three layers").weight.dims()[1]
+    }
+
     /// The host path of [`forward`](Self::forward) on points `p`
     /// (x, y, z each): `[points, width]`.
     pub(crate) fn forward_values(&self, p: &[f32]) -> Vec<f32> {

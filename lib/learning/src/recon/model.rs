@@ -401,8 +401,43 @@ impl ReconModel {
         let mask = self.mask.forward_values(&classes);
         let positions =
             |x: &[f32]| Tensor::<3>::from_data(TensorData::new(x.to_vec(), [b, n, 3]), &device);
+        // The positional embedding row by row (each row is its own
+        // product over the same few inputs, so computing a row once for
+        // every place it occurs gives the same digits): the slots never
+        // move, so theirs is computed once for every deformation, and a
+        // vision chart shared by every instance (the sphere, or one
+        // object's first deformation) once for all of them.
+        let slot_positions: Vec<f32> = (0..b)
+            .flat_map(|i| x[(i * n + vv) * 3..(i + 1) * n * 3].iter().copied())
+            .collect();
+        let slot_positional = self.positional.forward_values(&slot_positions);
+        let positional_of = |x: &[f32]| -> Vec<f32> {
+            let vision_of = |i: usize| &x[i * n * 3..(i * n + vv) * 3];
+            let shared = (1..b).all(|i| {
+                vision_of(i)
+                    .iter()
+                    .zip(vision_of(0))
+                    .all(|(p, q)| p.to_bits() == q.to_bits())
+            });
+            let vision_positional = if shared {
+                self.positional.forward_values(vision_of(0))
+            } else {
+                let rows: Vec<f32> = (0..b).flat_map(|i| vision_of(i).iter().copied()).collect();
+                self.positional.forward_values(&rows)
+            };
+            let width = self.positional.width();
+            let mut out = Vec::with_capacity(b * n * width);
+            for i in 0..b {
+                let v = if shared { 0 } else { i };
+                out.extend_from_slice(&vision_positional[v * vv * width..(v + 1) * vv * width]);
+                out.extend_from_slice(
+                    &slot_positional[i * slot_rows * width..(i + 1) * slot_rows * width],
+                );
+            }
+            out
+        };
         for gcn in gcns {
-            let positional = self.positional.forward_values(&x);
+            let positional = positional_of(&x);
             let mut features = match pooled {
                 Some((maps, index, cameras)) => {
                     let mut f = super::host::values(vision::pool(
