@@ -119,6 +119,20 @@ pub struct ImageMaps {
     /// deformation, which reads only an image and its camera (`None`:
     /// computed per instance).
     deformed: Option<Tensor<3>>,
+    /// The second CNN's maps on the host (`recon::host`), made at their
+    /// first use.
+    second_host: std::sync::OnceLock<Vec<([usize; 4], Vec<f32>)>>,
+}
+
+impl ImageMaps {
+    fn second_host(&self) -> &[([usize; 4], Vec<f32>)] {
+        self.second_host.get_or_init(|| {
+            self.second
+                .iter()
+                .map(|m| (m.dims(), super::host::values(m.clone())))
+                .collect()
+        })
+    }
 }
 
 #[derive(Module, Debug)]
@@ -202,6 +216,7 @@ impl ReconModel {
                 first: first.forward(images.clone()),
                 second: second.forward(images),
                 deformed: None,
+                second_host: std::sync::OnceLock::new(),
             }),
             _ => None,
         }
@@ -440,12 +455,8 @@ impl ReconModel {
             let positional = positional_of(&x);
             let mut features = match pooled {
                 Some((maps, index, cameras)) => {
-                    let mut f = super::host::values(vision::pool(
-                        &maps.second,
-                        index,
-                        positions(&x),
-                        cameras,
-                    ));
+                    let mut f =
+                        vision::pool_values(maps.second_host(), index, positions(&x), cameras);
                     super::host::add_in_place(&mut f, &positional);
                     f
                 }

@@ -186,6 +186,66 @@ pub fn bilinear(
         + sample(1, 1) * (fu * fv)
 }
 
+/// The host path of [`pool`] (plain CPU backend): the projection as
+/// burn's, then every map's bilinear samples computed as [`bilinear`]
+/// computes them (the same f32 operations in the same order: the same
+/// digits, a test checks it), concatenated: `[B·N, 118]` values. `maps`
+/// holds each map's dimensions `[U, C, H, W]` and values.
+pub(crate) fn pool_values(
+    maps: &[([usize; 4], Vec<f32>)],
+    image_of: Option<&[i64]>,
+    points: Tensor<3>,
+    cameras: &VisionCameras,
+) -> Vec<f32> {
+    let [b, n, _] = points.dims();
+    let (col, row) = project(points, cameras);
+    let col: Vec<f32> = col.into_data().try_to_vec::<f32>().expect("f32 columns");
+    let row: Vec<f32> = row.into_data().try_to_vec::<f32>().expect("f32 rows");
+    let images: Vec<i64> = match image_of {
+        Some(index) => index.to_vec(),
+        None => (0..b as i64).collect(),
+    };
+    assert_eq!(images.len(), b, "one image per instance");
+    let features: usize = maps.iter().map(|(d, _)| d[1]).sum();
+    let mut out = vec![0.0f32; b * n * features];
+    let mut offset = 0;
+    for ([u, c, h, w], map) in maps {
+        let (u, c, h, w) = (*u, *c, *h, *w);
+        assert!(
+            images.iter().all(|&i| (0..u as i64).contains(&i)),
+            "an image index outside the {u} maps"
+        );
+        // (burn multiplies by the scalar cast to f32 and clamps in f32.)
+        let sx = ((w as f64 - 1.0) / (IMAGE as f64 - 1.0)) as f32;
+        let sy = ((h as f64 - 1.0) / (IMAGE as f64 - 1.0)) as f32;
+        let (w_max, h_max) = ((w as f64 - 1.0) as f32, (h as f64 - 1.0) as f32);
+        for k in 0..b * n {
+            let u_px = (col[k] * sx).max(0.0).min(w_max);
+            let v_px = (row[k] * sy).max(0.0).min(h_max);
+            let x0 = u_px.floor().min(w as f32 - 2.0).max(0.0);
+            let y0 = v_px.floor().min(h as f32 - 2.0).max(0.0);
+            let (fu, fv) = (u_px - x0, v_px - y0);
+            let (one_u, one_v) = (-fu + 1.0, -fv + 1.0);
+            let weights = [one_u * one_v, fu * one_v, one_u * fv, fu * fv];
+            let pixel = |du: usize, dv: usize| {
+                (y0 as usize + dv).min(h - 1) * w + (x0 as usize + du).min(w - 1)
+            };
+            let corners = [pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)];
+            let image = &map[images[k / n] as usize * c * h * w..][..c * h * w];
+            let row_out = &mut out[k * features + offset..][..c];
+            for (ch, o) in row_out.iter_mut().enumerate() {
+                let plane = &image[ch * h * w..];
+                *o = plane[corners[0]] * weights[0]
+                    + plane[corners[1]] * weights[1]
+                    + plane[corners[2]] * weights[2]
+                    + plane[corners[3]] * weights[3];
+            }
+        }
+        offset += c;
+    }
+    out
+}
+
 /// Perceptual feature pooling: the 118 features of every vertex
 /// [B, N, 3] → [B, N, 118], instance b reading the maps of image
 /// `image_of[b]` (`None`: image b).
