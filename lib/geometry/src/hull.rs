@@ -50,10 +50,37 @@ impl ConvexHull {
             )
         };
         let pts: Vec<_> = points.iter().map(|&p| to_parry(p)).collect();
-        let (vertices, triangles) =
+        let (mut vertices, mut triangles) =
             parry3d::transformation::try_convex_hull(&pts).map_err(|e| fail(format!("{e:?}")))?;
-        let polyhedron = ConvexPolyhedron::from_convex_mesh(vertices.clone(), &triangles)
-            .ok_or_else(|| fail("the points are degenerate (flat or too few)".into()))?;
+        let mut polyhedron = ConvexPolyhedron::from_convex_mesh(vertices.clone(), &triangles);
+        // parry's hull of many coplanar points (a cylinder's caps) can hold
+        // sliver faces that `from_convex_mesh` refuses: then the hull of
+        // the points snapped to a grid of 10 µm, 0.1 mm or 1 mm (well
+        // below the objects' 0.5 m; a hull that builds as it is keeps its
+        // exact vertices).
+        for grid in [1e-5f32, 1e-4, 1e-3] {
+            if polyhedron.is_some() {
+                break;
+            }
+            let snapped: Vec<_> = {
+                let mut seen = std::collections::BTreeSet::new();
+                pts.iter()
+                    .filter_map(|p| {
+                        let key = [p.x, p.y, p.z].map(|c| (c / grid).round() as i64);
+                        seen.insert(key).then(|| {
+                            let [x, y, z] = key.map(|k| k as f32 * grid);
+                            to_parry([x, y, z])
+                        })
+                    })
+                    .collect()
+            };
+            if let Ok((v, t)) = parry3d::transformation::try_convex_hull(&snapped) {
+                polyhedron = ConvexPolyhedron::from_convex_mesh(v.clone(), &t);
+                (vertices, triangles) = (v, t);
+            }
+        }
+        let polyhedron =
+            polyhedron.ok_or_else(|| fail("the points are degenerate (flat or too few)".into()))?;
         let mesh = TriMesh::new(
             vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
             triangles,

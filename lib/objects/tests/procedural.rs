@@ -105,3 +105,27 @@ fn families_are_mixed_in_a_dataset() {
     }
     assert!(seen.len() >= 9, "only {seen:?}");
 }
+
+/// A cylinder whose caps hold many coplanar vertices (object 815 of the
+/// mid recipe's seed at 1,200 objects) once made a hull parry's polyhedron
+/// refused, and stopped the grasp stage; its hull now builds (from the
+/// points snapped to 10 µm) and has the cylinder's volume.
+#[test]
+fn a_cylinder_with_coplanar_caps_has_a_hull() {
+    let settings = ProceduralSettings {
+        vertex_budget: 500,
+        ..ProceduralSettings::default()
+    };
+    let object = generate_object(2021, 815, &settings).unwrap();
+    assert_eq!(object.shape.family, Family::Cylinder);
+    let hull = activetouch_geometry::hull::ConvexHull::of_mesh(
+        &object.mesh,
+        &MeshSource::generated("object 815"),
+    )
+    .expect("a hull");
+    let (hull_volume, volume) = (hull.mesh().signed_volume(), object.mesh.signed_volume());
+    assert!(
+        (hull_volume - volume).abs() < 0.01 * volume,
+        "hull {hull_volume} m³, mesh {volume} m³"
+    );
+}
