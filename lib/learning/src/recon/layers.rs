@@ -192,21 +192,19 @@ impl ZnGcn {
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
         let device = x.device();
-        let [b, n, width] = x.dims();
+        let [b, n, _] = x.dims();
         let local = local.map(super::graph::HostLocal::new);
-        let (total, out) =
-            self.forward_values(super::host::values(x), b, n, width, graph, local.as_ref());
+        let (total, out) = self.forward_values(super::host::values(x), b, n, graph, local.as_ref());
         Tensor::from_data(TensorData::new(total, [b, n, out]), &device)
     }
 
     /// The host path of [`forward_local`](Self::forward_local) on the
-    /// values of `x [B, N, width]`: the output's values and width.
+    /// values of `x [B, N, input]`: the output's values and width.
     pub(crate) fn forward_values(
         &self,
         x: Vec<f32>,
         b: usize,
         n: usize,
-        mut width: usize,
         graph: &BatchGraph,
         local: Option<&super::graph::HostLocal>,
     ) -> (Vec<f32>, usize) {
@@ -215,7 +213,6 @@ impl ZnGcn {
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
             let layer = super::host::HostLinear::new(layer);
-            debug_assert_eq!(layer.input, width);
             let out = layer.output;
             let y = layer.forward(&h, rows);
             if i == last {
@@ -232,7 +229,6 @@ impl ZnGcn {
                 h.extend(heard.iter().map(|&v| v.max(0.0)));
                 h.extend(own[k..].iter().map(|&v| v.max(0.0)));
             }
-            width = out;
         }
         unreachable!("the last layer returns")
     }

@@ -451,12 +451,15 @@ impl ReconModel {
             }
             out
         };
+        let offsets_linear = self.offsets.as_ref().map(super::host::HostLinear::new);
         for gcn in gcns {
+            // (The positions as a tensor, for burn's projection and
+            // locality weights.)
+            let at = positions(&x);
             let positional = positional_of(&x);
             let mut features = match pooled {
                 Some((maps, index, cameras)) => {
-                    let mut f =
-                        vision::pool_values(maps.second_host(), index, positions(&x), cameras);
+                    let mut f = vision::pool_values(maps.second_host(), index, at.clone(), cameras);
                     super::host::add_in_place(&mut f, &positional);
                     f
                 }
@@ -466,10 +469,10 @@ impl ReconModel {
             let width = features.len() / (b * n);
             let mut local = None;
             if self.locality > 0.0 {
-                let touch = local_touch(graph, positions(&x), input.classes.clone(), self.locality);
-                if let Some(linear) = &self.offsets {
-                    let offsets = super::host::HostLinear::new(linear)
-                        .forward(&super::host::values(touch.offsets.clone()), b * vv);
+                let touch = local_touch(graph, at, input.classes.clone(), self.locality);
+                if let Some(linear) = &offsets_linear {
+                    let offsets =
+                        linear.forward(&super::host::values(touch.offsets.clone()), b * vv);
                     // (burn adds the offsets concatenated with zeros for the
                     // slot vertices.)
                     for i in 0..b {
@@ -488,7 +491,7 @@ impl ReconModel {
                     local = Some(super::graph::HostLocal::new(&touch));
                 }
             }
-            let (moved, _) = gcn.forward_values(features, b, n, width, full, local.as_ref());
+            let (moved, _) = gcn.forward_values(features, b, n, full, local.as_ref());
             // x + offset · movable (1 on the vision charts, 0 on the slots).
             for (r, (p, d)) in x.chunks_exact_mut(3).zip(moved.chunks_exact(3)).enumerate() {
                 let movable = if r % n < vv { 1.0f32 } else { 0.0 };
