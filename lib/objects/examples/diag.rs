@@ -23,7 +23,11 @@ fn main() {
             &s.families,
             s.union_probability,
         );
-        let shape = draw_shape(family, shape_seed(1, index, 0));
+        let shape = draw_shape(
+            family,
+            shape_seed(1, index, 0),
+            &activetouch_objects::procedural::part_families(&s.families),
+        );
         let t = Instant::now();
         let raw = mesh_shape(&shape, s.grid_resolution);
         t_mesh += t.elapsed();

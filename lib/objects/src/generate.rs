@@ -7,7 +7,7 @@ use activetouch_geometry::simplify::simplify_to_vertex_budget;
 use activetouch_geometry::{MeshError, MeshSource, TriMesh};
 
 use crate::mesher::{Grid, marching_tetrahedra};
-use crate::procedural::{Family, Shape, draw_family, draw_shape, shape_seed};
+use crate::procedural::{Family, Shape, draw_family, draw_shape, part_families, shape_seed};
 
 /// Settings of the procedural generator (the `[objects]` table of a recipe
 /// holds them).
@@ -31,7 +31,7 @@ impl Default for ProceduralSettings {
             grid_resolution: 48,
             vertex_budget: activetouch_geometry::simplify::DEFAULT_VERTEX_BUDGET,
             union_probability: 0.4,
-            families: Family::ALL.to_vec(),
+            families: Family::DEFAULT.to_vec(),
             max_attempts: 8,
         }
     }
@@ -112,8 +112,9 @@ pub fn generate_object_of_family(
 ) -> Result<ProceduralObject, GenerateError> {
     let source = MeshSource::generated(format!("procedural object {index}"));
     let mut last = String::new();
+    let parts = part_families(&settings.families);
     for attempt in 0..settings.max_attempts {
-        let shape = draw_shape(family, shape_seed(seed, index, attempt as u64));
+        let shape = draw_shape(family, shape_seed(seed, index, attempt as u64), &parts);
         let raw = mesh_shape(&shape, settings.grid_resolution);
         match finish_mesh(&raw, settings.vertex_budget, &source) {
             Ok(mesh) if mesh.connected_components() == 1 => {

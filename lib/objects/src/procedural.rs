@@ -21,7 +21,16 @@
 //! | `prism` | regular polygon of 3–8 sides, circumradius U(0.08, 0.25), half height U(0.05, 0.25) |
 //! | `capsule` | radius U(0.05, 0.15), half length of the axis U(0.05, 0.25) |
 //! | `superquadric` | radii each U(0.08, 0.25), exponents ε1, ε2 each U(0.3, 1.7) (0.3 boxy, 1 ellipsoid, 1.7 pinched) |
-//! | `union` | 2–4 parts of the families above, scaled U(0.5, 1.0), each centred inside an earlier part |
+//! | `plate` | a thin box: half extents U(0.12, 0.25), U(0.12, 0.25), U(0.02, 0.04) |
+//! | `rod` | a slender cylinder: radius U(0.02, 0.05), half height U(0.15, 0.25) |
+//! | `disc` | a flat cylinder: radius U(0.12, 0.25), half height U(0.02, 0.04) |
+//! | `union` | 2–4 parts of the recipe's other families, scaled U(0.5, 1.0), each centred inside an earlier part |
+//!
+//! `plate`, `rod` and `disc` are the thin families: CAD collections such as
+//! the paper's ABC objects are full of sheets, rods and washers, whose
+//! thinnest side is a small fraction of their longest. They are not in
+//! [`Family::DEFAULT`] (what a recipe that names no families draws), so
+//! older recipes keep their bytes; a recipe lists them to draw them.
 //!
 //! Every part gets a uniformly random orientation. A part of a union is
 //! placed with its centre strictly inside an earlier part, so unions are
@@ -53,11 +62,33 @@ pub enum Family {
     Capsule,
     Superquadric,
     Union,
+    Plate,
+    Rod,
+    Disc,
 }
 
 impl Family {
     /// Every family, in a fixed order.
-    pub const ALL: [Family; 11] = [
+    pub const ALL: [Family; 14] = [
+        Family::Box,
+        Family::RoundedBox,
+        Family::ChamferedBox,
+        Family::Cylinder,
+        Family::RoundedCylinder,
+        Family::ChamferedCylinder,
+        Family::Cone,
+        Family::Prism,
+        Family::Capsule,
+        Family::Superquadric,
+        Family::Union,
+        Family::Plate,
+        Family::Rod,
+        Family::Disc,
+    ];
+
+    /// The families drawn when a recipe names none: the eleven of the first
+    /// release (every family but the thin ones).
+    pub const DEFAULT: [Family; 11] = [
         Family::Box,
         Family::RoundedBox,
         Family::ChamferedBox,
@@ -71,8 +102,8 @@ impl Family {
         Family::Union,
     ];
 
-    /// The single-part families (what a union is made of).
-    pub const PRIMITIVES: [Family; 10] = [
+    /// The single-part families (what a union can be made of).
+    pub const PRIMITIVES: [Family; 13] = [
         Family::Box,
         Family::RoundedBox,
         Family::ChamferedBox,
@@ -83,6 +114,9 @@ impl Family {
         Family::Prism,
         Family::Capsule,
         Family::Superquadric,
+        Family::Plate,
+        Family::Rod,
+        Family::Disc,
     ];
 
     /// The name used in recipes and metadata.
@@ -99,6 +133,9 @@ impl Family {
             Family::Capsule => "capsule",
             Family::Superquadric => "superquadric",
             Family::Union => "union",
+            Family::Plate => "plate",
+            Family::Rod => "rod",
+            Family::Disc => "disc",
         }
     }
 }
@@ -365,6 +402,17 @@ impl Primitive {
                     e2: frac(r, 0.3, 1.7),
                 }
             }
+            Family::Plate => Primitive::Box {
+                half: [u(0.12, 0.25), u(0.12, 0.25), u(0.02, 0.04)],
+            },
+            Family::Rod => Primitive::Cylinder {
+                radius: u(0.02, 0.05),
+                half_height: u(0.15, 0.25),
+            },
+            Family::Disc => Primitive::Cylinder {
+                radius: u(0.12, 0.25),
+                half_height: u(0.02, 0.04),
+            },
             Family::Union => unreachable!("a union is not a primitive"),
         }
     }
@@ -444,8 +492,9 @@ fn random_rotation(r: &mut Rng) -> UnitQuaternion<f32> {
 }
 
 /// Draws the shape of family `family` from `seed` (already specific to the
-/// object and attempt).
-pub fn draw_shape(family: Family, seed: u64) -> Shape {
+/// object and attempt); a union's parts are drawn uniformly from
+/// `part_families` (the recipe's single-part families).
+pub fn draw_shape(family: Family, seed: u64, part_families: &[Family]) -> Shape {
     let mut r = rng(seed);
     if family != Family::Union {
         let primitive = Primitive::draw(family, &mut r, 1.0);
@@ -462,7 +511,7 @@ pub fn draw_shape(family: Family, seed: u64) -> Shape {
     let count = r.random_range(2..=4usize);
     let mut parts: Vec<Part> = Vec::with_capacity(count);
     for i in 0..count {
-        let part_family = Family::PRIMITIVES[r.random_range(0..Family::PRIMITIVES.len())];
+        let part_family = part_families[r.random_range(0..part_families.len())];
         let scale = if i == 0 {
             1.0
         } else {
@@ -506,6 +555,21 @@ pub fn shape_seed(seed: u64, index: u64, attempt: u64) -> u64 {
     /// Stream label of the object generator ("objects" in ASCII).
     const STREAM: u64 = 0x6f626a6563747300;
     derive_seed_path(seed, &[STREAM, index, attempt])
+}
+
+/// The families a union's parts are drawn from: `families` without the
+/// union, or the default single-part families if that leaves none.
+pub fn part_families(families: &[Family]) -> Vec<Family> {
+    let parts: Vec<Family> = families
+        .iter()
+        .copied()
+        .filter(|f| *f != Family::Union)
+        .collect();
+    if parts.is_empty() {
+        Family::DEFAULT[..10].to_vec()
+    } else {
+        parts
+    }
 }
 
 /// Picks the family of object `index`: a union with probability

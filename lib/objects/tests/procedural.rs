@@ -85,7 +85,7 @@ fn every_family_yields_valid_closed_meshes_over_many_seeds() {
             "{family}: mean {mean} vertices"
         );
         if family == Family::Union {
-            let shape = draw_shape(family, 5);
+            let shape = draw_shape(family, 5, &Family::PRIMITIVES);
             assert!((2..=4).contains(&shape.parts.len()));
         }
     }

@@ -25,7 +25,7 @@ use activetouch_geometry::rng::derive_seed_path;
 use activetouch_geometry::sample::sample_surface;
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_objects::{ObjectCatalog, ObjectOrigin};
-use activetouch_rendering::renderer::DepthRenderer;
+use activetouch_rendering::renderer::{DepthRenderer, TouchReading};
 use activetouch_rendering::touch::no_contact_image;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::foxglove_convert::{
@@ -43,8 +43,8 @@ use activetouch_shards::schema::{
     CameraModel, FingerTouch, GraspOutcome, ObjectInfo, Outcome, Pose,
 };
 use activetouch_shards::{McapFile, ShardReader};
-use activetouch_simulation::actions::paper_actions;
-use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
+use activetouch_simulation::actions::{Action, paper_actions};
+use activetouch_simulation::grasp::{FingerOutcome, GraspRecord, GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use anyhow::{Context, Result, bail};
 use foxglove::messages::{FrameTransforms, SceneUpdate};
@@ -733,6 +733,7 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
             t0,
             &rgb8_image(&no_contact_image(121, 121), 121, 121, frame::OBJECT, t0),
         )?;
+        let mut skipped = Vec::new();
         in_batches(
             a,
             b,
@@ -740,16 +741,22 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                 let Some(mesh) = meshes.get(&id) else {
                     return Ok(None);
                 };
-                let source = MeshSource::generated(format!("object {id}"));
-                let mut world = GraspWorld::new(hand, mesh, &source, settings)?;
-                let mut records: Vec<_> = actions.iter().map(|a| world.grasp(a)).collect();
-                let readings = sense_grasps(depth, mesh, &mut records);
-                Ok(Some((records, readings)))
+                Ok(Some(grasp_object(
+                    hand, depth, mesh, id, settings, &actions,
+                )))
             },
             |id, grasps| {
                 ctx.progress.inc(1);
-                let Some((records, readings)) = grasps else {
-                    return Ok(());
+                let (records, readings) = match grasps {
+                    None => return Ok(()),
+                    Some(Ok(grasps)) => grasps,
+                    Some(Err(reason)) => {
+                        ctx.progress.println(&format!(
+                            "skipping object {id} in the grasps stage: {reason}"
+                        ));
+                        skipped.push(SkippedObject { id, reason });
+                        return Ok(());
+                    }
                 };
                 for (record, touches) in records.iter().zip(&readings) {
                     let t = action_time_ns(id, record.action);
@@ -824,8 +831,42 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                 Ok(())
             },
         )?;
-        Ok(Vec::new())
+        Ok(skipped)
     })
+}
+
+/// One object's 50 grasps and their touch readings, or why the object
+/// cannot be grasped (a mesh the physics cannot take, or a panic inside
+/// the simulator or renderer): the grasps stage then skips that object,
+/// as the objects stage skips a mesh it cannot make, instead of stopping
+/// the whole run.
+pub fn grasp_object(
+    hand: &HandModel,
+    depth: &DepthRenderer,
+    mesh: &TriMesh,
+    id: u64,
+    settings: &GraspSettings,
+    actions: &[Action],
+) -> std::result::Result<(Vec<GraspRecord>, Vec<[TouchReading; 4]>), String> {
+    let source = MeshSource::generated(format!("object {id}"));
+    let run = || -> std::result::Result<_, String> {
+        let mut world =
+            GraspWorld::new(hand, mesh, &source, settings).map_err(|e| e.to_string())?;
+        let mut records: Vec<_> = actions.iter().map(|a| world.grasp(a)).collect();
+        let readings = sense_grasps(depth, mesh, &mut records);
+        Ok((records, readings))
+    };
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
+        Ok(result) => result,
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "a panic".into());
+            Err(format!("the simulation panicked: {what}"))
+        }
+    }
 }
 
 /// What [`merge_manifest`] does with a stage that has some of its shards
@@ -893,12 +934,19 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
             missing.join("; ")
         );
     }
-    let skipped: Vec<SkippedObject> = stages
-        .get(Stage::Objects.name())
-        .into_iter()
-        .flatten()
-        .flat_map(|e| e.skipped.clone())
-        .collect();
+    // An object skipped by any stage (objects: no mesh; grasps: no
+    // grasps) is in no split; the first stage's reason is kept.
+    let mut skipped: Vec<SkippedObject> = Vec::new();
+    for stage in Stage::ALL {
+        for entry in stages.get(stage.name()).into_iter().flatten() {
+            for s in &entry.skipped {
+                if !skipped.iter().any(|k| k.id == s.id) {
+                    skipped.push(s.clone());
+                }
+            }
+        }
+    }
+    skipped.sort_by_key(|s| s.id);
     let skipped_ids: Vec<u64> = skipped.iter().map(|s| s.id).collect();
     if stages.contains_key(Stage::Objects.name()) && skipped_ids.len() as u64 == plan.objects {
         let reasons: Vec<String> = skipped
@@ -933,4 +981,32 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
         manifest.add_shard(entry);
     }
     Ok(manifest.save(dir)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A mesh the physics cannot take (here none at all: no vertices, no
+    /// hull) gives the grasps stage a reason to skip the object with, not
+    /// an error that stops the run or a panic.
+    #[test]
+    fn an_object_the_physics_cannot_take_is_skipped_with_a_reason() {
+        let flat = TriMesh {
+            positions: Vec::new(),
+            triangles: Vec::new(),
+        };
+        let hand = HandModel::allegro_right().unwrap();
+        let Err(reason) = grasp_object(
+            &hand,
+            &DepthRenderer::RayCast,
+            &flat,
+            7,
+            &GraspSettings::default(),
+            &paper_actions(),
+        ) else {
+            panic!("an empty mesh cannot be grasped");
+        };
+        assert!(reason.contains("object 7"), "{reason}");
+    }
 }

@@ -63,6 +63,9 @@ pub fn run(
             })
             .sum(),
     );
+    // Objects a base stage skipped (no mesh, or no grasps) have no touches.
+    let skipped: std::collections::BTreeSet<u64> =
+        dataset.manifest().skipped.iter().map(|s| s.id).collect();
     let (mut made, mut kept, mut charts) = (0, 0, 0u64);
     for &index in &shards {
         let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
@@ -88,7 +91,7 @@ pub fn run(
         };
         write_shard_file(target, |file| {
             for object in a..b {
-                if !dataset.object_info(object)?.skipped_reason.is_empty() {
+                if skipped.contains(&object) {
                     progress.inc(1);
                     continue;
                 }
