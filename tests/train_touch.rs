@@ -281,6 +281,12 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         eval_points: 300,
         eval_samplings: 1,
         seed: 2,
+        // The presets' architecture (assets/configs/recon_*.toml): the
+        // paper's graph alone barely uses touches at this size.
+        architecture: ReconArchitecture {
+            touch_locality_m: 0.05,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let run = tmp.path().join("recon");

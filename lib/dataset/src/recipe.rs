@@ -351,6 +351,12 @@ mod tests {
                 "grasps.substeps = 0: must be at least 1",
             ),
             ("grasps", "standoff = -0.01", "grasps.standoff = -0.01"),
+            ("grasps", "increments = 0", "grasps.increments = 0"),
+            (
+                "objects",
+                "longest_side_m = 0.0",
+                "objects.longest_side_m = 0: must be within 0.01 ..= 10",
+            ),
             ("grasps", "aim = [0.0, 0.7]", "grasps.aim[1] = 0.7"),
             ("grasps", "friction = -1.0", "grasps.friction = -1"),
             ("grasps", "motor_gain = 0.0", "grasps.motor_gain = 0"),
@@ -394,7 +400,12 @@ mod tests {
             assert!(e.contains("r.toml") && e.contains(expected), "{line}: {e}");
         }
         // Fields that take any value.
-        let any = ["seed", "objects.count", "grasps.settle_steps"];
+        let any = [
+            "seed",
+            "objects.count",
+            "grasps.settle_steps",
+            "grasps.bisections",
+        ];
         let recipe = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("x")).unwrap();
         let value = toml::Value::try_from(&recipe).unwrap();
         let mut fields = Vec::new();
@@ -406,7 +417,8 @@ mod tests {
         }
         for field in fields {
             let short = field.rsplit('.').next().unwrap();
-            let numeric_or_list = !["source", "name", "urdf", "require_closed"].contains(&short);
+            let numeric_or_list =
+                !["source", "name", "urdf", "require_closed", "closing"].contains(&short);
             assert!(
                 !numeric_or_list
                     || any.contains(&field.as_str())

@@ -32,7 +32,12 @@ fn main() {
         let raw = mesh_shape(&shape, s.grid_resolution);
         t_mesh += t.elapsed();
         let t = Instant::now();
-        let finished = finish_mesh(&raw, s.vertex_budget, &MeshSource::generated("diag"));
+        let finished = finish_mesh(
+            &raw,
+            s.vertex_budget,
+            s.longest_side,
+            &MeshSource::generated("diag"),
+        );
         t_finish += t.elapsed();
         let key = match finished {
             Ok(m) if m.connected_components() == 1 => {

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use activetouch_geometry::io::load_mesh;
-use activetouch_geometry::normalize::normalize;
+use activetouch_geometry::normalize::normalize_to;
 use activetouch_geometry::simplify::simplify_to_vertex_budget;
 use activetouch_geometry::{MeshError, MeshProblem, MeshSource, TriMesh};
 
@@ -38,10 +38,11 @@ pub fn list_mesh_files(root: &Path) -> std::io::Result<Vec<PathBuf>> {
 
 /// Loads a user mesh and makes it an object mesh: validated (errors name the
 /// file), optionally required to be closed, simplified to `vertex_budget`
-/// vertices and normalised to a longest side of 0.5 m.
+/// vertices and normalised to a longest side of `longest_side` metres.
 pub fn prepare_user_mesh(
     path: &Path,
     vertex_budget: usize,
+    longest_side: f32,
     require_closed: bool,
 ) -> Result<TriMesh, MeshError> {
     let source = MeshSource::file(path);
@@ -50,9 +51,9 @@ pub fn prepare_user_mesh(
         mesh.require_closed(&source)?;
     }
     // Normalise first so the simplifier sees the same scale for every file.
-    let (mesh, _) = normalize(&mesh);
+    let (mesh, _) = normalize_to(&mesh, longest_side);
     let simplified = simplify_to_vertex_budget(&mesh, vertex_budget, &source)?;
-    let (finished, _) = normalize(&simplified);
+    let (finished, _) = normalize_to(&simplified, longest_side);
     finished.validate(&source)?;
     if finished.triangles.is_empty() {
         return Err(MeshError::new(

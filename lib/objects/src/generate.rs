@@ -2,7 +2,7 @@
 //! grid over the shape, simplification to the vertex budget, normalisation,
 //! and the checks every object must pass.
 
-use activetouch_geometry::normalize::normalize;
+use activetouch_geometry::normalize::normalize_to;
 use activetouch_geometry::simplify::simplify_to_vertex_budget;
 use activetouch_geometry::{MeshError, MeshSource, TriMesh};
 
@@ -23,6 +23,8 @@ pub struct ProceduralSettings {
     pub families: Vec<Family>,
     /// Draws tried before an object is given up.
     pub max_attempts: u32,
+    /// Longest side of a finished object (metres; appendix A.1: 0.5).
+    pub longest_side: f32,
 }
 
 impl Default for ProceduralSettings {
@@ -33,6 +35,7 @@ impl Default for ProceduralSettings {
             union_probability: 0.4,
             families: Family::DEFAULT.to_vec(),
             max_attempts: 8,
+            longest_side: activetouch_geometry::normalize::NORMALISED_LONGEST_SIDE,
         }
     }
 }
@@ -65,14 +68,16 @@ pub fn mesh_shape(shape: &Shape, resolution: usize) -> TriMesh {
 }
 
 /// Turns a raw closed mesh into a finished object mesh: simplified to the
-/// budget, normalised, validated, closed and in one piece.
+/// budget, normalised (centred, longest side `longest_side` metres),
+/// validated, closed and in one piece.
 pub fn finish_mesh(
     raw: &TriMesh,
     vertex_budget: usize,
+    longest_side: f32,
     source: &MeshSource,
 ) -> Result<TriMesh, MeshError> {
     let simplified = simplify_to_vertex_budget(raw, vertex_budget, source)?;
-    let (mesh, _) = normalize(&simplified);
+    let (mesh, _) = normalize_to(&simplified, longest_side);
     mesh.validate(source)?;
     mesh.require_closed(source)?;
     Ok(mesh)
@@ -116,7 +121,7 @@ pub fn generate_object_of_family(
     for attempt in 0..settings.max_attempts {
         let shape = draw_shape(family, shape_seed(seed, index, attempt as u64), &parts);
         let raw = mesh_shape(&shape, settings.grid_resolution);
-        match finish_mesh(&raw, settings.vertex_budget, &source) {
+        match finish_mesh(&raw, settings.vertex_budget, settings.longest_side, &source) {
             Ok(mesh) if mesh.connected_components() == 1 => {
                 return Ok(ProceduralObject {
                     index,

@@ -44,6 +44,11 @@ pub struct ObjectsConfig {
     pub families: Vec<Family>,
     /// Procedural: draws tried per object before it is skipped.
     pub max_attempts: u32,
+    /// Every object's longest side after normalisation (metres). The
+    /// appendix (A.1): 0.5; the authors' release scaled its objects to
+    /// about 0.32 (its `scale_points` with 3.1), which makes them smaller
+    /// beside the same Allegro hand.
+    pub longest_side_m: f32,
     /// Folder: skip meshes that are not closed (the grasp and Chamfer
     /// pipelines assume closed surfaces).
     pub require_closed: bool,
@@ -62,6 +67,7 @@ impl Default for ObjectsConfig {
             union_probability: p.union_probability,
             families: p.families,
             max_attempts: p.max_attempts,
+            longest_side_m: p.longest_side,
             require_closed: true,
         }
     }
@@ -90,6 +96,7 @@ impl activetouch_config::Validate for ObjectsConfig {
         c.at_least("grid_resolution", self.grid_resolution, 4);
         c.within("union_probability", self.union_probability, 0.0, 1.0);
         c.at_least("max_attempts", self.max_attempts, 1);
+        c.within("longest_side_m", self.longest_side_m, 0.01, 10.0);
     }
 }
 
@@ -101,6 +108,7 @@ impl ObjectsConfig {
             union_probability: self.union_probability,
             families: self.families.clone(),
             max_attempts: self.max_attempts,
+            longest_side: self.longest_side_m,
         }
     }
 }
@@ -237,8 +245,12 @@ impl ObjectCatalog {
             }
             SourceKind::Folder => {
                 let path = &self.files[index as usize];
-                let mesh =
-                    prepare_user_mesh(path, self.config.vertex_budget, self.config.require_closed)?;
+                let mesh = prepare_user_mesh(
+                    path,
+                    self.config.vertex_budget,
+                    self.config.longest_side_m,
+                    self.config.require_closed,
+                )?;
                 Ok(Object {
                     index,
                     origin: ObjectOrigin::File { path: path.clone() },

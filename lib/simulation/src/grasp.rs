@@ -1,9 +1,10 @@
-//! Grasps closed in rapier (appendix A.1): the object is a fixed body whose
-//! collider is its own triangle mesh; the hand's links are rigid bodies (the
-//! palm fixed at the placement pose) joined by revolute impulse joints with
-//! the URDF limits; position motors drive every joint towards its upper
-//! limit over 5 physics steps, and contacts and limits stop the fingers. The
-//! physics engine decides the contacts.
+//! Grasps (appendix A.1): the object's collider is its own triangle mesh,
+//! the hand's links are the URDF's collision primitives, the palm is fixed
+//! at the placement pose, and every joint closes towards its upper limit
+//! until its links meet the object or the limit. By default the closing is
+//! kinematic ([`Closing::Kinematic`]: increments with parry's intersection
+//! tests); [`Closing::Dynamic`] drives velocity motors on revolute impulse
+//! joints in rapier instead.
 //!
 //! A [`GraspWorld`] is built once per object and reset for each action.
 
@@ -59,6 +60,15 @@ pub struct GraspSettings {
     pub backoff_step: f32,
     /// … up to this far (metres); beyond it the hand closes where it is.
     pub max_backoff: f32,
+    /// How the fingers close: `kinematic` (the default) or `dynamic`.
+    pub closing: Closing,
+    /// Kinematic closing: increments of every joint's range (open → upper
+    /// limit) the closing is split into; the increment in which a joint's
+    /// distal links would first touch the object is refined by bisection.
+    pub increments: u32,
+    /// Kinematic closing: bisection halvings of the blocked increment
+    /// (the contact gap is at most the increment / 2^this).
+    pub bisections: u32,
     /// Lightest link mass used by the solver (kg). With the Allegro's real
     /// 10–65 g links the impulse solver let reaction torques push joints up
     /// to 0.5 rad past their limits (150 grasps of procedural objects); at
@@ -85,8 +95,34 @@ impl Default for GraspSettings {
             backoff_step: 0.001,
             max_backoff: 0.04,
             min_link_mass: 0.15,
+            closing: Closing::Kinematic,
+            increments: 16,
+            bisections: 4,
         }
     }
+}
+
+/// How a grasp closes the hand ("5 maximal joint updates", appendix A.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Closing {
+    /// Every joint moves towards its upper limit in small simultaneous
+    /// increments; a joint stops for good when moving it further would put
+    /// any link beyond it (towards the fingertip) into the object, so a
+    /// finger wraps: its proximal joints stop at their links' contacts,
+    /// its distal ones go on until the tip meets the object or the limit.
+    /// The limit behaviour of PyBullet's position control with targets far
+    /// beyond the limits, which the release used; no dynamics, no joint
+    /// limit ever exceeded, hand self-collisions ignored (as PyBullet's
+    /// default). The default.
+    Kinematic,
+    /// Velocity motors in rapier over `steps` physics steps (the first
+    /// releases' closing). Its torque-limited motors hardly move the
+    /// proximal joints in 5 steps (the MCP joints stay within 0.1 rad of
+    /// open, the thumb's rotation within 0.06 rad, even with nothing in the
+    /// way), so the thumb's sensor never touches; kept to reproduce older
+    /// datasets.
+    Dynamic,
 }
 
 impl activetouch_config::Validate for GraspSettings {
@@ -105,6 +141,7 @@ impl activetouch_config::Validate for GraspSettings {
         c.positive("backoff_step", self.backoff_step);
         c.non_negative("max_backoff", self.max_backoff);
         c.positive("min_link_mass", self.min_link_mass);
+        c.at_least("increments", self.increments, 1);
     }
 }
 
@@ -204,6 +241,9 @@ pub struct GraspWorld<'h> {
     link_group: Vec<(usize, Isometry3<f32>)>,
     /// Per actuated joint (joint-angle order): the impulse joint.
     joints: Vec<ImpulseJointHandle>,
+    /// Per actuated joint (joint-angle order): the rigid groups beyond it
+    /// (its child's group and every group further towards the fingertip).
+    beyond: Vec<Vec<usize>>,
 }
 
 const HAND_GROUP: Group32 = Group32::GROUP_1;
@@ -386,6 +426,34 @@ impl<'h> GraspWorld<'h> {
             );
         }
 
+        // The groups beyond each actuated joint: those whose root link lies
+        // in the subtree of the joint's child.
+        let mut parent_of = vec![usize::MAX; hand.links.len()];
+        for j in &hand.joints {
+            parent_of[j.child] = j.parent;
+        }
+        let beyond = hand
+            .actuated
+            .iter()
+            .map(|&ji| {
+                let start = hand.joints[ji].child;
+                (0..groups.len())
+                    .filter(|&g| {
+                        let mut l = groups[g].root_link;
+                        loop {
+                            if l == start {
+                                return true;
+                            }
+                            if l == hand.root || parent_of[l] == usize::MAX {
+                                return false;
+                            }
+                            l = parent_of[l];
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+
         Ok(Self {
             hand,
             settings: settings.clone(),
@@ -395,6 +463,7 @@ impl<'h> GraspWorld<'h> {
             groups,
             link_group,
             joints,
+            beyond,
         })
     }
 
@@ -445,8 +514,21 @@ impl<'h> GraspWorld<'h> {
     /// Whether the open hand at `base_pose` intersects the object.
     fn open_hand_intersects(&self, base_pose: &Isometry3<f32>) -> bool {
         let poses = self.hand.link_poses(&self.hand.open_angles());
+        let all: Vec<usize> = (0..self.groups.len()).collect();
+        self.groups_intersect(base_pose, &poses, &all)
+    }
+
+    /// Whether any of `groups`, with the hand's links at `poses` (hand
+    /// frame) and the hand at `base_pose`, intersects the object.
+    fn groups_intersect(
+        &self,
+        base_pose: &Isometry3<f32>,
+        poses: &[Isometry3<f32>],
+        groups: &[usize],
+    ) -> bool {
         let object = self.world.colliders[self.object_collider].shape();
-        self.groups.iter().any(|g| {
+        groups.iter().any(|&g| {
+            let g = &self.groups[g];
             let body_pose = isometry_to_parry(&(base_pose * poses[g.root_link]));
             g.colliders.iter().any(|&c| {
                 let col = &self.world.colliders[c];
@@ -458,6 +540,78 @@ impl<'h> GraspWorld<'h> {
                     object,
                 )
                 .is_ok_and(|i| i.intersecting)
+            })
+        })
+    }
+
+    /// Kinematic closing (see [`Closing::Kinematic`]) of the hand at
+    /// `base_pose`: the final joint angles (joint-angle order).
+    fn close_kinematic(&self, base_pose: &Isometry3<f32>) -> Vec<f32> {
+        let open = self.hand.open_angles();
+        let closed = self.hand.closed_angles();
+        let n = self.settings.increments.max(1);
+        let mut angles = open.clone();
+        let mut blocked: Vec<bool> = open.iter().zip(&closed).map(|(o, c)| c <= o).collect();
+        // A joint blocked in the open pose (its links already touch) stays.
+        for step in 1..=n {
+            if blocked.iter().all(|&b| b) {
+                break;
+            }
+            // Joints in joint-angle order: within a finger, proximal first.
+            for k in 0..angles.len() {
+                if blocked[k] {
+                    continue;
+                }
+                let target = open[k] + (closed[k] - open[k]) * step as f32 / n as f32;
+                let mut trial = angles.clone();
+                trial[k] = target.min(closed[k]);
+                if !self.groups_intersect(base_pose, &self.hand.link_poses(&trial), &self.beyond[k])
+                {
+                    angles[k] = trial[k];
+                    if angles[k] >= closed[k] {
+                        blocked[k] = true;
+                    }
+                    continue;
+                }
+                // Contact within this increment: bisect it, then stop.
+                let (mut free, mut hit) = (angles[k], trial[k]);
+                for _ in 0..self.settings.bisections {
+                    let mid = 0.5 * (free + hit);
+                    trial[k] = mid;
+                    if self.groups_intersect(
+                        base_pose,
+                        &self.hand.link_poses(&trial),
+                        &self.beyond[k],
+                    ) {
+                        hit = mid;
+                    } else {
+                        free = mid;
+                    }
+                }
+                angles[k] = free;
+                blocked[k] = true;
+            }
+        }
+        angles
+    }
+
+    /// Per finger: whether its distal link's colliders are within
+    /// `gap` (metres) of the object with the links at `poses` (object frame).
+    fn distal_near(&self, poses: &[Isometry3<f32>], gap: f32) -> [bool; 4] {
+        let object = self.world.colliders[self.object_collider].shape();
+        [0, 1, 2, 3].map(|f| {
+            let g = &self.groups[self.link_group[self.hand.sensors[f]].0];
+            let body_pose = isometry_to_parry(&poses[g.root_link]);
+            g.colliders.iter().any(|&c| {
+                let col = &self.world.colliders[c];
+                let local = col.position_wrt_parent().copied().unwrap_or_default();
+                parry3d::query::distance(
+                    &(body_pose * local),
+                    col.shape(),
+                    &parry3d::math::Pose::IDENTITY,
+                    object,
+                )
+                .is_ok_and(|d| d.distance <= gap)
             })
         })
     }
@@ -539,19 +693,42 @@ impl<'h> GraspWorld<'h> {
             };
         };
         let (base_pose, backoff) = self.clear_start(&placement);
-        self.reset(&base_pose);
-        self.close();
-        let link_poses = self.current_link_poses();
-        let joint_angles = self.joint_angles(&link_poses);
-        let physics_contact = [0, 1, 2, 3].map(|f| {
-            let distal = self.link_group[hand.sensors[f]].0;
-            self.groups[distal].colliders.iter().any(|&c| {
-                self.world
-                    .narrow_phase
-                    .contact_pair(self.object_collider, c)
-                    .is_some_and(|p| p.has_any_active_contact())
-            })
-        });
+        let (link_poses, joint_angles, physics_contact) = match self.settings.closing {
+            Closing::Kinematic => {
+                let angles = self.close_kinematic(&base_pose);
+                let poses: Vec<Isometry3<f32>> = self
+                    .hand
+                    .link_poses(&angles)
+                    .iter()
+                    .map(|p| base_pose * p)
+                    .collect();
+                // In contact: within a millimetre (the bisection leaves the
+                // links a fraction of an increment short of the surface).
+                let contact = self.distal_near(&poses, 1e-3);
+                // The bodies follow, so `hand_colliders` shows this grasp.
+                for g in &self.groups {
+                    let body = &mut self.world.bodies[g.body];
+                    body.set_position(isometry_to_parry(&poses[g.root_link]), true);
+                }
+                (poses, angles, contact)
+            }
+            Closing::Dynamic => {
+                self.reset(&base_pose);
+                self.close();
+                let link_poses = self.current_link_poses();
+                let joint_angles = self.joint_angles(&link_poses);
+                let physics_contact = [0, 1, 2, 3].map(|f| {
+                    let distal = self.link_group[hand.sensors[f]].0;
+                    self.groups[distal].colliders.iter().any(|&c| {
+                        self.world
+                            .narrow_phase
+                            .contact_pair(self.object_collider, c)
+                            .is_some_and(|p| p.has_any_active_contact())
+                    })
+                });
+                (link_poses, joint_angles, physics_contact)
+            }
+        };
         let fingers = physics_contact.map(|t| {
             if t {
                 FingerOutcome::Touch

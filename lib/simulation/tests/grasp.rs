@@ -236,3 +236,60 @@ fn objects_grasped_in_parallel_match_one_thread() {
         }
     }
 }
+
+/// The closing ("5 maximal joint updates") with nothing in a finger's way
+/// takes every one of its joints to its upper limit, and no grasp ever
+/// leaves a joint outside its limits. A 2 cm ball under the middle fingertip
+/// stops only the middle finger; on the 0.5 m sphere the three fingers
+/// stop on the surface.
+#[test]
+fn fingers_close_to_their_limits_unless_the_object_stops_them() {
+    let hand = HandModel::allegro_right().unwrap();
+    let limits = hand.limits();
+    let settings = GraspSettings::default();
+    let ball = icosphere(0.01, 2);
+    let mut world =
+        GraspWorld::new(&hand, &ball, &MeshSource::generated("ball"), &settings).unwrap();
+    for action in paper_actions().iter().step_by(7) {
+        let record = world.grasp(action);
+        for (k, (&a, &(lo, hi))) in record.joint_angles.iter().zip(&limits).enumerate() {
+            assert!(
+                a >= lo - 1e-4 && a <= hi + 1e-4,
+                "joint {k}: {a} outside [{lo}, {hi}]"
+            );
+            // Joints 4..8 are the middle finger's: the ball stops them.
+            if !(4..8).contains(&k) {
+                assert!(
+                    (a - hi).abs() < 1e-4,
+                    "action {}: joint {k} at {a}, limit {hi}",
+                    action.index
+                );
+            }
+        }
+    }
+    let sphere = icosphere(0.25, 3);
+    let mut world =
+        GraspWorld::new(&hand, &sphere, &MeshSource::generated("sphere"), &settings).unwrap();
+    let mut stopped = 0;
+    for action in paper_actions() {
+        let record = world.grasp(&action);
+        for (k, (&a, &(lo, hi))) in record.joint_angles.iter().zip(&limits).enumerate() {
+            assert!(
+                a >= lo - 1e-4 && a <= hi + 1e-4,
+                "joint {k}: {a} outside [{lo}, {hi}]"
+            );
+        }
+        // The index, middle and ring fingertip joints (3, 7, 11) stop on
+        // the surface, short of their limits.
+        if [3, 7, 11]
+            .iter()
+            .all(|&k| record.joint_angles[k] < limits[k].1 - 0.05)
+        {
+            stopped += 1;
+        }
+    }
+    assert!(
+        stopped >= 45,
+        "three fingertips stopped on the sphere in {stopped}/50 grasps"
+    );
+}
