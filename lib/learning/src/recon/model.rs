@@ -774,7 +774,9 @@ mod tests {
             let model = crate::device::seeded(&cpu, 11, || {
                 ReconModel::with(setting, SMALL_GCN, architecture, &cpu)
             });
-            let on_gpu = model.clone().to_device(&gpu);
+            // fork, not to_device: the copy's parameters are leaves of their
+            // own graph (to_device makes them outputs of a move).
+            let on_gpu = model.clone().fork(&gpu);
             let input_cpu = input(setting, &graph, &cpu);
             let input_gpu = moved(&input_cpu, &gpu);
             let run = |model: &ReconModel, input: &ReconInput| {
