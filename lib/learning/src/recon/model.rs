@@ -763,6 +763,14 @@ mod tests {
     /// parameter, within 1e-4 of each array's largest magnitude (f32 sums
     /// in another order), in a touch-only and a vision-and-touch setting,
     /// with the touch locality on.
+    ///
+    /// On lavapipe (llvmpipe, LLVM 15; burn 0.22.1's wgpu backend) T_G passes
+    /// (forward within 2e-7, gradients within 5e-6) but V&T_G fails: the
+    /// image CNN's parameter gradients on wgpu differ from flex's by 2–110%
+    /// (relative; the first layers most), while on the CPU our fast
+    /// convolution and burn's own flex conv2d agree within 2e-4 (a scratch
+    /// comparison of the 14-layer CNN on two 256 × 256 images; one 5 × 5
+    /// conv + batch norm on a 64 × 64 image agrees on wgpu too). Open.
     #[cfg(feature = "wgpu")]
     #[test]
     fn the_gpu_backend_computes_what_the_cpu_backend_does() {
