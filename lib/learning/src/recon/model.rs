@@ -767,10 +767,15 @@ mod tests {
     /// On lavapipe (llvmpipe, LLVM 15; burn 0.22.1's wgpu backend) T_G passes
     /// (forward within 2e-7, gradients within 5e-6) but V&T_G fails: the
     /// image CNN's parameter gradients on wgpu differ from flex's by 2–110%
-    /// (relative; the first layers most), while on the CPU our fast
-    /// convolution and burn's own flex conv2d agree within 2e-4 (a scratch
-    /// comparison of the 14-layer CNN on two 256 × 256 images; one 5 × 5
-    /// conv + batch norm on a 64 × 64 image agrees on wgpu too). Open.
+    /// (relative), while on the CPU our fast convolution and burn's own flex
+    /// conv2d agree within 2e-4. The cause, isolated in scratch tests: burn's
+    /// wgpu `conv2d` *weight* gradient is wrong once an image's output has
+    /// more than about 16,000 positions (one 3 → 6, 5 × 5 convolution, batch
+    /// 2, stride 1: right at 96² and 128², off by 74% at 160², 93% at 192²,
+    /// 65% at 256²; stride 2 on 256², a 128² output, right), while its input
+    /// gradient stays right (within 5e-7) at every size. The image CNN's
+    /// first layers run at 256² and stride 1. Open (upstream, or tile the
+    /// weight gradient on non-flex devices).
     #[cfg(feature = "wgpu")]
     #[test]
     fn the_gpu_backend_computes_what_the_cpu_backend_does() {
