@@ -769,10 +769,11 @@ mod tests {
     /// image CNN's parameter gradients on wgpu differ from flex's by 2–110%
     /// (relative), while on the CPU our fast convolution and burn's own flex
     /// conv2d agree within 2e-4. The cause, isolated in scratch tests: burn's
-    /// wgpu `conv2d` *weight* gradient is wrong once an image's output has
-    /// more than about 16,000 positions (one 3 → 6, 5 × 5 convolution, batch
-    /// 2, stride 1: right at 96² and 128², off by 74% at 160², 93% at 192²,
-    /// 65% at 256²; stride 2 on 256², a 128² output, right), while its input
+    /// wgpu `conv2d` *weight* gradient is wrong for large outputs (one
+    /// 3 → 6, 5 × 5 convolution, batch 2, stride 1: right at 96² and 128²
+    /// outputs, off by 74% at 160², 93% at 192², 65% at 256²; stride 2 on
+    /// 256², a 128² output, right; whether the limit is per image or per
+    /// batch is not measured), while its input
     /// gradient stays right (within 5e-7) at every size. The image CNN's
     /// first layers run at 256² and stride 1. Open (upstream, or tile the
     /// weight gradient on non-flex devices).
