@@ -635,8 +635,63 @@ pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
                 padding,
             ))
         }
+        (Some(padding), false) if simple && !is_flex(&x.device()) => banded(conv, x, padding),
         _ => conv.forward(x),
     }
+}
+
+/// Output positions per band of [`banded`].
+pub const BAND_POSITIONS: usize = 16_384;
+
+/// burn's `conv2d` in horizontal bands of at most [`BAND_POSITIONS`] output
+/// positions, concatenated: the same convolution (each band reads its input
+/// rows with the kernel's halo, and the image border's zero padding only
+/// where the band touches it). Why: on burn 0.22.1's wgpu backend
+/// (lavapipe) the weight gradient of one convolution is wrong once its
+/// output is large (right at 128 × 128 outputs, 65–93% off at 160²–256²,
+/// batch 2; the input gradient stays right), and the vision CNN's first
+/// layers run at 256 × 256; the sum of the bands' weight gradients is right.
+fn banded(conv: &Conv2d, x: Tensor<4>, padding: usize) -> Tensor<4> {
+    let [batch, channels, h, w] = x.dims();
+    let [k_h, k_w] = conv.kernel_size;
+    let s = conv.stride[0];
+    let p = padding;
+    if h + 2 * p < k_h || w + 2 * p < k_w {
+        return conv.forward(x);
+    }
+    let h_out = (h + 2 * p - k_h) / s + 1;
+    let w_out = (w + 2 * p - k_w) / s + 1;
+    if h_out * w_out <= BAND_POSITIONS {
+        return conv.forward(x);
+    }
+    let rows = (BAND_POSITIONS / w_out).max(1);
+    let weight = conv.weight.val();
+    let bias = conv.bias.as_ref().map(|b| b.val());
+    let mut bands = Vec::new();
+    let mut r0 = 0;
+    while r0 < h_out {
+        let r1 = (r0 + rows).min(h_out);
+        // Input rows of output rows r0..r1, in unpadded coordinates.
+        let start = (r0 * s) as isize - p as isize;
+        let end = ((r1 - 1) * s + k_h) as isize - p as isize;
+        let (top, bottom) = ((-start).max(0) as usize, (end - h as isize).max(0) as usize);
+        let (a, b) = (start.max(0) as usize, (end.min(h as isize)) as usize);
+        let band = x.clone().slice([0..batch, 0..channels, a..b, 0..w]);
+        let options = burn::tensor::ops::ConvOptions {
+            stride: [s, s],
+            padding: [(top, bottom), (p, p)],
+            dilation: [1, 1],
+            groups: 1,
+        };
+        bands.push(burn::tensor::module::conv2d(
+            band,
+            weight.clone(),
+            bias.clone(),
+            options,
+        ));
+        r0 = r1;
+    }
+    Tensor::cat(bands, 2)
 }
 
 #[cfg(test)]
@@ -695,6 +750,63 @@ mod tests {
             assert!(
                 dx < 1e-4 && dw < 1e-4 && db < 1e-4,
                 "{ci}->{co} k{k} s{stride}: dx {dx} dw {dw} db {db}"
+            );
+        }
+    }
+
+    /// The banded convolution (the path of devices other than flex) equals
+    /// one convolution: output and every gradient, with bands that touch
+    /// the top, the bottom and neither border, strides 1 and 2.
+    #[test]
+    fn banded_convolution_equals_one_convolution() {
+        let device = Device::flex().autodiff();
+        device.seed(4);
+        for &(ci, co, k, stride, pad, h, w) in &[
+            (3, 4, 5, 1, 2, 200, 200),
+            (2, 3, 5, 1, 1, 190, 190),
+            (3, 2, 5, 2, 2, 400, 400),
+            (2, 2, 3, 1, 0, 300, 130),
+        ] {
+            let conv = Conv2dConfig::new([ci, co], [k, k])
+                .with_stride([stride, stride])
+                .with_padding(if pad == 0 {
+                    PaddingConfig2d::Valid
+                } else {
+                    PaddingConfig2d::Explicit(pad, pad, pad, pad)
+                })
+                .init(&device);
+            let x = Tensor::<4>::random([2, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
+                .require_grad();
+            let y_band = banded(&conv, x.clone(), pad);
+            let y_one = conv.forward(x.clone());
+            assert_eq!(y_band.dims(), y_one.dims());
+            let [_, _, h_out, w_out] = y_one.dims();
+            assert!(
+                h_out * w_out > 2 * BAND_POSITIONS,
+                "{h_out} x {w_out}: one band only"
+            );
+            assert!(max_abs_diff(y_band.clone(), y_one.clone()) < 1e-5);
+            let weights =
+                Tensor::<4>::random(y_one.dims(), Distribution::Uniform(-1.0, 1.0), &device);
+            let g_band = (y_band * weights.clone()).sum().backward();
+            let g_one = (y_one * weights).sum().backward();
+            let dx = max_abs_diff(x.grad(&g_band).unwrap(), x.grad(&g_one).unwrap());
+            let dw = max_abs_diff(
+                conv.weight.grad(&g_band).unwrap(),
+                conv.weight.grad(&g_one).unwrap(),
+            );
+            let bias = conv.bias.as_ref().unwrap();
+            let db = max_abs_diff(bias.grad(&g_band).unwrap(), bias.grad(&g_one).unwrap());
+            let scale = conv
+                .weight
+                .grad(&g_one)
+                .unwrap()
+                .abs()
+                .max()
+                .into_scalar::<f32>();
+            assert!(
+                dx < 1e-4 && dw < 1e-4 * scale.max(1.0) && db < 1e-4 * scale.max(1.0),
+                "{ci}->{co} k{k} s{stride} p{pad}: dx {dx} dw {dw} db {db}"
             );
         }
     }

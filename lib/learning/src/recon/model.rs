@@ -765,18 +765,17 @@ mod tests {
     /// with the touch locality on.
     ///
     /// On lavapipe (llvmpipe, LLVM 15; burn 0.22.1's wgpu backend) T_G passes
-    /// (forward within 2e-7, gradients within 5e-6) but V&T_G fails: the
-    /// image CNN's parameter gradients on wgpu differ from flex's by 2–110%
-    /// (relative), while on the CPU our fast convolution and burn's own flex
-    /// conv2d agree within 2e-4. The cause, isolated in scratch tests: burn's
-    /// wgpu `conv2d` *weight* gradient is wrong for large outputs (one
-    /// 3 → 6, 5 × 5 convolution, batch 2, stride 1: right at 96² and 128²
-    /// outputs, off by 74% at 160², 93% at 192², 65% at 256²; stride 2 on
-    /// 256², a 128² output, right; whether the limit is per image or per
-    /// batch is not measured), while its input
-    /// gradient stays right (within 5e-7) at every size. The image CNN's
-    /// first layers run at 256² and stride 1. Open (upstream, or tile the
-    /// weight gradient on non-flex devices).
+    /// (forward within 2e-7, gradients within 5e-6) but V&T_G fails (the
+    /// image CNNs' gradients), while on the CPU our fast convolution and
+    /// burn's own flex conv2d agree within 2e-4. Found in scratch tests:
+    /// (1) burn's wgpu `conv2d` weight gradient is wrong for large outputs
+    /// (one 3 → 6, 5 × 5 convolution, batch 2, stride 1: right at 128²
+    /// outputs, 65–93% off at 160²–256²; the input gradient right at every
+    /// size), which [`crate::conv::conv2d`] now avoids on non-flex devices
+    /// by convolving in bands (the image CNN alone, two 256² images: the
+    /// first layers' weight gradients from 110% and 87% off to 5–6%);
+    /// (2) a remaining 2–18% difference in every layer of that CNN, not
+    /// found (a single conv + batch norm at 64² agrees within 1e-6). Open.
     #[cfg(feature = "wgpu")]
     #[test]
     fn the_gpu_backend_computes_what_the_cpu_backend_does() {
