@@ -704,6 +704,59 @@ mod tests {
         (a - b).abs().max().into_scalar::<f32>()
     }
 
+    /// A convolution of the given geometry (bias on; `pad` 0 = valid).
+    fn layer(ci: usize, co: usize, k: usize, stride: usize, pad: usize, device: &Device) -> Conv2d {
+        Conv2dConfig::new([ci, co], [k, k])
+            .with_stride([stride, stride])
+            .with_padding(if pad == 0 {
+                PaddingConfig2d::Valid
+            } else {
+                PaddingConfig2d::Explicit(pad, pad, pad, pad)
+            })
+            .init(device)
+    }
+
+    /// How two computations of one convolution differ (largest absolute
+    /// differences), under a loss that weighs every output differently.
+    struct Differences {
+        dims: [usize; 4],
+        y: f32,
+        dx: f32,
+        dw: f32,
+        db: f32,
+        /// Largest magnitude of the second computation's weight gradient.
+        dw_scale: f32,
+    }
+
+    fn compare(
+        conv: &Conv2d,
+        x: Tensor<4>,
+        a: impl Fn(Tensor<4>) -> Tensor<4>,
+        b: impl Fn(Tensor<4>) -> Tensor<4>,
+    ) -> Differences {
+        let (y_a, y_b) = (a(x.clone()), b(x.clone()));
+        assert_eq!(y_a.dims(), y_b.dims());
+        let dims = y_b.dims();
+        let y = max_abs_diff(y_a.clone(), y_b.clone());
+        let weights = Tensor::<4>::random(dims, Distribution::Uniform(-1.0, 1.0), &x.device());
+        let g_a = (y_a * weights.clone()).sum().backward();
+        let g_b = (y_b * weights).sum().backward();
+        let dx = max_abs_diff(x.grad(&g_a).unwrap(), x.grad(&g_b).unwrap());
+        let w_b = conv.weight.grad(&g_b).unwrap();
+        let dw_scale = w_b.clone().abs().max().into_scalar::<f32>();
+        let dw = max_abs_diff(conv.weight.grad(&g_a).unwrap(), w_b);
+        let bias = conv.bias.as_ref().unwrap();
+        let db = max_abs_diff(bias.grad(&g_a).unwrap(), bias.grad(&g_b).unwrap());
+        Differences {
+            dims,
+            y,
+            dx,
+            dw,
+            db,
+            dw_scale,
+        }
+    }
+
     /// The fast path against burn's own conv2d: output and the gradients of
     /// the input, the weight and the bias, for several geometries.
     #[test]
@@ -720,36 +773,18 @@ mod tests {
             (3, 4, 5, 2, 2, 61, 61, 2),
             (2, 3, 3, 1, 1, 40, 30, 3),
         ] {
-            let conv = Conv2dConfig::new([ci, co], [k, k])
-                .with_stride([stride, stride])
-                .with_padding(if pad == 0 {
-                    PaddingConfig2d::Valid
-                } else {
-                    PaddingConfig2d::Explicit(pad, pad, pad, pad)
-                })
-                .init(&device);
+            let conv = layer(ci, co, k, stride, pad, &device);
             let x =
                 Tensor::<4>::random([batch, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
                     .require_grad();
-            let y_fast = conv2d(&conv, x.clone());
-            let y_burn = conv.forward(x.clone());
-            assert_eq!(y_fast.dims(), y_burn.dims());
-            assert!(max_abs_diff(y_fast.clone(), y_burn.clone()) < 1e-5);
-            // A loss that weighs every output differently.
-            let weights =
-                Tensor::<4>::random(y_fast.dims(), Distribution::Uniform(-1.0, 1.0), &device);
-            let g_fast = (y_fast * weights.clone()).sum().backward();
-            let g_burn = (y_burn * weights).sum().backward();
-            let dx = max_abs_diff(x.grad(&g_fast).unwrap(), x.grad(&g_burn).unwrap());
-            let dw = max_abs_diff(
-                conv.weight.grad(&g_fast).unwrap(),
-                conv.weight.grad(&g_burn).unwrap(),
-            );
-            let bias = conv.bias.as_ref().unwrap();
-            let db = max_abs_diff(bias.grad(&g_fast).unwrap(), bias.grad(&g_burn).unwrap());
+            let d = compare(&conv, x, |x| conv2d(&conv, x), |x| conv.forward(x));
+            assert!(d.y < 1e-5);
             assert!(
-                dx < 1e-4 && dw < 1e-4 && db < 1e-4,
-                "{ci}->{co} k{k} s{stride}: dx {dx} dw {dw} db {db}"
+                d.dx < 1e-4 && d.dw < 1e-4 && d.db < 1e-4,
+                "{ci}->{co} k{k} s{stride}: dx {} dw {} db {}",
+                d.dx,
+                d.dw,
+                d.db
             );
         }
     }
@@ -767,46 +802,23 @@ mod tests {
             (3, 2, 5, 2, 2, 400, 400),
             (2, 2, 3, 1, 0, 300, 130),
         ] {
-            let conv = Conv2dConfig::new([ci, co], [k, k])
-                .with_stride([stride, stride])
-                .with_padding(if pad == 0 {
-                    PaddingConfig2d::Valid
-                } else {
-                    PaddingConfig2d::Explicit(pad, pad, pad, pad)
-                })
-                .init(&device);
+            let conv = layer(ci, co, k, stride, pad, &device);
             let x = Tensor::<4>::random([2, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
                 .require_grad();
-            let y_band = banded(&conv, x.clone(), pad);
-            let y_one = conv.forward(x.clone());
-            assert_eq!(y_band.dims(), y_one.dims());
-            let [_, _, h_out, w_out] = y_one.dims();
+            let d = compare(&conv, x, |x| banded(&conv, x, pad), |x| conv.forward(x));
+            let [_, _, h_out, w_out] = d.dims;
             assert!(
                 h_out * w_out > 2 * BAND_POSITIONS,
                 "{h_out} x {w_out}: one band only"
             );
-            assert!(max_abs_diff(y_band.clone(), y_one.clone()) < 1e-5);
-            let weights =
-                Tensor::<4>::random(y_one.dims(), Distribution::Uniform(-1.0, 1.0), &device);
-            let g_band = (y_band * weights.clone()).sum().backward();
-            let g_one = (y_one * weights).sum().backward();
-            let dx = max_abs_diff(x.grad(&g_band).unwrap(), x.grad(&g_one).unwrap());
-            let dw = max_abs_diff(
-                conv.weight.grad(&g_band).unwrap(),
-                conv.weight.grad(&g_one).unwrap(),
-            );
-            let bias = conv.bias.as_ref().unwrap();
-            let db = max_abs_diff(bias.grad(&g_band).unwrap(), bias.grad(&g_one).unwrap());
-            let scale = conv
-                .weight
-                .grad(&g_one)
-                .unwrap()
-                .abs()
-                .max()
-                .into_scalar::<f32>();
+            assert!(d.y < 1e-5);
+            let scale = d.dw_scale.max(1.0);
             assert!(
-                dx < 1e-4 && dw < 1e-4 * scale.max(1.0) && db < 1e-4 * scale.max(1.0),
-                "{ci}->{co} k{k} s{stride} p{pad}: dx {dx} dw {dw} db {db}"
+                d.dx < 1e-4 && d.dw < 1e-4 * scale && d.db < 1e-4 * scale,
+                "{ci}->{co} k{k} s{stride} p{pad}: dx {} dw {} db {}",
+                d.dx,
+                d.dw,
+                d.db
             );
         }
     }

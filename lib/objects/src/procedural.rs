@@ -86,38 +86,9 @@ impl Family {
         Family::Disc,
     ];
 
-    /// The families drawn when a recipe names none: the eleven of the first
-    /// release (every family but the thin ones).
-    pub const DEFAULT: [Family; 11] = [
-        Family::Box,
-        Family::RoundedBox,
-        Family::ChamferedBox,
-        Family::Cylinder,
-        Family::RoundedCylinder,
-        Family::ChamferedCylinder,
-        Family::Cone,
-        Family::Prism,
-        Family::Capsule,
-        Family::Superquadric,
-        Family::Union,
-    ];
-
-    /// The single-part families (what a union can be made of).
-    pub const PRIMITIVES: [Family; 13] = [
-        Family::Box,
-        Family::RoundedBox,
-        Family::ChamferedBox,
-        Family::Cylinder,
-        Family::RoundedCylinder,
-        Family::ChamferedCylinder,
-        Family::Cone,
-        Family::Prism,
-        Family::Capsule,
-        Family::Superquadric,
-        Family::Plate,
-        Family::Rod,
-        Family::Disc,
-    ];
+    /// The families drawn when a recipe names none: the first eleven of
+    /// [`Family::ALL`], those of the first release (all but the thin ones).
+    pub const DEFAULT: &[Family] = Family::ALL.split_at(11).0;
 
     /// The name used in recipes and metadata.
     pub fn name(self) -> &'static str {
@@ -558,15 +529,14 @@ pub fn shape_seed(seed: u64, index: u64, attempt: u64) -> u64 {
 }
 
 /// The families a union's parts are drawn from: `families` without the
-/// union, or the default single-part families if that leaves none.
+/// union, or the default ones without it if that leaves none.
 pub fn part_families(families: &[Family]) -> Vec<Family> {
-    let parts: Vec<Family> = families
-        .iter()
-        .copied()
-        .filter(|f| *f != Family::Union)
-        .collect();
+    let without_union = |f: &[Family]| -> Vec<Family> {
+        f.iter().copied().filter(|&f| f != Family::Union).collect()
+    };
+    let parts = without_union(families);
     if parts.is_empty() {
-        Family::DEFAULT[..10].to_vec()
+        without_union(Family::DEFAULT)
     } else {
         parts
     }

@@ -85,7 +85,11 @@ fn every_family_yields_valid_closed_meshes_over_many_seeds() {
             "{family}: mean {mean} vertices"
         );
         if family == Family::Union {
-            let shape = draw_shape(family, 5, &Family::PRIMITIVES);
+            let shape = draw_shape(
+                family,
+                5,
+                &activetouch_objects::procedural::part_families(&Family::ALL),
+            );
             assert!((2..=4).contains(&shape.parts.len()));
         }
     }

@@ -118,10 +118,10 @@ pub enum Closing {
     Kinematic,
     /// Velocity motors in rapier over `steps` physics steps (the first
     /// releases' closing). Its torque-limited motors hardly move the
-    /// proximal joints in 5 steps (the MCP joints stay within 0.1 rad of
-    /// open, the thumb's rotation within 0.06 rad, even with nothing in the
-    /// way), so the thumb's sensor never touches; kept to reproduce older
-    /// datasets.
+    /// proximal joints in 5 steps (with nothing in the way the knuckles
+    /// stayed within 0.11 rad of open and the thumb's rotation within 0.06
+    /// rad, means over 50 grasps), so
+    /// the thumb's sensor never touches; kept to reproduce older datasets.
     Dynamic,
 }
 
@@ -518,6 +518,21 @@ impl<'h> GraspWorld<'h> {
         self.groups_intersect(base_pose, &poses, &all)
     }
 
+    /// The collision shapes of rigid group `g` with its root link at
+    /// `root_pose` (object frame): each shape's pose and the shape.
+    fn group_shapes(
+        &self,
+        g: usize,
+        root_pose: &Isometry3<f32>,
+    ) -> impl Iterator<Item = (parry3d::math::Pose, &dyn parry3d::shape::Shape)> + '_ {
+        let body_pose = isometry_to_parry(root_pose);
+        self.groups[g].colliders.iter().map(move |&c| {
+            let col = &self.world.colliders[c];
+            let local = col.position_wrt_parent().copied().unwrap_or_default();
+            (body_pose * local, col.shape())
+        })
+    }
+
     /// Whether any of `groups`, with the hand's links at `poses` (hand
     /// frame) and the hand at `base_pose`, intersects the object.
     fn groups_intersect(
@@ -528,14 +543,11 @@ impl<'h> GraspWorld<'h> {
     ) -> bool {
         let object = self.world.colliders[self.object_collider].shape();
         groups.iter().any(|&g| {
-            let g = &self.groups[g];
-            let body_pose = isometry_to_parry(&(base_pose * poses[g.root_link]));
-            g.colliders.iter().any(|&c| {
-                let col = &self.world.colliders[c];
-                let local = col.position_wrt_parent().copied().unwrap_or_default();
+            let root_pose = base_pose * poses[self.groups[g].root_link];
+            self.group_shapes(g, &root_pose).any(|(pose, shape)| {
                 parry3d::query::intersection_test(
-                    &(body_pose * local),
-                    col.shape(),
+                    &pose,
+                    shape,
                     &parry3d::math::Pose::IDENTITY,
                     object,
                 )
@@ -550,9 +562,13 @@ impl<'h> GraspWorld<'h> {
         let open = self.hand.open_angles();
         let closed = self.hand.closed_angles();
         let n = self.settings.increments.max(1);
+        // Whether the links beyond joint k meet the object at `angles`.
+        let hits = |k: usize, angles: &[f32]| {
+            self.groups_intersect(base_pose, &self.hand.link_poses(angles), &self.beyond[k])
+        };
         let mut angles = open.clone();
+        // A joint whose open angle is already its upper limit never moves.
         let mut blocked: Vec<bool> = open.iter().zip(&closed).map(|(o, c)| c <= o).collect();
-        // A joint blocked in the open pose (its links already touch) stays.
         for step in 1..=n {
             if blocked.iter().all(|&b| b) {
                 break;
@@ -565,12 +581,9 @@ impl<'h> GraspWorld<'h> {
                 let target = open[k] + (closed[k] - open[k]) * step as f32 / n as f32;
                 let mut trial = angles.clone();
                 trial[k] = target.min(closed[k]);
-                if !self.groups_intersect(base_pose, &self.hand.link_poses(&trial), &self.beyond[k])
-                {
+                if !hits(k, &trial) {
                     angles[k] = trial[k];
-                    if angles[k] >= closed[k] {
-                        blocked[k] = true;
-                    }
+                    blocked[k] = angles[k] >= closed[k];
                     continue;
                 }
                 // Contact within this increment: bisect it, then stop.
@@ -578,11 +591,7 @@ impl<'h> GraspWorld<'h> {
                 for _ in 0..self.settings.bisections {
                     let mid = 0.5 * (free + hit);
                     trial[k] = mid;
-                    if self.groups_intersect(
-                        base_pose,
-                        &self.hand.link_poses(&trial),
-                        &self.beyond[k],
-                    ) {
+                    if hits(k, &trial) {
                         hit = mid;
                     } else {
                         free = mid;
@@ -600,19 +609,12 @@ impl<'h> GraspWorld<'h> {
     fn distal_near(&self, poses: &[Isometry3<f32>], gap: f32) -> [bool; 4] {
         let object = self.world.colliders[self.object_collider].shape();
         [0, 1, 2, 3].map(|f| {
-            let g = &self.groups[self.link_group[self.hand.sensors[f]].0];
-            let body_pose = isometry_to_parry(&poses[g.root_link]);
-            g.colliders.iter().any(|&c| {
-                let col = &self.world.colliders[c];
-                let local = col.position_wrt_parent().copied().unwrap_or_default();
-                parry3d::query::distance(
-                    &(body_pose * local),
-                    col.shape(),
-                    &parry3d::math::Pose::IDENTITY,
-                    object,
-                )
-                .is_ok_and(|d| d.distance <= gap)
-            })
+            let g = self.link_group[self.hand.sensors[f]].0;
+            self.group_shapes(g, &poses[self.groups[g].root_link])
+                .any(|(pose, shape)| {
+                    parry3d::query::distance(&pose, shape, &parry3d::math::Pose::IDENTITY, object)
+                        .is_ok_and(|d| d.distance <= gap)
+                })
         })
     }
 

@@ -936,17 +936,15 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
     }
     // An object skipped by any stage (objects: no mesh; grasps: no
     // grasps) is in no split; the first stage's reason is kept.
-    let mut skipped: Vec<SkippedObject> = Vec::new();
+    let mut first_reason: BTreeMap<u64, SkippedObject> = BTreeMap::new();
     for stage in Stage::ALL {
         for entry in stages.get(stage.name()).into_iter().flatten() {
             for s in &entry.skipped {
-                if !skipped.iter().any(|k| k.id == s.id) {
-                    skipped.push(s.clone());
-                }
+                first_reason.entry(s.id).or_insert_with(|| s.clone());
             }
         }
     }
-    skipped.sort_by_key(|s| s.id);
+    let skipped: Vec<SkippedObject> = first_reason.into_values().collect();
     let skipped_ids: Vec<u64> = skipped.iter().map(|s| s.id).collect();
     if stages.contains_key(Stage::Objects.name()) && skipped_ids.len() as u64 == plan.objects {
         let reasons: Vec<String> = skipped
