@@ -4,18 +4,7 @@
 
 use activetouch_geometry::TriMesh;
 use activetouch_rendering::renderer::{DepthRenderer, TouchReading, read_touches};
-use activetouch_rendering::touch::no_contact_image;
 use activetouch_simulation::grasp::GraspRecord;
-
-/// The reading of a sensor that saw nothing: the no-contact image, no
-/// points. Failed placements get it for every finger.
-pub fn no_contact_reading() -> TouchReading {
-    TouchReading {
-        image: no_contact_image(121, 121),
-        local_points: Vec::new(),
-        touch: false,
-    }
-}
 
 /// Renders the 4 sensors of every record with a placement (one batch) and
 /// sets each record's finger outcomes from them. Returns the readings in
@@ -35,11 +24,11 @@ pub fn sense_grasps(
         .iter_mut()
         .map(|record| {
             if record.placement.is_none() {
-                return std::array::from_fn(|_| no_contact_reading());
+                return std::array::from_fn(|f| TouchReading::no_contact(record.sensor_poses[f]));
             }
             let readings: [TouchReading; 4] =
                 std::array::from_fn(|_| rendered.next().expect("one reading per sensor pose"));
-            record.set_sensor_touches(readings.each_ref().map(|r| r.touch));
+            record.set_sensor_touches(readings.each_ref().map(|r| r.touch()));
             readings
         })
         .collect()

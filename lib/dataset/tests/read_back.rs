@@ -18,7 +18,7 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::vision::VisionSetup;
-use activetouch_shards::schema::Outcome;
+use activetouch_shards::schema::{Outcome, Pose};
 use activetouch_shards::{Dataset, Stage};
 use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
@@ -87,13 +87,21 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
                     FingerOutcome::NoIntersection => Outcome::NoIntersection,
                 };
                 assert_eq!(t.outcome, expected);
-                assert_eq!(t.image, touch.image);
-                let points: Vec<[f32; 3]> = touches[f]
-                    .local_points
+                assert_eq!(t.image, touch.image());
+                // Derived on read through the stored pose (f64 in the
+                // file, renormalised on read), as the reader derives them.
+                let stored_pose = Pose::from_isometry(&touch.sensor_to_object).to_isometry();
+                let points: Vec<[f32; 3]> = touch
+                    .depth
+                    .local_points(&stored_pose)
                     .iter()
                     .map(|p| [p.x, p.y, p.z])
                     .collect();
                 assert_eq!(t.local_points, points);
+                // And within a micrometre of the points of the unrounded pose.
+                for (p, q) in t.local_points.iter().zip(touch.local_points()) {
+                    assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-6), "{p:?} vs {q:?}");
+                }
                 assert_eq!(
                     t.sensor_to_object.translation,
                     record.sensor_poses[f].translation

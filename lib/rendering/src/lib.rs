@@ -4,12 +4,10 @@
 //! against parry's BVH (the reference a GPU renderer is checked against,
 //! and the fallback when no GPU adapter exists).
 
-pub mod camera;
 pub mod gpu;
 pub mod raycast;
 pub mod renderer;
 pub mod sheet;
-pub mod touch;
 pub mod vision;
 
-pub use camera::{Camera, DepthImage};
+pub use activetouch_sensor::{Camera, DepthImage, TouchDepth, camera, depth_code, touch};

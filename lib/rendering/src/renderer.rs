@@ -4,10 +4,11 @@
 use activetouch_geometry::TriMesh;
 use nalgebra::{Isometry3, Point3};
 
-use crate::camera::{Camera, DepthImage, contact_points};
+use crate::camera::{Camera, DepthImage};
 use crate::gpu::GpuRenderer;
 use crate::raycast::RayCaster;
-use crate::touch::{MAX_DEPTH, SENSING_CAMERA, is_touch, touch_image};
+use crate::touch::SENSING_CAMERA;
+use activetouch_sensor::TouchDepth;
 
 /// Which depth renderer runs.
 pub enum DepthRenderer {
@@ -57,15 +58,40 @@ impl DepthRenderer {
     }
 }
 
-/// One touch sensor's reading.
+/// One touch sensor's reading: its depth as the dataset stores it and its
+/// pose; the touch image and the local points are derived from the two
+/// (`activetouch_sensor::depth_code`), as a dataset reader derives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TouchReading {
+    /// The depth code (micrometres along the view axis; 0: no contact).
+    pub depth: TouchDepth,
+    /// Sensor camera frame → object frame.
+    pub sensor_to_object: Isometry3<f32>,
+}
+
+impl TouchReading {
+    /// A sensor at `sensor_to_object` that saw nothing.
+    pub fn no_contact(sensor_to_object: Isometry3<f32>) -> TouchReading {
+        TouchReading {
+            depth: TouchDepth::no_contact(SENSING_CAMERA.width, SENSING_CAMERA.height),
+            sensor_to_object,
+        }
+    }
+
+    /// At least one pixel in contact (0 < d < the sensing depth).
+    pub fn touch(&self) -> bool {
+        self.depth.is_touch()
+    }
+
     /// 121 × 121 × 3 RGB, row-major (assets/paper.md §3).
-    pub image: Vec<u8>,
+    pub fn image(&self) -> Vec<u8> {
+        self.depth.image()
+    }
+
     /// Ground-truth local surface points (object frame, metres).
-    pub local_points: Vec<Point3<f32>>,
-    /// At least one pixel in (0, max depth].
-    pub touch: bool,
+    pub fn local_points(&self) -> Vec<Point3<f32>> {
+        self.depth.local_points(&self.sensor_to_object)
+    }
 }
 
 /// The touch readings of sensor cameras at `poses` (camera → object frame),
@@ -75,15 +101,13 @@ pub fn read_touches(
     mesh: &TriMesh,
     poses: &[Isometry3<f32>],
 ) -> Vec<TouchReading> {
-    let camera = SENSING_CAMERA;
     renderer
-        .depths(mesh, &camera, poses)
+        .depths(mesh, &SENSING_CAMERA, poses)
         .iter()
         .zip(poses)
         .map(|(depth, pose)| TouchReading {
-            image: touch_image(&depth.depth, depth.width, depth.height, MAX_DEPTH),
-            local_points: contact_points(&camera, depth, pose, MAX_DEPTH),
-            touch: is_touch(&depth.depth, MAX_DEPTH),
+            depth: TouchDepth::encode(depth),
+            sensor_to_object: *pose,
         })
         .collect()
 }

@@ -7,11 +7,12 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use activetouch_geometry::TriMesh;
-use foxglove::messages::{PointCloud, RawImage, SceneUpdate};
+use activetouch_sensor::touch::SENSING_CAMERA;
+use foxglove::messages::{CompressedImage, PointCloud, RawImage, SceneUpdate};
 use nalgebra::Isometry3;
 use prost::Message;
 
-use crate::foxglove_convert::{mesh_of_scene, points_of_cloud, rgb8_of_image};
+use crate::foxglove_convert::{depth_of_png_image, mesh_of_scene, points_of_cloud, rgb8_of_image};
 use crate::layout::{Stage, action_time_ns, key_of_time, object_time_ns, topic};
 use crate::manifest::{Manifest, ManifestError};
 use crate::reader::{ReadError, ShardReader};
@@ -310,9 +311,19 @@ impl Dataset {
             let no_contact = self.no_contact_image(id)?;
             return assemble_touch(shard, &outcome, finger, None, &no_contact);
         }
-        let image: RawImage = shard.decode(&topic::touch_image(finger), t)?;
-        let cloud: PointCloud = shard.decode(&topic::touch_points(finger), t)?;
-        assemble_touch(shard, &outcome, finger, Some((&image, &cloud)), &[])
+        if self.manifest.format_version == 1 {
+            let image: RawImage = shard.decode(&topic::touch_image(finger), t)?;
+            let cloud: PointCloud = shard.decode(&topic::touch_points(finger), t)?;
+            return assemble_touch(
+                shard,
+                &outcome,
+                finger,
+                Some(Stored::ImageAndPoints(&image, &cloud)),
+                &[],
+            );
+        }
+        let depth: CompressedImage = shard.decode(&topic::touch_depth(finger), t)?;
+        assemble_touch(shard, &outcome, finger, Some(Stored::Depth(&depth)), &[])
     }
 
     /// The no-contact touch image stored once in the grasps shard of
@@ -357,9 +368,10 @@ impl Dataset {
             let shard = self
                 .shard(Stage::Grasps, first)
                 .and_then(|shard| Ok((shard, self.no_contact_image(first)?)));
+            let version = self.manifest.format_version;
             match shard {
                 Ok((shard, no_contact)) => {
-                    Box::new(stream_touches(shard, wanted.clone(), no_contact))
+                    Box::new(stream_touches(shard, version, wanted.clone(), no_contact))
                         as Box<dyn Iterator<Item = Result<TouchRecord, DatasetError>>>
                 }
                 Err(e) => Box::new(std::iter::once(Err(e))),
@@ -368,14 +380,23 @@ impl Dataset {
     }
 }
 
-/// One finger's record from its messages.
-/// A finger's record from its outcome and, for a touch, its image and
-/// points (other fingers have the constant no-contact image, no points).
+/// What a shard stores of one touch.
+#[derive(Clone, Copy)]
+enum Stored<'a> {
+    /// Format version 1: the image and the local points.
+    ImageAndPoints(&'a RawImage, &'a PointCloud),
+    /// Format version 2: the depth code, from which both are derived.
+    Depth(&'a CompressedImage),
+}
+
+/// A finger's record from its outcome and, for a touch, what the shard
+/// stores of it (other fingers have the constant no-contact image, no
+/// points).
 fn assemble_touch(
     shard: &ShardReader,
     outcome: &GraspOutcome,
     finger: usize,
-    touch: Option<(&RawImage, &PointCloud)>,
+    touch: Option<Stored>,
     no_contact: &[u8],
 ) -> Result<TouchRecord, DatasetError> {
     let fail = |p: String| {
@@ -393,13 +414,7 @@ fn assemble_touch(
             outcome.fingers.len()
         ))
     })?;
-    let (image, local_points) = match touch {
-        Some((image, cloud)) => (
-            rgb8_of_image(image).map_err(fail)?,
-            points_of_cloud(cloud).map_err(fail)?,
-        ),
-        None => (no_contact.to_vec(), Vec::new()),
-    };
+    let sensor_to_object = f.sensor_to_object.unwrap_or_default().to_isometry();
     if touch.is_some() != (f.outcome() == Outcome::Touch) {
         return Err(fail(format!(
             "outcome {:?} with{} touch messages",
@@ -407,6 +422,30 @@ fn assemble_touch(
             if touch.is_some() { "" } else { "out" }
         )));
     }
+    let (image, local_points) = match touch {
+        Some(Stored::ImageAndPoints(image, cloud)) => (
+            rgb8_of_image(image).map_err(fail)?,
+            points_of_cloud(cloud).map_err(fail)?,
+        ),
+        Some(Stored::Depth(depth)) => {
+            let (w, h) = (SENSING_CAMERA.width, SENSING_CAMERA.height);
+            let depth = depth_of_png_image(depth, w, h).map_err(fail)?;
+            if depth.contact_pixels() != f.contact_pixels as usize || !depth.is_touch() {
+                return Err(fail(format!(
+                    "the depth image has {} contact pixels, the outcome says {}",
+                    depth.contact_pixels(),
+                    f.contact_pixels
+                )));
+            }
+            let points = depth
+                .local_points(&sensor_to_object)
+                .into_iter()
+                .map(|p| [p.x, p.y, p.z])
+                .collect();
+            (depth.image(), points)
+        }
+        None => (no_contact.to_vec(), Vec::new()),
+    };
     Ok(TouchRecord {
         object_id: outcome.object_id,
         action: outcome.action as usize,
@@ -414,18 +453,20 @@ fn assemble_touch(
         outcome: f.outcome(),
         image,
         local_points,
-        sensor_to_object: f.sensor_to_object.unwrap_or_default().to_isometry(),
+        sensor_to_object,
     })
 }
 
 /// The touches of one grasps shard in file order, for the objects in `wanted`.
 fn stream_touches(
     shard: &ShardReader,
+    format_version: u32,
     wanted: std::collections::HashSet<u64>,
     no_contact: std::sync::Arc<Vec<u8>>,
 ) -> impl Iterator<Item = Result<TouchRecord, DatasetError>> + '_ {
     let images: Vec<String> = (0..4).map(topic::touch_image).collect();
     let points: Vec<String> = (0..4).map(topic::touch_points).collect();
+    let depths: Vec<String> = (0..4).map(topic::touch_depth).collect();
     let mut outcome: Option<GraspOutcome> = None;
     let mut pending: [Option<RawImage>; 4] = Default::default();
     shard
@@ -462,6 +503,34 @@ fn stream_touches(
                 outcome = Some(o);
                 return Some(records);
             }
+            let missing = |what: &str| {
+                Some(vec![Err(DatasetError::Read(ReadError {
+                    path: shard.path().to_path_buf(),
+                    problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
+                }))])
+            };
+            let this_outcome = || {
+                outcome
+                    .as_ref()
+                    .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
+            };
+            if format_version >= 2 {
+                let f = depths.iter().position(|t| *t == m.topic)?;
+                let depth = match CompressedImage::decode(m.data.as_slice()) {
+                    Ok(d) => d,
+                    Err(e) => return bad(&m.topic, e),
+                };
+                let Some(o) = this_outcome() else {
+                    return missing("grasp outcome");
+                };
+                return Some(vec![assemble_touch(
+                    shard,
+                    o,
+                    f,
+                    Some(Stored::Depth(&depth)),
+                    &[],
+                )]);
+            }
             if let Some(f) = images.iter().position(|t| *t == m.topic) {
                 match RawImage::decode(m.data.as_slice()) {
                     Ok(i) => pending[f] = Some(i),
@@ -474,16 +543,7 @@ fn stream_touches(
                 Ok(c) => c,
                 Err(e) => return bad(&m.topic, e),
             };
-            let missing = |what: &str| {
-                Some(vec![Err(DatasetError::Read(ReadError {
-                    path: shard.path().to_path_buf(),
-                    problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
-                }))])
-            };
-            let Some(o) = outcome
-                .as_ref()
-                .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
-            else {
+            let Some(o) = this_outcome() else {
                 return missing("grasp outcome");
             };
             let Some(image) = pending[f].take() else {
@@ -493,7 +553,7 @@ fn stream_touches(
                 shard,
                 o,
                 f,
-                Some((&image, &cloud)),
+                Some(Stored::ImageAndPoints(&image, &cloud)),
                 &[],
             )])
         })

@@ -2,12 +2,13 @@
 //! Foxglove's messages. Units are metres; frames are named by the caller.
 
 use activetouch_geometry::TriMesh;
+use activetouch_sensor::TouchDepth;
 use activetouch_simulation::hand::{HandModel, LinkGeometry};
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{
-    CameraCalibration, Color, CubePrimitive, FrameTransform, PackedElementField, Point3,
-    PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
-    TriangleListPrimitive, Vector3,
+    CameraCalibration, Color, CompressedImage, CubePrimitive, FrameTransform, PackedElementField,
+    Point3, PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, SpherePrimitive,
+    Timestamp, TriangleListPrimitive, Vector3,
 };
 use nalgebra::Isometry3;
 
@@ -277,4 +278,88 @@ pub fn camera_calibration(
         r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         p: vec![fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
     }
+}
+
+/// A touch sensor's depth code (format version 2) as a `CompressedImage`:
+/// a 16-bit greyscale PNG (samples big-endian, as PNG stores them) of the
+/// micrometres along the view axis, 0 where not in contact; PNG's adaptive
+/// row filters and its best deflate level.
+pub fn depth_png_image(depth: &TouchDepth, frame: &str, ns: u64) -> CompressedImage {
+    let mut png_bytes = Vec::new();
+    {
+        let mut encoder =
+            png::Encoder::new(&mut png_bytes, depth.width as u32, depth.height as u32);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Sixteen);
+        encoder.set_compression(png::Compression::High);
+        encoder.set_filter(png::Filter::Adaptive);
+        let samples: Vec<u8> = depth
+            .micrometres
+            .iter()
+            .flat_map(|v| v.to_be_bytes())
+            .collect();
+        let mut writer = encoder
+            .write_header()
+            .expect("a PNG header into memory cannot fail");
+        writer
+            .write_image_data(&samples)
+            .expect("a PNG of the header's size into memory cannot fail");
+    }
+    CompressedImage {
+        timestamp: Some(timestamp(ns)),
+        frame_id: frame.into(),
+        data: png_bytes.into(),
+        format: "png".into(),
+    }
+}
+
+/// The depth code of a [`depth_png_image`], checked: a PNG, 16-bit
+/// greyscale, `width × height`.
+pub fn depth_of_png_image(
+    image: &CompressedImage,
+    width: usize,
+    height: usize,
+) -> Result<TouchDepth, String> {
+    if image.format != "png" {
+        return Err(format!(
+            "depth image format '{}', expected png",
+            image.format
+        ));
+    }
+    let decoder = png::Decoder::new(std::io::Cursor::new(image.data.as_ref()));
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("depth PNG does not decode: {e}"))?;
+    let info = reader.info();
+    if (info.width as usize, info.height as usize) != (width, height)
+        || info.color_type != png::ColorType::Grayscale
+        || info.bit_depth != png::BitDepth::Sixteen
+    {
+        return Err(format!(
+            "depth PNG is {}×{} {:?} {:?}, expected {width}×{height} 16-bit greyscale",
+            info.width, info.height, info.color_type, info.bit_depth
+        ));
+    }
+    let mut samples = vec![0u8; width * height * 2];
+    reader
+        .next_frame(&mut samples)
+        .map_err(|e| format!("depth PNG does not decode: {e}"))?;
+    let micrometres: Vec<u16> = samples
+        .chunks_exact(2)
+        .map(|b| u16::from_be_bytes([b[0], b[1]]))
+        .collect();
+    if let Some(v) = micrometres
+        .iter()
+        .find(|&&v| v > activetouch_sensor::depth_code::MAX_CONTACT_CODE)
+    {
+        return Err(format!(
+            "depth code {v} µm is beyond the sensing depth (at most {})",
+            activetouch_sensor::depth_code::MAX_CONTACT_CODE
+        ));
+    }
+    Ok(TouchDepth {
+        width,
+        height,
+        micrometres,
+    })
 }

@@ -11,8 +11,14 @@
 //! Messages are keyed by time: object `id` at `id` seconds, its action `a`
 //! at `id` s + (a + 1)·10 ms; each finger has its own topics.
 
-/// Version of the on-disk format; readers refuse other versions.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the on-disk format written: 2 stores each touch's depth code
+/// (a 16-bit PNG) and derives the image and points on read; version 1
+/// stored the image and points (`datasets/FORMAT.md`). Readers read both
+/// and refuse others.
+pub const FORMAT_VERSION: u32 = 2;
+
+/// The oldest format version readers still read.
+pub const OLDEST_READABLE_VERSION: u32 = 1;
 
 /// The format's name in the manifest.
 pub const FORMAT_NAME: &str = "activetouch-dataset";
@@ -93,12 +99,19 @@ pub mod topic {
     /// of every finger without a touch.
     pub const NO_CONTACT_IMAGE: &str = "/touch/no_contact/image";
 
-    /// `/touch/<finger>/image`: the 121 × 121 touch image.
+    /// `/touch/<finger>/depth` (format version 2): the touch's depth code,
+    /// a 16-bit PNG of micrometres.
+    pub fn touch_depth(finger: usize) -> String {
+        format!("/touch/{}/depth", super::FINGERS[finger])
+    }
+
+    /// `/touch/<finger>/image` (format version 1): the 121 × 121 touch image.
     pub fn touch_image(finger: usize) -> String {
         format!("/touch/{}/image", super::FINGERS[finger])
     }
 
-    /// `/touch/<finger>/points`: the touch's local points (object frame).
+    /// `/touch/<finger>/points` (format version 1): the touch's local points
+    /// (object frame).
     pub fn touch_points(finger: usize) -> String {
         format!("/touch/{}/points", super::FINGERS[finger])
     }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::layout::{FORMAT_NAME, FORMAT_VERSION, Stage};
+use crate::layout::{FORMAT_NAME, FORMAT_VERSION, OLDEST_READABLE_VERSION, Stage};
 
 /// An object that could not be made.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -97,6 +97,7 @@ impl Manifest {
     /// [`Manifest::add_shard`].
     #[allow(clippy::too_many_arguments)]
     pub fn new(
+        format_version: u32,
         recipe_name: &str,
         recipe_hash: &str,
         recipe: &str,
@@ -107,7 +108,7 @@ impl Manifest {
     ) -> Self {
         Manifest {
             format: FORMAT_NAME.into(),
-            format_version: FORMAT_VERSION,
+            format_version,
             tool_version: env!("CARGO_PKG_VERSION").into(),
             recipe_name: recipe_name.into(),
             recipe_hash: recipe_hash.into(),
@@ -133,11 +134,13 @@ impl Manifest {
         })?;
         let manifest: Manifest = serde_json::from_str(&text)
             .map_err(|e| err(&path, format!("not a valid manifest: {e}")))?;
-        if manifest.format != FORMAT_NAME || manifest.format_version != FORMAT_VERSION {
+        if manifest.format != FORMAT_NAME
+            || !(OLDEST_READABLE_VERSION..=FORMAT_VERSION).contains(&manifest.format_version)
+        {
             return Err(err(
                 &path,
                 format!(
-                    "format {} version {}; this reader reads {FORMAT_NAME} version {FORMAT_VERSION}",
+                    "format {} version {}; this reader reads {FORMAT_NAME} versions {OLDEST_READABLE_VERSION} to {FORMAT_VERSION}",
                     manifest.format, manifest.format_version
                 ),
             ));

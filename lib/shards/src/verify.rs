@@ -10,7 +10,9 @@
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
-use foxglove::messages::{CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate};
+use foxglove::messages::{
+    CameraCalibration, CompressedImage, FrameTransforms, PointCloud, RawImage, SceneUpdate,
+};
 use prost::Message;
 
 use crate::layout::{Stage, key_of_time, shard_count, sidecar_file, topic};
@@ -63,6 +65,7 @@ fn decode_as(topic_name: &str, data: &[u8]) -> Result<(), prost::DecodeError> {
         topic::TF => FrameTransforms::decode(data).map(drop),
         t if t.ends_with("/image") => RawImage::decode(data).map(drop),
         t if t.ends_with("/points") => PointCloud::decode(data).map(drop),
+        t if t.ends_with("/depth") => CompressedImage::decode(data).map(drop),
         _ => Ok(()),
     }
 }

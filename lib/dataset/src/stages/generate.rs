@@ -29,11 +29,12 @@ use activetouch_rendering::renderer::{DepthRenderer, TouchReading};
 use activetouch_rendering::touch::no_contact_image;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::foxglove_convert::{
-    camera_calibration, color, frame_transform, mesh_of_scene, mesh_scene, point_cloud, rgb8_image,
+    camera_calibration, color, depth_png_image, frame_transform, mesh_of_scene, mesh_scene,
+    point_cloud, rgb8_image,
 };
 use activetouch_shards::layout::{
-    Stage, action_time_ns, frame, object_time_ns, shard_count, shard_file, shard_objects,
-    sidecar_file, topic,
+    FORMAT_VERSION, Stage, action_time_ns, frame, object_time_ns, shard_count, shard_file,
+    shard_objects, sidecar_file, topic,
 };
 use activetouch_shards::manifest::{
     Manifest, Published, ShardEntry, SkippedObject, file_sha256, load_sidecar, publish_once,
@@ -74,6 +75,14 @@ pub struct Plan {
     pub num_shards: u64,
     /// Split of every object id.
     pub splits: Vec<String>,
+    /// The format version of the dataset's shards (`datasets/FORMAT.md`);
+    /// plans of version 1 did not say.
+    #[serde(default = "format_version_1")]
+    pub format_version: u32,
+}
+
+fn format_version_1() -> u32 {
+    1
 }
 
 impl Plan {
@@ -175,6 +184,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
             .into_iter()
             .map(String::from)
             .collect(),
+        format_version: FORMAT_VERSION,
     };
     prepare_folder(&options.out, &plan)?;
 
@@ -282,6 +292,16 @@ fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
                 existing.recipe_hash,
                 plan.recipe_name,
                 plan.recipe_hash
+            );
+        }
+        if existing.format_version != plan.format_version {
+            bail!(
+                "{}: a dataset of format version {} (made by another version of gen-dataset); \
+                 this one writes version {}, and one folder holds one version: choose another \
+                 --out (the older dataset stays readable)",
+                out.display(),
+                existing.format_version,
+                plan.format_version
             );
         }
         if &existing != plan {
@@ -766,7 +786,7 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                             finger_name: activetouch_shards::layout::FINGERS[f].into(),
                             outcome: outcome(record.fingers[f]) as i32,
                             physics_contact: record.physics_contact[f],
-                            contact_pixels: touches[f].local_points.len() as u32,
+                            contact_pixels: touches[f].depth.contact_pixels() as u32,
                             sensor_to_object: Some(Pose::from_isometry(&record.sensor_poses[f])),
                         })
                         .collect();
@@ -809,22 +829,17 @@ fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                     file.write(topic::TF, t, &FrameTransforms { transforms })?;
                     // Touches only: a finger without contact has the
                     // constant no-contact image and no points, which the
-                    // reader supplies from the outcome (FORMAT.md).
+                    // reader supplies from the outcome; a touch stores its
+                    // depth code, from which the reader derives its image
+                    // and points (FORMAT.md).
                     for (f, touch) in touches.iter().enumerate() {
-                        if !touch.touch {
+                        if !touch.touch() {
                             continue;
                         }
                         file.write(
-                            &topic::touch_image(f),
+                            &topic::touch_depth(f),
                             t,
-                            &rgb8_image(&touch.image, 121, 121, &frame::sensor(f), t),
-                        )?;
-                        let points: Vec<[f32; 3]> =
-                            touch.local_points.iter().map(|p| [p.x, p.y, p.z]).collect();
-                        file.write(
-                            &topic::touch_points(f),
-                            t,
-                            &point_cloud(&points, frame::OBJECT, t),
+                            &depth_png_image(&touch.depth, &frame::sensor(f), t),
                         )?;
                     }
                 }
@@ -966,6 +981,7 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
         remove_stale_tmp_files(dir)?;
     }
     let mut manifest = Manifest::new(
+        plan.format_version,
         &plan.recipe_name,
         &plan.recipe_hash,
         &plan.recipe,

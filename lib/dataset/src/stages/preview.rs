@@ -90,14 +90,14 @@ pub fn run(
     )?;
     let mut records: Vec<_> = paper_actions().iter().map(|a| world.grasp(a)).collect();
     let readings = sense_grasps(&renderer, &o.mesh, &mut records);
-    let touches = readings.iter().filter(|t| t[MIDDLE_FINGER].touch).count();
+    let touches = readings.iter().filter(|t| t[MIDDLE_FINGER].touch()).count();
     // Sensor verdict against the physics contact, all fingers of placed grasps.
     let (mut agree, mut compared) = (0, 0);
     for (record, reading) in records.iter().zip(&readings) {
         if record.placement.is_some() {
             for (contact, sensed) in record.physics_contact.iter().zip(reading) {
                 compared += 1;
-                agree += usize::from(*contact == sensed.touch);
+                agree += usize::from(*contact == sensed.touch());
             }
         }
     }
@@ -106,7 +106,7 @@ pub fn run(
         .map(|t| RgbImage {
             width: 121,
             height: 121,
-            rgb: t[MIDDLE_FINGER].image.clone(),
+            rgb: t[MIDDLE_FINGER].image(),
         })
         .collect();
     let touch_sheet = out.join(format!("touch_sheet_object_{object:05}.png"));

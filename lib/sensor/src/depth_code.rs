@@ -1,0 +1,137 @@
+//! The touch sensor's depth as the dataset stores it (format version 2,
+//! `datasets/FORMAT.md`): whole micrometres along the camera's view axis in
+//! 16 bits, 0 where the pixel is not in contact. The touch image and the
+//! local points are functions of it and the sensor pose, so a reader
+//! derives them; generation computes its outcome from the same code, so
+//! what is stored is exactly what every derived value comes from.
+
+use nalgebra::{Isometry3, Point3};
+
+use crate::camera::{Camera, DepthImage, contact_points};
+use crate::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact, touch_image};
+
+/// Metres per unit of the code: 1 µm (the rendered depth is f32, finer than
+/// this; a 1 µm step moves a local point by at most 0.5 µm along its ray).
+pub const DEPTH_UNIT_M: f32 = 1e-6;
+
+/// The largest code of a contact pixel: the sensing depth (25 mm) less one
+/// unit, since a pixel at the sensing depth is not in contact.
+pub const MAX_CONTACT_CODE: u16 = 24_999;
+
+/// One touch sensor's depth in micrometres (row-major, `width × height`; 0:
+/// no contact).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TouchDepth {
+    pub width: usize,
+    pub height: usize,
+    pub micrometres: Vec<u16>,
+}
+
+impl TouchDepth {
+    /// The code of a rendered depth image (metres, 0 = background): a pixel
+    /// in contact (0 < d < 25 mm) becomes round(d / 1 µm), kept within
+    /// 1..=24,999 so that it stays in contact; every other pixel 0.
+    pub fn encode(depth: &DepthImage) -> TouchDepth {
+        let micrometres = depth
+            .depth
+            .iter()
+            .map(|&d| {
+                if in_contact(d, MAX_DEPTH) {
+                    ((d / DEPTH_UNIT_M).round() as u32).clamp(1, MAX_CONTACT_CODE as u32) as u16
+                } else {
+                    0
+                }
+            })
+            .collect();
+        TouchDepth {
+            width: depth.width,
+            height: depth.height,
+            micrometres,
+        }
+    }
+
+    /// A sensor that touched nothing.
+    pub fn no_contact(width: usize, height: usize) -> TouchDepth {
+        TouchDepth {
+            width,
+            height,
+            micrometres: vec![0; width * height],
+        }
+    }
+
+    /// The depth in metres: `f32(code) × f32(1e-6)` (one f32 product, so any
+    /// reader gets the same bits), 0 where the code is 0.
+    pub fn depth(&self) -> DepthImage {
+        DepthImage {
+            width: self.width,
+            height: self.height,
+            depth: self
+                .micrometres
+                .iter()
+                .map(|&v| v as f32 * DEPTH_UNIT_M)
+                .collect(),
+        }
+    }
+
+    /// Pixels in contact (the number of local points).
+    pub fn contact_pixels(&self) -> usize {
+        self.micrometres.iter().filter(|&&v| v != 0).count()
+    }
+
+    /// Whether any pixel is in contact (the finger's outcome is TOUCH).
+    pub fn is_touch(&self) -> bool {
+        self.micrometres.iter().any(|&v| v != 0)
+    }
+
+    /// The touch image (row-major RGB) of this depth (assets/paper.md §3).
+    pub fn image(&self) -> Vec<u8> {
+        let depth = self.depth();
+        touch_image(&depth.depth, self.width, self.height, MAX_DEPTH)
+    }
+
+    /// The local points (object frame, metres) seen through `sensor_to_object`,
+    /// in row-major pixel order.
+    pub fn local_points(&self, sensor_to_object: &Isometry3<f32>) -> Vec<Point3<f32>> {
+        self.local_points_with(&SENSING_CAMERA, sensor_to_object)
+    }
+
+    /// As [`TouchDepth::local_points`] through another camera's intrinsics.
+    pub fn local_points_with(
+        &self,
+        camera: &Camera,
+        sensor_to_object: &Isometry3<f32>,
+    ) -> Vec<Point3<f32>> {
+        contact_points(camera, &self.depth(), sensor_to_object, MAX_DEPTH)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_code_keeps_the_contact_set_and_rounds_to_a_micrometre() {
+        let depth = DepthImage {
+            width: 3,
+            height: 2,
+            depth: vec![0.0, 0.012_345_6, 0.024_999_9, 0.025, 0.03, 1e-7],
+        };
+        let code = TouchDepth::encode(&depth);
+        assert_eq!(code.micrometres, vec![0, 12_346, 24_999, 0, 0, 1]);
+        let back = code.depth();
+        for (k, (&d, &b)) in depth.depth.iter().zip(&back.depth).enumerate() {
+            assert_eq!(
+                in_contact(d, MAX_DEPTH),
+                in_contact(b, MAX_DEPTH),
+                "pixel {k}"
+            );
+            // Half a unit, except where the clamp to 1..=24,999 moved it.
+            if in_contact(d, MAX_DEPTH) && (1e-6..0.024_999).contains(&d) {
+                assert!((d - b).abs() <= 0.5e-6 + 1e-9, "pixel {k}: {d} vs {b}");
+            }
+        }
+        assert_eq!(code.contact_pixels(), 3);
+        assert!(code.is_touch());
+        assert!(!TouchDepth::no_contact(3, 2).is_touch());
+    }
+}
