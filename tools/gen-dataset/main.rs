@@ -150,6 +150,19 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Random touch reads per second (image and local points of touches,
+    /// as the touch trainer reads them) on one thread and on all, and where
+    /// a read's time goes.
+    ReadBench {
+        /// The dataset folder.
+        dir: PathBuf,
+        /// Reads per thread count.
+        #[arg(long, default_value_t = 20_000)]
+        reads: usize,
+        /// Threads of the second measurement [default: the machine's].
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Writes PNG pictures to check: a contact sheet of 16 objects' vision
     /// images and one object's 50 middle-finger touch images.
     Preview {
@@ -328,6 +341,32 @@ fn run(cli: Cli) -> Result<()> {
                         cells.join(" | ")
                     );
                 }
+            }
+        }
+        Command::ReadBench {
+            dir,
+            reads,
+            threads,
+        } => {
+            let r = stages::read_bench::run(&dir, reads, threads)?;
+            println!(
+                "read-bench {}: {} touches, {:.0} local points per touch",
+                dir.display(),
+                r.touches,
+                r.points_per_touch
+            );
+            for (n, rate) in &r.rates {
+                println!(
+                    "random touch reads: {rate:.0}/s ({n} thread{})",
+                    if *n == 1 { "" } else { "s" }
+                );
+            }
+            print!("one read: {:.0} µs", r.micros_read);
+            match r.micros_parts {
+                Some([fetch, image, points]) => println!(
+                    " (stored depth fetched and decoded {fetch:.0} µs, image derived {image:.0}, points derived {points:.0})"
+                ),
+                None => println!(),
             }
         }
         Command::Inspect { dir, object, out } => {

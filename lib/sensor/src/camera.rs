@@ -108,7 +108,12 @@ pub fn contact_points(
         .map(|col| x_axis * ((col as f32 - cx) / cx * t * aspect))
         .collect();
     let origin = pose.translation.vector;
-    let mut points = Vec::new();
+    let contact = image
+        .depth
+        .iter()
+        .filter(|&&d| crate::touch::in_contact(d, max_depth))
+        .count();
+    let mut points = Vec::with_capacity(contact);
     for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
         let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
         for (col, &d) in depths.iter().enumerate() {

@@ -149,6 +149,16 @@ fn shade_window(
     };
     let col_neighbours: Vec<_> = (cols.0..cols.1).map(|c| neighbours(c, width)).collect();
     let span = cols.1 - cols.0;
+    // Per channel and column: the light's y minus the column's coordinate
+    // (c/121), computed once (the same f32 operations as per pixel).
+    let light_minus_col: Vec<Vec<f32>> = LIGHTS
+        .iter()
+        .map(|light| {
+            (cols.0..cols.1)
+                .map(|c| light[1] - c as f32 / 121.0)
+                .collect()
+        })
+        .collect();
     let (mut hx, mut hy, mut nz) = (vec![0.0f32; span], vec![0.0f32; span], vec![0.0f32; span]);
     let mut shades = [vec![0u8; span], vec![0u8; span], vec![0u8; span]];
     for r in rows.0..rows.1 {
@@ -163,22 +173,28 @@ fn shade_window(
         // n = v/|v| with v = (−h_x, −h_y, 1); steps 5–7 with P = (r/121,
         // c/121, h): I = 2·n·(L − P)/|L − P| = 2·v·l/√(|v|²·|l|²), one
         // square root and one division per channel; one light (channel) at a
-        // time so the loops vectorise.
-        for k in 0..span {
-            nz[k] = hx[k] * hx[k] + hy[k] * hy[k] + 1.0; // |v|²
+        // time over slices of equal length, so the loops vectorise.
+        for ((n, &x), &y) in nz.iter_mut().zip(&hx).zip(&hy) {
+            *n = x * x + y * y + 1.0; // |v|²
         }
         let px = r as f32 / 121.0;
-        for (channel, light) in LIGHTS.iter().enumerate() {
-            for k in 0..span {
-                let l = [
-                    light[0] - px,
-                    light[1] - (cols.0 + k) as f32 / 121.0,
-                    light[2] - row[cols.0 + k],
-                ];
-                let l2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
-                let dot = -hx[k] * l[0] - hy[k] * l[1] + l[2];
-                let shade = 2.0 * dot / (nz[k] * l2).sqrt();
-                shades[channel][k] = (255.0 * shade.clamp(0.0, 1.0)) as u8;
+        let heights = &row[cols.0..cols.1];
+        for ((light, shade), l1s) in LIGHTS.iter().zip(&mut shades).zip(&light_minus_col) {
+            let l0 = light[0] - px;
+            let inputs = l1s.iter().zip(heights).zip(&hx).zip(&hy).zip(&nz);
+            for (out, ((((&l1, &height), &x), &y), &n)) in shade.iter_mut().zip(inputs) {
+                let l2 = light[2] - height;
+                let len2 = l0 * l0 + l1 * l1 + l2 * l2;
+                let dot = -x * l0 - y * l1 + l2;
+                let value = 2.0 * dot / (n * len2).sqrt();
+                // max/min clamp to [0, 1] and turn a NaN into 0 (what the
+                // saturating `as u8` of clamp's NaN gave), so the product is
+                // a number in [0, 255]: truncating it with the unchecked
+                // conversion equals `as u8`, and vectorises (the checked
+                // one does not, on x86-64's baseline).
+                let scaled = 255.0 * value.max(0.0).min(1.0);
+                // SAFETY: `scaled` is finite and in [0, 255], within i32.
+                *out = unsafe { scaled.to_int_unchecked::<i32>() } as u8;
             }
         }
         let line = &mut out[(r * width + cols.0) * 3..(r * width + cols.1) * 3];
@@ -218,15 +234,22 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
     let contact = |d: f32| in_contact(d, m);
     // Bounding box of the contact pixels (d in (0, m)).
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for r in 0..height {
-        for c in 0..width {
-            if contact(depth[r * width + c]) {
-                r0 = r0.min(r);
-                r1 = r1.max(r + 1);
-                c0 = c0.min(c);
-                c1 = c1.max(c + 1);
-            }
+    let mut full_rows = 0;
+    for (r, line) in depth.chunks_exact(width).enumerate() {
+        let Some(first) = line.iter().position(|&d| contact(d)) else {
+            continue;
+        };
+        let last = line
+            .iter()
+            .rposition(|&d| contact(d))
+            .expect("a contact pixel");
+        if first == 0 && last == width - 1 && line.iter().all(|&d| contact(d)) {
+            full_rows += 1;
         }
+        r0 = r0.min(r);
+        r1 = r + 1;
+        c0 = c0.min(first);
+        c1 = c1.max(last + 1);
     }
     let mut out = no_contact_image(width, height);
     if r0 == usize::MAX {
@@ -245,8 +268,35 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
             }
         }
     }
-    // … then the box mean at the no-contact pixels within reach (step 3):
-    // rows within 3 + 1 of the box, by separable sums in f64.
+    // … then the box mean at the no-contact pixels within reach (step 3),
+    // unless there are none (every pixel in contact): rows within 3 + 1 of
+    // the box, by separable sums in f64.
+    if full_rows < height {
+        box_mean_outside_contact(depth, &mut h, width, height, (r0, r1), (c0, c1), m);
+    }
+    // Steps 4–7 within reach of the gradient.
+    let rows = grow(r0, r1, radius + 1, height);
+    let cols = grow(c0, c1, radius + 1, width);
+    shade_window(&h, width, height, rows, cols, &mut out);
+    out
+}
+
+/// Step 3 of [`touch_image`]: the 7 × 7 box mean (borders reflected) of the
+/// heights `h`, written at the no-contact pixels within reach of the contact
+/// box `rows` × `cols` (half-open).
+fn box_mean_outside_contact(
+    depth: &[f32],
+    h: &mut [f32],
+    width: usize,
+    height: usize,
+    (r0, r1): (usize, usize),
+    (c0, c1): (usize, usize),
+    m: f32,
+) {
+    let contact = |d: f32| in_contact(d, m);
+    let grow =
+        |lo: usize, hi: usize, by: usize, n: usize| (lo.saturating_sub(by), (hi + by).min(n));
+    let radius = BOX_RADIUS as usize;
     let (br0, br1) = grow(r0, r1, radius + 1, height);
     let (bc0, bc1) = grow(c0, c1, radius + 1, width);
     let (sr0, sr1) = grow(br0, br1, radius, height);
@@ -294,9 +344,4 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
     for (k, v) in smoothed {
         h[k] = v;
     }
-    // Steps 4–7 within reach of the gradient.
-    let rows = grow(r0, r1, radius + 1, height);
-    let cols = grow(c0, c1, radius + 1, width);
-    shade_window(&h, width, height, rows, cols, &mut out);
-    out
 }

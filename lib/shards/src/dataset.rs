@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use activetouch_geometry::TriMesh;
+use activetouch_sensor::TouchDepth;
 use activetouch_sensor::touch::SENSING_CAMERA;
 use foxglove::messages::{CompressedImage, PointCloud, RawImage, SceneUpdate};
 use nalgebra::Isometry3;
@@ -324,6 +325,45 @@ impl Dataset {
         }
         let depth: CompressedImage = shard.decode(&topic::touch_depth(finger), t)?;
         assemble_touch(shard, &outcome, finger, Some(Stored::Depth(&depth)), &[])
+    }
+
+    /// What a format-version-2 shard stores of one touch: its depth code and
+    /// the sensor pose (sensor camera → object frame), from which
+    /// [`Dataset::touch`] derives the image and points. `None` for a finger
+    /// without a touch; an error for a version 1 dataset.
+    pub fn touch_depth(
+        &self,
+        id: u64,
+        action: usize,
+        finger: usize,
+    ) -> Result<Option<(TouchDepth, Isometry3<f32>)>, DatasetError> {
+        self.check_action(action, finger)?;
+        if self.manifest.format_version < 2 {
+            return Err(self.request(format!(
+                "format version {} stores no depth codes (version 2 does)",
+                self.manifest.format_version
+            )));
+        }
+        let shard = self.shard(Stage::Grasps, id)?;
+        let t = action_time_ns(id, action);
+        let outcome: GraspOutcome = shard.decode(topic::GRASP_OUTCOME, t)?;
+        let Some(f) = outcome
+            .fingers
+            .get(finger)
+            .filter(|f| f.outcome() == Outcome::Touch)
+        else {
+            return Ok(None);
+        };
+        let image: CompressedImage = shard.decode(&topic::touch_depth(finger), t)?;
+        let depth = depth_of_png_image(&image, SENSING_CAMERA.width, SENSING_CAMERA.height)
+            .map_err(|p| ReadError {
+                path: shard.path().to_path_buf(),
+                problem: format!("object {id} action {action} finger {finger}: {p}"),
+            })?;
+        Ok(Some((
+            depth,
+            f.sensor_to_object.unwrap_or_default().to_isometry(),
+        )))
     }
 
     /// The no-contact touch image stored once in the grasps shard of

@@ -282,8 +282,10 @@ pub fn camera_calibration(
 
 /// A touch sensor's depth code (format version 2) as a `CompressedImage`:
 /// a 16-bit greyscale PNG (samples big-endian, as PNG stores them) of the
-/// micrometres along the view axis, 0 where not in contact; PNG's adaptive
-/// row filters and its best deflate level.
+/// micrometres along the view axis, 0 where not in contact; PNG's Sub row
+/// filter and its best deflate level (on the quickstart's touches: 2.9 KB a
+/// touch and 57 µs to decode, against 3.0 KB and 80 µs with adaptive
+/// filters, 3.1 KB and 106 µs with Paeth; `examples/depth_codecs.rs`).
 pub fn depth_png_image(depth: &TouchDepth, frame: &str, ns: u64) -> CompressedImage {
     let mut png_bytes = Vec::new();
     {
@@ -292,7 +294,7 @@ pub fn depth_png_image(depth: &TouchDepth, frame: &str, ns: u64) -> CompressedIm
         encoder.set_color(png::ColorType::Grayscale);
         encoder.set_depth(png::BitDepth::Sixteen);
         encoder.set_compression(png::Compression::High);
-        encoder.set_filter(png::Filter::Adaptive);
+        encoder.set_filter(png::Filter::Sub);
         let samples: Vec<u8> = depth
             .micrometres
             .iter()

@@ -13,6 +13,13 @@ use std::path::{Path, PathBuf};
 
 use mcap::read::Summary;
 
+thread_local! {
+    /// One zstd decompression context per thread, reused by every chunk read
+    /// (creating one per read was about 2% of a random touch read).
+    static ZSTD: std::cell::RefCell<std::io::Result<zstd::bulk::Decompressor<'static>>> =
+        std::cell::RefCell::new(zstd::bulk::Decompressor::new());
+}
+
 /// A shard (or a message in it) that cannot be read, with file and position.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("{path}: {problem}")]
@@ -217,8 +224,12 @@ impl ShardReader {
         }
         let records = match compression {
             b"" => compressed.to_vec(),
-            b"zstd" => zstd::bulk::decompress(compressed, declared as usize)
-                .map_err(|e| bad(format!("zstd: {e}")))?,
+            b"zstd" => ZSTD.with(|z| match &mut *z.borrow_mut() {
+                Ok(z) => z
+                    .decompress(compressed, declared as usize)
+                    .map_err(|e| bad(format!("zstd: {e}"))),
+                Err(e) => Err(bad(format!("zstd: no decompressor: {e}"))),
+            })?,
             other => {
                 return Err(bad(format!(
                     "compression {:?}: shards are written with zstd",

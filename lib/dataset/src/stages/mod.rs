@@ -5,4 +5,5 @@ pub mod grasp_viewer;
 pub mod inspect;
 pub mod oracle;
 pub mod preview;
+pub mod read_bench;
 pub mod touch_charts;
