@@ -12,12 +12,12 @@ use activetouch_shards::foxglove_convert::depth_of_png_image;
 use activetouch_shards::schema::Outcome;
 use foxglove::messages::CompressedImage;
 
-fn png(samples: &[u16], filter: png::Filter, compression: png::Compression) -> Vec<u8> {
+fn png(samples: &[u16], filter: png::Filter, compression: png::DeflateCompression) -> Vec<u8> {
     let mut out = Vec::new();
     let mut e = png::Encoder::new(&mut out, 121, 121);
     e.set_color(png::ColorType::Grayscale);
     e.set_depth(png::BitDepth::Sixteen);
-    e.set_compression(compression);
+    e.set_deflate_compression(compression);
     e.set_filter(filter);
     let bytes: Vec<u8> = samples.iter().flat_map(|v| v.to_be_bytes()).collect();
     let mut w = e.write_header().unwrap();
@@ -47,7 +47,7 @@ fn main() {
     }
     let n = depths.len() as f64;
     println!("{} touches of {}", depths.len(), dir.display());
-    use png::{Compression as C, Filter as F};
+    use png::{DeflateCompression as C, Filter as F};
     for (name, filter) in [
         ("none", F::NoFilter),
         ("sub", F::Sub),
@@ -57,14 +57,20 @@ fn main() {
         ("adaptive", F::Adaptive),
     ] {
         for (level, compression) in [
-            ("fast", C::Fast),
-            ("balanced", C::Balanced),
-            ("high", C::High),
+            ("fdeflate", C::FdeflateUltraFast),
+            ("1", C::Level(1)),
+            ("2", C::Level(2)),
+            ("3", C::Level(3)),
+            ("4", C::Level(4)),
+            ("6", C::Level(6)),
+            ("9", C::Level(9)),
         ] {
+            let start = Instant::now();
             let encoded: Vec<Vec<u8>> = depths
                 .iter()
                 .map(|d| png(&d.micrometres, filter, compression))
                 .collect();
+            let encode = start.elapsed().as_secs_f64() / n * 1e6;
             let bytes: usize = encoded.iter().map(Vec::len).sum();
             let start = Instant::now();
             for e in &encoded {
@@ -77,13 +83,14 @@ fn main() {
                 std::hint::black_box(depth_of_png_image(&image, 121, 121).unwrap());
             }
             println!(
-                "png {name:>8} {level:>8}: {:7.0} bytes/touch, decode {:5.1} µs",
+                "png {name:>8} {level:>8}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {:5.1} µs",
                 bytes as f64 / n,
                 start.elapsed().as_secs_f64() / n * 1e6
             );
         }
     }
     for level in [3, 19] {
+        let start = Instant::now();
         let encoded: Vec<Vec<u8>> = depths
             .iter()
             .map(|d| {
@@ -91,13 +98,14 @@ fn main() {
                 zstd::bulk::compress(&raw, level).unwrap()
             })
             .collect();
+        let encode = start.elapsed().as_secs_f64() / n * 1e6;
         let bytes: usize = encoded.iter().map(Vec::len).sum();
         let start = Instant::now();
         for e in &encoded {
             std::hint::black_box(zstd::bulk::decompress(e, 121 * 121 * 2).unwrap());
         }
         println!(
-            "raw u16 + zstd {level:>2}: {:7.0} bytes/touch, decode {:5.1} µs",
+            "raw u16 + zstd {level:>2}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {:5.1} µs",
             bytes as f64 / n,
             start.elapsed().as_secs_f64() / n * 1e6
         );

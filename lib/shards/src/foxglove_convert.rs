@@ -283,9 +283,11 @@ pub fn camera_calibration(
 /// A touch sensor's depth code (format version 2) as a `CompressedImage`:
 /// a 16-bit greyscale PNG (samples big-endian, as PNG stores them) of the
 /// micrometres along the view axis, 0 where not in contact; PNG's Sub row
-/// filter and its best deflate level (on the quickstart's touches: 2.9 KB a
-/// touch and 57 µs to decode, against 3.0 KB and 80 µs with adaptive
-/// filters, 3.1 KB and 106 µs with Paeth; `examples/depth_codecs.rs`).
+/// filter, deflate level 4 (zlib-rs). On the quickstart's touches
+/// (`examples/depth_codecs.rs`, this 2-vCPU machine): 3.4 KB a touch, 237 µs
+/// to encode and 64 µs to decode; level 9 2.9 KB but 950 µs to encode
+/// (most of the grasps stage); Paeth or adaptive filters decode slower for
+/// no fewer bytes.
 pub fn depth_png_image(depth: &TouchDepth, frame: &str, ns: u64) -> CompressedImage {
     let mut png_bytes = Vec::new();
     {
@@ -293,7 +295,7 @@ pub fn depth_png_image(depth: &TouchDepth, frame: &str, ns: u64) -> CompressedIm
             png::Encoder::new(&mut png_bytes, depth.width as u32, depth.height as u32);
         encoder.set_color(png::ColorType::Grayscale);
         encoder.set_depth(png::BitDepth::Sixteen);
-        encoder.set_compression(png::Compression::High);
+        encoder.set_deflate_compression(png::DeflateCompression::Level(4));
         encoder.set_filter(png::Filter::Sub);
         let samples: Vec<u8> = depth
             .micrometres
