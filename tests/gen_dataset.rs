@@ -512,7 +512,7 @@ fn preview_writes_the_vision_and_touch_sheets() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "{stderr}");
-    assert!(stderr.contains("renderer: CPU ray casting"), "{stderr}");
+    assert!(stderr.contains("renderer: CPU rasteriser"), "{stderr}");
     for name in ["vision_sheet.png", "touch_sheet_object_00000.png"] {
         let bytes = std::fs::read(out.join(name)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name} is a PNG");

@@ -66,7 +66,8 @@ struct GenerateArgs {
     /// Worker threads [default: all cores].
     #[arg(long)]
     threads: Option<usize>,
-    /// Render with CPU ray casting even when a GPU adapter exists.
+    /// Render on the CPU (touch depths rasterised, vision images ray cast)
+    /// even when a GPU adapter exists.
     #[arg(long)]
     cpu: bool,
 }

@@ -5,6 +5,7 @@
 //! and the fallback when no GPU adapter exists).
 
 pub mod gpu;
+pub mod raster;
 pub mod raycast;
 pub mod renderer;
 pub mod sheet;

@@ -27,6 +27,11 @@ impl RayCaster {
         Self { shape }
     }
 
+    /// The mesh's BVH (triangle indices at the leaves).
+    pub fn bvh(&self) -> &parry3d::partitioning::Bvh {
+        self.shape.bvh()
+    }
+
     /// The depth image seen by `camera` at `pose` (camera → object frame).
     /// Hits nearer than `near` or beyond `far` count as background (0).
     pub fn depth(&self, camera: &Camera, pose: &Isometry3<f32>) -> DepthImage {

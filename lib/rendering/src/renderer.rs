@@ -1,11 +1,13 @@
-//! The depth renderer in use: wgpu when an adapter exists, else CPU ray
-//! casting; one log line says which. And the touch readings of sensor poses.
+//! The depth renderer in use: wgpu when an adapter exists, else the CPU
+//! (touch depths rasterised, `raster.rs`; vision images ray cast); one log
+//! line says which. And the touch readings of sensor poses.
 
 use activetouch_geometry::TriMesh;
 use nalgebra::{Isometry3, Point3};
 
 use crate::camera::{Camera, DepthImage};
 use crate::gpu::GpuRenderer;
+use crate::raster::Rasteriser;
 use crate::raycast::RayCaster;
 use crate::touch::SENSING_CAMERA;
 use activetouch_sensor::TouchDepth;
@@ -26,10 +28,10 @@ impl DepthRenderer {
                     eprintln!("renderer: wgpu on {}", gpu.adapter);
                     return DepthRenderer::Gpu(gpu);
                 }
-                Err(e) => eprintln!("renderer: CPU ray casting ({e})"),
+                Err(e) => eprintln!("renderer: CPU rasteriser ({e})"),
             }
         } else {
-            eprintln!("renderer: CPU ray casting (GPU not requested)");
+            eprintln!("renderer: CPU rasteriser (GPU not requested)");
         }
         DepthRenderer::RayCast
     }
@@ -37,7 +39,7 @@ impl DepthRenderer {
     pub fn name(&self) -> &'static str {
         match self {
             DepthRenderer::Gpu(_) => "wgpu",
-            DepthRenderer::RayCast => "ray casting",
+            DepthRenderer::RayCast => "cpu raster",
         }
     }
 
@@ -51,8 +53,8 @@ impl DepthRenderer {
         match self {
             DepthRenderer::Gpu(gpu) => gpu.depths(mesh, camera, poses),
             DepthRenderer::RayCast => {
-                let caster = RayCaster::new(mesh);
-                poses.iter().map(|p| caster.depth(camera, p)).collect()
+                let raster = Rasteriser::new(mesh);
+                poses.iter().map(|p| raster.depth(camera, p)).collect()
             }
         }
     }

@@ -192,6 +192,7 @@ fn shade_window(
                 // a number in [0, 255]: truncating it with the unchecked
                 // conversion equals `as u8`, and vectorises (the checked
                 // one does not, on x86-64's baseline).
+                #[allow(clippy::manual_clamp)] // clamp keeps a NaN; this maps it to 0
                 let scaled = 255.0 * value.max(0.0).min(1.0);
                 // SAFETY: `scaled` is finite and in [0, 255], within i32.
                 *out = unsafe { scaled.to_int_unchecked::<i32>() } as u8;

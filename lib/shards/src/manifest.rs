@@ -36,7 +36,7 @@ pub struct ShardEntry {
     /// The recipe the shard was made from.
     pub recipe_hash: String,
     /// The depth renderer that made its images (vision, grasps), e.g.
-    /// "wgpu: llvmpipe (…)" or "ray casting": images differ slightly between
+    /// "wgpu: llvmpipe (…)" or "cpu raster": images differ slightly between
     /// renderers.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub renderer: Option<String>,

@@ -199,7 +199,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
         let d = DepthRenderer::new(options.allow_gpu);
         let name = match &d {
             DepthRenderer::Gpu(g) => format!("wgpu: {}", g.adapter),
-            DepthRenderer::RayCast => "ray casting".to_string(),
+            DepthRenderer::RayCast => "cpu raster".to_string(),
         };
         (d, name)
     });

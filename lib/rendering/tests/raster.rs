@@ -1,0 +1,69 @@
+//! The CPU rasteriser against the ray caster (one ray per pixel centre) on
+//! the 200 touch-sensor views of a procedural object's 50 grasps: the same
+//! contact pixels but for a few on silhouettes, and the same depths.
+
+use activetouch_geometry::MeshSource;
+use activetouch_objects::{ProceduralSettings, generate_object};
+use activetouch_rendering::raster::Rasteriser;
+use activetouch_rendering::raycast::RayCaster;
+use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
+use activetouch_simulation::actions::paper_actions;
+use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
+use activetouch_simulation::hand::HandModel;
+
+#[test]
+fn the_rasteriser_sees_what_the_ray_caster_sees() {
+    let hand = HandModel::allegro_right().unwrap();
+    let (mut views, mut pixels, mut contact, mut differ) = (0, 0usize, 0usize, 0usize);
+    let mut worst = 0.0f32;
+    for id in [1, 4] {
+        let o = generate_object(2021, id, &ProceduralSettings::default()).unwrap();
+        let mut world = GraspWorld::new(
+            &hand,
+            &o.mesh,
+            &MeshSource::generated("o"),
+            &GraspSettings::default(),
+        )
+        .unwrap();
+        let poses: Vec<_> = paper_actions()
+            .iter()
+            .flat_map(|a| world.grasp(a).sensor_poses)
+            .collect();
+        let (caster, raster) = (RayCaster::new(&o.mesh), Rasteriser::new(&o.mesh));
+        for pose in &poses {
+            let (a, b) = (
+                caster.depth(&SENSING_CAMERA, pose),
+                raster.depth(&SENSING_CAMERA, pose),
+            );
+            views += 1;
+            let mut view_differ = 0;
+            for (&x, &y) in a.depth.iter().zip(&b.depth) {
+                pixels += 1;
+                let (cx, cy) = (in_contact(x, MAX_DEPTH), in_contact(y, MAX_DEPTH));
+                contact += usize::from(cx);
+                if cx != cy {
+                    view_differ += 1;
+                } else if cx {
+                    worst = worst.max((x - y).abs());
+                }
+            }
+            assert!(
+                view_differ <= 30,
+                "a view differs in {view_differ} contact pixels"
+            );
+            differ += view_differ;
+        }
+    }
+    println!(
+        "{views} views, {contact} of {pixels} pixels in contact, {differ} differ in contact, depths within {worst:e} m"
+    );
+    assert!(
+        contact > 100_000,
+        "too few contact pixels to compare: {contact}"
+    );
+    assert!(
+        (differ as f64) < 1e-3 * contact as f64,
+        "{differ} of {contact} contact pixels differ"
+    );
+    assert!(worst < 2e-6, "depths differ by up to {worst} m");
+}
