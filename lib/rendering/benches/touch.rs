@@ -1,6 +1,6 @@
-//! Time per grasp for the 4 touch readings (render + readback + touch
-//! formula + local points), wgpu (lavapipe on CPU machines) and CPU ray
-//! casting side by side, for one grasp's 4 views per call and for all 200
+//! Time per grasp for the 4 touch readings (render + readback + the stored
+//! depth code; the touch image and points are derived on read), wgpu
+//! (lavapipe on CPU machines) and the CPU rasteriser side by side, for one grasp's 4 views per call and for all 200
 //! views of an object in one call; and one 256 × 256 vision image.
 //! Target (issue 4): under 1 ms per grasp. Run with `LP_NUM_THREADS=1` to
 //! keep lavapipe on one core.
