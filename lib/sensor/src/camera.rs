@@ -116,10 +116,21 @@ pub fn contact_points(
     let mut points = Vec::with_capacity(contact);
     for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
         let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
-        for (col, &d) in depths.iter().enumerate() {
-            if crate::touch::in_contact(d, max_depth) {
-                points.push(Point3::from(origin + (columns[col] + y) * d));
-            }
+        let point = |(column, &d): (&Vector3<f32>, &f32)| Point3::from(origin + (column + y) * d);
+        if depths
+            .iter()
+            .all(|&d| crate::touch::in_contact(d, max_depth))
+        {
+            // A row wholly in contact (most rows of a touch): no branch.
+            points.extend(columns.iter().zip(depths).map(point));
+        } else {
+            points.extend(
+                columns
+                    .iter()
+                    .zip(depths)
+                    .filter(|(_, d)| crate::touch::in_contact(**d, max_depth))
+                    .map(point),
+            );
         }
     }
     points

@@ -165,10 +165,27 @@ fn shade_window(
         let row = &h[r * width..(r + 1) * width];
         let (r_lo, r_hi, row_scale) = neighbours(r, height);
         let (above, below) = (&h[r_lo * width..], &h[r_hi * width..]);
+        // The same differences as pixel by pixel, over slices so they
+        // vectorise: h_y for every column, h_x inside the image's
+        // borders, then the border columns one-sided.
+        let (lower, upper) = (&above[cols.0..cols.1], &below[cols.0..cols.1]);
+        for ((y, &b), &a) in hy.iter_mut().zip(upper).zip(lower) {
+            *y = (b - a) * row_scale;
+        }
+        let inner = (cols.0.max(1), cols.1.min(width.saturating_sub(1)));
+        if inner.0 < inner.1 {
+            let left = &row[inner.0 - 1..inner.1 - 1];
+            let right = &row[inner.0 + 1..inner.1 + 1];
+            let out = &mut hx[inner.0 - cols.0..inner.1 - cols.0];
+            for ((x, &b), &a) in out.iter_mut().zip(right).zip(left) {
+                *x = (b - a) * 0.5;
+            }
+        }
         for (k, &(c_lo, c_hi, col_scale)) in col_neighbours.iter().enumerate() {
             let c = cols.0 + k;
-            hx[k] = (row[c_hi] - row[c_lo]) * col_scale;
-            hy[k] = (below[c] - above[c]) * row_scale;
+            if !(inner.0..inner.1).contains(&c) {
+                hx[k] = (row[c_hi] - row[c_lo]) * col_scale;
+            }
         }
         // n = v/|v| with v = (−h_x, −h_y, 1); steps 5–7 with P = (r/121,
         // c/121, h): I = 2·n·(L − P)/|L − P| = 2·v·l/√(|v|²·|l|²), one
