@@ -1,6 +1,7 @@
 //! The CPU depth rasteriser of the touch sensors: the triangles near the
 //! camera (a BVH query of the view frustum's box) projected and scanned
-//! at the pixel centres, depth the nearest 1/z-interpolated hit. The same
+//! at the pixel centres, a covered pixel's depth where its ray meets the
+//! triangle's plane (as a ray cast computes it), the nearest kept. The same
 //! pixels as [`crate::raycast::RayCaster`] (one ray per pixel centre, both
 //! faces, no culling) at a fraction of the time: a touch view sees a few
 //! dozen triangles, and a ray caster walks the whole BVH for each of its
@@ -16,6 +17,7 @@ use crate::raycast::RayCaster;
 
 /// A mesh prepared for rasterising (its BVH built once).
 pub struct Rasteriser {
+    /// parry's mesh, for its BVH (the frustum query).
     caster: RayCaster,
     positions: Vec<Point3<f32>>,
     triangles: Vec<[u32; 3]>,
