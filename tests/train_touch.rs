@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
-use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
+use activetouch_dataset::stages::generate::{GenerateOptions, generate};
 use activetouch_dataset::stages::oracle::{
     best_action, greedy_curve, greedy_table, greedy_table_with,
 };
@@ -33,13 +33,7 @@ fn tiny_dataset(dir: &Path) -> std::path::PathBuf {
     let out = dir.join("ds");
     generate(
         &load_recipe(&recipe).unwrap(),
-        &GenerateOptions {
-            out: out.clone(),
-            stages: Stage::RECIPE.to_vec(),
-            selection: ShardSelection::All,
-            allow_gpu: true,
-            progress: false,
-        },
+        &GenerateOptions::everything(out.clone()),
     )
     .unwrap();
     out

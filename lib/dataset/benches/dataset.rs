@@ -14,8 +14,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use activetouch_dataset::recipe::load_recipe;
-use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
-use activetouch_shards::{Dataset, Stage};
+use activetouch_dataset::stages::generate::{GenerateOptions, generate};
+use activetouch_shards::Dataset;
 use rand::{RngExt, SeedableRng};
 
 fn run(recipe_text: &str, dir: &Path, name: &str) -> f64 {
@@ -29,18 +29,7 @@ fn run(recipe_text: &str, dir: &Path, name: &str) -> f64 {
         .unwrap();
     let start = Instant::now();
     let report = pool
-        .install(|| {
-            generate(
-                &recipe,
-                &GenerateOptions {
-                    out: out.clone(),
-                    stages: Stage::RECIPE.to_vec(),
-                    selection: ShardSelection::All,
-                    allow_gpu: true,
-                    progress: false,
-                },
-            )
-        })
+        .install(|| generate(&recipe, &GenerateOptions::everything(out.clone())))
         .unwrap();
     let secs = start.elapsed().as_secs_f64();
     let n = report.objects as f64;

@@ -8,9 +8,7 @@ use std::path::Path;
 use activetouch_dataset::LoadedRecipe;
 use activetouch_dataset::recipe::Recipe;
 use activetouch_dataset::sensing::sense_grasps;
-use activetouch_dataset::stages::generate::{
-    GROUND_TRUTH_STREAM, GenerateOptions, ShardSelection, generate,
-};
+use activetouch_dataset::stages::generate::{GROUND_TRUTH_STREAM, GenerateOptions, generate};
 use activetouch_dataset::stages::preview::object_color;
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::rng::derive_seed_path;
@@ -18,8 +16,8 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::vision::VisionSetup;
+use activetouch_shards::Dataset;
 use activetouch_shards::schema::{Outcome, Pose};
-use activetouch_shards::{Dataset, Stage};
 use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
 
@@ -31,17 +29,7 @@ fn a_generated_dataset_reads_back_exactly() {
     std::fs::write(&path, text).unwrap();
     let recipe: LoadedRecipe = activetouch_dataset::recipe::load_recipe(&path).unwrap();
     let out = tmp.path().join("ds");
-    let report = generate(
-        &recipe,
-        &GenerateOptions {
-            out: out.clone(),
-            stages: Stage::RECIPE.to_vec(),
-            selection: ShardSelection::All,
-            allow_gpu: true,
-            progress: false,
-        },
-    )
-    .unwrap();
+    let report = generate(&recipe, &GenerateOptions::everything(out.clone())).unwrap();
     assert_eq!(report.made.len(), 3);
     check(&recipe.recipe, &out, recipe.dir());
 }

@@ -4,7 +4,7 @@
 //! random access and streamed.
 
 use activetouch_dataset::recipe::load_recipe;
-use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection, generate};
+use activetouch_dataset::stages::generate::{GenerateOptions, generate};
 use activetouch_shards::foxglove_convert::{point_cloud, rgb8_image};
 use activetouch_shards::layout::{frame, key_of_time, topic};
 use activetouch_shards::manifest::{Manifest, file_sha256};
@@ -24,13 +24,7 @@ fn a_version_1_dataset_reads_as_it_was_written() {
     let out = tmp.path().join("ds");
     generate(
         &load_recipe(&path).unwrap(),
-        &GenerateOptions {
-            out: out.clone(),
-            stages: Stage::RECIPE.to_vec(),
-            selection: ShardSelection::All,
-            allow_gpu: true,
-            progress: false,
-        },
+        &GenerateOptions::everything(out.clone()),
     )
     .unwrap();
     let v2 = Dataset::open(&out).unwrap();

@@ -8,7 +8,6 @@
 use activetouch_geometry::MeshSource;
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::renderer::{DepthRenderer, read_touches};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -23,10 +22,7 @@ fn bench_touch(c: &mut Criterion) {
         &GraspSettings::default(),
     )
     .unwrap();
-    let poses: Vec<_> = paper_actions()
-        .iter()
-        .flat_map(|a| world.grasp(a).sensor_poses)
-        .collect();
+    let poses: Vec<_> = world.sensor_poses_of_every_action();
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

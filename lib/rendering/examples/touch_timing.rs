@@ -10,7 +10,6 @@ use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::camera::contact_points;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::touch::{MAX_DEPTH, touch_image};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 
@@ -28,10 +27,7 @@ fn main() {
         &GraspSettings::default(),
     )
     .unwrap();
-    let poses: Vec<_> = paper_actions()
-        .iter()
-        .flat_map(|a| world.grasp(a).sensor_poses)
-        .collect();
+    let poses: Vec<_> = world.sensor_poses_of_every_action();
     let gpu = DepthRenderer::new(true);
     let cube = activetouch_geometry::primitives::cuboid([0.1, 0.1, 0.1]);
     println!("object {} triangles", o.mesh.triangle_count());

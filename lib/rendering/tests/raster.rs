@@ -7,7 +7,6 @@ use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::raster::Rasteriser;
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 
@@ -25,10 +24,7 @@ fn the_rasteriser_sees_what_the_ray_caster_sees() {
             &GraspSettings::default(),
         )
         .unwrap();
-        let poses: Vec<_> = paper_actions()
-            .iter()
-            .flat_map(|a| world.grasp(a).sensor_poses)
-            .collect();
+        let poses: Vec<_> = world.sensor_poses_of_every_action();
         let (caster, raster) = (RayCaster::new(&o.mesh), Rasteriser::new(&o.mesh));
         for pose in &poses {
             let (a, b) = (

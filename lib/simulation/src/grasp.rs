@@ -671,6 +671,15 @@ impl<'h> GraspWorld<'h> {
     }
 
     /// Performs `action`: placement, reset, closing, read-out.
+    /// The 4 sensor poses (sensor → object frame) of each of the paper's
+    /// 50 grasps, in action order: 200 views of the object.
+    pub fn sensor_poses_of_every_action(&mut self) -> Vec<Isometry3<f32>> {
+        crate::actions::paper_actions()
+            .iter()
+            .flat_map(|a| self.grasp(a).sensor_poses)
+            .collect()
+    }
+
     pub fn grasp(&mut self, action: &Action) -> GraspRecord {
         let hand = self.hand;
         let Some(placement) = place_hand(

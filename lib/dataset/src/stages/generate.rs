@@ -131,6 +131,20 @@ pub struct GenerateOptions {
     pub progress: bool,
 }
 
+impl GenerateOptions {
+    /// Every stage of the recipe, every shard, into `out`: the GPU renderer
+    /// if there is one, no progress display (tests, benches).
+    pub fn everything(out: PathBuf) -> Self {
+        GenerateOptions {
+            out,
+            stages: Stage::RECIPE.to_vec(),
+            selection: ShardSelection::All,
+            allow_gpu: true,
+            progress: false,
+        }
+    }
+}
+
 /// What a run did.
 #[derive(Debug)]
 pub struct GenerateReport {
