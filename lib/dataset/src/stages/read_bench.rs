@@ -42,6 +42,9 @@ const DRAWS_STREAM: u64 = 0x7264626e;
 /// Reads `reads` random touches of `dir` on one thread and on `threads`
 /// (the machine's, if 0).
 pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> {
+    if reads == 0 {
+        bail!("read-bench: --reads must be at least 1");
+    }
     let dataset = Dataset::open(dir)?;
     let manifest = dataset.manifest();
     let mut keys = Vec::new();
@@ -125,7 +128,7 @@ pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> 
         .transpose()?;
     Ok(ReadBenchReport {
         touches: keys.len(),
-        points_per_touch: points_total as f64 / reads.div_ceil(1) as f64,
+        points_per_touch: points_total as f64 / reads as f64,
         rates,
         micros_read,
         micros_parts,
