@@ -127,8 +127,43 @@ pub fn touch_image_reference(
 }
 
 /// Steps 4–7 for the rows `rows` and columns `cols` (half-open) of the
-/// height map `h`, written into `out`.
+/// height map `h`, written into `out`: eight lanes at a time where the CPU
+/// has AVX2, four otherwise (x86-64's baseline). The same IEEE operations
+/// in the same order either way (no fused multiply-adds), so the same
+/// pixels on every machine.
 fn shade_window(
+    h: &[f32],
+    width: usize,
+    height: usize,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    out: &mut [u8],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { shade_window_avx2(h, width, height, rows, cols, out) };
+        return;
+    }
+    shade_window_lanes(h, width, height, rows, cols, out);
+}
+
+/// [`shade_window_lanes`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn shade_window_avx2(
+    h: &[f32],
+    width: usize,
+    height: usize,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    out: &mut [u8],
+) {
+    shade_window_lanes(h, width, height, rows, cols, out);
+}
+
+#[inline(always)]
+fn shade_window_lanes(
     h: &[f32],
     width: usize,
     height: usize,
@@ -361,5 +396,31 @@ fn box_mean_outside_contact(
     }
     for (k, v) in smoothed {
         h[k] = v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 build of the shading (where the CPU has it) gives the
+    /// baseline build's pixels, bit for bit, on a bumpy height map.
+    #[test]
+    fn the_shading_is_the_same_on_every_instruction_set() {
+        let (w, h) = (121, 121);
+        let heights: Vec<f32> = (0..w * h)
+            .map(|k| {
+                let (r, c) = ((k / w) as f32, (k % w) as f32);
+                0.4 + 0.1 * ((r * 0.37).sin() * (c * 0.23).cos()).abs()
+            })
+            .collect();
+        let (mut dispatched, mut baseline) = (vec![0u8; w * h * 3], vec![0u8; w * h * 3]);
+        shade_window(&heights, w, h, (0, h), (0, w), &mut dispatched);
+        shade_window_lanes(&heights, w, h, (0, h), (0, w), &mut baseline);
+        assert_eq!(dispatched, baseline);
+        assert!(
+            baseline.iter().any(|&v| v != baseline[0]),
+            "a flat image tests nothing"
+        );
     }
 }
