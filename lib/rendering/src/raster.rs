@@ -73,9 +73,9 @@ impl Rasteriser {
             sy,
             near: camera.near,
             far: camera.far,
-            // The pixel rays' x and y (z = −1), as `Camera::pixel_direction`.
-            ray_x: (0..w).map(|c| (c as f32 - cx) / cx * t * aspect).collect(),
-            ray_y: (0..h).map(|r| -(r as f32 - cy) / cy * t).collect(),
+            // The pixel rays' x (by column) and y (by row); z = −1.
+            ray_x: (0..w).map(|c| camera.pixel_direction(0, c).x).collect(),
+            ray_y: (0..h).map(|r| camera.pixel_direction(r, 0).y).collect(),
         };
         for index in self.caster.bvh().intersect_aabb(&aabb) {
             let tri = self.triangles[index as usize];

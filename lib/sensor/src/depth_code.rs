@@ -7,7 +7,7 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::camera::{Camera, DepthImage, contact_points};
+use crate::camera::{DepthImage, contact_points};
 use crate::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact, touch_image};
 
 /// Metres per unit of the code: 1 µm (the rendered depth is f32, finer than
@@ -92,16 +92,7 @@ impl TouchDepth {
     /// The local points (object frame, metres) seen through `sensor_to_object`,
     /// in row-major pixel order.
     pub fn local_points(&self, sensor_to_object: &Isometry3<f32>) -> Vec<Point3<f32>> {
-        self.local_points_with(&SENSING_CAMERA, sensor_to_object)
-    }
-
-    /// As [`TouchDepth::local_points`] through another camera's intrinsics.
-    pub fn local_points_with(
-        &self,
-        camera: &Camera,
-        sensor_to_object: &Isometry3<f32>,
-    ) -> Vec<Point3<f32>> {
-        contact_points(camera, &self.depth(), sensor_to_object, MAX_DEPTH)
+        contact_points(&SENSING_CAMERA, &self.depth(), sensor_to_object, MAX_DEPTH)
     }
 }
 

@@ -182,7 +182,6 @@ fn shade_window_lanes(
             (i - 1, i + 1, 0.5)
         }
     };
-    let col_neighbours: Vec<_> = (cols.0..cols.1).map(|c| neighbours(c, width)).collect();
     let span = cols.1 - cols.0;
     // Per channel and column: the light's y minus the column's coordinate
     // (c/121), computed once (the same f32 operations as per pixel).
@@ -216,11 +215,9 @@ fn shade_window_lanes(
                 *x = (b - a) * 0.5;
             }
         }
-        for (k, &(c_lo, c_hi, col_scale)) in col_neighbours.iter().enumerate() {
-            let c = cols.0 + k;
-            if !(inner.0..inner.1).contains(&c) {
-                hx[k] = (row[c_hi] - row[c_lo]) * col_scale;
-            }
+        for c in (cols.0..cols.1).filter(|c| !(inner.0..inner.1).contains(c)) {
+            let (c_lo, c_hi, col_scale) = neighbours(c, width);
+            hx[c - cols.0] = (row[c_hi] - row[c_lo]) * col_scale;
         }
         // n = v/|v| with v = (−h_x, −h_y, 1); steps 5–7 with P = (r/121,
         // c/121, h): I = 2·n·(L − P)/|L − P| = 2·v·l/√(|v|²·|l|²), one

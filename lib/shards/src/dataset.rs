@@ -17,7 +17,9 @@ use crate::foxglove_convert::{depth_of_png_image, mesh_of_scene, points_of_cloud
 use crate::layout::{Stage, action_time_ns, key_of_time, object_time_ns, topic};
 use crate::manifest::{Manifest, ManifestError};
 use crate::reader::{ReadError, ShardReader};
-use crate::schema::{CameraModel, GraspOutcome, ObjectInfo, OracleTable, Outcome, TouchCharts};
+use crate::schema::{
+    CameraModel, FingerTouch, GraspOutcome, ObjectInfo, OracleTable, Outcome, TouchCharts,
+};
 
 /// Why a dataset read failed; every variant names the file.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -355,11 +357,10 @@ impl Dataset {
             return Ok(None);
         };
         let image: CompressedImage = shard.decode(&topic::touch_depth(finger), t)?;
-        let depth = depth_of_png_image(&image, SENSING_CAMERA.width, SENSING_CAMERA.height)
-            .map_err(|p| ReadError {
-                path: shard.path().to_path_buf(),
-                problem: format!("object {id} action {action} finger {finger}: {p}"),
-            })?;
+        let depth = stored_depth(&image, f).map_err(|p| ReadError {
+            path: shard.path().to_path_buf(),
+            problem: format!("object {id} action {action} finger {finger}: {p}"),
+        })?;
         Ok(Some((
             depth,
             f.sensor_to_object.unwrap_or_default().to_isometry(),
@@ -468,15 +469,7 @@ fn assemble_touch(
             points_of_cloud(cloud).map_err(fail)?,
         ),
         Some(Stored::Depth(depth)) => {
-            let (w, h) = (SENSING_CAMERA.width, SENSING_CAMERA.height);
-            let depth = depth_of_png_image(depth, w, h).map_err(fail)?;
-            if depth.contact_pixels() != f.contact_pixels as usize || !depth.is_touch() {
-                return Err(fail(format!(
-                    "the depth image has {} contact pixels, the outcome says {}",
-                    depth.contact_pixels(),
-                    f.contact_pixels
-                )));
-            }
+            let depth = stored_depth(depth, f).map_err(fail)?;
             let points = depth
                 .local_points(&sensor_to_object)
                 .into_iter()
@@ -495,6 +488,20 @@ fn assemble_touch(
         local_points,
         sensor_to_object,
     })
+}
+
+/// The depth code a touch's PNG holds, checked against its finger's
+/// outcome (a touch, with as many contact pixels as it says).
+fn stored_depth(image: &CompressedImage, f: &FingerTouch) -> Result<TouchDepth, String> {
+    let depth = depth_of_png_image(image, SENSING_CAMERA.width, SENSING_CAMERA.height)?;
+    if depth.contact_pixels() != f.contact_pixels as usize || !depth.is_touch() {
+        return Err(format!(
+            "the depth image has {} contact pixels, the outcome says {}",
+            depth.contact_pixels(),
+            f.contact_pixels
+        ));
+    }
+    Ok(depth)
 }
 
 /// The touches of one grasps shard in file order, for the objects in `wanted`.
