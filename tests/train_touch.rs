@@ -7,21 +7,19 @@ use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, generate};
-use activetouch_dataset::stages::oracle::{
-    best_action, greedy_curve, greedy_table, greedy_table_with,
-};
-use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
-use activetouch_learning::recon::data::load_objects;
-use activetouch_learning::recon::layers::GcnShape;
-use activetouch_learning::recon::locality::ReconArchitecture;
-use activetouch_learning::recon::model::{ReconModel, Setting, setting_graph};
-use activetouch_learning::recon::train::{
+use activetouch_labels::oracle::{best_action, greedy_curve, greedy_table, greedy_table_with};
+use activetouch_recon::data::load_objects;
+use activetouch_recon::layers::GcnShape;
+use activetouch_recon::locality::ReconArchitecture;
+use activetouch_recon::model::{ReconModel, Setting, setting_graph};
+use activetouch_recon::train::{
     ReconConfig, evaluate, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes,
     train as recon_train,
 };
-use activetouch_learning::touch_cnn::TouchCnn;
-use activetouch_learning::touch_train::{TouchConfig, load_weights, train_until};
 use activetouch_shards::Stage;
+use activetouch_touch_cnn::model::TouchCnn;
+use activetouch_touch_cnn::train::{TouchConfig, load_weights, train_until};
+use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
 
 fn tiny_dataset(dir: &Path) -> std::path::PathBuf {
     let recipe = dir.join("tiny.toml");
@@ -170,9 +168,9 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
 
     // A checkpoint of another shape is refused, naming the file.
     let other = tmp.path().join("other.safetensors");
-    let linear = activetouch_learning::burn::nn::LinearConfig::new(3, 4).init(&device);
+    let linear = activetouch_training::burn::nn::LinearConfig::new(3, 4).init(&device);
     {
-        use activetouch_learning::burn::store::{ModuleSnapshot, SafetensorsStore};
+        use activetouch_training::burn::store::{ModuleSnapshot, SafetensorsStore};
         let mut store = SafetensorsStore::from_file(&other);
         linear.save_into(&mut store).unwrap();
     }
@@ -358,7 +356,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     println!("oracle greedy curve: {:?}", greedy_curve(&table));
     let recomputed = greedy_table(
         &model,
-        &activetouch_learning::recon::model::setting_graph(Setting::TG),
+        &activetouch_recon::model::setting_graph(Setting::TG),
         &recon,
         &load_objects(&std::sync::Arc::new(dataset), &validation, Setting::TG).unwrap()[0],
         &Device::flex(),

@@ -6,10 +6,10 @@
 #   THREADS=1 tools/bench-vs-pytorch.sh
 #
 # - the touch CNN (Table 5), batch 32, forward + backward + Adam:
-#   lib/learning/benches/touch_cnn.rs against tests/python/touch_cnn_torch.py;
+#   lib/touch-cnn/benches/touch_cnn.rs against tests/python/touch_cnn_torch.py;
 # - the reconstruction model of the mid preset (GCN 4 × 64, the touch
 #   locality) in T_G and V&T_G, batch 12, forward + backward + Adam:
-#   lib/learning/benches/recon.rs (ACTIVETOUCH_BENCH_TWIN) against
+#   lib/recon/benches/recon.rs (ACTIVETOUCH_BENCH_TWIN) against
 #   tests/python/recon_torch.py, which reads the graph the Rust bench writes.
 #
 # One line per model ends in `ratio R` (burn's time / PyTorch's; below 1:

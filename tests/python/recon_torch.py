@@ -1,6 +1,6 @@
 """The reconstruction model of the mid preset (assets/configs/recon_mid.toml:
 GCN 4 x 64, shared 0.33, the touch locality at 5 cm) in PyTorch, timed like
-`ACTIVETOUCH_BENCH_TWIN=DIR cargo bench -p activetouch-learning --bench recon`:
+`ACTIVETOUCH_BENCH_TWIN=DIR cargo bench -p activetouch-recon --bench recon`:
 one training step (forward, backward, Adam, lr 1e-3) on a batch of 12 with
 every one of the 20 touch slots filled by a random chart, random images, and
 the mean squared vertex position as the loss. The graph (vertices, edges,
@@ -38,7 +38,7 @@ def frequency(i):
 
 
 class Graph:
-    """The row-normalised adjacency of lib/learning/src/recon/graph.rs: self
+    """The row-normalised adjacency of lib/recon/src/graph.rs: self
     loops, the charts' edges, and every slot centre joined to every vision
     border vertex (all slots filled)."""
 

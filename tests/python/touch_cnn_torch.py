@@ -1,5 +1,5 @@
 """The touch CNN of Table 5 in PyTorch, timed like
-lib/learning/benches/touch_cnn.rs: forward + backward + Adam on batches of 32
+lib/touch-cnn/benches/touch_cnn.rs: forward + backward + Adam on batches of 32
 random 121x121x3 images. Not part of the test suite:
 
     python3 -m venv /tmp/torch && /tmp/torch/bin/pip install torch

@@ -6,11 +6,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -25,35 +22,25 @@ struct Cli {
     /// The policy whose shapes Figure 4 shows [default: DDQN_l, else Oracle].
     #[arg(long)]
     figure_policy: Option<String>,
-    /// Where Figure 4's reconstructions run: "cpu" or "wgpu" (a build with
-    /// `--features gpu`).
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where Figure 4's reconstructions run.
+    #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
+    device: common::DeviceArg,
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let device = cli.device.device()?;
+    let (out, results) =
+        activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref(), &device)?;
+    eprintln!(
+        "evaluate: {} policy cells, {} settings, {} figures",
+        results.policies.len(),
+        results.random.len(),
+        results.figures.len()
+    );
+    println!("{}", out.join("report.md").display());
+    Ok(())
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let device = match activetouch_learning::device::device(&cli.device) {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("evaluate: error: {e:#}");
-            return ExitCode::FAILURE;
-        }
-    };
-    match activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref(), &device) {
-        Ok((out, results)) => {
-            eprintln!(
-                "evaluate: {} policy cells, {} settings, {} figures",
-                results.policies.len(),
-                results.random.len(),
-                results.figures.len()
-            );
-            println!("{}", out.join("report.md").display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("evaluate: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("evaluate", run(Cli::parse()))
 }

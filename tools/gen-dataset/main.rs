@@ -7,16 +7,14 @@ use std::process::ExitCode;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages;
-use activetouch_dataset::stages::generate::{GenerateOptions, ShardSelection};
+use activetouch_dataset::stages::generate::GenerateOptions;
+use activetouch_dataset::stages::shard_files::{IncompleteStages, ShardSelection, merge_manifest};
 use activetouch_shards::Stage;
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -63,9 +61,8 @@ struct GenerateArgs {
     /// Number of workers sharing the dataset.
     #[arg(long, requires = "shard_index")]
     num_shards: Option<u64>,
-    /// Worker threads [default: all cores].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: common::Threads,
     /// Render on the CPU (touch depths rasterised, vision images ray cast)
     /// even when a GPU adapter exists.
     #[arg(long)]
@@ -98,9 +95,9 @@ enum Command {
         shard_index: Option<u64>,
         #[arg(long, requires = "shard_index")]
         num_shards: Option<u64>,
-        /// Where the model runs: "cpu" or "wgpu" (a build with `--features gpu`).
-        #[arg(long, default_value = "cpu")]
-        device: String,
+        /// Where the model runs.
+        #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
+        device: common::DeviceArg,
     },
     /// Adds an oracle stage: the greedy oracle's 5 × 50 table of CDs of a
     /// trained reconstruction model (one setting) for every object of the
@@ -121,9 +118,9 @@ enum Command {
         shard_index: Option<u64>,
         #[arg(long, requires = "shard_index")]
         num_shards: Option<u64>,
-        /// Where the model runs: "cpu" or "wgpu" (a build with `--features gpu`).
-        #[arg(long, default_value = "cpu")]
-        device: String,
+        /// Where the model runs.
+        #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
+        device: common::DeviceArg,
     },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
@@ -197,11 +194,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
     let Some(recipe_path) = args.recipe else {
         bail!("give --recipe R to make a dataset, or a subcommand (see --help)");
     };
-    if let Some(n) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()?;
-    }
+    args.threads.apply()?;
     let recipe = load_recipe(&recipe_path)?;
     let out = args
         .out
@@ -253,8 +246,7 @@ fn run(cli: Cli) -> Result<()> {
     };
     match command {
         Command::Manifest { dir } => {
-            let path =
-                stages::generate::merge_manifest(&dir, stages::generate::IncompleteStages::Refuse)?;
+            let path = merge_manifest(&dir, IncompleteStages::Refuse)?;
             println!("gen-dataset: {}", path.display());
         }
         Command::Verify { dir } => {
@@ -289,8 +281,9 @@ fn run(cli: Cli) -> Result<()> {
             device,
         } => {
             let selection = selection(shard_index, num_shards)?;
-            let device = activetouch_learning::device::device(&device)?;
-            let report = stages::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
+            let device = device.device()?;
+            let report =
+                activetouch_labels::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
             println!(
                 "touch-charts: {} shards made ({} charts), {} kept{}",
                 report.made,
@@ -311,13 +304,14 @@ fn run(cli: Cli) -> Result<()> {
             device,
         } => {
             let selection = selection(shard_index, num_shards)?;
-            let device = activetouch_learning::device::device(&device)?;
+            let device = device.device()?;
             let splits: Vec<&str> = if splits.is_empty() {
-                stages::oracle::SPLITS.to_vec()
+                activetouch_labels::oracle::SPLITS.to_vec()
             } else {
                 splits.iter().map(String::as_str).collect()
             };
-            let report = stages::oracle::run(&dir, &recon, selection, 1, &splits, &device)?;
+            let report =
+                activetouch_labels::oracle::run(&dir, &recon, selection, 1, &splits, &device)?;
             println!(
                 "oracle {}: {} shards made ({} objects, {:.2} objects/s), {} kept{}",
                 report.setting,
@@ -334,8 +328,11 @@ fn run(cli: Cli) -> Result<()> {
             if report.manifest.is_some() {
                 let dataset = activetouch_shards::Dataset::open(&dir)?;
                 if splits.contains(&"test") && !dataset.split("test")?.is_empty() {
-                    let row =
-                        stages::oracle::greedy_percentages(&dataset, &report.setting, "test")?;
+                    let row = activetouch_labels::oracle::greedy_percentages(
+                        &dataset,
+                        &report.setting,
+                        "test",
+                    )?;
                     let cells: Vec<String> = row.iter().map(|p| format!("{p:.2}")).collect();
                     println!(
                         "  test split, CD after 0..5 greedy actions, % of 0: {}",
@@ -423,11 +420,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("gen-dataset: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("gen-dataset", run(Cli::parse()))
 }

@@ -3,23 +3,19 @@
 //! `--grid` runs the appendix's grid. `train-ae latent RUN --object ID
 //! [--actions A,B,…]` prints the latent of a predicted mesh.
 
+use activetouch_config::protocol::ACTIONS;
+use activetouch_training::run::{TrainerConfig, run_grid};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_learning::autoencoder::train::{
-    AeConfig, AeReport, Shapes, latents, load_run, train,
-};
-use activetouch_learning::burn::tensor::Device;
-use activetouch_learning::recon::data::{Instance, load_object};
-use activetouch_learning::run::run_grid;
+use activetouch_autoencoder::train::{AeConfig, AeReport, Shapes, latents, load_run, train};
+use activetouch_recon::data::{Instance, load_object};
+use activetouch_training::burn::tensor::Device;
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -34,17 +30,11 @@ struct Cli {
     /// The train-recon run whose predictions are encoded [default: the config's].
     #[arg(long)]
     recon: Option<PathBuf>,
-    /// The dataset folder [default: the config's].
-    #[arg(long)]
-    dataset: Option<PathBuf>,
+    #[command(flatten)]
+    trainer: common::TrainerArgs,
     /// Run folder [default: runs/ae_SETTING].
     #[arg(long)]
     out: Option<PathBuf>,
-    #[arg(long)]
-    resume: bool,
-    /// "cpu" or "wgpu" [default: the config's].
-    #[arg(long)]
-    device: Option<String>,
     /// Every combination of the config's [grid], one run folder each.
     #[arg(long)]
     grid: bool,
@@ -99,8 +89,8 @@ fn run(cli: Cli) -> Result<()> {
         actions,
     }) = cli.command
     {
-        if let Some(&a) = actions.iter().find(|&&a| a >= 50) {
-            bail!("action {a}: actions are 0..50");
+        if let Some(&a) = actions.iter().find(|&&a| a >= ACTIONS) {
+            bail!("action {a}: actions are 0..{ACTIONS}");
         }
         let device = Device::flex();
         let (config, ae) = load_run(&run, &device)?;
@@ -125,19 +115,15 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(r) = cli.recon {
         config.recon = r;
     }
-    if let Some(d) = cli.dataset {
-        config.dataset = d;
-    }
-    if let Some(d) = cli.device {
-        config.device = d;
-    }
-    let setting = activetouch_learning::recon::train::ReconConfig::from_run(&config.recon)?.setting;
+    cli.trainer
+        .override_config(&mut config.dataset, &mut config.device);
+    let setting = activetouch_recon::train::ReconConfig::from_run(&config.recon)?.setting;
     let out = cli
         .out
         .unwrap_or_else(|| PathBuf::from(format!("runs/ae_{}", setting.name())));
     let log = |line: &str| eprintln!("train-ae: {line}");
     if !cli.grid {
-        let report = train(&config, &out, cli.resume, &log)?;
+        let report = train(&config, &out, cli.trainer.resume, &log)?;
         print_report(&report);
         if let Some(t) = &report.test {
             let dataset = activetouch_shards::Dataset::open(&config.dataset)?;
@@ -155,7 +141,7 @@ fn run(cli: Cli) -> Result<()> {
         |g, dir| {
             let mut c = config.clone();
             c.gcn = *g;
-            let report = train(&c, dir, cli.resume, &log)?;
+            let report = train(&c, dir, cli.trainer.resume, &log)?;
             print_report(&report);
             Ok(report.best_validation_loss)
         },
@@ -170,11 +156,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train-ae: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("train-ae", run(Cli::parse()))
 }

@@ -3,22 +3,20 @@
 //! trained reconstruction model; no simulator). The work is
 //! `activetouch_policies::fit`; this parses arguments and prints the row.
 
+use activetouch_training::run::TrainerConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use activetouch_policies::ddqn::DdqnConfig;
 use activetouch_policies::fit::{
-    DdqnGrid, PolicyJob, PolicyReport, SupervisedGrid, train_policy, train_policy_grid,
+    DdqnGrid, PolicyJob, PolicyKind, PolicyReport, SupervisedGrid, train_policy, train_policy_grid,
 };
 use activetouch_policies::supervised::SupervisedConfig;
 use anyhow::{Result, bail};
 use clap::Parser;
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -27,9 +25,9 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
     about = "Fit and evaluate an active-touch policy from shards"
 )]
 struct Cli {
-    /// random, even, oracle, mfba, leba, nn, ddqn_l, ddqn_m or supervised.
-    #[arg(long)]
-    policy: String,
+    /// The policy.
+    #[arg(long, value_enum)]
+    policy: PolicyKind,
     /// The train-recon run (the environment; its setting is the policy's).
     #[arg(long)]
     recon: PathBuf,
@@ -65,9 +63,9 @@ struct Cli {
     /// The seed of random and even.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Where the models run: "cpu" or "wgpu" (a build with `--features gpu`).
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where the models run.
+    #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
+    device: common::DeviceArg,
 }
 
 /// A policy config file: the policy's fields and an optional [grid], each
@@ -108,11 +106,11 @@ fn run(cli: Cli) -> Result<()> {
     // else is read.
     let (mut ddqn_grid, mut supervised_grid) = (DdqnGrid::default(), SupervisedGrid::default());
     let (mut ddqn, mut supervised) = (DdqnConfig::default(), SupervisedConfig::default());
-    match cli.policy.as_str() {
-        "ddqn_l" | "ddqn_m" => {
+    match cli.policy {
+        PolicyKind::DdqnL | PolicyKind::DdqnM => {
             (ddqn, ddqn_grid) = load::<DdqnConfig, DdqnGrid>(&cli.config)?;
         }
-        "supervised" => {
+        PolicyKind::Supervised => {
             (supervised, supervised_grid) = load::<SupervisedConfig, SupervisedGrid>(&cli.config)?;
         }
         other => {
@@ -120,17 +118,17 @@ fn run(cli: Cli) -> Result<()> {
                 bail!(
                     "--config {}: policy {other} has no hyper-parameters to read (only {} do)",
                     p.display(),
-                    activetouch_policies::fit::LEARNED.join(", ")
+                    PolicyKind::learned_names()
                 );
             }
         }
     }
-    let setting = activetouch_learning::recon::train::ReconConfig::from_run(&cli.recon)?.setting;
+    let setting = activetouch_recon::train::ReconConfig::from_run(&cli.recon)?.setting;
     let out = cli
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/policy_{}_{}", cli.policy, setting.name())));
-    let mut job = PolicyJob::new(&cli.policy, &cli.recon, &out);
+    let mut job = PolicyJob::new(cli.policy, &cli.recon, &out);
     job.ae = cli.ae.clone();
     job.dataset = cli.dataset.clone();
     job.max_train_objects = cli.max_train_objects;
@@ -140,7 +138,7 @@ fn run(cli: Cli) -> Result<()> {
     job.validate = cli.validate;
     job.ddqn = ddqn;
     job.supervised = supervised;
-    job.device = activetouch_learning::device::device(&cli.device)?;
+    job.device = cli.device.device()?;
     let progress = |line: &str| eprintln!("train-policy: {line}");
     let report = if cli.grid {
         let (best, report) = train_policy_grid(&job, &ddqn_grid, &supervised_grid, &progress)?;
@@ -178,11 +176,5 @@ fn print_row(report: &PolicyReport, out: &std::path::Path) {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train-policy: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("train-policy", run(Cli::parse()))
 }

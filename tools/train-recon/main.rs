@@ -3,20 +3,17 @@
 //! vision and touch-chart stages) into a run folder, then evaluates it on
 //! the test split; `--grid` runs the appendix's grid search.
 
+use activetouch_training::run::{TrainerConfig, run_grid};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_learning::recon::model::Setting;
-use activetouch_learning::recon::train::{ReconConfig, ReconReport, train};
-use activetouch_learning::run::run_grid;
-use anyhow::{Result, bail};
+use activetouch_recon::model::Setting;
+use activetouch_recon::train::{ReconConfig, ReconReport, train};
+use anyhow::Result;
 use clap::Parser;
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -29,21 +26,14 @@ struct Cli {
     /// Presets: assets/configs/recon_quickstart.toml, recon_paper.toml.
     #[arg(long)]
     config: PathBuf,
-    /// t_p, t_g, vt_p or vt_g [default: the config's].
-    #[arg(long)]
-    setting: Option<String>,
-    /// The dataset folder [default: the config's `dataset`].
-    #[arg(long)]
-    dataset: Option<PathBuf>,
+    /// The setting [default: the config's].
+    #[arg(long, value_enum)]
+    setting: Option<Setting>,
+    #[command(flatten)]
+    trainer: common::TrainerArgs,
     /// Run folder [default: runs/recon_SETTING].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue the run in --out from its last checkpoint.
-    #[arg(long)]
-    resume: bool,
-    /// "cpu" or "wgpu" [default: the config's].
-    #[arg(long)]
-    device: Option<String>,
     /// Run every combination of the config's [grid] (layers × hidden ×
     /// shared; one run folder each under --out) and report the best.
     #[arg(long)]
@@ -52,9 +42,8 @@ struct Cli {
     /// the baseline `evaluate` compares the touch model's CDs with.
     #[arg(long)]
     touch_blind: bool,
-    /// Worker threads [default: all cores].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: common::Threads,
 }
 
 fn print_report(report: &ReconReport) {
@@ -84,24 +73,13 @@ fn print_report(report: &ReconReport) {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()?;
-    }
+    cli.threads.apply()?;
     let mut config = ReconConfig::load(&cli.config)?;
-    if let Some(s) = &cli.setting {
-        config.setting = match Setting::parse(s) {
-            Some(s) => s,
-            None => bail!("unknown setting {s:?}: use t_p, t_g, vt_p or vt_g"),
-        };
+    if let Some(s) = cli.setting {
+        config.setting = s;
     }
-    if let Some(d) = cli.dataset {
-        config.dataset = d;
-    }
-    if let Some(d) = cli.device {
-        config.device = d;
-    }
+    cli.trainer
+        .override_config(&mut config.dataset, &mut config.device);
     if cli.touch_blind {
         config.touch_blind = true;
     }
@@ -110,7 +88,7 @@ fn run(cli: Cli) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("runs/recon_{}", config.setting.name())));
     let log = |line: &str| eprintln!("train-recon: {line}");
     if !cli.grid {
-        print_report(&train(&config, &out, cli.resume, &log)?);
+        print_report(&train(&config, &out, cli.trainer.resume, &log)?);
         return Ok(());
     }
     let combinations = config.grid.combinations();
@@ -121,7 +99,7 @@ fn run(cli: Cli) -> Result<()> {
         |g, dir| {
             let mut c = config.clone();
             c.gcn = *g;
-            let report = train(&c, dir, cli.resume, &log)?;
+            let report = train(&c, dir, cli.trainer.resume, &log)?;
             print_report(&report);
             Ok(report.best_validation_loss)
         },
@@ -137,11 +115,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train-recon: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("train-recon", run(Cli::parse()))
 }

@@ -1,19 +1,16 @@
 //! `train-touch`: trains the touch CNN (appendix C.1) from a dataset's
 //! shards into a run folder; `--grid` runs the appendix's grid search.
 
+use activetouch_training::run::{TrainerConfig, run_grid};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_learning::run::run_grid;
-use activetouch_learning::touch_train::{TouchConfig, train};
+use activetouch_touch_cnn::train::{TouchConfig, train};
 use anyhow::Result;
 use clap::Parser;
 
-// mimalloc: the model stages allocate and free buffers of megabytes per
-// operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+#[path = "../common/mod.rs"]
+mod common;
 
 #[derive(Parser)]
 #[command(
@@ -26,43 +23,27 @@ struct Cli {
     /// Presets: assets/configs/touch_quickstart.toml, touch_paper.toml.
     #[arg(long)]
     config: PathBuf,
-    /// The dataset folder [default: the config's `dataset`].
-    #[arg(long)]
-    dataset: Option<PathBuf>,
+    #[command(flatten)]
+    trainer: common::TrainerArgs,
     /// Run folder [default: runs/touch].
     #[arg(long, default_value = "runs/touch")]
     out: PathBuf,
-    /// Continue the run in --out from its last checkpoint.
-    #[arg(long)]
-    resume: bool,
-    /// "cpu" or "wgpu" [default: the config's].
-    #[arg(long)]
-    device: Option<String>,
     /// Run every combination of the config's [grid] (one run folder each
     /// under --out) and report the best by validation loss.
     #[arg(long)]
     grid: bool,
-    /// Worker threads [default: all cores].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: common::Threads,
 }
 
 fn run(cli: Cli) -> Result<()> {
-    if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()?;
-    }
+    cli.threads.apply()?;
     let mut config = TouchConfig::load(&cli.config)?;
-    if let Some(d) = cli.dataset {
-        config.dataset = d;
-    }
-    if let Some(d) = cli.device {
-        config.device = d;
-    }
+    cli.trainer
+        .override_config(&mut config.dataset, &mut config.device);
     let log = |line: &str| eprintln!("train-touch: {line}");
     if !cli.grid {
-        let report = train(&config, &cli.out, cli.resume, &log)?;
+        let report = train(&config, &cli.out, cli.trainer.resume, &log)?;
         println!(
             "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
             report.epochs_done,
@@ -89,7 +70,7 @@ fn run(cli: Cli) -> Result<()> {
             let mut c = config.clone();
             c.learning_rate = lr;
             c.batch_size = batch;
-            Ok(train(&c, dir, cli.resume, &log)?.best_validation_loss)
+            Ok(train(&c, dir, cli.trainer.resume, &log)?.best_validation_loss)
         },
         &log,
     )?;
@@ -103,11 +84,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train-touch: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    common::exit("train-touch", run(Cli::parse()))
 }

@@ -13,6 +13,8 @@
 //! Nothing is silently changed: a value outside its range is refused, never
 //! clamped.
 
+pub mod protocol;
+
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 

@@ -6,15 +6,15 @@
 
 use std::path::Path;
 
-use activetouch_learning::burn::tensor::Device;
-use activetouch_learning::recon::data::{Instance, load_object};
-use activetouch_learning::recon::model::setting_graph;
-use activetouch_learning::recon::train::{load_run, predict_meshes};
+use activetouch_recon::data::{Instance, load_object};
+use activetouch_recon::model::setting_graph;
+use activetouch_recon::train::{load_run, predict_meshes};
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
 use activetouch_shards::Dataset;
 use activetouch_simulation::actions::paper_actions;
+use activetouch_training::burn::tensor::Device;
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
 
@@ -97,7 +97,7 @@ pub fn write_all(
 
 /// Figure 1: one panel per setting, random and greedy curves.
 fn curves(path: &Path, results: &Results) -> Result<()> {
-    activetouch_learning::plot::register_font();
+    activetouch_training::plot::register_font();
     let settings: Vec<&str> = SETTINGS
         .iter()
         .copied()

@@ -10,15 +10,15 @@
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
-use activetouch_learning::burn::tensor::Device;
-use activetouch_learning::recon::data::slot_classes;
-use activetouch_learning::recon::data::{Instance, ObjectData, load_object};
-use activetouch_learning::recon::graph::MeshGraph;
-use activetouch_learning::recon::model::{ImageMaps, ReconModel, setting_graph};
-use activetouch_learning::recon::train::{
+use activetouch_recon::data::slot_classes;
+use activetouch_recon::data::{Instance, ObjectData, load_object};
+use activetouch_recon::graph::MeshGraph;
+use activetouch_recon::model::{ImageMaps, ReconModel, setting_graph};
+use activetouch_recon::train::{
     ReconConfig, load_run, meshes_of, object_chamfers, object_image_maps, predict_object_vertices,
 };
 use activetouch_shards::Dataset;
+use activetouch_training::burn::tensor::Device;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
@@ -147,7 +147,7 @@ impl ReconEnvironment {
         let (config, model) = load_run(recon_run, &device)?;
         Ok(ReconEnvironment {
             graph: setting_graph(config.setting),
-            model: activetouch_learning::burn::module::Module::valid(&model),
+            model: activetouch_training::burn::module::Module::valid(&model),
             dataset: Dataset::open(dataset)?,
             config,
             device,

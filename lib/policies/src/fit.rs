@@ -6,18 +6,19 @@
 //! the weights, `policy.json` (what was fitted) and `report.json` (the
 //! test row, every test episode and the validation row when asked).
 
+use activetouch_training::run::TrainerConfig;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use activetouch_learning::autoencoder::model::LATENT;
-use activetouch_learning::autoencoder::train::{Shapes, latents, load_run as load_ae};
-use activetouch_learning::burn::tensor::Device;
-use activetouch_learning::recon::data::{Instance, load_object};
-use activetouch_learning::recon::layers::GcnShape;
-use activetouch_learning::recon::train::ReconConfig;
-use activetouch_learning::run::{RunFolder, config_toml, run_grid, save_weights};
+use activetouch_autoencoder::model::LATENT;
+use activetouch_autoencoder::train::{Shapes, latents, load_run as load_ae};
+use activetouch_recon::data::{Instance, load_object};
+use activetouch_recon::layers::GcnShape;
+use activetouch_recon::train::ReconConfig;
 use activetouch_shards::Dataset;
+use activetouch_training::burn::tensor::Device;
+use activetouch_training::run::{RunFolder, config_toml, save_weights};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
@@ -27,34 +28,80 @@ use crate::baselines::{
 use crate::ddqn::{
     DdqnConfig, DdqnReport, LatentQNetwork, MeshQNetwork, TrainingRun, mesh_state, train_ddqn,
 };
-use crate::environment::{Episode, RewardNormalisation};
+use crate::environment::Episode;
 use crate::environment::{LatentFn, ReconEnvironment};
 use crate::evaluate::{PolicyResult, evaluate_policy};
 use crate::policy::Policy;
 use crate::supervised::{SupervisedConfig, network_file, train_supervised};
 
-/// Every policy `train-policy` knows, by its command-line name.
-pub const POLICIES: [&str; 9] = [
-    "random",
-    "even",
-    "oracle",
-    "mfba",
-    "leba",
-    "nn",
-    "ddqn_l",
-    "ddqn_m",
-    "supervised",
-];
+mod grid;
+pub use grid::*;
 
-/// The policies that train networks (they have checkpoints, `--resume`
-/// and a grid).
-pub const LEARNED: [&str; 3] = ["ddqn_l", "ddqn_m", "supervised"];
+/// Every policy `train-policy` knows (`--policy`, by its command-line name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum PolicyKind {
+    Random,
+    Even,
+    Oracle,
+    Mfba,
+    Leba,
+    Nn,
+    DdqnL,
+    DdqnM,
+    Supervised,
+}
+
+impl PolicyKind {
+    /// The policies that train networks (they have checkpoints, `--resume`
+    /// and a grid).
+    pub const LEARNED: [PolicyKind; 3] =
+        [PolicyKind::DdqnL, PolicyKind::DdqnM, PolicyKind::Supervised];
+
+    /// The command-line name (`random`, …, `ddqn_l`: clap's, as a test
+    /// checks).
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Random => "random",
+            PolicyKind::Even => "even",
+            PolicyKind::Oracle => "oracle",
+            PolicyKind::Mfba => "mfba",
+            PolicyKind::Leba => "leba",
+            PolicyKind::Nn => "nn",
+            PolicyKind::DdqnL => "ddqn_l",
+            PolicyKind::DdqnM => "ddqn_m",
+            PolicyKind::Supervised => "supervised",
+        }
+    }
+
+    pub fn is_learned(self) -> bool {
+        PolicyKind::LEARNED.contains(&self)
+    }
+
+    /// Whether it reads the autoencoder's latents (needs `--ae`).
+    pub fn reads_latents(self) -> bool {
+        matches!(
+            self,
+            PolicyKind::Nn | PolicyKind::DdqnL | PolicyKind::Supervised
+        )
+    }
+
+    /// The learned policies' names, for messages.
+    pub fn learned_names() -> String {
+        PolicyKind::LEARNED.map(PolicyKind::name).join(", ")
+    }
+}
+
+impl std::fmt::Display for PolicyKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// One policy run: what to fit, on what, and where to write it.
 #[derive(Clone, Debug)]
 pub struct PolicyJob {
-    /// One of [`POLICIES`].
-    pub policy: String,
+    pub policy: PolicyKind,
     /// The train-recon run (the environment; its setting is the policy's).
     pub recon: PathBuf,
     /// The train-ae run (nn, ddqn_l and supervised read latents).
@@ -82,9 +129,9 @@ pub struct PolicyJob {
 }
 
 impl PolicyJob {
-    pub fn new(policy: &str, recon: &Path, out: &Path) -> Self {
+    pub fn new(policy: PolicyKind, recon: &Path, out: &Path) -> Self {
         PolicyJob {
-            policy: policy.into(),
+            policy,
             recon: recon.into(),
             ae: None,
             dataset: None,
@@ -105,9 +152,9 @@ impl PolicyJob {
     /// range), before any work.
     pub fn check(&self) -> Result<()> {
         let source = Path::new("(the policy's hyper-parameters)");
-        match self.policy.as_str() {
-            "ddqn_l" | "ddqn_m" => activetouch_config::check(&self.ddqn, source)?,
-            "supervised" => activetouch_config::check(&self.supervised, source)?,
+        match self.policy {
+            PolicyKind::DdqnL | PolicyKind::DdqnM => activetouch_config::check(&self.ddqn, source)?,
+            PolicyKind::Supervised => activetouch_config::check(&self.supervised, source)?,
             _ => {}
         }
         Ok(())
@@ -115,9 +162,9 @@ impl PolicyJob {
 
     /// The hyper-parameters this policy reads, as TOML (`config.toml`).
     pub fn config_text(&self) -> String {
-        match self.policy.as_str() {
-            "ddqn_l" | "ddqn_m" => config_toml(&self.ddqn),
-            "supervised" => config_toml(&self.supervised),
+        match self.policy {
+            PolicyKind::DdqnL | PolicyKind::DdqnM => config_toml(&self.ddqn),
+            PolicyKind::Supervised => config_toml(&self.supervised),
             _ => format!("seed = {}\n", self.seed),
         }
     }
@@ -153,9 +200,9 @@ fn ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
 /// (object, action set) like the CDs.
 struct LatentCache {
     dataset: Dataset,
-    setting: activetouch_learning::recon::model::Setting,
+    setting: activetouch_recon::model::Setting,
     shapes: Shapes,
-    ae: activetouch_learning::autoencoder::model::Autoencoder,
+    ae: activetouch_autoencoder::model::Autoencoder,
     device: Device,
     cache: HashMap<(u64, Vec<usize>), Vec<f32>>,
 }
@@ -182,15 +229,8 @@ impl LatentCache {
 /// split (and the validation split when `validate`), and writes the run
 /// folder. `progress` receives one line per stage.
 pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyReport> {
-    if !POLICIES.contains(&job.policy.as_str()) {
-        bail!(
-            "unknown policy {:?}: one of {}",
-            job.policy,
-            POLICIES.join(", ")
-        );
-    }
     job.check()?;
-    let needs_ae = ["nn", "ddqn_l", "supervised"].contains(&job.policy.as_str());
+    let needs_ae = job.policy.reads_latents();
     if needs_ae && job.ae.is_none() {
         bail!(
             "--policy {} needs --ae RUN (a train-ae run of the same setting)",
@@ -200,7 +240,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     let recon_config = ReconConfig::from_run(&job.recon)?;
     let setting = recon_config.setting;
     let dataset_dir = job.dataset.clone().unwrap_or(recon_config.dataset.clone());
-    let learned = LEARNED.contains(&job.policy.as_str());
+    let learned = job.policy.is_learned();
     // Learned policies get a run folder (refusing to overwrite another
     // run, resuming with `resume`); baselines are cheap and rewritten.
     let folder = if learned {
@@ -270,7 +310,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     };
     // A second environment gives DDQN_m's states (predicted meshes) while
     // the first gives the CDs.
-    let mut meshes = if job.policy == "ddqn_m" {
+    let mut meshes = if job.policy == PolicyKind::DdqnM {
         Some(ReconEnvironment::open(
             &dataset_dir,
             &job.recon,
@@ -298,32 +338,32 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         setting.name()
     ));
     let mut training = None;
-    let (mut policy, fitted): (Box<dyn Policy>, serde_json::Value) = match job.policy.as_str() {
-        "random" => (Box::new(RandomPolicy::new(job.seed)), serde_json::json!({})),
-        "even" => (Box::new(EvenPolicy::new(job.seed)), serde_json::json!({})),
-        "oracle" => {
+    let (mut policy, fitted): (Box<dyn Policy>, serde_json::Value) = match job.policy {
+        PolicyKind::Random => (Box::new(RandomPolicy::new(job.seed)), serde_json::json!({})),
+        PolicyKind::Even => (Box::new(EvenPolicy::new(job.seed)), serde_json::json!({})),
+        PolicyKind::Oracle => {
             let mut sequences = greedy(&test)?;
             if job.validate {
                 sequences.extend(greedy(&validation)?);
             }
             (Box::new(StoredGreedy { sequences }), serde_json::json!({}))
         }
-        "mfba" => {
+        PolicyKind::Mfba => {
             let p = fit_mfba(&mut env, &train)?;
             let v = serde_json::json!({ "sequence": p.sequence });
             (Box::new(p), v)
         }
-        "leba" => {
+        PolicyKind::Leba => {
             let p = fit_leba(&mut env, &train)?;
             let v = serde_json::json!({ "sequence": p.sequence });
             (Box::new(p), v)
         }
-        "nn" => {
+        PolicyKind::Nn => {
             let p = NearestNeighbourPolicy::fit(&greedy(&train)?, &mut features)?;
             let v = serde_json::json!({ "memory": p.memory });
             (Box::new(p), v)
         }
-        "ddqn_l" => {
+        PolicyKind::DdqnL => {
             let config = &job.ddqn;
             let (hidden, layers) = (config.hidden, config.layers);
             let (p, report) = train_ddqn(
@@ -342,7 +382,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             training = Some(report.clone());
             (Box::new(p), serde_json::to_value(&report)?)
         }
-        "ddqn_m" => {
+        PolicyKind::DdqnM => {
             let config = &job.ddqn;
             let graph = mesh_graph.clone().expect("ddqn_m has a mesh environment");
             let shape = GcnShape {
@@ -366,7 +406,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             training = Some(report.clone());
             (Box::new(p), serde_json::to_value(&report)?)
         }
-        "supervised" => {
+        PolicyKind::Supervised => {
             let p = train_supervised(
                 &job.supervised,
                 &mut env,
@@ -382,10 +422,9 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
             }
             (Box::new(p), serde_json::json!({}))
         }
-        _ => unreachable!("checked above"),
     };
     // Policies whose choices read the state's latent or mesh.
-    let stateful = needs_ae || job.policy == "ddqn_m";
+    let stateful = needs_ae || job.policy == PolicyKind::DdqnM;
     let mut play = |policy: &mut dyn Policy, objects: &[u64]| {
         let f: Option<&mut LatentFn> = if stateful { Some(&mut features) } else { None };
         evaluate_policy(policy, &mut env, objects, f)
@@ -407,7 +446,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         policy: result.policy.clone(),
         setting: setting.name().into(),
         // Relative to the run folder, like every run folder's paths.
-        recon: activetouch_learning::run::relative_to(&job.recon, &job.out)?,
+        recon: activetouch_training::run::relative_to(&job.recon, &job.out)?,
         test: result,
         validation: validation_result,
         episodes,
@@ -432,202 +471,37 @@ fn ddqn_line(report: &DdqnReport) -> String {
     )
 }
 
-/// The DDQN grid of the appendix (C.4): ε decay × discount × hidden ×
-/// memory × reward normalisation.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DdqnGrid {
-    pub epsilon_decay: Vec<f64>,
-    pub discount: Vec<f64>,
-    pub hidden: Vec<usize>,
-    /// DDQN_l's hidden layers L (appendix C.4: {2, 3}); DDQN_m's network
-    /// does not read it (list one value).
-    pub layers: Vec<usize>,
-    pub memory: Vec<usize>,
-    pub reward: Vec<RewardNormalisation>,
-}
+#[cfg(test)]
+mod tests {
+    use super::PolicyKind;
+    use clap::ValueEnum;
 
-impl Default for DdqnGrid {
-    fn default() -> Self {
-        DdqnGrid {
-            epsilon_decay: vec![0.999993, 0.999996],
-            discount: vec![0.9, 0.99],
-            hidden: vec![35, 75, 100, 200],
-            layers: vec![2, 3],
-            memory: vec![100_000, 300_000],
-            reward: vec![RewardNormalisation::Initial, RewardNormalisation::Current],
-        }
+    /// `name` (run folders, messages) spells every policy as `--policy`
+    /// takes it.
+    #[test]
+    fn policy_names_are_the_command_lines() {
+        let names: Vec<&str> = PolicyKind::value_variants()
+            .iter()
+            .map(|k| k.name())
+            .collect();
+        let clap: Vec<String> = PolicyKind::value_variants()
+            .iter()
+            .map(|k| k.to_possible_value().unwrap().get_name().to_string())
+            .collect();
+        assert_eq!(names, clap);
+        assert_eq!(
+            names,
+            [
+                "random",
+                "even",
+                "oracle",
+                "mfba",
+                "leba",
+                "nn",
+                "ddqn_l",
+                "ddqn_m",
+                "supervised"
+            ]
+        );
     }
-}
-
-impl activetouch_config::Validate for DdqnGrid {
-    fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("epsilon_decay", &self.epsilon_decay, |c, f, &v| {
-            c.within_open_below(f, v, 0.0, 1.0)
-        });
-        c.each("discount", &self.discount, |c, f, &v| {
-            c.within(f, v, 0.0, 1.0)
-        });
-        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
-        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
-        c.each("memory", &self.memory, |c, f, &v| c.at_least(f, v, 1));
-        c.non_empty("reward", &self.reward);
-    }
-}
-
-impl DdqnGrid {
-    pub fn combinations(&self, base: &DdqnConfig) -> Vec<DdqnConfig> {
-        let mut v = Vec::new();
-        for &epsilon_decay in &self.epsilon_decay {
-            for &discount in &self.discount {
-                for &hidden in &self.hidden {
-                    for &layers in &self.layers {
-                        for &memory in &self.memory {
-                            for &reward in &self.reward {
-                                v.push(DdqnConfig {
-                                    epsilon_decay,
-                                    discount,
-                                    hidden,
-                                    layers,
-                                    memory,
-                                    reward,
-                                    ..base.clone()
-                                });
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        v
-    }
-}
-
-/// The supervised grid of the appendix (C.5): layers × hidden × learning
-/// rate.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SupervisedGrid {
-    pub layers: Vec<usize>,
-    pub hidden: Vec<usize>,
-    pub learning_rate: Vec<f64>,
-}
-
-impl Default for SupervisedGrid {
-    fn default() -> Self {
-        SupervisedGrid {
-            layers: vec![2, 3, 4],
-            hidden: vec![50, 100, 200],
-            learning_rate: vec![1e-3, 3e-4],
-        }
-    }
-}
-
-impl activetouch_config::Validate for SupervisedGrid {
-    fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
-        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
-        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
-            c.positive(f, v)
-        });
-    }
-}
-
-impl SupervisedGrid {
-    pub fn combinations(&self, base: &SupervisedConfig) -> Vec<SupervisedConfig> {
-        let mut v = Vec::new();
-        for &layers in &self.layers {
-            for &hidden in &self.hidden {
-                for &learning_rate in &self.learning_rate {
-                    v.push(SupervisedConfig {
-                        layers,
-                        hidden,
-                        learning_rate,
-                        ..base.clone()
-                    });
-                }
-            }
-        }
-        v
-    }
-}
-
-/// A learned policy's grid search: one run per combination under
-/// `job.out` (each played on the validation split), the best by the
-/// validation CD after 5 actions as % of the initial; `grid.tsv` and the
-/// `best` link as the other trainers. Returns the best run's report (its
-/// test row was measured like every run's; the choice saw only the
-/// validation split).
-pub fn train_policy_grid(
-    job: &PolicyJob,
-    ddqn_grid: &DdqnGrid,
-    supervised_grid: &SupervisedGrid,
-    progress: &dyn Fn(&str),
-) -> Result<(PathBuf, PolicyReport)> {
-    let jobs: Vec<PolicyJob> = match job.policy.as_str() {
-        "ddqn_l" | "ddqn_m" => ddqn_grid
-            .combinations(&job.ddqn)
-            .into_iter()
-            .map(|ddqn| PolicyJob {
-                ddqn,
-                ..job.clone()
-            })
-            .collect(),
-        "supervised" => supervised_grid
-            .combinations(&job.supervised)
-            .into_iter()
-            .map(|supervised| PolicyJob {
-                supervised,
-                ..job.clone()
-            })
-            .collect(),
-        other => bail!(
-            "--grid is for the learned policies ({}), not {other}",
-            LEARNED.join(", ")
-        ),
-    };
-    let name = |j: &PolicyJob| match j.policy.as_str() {
-        "supervised" => format!(
-            "l{}_h{}_lr{:e}",
-            j.supervised.layers, j.supervised.hidden, j.supervised.learning_rate
-        ),
-        _ => format!(
-            "eps{}_g{}_h{}_l{}_m{}_{:?}",
-            j.ddqn.epsilon_decay,
-            j.ddqn.discount,
-            j.ddqn.hidden,
-            j.ddqn.layers,
-            j.ddqn.memory,
-            j.ddqn.reward
-        )
-        .to_lowercase(),
-    };
-    // Every combination is checked before the first run starts.
-    for j in &jobs {
-        j.check().with_context(|| format!("grid run {}", name(j)))?;
-    }
-    let mut reports = HashMap::new();
-    let (best, _) = run_grid(
-        &job.out,
-        &jobs,
-        name,
-        |j, dir| {
-            let run = PolicyJob {
-                out: dir.to_path_buf(),
-                validate: true,
-                ..j.clone()
-            };
-            let report = train_policy(&run, progress)?;
-            let criterion = report
-                .validation
-                .as_ref()
-                .map(|v| v.percent_of_initial[crate::policy::BUDGET])
-                .unwrap_or(f64::NAN);
-            reports.insert(dir.to_path_buf(), report);
-            Ok(criterion)
-        },
-        progress,
-    )?;
-    let report = reports.remove(&best).expect("the best run was trained");
-    Ok((best, report))
 }

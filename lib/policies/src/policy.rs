@@ -1,9 +1,7 @@
 //! One interface for every policy: given the state of an episode, choose
 //! the next action (never one already taken; 5 per episode).
 
-/// Actions per object and per episode.
-pub const ACTIONS: usize = 50;
-pub const BUDGET: usize = 5;
+pub use activetouch_config::protocol::{ACTIONS, BUDGET};
 
 /// What a policy sees at a step.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -9,21 +9,21 @@
 //! largest improvement).
 
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
-use activetouch_learning::burn;
-use activetouch_learning::burn::module::Module;
-use activetouch_learning::burn::nn::Linear;
-use activetouch_learning::burn::optim::GradientsParams;
-use activetouch_learning::burn::tensor::activation::relu;
-use activetouch_learning::burn::tensor::{Device, Tensor, TensorData};
-use activetouch_learning::mlp::{forward_mlp, mlp};
+use activetouch_training::burn;
+use activetouch_training::burn::module::Module;
+use activetouch_training::burn::nn::Linear;
+use activetouch_training::burn::optim::GradientsParams;
+use activetouch_training::burn::tensor::activation::relu;
+use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_training::mlp::{forward_mlp, mlp};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use crate::ddqn::TrainingRun;
 use crate::environment::{ChamferSource, LatentFn};
 use crate::policy::{ACTIONS, BUDGET, Policy, State};
-use activetouch_learning::device::seeded;
-use activetouch_learning::run::{TrainState, load_weights, save_weights};
+use activetouch_training::device::seeded;
+use activetouch_training::run::{TrainState, load_weights, save_weights};
 
 /// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
 /// 200}, learning rate {1e-3, 3e-4}).
@@ -50,7 +50,7 @@ impl Default for SupervisedConfig {
             layers: 3,
             hidden: 100,
             learning_rate: 1e-3,
-            adam_epsilon: activetouch_learning::run::ADAM_EPSILON,
+            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
             seed: 0,
         }
     }
@@ -267,7 +267,7 @@ fn train_step(
 ) -> Result<ImprovementNetwork> {
     let train_examples = examples(source, train, train_prefixes, latent)?;
     let validation_examples = examples(source, validation, validation_prefixes, latent)?;
-    let mut optimizer = activetouch_learning::run::adam(config.adam_epsilon);
+    let mut optimizer = activetouch_training::run::adam(config.adam_epsilon);
     let (mut best, mut best_loss, mut since) = (net.valid(), f64::INFINITY, 0);
     for epoch in 0..config.epochs {
         let mut order: Vec<&Example> = train_examples.iter().collect();
@@ -497,7 +497,7 @@ mod tests {
     #[test]
     fn a_resumed_run_equals_an_uninterrupted_one() {
         use crate::toys::Scattered as Toy;
-        use activetouch_learning::run::RunFolder;
+        use activetouch_training::run::RunFolder;
         let config = SupervisedConfig {
             epochs: 20,
             patience: 5,

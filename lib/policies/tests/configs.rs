@@ -197,10 +197,10 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
 /// combination before its first run (a memory smaller than a batch).
 #[test]
 fn a_policy_job_with_a_bad_config_is_refused_before_any_work() {
-    use activetouch_policies::fit::{PolicyJob, train_policy, train_policy_grid};
+    use activetouch_policies::fit::{PolicyJob, PolicyKind, train_policy, train_policy_grid};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let mut job = PolicyJob::new("ddqn_l", &dir.path().join("no_recon"), &out);
+    let mut job = PolicyJob::new(PolicyKind::DdqnL, &dir.path().join("no_recon"), &out);
     job.ddqn.hidden = 0;
     let e = train_policy(&job, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("hidden = 0"), "{e}");

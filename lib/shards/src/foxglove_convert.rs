@@ -1,14 +1,13 @@
-//! Conversions from our types (nalgebra poses, meshes, hand links) to
+//! Conversions from our types (nalgebra poses, meshes, images) to
 //! Foxglove's messages. Units are metres; frames are named by the caller.
 
 use activetouch_geometry::TriMesh;
 use activetouch_sensor::TouchDepth;
-use activetouch_simulation::hand::{HandModel, LinkGeometry};
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{
-    CameraCalibration, Color, CompressedImage, CubePrimitive, FrameTransform, PackedElementField,
-    Point3, PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, SpherePrimitive,
-    Timestamp, TriangleListPrimitive, Vector3,
+    CameraCalibration, Color, CompressedImage, FrameTransform, PackedElementField, Point3,
+    PointCloud, Pose, Quaternion, RawImage, SceneEntity, SceneUpdate, Timestamp,
+    TriangleListPrimitive, Vector3,
 };
 use nalgebra::Isometry3;
 
@@ -72,52 +71,6 @@ pub fn triangle_list(mesh: &TriMesh, color: Color) -> TriangleListPrimitive {
         colors: Vec::new(),
         indices: mesh.triangles.iter().flatten().copied().collect(),
     }
-}
-
-/// The hand's collision boxes and spheres, placed by `link_poses` (link
-/// frame → the scene's frame).
-pub fn hand_primitives(
-    hand: &HandModel,
-    link_poses: &[Isometry3<f32>],
-    color: Color,
-) -> (Vec<CubePrimitive>, Vec<SpherePrimitive>) {
-    let mut cubes = Vec::new();
-    let mut spheres = Vec::new();
-    for (l, link) in hand.links.iter().enumerate() {
-        for shape in &link.shapes {
-            let p = link_poses[l] * shape.pose;
-            match shape.geometry {
-                LinkGeometry::Box { half_extents } => cubes.push(CubePrimitive {
-                    pose: Some(pose(&p)),
-                    size: Some(vector3(&(half_extents * 2.0))),
-                    color: Some(color),
-                }),
-                LinkGeometry::Sphere { radius } => spheres.push(SpherePrimitive {
-                    pose: Some(pose(&p)),
-                    size: Some(vector3(&nalgebra::Vector3::repeat(2.0 * radius))),
-                    color: Some(color),
-                }),
-                // Cylinders and capsules drawn as their bounding boxes.
-                LinkGeometry::Cylinder {
-                    radius,
-                    half_length,
-                }
-                | LinkGeometry::Capsule {
-                    radius,
-                    half_length,
-                } => cubes.push(CubePrimitive {
-                    pose: Some(pose(&p)),
-                    size: Some(vector3(&nalgebra::Vector3::new(
-                        2.0 * radius,
-                        2.0 * radius,
-                        2.0 * half_length,
-                    ))),
-                    color: Some(color),
-                }),
-            }
-        }
-    }
-    (cubes, spheres)
 }
 
 /// An object's mesh as a one-entity SceneUpdate in `frame`.

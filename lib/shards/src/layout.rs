@@ -78,8 +78,7 @@ impl Stage {
     }
 }
 
-/// Finger names in sensor order (index, middle, ring, thumb).
-pub const FINGERS: [&str; 4] = ["index", "middle", "ring", "thumb"];
+pub use activetouch_config::protocol::FINGERS;
 
 /// Topics.
 pub mod topic {

@@ -1,11 +1,12 @@
 //! MCAP files with Foxglove's protobuf schemas, so what activetouch writes
 //! opens in Foxglove and in Python's `mcap` reader: the dataset format
 //! (layout, manifest, our own messages), its writer and reader, and the
-//! grasp viewer file. `datasets/FORMAT.md` documents every channel.
+//! conversions to Foxglove's messages. `datasets/FORMAT.md` documents every
+//! channel. It links no simulator and no learning framework: a reader of
+//! the data needs neither.
 
 pub mod dataset;
 pub mod foxglove_convert;
-pub mod grasp_viewer;
 pub mod layout;
 pub mod manifest;
 pub mod reader;

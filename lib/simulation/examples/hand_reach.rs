@@ -7,7 +7,7 @@
 //! `hand_reach [16 open angles]` (default: the shipped open pose).
 use activetouch_geometry::math::isometry_to_parry;
 use activetouch_simulation::grasp::link_shape;
-use activetouch_simulation::hand::{FINGER_NAMES, HandModel};
+use activetouch_simulation::hand::{FINGERS, HandModel};
 use nalgebra::Vector3;
 
 fn main() {
@@ -34,7 +34,7 @@ fn main() {
             let look = p.rotation * -Vector3::z();
             println!(
                 "  {:<6} pad ({:+.3}, {:+.3}, {:+.3}) looks ({:+.2}, {:+.2}, {:+.2})",
-                FINGER_NAMES[f], c.x, c.y, c.z, look.x, look.y, look.z
+                FINGERS[f], c.x, c.y, c.z, look.x, look.y, look.z
             );
         }
     }

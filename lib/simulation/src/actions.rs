@@ -5,8 +5,7 @@
 
 use nalgebra::{Unit, Vector3};
 
-/// The paper's number of actions.
-pub const ACTION_COUNT: usize = 50;
+use activetouch_config::protocol::ACTIONS;
 
 /// One action: a point on the unit sphere (object frame, metres from the
 /// object's centre) and where it sits in Deserno's rings.
@@ -82,7 +81,7 @@ pub fn deserno_actions(count: usize) -> Result<Vec<Action>, ActionError> {
 
 /// The paper's 50 actions.
 pub fn paper_actions() -> Vec<Action> {
-    deserno_actions(ACTION_COUNT).expect("Deserno's placement gives exactly 50 points for 50")
+    deserno_actions(ACTIONS).expect("Deserno's placement gives exactly 50 points for 50")
 }
 
 #[cfg(test)]

@@ -12,12 +12,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
-/// The fingers, in sensor order.
-pub const FINGER_NAMES: [&str; 4] = ["index", "middle", "ring", "thumb"];
-
-/// The finger whose fingertip is placed at the action's hit point and whose
-/// sensor alone is used in the poking setting.
-pub const MIDDLE_FINGER: usize = 1;
+pub use activetouch_config::protocol::{FINGERS, MIDDLE_FINGER};
 
 /// A collision primitive of a link, in the link's frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,7 +115,7 @@ pub struct HandModel {
     /// Indices into `joints` of the revolute joints, in URDF order: the
     /// order of every joint-angle array.
     pub actuated: Vec<usize>,
-    /// Link indices of the sensor frames, in [`FINGER_NAMES`] order.
+    /// Link indices of the sensor frames, in [`FINGERS`] order.
     pub sensors: [usize; 4],
     pub root: usize,
     /// The pose the hand opens to before each grasp (`None`: zeros clamped
@@ -357,7 +352,7 @@ impl HandModel {
             sensors[f] = *index_of.get(name.as_str()).ok_or_else(|| {
                 invalid(format!(
                     "no link named {name:?} for the {} finger's sensor frame",
-                    FINGER_NAMES[f]
+                    FINGERS[f]
                 ))
             })?;
         }

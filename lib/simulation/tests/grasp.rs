@@ -4,7 +4,7 @@ use activetouch_geometry::math::{isometry_to_parry, to_parry};
 use activetouch_geometry::primitives::{cuboid, icosphere};
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_simulation::actions::paper_actions;
-use activetouch_simulation::grasp::{FingerOutcome, GraspSettings, GraspWorld, Setting};
+use activetouch_simulation::grasp::{FingerOutcome, GraspSettings, GraspWorld, TouchMode};
 use activetouch_simulation::hand::{HandModel, MIDDLE_FINGER};
 use activetouch_simulation::placement::{DEFAULT_STANDOFF, place_hand};
 use nalgebra::Vector3;
@@ -200,8 +200,8 @@ fn grasps_are_deterministic() {
                 .collect::<Vec<_>>()
         );
     }
-    assert_eq!(Setting::Poking.fingers(), &[MIDDLE_FINGER]);
-    assert_eq!(Setting::Grasping.fingers().len(), 4);
+    assert_eq!(TouchMode::Poking.fingers(), &[MIDDLE_FINGER]);
+    assert_eq!(TouchMode::Grasping.fingers().len(), 4);
 }
 
 #[test]

@@ -3,7 +3,6 @@
 pub mod generate;
 pub mod grasp_viewer;
 pub mod inspect;
-pub mod oracle;
 pub mod preview;
 pub mod read_bench;
-pub mod touch_charts;
+pub mod shard_files;

@@ -3,6 +3,7 @@
 //! is TOUCH, drawn uniformly over the dataset's touches), on one thread and
 //! on all, and where one read's time goes.
 
+use activetouch_config::protocol::ACTIONS;
 use std::path::Path;
 use std::time::Instant;
 
@@ -52,7 +53,7 @@ pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> 
         if manifest.skipped.iter().any(|s| s.id == id) {
             continue;
         }
-        for action in 0..50 {
+        for action in 0..ACTIONS {
             let outcome = dataset
                 .grasp(id, action)
                 .with_context(|| format!("object {id} action {action}"))?;

@@ -1,0 +1,491 @@
+//! Training the autoencoder (appendix C.3) on one setting's predicted
+//! shapes: every epoch, every object of the autoencoder-train split once,
+//! with a random number of grasps in 0..=5, reconstructed by the trained
+//! model of `recon` (frozen); the loss is the CD between the decoded 2,024
+//! points and `input_points` points sampled on the predicted mesh.
+//! Evaluation on the test split: the CD by number of grasps (the analogue
+//! of Table 4) and the latent-space neighbours of a few objects (the data
+//! of Figure 2).
+
+use activetouch_training::run::TrainerConfig;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use activetouch_geometry::chamfer::chamfer_distance;
+use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_geometry::sample::sample_surface;
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::model::{Autoencoder, FOLD_HIDDEN, LATENT, POINTS, nearest};
+use activetouch_recon::data::{
+    BUDGET, Instance, ObjectData, load_objects, random_actions, shuffled_batches, slot_classes,
+    validation_batches,
+};
+use activetouch_recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
+use activetouch_recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
+use activetouch_recon::model::{ReconModel, Setting, setting_graph};
+use activetouch_recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
+use activetouch_training::chamfer::chamfer;
+use activetouch_training::device::device;
+use activetouch_training::run::{self, FitSettings, RunFolder, fit};
+
+/// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeConfig {
+    pub dataset: PathBuf,
+    /// The train-recon run whose predictions are encoded (its setting is
+    /// the autoencoder's).
+    pub recon: PathBuf,
+    /// Appendix: 0.0001, 1000 epochs, batch 12, patience 70.
+    pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
+    pub epochs: u64,
+    pub batch_size: usize,
+    pub patience: u64,
+    /// Table 7's K, H, C (grid {8, 10, 12, 15} × {300, 350, 400} × {8%, 15%}).
+    pub gcn: GcnShape,
+    /// Width of the FoldingNet decoder's hidden layers (FoldingNet: 512).
+    pub fold_hidden: usize,
+    /// Points sampled on the input mesh for the loss.
+    pub input_points: usize,
+    pub max_train_objects: usize,
+    pub max_validation_objects: usize,
+    pub max_test_objects: usize,
+    pub seed: u64,
+    pub device: String,
+    /// (A partly given `[grid]` takes the reconstruction grid's values
+    /// for its missing fields.)
+    pub grid: GcnGrid,
+}
+
+impl Default for AeConfig {
+    fn default() -> Self {
+        AeConfig {
+            dataset: PathBuf::from("output/paper"),
+            recon: PathBuf::from("runs/recon_vt_g"),
+            learning_rate: 1e-4,
+            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+            epochs: 1000,
+            batch_size: 12,
+            patience: 70,
+            gcn: GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.15,
+            },
+            fold_hidden: FOLD_HIDDEN,
+            input_points: POINTS,
+            max_train_objects: 0,
+            max_validation_objects: 0,
+            max_test_objects: 0,
+            seed: 0,
+            device: "cpu".into(),
+            grid: GcnGrid::autoencoder(),
+        }
+    }
+}
+
+impl activetouch_training::run::TrainerConfig for AeConfig {}
+
+impl activetouch_training::run::FolderPaths for AeConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset, &mut self.recon]
+    }
+}
+
+impl activetouch_config::Validate for AeConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        activetouch_training::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
+        c.table("gcn", &self.gcn);
+        c.at_least("fold_hidden", self.fold_hidden, 1);
+        c.at_least("input_points", self.input_points, 1);
+        // max_*_objects: any (0 = all); seed: any.
+        c.table("grid", &self.grid);
+    }
+}
+
+/// The frozen reconstruction model the autoencoder reads, with its graph.
+pub struct Shapes {
+    pub config: ReconConfig,
+    pub model: ReconModel,
+    pub graph: MeshGraph,
+}
+
+impl Shapes {
+    pub fn load(run: &Path, device: &Device) -> Result<Shapes> {
+        let (config, model) = load_recon(run, device)?;
+        Ok(Shapes {
+            graph: setting_graph(config.setting),
+            model: model.valid(),
+            config,
+        })
+    }
+
+    pub fn setting(&self) -> Setting {
+        self.config.setting
+    }
+}
+
+/// The autoencoder's inputs for `instances`: predicted vertices [B, V, 3],
+/// the present-vertex mask [B, V, 1], the graph, and the predicted meshes.
+pub struct AeBatch {
+    pub vertices: Tensor<3>,
+    /// [B, V]: every vertex's mask class (vision, no touch, touch, empty).
+    pub classes: Tensor<2, burn::tensor::Int>,
+    pub present: Tensor<3>,
+    pub graph: BatchGraph,
+    pub meshes: Vec<activetouch_geometry::TriMesh>,
+}
+
+pub fn ae_batch(
+    shapes: &Shapes,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> AeBatch {
+    let plain = device.clone().inner();
+    let values = predict_vertices(
+        &shapes.model,
+        &shapes.graph,
+        shapes.setting(),
+        objects,
+        instances,
+        &plain,
+    );
+    let meshes = meshes_of(&shapes.graph, objects, instances, &values);
+    let (b, v) = (instances.len(), shapes.graph.vertices());
+    let mut present = vec![0.0f32; b * v];
+    let mut filled = Vec::with_capacity(b);
+    let mut all_classes = Vec::with_capacity(b);
+    for (i, inst) in instances.iter().enumerate() {
+        let classes = slot_classes(&shapes.graph, &objects[inst.object], &inst.actions);
+        present[i * v..i * v + shapes.graph.vision_vertices].fill(1.0);
+        for (s, &c) in classes.iter().enumerate() {
+            if c == MASK_TOUCH {
+                let at = i * v + shapes.graph.vision_vertices + s * SLOT_VERTICES;
+                present[at..at + SLOT_VERTICES].fill(1.0);
+            }
+        }
+        filled.push(classes.iter().map(|&c| c != MASK_EMPTY).collect());
+        all_classes.push(classes);
+    }
+    AeBatch {
+        vertices: Tensor::<3>::from_data(TensorData::new(values, [b, v, 3]), device),
+        classes: activetouch_recon::model::mask_classes(&shapes.graph, &all_classes, device),
+        present: Tensor::<3>::from_data(TensorData::new(present, [b, v, 1]), device),
+        graph: BatchGraph::new(&shapes.graph, &filled, false, device),
+        meshes,
+    }
+}
+
+/// Stream of the input-mesh samplings ("aein").
+const INPUT_STREAM: u64 = 0x6165696e;
+
+fn targets(
+    meshes: &[activetouch_geometry::TriMesh],
+    instances: &[Instance],
+    objects: &[ObjectData],
+    points: usize,
+    seed: u64,
+    stream: u64,
+    device: &Device,
+) -> Tensor<3> {
+    let mut data = Vec::with_capacity(meshes.len() * points * 3);
+    for (mesh, inst) in meshes.iter().zip(instances) {
+        let s = derive_seed_path(
+            seed,
+            &[
+                INPUT_STREAM,
+                stream,
+                objects[inst.object].id,
+                inst.actions.len() as u64,
+            ],
+        );
+        for p in sample_surface(mesh, points, s) {
+            data.extend_from_slice(&p);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(data, [meshes.len(), points, 3]), device)
+}
+
+/// Losses [B] of a batch.
+fn batch_loss(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    stream: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let batch = ae_batch(shapes, objects, instances, device);
+    let decoded = ae.decode(ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph));
+    let truth = targets(
+        &batch.meshes,
+        instances,
+        objects,
+        config.input_points,
+        config.seed,
+        stream,
+        device,
+    );
+    chamfer(decoded, truth)
+}
+
+/// The validation loss: every object with its seeded random grasps.
+fn validation_loss(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> f64 {
+    let valid = ae.valid();
+    let plain = device.clone().inner();
+    run::mean_loss(
+        validation_batches(objects, config.seed, config.batch_size),
+        |chunk| batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain),
+    )
+    .expect("batches from memory")
+}
+
+/// Latents (200 each) of the predicted meshes of `instances`.
+pub fn latents(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    device: &Device,
+) -> Vec<Vec<f32>> {
+    let batch = ae_batch(shapes, objects, instances, device);
+    let z: Vec<f32> = ae
+        .encode(batch.vertices, batch.classes, batch.present, &batch.graph)
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 latents");
+    z.chunks(LATENT).map(|c| c.to_vec()).collect()
+}
+
+/// Test-split results.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AeEvaluation {
+    /// Mean CD (m²) between the decoded points and the predicted mesh,
+    /// after 0..=5 random grasps (Table 4's layout).
+    pub chamfer_by_grasps: Vec<f64>,
+    /// Figure 2's data: test objects with their 4 nearest neighbours in
+    /// latent space (no grasp).
+    pub neighbours: Vec<(u64, Vec<u64>)>,
+    pub objects: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct AeReport {
+    pub run: PathBuf,
+    pub setting: Setting,
+    pub epochs_done: u64,
+    pub best_epoch: u64,
+    pub best_validation_loss: f64,
+    pub test: Option<AeEvaluation>,
+}
+
+/// Stream of the evaluation's random grasps ("eval", as the reconstruction's).
+const EVAL_STREAM: u64 = 0x6576616c;
+
+pub fn evaluate(
+    ae: &Autoencoder,
+    shapes: &Shapes,
+    config: &AeConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> AeEvaluation {
+    let ae = ae.valid();
+    let plain = device.clone().inner();
+    let mut sums = [0.0f64; BUDGET + 1];
+    let mut none = Vec::new();
+    for (o, object) in objects.iter().enumerate() {
+        let instances: Vec<Instance> = (0..=BUDGET)
+            .map(|n| Instance {
+                object: o,
+                actions: random_actions(config.seed, EVAL_STREAM, object.id, n),
+            })
+            .collect();
+        let batch = ae_batch(shapes, objects, &instances, &plain);
+        let z = ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph);
+        none.push(
+            z.clone()
+                .slice([0..1, 0..LATENT])
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32"),
+        );
+        let decoded: Vec<f32> = ae
+            .decode(z)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 points");
+        for (n, mesh) in batch.meshes.iter().enumerate() {
+            let points: Vec<[f32; 3]> = decoded[n * POINTS * 3..(n + 1) * POINTS * 3]
+                .chunks(3)
+                .map(|p| [p[0], p[1], p[2]])
+                .collect();
+            let truth = sample_surface(
+                mesh,
+                config.input_points,
+                derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]),
+            );
+            sums[n] += chamfer_distance(&points, &truth);
+        }
+    }
+    let count = objects.len().max(1) as f64;
+    let mut picks: Vec<usize> = (0..objects.len()).collect();
+    shuffle(
+        &mut picks,
+        &mut rng(derive_seed_path(config.seed, &[EVAL_STREAM, 2])),
+    );
+    let neighbours = picks
+        .iter()
+        .take(2)
+        .map(|&q| {
+            (
+                objects[q].id,
+                nearest(&none, q, 5)
+                    .into_iter()
+                    .skip(1)
+                    .map(|i| objects[i].id)
+                    .collect(),
+            )
+        })
+        .collect();
+    AeEvaluation {
+        chamfer_by_grasps: sums.iter().map(|s| s / count).collect(),
+        neighbours,
+        objects: objects.len(),
+    }
+}
+
+/// Loads a trained autoencoder from its run folder (config, best weights).
+pub fn load_run(run_dir: &Path, device: &Device) -> Result<(AeConfig, Autoencoder)> {
+    let config = AeConfig::from_run(run_dir)?;
+    let ae = run::load_weights(
+        Autoencoder::new(config.gcn, config.fold_hidden, device),
+        &run_dir.join("best.safetensors"),
+        "autoencoder",
+    )?;
+    Ok((config, ae))
+}
+
+fn split_objects(
+    dataset: &Arc<Dataset>,
+    split: &str,
+    max: usize,
+    setting: Setting,
+) -> Result<Vec<ObjectData>> {
+    let mut ids = dataset.split(split)?.to_vec();
+    if max > 0 {
+        ids.truncate(max);
+    }
+    load_objects(dataset, &ids, setting).with_context(|| format!("loading the {split} split"))
+}
+
+/// Trains the autoencoder into the run folder `out`.
+pub fn train(
+    config: &AeConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+) -> Result<AeReport> {
+    activetouch_training::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let dataset = Arc::new(Dataset::open(&config.dataset)?);
+    let device = device(&config.device)?.autodiff();
+    let shapes = Shapes::load(&config.recon, &device.clone().inner())
+        .with_context(|| format!("the reconstruction run {}", config.recon.display()))?;
+    let setting = shapes.setting();
+    let train_objects = split_objects(
+        &dataset,
+        "autoencoder_train",
+        config.max_train_objects,
+        setting,
+    )?;
+    let validation_objects = split_objects(
+        &dataset,
+        "validation",
+        config.max_validation_objects,
+        setting,
+    )?;
+    if train_objects.is_empty() {
+        bail!(
+            "{}: the autoencoder_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    progress(&format!(
+        "{}: {} training and {} validation objects",
+        setting.name(),
+        train_objects.len(),
+        validation_objects.len()
+    ));
+    // (Every parameter drawn now, in module order: see `seeded`.)
+    let model = activetouch_training::device::seeded(&device, config.seed, || {
+        Autoencoder::new(config.gcn, config.fold_hidden, &device)
+    });
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
+        what: "autoencoder".into(),
+        stop_after: None,
+        progress,
+    };
+    let (_, state, _) = fit(
+        &run,
+        state,
+        model,
+        &settings,
+        |epoch| {
+            Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
+        },
+        |ae, chunk, epoch| batch_loss(ae, &shapes, config, &train_objects, chunk, epoch, &device),
+        |ae| {
+            Ok(validation_loss(
+                ae,
+                &shapes,
+                config,
+                &validation_objects,
+                &device,
+            ))
+        },
+    )?;
+    let (_, best) = load_run(out, &device)?;
+    let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
+    let test = (!test_objects.is_empty())
+        .then(|| evaluate(&best, &shapes, config, &test_objects, &device));
+    let report = AeReport {
+        run: out.to_path_buf(),
+        setting,
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        test,
+    };
+    std::fs::write(
+        run.path("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}

@@ -1,0 +1,182 @@
+//! `gen-dataset touch-charts DIR --touch-model RUN`: the predicted touch
+//! chart of every touch of every object (25 vertices in the object frame,
+//! and each finger's status), written as a stage of its own
+//! (`touch_charts/`), so the reconstruction trainer never runs the CNN.
+//! Reads only the grasps shards and the run's `best.safetensors`;
+//! distributable and resumable like the other stages (a shard is kept only
+//! if it was made with the same weights).
+
+use activetouch_config::protocol::ACTIONS;
+use std::path::{Path, PathBuf};
+
+use activetouch_shards::Dataset;
+use activetouch_shards::layout::{Stage, action_time_ns, shard_objects, topic};
+use activetouch_shards::manifest::file_sha256;
+use activetouch_shards::schema::{Outcome, TouchChart, TouchCharts};
+use activetouch_touch_cnn::data::network_inputs;
+use activetouch_touch_cnn::model::{TouchCnn, to_object_frame};
+use activetouch_touch_cnn::train::load_weights;
+use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
+use anyhow::{Context, Result};
+
+use activetouch_dataset::progress::Progress;
+use activetouch_dataset::stages::shard_files::{
+    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_after_run,
+    write_shard_file,
+};
+
+/// Touches per forward pass.
+const BATCH: usize = 32;
+
+/// What the stage did.
+pub struct TouchChartsReport {
+    pub made: usize,
+    pub kept: usize,
+    pub charts: u64,
+    pub manifest: Option<PathBuf>,
+}
+
+/// Runs the stage for `dir` with the touch CNN of run folder `run`.
+pub fn run(
+    dir: &Path,
+    run: &Path,
+    selection: ShardSelection,
+    chunk_bytes: u64,
+    device: &Device,
+) -> Result<TouchChartsReport> {
+    let plan = Plan::load(dir)?;
+    let dataset = Dataset::open(dir)?;
+    let weights = run.join("best.safetensors");
+    let model = load_weights(TouchCnn::new(device), &weights)?;
+    let (sha, _) = file_sha256(&weights)?;
+    let model_id = format!("touch CNN {} sha256 {sha}", weights.display());
+    let shards: Vec<u64> = (0..plan.num_shards)
+        .filter(|&s| selection.includes(s))
+        .collect();
+    let progress = Progress::new(
+        "touch charts",
+        "objects",
+        shards
+            .iter()
+            .map(|&s| {
+                let (a, b) = shard_objects(s, plan.objects_per_shard, plan.objects);
+                b - a
+            })
+            .sum(),
+    );
+    // Objects a base stage skipped (no mesh, or no grasps) have no touches.
+    let skipped: std::collections::BTreeSet<u64> =
+        dataset.manifest().skipped.iter().map(|s| s.id).collect();
+    let (mut made, mut kept, mut charts) = (0, 0, 0u64);
+    for &index in &shards {
+        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
+        if let Completeness::Complete = check_complete_with(
+            dir,
+            Stage::TouchCharts,
+            index,
+            &plan.recipe_hash,
+            Some(&model_id),
+        )? {
+            kept += 1;
+            progress.inc(b - a);
+            continue;
+        }
+        let target = ShardTarget {
+            out: dir,
+            plan: &plan,
+            stage: Stage::TouchCharts,
+            index,
+            chunk_bytes,
+            renderer: None,
+            model: Some(model_id.clone()),
+        };
+        write_shard_file(target, |file| {
+            for object in a..b {
+                if skipped.contains(&object) {
+                    progress.inc(1);
+                    continue;
+                }
+                let mut grasps = Vec::with_capacity(50);
+                let mut touches = Vec::new();
+                for action in 0..ACTIONS {
+                    let g = dataset.grasp(object, action)?;
+                    for (finger, f) in g.fingers.iter().enumerate() {
+                        if f.outcome() == Outcome::Touch {
+                            touches.push((action, finger));
+                        }
+                    }
+                    grasps.push(g);
+                }
+                let vertices = predict(&model, &dataset, object, &touches, device)?;
+                for (action, g) in grasps.iter().enumerate() {
+                    let charts_of_action = g
+                        .fingers
+                        .iter()
+                        .enumerate()
+                        .map(|(finger, f)| TouchChart {
+                            finger: finger as u32,
+                            outcome: f.outcome,
+                            vertices: touches
+                                .iter()
+                                .position(|&t| t == (action, finger))
+                                .map(|k| vertices[k * 75..(k + 1) * 75].to_vec())
+                                .unwrap_or_default(),
+                        })
+                        .collect();
+                    let t = action_time_ns(object, action);
+                    file.write(
+                        topic::TOUCH_CHARTS,
+                        t,
+                        &TouchCharts {
+                            object_id: object,
+                            action: action as u32,
+                            charts: charts_of_action,
+                        },
+                    )?;
+                }
+                charts += touches.len() as u64;
+                progress.inc(1);
+            }
+            Ok(Vec::new())
+        })?;
+        made += 1;
+    }
+    progress.finish();
+    let manifest = merge_after_run(dir, selection)?;
+    Ok(TouchChartsReport {
+        made,
+        kept,
+        charts,
+        manifest,
+    })
+}
+
+/// Chart vertices (object frame) of the touches, 75 floats each.
+fn predict(
+    model: &TouchCnn,
+    dataset: &Dataset,
+    object: u64,
+    touches: &[(usize, usize)],
+    device: &Device,
+) -> Result<Vec<f32>> {
+    let mut out = Vec::with_capacity(touches.len() * 75);
+    for chunk in touches.chunks(BATCH) {
+        let (mut images, mut rotations, mut translations) = (Vec::new(), Vec::new(), Vec::new());
+        for &(action, finger) in chunk {
+            let t = dataset
+                .touch(object, action, finger)
+                .with_context(|| format!("object {object} action {action} finger {finger}"))?;
+            let (image, rotation, translation) = network_inputs(&t);
+            images.extend(image);
+            rotations.extend(rotation);
+            translations.extend(translation);
+        }
+        let b = chunk.len();
+        let images = Tensor::<4>::from_data(TensorData::new(images, [b, 3, 121, 121]), device);
+        let rotations = Tensor::<3>::from_data(TensorData::new(rotations, [b, 3, 3]), device);
+        let translations = Tensor::<2>::from_data(TensorData::new(translations, [b, 3]), device);
+        let charts = to_object_frame(model.forward(images), rotations, translations);
+        out.extend(charts.into_data().try_to_vec::<f32>().expect("f32 charts"));
+    }
+    Ok(out)
+}

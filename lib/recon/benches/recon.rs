@@ -1,0 +1,196 @@
+//! Forward and forward + backward time of the reconstruction model per
+//! batch of 12 (appendix C.2's batch size) for T_G and V&T_G on burn's flex
+//! CPU backend, with the appendix-scale GCN (10 layers × 350, our default)
+//! and the quickstart one (4 × 64). Inputs are synthetic (20 filled touch
+//! slots of random charts, random images); the loss is the mean squared
+//! vertex position, so only the model is timed.
+//! Run: `cargo bench -p activetouch-recon --bench recon`
+//! (`ACTIVETOUCH_BENCH_STEPS` timed repetitions after one warm-up, default 3).
+//!
+//! `ACTIVETOUCH_BENCH_TWIN=DIR` times instead what `tools/bench-vs-pytorch.sh`
+//! compares with PyTorch: one training step (forward, backward, Adam) of the
+//! mid preset's model (`assets/configs/recon_mid.toml`: GCN 4 × 64, the
+//! touch locality at 5 cm) in T_G and V&T_G, printing `burn S s per step`
+//! lines, and writes each setting's graph to DIR/graph_SETTING.json for
+//! the PyTorch twin (`tests/python/recon_torch.py`).
+
+use std::time::Instant;
+
+use activetouch_recon::graph::SLOT_VERTICES;
+use activetouch_recon::layers::{GcnShape, MASK_TOUCH};
+use activetouch_recon::model::{ReconInput, ReconModel, Setting, mask_classes, setting_graph};
+use activetouch_recon::vision::VisionCameras;
+use burn::module::Module;
+use burn::tensor::{Device, Distribution, Tensor};
+
+const BATCH: usize = 12;
+
+fn input(setting: Setting, device: &Device) -> (activetouch_recon::graph::MeshGraph, ReconInput) {
+    let graph = setting_graph(setting);
+    let k = graph.slots;
+    let classes = vec![vec![MASK_TOUCH; k]; BATCH];
+    let (images, cameras) = if setting.uses_vision() {
+        let rotation = Tensor::<3>::from_floats(
+            [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
+            device,
+        )
+        .repeat_dim(0, BATCH);
+        (
+            Some(Tensor::<4>::random(
+                [BATCH, 3, 256, 256],
+                Distribution::Uniform(0.0, 1.0),
+                device,
+            )),
+            Some(VisionCameras {
+                rotation,
+                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device)
+                    .repeat_dim(0, BATCH),
+                tan_half_fov: 0.577,
+            }),
+        )
+    } else {
+        (None, None)
+    };
+    let input = ReconInput {
+        slot_vertices: Tensor::<3>::random(
+            [BATCH, k * SLOT_VERTICES, 3],
+            Distribution::Uniform(-0.25, 0.25),
+            device,
+        ),
+        classes: mask_classes(&graph, &classes, device),
+        filled: vec![vec![true; k]; BATCH],
+        images,
+        image_index: None,
+        cameras,
+    };
+    (graph, input)
+}
+
+/// The graph as the PyTorch twin reads it.
+fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value {
+    serde_json::json!({
+        "vertices": graph.vertices(),
+        "vision_vertices": graph.vision_vertices,
+        "slots": graph.slots,
+        "edges": graph.edges,
+        "vision_edges": graph.vision_edges,
+        "vision_border": graph.vision_border,
+        "slot_centres": (0..graph.slots).map(|s| graph.slot_centre(s)).collect::<Vec<_>>(),
+        "initial": graph.initial,
+    })
+}
+
+/// One training step (forward, backward, Adam; lr 1e-3) of the mid preset's
+/// model, mean seconds over `steps` after one warm-up.
+fn twin(dir: &std::path::Path, steps: usize) {
+    use activetouch_recon::locality::ReconArchitecture;
+    use burn::optim::{AdamConfig, GradientsParams};
+    std::fs::create_dir_all(dir).expect("the twin's folder");
+    let gcn = GcnShape {
+        layers: 4,
+        hidden: 64,
+        shared: 0.33,
+    };
+    let architecture = ReconArchitecture {
+        touch_locality_m: 0.05,
+        ..Default::default()
+    };
+    println!(
+        "reconstruction model (the mid preset: GCN 4 × 64, locality 5 cm), batch {BATCH}, burn flex on {} threads, {steps} steps after one warm-up:",
+        rayon::current_num_threads()
+    );
+    for setting in [Setting::TG, Setting::VtG] {
+        let device = Device::flex().autodiff();
+        device.seed(0);
+        let mut model = ReconModel::with(setting, gcn, architecture, &device);
+        let (graph, input) = input(setting, &device);
+        std::fs::write(
+            dir.join(format!("graph_{}.json", setting.name())),
+            graph_json(&graph).to_string(),
+        )
+        .expect("the graph file");
+        let mut optimizer = AdamConfig::new().init();
+        let mut total = 0.0;
+        for step in 0..steps + 1 {
+            let start = Instant::now();
+            let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optimizer.step(1e-3, model, grads);
+            let t = start.elapsed().as_secs_f64();
+            if step > 0 {
+                total += t / steps as f64;
+            }
+        }
+        println!(
+            "  {:5} burn {total:.3} s per step ({} vertices)",
+            setting.name(),
+            graph.vertices()
+        );
+    }
+}
+
+fn main() {
+    let steps = std::env::var("ACTIVETOUCH_BENCH_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3usize);
+    if let Ok(dir) = std::env::var("ACTIVETOUCH_BENCH_TWIN") {
+        twin(std::path::Path::new(&dir), steps);
+        return;
+    }
+    println!(
+        "reconstruction model, batch {BATCH}, burn flex on {} threads, {steps} repetitions after one warm-up:",
+        rayon::current_num_threads()
+    );
+    for (label, gcn) in [
+        (
+            "GCN 10 × 350",
+            GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.33,
+            },
+        ),
+        (
+            "GCN 4 × 64",
+            GcnShape {
+                layers: 4,
+                hidden: 64,
+                shared: 0.33,
+            },
+        ),
+    ] {
+        for setting in [Setting::TG, Setting::VtG] {
+            let device = Device::flex().autodiff();
+            device.seed(0);
+            let model = ReconModel::new(setting, gcn, &device);
+            let (graph, train_input) = input(setting, &device);
+            let plain = Device::flex();
+            let valid = model.valid();
+            let (_, plain_input) = input(setting, &plain);
+            let (mut forward, mut both) = (0.0, 0.0);
+            for step in 0..steps + 1 {
+                let start = Instant::now();
+                let _ = valid.forward(&graph, &plain_input).into_data();
+                let f = start.elapsed().as_secs_f64();
+                let start = Instant::now();
+                let grads = model
+                    .forward(&graph, &train_input)
+                    .powf_scalar(2.0)
+                    .mean()
+                    .backward();
+                drop(grads);
+                let b = start.elapsed().as_secs_f64();
+                if step > 0 {
+                    forward += f / steps as f64;
+                    both += b / steps as f64;
+                }
+            }
+            println!(
+                "  {:5} {label}: forward {forward:.3} s, forward + backward {both:.3} s ({} vertices)",
+                setting.name(),
+                graph.vertices()
+            );
+        }
+    }
+}

@@ -1,0 +1,511 @@
+//! The layers of assets/paper.md §5: the Zero-Neighbour GCN stack of Table 7, the
+//! positional embedding (the release's frequencies), the mask embedding.
+
+use burn::module::Module;
+use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::graph::BatchGraph;
+use super::locality::LocalTouch;
+
+/// Table 7's hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GcnShape {
+    /// K: layers in all (the last a plain GCN layer).
+    pub layers: usize,
+    /// H: hidden features per vertex.
+    pub hidden: usize,
+    /// C: the share of a layer's output features aggregated over
+    /// neighbours (the rest stay the vertex's own).
+    pub shared: f64,
+}
+
+/// A grid search over Table 7's hyper-parameters (`--grid`): every
+/// combination of the listed values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcnGrid {
+    pub layers: Vec<usize>,
+    pub hidden: Vec<usize>,
+    pub shared: Vec<f64>,
+}
+
+impl GcnGrid {
+    /// The reconstruction model's grid (appendix C.2).
+    pub fn reconstruction() -> Self {
+        GcnGrid {
+            layers: vec![8, 10, 12, 15],
+            hidden: vec![300, 350, 400],
+            shared: vec![0.33, 0.35],
+        }
+    }
+
+    /// The autoencoder's grid (appendix C.3).
+    pub fn autoencoder() -> Self {
+        GcnGrid {
+            shared: vec![0.08, 0.15],
+            ..Self::reconstruction()
+        }
+    }
+
+    pub fn combinations(&self) -> Vec<GcnShape> {
+        let mut out = Vec::new();
+        for &layers in &self.layers {
+            for &hidden in &self.hidden {
+                for &shared in &self.shared {
+                    out.push(GcnShape {
+                        layers,
+                        hidden,
+                        shared,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
+impl Default for GcnGrid {
+    fn default() -> Self {
+        Self::reconstruction()
+    }
+}
+
+/// Whether a ZN-GCN layer of `hidden` features with share `shared` (valid:
+/// 0 < shared ≤ 1) would aggregate none of them: round(shared·hidden) = 0.
+/// (Invalid values are reported by their own checks.)
+pub fn shares_no_feature(shared: f64, hidden: usize) -> bool {
+    hidden >= 1 && shared > 0.0 && (shared * hidden as f64).round() < 1.0
+}
+
+impl activetouch_config::Validate for GcnShape {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.at_least("layers", self.layers, 1);
+        c.at_least("hidden", self.hidden, 1);
+        c.within_open_below("shared", self.shared, 0.0, 1.0);
+        if self.hidden >= 1 && self.shared > 0.0 && (self.shared * self.hidden as f64).round() < 1.0
+        {
+            c.fail(
+                "shared",
+                self.shared,
+                &format!(
+                    "shares round({} × hidden {}) = 0 features: must share at least one",
+                    self.shared, self.hidden
+                ),
+            );
+        }
+    }
+}
+
+impl activetouch_config::Validate for GcnGrid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
+        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("shared", &self.shared, |c, f, &v| {
+            c.within_open_below(f, v, 0.0, 1.0)
+        });
+        for &shared in &self.shared {
+            for &hidden in &self.hidden {
+                if shares_no_feature(shared, hidden) {
+                    c.fail(
+                        "shared",
+                        shared,
+                        &format!(
+                            "with hidden {hidden} it shares 0 features: must share at least one"
+                        ),
+                    );
+                }
+            }
+        }
+    }
+}
+
+impl GcnShape {
+    /// A run folder's name for this shape.
+    pub fn label(&self) -> String {
+        format!(
+            "layers{}_hidden{}_shared{}",
+            self.layers, self.hidden, self.shared
+        )
+    }
+}
+
+/// Table 7: K − 1 Zero-Neighbour GCN layers of width H, then a plain GCN
+/// layer to O outputs. A ZN-GCN layer: Y = XW + b, then
+/// out = ReLU([Â·Y[:, :k] ∥ Y[:, k:]]) with k = round(C·H); the last layer
+/// Â·(XW + b) with no activation. (Â's rows sum to one, so Â·(XW + b) =
+/// Â·XW + b.)
+#[derive(Module, Debug)]
+pub struct ZnGcn {
+    layers: Vec<Linear>,
+    shared: Vec<usize>,
+}
+
+impl ZnGcn {
+    pub fn new(input: usize, output: usize, shape: GcnShape, device: &Device) -> ZnGcn {
+        assert!(shape.layers >= 1, "a GCN needs at least one layer");
+        let mut widths = vec![input];
+        widths.extend(std::iter::repeat_n(shape.hidden, shape.layers - 1));
+        widths.push(output);
+        let layers = widths
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
+        // (Configs are checked at load: `shared` keeps at least one feature.)
+        let k = ((shape.shared * shape.hidden as f64).round() as usize).clamp(1, shape.hidden);
+        ZnGcn {
+            layers,
+            shared: vec![k; shape.layers - 1],
+        }
+    }
+
+    /// `x [B, N, input]` → `[B, N, output]`.
+    pub fn forward(&self, x: Tensor<3>, graph: &BatchGraph) -> Tensor<3> {
+        self.forward_local(x, graph, None)
+    }
+
+    /// [`forward`](Self::forward) with the touch locality's extra
+    /// neighbours in every aggregation (`recon::locality`). At inference on
+    /// the CPU backend, on the host: the same matrix products (the `gemm`
+    /// calls burn's flex makes, with the same sizes and strides), sums and
+    /// products in the same order, so the same digits (a test checks it),
+    /// without a tensor allocated and filled per operation.
+    pub fn forward_local(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        if activetouch_training::device::is_plain_cpu(&x.device()) {
+            return self.forward_local_host(x, graph, local);
+        }
+        self.forward_local_tensors(x, graph, local)
+    }
+
+    fn forward_local_host(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        let device = x.device();
+        let [b, n, _] = x.dims();
+        let local = local.map(super::graph::HostLocal::new);
+        let (total, out) = self.forward_values(super::host::values(x), b, n, graph, local.as_ref());
+        Tensor::from_data(TensorData::new(total, [b, n, out]), &device)
+    }
+
+    /// The host path of [`forward_local`](Self::forward_local) on the
+    /// values of `x [B, N, input]`: the output's values and width.
+    pub(crate) fn forward_values(
+        &self,
+        x: Vec<f32>,
+        b: usize,
+        n: usize,
+        graph: &BatchGraph,
+        local: Option<&super::graph::HostLocal>,
+    ) -> (Vec<f32>, usize) {
+        let rows = b * n;
+        let mut h = x;
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let layer = super::host::HostLinear::new(layer);
+            let out = layer.output;
+            let y = layer.forward(&h, rows);
+            if i == last {
+                return (graph.aggregate_local_host(y, b, n, out, local), out);
+            }
+            let k = self.shared[i];
+            let shared_part: Vec<f32> = y
+                .chunks_exact(out)
+                .flat_map(|row| row[..k].iter().copied())
+                .collect();
+            let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
+            h = Vec::with_capacity(rows * out);
+            for (own, heard) in y.chunks_exact(out).zip(shared.chunks_exact(k)) {
+                h.extend(heard.iter().map(|&v| v.max(0.0)));
+                h.extend(own[k..].iter().map(|&v| v.max(0.0)));
+            }
+        }
+        unreachable!("the last layer returns")
+    }
+
+    fn forward_local_tensors(
+        &self,
+        x: Tensor<3>,
+        graph: &BatchGraph,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        let mut h = x;
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let y = layer.forward(h);
+            if i == last {
+                return graph.aggregate_local(y, local);
+            }
+            let [b, n, f] = y.dims();
+            let k = self.shared[i];
+            let own = y.clone().slice([0..b, 0..n, k..f]);
+            let shared = graph.aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
+            h = relu(Tensor::cat(vec![shared, own], 2));
+        }
+        unreachable!("the last layer returns")
+    }
+}
+
+/// Frequencies of the positional embedding (length 10, appendix C.2).
+pub const FREQUENCIES: usize = 10;
+/// Width of γ(p) for 3-D p.
+pub const POSITIONAL_WIDTH: usize = 3 + 3 * 2 * FREQUENCIES;
+
+/// The i-th frequency (rad per metre) as the authors' release has it
+/// (`reconstruction/vision/model.py`, `Positional_Encoder`): π, then 2πi for
+/// i = 1..9 (up to 18π). NeRF's 2^i·π reaches 512π rad/m, where a 2.6 mm
+/// shift moved the features by half their spread across touches and
+/// finite differences at 1 mm disagreed with the gradient: on objects 0.5 m
+/// across the release's frequencies are the usable ones (assets/paper.md §5).
+pub fn frequency(i: usize) -> f64 {
+    if i == 0 {
+        std::f64::consts::PI
+    } else {
+        2.0 * std::f64::consts::PI * i as f64
+    }
+}
+
+/// γ(p) = (p, sin(f_i p), cos(f_i p)) of `points [B, N, 3]` → `[B, N, 63]`.
+/// At inference on the CPU backend, one pass over the points on the host
+/// (the same products and the same `sin`/`cos`, so the same digits as the
+/// 21 tensors concatenated; a test checks it).
+pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
+    if activetouch_training::device::is_plain_cpu(&points.device()) {
+        return nerf_embedding_host(points);
+    }
+    nerf_embedding_tensors(points)
+}
+
+fn nerf_embedding_tensors(points: Tensor<3>) -> Tensor<3> {
+    let mut parts = vec![points.clone()];
+    for i in 0..FREQUENCIES {
+        let scaled = points.clone().mul_scalar(frequency(i));
+        parts.push(scaled.clone().sin());
+        parts.push(scaled.cos());
+    }
+    Tensor::cat(parts, 2)
+}
+
+fn nerf_embedding_host(points: Tensor<3>) -> Tensor<3> {
+    let [b, n, _] = points.dims();
+    let device = points.device();
+    let p: Vec<f32> = points.into_data().try_to_vec::<f32>().expect("f32 points");
+    Tensor::from_data(
+        burn::tensor::TensorData::new(nerf_values(&p), [b, n, POSITIONAL_WIDTH]),
+        &device,
+    )
+}
+
+/// γ of the points `p` (x, y, z each): `[points, 63]` on the host.
+pub(crate) fn nerf_values(p: &[f32]) -> Vec<f32> {
+    // (burn multiplies by the scalar cast to f32.)
+    let frequencies: Vec<f32> = (0..FREQUENCIES).map(|i| frequency(i) as f32).collect();
+    let mut out = Vec::with_capacity(p.len() / 3 * POSITIONAL_WIDTH);
+    for q in p.chunks_exact(3) {
+        out.extend_from_slice(q);
+        for &w in &frequencies {
+            let scaled = [q[0] * w, q[1] * w, q[2] * w];
+            out.extend(scaled.iter().map(|x| x.sin()));
+            out.extend(scaled.iter().map(|x| x.cos()));
+        }
+    }
+    out
+}
+
+/// γ(p) through 3 fully connected layers to `width` features, widths
+/// width/4, width/2, width with ReLU between them and none after the last,
+/// as the release's `Positional_Encoder`.
+#[derive(Module, Debug)]
+pub struct PositionalEmbedding {
+    layers: Vec<Linear>,
+}
+
+impl PositionalEmbedding {
+    pub fn new(width: usize, device: &Device) -> Self {
+        let layers = [
+            POSITIONAL_WIDTH,
+            (width / 4).max(1),
+            (width / 2).max(1),
+            width,
+        ]
+        .windows(2)
+        .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+        .collect();
+        PositionalEmbedding { layers }
+    }
+
+    /// Features per point.
+    pub fn width(&self) -> usize {
+        self.layers.last().expect("three layers").weight.dims()[1]
+    }
+
+    /// The host path of [`forward`](Self::forward) on points `p`
+    /// (x, y, z each): `[points, width]`.
+    pub(crate) fn forward_values(&self, p: &[f32]) -> Vec<f32> {
+        let rows = p.len() / 3;
+        let mut h = nerf_values(p);
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = super::host::HostLinear::new(layer).forward(&h, rows);
+            if i < last {
+                super::host::relu_in_place(&mut h);
+            }
+        }
+        h
+    }
+
+    pub fn forward(&self, points: Tensor<3>) -> Tensor<3> {
+        let mut h = nerf_embedding(points);
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = layer.forward(h);
+            if i < last {
+                h = relu(h);
+            }
+        }
+        h
+    }
+}
+
+/// Mask classes (assets/paper.md §4).
+pub const MASK_EMPTY: i64 = 0;
+pub const MASK_NO_TOUCH: i64 = 1;
+pub const MASK_TOUCH: i64 = 2;
+pub const MASK_VISION: i64 = 3;
+
+/// A learned vector per mask class.
+#[derive(Module, Debug)]
+pub struct MaskEmbedding {
+    embedding: Embedding,
+}
+
+impl MaskEmbedding {
+    pub fn new(width: usize, device: &Device) -> Self {
+        Self::with_std(width, 1.0, device)
+    }
+
+    /// Initialised N(0, std²) per entry (burn's and PyTorch's default: 1).
+    pub fn with_std(width: usize, std: f64, device: &Device) -> Self {
+        MaskEmbedding {
+            embedding: EmbeddingConfig::new(4, width)
+                .with_initializer(burn::nn::Initializer::Normal { mean: 0.0, std })
+                .init(device),
+        }
+    }
+
+    /// `classes [B, N]` → `[B, N, width]`.
+    pub fn forward(&self, classes: Tensor<2, Int>) -> Tensor<3> {
+        self.embedding.forward(classes)
+    }
+
+    /// The host path of [`forward`](Self::forward): each class's row of
+    /// the table, `[classes, width]`.
+    pub(crate) fn forward_values(&self, classes: &[i64]) -> Vec<f32> {
+        let [_, width] = self.embedding.weight.dims();
+        let table = super::host::values(self.embedding.weight.val());
+        let mut out = Vec::with_capacity(classes.len() * width);
+        for &c in classes {
+            let c = c as usize;
+            out.extend_from_slice(&table[c * width..(c + 1) * width]);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The host path gives the tensors' numbers, every bit.
+    #[test]
+    fn nerf_embedding_host_path_equals_the_tensor_path() {
+        use burn::tensor::Distribution;
+        let device = Device::flex();
+        let p = Tensor::<3>::random([3, 200, 3], Distribution::Uniform(-0.6, 0.6), &device);
+        activetouch_training::testing::assert_same_bits(
+            nerf_embedding_host(p.clone()),
+            nerf_embedding_tensors(p),
+        );
+    }
+
+    /// The GCN's host path gives the tensors' numbers, every bit: with and
+    /// without the touch locality, and with one shared feature (burn's
+    /// matrix-vector case).
+    #[test]
+    fn gcn_host_path_equals_the_tensor_path() {
+        use super::super::graph::MeshGraph;
+        use super::super::locality::local_touch;
+        use super::super::sphere::ChartSphere;
+        use burn::tensor::Distribution;
+        let device = Device::flex();
+        device.seed(3);
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 3);
+        let (n, vv) = (graph.vertices(), graph.vision_vertices);
+        let batch = BatchGraph::new(&graph, &[vec![true; 3], vec![true; 3]], false, &device);
+        let mut x: Vec<f32> = Vec::new();
+        let mut classes: Vec<i64> = Vec::new();
+        for b in 0..2 {
+            let mut p = graph.initial.clone();
+            for s in 0..3 {
+                p[graph.slot_centre(s)] = [0.2 * (s as f32 - 1.0), 0.1 * b as f32, 0.2];
+            }
+            x.extend(p.iter().flatten());
+            classes.extend(std::iter::repeat_n(MASK_VISION, vv));
+            for s in 0..3 {
+                let class = if s == 1 && b == 0 {
+                    MASK_EMPTY
+                } else {
+                    MASK_TOUCH
+                };
+                classes.extend(std::iter::repeat_n(class, 25));
+            }
+        }
+        let local = local_touch(
+            &graph,
+            Tensor::<3>::from_data(TensorData::new(x, [2, n, 3]), &device),
+            Tensor::<2, Int>::from_data(TensorData::new(classes, [2, n]), &device),
+            0.1,
+        );
+        for shared in [0.33, 0.05] {
+            let shape = GcnShape {
+                layers: 3,
+                hidden: 16,
+                shared,
+            };
+            let gcn = ZnGcn::new(7, 3, shape, &device);
+            let features =
+                Tensor::<3>::random([2, n, 7], Distribution::Uniform(-1.0, 1.0), &device);
+            for local in [None, Some(&local)] {
+                activetouch_training::testing::assert_same_bits(
+                    gcn.forward_local_host(features.clone(), &batch, local),
+                    gcn.forward_local_tensors(features.clone(), &batch, local),
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn nerf_embedding_follows_its_formula() {
+        let device = Device::flex();
+        let p = Tensor::<3>::from_floats([[[0.1, -0.2, 0.3]]], &device);
+        let e: Vec<f32> = nerf_embedding(p).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(e.len(), POSITIONAL_WIDTH);
+        assert_eq!(&e[..3], &[0.1, -0.2, 0.3]);
+        // Frequency i = 3 (6π, the release's 2πi) for the y coordinate:
+        // sin(6π·(−0.2)), cos(…).
+        let x = 6.0 * std::f32::consts::PI * -0.2;
+        let at = 3 + 3 * 6;
+        assert!((e[at + 1] - x.sin()).abs() < 1e-5);
+        assert!((e[at + 4] - x.cos()).abs() < 1e-5);
+    }
+}

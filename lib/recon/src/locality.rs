@@ -1,0 +1,232 @@
+//! Touch locality: an optional change to the paper's graph (issue 19), not
+//! part of the method of appendix C.2.
+//!
+//! In the paper's graph (assets/paper.md §4) every touch slot's centre is
+//! joined to every vision-chart border vertex, and the adjacency is
+//! row-normalised, so what a border vertex hears of the touches is one
+//! mean over the 20 slot centres, the same for every border vertex: where a
+//! touch lies relative to a vertex has to be computed by the ReLUs from
+//! that mean and the vertex's own position. `assets/results/mid/ablations.md`
+//! measures that the model learns this too slowly for a CPU's training
+//! budget. With a locality scale σ > 0 every vision vertex p (all of them,
+//! not only borders) also hears the *touched* slots' centres c_j weighted
+//! by w_j = softmax_j(−|p − c_j|² / σ²) (the nearest touch dominates), as
+//! one extra neighbour in the row normalisation (`messages`), and/or gets
+//! the weighted offset Σ_j w_j (c_j − p) / σ as an input feature through a
+//! linear layer (`offsets`). The weights are computed from the current
+//! positions at every deformation and carry no gradient.
+
+use burn::tensor::activation::softmax;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::graph::MeshGraph;
+use super::layers::MASK_TOUCH;
+
+/// Which of the two locality paths are on (with σ > 0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocalityPaths {
+    /// The nearest touches' messages in every vision vertex's aggregation.
+    Messages,
+    /// The weighted offset to the nearest touches as an input feature.
+    Offsets,
+    /// Both.
+    #[default]
+    Both,
+}
+
+impl LocalityPaths {
+    pub fn messages(self) -> bool {
+        matches!(self, LocalityPaths::Messages | LocalityPaths::Both)
+    }
+
+    pub fn offsets(self) -> bool {
+        matches!(self, LocalityPaths::Offsets | LocalityPaths::Both)
+    }
+}
+
+/// The `[architecture]` table of a reconstruction config: departures from
+/// the paper's model, all off by default (the paper's values).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconArchitecture {
+    /// σ of the touch locality (metres); 0 = the paper's graph alone.
+    pub touch_locality_m: f64,
+    /// Which locality paths σ turns on.
+    pub locality_paths: LocalityPaths,
+    /// Standard deviation of the mask embedding's initial N(0, s²) (burn's
+    /// and PyTorch's default, the release's: 1).
+    pub mask_init_std: f64,
+}
+
+impl Default for ReconArchitecture {
+    fn default() -> Self {
+        ReconArchitecture {
+            touch_locality_m: 0.0,
+            locality_paths: LocalityPaths::Both,
+            mask_init_std: 1.0,
+        }
+    }
+}
+
+impl ReconArchitecture {
+    /// Whether the touch locality is on.
+    pub fn local(&self) -> bool {
+        self.touch_locality_m > 0.0
+    }
+}
+
+impl activetouch_config::Validate for ReconArchitecture {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        // 0: off.
+        c.non_negative("touch_locality_m", self.touch_locality_m);
+        c.positive("mask_init_std", self.mask_init_std);
+    }
+}
+
+/// One deformation's locality weights for a batch.
+#[derive(Clone, Debug)]
+pub struct LocalTouch {
+    /// [B, N, K]: weight of slot k's centre for vertex n (rows of
+    /// non-vision vertices and of instances without a touch are zero).
+    pub weights: Tensor<3>,
+    /// [K]: the vertex index of every slot's centre.
+    pub centres: Tensor<1, Int>,
+    /// [B, N, 1]: the weights' row sums (1 for vision vertices of an
+    /// instance with a touch, else 0).
+    pub row_sums: Tensor<3>,
+    /// [B, Nv, 3]: Σ_k w_k (c_k − p) / σ for the vision vertices.
+    pub offsets: Tensor<3>,
+}
+
+/// The vertex indices of the slot centres.
+pub fn centre_indices(graph: &MeshGraph, device: &Device) -> Tensor<1, Int> {
+    let idx: Vec<i64> = (0..graph.slots)
+        .map(|s| graph.slot_centre(s) as i64)
+        .collect();
+    let k = idx.len();
+    Tensor::<1, Int>::from_data(TensorData::new(idx, [k]), device)
+}
+
+/// The locality weights of positions `x [B, N, 3]` (vision vertices, then
+/// the slots) with mask `classes [B, N]` and scale `sigma` (metres).
+pub fn local_touch(
+    graph: &MeshGraph,
+    x: Tensor<3>,
+    classes: Tensor<2, Int>,
+    sigma: f64,
+) -> LocalTouch {
+    let device = x.device();
+    let x = x.detach();
+    let [b, n, _] = x.dims();
+    let vv = graph.vision_vertices;
+    let k = graph.slots;
+    let centres = centre_indices(graph, &device);
+    let p = x.clone().slice([0..b, 0..vv, 0..3]); // [B, Nv, 3]
+    let c = x.select(1, centres.clone()); // [B, K, 3]
+    // [B, 1, K]: 1 where the slot holds a touch.
+    let touched = classes
+        .select(1, centres.clone())
+        .equal_elem(MASK_TOUCH)
+        .float()
+        .reshape([b, 1, k]);
+    let any = touched.clone().sum_dim(2).clamp_max(1.0); // [B, 1, 1]
+    let p2 = p.clone().powf_scalar(2.0).sum_dim(2); // [B, Nv, 1]
+    let c2 = c.clone().powf_scalar(2.0).sum_dim(2).reshape([b, 1, k]);
+    let pc = p.clone().matmul(c.clone().swap_dims(1, 2)); // [B, Nv, K]
+    let d2 = p2 + c2 - pc.mul_scalar(2.0);
+    let logits = d2.mul_scalar(-1.0 / (sigma * sigma)) + (touched.clone() - 1.0).mul_scalar(1e9);
+    let w = softmax(logits, 2) * any.clone(); // [B, Nv, K]
+    let offsets = (w.clone().matmul(c) - p * any.clone()).mul_scalar(1.0 / sigma);
+    let weights = if n > vv {
+        Tensor::cat(vec![w, Tensor::<3>::zeros([b, n - vv, k], &device)], 1)
+    } else {
+        w
+    };
+    let row_sums = weights.clone().sum_dim(2);
+    LocalTouch {
+        weights,
+        centres,
+        row_sums,
+        offsets,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layers::{MASK_EMPTY, MASK_NO_TOUCH, MASK_VISION};
+    use crate::sphere::ChartSphere;
+
+    /// The locality of one instance with positions `x` and mask `classes`.
+    fn of_one(graph: &MeshGraph, x: &[[f32; 3]], classes: Vec<i64>, sigma: f64) -> LocalTouch {
+        let device = Device::flex();
+        let n = graph.vertices();
+        let flat: Vec<f32> = x.iter().flatten().copied().collect();
+        local_touch(
+            graph,
+            Tensor::<3>::from_data(TensorData::new(flat, [1, n, 3]), &device),
+            Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device),
+            sigma,
+        )
+    }
+
+    /// Hand-computed weights: two touched slots, one no-touch, one empty.
+    #[test]
+    fn weights_follow_the_softmax_over_touched_slots() {
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 4);
+        let vv = graph.vision_vertices;
+        let mut x = graph.initial.clone();
+        let centres = [
+            [0.2f32, 0.0, 0.0],
+            [0.0, 0.2, 0.0],
+            [0.0, 0.0, 0.2],
+            [0.0; 3],
+        ];
+        for (s, c) in centres.iter().enumerate() {
+            x[graph.slot_centre(s)] = *c;
+        }
+        let mut classes = vec![MASK_VISION; vv];
+        for class in [MASK_TOUCH, MASK_TOUCH, MASK_NO_TOUCH, MASK_EMPTY] {
+            classes.extend(std::iter::repeat_n(class, 25));
+        }
+        let sigma = 0.1f64;
+        let local = of_one(&graph, &x, classes, sigma);
+        let w: Vec<f32> = local.weights.into_data().try_to_vec().unwrap();
+        let off: Vec<f32> = local.offsets.into_data().try_to_vec().unwrap();
+        for v in [0, vv / 2, vv - 1] {
+            let p = x[v];
+            let d2 = |c: [f32; 3]| (0..3).map(|i| ((p[i] - c[i]) as f64).powi(2)).sum::<f64>();
+            let e0 = (-d2(centres[0]) / (sigma * sigma)).exp();
+            let e1 = (-d2(centres[1]) / (sigma * sigma)).exp();
+            let (w0, w1) = (e0 / (e0 + e1), e1 / (e0 + e1));
+            let row = &w[v * 4..v * 4 + 4];
+            assert!((row[0] as f64 - w0).abs() < 1e-4, "{row:?} vs {w0}");
+            assert!((row[1] as f64 - w1).abs() < 1e-4);
+            assert_eq!(row[2], 0.0, "a no-touch slot is not a touch");
+            assert_eq!(row[3], 0.0, "an empty slot is not a touch");
+            for i in 0..3 {
+                let want = (w0 * (centres[0][i] - p[i]) as f64
+                    + w1 * (centres[1][i] - p[i]) as f64)
+                    / sigma;
+                assert!((off[v * 3 + i] as f64 - want).abs() < 1e-3);
+            }
+        }
+        // Slot vertices hear nothing through the locality.
+        assert!(w[vv * 4..].iter().all(|&v| v == 0.0));
+    }
+
+    /// An instance with no touch gets no locality at all.
+    #[test]
+    fn no_touch_no_locality() {
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 2);
+        let vv = graph.vision_vertices;
+        let mut classes = vec![MASK_VISION; vv];
+        classes.extend(std::iter::repeat_n(MASK_NO_TOUCH, 25));
+        classes.extend(std::iter::repeat_n(MASK_EMPTY, 25));
+        let local = of_one(&graph, &graph.initial, classes, 0.05);
+        assert_eq!(local.weights.abs().sum().into_scalar::<f32>(), 0.0);
+        assert_eq!(local.offsets.abs().sum().into_scalar::<f32>(), 0.0);
+    }
+}

@@ -1,0 +1,426 @@
+//! Training the reconstruction model (appendix C.2) from shards: the loss
+//! is the Chamfer distance (m², assets/paper.md §7) between points sampled uniformly
+//! by area on the predicted surface (vision charts + touch charts) and the
+//! ground-truth cloud; per instance a random number of grasps in 0..=5
+//! with random actions. Adam, validation every epoch, best weights kept,
+//! patience, checkpoints that `--resume` continues from, metrics and
+//! curves (the run folder of `activetouch_training::run`).
+//!
+//! Evaluation on the test split: the CD after 0..=5 random actions as a
+//! percentage of the CD with none (the analogue of Table 1), from
+//! `eval_points` points on each side averaged over `eval_samplings`
+//! samplings (appendix: 30,000 and 3), and, with vision, F1^τ and F1^2τ
+//! with no touch (the analogue of Table 3).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_shards::Dataset;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use super::ablation::apply_slot_source;
+use super::data::{
+    Instance, ObjectData, batch_input, load_objects, random_actions, shuffled_batches,
+    slot_classes, surface_faces, validation_batches,
+};
+use super::graph::MeshGraph;
+use super::model::{ReconModel, Setting, setting_graph};
+use activetouch_training::chamfer::chamfer;
+use activetouch_training::device::device;
+use activetouch_training::run::{self, FitSettings, RunFolder, fit};
+
+mod config;
+pub use config::*;
+
+mod inference;
+pub use inference::*;
+
+mod metrics;
+pub use metrics::*;
+
+/// Test-split results.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReconEvaluation {
+    /// Mean CD (m²) after 0..=5 random actions.
+    pub chamfer_by_actions: Vec<f64>,
+    /// The paper's measure (Table 1's layout): the mean over objects of
+    /// each object's CD after 0..=5 actions as % of its CD with none.
+    pub percent_of_initial: Vec<f64>,
+    /// The mean CDs' ratio (not the paper's measure; kept beside it).
+    #[serde(default)]
+    pub percent_of_mean_initial: Vec<f64>,
+    /// Every test object's CD after 0..=5 random actions (m²), in the
+    /// split's order.
+    #[serde(default)]
+    pub per_object: Vec<Vec<f64>>,
+    /// With vision and no touch: F1^τ and F1^2τ (%).
+    pub f1_tau: Option<f64>,
+    pub f1_2tau: Option<f64>,
+    pub objects: usize,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReconReport {
+    pub run: PathBuf,
+    pub setting: Setting,
+    /// Whether the model is blind to touches (`ReconConfig::touch_blind`).
+    #[serde(default)]
+    pub touch_blind: bool,
+    pub epochs_done: u64,
+    pub best_epoch: u64,
+    pub best_validation_loss: f64,
+    pub train_objects: usize,
+    pub validation_objects: usize,
+    pub test: Option<ReconEvaluation>,
+}
+
+/// Stream labels of the loss's point draws ("mesh", "grnd").
+const MESH_STREAM: u64 = 0x6d657368;
+const TRUTH_STREAM: u64 = 0x67726e64;
+
+/// Differentiable points on each instance's predicted surface: faces drawn
+/// by area (from the current values), uniform barycentric weights.
+fn sample_predicted(
+    vertices: Tensor<3>,
+    faces: &[Vec<[u32; 3]>],
+    points: usize,
+    seed: u64,
+    stream: &[u64],
+) -> Tensor<3> {
+    let [b, v, _] = vertices.dims();
+    let device = vertices.device();
+    let values: Vec<f32> = vertices
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 vertices");
+    let mut index = vec![[0i64; 3]; b * points];
+    let mut weight = vec![[0.0f32; 3]; b * points];
+    for (i, faces) in faces.iter().enumerate() {
+        let p = |k: u32| {
+            let at = (i * v + k as usize) * 3;
+            [values[at], values[at + 1], values[at + 2]]
+        };
+        let mut cdf = Vec::with_capacity(faces.len());
+        let mut total = 0.0f64;
+        for f in faces {
+            let [a, bb, c] = f.map(p);
+            let u = [bb[0] - a[0], bb[1] - a[1], bb[2] - a[2]];
+            let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let n = [
+                u[1] * w[2] - u[2] * w[1],
+                u[2] * w[0] - u[0] * w[2],
+                u[0] * w[1] - u[1] * w[0],
+            ];
+            total += 0.5 * ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) as f64).sqrt() + 1e-12;
+            cdf.push(total);
+        }
+        let mut path = vec![MESH_STREAM];
+        path.extend_from_slice(stream);
+        path.push(i as u64);
+        let mut r = rng(derive_seed_path(seed, &path));
+        for k in 0..points {
+            let x = r.random_range(0.0..total);
+            let t = cdf.partition_point(|&c| c < x).min(faces.len() - 1);
+            let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
+            let s = r1.sqrt();
+            weight[i * points + k] = [1.0 - s, s * (1.0 - r2), s * r2];
+            index[i * points + k] = faces[t].map(|c| (i * v + c as usize) as i64);
+        }
+    }
+    let flat: Tensor<2> = vertices.reshape([b * v, 3]);
+    let mut out: Option<Tensor<2>> = None;
+    for corner in 0..3 {
+        let idx: Vec<i64> = index.iter().map(|t| t[corner]).collect();
+        let w: Vec<f32> = weight.iter().map(|t| t[corner]).collect();
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [b * points]), &device);
+        let w = Tensor::<2>::from_data(TensorData::new(w, [b * points, 1]), &device);
+        let part = flat.clone().select(0, idx) * w;
+        out = Some(match out {
+            Some(o) => o + part,
+            None => part,
+        });
+    }
+    out.expect("three corners").reshape([b, points, 3])
+}
+
+/// `count` ground-truth points per instance: for validation (`stream` =
+/// u64::MAX) evenly spaced through the cloud, so every epoch compares
+/// against the same points; for training, a seeded draw per epoch.
+fn truth_batch(
+    objects: &[ObjectData],
+    instances: &[Instance],
+    count: usize,
+    seed: u64,
+    stream: u64,
+    device: &Device,
+) -> Tensor<3> {
+    let mut data = Vec::with_capacity(instances.len() * count * 3);
+    for inst in instances {
+        let cloud = &objects[inst.object].ground_truth;
+        let mut r = rng(derive_seed_path(
+            seed,
+            &[TRUTH_STREAM, stream, objects[inst.object].id],
+        ));
+        for k in 0..count {
+            let p = if cloud.len() >= count && stream == u64::MAX {
+                cloud[k * cloud.len() / count]
+            } else {
+                cloud[r.random_range(0..cloud.len())]
+            };
+            data.extend_from_slice(&p);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(data, [instances.len(), count, 3]), device)
+}
+
+/// Chamfer losses [B] of a batch.
+fn batch_loss(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    config: &ReconConfig,
+    objects: &[ObjectData],
+    instances: &[Instance],
+    stream: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let input = batch_input(graph, config.setting, objects, instances, device);
+    let predicted = model.forward(graph, &input);
+    let faces: Vec<Vec<[u32; 3]>> = instances
+        .iter()
+        .map(|inst| {
+            surface_faces(
+                graph,
+                &slot_classes(graph, &objects[inst.object], &inst.actions),
+            )
+        })
+        .collect();
+    let points = sample_predicted(
+        predicted,
+        &faces,
+        config.mesh_points,
+        config.seed,
+        &[stream],
+    );
+    let truth = truth_batch(
+        objects,
+        instances,
+        config.ground_truth_points,
+        config.seed,
+        stream,
+        device,
+    );
+    chamfer(points, truth)
+}
+
+/// The validation loss: every object with its seeded random actions.
+fn validation_loss(
+    model: &ReconModel,
+    graph: &MeshGraph,
+    config: &ReconConfig,
+    objects: &[ObjectData],
+    device: &Device,
+) -> f64 {
+    let model = model.valid();
+    let plain = device.clone().inner();
+    run::mean_loss(
+        as_configured(
+            config,
+            validation_batches(objects, config.seed, config.batch_size),
+        ),
+        |chunk| batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain),
+    )
+    .expect("batches from memory")
+}
+
+/// `batches` as `config` trains on them: a touch-blind model sees no
+/// action at all.
+fn as_configured(
+    config: &ReconConfig,
+    batches: Vec<Result<Vec<Instance>>>,
+) -> Vec<Result<Vec<Instance>>> {
+    if !config.touch_blind {
+        return batches;
+    }
+    batches
+        .into_iter()
+        .map(|b| {
+            b.map(|v| {
+                v.into_iter()
+                    .map(|i| Instance {
+                        actions: Vec::new(),
+                        ..i
+                    })
+                    .collect()
+            })
+        })
+        .collect()
+}
+
+fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+    let mut ids = dataset.split(split)?.to_vec();
+    if max > 0 {
+        ids.truncate(max);
+    }
+    Ok(ids)
+}
+
+/// Trains the reconstruction model into the run folder `out`.
+pub fn train(
+    config: &ReconConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+) -> Result<ReconReport> {
+    train_until(config, out, resume, progress, None)
+}
+
+/// As [`train`], stopping after epoch `stop_after` (0-based) if given.
+pub fn train_until(
+    config: &ReconConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+    stop_after: Option<u64>,
+) -> Result<ReconReport> {
+    activetouch_training::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let dataset = Arc::new(Dataset::open(&config.dataset)?);
+    let device = device(&config.device)?.autodiff();
+    let setting = config.setting;
+    let graph = setting_graph(setting);
+    let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
+        let ids = split_ids(&dataset, split, max)?;
+        let mut objects = load_objects(&dataset, &ids, setting).with_context(|| {
+            format!("loading the {split} split of {}", config.dataset.display())
+        })?;
+        for object in &mut objects {
+            apply_slot_source(object, config.ablation.slots, setting.fingers());
+        }
+        Ok(objects)
+    };
+    let train_objects = load("reconstruction_train", config.max_train_objects)?;
+    let validation_objects = if config.ablation.validate_on_training {
+        train_objects.clone()
+    } else {
+        load("validation", config.max_validation_objects)?
+    };
+    if train_objects.is_empty() {
+        bail!(
+            "{}: the reconstruction_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    progress(&format!(
+        "{}: {} training and {} validation objects, {} vertices, {} slots",
+        setting.name(),
+        train_objects.len(),
+        validation_objects.len(),
+        graph.vertices(),
+        graph.slots
+    ));
+    // (Every parameter drawn now, in module order: see `seeded`.)
+    let model = activetouch_training::device::seeded(&device, config.seed, || {
+        ReconModel::with(setting, config.gcn, config.architecture, &device)
+    });
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: format!("reconstruction {}: Chamfer loss (m²)", setting.name()),
+        what: format!("reconstruction model ({})", setting.name()),
+        stop_after,
+        progress,
+    };
+    let (_, state, stopped) = fit(
+        &run,
+        state,
+        model,
+        &settings,
+        |epoch| {
+            Ok(as_configured(
+                config,
+                shuffled_batches(&train_objects, config.seed, epoch, config.batch_size),
+            )
+            .into_iter())
+        },
+        |model, chunk, epoch| {
+            batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device)
+        },
+        |model| {
+            Ok(validation_loss(
+                model,
+                &graph,
+                config,
+                &validation_objects,
+                &device,
+            ))
+        },
+    )?;
+    if stopped {
+        return Ok(ReconReport {
+            run: out.to_path_buf(),
+            setting,
+            touch_blind: config.touch_blind,
+            epochs_done: state.epochs_done,
+            best_epoch: state.best_epoch,
+            best_validation_loss: state.best_validation_loss,
+            train_objects: train_objects.len(),
+            validation_objects: validation_objects.len(),
+            test: None,
+        });
+    }
+    let (_, best) = load_run(out, &device)?;
+    let test_objects = load("test", config.max_test_objects)?;
+    let test = (!test_objects.is_empty()).then(|| evaluate(&best, config, &test_objects, &device));
+    // Example predictions of the first test object, as OBJ.
+    if let Some(first) = test_objects.first() {
+        let instances: Vec<Instance> = [0, super::data::BUDGET]
+            .iter()
+            .map(|&n| Instance {
+                object: 0,
+                actions: random_actions(config.seed, EVAL_STREAM, first.id, n),
+            })
+            .collect();
+        let meshes = predict_meshes(
+            &best.valid(),
+            &graph,
+            setting,
+            &test_objects,
+            &instances,
+            &device.clone().inner(),
+        );
+        for (mesh, n) in meshes.iter().zip([0, super::data::BUDGET]) {
+            let path = run.path(&format!("prediction_object{}_{n}actions.obj", first.id));
+            activetouch_geometry::io::write_mesh(&path, mesh)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    let report = ReconReport {
+        run: out.to_path_buf(),
+        setting,
+        touch_blind: config.touch_blind,
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        train_objects: train_objects.len(),
+        validation_objects: validation_objects.len(),
+        test,
+    };
+    std::fs::write(
+        run.path("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests;

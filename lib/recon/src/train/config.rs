@@ -1,0 +1,124 @@
+//! The reconstruction trainer's config (a TOML file; appendix C.2's values
+//! by default).
+
+use crate::ablation::ReconAblation;
+use crate::layers::{GcnGrid, GcnShape};
+use crate::locality::ReconArchitecture;
+use crate::model::Setting;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Every hyper-parameter of `train-recon`, the appendix's values as
+/// defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconConfig {
+    pub dataset: PathBuf,
+    pub setting: Setting,
+    /// Appendix: 0.0001.
+    pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
+    /// Appendix: 1000.
+    pub epochs: u64,
+    /// Appendix: 12.
+    pub batch_size: usize,
+    /// Appendix: 70.
+    pub patience: u64,
+    /// Table 7's K, H and C (the grid's middle values by default).
+    pub gcn: GcnShape,
+    /// Points sampled on the prediction and drawn from the ground truth per
+    /// instance for the training loss.
+    pub mesh_points: usize,
+    pub ground_truth_points: usize,
+    /// Evaluation: points per side and samplings (appendix: 30,000, 3).
+    pub eval_points: usize,
+    pub eval_samplings: usize,
+    /// F1's distance threshold τ (metres; objects' longest side is 0.5 m).
+    pub f1_threshold: f32,
+    /// Most objects used from the training / validation / test split
+    /// (0 = all); quickstart knobs.
+    pub max_train_objects: usize,
+    pub max_validation_objects: usize,
+    pub max_test_objects: usize,
+    pub seed: u64,
+    pub device: String,
+    pub grid: GcnGrid,
+    /// A model blind to touches: trained and evaluated with no touch at all
+    /// (every instance's actions dropped). The baseline the touch model's
+    /// CDs are compared with (`evaluate`'s "touch vs blind" table), besides
+    /// its own prediction with no touch.
+    #[serde(default)]
+    pub touch_blind: bool,
+    /// Diagnostics, not the paper's method (`recon::ablation`): what fills
+    /// the slots, and a memorisation test.
+    #[serde(default)]
+    pub ablation: ReconAblation,
+    /// Departures from the paper's model (`recon::locality`), off by
+    /// default.
+    #[serde(default)]
+    pub architecture: ReconArchitecture,
+}
+
+impl Default for ReconConfig {
+    fn default() -> Self {
+        ReconConfig {
+            dataset: PathBuf::from("output/paper"),
+            setting: Setting::VtG,
+            learning_rate: 1e-4,
+            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+            epochs: 1000,
+            batch_size: 12,
+            patience: 70,
+            gcn: GcnShape {
+                layers: 10,
+                hidden: 350,
+                shared: 0.33,
+            },
+            mesh_points: 10_000,
+            ground_truth_points: 10_000,
+            eval_points: 30_000,
+            eval_samplings: 3,
+            f1_threshold: 0.01,
+            max_train_objects: 0,
+            max_validation_objects: 0,
+            max_test_objects: 0,
+            seed: 0,
+            device: "cpu".into(),
+            grid: GcnGrid::reconstruction(),
+            touch_blind: false,
+            ablation: ReconAblation::default(),
+            architecture: ReconArchitecture::default(),
+        }
+    }
+}
+
+impl activetouch_training::run::TrainerConfig for ReconConfig {}
+
+impl activetouch_training::run::FolderPaths for ReconConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset]
+    }
+}
+
+impl activetouch_config::Validate for ReconConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        // setting: an enum, checked by the parser.
+        activetouch_training::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
+        c.table("gcn", &self.gcn);
+        c.at_least("mesh_points", self.mesh_points, 1);
+        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        c.at_least("eval_points", self.eval_points, 1);
+        c.at_least("eval_samplings", self.eval_samplings, 1);
+        c.positive("f1_threshold", self.f1_threshold);
+        // max_*_objects: any (0 = all); seed: any.
+        c.table("grid", &self.grid);
+        c.table("architecture", &self.architecture);
+    }
+}

@@ -1,0 +1,136 @@
+use super::*;
+use crate::data::{CameraPose, SlotChart};
+use crate::data::{Instance, ObjectData, batch_input};
+use crate::layers::GcnShape;
+use crate::layers::{MASK_NO_TOUCH, MASK_TOUCH};
+use crate::model::{ReconModel, Setting, setting_graph};
+use crate::vision::IMAGE;
+use activetouch_geometry::rng::rng;
+use burn::tensor::Device;
+use rand::RngExt;
+
+/// An object with a random image, a camera 0.6 m away and a random
+/// chart (touch or no-touch) for every action and finger.
+fn object(id: u64, setting: Setting) -> ObjectData {
+    let mut r = rng(id);
+    let charts = (0..super::super::data::ACTIONS)
+        .map(|_| {
+            setting
+                .fingers()
+                .iter()
+                .map(|_| SlotChart {
+                    class: if r.random_bool(0.7) {
+                        MASK_TOUCH
+                    } else {
+                        MASK_NO_TOUCH
+                    },
+                    vertices: (0..25)
+                        .map(|_| {
+                            [
+                                r.random_range(-0.1..0.1),
+                                r.random_range(-0.1..0.1),
+                                r.random_range(-0.1..0.1),
+                            ]
+                        })
+                        .collect(),
+                })
+                .collect()
+        })
+        .collect();
+    ObjectData {
+        id,
+        ground_truth: vec![[0.0; 3]],
+        image: setting
+            .uses_vision()
+            .then(|| (0..3 * IMAGE * IMAGE).map(|_| r.random::<f32>()).collect()),
+        camera: setting.uses_vision().then(|| CameraPose {
+            rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            translation: [0.0, 0.0, -0.6],
+            tan_half_fov: 0.577,
+        }),
+        charts,
+    }
+}
+
+fn max_abs_difference(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
+
+/// Inference in parallel chunks with the image CNNs run once per
+/// object gives what the model gives each instance alone.
+#[test]
+fn chunked_inference_equals_one_instance_at_a_time() {
+    let device = Device::flex();
+    device.seed(11);
+    let gcn = GcnShape {
+        layers: 2,
+        hidden: 16,
+        shared: 0.33,
+    };
+    for setting in [Setting::TG, Setting::VtP] {
+        let graph = setting_graph(setting);
+        let model = ReconModel::new(setting, gcn, &device);
+        let objects = vec![object(1, setting), object(2, setting)];
+        // 23 instances: the objects interleaved, so that chunks of 10
+        // hold both and the last chunk is short.
+        let instances: Vec<Instance> = (0..23)
+            .map(|i| Instance {
+                object: (i * 7 / 3) % 2,
+                actions: (0..i % 6).map(|a| (3 * a + i) % 50).collect(),
+            })
+            .collect();
+        let together = predict_vertices(&model, &graph, setting, &objects, &instances, &device);
+        let alone: Vec<f32> = instances
+            .iter()
+            .flat_map(|inst| {
+                let input = batch_input(
+                    &graph,
+                    setting,
+                    &objects,
+                    std::slice::from_ref(inst),
+                    &device,
+                );
+                model
+                    .forward(&graph, &input)
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap()
+            })
+            .collect();
+        let worst = max_abs_difference(&together, &alone);
+        assert!(worst < 1e-5, "{setting:?}: differs by {worst}");
+        // One object's predictions with its vision stage kept (as the
+        // policy environment runs them).
+        let maps = object_image_maps(&model, &graph, setting, &objects[1], &device);
+        let of_1: Vec<Instance> = instances
+            .iter()
+            .filter(|i| i.object == 1)
+            .map(|i| Instance {
+                object: 0,
+                actions: i.actions.clone(),
+            })
+            .collect();
+        let kept = predict_object_vertices(
+            &model,
+            &graph,
+            setting,
+            &objects[1],
+            maps.as_ref(),
+            &of_1,
+            &device,
+        );
+        let v3 = graph.vertices() * 3;
+        let alone_of_1: Vec<f32> = instances
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| i.object == 1)
+            .flat_map(|(n, _)| alone[n * v3..(n + 1) * v3].to_vec())
+            .collect();
+        let worst = max_abs_difference(&kept, &alone_of_1);
+        assert!(worst < 1e-5, "{setting:?}, one object: differs by {worst}");
+    }
+}

@@ -1,0 +1,388 @@
+//! Training the touch CNN (appendix C.1) from a dataset's shards: Adam,
+//! validation every epoch, the best model kept by validation loss, early
+//! stopping with patience, a checkpoint every epoch that `--resume`
+//! continues from, metrics per epoch and the loss curves.
+//!
+//! Loss: the Chamfer distance (assets/paper.md §7, m²) between points sampled
+//! uniformly by area on the predicted chart (object frame) and points drawn
+//! from the touch's ground-truth local points, `chart_points` and
+//! `ground_truth_points` of each (the appendix: 4,000 and 4,000).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_shards::Dataset;
+use anyhow::{Result, bail};
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+use crate::chart::{VERTICES, triangles};
+use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
+use crate::model::{TouchCnn, to_object_frame};
+use activetouch_training::chamfer::chamfer;
+use activetouch_training::device::device;
+use activetouch_training::run::{self, FitSettings, RunFolder, TrainState, fit};
+
+/// Every hyper-parameter of `train-touch`, with the appendix's values as
+/// defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TouchConfig {
+    /// The dataset folder (made by gen-dataset).
+    pub dataset: PathBuf,
+    /// Adam's learning rate (appendix: 0.001; grid {0.0001, 0.001}).
+    pub learning_rate: f64,
+    /// Adam's ε (PyTorch's and the release's 1e-8).
+    pub adam_epsilon: f64,
+    /// Appendix: 300.
+    pub epochs: u64,
+    /// Appendix: 256 (grid {128, 256}).
+    pub batch_size: usize,
+    /// Epochs without a better validation loss before stopping (the
+    /// appendix keeps the best of all epochs: patience = epochs).
+    pub patience: u64,
+    /// Points sampled on each predicted chart (appendix: 4,000).
+    pub chart_points: usize,
+    /// Ground-truth local points drawn per touch (appendix: 4,000).
+    pub ground_truth_points: usize,
+    /// Most touches used per epoch from the training / validation split
+    /// (0 = all); a quickstart knob.
+    pub max_train_touches: usize,
+    pub max_validation_touches: usize,
+    /// The seed of the initial weights, the shuffles and every draw.
+    pub seed: u64,
+    /// "cpu" (burn's flex backend) or "wgpu" (built with `--features wgpu`).
+    pub device: String,
+    /// Grid search values (`--grid`): every combination is a run.
+    pub grid: Grid,
+}
+
+/// The appendix's grid: learning rate × batch size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Grid {
+    pub learning_rate: Vec<f64>,
+    pub batch_size: Vec<usize>,
+}
+
+impl Default for Grid {
+    fn default() -> Self {
+        Grid {
+            learning_rate: vec![1e-4, 1e-3],
+            batch_size: vec![128, 256],
+        }
+    }
+}
+
+impl Default for TouchConfig {
+    fn default() -> Self {
+        TouchConfig {
+            dataset: PathBuf::from("output/paper"),
+            learning_rate: 1e-3,
+            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+            epochs: 300,
+            batch_size: 256,
+            patience: 300,
+            chart_points: 4000,
+            ground_truth_points: 4000,
+            max_train_touches: 0,
+            max_validation_touches: 0,
+            seed: 0,
+            device: "cpu".into(),
+            grid: Grid::default(),
+        }
+    }
+}
+
+impl activetouch_training::run::TrainerConfig for TouchConfig {}
+
+impl activetouch_training::run::FolderPaths for TouchConfig {
+    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
+        vec![&mut self.dataset]
+    }
+}
+
+impl activetouch_config::Validate for TouchConfig {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        activetouch_training::run::check_fit_fields(
+            c,
+            self.learning_rate,
+            self.adam_epsilon,
+            [self.epochs, self.batch_size as u64, self.patience],
+            &self.device,
+        );
+        c.at_least("chart_points", self.chart_points, 1);
+        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        // max_train_touches, max_validation_touches: any (0 = all); seed: any.
+        c.table("grid", &self.grid);
+    }
+}
+
+impl activetouch_config::Validate for Grid {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
+            c.positive(f, v)
+        });
+        c.each("batch_size", &self.batch_size, |c, f, &v| {
+            c.at_least(f, v, 1)
+        });
+    }
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TouchReport {
+    pub run: PathBuf,
+    pub epochs_done: u64,
+    pub best_epoch: u64,
+    pub best_validation_loss: f64,
+    pub test_loss: Option<f64>,
+    pub train_touches: usize,
+    pub validation_touches: usize,
+}
+
+/// Stream label of chart point draws ("chrt").
+const CHART_STREAM: u64 = 0x63687274;
+
+/// The [B, P, 25] matrix whose rows place P points uniformly by area on each
+/// chart (3 barycentric weights per row), from the charts' vertices
+/// [B, 25, 3] as plain numbers; draws depend on (seed, epoch, key).
+fn chart_sampling(
+    vertices: &[f32],
+    keys: &[TouchKey],
+    points: usize,
+    seed: u64,
+    epoch: u64,
+) -> Vec<f32> {
+    let tris = triangles();
+    let mut w = vec![0.0f32; keys.len() * points * VERTICES];
+    for (b, k) in keys.iter().enumerate() {
+        let v = |i: usize| {
+            let at = (b * VERTICES + i) * 3;
+            [vertices[at], vertices[at + 1], vertices[at + 2]]
+        };
+        let mut cdf = Vec::with_capacity(tris.len());
+        let mut total = 0.0f64;
+        for t in &tris {
+            let [a, p, q] = t.map(v);
+            let (u, s) = (
+                [p[0] - a[0], p[1] - a[1], p[2] - a[2]],
+                [q[0] - a[0], q[1] - a[1], q[2] - a[2]],
+            );
+            let c = [
+                u[1] * s[2] - u[2] * s[1],
+                u[2] * s[0] - u[0] * s[2],
+                u[0] * s[1] - u[1] * s[0],
+            ];
+            total += 0.5 * ((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) as f64).sqrt() + 1e-12;
+            cdf.push(total);
+        }
+        let mut r = rng(derive_seed_path(
+            seed,
+            &[
+                CHART_STREAM,
+                epoch,
+                k.object,
+                k.action as u64,
+                k.finger as u64,
+            ],
+        ));
+        for p in 0..points {
+            let x = r.random_range(0.0..total);
+            let t = cdf.partition_point(|&c| c < x).min(tris.len() - 1);
+            let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
+            let s = r1.sqrt();
+            let bary = [1.0 - s, s * (1.0 - r2), s * r2];
+            let row = (b * points + p) * VERTICES;
+            for (corner, weight) in tris[t].iter().zip(bary) {
+                w[row + corner] += weight;
+            }
+        }
+    }
+    w
+}
+
+/// Chamfer losses [B] of the network on a batch (autodiff when `device`
+/// is an autodiff device).
+fn batch_loss(
+    model: &TouchCnn,
+    batch: &TouchBatch,
+    config: &TouchConfig,
+    epoch: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let b = batch.len();
+    let images = Tensor::<4>::from_data(
+        TensorData::new(batch.images.clone(), [b, 3, 121, 121]),
+        device,
+    );
+    let rotations =
+        Tensor::<3>::from_data(TensorData::new(batch.rotations.clone(), [b, 3, 3]), device);
+    let translations =
+        Tensor::<2>::from_data(TensorData::new(batch.translations.clone(), [b, 3]), device);
+    let truth = Tensor::<3>::from_data(
+        TensorData::new(batch.points.clone(), [b, batch.points_per_touch, 3]),
+        device,
+    );
+    let charts = to_object_frame(model.forward(images), rotations, translations);
+    let plain: Vec<f32> = charts.to_data().try_to_vec::<f32>().expect("f32 charts");
+    let w = chart_sampling(&plain, &batch.keys, config.chart_points, config.seed, epoch);
+    let w = Tensor::<3>::from_data(
+        TensorData::new(w, [b, config.chart_points, VERTICES]),
+        device,
+    );
+    chamfer(w.matmul(charts), truth)
+}
+
+/// The mean loss over `keys` without gradients (validation, test).
+fn evaluate(
+    model: &TouchCnn,
+    dataset: &Arc<Dataset>,
+    keys: &[TouchKey],
+    config: &TouchConfig,
+    device: &Device,
+) -> Result<f64> {
+    if keys.is_empty() {
+        return Ok(f64::NAN);
+    }
+    let model = model.valid();
+    let plain = device.clone().inner();
+    run::mean_loss(
+        prefetch(
+            dataset.clone(),
+            keys.to_vec(),
+            config.batch_size,
+            config.ground_truth_points,
+            config.seed,
+            u64::MAX,
+        ),
+        |batch| batch_loss(&model, batch, config, u64::MAX, &plain),
+    )
+}
+
+fn limit(mut keys: Vec<TouchKey>, max: usize, seed: u64) -> Vec<TouchKey> {
+    if max > 0 && keys.len() > max {
+        keys = shuffled(&keys, seed, u64::MAX - 1);
+        keys.truncate(max);
+        keys.sort();
+    }
+    keys
+}
+
+/// Saves the touch CNN's weights as safetensors at `path`.
+pub fn save_weights(model: &TouchCnn, path: &Path) -> Result<()> {
+    run::save_weights(model, path)
+}
+
+/// Loads weights saved by [`save_weights`]; a file whose tensors do not
+/// have this network's names and shapes is refused.
+pub fn load_weights(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
+    run::load_weights(model, path, "touch CNN")
+}
+
+/// Trains the touch CNN into the run folder `out`.
+pub fn train(
+    config: &TouchConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+) -> Result<TouchReport> {
+    train_until(config, out, resume, progress, None)
+}
+
+/// As [`train`], stopping after epoch `stop_after` (0-based) if given, as a
+/// run killed right after that epoch's checkpoint would (for tests).
+pub fn train_until(
+    config: &TouchConfig,
+    out: &Path,
+    resume: bool,
+    progress: &dyn Fn(&str),
+    stop_after: Option<u64>,
+) -> Result<TouchReport> {
+    activetouch_training::run::check_config(config)?;
+    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let dataset = Arc::new(Dataset::open(&config.dataset)?);
+    let device = device(&config.device)?.autodiff();
+    let train_keys = limit(
+        touch_keys(&dataset, "reconstruction_train")?,
+        config.max_train_touches,
+        config.seed,
+    );
+    let validation_keys = limit(
+        touch_keys(&dataset, "validation")?,
+        config.max_validation_touches,
+        config.seed,
+    );
+    if train_keys.is_empty() {
+        bail!(
+            "{}: the reconstruction_train split has no touches",
+            config.dataset.display()
+        );
+    }
+    let report = |state: &TrainState, test_loss: Option<f64>| TouchReport {
+        run: out.to_path_buf(),
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        test_loss,
+        train_touches: train_keys.len(),
+        validation_touches: validation_keys.len(),
+    };
+    // (Every parameter drawn now, in module order: see `seeded`.)
+    let model =
+        activetouch_training::device::seeded(&device, config.seed, || TouchCnn::new(&device));
+    let settings = FitSettings {
+        learning_rate: config.learning_rate,
+        adam_epsilon: config.adam_epsilon,
+        epochs: config.epochs,
+        patience: config.patience,
+        batch_size: config.batch_size,
+        title: "touch CNN: Chamfer loss (m²)".into(),
+        what: "touch CNN".into(),
+        stop_after,
+        progress,
+    };
+    let (_, state, stopped) = fit(
+        &run,
+        state,
+        model,
+        &settings,
+        |epoch| {
+            Ok(prefetch(
+                dataset.clone(),
+                shuffled(&train_keys, config.seed, epoch),
+                config.batch_size,
+                config.ground_truth_points,
+                config.seed,
+                epoch,
+            )
+            .into_iter())
+        },
+        |model, batch, epoch| batch_loss(model, batch, config, epoch, &device),
+        |model| evaluate(model, &dataset, &validation_keys, config, &device),
+    )?;
+    if stopped {
+        return Ok(report(&state, None));
+    }
+    // Test loss of the best model.
+    let test_keys = limit(
+        touch_keys(&dataset, "test")?,
+        config.max_validation_touches,
+        config.seed,
+    );
+    let best = load_weights(TouchCnn::new(&device), &run.path("best.safetensors"))?;
+    let test_loss = if test_keys.is_empty() {
+        None
+    } else {
+        Some(evaluate(&best, &dataset, &test_keys, config, &device)?)
+    };
+    let report = report(&state, test_loss);
+    std::fs::write(
+        run.path("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    Ok(report)
+}

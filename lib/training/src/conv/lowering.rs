@@ -1,0 +1,240 @@
+//! The lowering of a convolution to matrix products: output positions in
+//! blocks, im2col and col2im over them, and the strided matrix product
+//! (gemm).
+
+use crate::conv::{BLOCK_POSITIONS, ConvGeometry};
+
+/// The output columns `ox` whose input column `ox·s + kx − p` lies inside
+/// `0..w`.
+pub(crate) fn valid_columns(kx: usize, g: &ConvGeometry) -> std::ops::Range<usize> {
+    let (s, p, w, wo) = (g.stride, g.padding, g.width, g.out_width());
+    let lo = p.saturating_sub(kx).div_ceil(s).min(wo);
+    let hi = if w + p > kx {
+        (w + p - kx - 1) / s + 1
+    } else {
+        0
+    };
+    lo..hi.clamp(lo, wo)
+}
+
+/// A part of the output: rows `rows` of image `image`, stored from column
+/// `column` of a block's patch matrix.
+#[derive(Clone, Debug)]
+pub(crate) struct Segment {
+    pub(crate) image: usize,
+    pub(crate) rows: std::ops::Range<usize>,
+    pub(crate) column: usize,
+}
+
+/// The blocks of output positions one task lowers at a time, for the
+/// images `images`: whole images packed side by side when they are small,
+/// bands of output rows of one image when it is large, so that a block has
+/// about [`BLOCK_POSITIONS`] columns (a patch matrix that stays in cache,
+/// and matrix products wide enough to run at speed).
+pub(crate) fn blocks(
+    g: &ConvGeometry,
+    images: std::ops::Range<usize>,
+) -> Vec<(usize, Vec<Segment>)> {
+    let (ho, wo) = (g.out_height(), g.out_width());
+    let mut out = Vec::new();
+    if images.len() > 1 || ho * wo <= BLOCK_POSITIONS {
+        let segments: Vec<Segment> = images
+            .clone()
+            .enumerate()
+            .map(|(i, image)| Segment {
+                image,
+                rows: 0..ho,
+                column: i * ho * wo,
+            })
+            .collect();
+        out.push((images.len() * ho * wo, segments));
+    } else {
+        let band = (BLOCK_POSITIONS / wo).max(1);
+        for image in images {
+            for start in (0..ho).step_by(band) {
+                let rows = start..(start + band).min(ho);
+                out.push((
+                    rows.len() * wo,
+                    vec![Segment {
+                        image,
+                        rows,
+                        column: 0,
+                    }],
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Images per parallel task: enough for a block of about
+/// [`BLOCK_POSITIONS`] columns (a function of the geometry and the batch
+/// only, never of the thread count).
+pub(crate) fn images_per_task(g: &ConvGeometry, batch: usize) -> usize {
+    BLOCK_POSITIONS
+        .div_ceil(g.positions())
+        .clamp(1, batch.max(1))
+}
+
+/// Lowers the output rows `seg.rows` of image `x [C_in, H, W]` into the
+/// patch matrix `cols [C_in·k_h·k_w, width]` from column `seg.column`.
+pub(crate) fn im2col(g: &ConvGeometry, x: &[f32], seg: &Segment, cols: &mut [f32], width: usize) {
+    let wo = g.out_width();
+    let [kh, kw] = g.kernel;
+    let (s, p) = (g.stride, g.padding);
+    for c in 0..g.in_channels {
+        let plane = &x[c * g.height * g.width..(c + 1) * g.height * g.width];
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let row = (c * kh + ky) * kw + kx;
+                let valid = valid_columns(kx, g);
+                for (r, oy) in seg.rows.clone().enumerate() {
+                    let at = row * width + seg.column + r * wo;
+                    let dst = &mut cols[at..at + wo];
+                    let iy = oy * s + ky;
+                    if iy < p || iy - p >= g.height || valid.is_empty() {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    let src = &plane[(iy - p) * g.width..(iy - p + 1) * g.width];
+                    dst[..valid.start].fill(0.0);
+                    dst[valid.end..].fill(0.0);
+                    let first = valid.start * s + kx - p;
+                    if s == 1 {
+                        dst[valid.clone()].copy_from_slice(&src[first..first + valid.len()]);
+                    } else {
+                        for (d, v) in dst[valid.clone()]
+                            .iter_mut()
+                            .zip(src[first..].iter().step_by(s))
+                        {
+                            *d = *v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Adds the columns of `seg` in `cols [C_in·k_h·k_w, width]` back into the
+/// image gradient `dx [C_in, H, W]`.
+pub(crate) fn col2im(g: &ConvGeometry, cols: &[f32], seg: &Segment, width: usize, dx: &mut [f32]) {
+    let wo = g.out_width();
+    let [kh, kw] = g.kernel;
+    let (s, p) = (g.stride, g.padding);
+    for c in 0..g.in_channels {
+        let plane = &mut dx[c * g.height * g.width..(c + 1) * g.height * g.width];
+        for ky in 0..kh {
+            for kx in 0..kw {
+                let row = (c * kh + ky) * kw + kx;
+                let valid = valid_columns(kx, g);
+                if valid.is_empty() {
+                    continue;
+                }
+                let first = valid.start * s + kx - p;
+                for (r, oy) in seg.rows.clone().enumerate() {
+                    let iy = oy * s + ky;
+                    if iy < p || iy - p >= g.height {
+                        continue;
+                    }
+                    let dst = &mut plane[(iy - p) * g.width..(iy - p + 1) * g.width];
+                    let at = row * width + seg.column + r * wo;
+                    let values = &cols[at + valid.start..at + valid.end];
+                    if s == 1 {
+                        for (d, v) in dst[first..first + values.len()].iter_mut().zip(values) {
+                            *d += v;
+                        }
+                    } else {
+                        for (d, v) in dst[first..].iter_mut().step_by(s).zip(values) {
+                            *d += v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Copies the output rows of `seg` from a block matrix `[C_out, width]`
+/// into an image's `[C_out, H_out·W_out]` map.
+pub(crate) fn block_to_map(
+    g: &ConvGeometry,
+    block: &[f32],
+    seg: &Segment,
+    width: usize,
+    map: &mut [f32],
+) {
+    let (n, wo) = (g.positions(), g.out_width());
+    let len = seg.rows.len() * wo;
+    for o in 0..g.out_channels {
+        map[o * n + seg.rows.start * wo..][..len]
+            .copy_from_slice(&block[o * width + seg.column..][..len]);
+    }
+}
+
+/// Copies the output rows of `seg` from an image's `[C_out, H_out·W_out]`
+/// map into a block matrix `[C_out, width]`.
+pub(crate) fn map_to_block(
+    g: &ConvGeometry,
+    map: &[f32],
+    seg: &Segment,
+    width: usize,
+    block: &mut [f32],
+) {
+    let (n, wo) = (g.positions(), g.out_width());
+    let len = seg.rows.len() * wo;
+    for o in 0..g.out_channels {
+        block[o * width + seg.column..][..len]
+            .copy_from_slice(&map[o * n + seg.rows.start * wo..][..len]);
+    }
+}
+
+/// `dst [m, n] (= dst if accumulate) + lhs · rhs` with explicit strides
+/// (row stride, column stride) for each operand; gemm on the calling
+/// thread (its callers parallelise).
+#[allow(clippy::too_many_arguments)]
+pub fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    dst_strides: (isize, isize),
+    accumulate: bool,
+    lhs: &[f32],
+    lhs_strides: (isize, isize),
+    rhs: &[f32],
+    rhs_strides: (isize, isize),
+) {
+    // Bounds: the last element each operand can reach.
+    let reach = |rows: usize, cols: usize, (rs, cs): (isize, isize)| {
+        (rows.max(1) - 1) as isize * rs + (cols.max(1) - 1) as isize * cs
+    };
+    assert!(reach(m, n, dst_strides) < dst.len() as isize);
+    assert!(reach(m, k, lhs_strides) < lhs.len() as isize);
+    assert!(reach(k, n, rhs_strides) < rhs.len() as isize);
+    // SAFETY: the asserts keep every access inside the slices; `dst` is
+    // borrowed mutably and does not alias the inputs.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            dst_strides.1,
+            dst_strides.0,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_strides.1,
+            lhs_strides.0,
+            rhs.as_ptr(),
+            rhs_strides.1,
+            rhs_strides.0,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}

@@ -1,0 +1,158 @@
+use super::*;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::tensor::Tensor;
+use burn::tensor::{Device, Distribution};
+
+fn max_abs_diff<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
+    (a - b).abs().max().into_scalar::<f32>()
+}
+
+/// A convolution of the given geometry (bias on; `pad` 0 = valid).
+fn layer(ci: usize, co: usize, k: usize, stride: usize, pad: usize, device: &Device) -> Conv2d {
+    Conv2dConfig::new([ci, co], [k, k])
+        .with_stride([stride, stride])
+        .with_padding(if pad == 0 {
+            PaddingConfig2d::Valid
+        } else {
+            PaddingConfig2d::Explicit(pad, pad, pad, pad)
+        })
+        .init(device)
+}
+
+/// How two computations of one convolution differ (largest absolute
+/// differences), under a loss that weighs every output differently.
+struct Differences {
+    dims: [usize; 4],
+    y: f32,
+    dx: f32,
+    dw: f32,
+    db: f32,
+    /// Largest magnitude of the second computation's weight gradient.
+    dw_scale: f32,
+}
+
+fn compare(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    a: impl Fn(Tensor<4>) -> Tensor<4>,
+    b: impl Fn(Tensor<4>) -> Tensor<4>,
+) -> Differences {
+    let (y_a, y_b) = (a(x.clone()), b(x.clone()));
+    assert_eq!(y_a.dims(), y_b.dims());
+    let dims = y_b.dims();
+    let y = max_abs_diff(y_a.clone(), y_b.clone());
+    let weights = Tensor::<4>::random(dims, Distribution::Uniform(-1.0, 1.0), &x.device());
+    let g_a = (y_a * weights.clone()).sum().backward();
+    let g_b = (y_b * weights).sum().backward();
+    let dx = max_abs_diff(x.grad(&g_a).unwrap(), x.grad(&g_b).unwrap());
+    let w_b = conv.weight.grad(&g_b).unwrap();
+    let dw_scale = w_b.clone().abs().max().into_scalar::<f32>();
+    let dw = max_abs_diff(conv.weight.grad(&g_a).unwrap(), w_b);
+    let bias = conv.bias.as_ref().unwrap();
+    let db = max_abs_diff(bias.grad(&g_a).unwrap(), bias.grad(&g_b).unwrap());
+    Differences {
+        dims,
+        y,
+        dx,
+        dw,
+        db,
+        dw_scale,
+    }
+}
+
+/// The fast path against burn's own conv2d: output and the gradients of
+/// the input, the weight and the bias, for several geometries.
+#[test]
+fn fast_convolution_matches_burn() {
+    let device = Device::flex().autodiff();
+    device.seed(3);
+    assert!(is_flex(&device));
+    for &(ci, co, k, stride, pad, h, w, batch) in &[
+        (3, 8, 5, 2, 2, 13, 11, 5),
+        (8, 8, 5, 1, 2, 9, 9, 3),
+        (4, 6, 3, 1, 1, 7, 8, 9),
+        (2, 3, 3, 2, 0, 8, 7, 2),
+        // Large outputs: bands of rows of one image per block.
+        (3, 4, 5, 2, 2, 61, 61, 2),
+        (2, 3, 3, 1, 1, 40, 30, 3),
+    ] {
+        let conv = layer(ci, co, k, stride, pad, &device);
+        let x = Tensor::<4>::random([batch, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
+            .require_grad();
+        let d = compare(&conv, x, |x| conv2d(&conv, x), |x| conv.forward(x));
+        assert!(d.y < 1e-5);
+        assert!(
+            d.dx < 1e-4 && d.dw < 1e-4 && d.db < 1e-4,
+            "{ci}->{co} k{k} s{stride}: dx {} dw {} db {}",
+            d.dx,
+            d.dw,
+            d.db
+        );
+    }
+}
+
+/// The banded convolution (the path of devices other than flex) equals
+/// one convolution: output and every gradient, with bands that touch
+/// the top, the bottom and neither border, strides 1 and 2.
+#[test]
+fn banded_convolution_equals_one_convolution() {
+    let device = Device::flex().autodiff();
+    device.seed(4);
+    for &(ci, co, k, stride, pad, h, w) in &[
+        (3, 4, 5, 1, 2, 200, 200),
+        (2, 3, 5, 1, 1, 190, 190),
+        (3, 2, 5, 2, 2, 400, 400),
+        (2, 2, 3, 1, 0, 300, 130),
+    ] {
+        let conv = layer(ci, co, k, stride, pad, &device);
+        let x = Tensor::<4>::random([2, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
+            .require_grad();
+        let d = compare(&conv, x, |x| banded(&conv, x, pad), |x| conv.forward(x));
+        let [_, _, h_out, w_out] = d.dims;
+        assert!(
+            h_out * w_out > 2 * BAND_POSITIONS,
+            "{h_out} x {w_out}: one band only"
+        );
+        assert!(d.y < 1e-5);
+        let scale = d.dw_scale.max(1.0);
+        assert!(
+            d.dx < 1e-4 && d.dw < 1e-4 * scale && d.db < 1e-4 * scale,
+            "{ci}->{co} k{k} s{stride} p{pad}: dx {} dw {} db {}",
+            d.dx,
+            d.dw,
+            d.db
+        );
+    }
+}
+
+/// The result does not depend on how many threads run it.
+#[test]
+fn fast_convolution_is_thread_count_independent() {
+    let g = ConvGeometry {
+        in_channels: 3,
+        out_channels: 4,
+        kernel: [5, 5],
+        stride: 2,
+        padding: 2,
+        height: 15,
+        width: 15,
+    };
+    let batch = 11;
+    let mut state = 1u32;
+    let mut next = || {
+        state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+        (state >> 8) as f32 / (1 << 24) as f32 - 0.5
+    };
+    let x: Vec<f32> = (0..batch * 3 * 15 * 15).map(|_| next()).collect();
+    let w: Vec<f32> = (0..4 * g.patch_len()).map(|_| next()).collect();
+    let dy: Vec<f32> = (0..batch * 4 * g.positions()).map(|_| next()).collect();
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| backward_values(batch, &g, &x, &w, &dy, true))
+    };
+    assert_eq!(run(1), run(3));
+}

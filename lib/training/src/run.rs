@@ -1,0 +1,510 @@
+//! A training run's folder, shared by every trainer:
+//!
+//! ```text
+//! RUN/config.toml          the configuration used
+//! RUN/metrics.jsonl        one JSON object per epoch (losses, timings, learning rate)
+//! RUN/curves.png           the loss curves (written at the end, and at every epoch)
+//! RUN/best.safetensors     weights of the best epoch by validation loss (+ best.json)
+//! RUN/checkpoint/          the last epoch: model.bpk (burnpack: keeps parameter ids),
+//!                          optimizer.bin, state.json
+//! ```
+//!
+//! Checkpoints are written to `checkpoint.tmp/` and renamed, so a run killed
+//! at any point resumes from its last complete epoch.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::store::ModuleSnapshot;
+use serde::{Deserialize, Serialize};
+
+mod weights;
+pub use weights::*;
+
+mod configs;
+pub use configs::*;
+
+/// One epoch's line in `metrics.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochMetrics {
+    pub epoch: u64,
+    pub train_loss: f64,
+    pub validation_loss: f64,
+    pub best_validation_loss: f64,
+    pub learning_rate: f64,
+    pub batch_size: usize,
+    pub train_examples: usize,
+    pub seconds: f64,
+    pub examples_per_second: f64,
+}
+
+/// Where training stands after an epoch (`checkpoint/state.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Epochs finished (the next epoch's index).
+    pub epochs_done: u64,
+    pub best_validation_loss: f64,
+    pub best_epoch: u64,
+    pub epochs_since_best: u64,
+}
+
+/// A run folder.
+pub struct RunFolder {
+    pub dir: PathBuf,
+}
+
+impl RunFolder {
+    /// Opens `dir` for a run with `config` (TOML text). A fresh folder is
+    /// created; an existing one must hold the same configuration and is
+    /// resumed only when `resume` is set.
+    pub fn open(dir: &Path, config: &str, resume: bool) -> Result<(RunFolder, Option<TrainState>)> {
+        let run = RunFolder {
+            dir: dir.to_path_buf(),
+        };
+        let config_path = dir.join("config.toml");
+        if config_path.exists() {
+            let existing = std::fs::read_to_string(&config_path)
+                .with_context(|| format!("cannot read {}", config_path.display()))?;
+            if existing != config {
+                bail!(
+                    "{} holds a run with another configuration; use another --out (or the same config)",
+                    dir.display()
+                );
+            }
+            if !resume {
+                bail!(
+                    "{} already holds a run; pass --resume to continue it, or use another --out",
+                    dir.display()
+                );
+            }
+            // A kill between the two renames of `checkpoint` leaves the
+            // previous checkpoint as `checkpoint.old`: take it back.
+            let (current, old) = (dir.join("checkpoint"), dir.join("checkpoint.old"));
+            if !current.exists() && old.exists() {
+                std::fs::rename(&old, &current)
+                    .with_context(|| format!("cannot move {}", old.display()))?;
+            }
+            let state_path = dir.join("checkpoint").join("state.json");
+            if !state_path.exists() {
+                return Ok((run, None));
+            }
+            let state = read_checkpoint_state(&dir.join("checkpoint"))?;
+            // Metrics of epochs after the checkpoint (a kill between the two
+            // writes) are dropped so the log matches the state; the lines
+            // kept are kept byte for byte.
+            run.truncate_metrics(state.epochs_done)?;
+            return Ok((run, Some(state)));
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::write(&config_path, config)
+            .with_context(|| format!("cannot write {}", config_path.display()))?;
+        Ok((run, None))
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Every epoch logged so far.
+    pub fn metrics(&self) -> Result<Vec<EpochMetrics>> {
+        let path = self.path("metrics.jsonl");
+        if !path.exists() {
+            return Ok(Vec::new());
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        text.lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| {
+                serde_json::from_str(l).with_context(|| {
+                    format!("{}: line {}: not a metrics record", path.display(), i + 1)
+                })
+            })
+            .collect()
+    }
+
+    /// Keeps the lines of `metrics.jsonl` of epochs before `epochs_done`,
+    /// unchanged. A trainer whose checkpoint says `epochs_done` epochs must
+    /// have logged each of them (a state edited by hand, or one from
+    /// another run, is refused).
+    fn truncate_metrics(&self, epochs_done: u64) -> Result<()> {
+        let path = self.path("metrics.jsonl");
+        if !path.exists() {
+            return Ok(());
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut kept = String::new();
+        let mut epochs = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            if line.trim().is_empty() {
+                continue;
+            }
+            let m: EpochMetrics = serde_json::from_str(line).with_context(|| {
+                format!("{}: line {}: not a metrics record", path.display(), i + 1)
+            })?;
+            if m.epoch < epochs_done {
+                kept.push_str(line);
+                kept.push('\n');
+                epochs.push(m.epoch);
+            }
+        }
+        if epochs != (0..epochs_done).collect::<Vec<_>>() {
+            bail!(
+                "{}: the checkpoint says {epochs_done} epochs are done, but {} logs epochs {}: \
+                 the checkpoint and the log disagree (start the run again in another --out)",
+                self.path("checkpoint").join("state.json").display(),
+                path.display(),
+                summarise(&epochs)
+            );
+        }
+        if kept != text {
+            std::fs::write(&path, kept)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        Ok(())
+    }
+
+    /// Appends one epoch to `metrics.jsonl`.
+    pub fn log(&self, m: &EpochMetrics) -> Result<()> {
+        use std::io::Write;
+        let path = self.path("metrics.jsonl");
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        writeln!(f, "{}", serde_json::to_string(m)?)
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Writes the checkpoint of an epoch: `write` fills a temporary folder,
+    /// which then replaces `checkpoint/`.
+    pub fn checkpoint(
+        &self,
+        state: &TrainState,
+        write: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<()> {
+        let tmp = self.path("checkpoint.tmp");
+        let dest = self.path("checkpoint");
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp)
+                .with_context(|| format!("cannot remove {}", tmp.display()))?;
+        }
+        std::fs::create_dir_all(&tmp)
+            .with_context(|| format!("cannot create {}", tmp.display()))?;
+        write(&tmp)?;
+        let record = CheckpointRecord::new(state.clone(), &tmp)?;
+        std::fs::write(
+            tmp.join("state.json"),
+            serde_json::to_string_pretty(&record)?,
+        )
+        .with_context(|| format!("cannot write {}", tmp.join("state.json").display()))?;
+        let old = self.path("checkpoint.old");
+        if dest.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old)?;
+            }
+            std::fs::rename(&dest, &old)
+                .with_context(|| format!("cannot move {}", dest.display()))?;
+        }
+        std::fs::rename(&tmp, &dest).with_context(|| format!("cannot move {}", tmp.display()))?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        Ok(())
+    }
+}
+
+/// `checkpoint/state.json`: the state, the SHA-256 of every file of the
+/// checkpoint, and a digest over both, so a state edited by hand or paired
+/// with other weights is refused on `--resume` instead of being believed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointRecord {
+    #[serde(flatten)]
+    state: TrainState,
+    /// File name → SHA-256 (hex) of the files the checkpoint holds.
+    files: std::collections::BTreeMap<String, String>,
+    /// SHA-256 of the state and the files' hashes (see [`Self::digest`]).
+    digest: String,
+}
+
+impl CheckpointRecord {
+    fn new(state: TrainState, dir: &Path) -> Result<Self> {
+        let mut files = std::collections::BTreeMap::new();
+        for entry in
+            std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
+            let path = entry?.path();
+            let name = path
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            if path.is_file() && name != "state.json" {
+                files.insert(name, sha256_file(&path)?);
+            }
+        }
+        let mut record = CheckpointRecord {
+            state,
+            files,
+            digest: String::new(),
+        };
+        record.digest = record.digest();
+        Ok(record)
+    }
+
+    fn digest(&self) -> String {
+        use sha2::Digest;
+        let text = serde_json::to_string(&(&self.state, &self.files)).expect("a state serialises");
+        hex(&sha2::Sha256::digest(text.as_bytes()))
+    }
+}
+
+/// `0..=4` style summary of epoch numbers for messages.
+fn summarise(epochs: &[u64]) -> String {
+    match (epochs.first(), epochs.last()) {
+        (None, _) | (_, None) => "none".into(),
+        (Some(a), Some(b)) if epochs.len() as u64 == b - a + 1 => format!("{a}..={b}"),
+        _ => format!("{epochs:?}"),
+    }
+}
+
+/// Reads and checks `checkpoint/state.json` against the files it names.
+fn read_checkpoint_state(checkpoint: &Path) -> Result<TrainState> {
+    let path = checkpoint.join("state.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let record: CheckpointRecord = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a valid training state", path.display()))?;
+    if record.digest != record.digest() {
+        bail!(
+            "{}: the state does not match its digest (edited by hand?): start the run again in another --out",
+            path.display()
+        );
+    }
+    for (name, sha) in &record.files {
+        let file = checkpoint.join(name);
+        let actual =
+            sha256_file(&file).with_context(|| format!("{} names {name}", path.display()))?;
+        if &actual != sha {
+            bail!(
+                "{}: SHA-256 {actual}, but {} recorded {sha}: the checkpoint's files were changed or \
+                 mixed with another checkpoint's",
+                file.display(),
+                path.display()
+            );
+        }
+    }
+    Ok(record.state)
+}
+
+/// Grid search (appendix): one run folder per combination under `out`
+/// (named by `name`), each trained by `train`, which returns the run's
+/// best validation loss; writes `out/grid.tsv` (best first) and links
+/// `out/best` to the best run. Returns the best run and its loss.
+pub fn run_grid<T>(
+    out: &Path,
+    combinations: &[T],
+    name: impl Fn(&T) -> String,
+    mut train: impl FnMut(&T, &Path) -> Result<f64>,
+    progress: &dyn Fn(&str),
+) -> Result<(PathBuf, f64)> {
+    if combinations.is_empty() {
+        bail!("the grid is empty");
+    }
+    let mut results = Vec::new();
+    for c in combinations {
+        let dir = out.join(name(c));
+        progress(&format!("grid run {}", dir.display()));
+        results.push((train(c, &dir)?, dir));
+    }
+    results.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut summary = String::from("validation_loss\trun\n");
+    for (loss, dir) in &results {
+        summary.push_str(&format!("{loss:.6e}\t{}\n", dir.display()));
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join("grid.tsv"), &summary)
+        .with_context(|| format!("cannot write {}", out.join("grid.tsv").display()))?;
+    let (best_loss, best) = results.swap_remove(0);
+    let link = out.join("best");
+    let _ = std::fs::remove_file(&link);
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(best.file_name().expect("a run folder name"), &link)
+        .with_context(|| format!("cannot link {}", link.display()))?;
+    Ok((best, best_loss))
+}
+
+/// PyTorch's (and the authors' release's) Adam ε. burn's default is
+/// 1e-5, which is above the gradients' RMS of our raw m² losses (a touch
+/// CD is about 1e-5–1e-4) and shrinks Adam's steps several-fold.
+pub const ADAM_EPSILON: f64 = 1e-8;
+
+/// The one Adam every trainer uses: β = (0.9, 0.999), the given ε (a
+/// config field of every trainer, [`ADAM_EPSILON`] by default).
+pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
+    burn::optim::AdamConfig::new()
+        .with_epsilon(epsilon as f32)
+        .init()
+}
+
+/// Checks the fields every trainer of [`fit`] has, by their config names:
+/// `learning_rate`, `adam_epsilon` (finite, above 0), `epochs`,
+/// `batch_size`, `patience` (at least 1) and `device`.
+pub fn check_fit_fields(
+    c: &mut activetouch_config::Checks,
+    learning_rate: f64,
+    adam_epsilon: f64,
+    [epochs, batch_size, patience]: [u64; 3],
+    device: &str,
+) {
+    c.positive("learning_rate", learning_rate);
+    c.positive("adam_epsilon", adam_epsilon);
+    c.at_least("epochs", epochs, 1);
+    c.at_least("batch_size", batch_size, 1);
+    c.at_least("patience", patience, 1);
+    crate::device::check_name(c, "device", device);
+}
+
+/// What the shared training loop needs to know of a trainer.
+pub struct FitSettings<'a> {
+    pub learning_rate: f64,
+    /// Adam's ε.
+    pub adam_epsilon: f64,
+    pub epochs: u64,
+    pub patience: u64,
+    pub batch_size: usize,
+    /// The loss curves' title.
+    pub title: String,
+    /// What the module is, for error messages ("touch CNN").
+    pub what: String,
+    /// Stop after this epoch (0-based), as a run killed right after its
+    /// checkpoint would (for tests).
+    pub stop_after: Option<u64>,
+    pub progress: &'a dyn Fn(&str),
+}
+
+/// The training loop every trainer shares: Adam; per epoch the batches of
+/// `epoch_batches(epoch)`, each a step on the mean of `loss` (per-example
+/// losses [B]); then `validate`; the best model by validation loss saved as
+/// `best.safetensors` (+ `best.json`); patience; a checkpoint (model and
+/// optimizer) that a resumed run (`state` from [`RunFolder::open`])
+/// continues from; metrics and curves. Returns the last model, the state
+/// and whether it stopped at `stop_after`.
+pub fn fit<M, B, I>(
+    run: &RunFolder,
+    state: Option<TrainState>,
+    mut model: M,
+    settings: &FitSettings,
+    mut epoch_batches: impl FnMut(u64) -> Result<I>,
+    loss: impl Fn(&M, &B, u64) -> burn::tensor::Tensor<1>,
+    mut validate: impl FnMut(&M) -> Result<f64>,
+) -> Result<(M, TrainState, bool)>
+where
+    M: burn::module::Module + ModuleSnapshot,
+    I: Iterator<Item = Result<B>>,
+{
+    use burn::optim::GradientsParams;
+    let progress = settings.progress;
+    let mut optimizer = adam(settings.adam_epsilon);
+    let mut state = match state {
+        Some(s) => {
+            let checkpoint = run.path("checkpoint");
+            model = load_checkpoint_model(model, &checkpoint.join("model.bpk"), &settings.what)?;
+            optimizer = load_optimizer(optimizer, &checkpoint.join("optimizer.bin"))?;
+            progress(&format!(
+                "resuming after epoch {} (best validation {:.4e})",
+                s.epochs_done, s.best_validation_loss
+            ));
+            s
+        }
+        None => TrainState {
+            epochs_done: 0,
+            best_validation_loss: f64::INFINITY,
+            best_epoch: 0,
+            epochs_since_best: 0,
+        },
+    };
+    while state.epochs_done < settings.epochs && state.epochs_since_best < settings.patience {
+        let epoch = state.epochs_done;
+        let start = std::time::Instant::now();
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for batch in epoch_batches(epoch)? {
+            let losses = loss(&model, &batch?, epoch);
+            let [examples] = losses.dims();
+            let mean = losses.mean();
+            let value: f32 = mean.clone().into_scalar();
+            let grads = GradientsParams::from_grads(mean.backward(), &model);
+            model = optimizer.step(settings.learning_rate, model, grads);
+            sum += value as f64 * examples as f64;
+            n += examples;
+        }
+        let train_seconds = start.elapsed().as_secs_f64();
+        let validation = validate(&model)?;
+        let train_loss = sum / n.max(1) as f64;
+        let improved =
+            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
+        if improved {
+            state.best_validation_loss = validation;
+            state.best_epoch = epoch;
+            state.epochs_since_best = 0;
+            save_weights(&model, &run.path("best.safetensors"))?;
+            std::fs::write(
+                run.path("best.json"),
+                serde_json::to_string_pretty(
+                    &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
+                )?,
+            )?;
+        } else {
+            state.epochs_since_best += 1;
+        }
+        state.epochs_done = epoch + 1;
+        let metrics = EpochMetrics {
+            epoch,
+            train_loss,
+            validation_loss: validation,
+            best_validation_loss: state.best_validation_loss,
+            learning_rate: settings.learning_rate,
+            batch_size: settings.batch_size,
+            train_examples: n,
+            seconds: start.elapsed().as_secs_f64(),
+            examples_per_second: n as f64 / train_seconds,
+        };
+        run.checkpoint(&state, |dir| {
+            save_checkpoint_model(&model, &dir.join("model.bpk"))?;
+            save_optimizer(&optimizer, &dir.join("optimizer.bin"))
+        })?;
+        run.log(&metrics)?;
+        crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+        progress(&format!(
+            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s)",
+            if improved { " (best)" } else { "" },
+            metrics.seconds,
+            metrics.examples_per_second
+        ));
+        if settings.stop_after == Some(epoch) {
+            return Ok((model, state, true));
+        }
+    }
+    Ok((model, state, false))
+}
+
+/// The mean of per-example losses [B] over `batches` (no gradients are
+/// needed; evaluate on a plain device); NaN when there is no example.
+pub fn mean_loss<B>(
+    batches: impl IntoIterator<Item = Result<B>>,
+    loss: impl Fn(&B) -> burn::tensor::Tensor<1>,
+) -> Result<f64> {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for batch in batches {
+        let losses: Vec<f32> = loss(&batch?)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 losses");
+        sum += losses.iter().map(|&l| l as f64).sum::<f64>();
+        n += losses.len();
+    }
+    Ok(if n == 0 { f64::NAN } else { sum / n as f64 })
+}
