@@ -475,6 +475,7 @@ mod tests {
             Tensor::<3>::from_data(TensorData::new(x, [2, n, 3]), &device),
             Tensor::<2, Int>::from_data(TensorData::new(classes, [2, n]), &device),
             0.1,
+            super::super::locality::LocalityWeights::Softmax,
         );
         for shared in [0.33, 0.05] {
             let shape = GcnShape {

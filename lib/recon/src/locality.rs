@@ -46,6 +46,23 @@ impl LocalityPaths {
     }
 }
 
+/// How a vertex's locality weights over the touched slots are normalised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocalityWeights {
+    /// w_j = softmax_j(−|p − c_j|² / σ²): the weights of every vision vertex
+    /// sum to 1 whenever the instance has a touch, however far the touches
+    /// are (with a single touch every vertex hears it with weight 1).
+    #[default]
+    Softmax,
+    /// w_j = e^(−|p − c_j|²/σ²) / (e^(−1) + Σ_k e^(−|p − c_k|²/σ²)): the
+    /// softmax with one more, "nothing here", option whose logit is that of
+    /// a touch at distance σ. A vertex within σ of a touch mostly hears it;
+    /// one far from every touch hears nearly nothing (its weights sum to
+    /// about 0), so a touch acts locally however few touches there are.
+    Gated,
+}
+
 /// The `[architecture]` table of a reconstruction config: departures from
 /// the paper's model, all off by default (the paper's values).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -55,6 +72,8 @@ pub struct ReconArchitecture {
     pub touch_locality_m: f64,
     /// Which locality paths σ turns on.
     pub locality_paths: LocalityPaths,
+    /// How the weights over the touched slots are normalised.
+    pub locality_weights: LocalityWeights,
     /// Standard deviation of the mask embedding's initial N(0, s²) (burn's
     /// and PyTorch's default, the release's: 1).
     pub mask_init_std: f64,
@@ -65,6 +84,7 @@ impl Default for ReconArchitecture {
         ReconArchitecture {
             touch_locality_m: 0.0,
             locality_paths: LocalityPaths::Both,
+            locality_weights: LocalityWeights::Softmax,
             mask_init_std: 1.0,
         }
     }
@@ -110,12 +130,14 @@ pub fn centre_indices(graph: &MeshGraph, device: &Device) -> Tensor<1, Int> {
 }
 
 /// The locality weights of positions `x [B, N, 3]` (vision vertices, then
-/// the slots) with mask `classes [B, N]` and scale `sigma` (metres).
+/// the slots) with mask `classes [B, N]`, scale `sigma` (metres) and
+/// normalisation `normalise`.
 pub fn local_touch(
     graph: &MeshGraph,
     x: Tensor<3>,
     classes: Tensor<2, Int>,
     sigma: f64,
+    normalise: LocalityWeights,
 ) -> LocalTouch {
     let device = x.device();
     let x = x.detach();
@@ -137,8 +159,21 @@ pub fn local_touch(
     let pc = p.clone().matmul(c.clone().swap_dims(1, 2)); // [B, Nv, K]
     let d2 = p2 + c2 - pc.mul_scalar(2.0);
     let logits = d2.mul_scalar(-1.0 / (sigma * sigma)) + (touched.clone() - 1.0).mul_scalar(1e9);
-    let w = softmax(logits, 2) * any.clone(); // [B, Nv, K]
-    let offsets = (w.clone().matmul(c) - p * any.clone()).mul_scalar(1.0 / sigma);
+    let (w, offsets) = match normalise {
+        LocalityWeights::Softmax => {
+            let w = softmax(logits, 2) * any.clone(); // [B, Nv, K]
+            let offsets = (w.clone().matmul(c) - p * any).mul_scalar(1.0 / sigma);
+            (w, offsets)
+        }
+        LocalityWeights::Gated => {
+            // The "nothing here" option: logit −1, a touch at distance σ.
+            let null = Tensor::<3>::full([b, vv, 1], -1.0, &device);
+            let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..vv, 0..k]) * any; // [B, Nv, K]
+            let sums = w.clone().sum_dim(2); // [B, Nv, 1]
+            let offsets = (w.clone().matmul(c) - p * sums).mul_scalar(1.0 / sigma);
+            (w, offsets)
+        }
+    };
     let weights = if n > vv {
         Tensor::cat(vec![w, Tensor::<3>::zeros([b, n - vv, k], &device)], 1)
     } else {
@@ -161,6 +196,16 @@ mod tests {
 
     /// The locality of one instance with positions `x` and mask `classes`.
     fn of_one(graph: &MeshGraph, x: &[[f32; 3]], classes: Vec<i64>, sigma: f64) -> LocalTouch {
+        of_one_with(graph, x, classes, sigma, LocalityWeights::Softmax)
+    }
+
+    fn of_one_with(
+        graph: &MeshGraph,
+        x: &[[f32; 3]],
+        classes: Vec<i64>,
+        sigma: f64,
+        normalise: LocalityWeights,
+    ) -> LocalTouch {
         let device = Device::flex();
         let n = graph.vertices();
         let flat: Vec<f32> = x.iter().flatten().copied().collect();
@@ -169,6 +214,7 @@ mod tests {
             Tensor::<3>::from_data(TensorData::new(flat, [1, n, 3]), &device),
             Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device),
             sigma,
+            normalise,
         )
     }
 
@@ -228,5 +274,46 @@ mod tests {
         let local = of_one(&graph, &graph.initial, classes, 0.05);
         assert_eq!(local.weights.abs().sum().into_scalar::<f32>(), 0.0);
         assert_eq!(local.offsets.abs().sum().into_scalar::<f32>(), 0.0);
+    }
+
+    /// The gated weights, hand-computed: one touch near some vertices, far
+    /// from others; the far ones hear (nearly) nothing.
+    #[test]
+    fn gated_weights_fall_off_with_distance() {
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 2);
+        let vv = graph.vision_vertices;
+        let mut x = graph.initial.clone();
+        let touch = x[0];
+        x[graph.slot_centre(0)] = touch;
+        let mut classes = vec![MASK_VISION; vv];
+        classes.extend(std::iter::repeat_n(MASK_TOUCH, 25));
+        classes.extend(std::iter::repeat_n(MASK_EMPTY, 25));
+        let sigma = 0.05f64;
+        let local = of_one_with(&graph, &x, classes, sigma, LocalityWeights::Gated);
+        let w: Vec<f32> = local.weights.into_data().try_to_vec().unwrap();
+        let off: Vec<f32> = local.offsets.into_data().try_to_vec().unwrap();
+        let mut far = 0;
+        for v in 0..vv {
+            let p = x[v];
+            let d2: f64 = (0..3).map(|i| ((p[i] - touch[i]) as f64).powi(2)).sum();
+            let e = (-d2 / (sigma * sigma)).exp();
+            let want = e / (e + (-1.0f64).exp());
+            let row = &w[v * 2..v * 2 + 2];
+            assert!((row[0] as f64 - want).abs() < 1e-4, "{row:?} vs {want}");
+            assert_eq!(row[1], 0.0, "an empty slot is not a touch");
+            for i in 0..3 {
+                let o = want * (touch[i] - p[i]) as f64 / sigma;
+                assert!((off[v * 3 + i] as f64 - o).abs() < 1e-3);
+            }
+            if d2 > (3.0 * sigma).powi(2) {
+                far += 1;
+                assert!(row[0] < 1e-3, "a vertex 3σ away hears {}", row[0]);
+            }
+        }
+        assert!(
+            far > vv / 2,
+            "most of the 0.25 m sphere is far from one touch"
+        );
+        assert!(w[0] > 0.7, "the touched vertex hears its touch: {}", w[0]);
     }
 }

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
-use super::locality::{LocalTouch, ReconArchitecture, local_touch};
+use super::locality::{LocalTouch, LocalityWeights, ReconArchitecture, local_touch};
 use super::sphere::ChartSphere;
 use super::vision::{self, ImageCnn, VisionCameras};
 use activetouch_config::protocol::{BUDGET, GRASPING_FINGERS, POKING_FINGERS};
@@ -143,6 +143,9 @@ pub struct ReconModel {
     /// (`recon::locality`).
     locality: f64,
     local_messages: bool,
+    /// The locality's weights gated (`LocalityWeights::Gated`), not a
+    /// plain softmax.
+    locality_gated: bool,
     /// The locality's offset feature (3 → features), when on.
     offsets: Option<Linear>,
 }
@@ -173,8 +176,17 @@ impl ReconModel {
             second_cnn: vision.then(|| ImageCnn::new(device)),
             locality: architecture.touch_locality_m,
             local_messages: local && architecture.locality_paths.messages(),
+            locality_gated: architecture.locality_weights == LocalityWeights::Gated,
             offsets: (local && architecture.locality_paths.offsets())
                 .then(|| LinearConfig::new(3, f).init(device)),
+        }
+    }
+
+    fn locality_weights(&self) -> LocalityWeights {
+        if self.locality_gated {
+            LocalityWeights::Gated
+        } else {
+            LocalityWeights::Softmax
         }
     }
 
@@ -190,7 +202,13 @@ impl ReconModel {
         if self.locality <= 0.0 {
             return (None, None);
         }
-        let local = local_touch(graph, x.clone(), classes.clone(), self.locality);
+        let local = local_touch(
+            graph,
+            x.clone(),
+            classes.clone(),
+            self.locality,
+            self.locality_weights(),
+        );
         let features = self.offsets.as_ref().map(|linear| {
             let [b, n, _] = x.dims();
             let vv = graph.vision_vertices;
@@ -465,7 +483,13 @@ impl ReconModel {
             let width = features.len() / (b * n);
             let mut local = None;
             if self.locality > 0.0 {
-                let touch = local_touch(graph, at, input.classes.clone(), self.locality);
+                let touch = local_touch(
+                    graph,
+                    at,
+                    input.classes.clone(),
+                    self.locality,
+                    self.locality_weights(),
+                );
                 if let Some(linear) = &offsets_linear {
                     let offsets =
                         linear.forward(&super::host::values(touch.offsets.clone()), b * vv);

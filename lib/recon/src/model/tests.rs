@@ -130,6 +130,10 @@ fn host_forward_equals_the_tensor_forward() {
     let architectures = [
         ReconArchitecture::default(),
         locality(crate::locality::LocalityPaths::Both),
+        ReconArchitecture {
+            locality_weights: crate::locality::LocalityWeights::Gated,
+            ..locality(crate::locality::LocalityPaths::Both)
+        },
     ];
     for setting in Setting::ALL {
         let graph = setting_graph(setting);
