@@ -353,7 +353,11 @@ pub fn train_until(
             .into_iter())
         },
         |model, chunk, epoch| {
-            batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device)
+            let loss = batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device);
+            match config.training_loss {
+                TrainingLoss::Chamfer => loss,
+                TrainingLoss::LogChamfer => loss.clamp_min(1e-12).log(),
+            }
         },
         |model| {
             Ok(validation_loss(

@@ -58,6 +58,24 @@ pub struct ReconConfig {
     /// default.
     #[serde(default)]
     pub architecture: ReconArchitecture,
+    /// What each training step minimises per instance (the validation loss,
+    /// and so the best epoch, is the Chamfer distance either way).
+    #[serde(default)]
+    pub training_loss: TrainingLoss,
+}
+
+/// The per-instance training objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainingLoss {
+    /// The Chamfer distance (m²), the paper's loss.
+    #[default]
+    Chamfer,
+    /// ln of the Chamfer distance: each instance's gradient divided by its
+    /// own CD, so an object that is already close counts as much as one far
+    /// off (the paper's per-object measure is a ratio of CDs). Not the
+    /// paper's; the training curve is then in ln m².
+    LogChamfer,
 }
 
 impl Default for ReconConfig {
@@ -89,6 +107,7 @@ impl Default for ReconConfig {
             touch_blind: false,
             ablation: ReconAblation::default(),
             architecture: ReconArchitecture::default(),
+            training_loss: TrainingLoss::Chamfer,
         }
     }
 }

@@ -134,3 +134,14 @@ fn chunked_inference_equals_one_instance_at_a_time() {
         assert!(worst < 1e-5, "{setting:?}, one object: differs by {worst}");
     }
 }
+
+/// The paper's loss by default; `training_loss = "log_chamfer"` parses, and
+/// an unknown loss is refused by name.
+#[test]
+fn training_loss_defaults_to_the_papers_chamfer() {
+    assert_eq!(ReconConfig::default().training_loss, TrainingLoss::Chamfer);
+    let config: ReconConfig = toml::from_str("training_loss = \"log_chamfer\"").unwrap();
+    assert_eq!(config.training_loss, TrainingLoss::LogChamfer);
+    let error = toml::from_str::<ReconConfig>("training_loss = \"l2\"").unwrap_err();
+    assert!(error.to_string().contains("log_chamfer"), "{error}");
+}
