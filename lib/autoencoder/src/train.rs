@@ -448,6 +448,7 @@ pub fn train(
         patience: config.patience,
         batch_size: config.batch_size,
         title: format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
+        train_loss_shown: std::convert::identity,
         what: "autoencoder".into(),
         stop_after: None,
         progress,

@@ -143,9 +143,9 @@ pub struct ReconModel {
     /// (`recon::locality`).
     locality: f64,
     local_messages: bool,
-    /// The locality's weights gated (`LocalityWeights::Gated`), not a
-    /// plain softmax.
-    locality_gated: bool,
+    /// How the locality's weights are normalised.
+    #[module(skip)]
+    locality_weights: LocalityWeights,
     /// The locality's offset feature (3 → features), when on.
     offsets: Option<Linear>,
 }
@@ -176,17 +176,9 @@ impl ReconModel {
             second_cnn: vision.then(|| ImageCnn::new(device)),
             locality: architecture.touch_locality_m,
             local_messages: local && architecture.locality_paths.messages(),
-            locality_gated: architecture.locality_weights == LocalityWeights::Gated,
+            locality_weights: architecture.locality_weights,
             offsets: (local && architecture.locality_paths.offsets())
                 .then(|| LinearConfig::new(3, f).init(device)),
-        }
-    }
-
-    fn locality_weights(&self) -> LocalityWeights {
-        if self.locality_gated {
-            LocalityWeights::Gated
-        } else {
-            LocalityWeights::Softmax
         }
     }
 
@@ -207,7 +199,7 @@ impl ReconModel {
             x.clone(),
             classes.clone(),
             self.locality,
-            self.locality_weights(),
+            self.locality_weights,
         );
         let features = self.offsets.as_ref().map(|linear| {
             let [b, n, _] = x.dims();
@@ -488,7 +480,7 @@ impl ReconModel {
                     at,
                     input.classes.clone(),
                     self.locality,
-                    self.locality_weights(),
+                    self.locality_weights,
                 );
                 if let Some(linear) = &offsets_linear {
                     let offsets =

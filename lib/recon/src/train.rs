@@ -335,7 +335,12 @@ pub fn train_until(
         epochs: config.epochs,
         patience: config.patience,
         batch_size: config.batch_size,
-        title: format!("reconstruction {}: Chamfer loss (m²)", setting.name()),
+        title: format!(
+            "reconstruction {}: Chamfer loss (m²){}",
+            setting.name(),
+            config.training_loss.curve_note()
+        ),
+        train_loss_shown: config.training_loss.shown(),
         what: format!("reconstruction model ({})", setting.name()),
         stop_after,
         progress,
@@ -353,11 +358,8 @@ pub fn train_until(
             .into_iter())
         },
         |model, chunk, epoch| {
-            let loss = batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device);
-            match config.training_loss {
-                TrainingLoss::Chamfer => loss,
-                TrainingLoss::LogChamfer => loss.clamp_min(1e-12).log(),
-            }
+            let chamfer = batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device);
+            config.training_loss.objective(chamfer)
         },
         |model| {
             Ok(validation_loss(

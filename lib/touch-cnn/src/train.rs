@@ -341,6 +341,7 @@ pub fn train_until(
         patience: config.patience,
         batch_size: config.batch_size,
         title: "touch CNN: Chamfer loss (m²)".into(),
+        train_loss_shown: std::convert::identity,
         what: "touch CNN".into(),
         stop_after,
         progress,

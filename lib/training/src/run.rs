@@ -378,6 +378,11 @@ pub struct FitSettings<'a> {
     pub batch_size: usize,
     /// The loss curves' title.
     pub title: String,
+    /// The epoch's training loss as recorded (metrics, curves, progress)
+    /// from the mean of what the steps minimise: the identity, or the
+    /// inverse of a transform the loss applies (`exp` of a mean ln CD), so
+    /// that it reads in the validation loss's units.
+    pub train_loss_shown: fn(f64) -> f64,
     /// What the module is, for error messages ("touch CNN").
     pub what: String,
     /// Stop after this epoch (0-based), as a run killed right after its
@@ -443,7 +448,7 @@ where
         }
         let train_seconds = start.elapsed().as_secs_f64();
         let validation = validate(&model)?;
-        let train_loss = sum / n.max(1) as f64;
+        let train_loss = (settings.train_loss_shown)(sum / n.max(1) as f64);
         let improved =
             validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
         if improved {

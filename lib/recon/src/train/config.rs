@@ -5,6 +5,7 @@ use crate::ablation::ReconAblation;
 use crate::layers::{GcnGrid, GcnShape};
 use crate::locality::ReconArchitecture;
 use crate::model::Setting;
+use burn::tensor::Tensor;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -74,8 +75,36 @@ pub enum TrainingLoss {
     /// ln of the Chamfer distance: each instance's gradient divided by its
     /// own CD, so an object that is already close counts as much as one far
     /// off (the paper's per-object measure is a ratio of CDs). Not the
-    /// paper's; the training curve is then in ln m².
+    /// paper's; the training curve shows the epoch's geometric-mean CD
+    /// ([`TrainingLoss::shown`]).
     LogChamfer,
+}
+
+impl TrainingLoss {
+    /// What a training step minimises, from the instances' CDs [B] (m²).
+    pub fn objective(self, chamfer: Tensor<1>) -> Tensor<1> {
+        match self {
+            TrainingLoss::Chamfer => chamfer,
+            TrainingLoss::LogChamfer => chamfer.clamp_min(1e-12).log(),
+        }
+    }
+
+    /// The mean objective of an epoch back in m²: for the log loss,
+    /// exp(mean ln CD), the instances' geometric-mean CD.
+    pub fn shown(self) -> fn(f64) -> f64 {
+        match self {
+            TrainingLoss::Chamfer => std::convert::identity,
+            TrainingLoss::LogChamfer => f64::exp,
+        }
+    }
+
+    /// What the loss curves' title adds to say what the training curve is.
+    pub fn curve_note(self) -> &'static str {
+        match self {
+            TrainingLoss::Chamfer => "",
+            TrainingLoss::LogChamfer => "; training: geometric mean (ln-CD loss)",
+        }
+    }
 }
 
 impl Default for ReconConfig {

@@ -145,3 +145,28 @@ fn training_loss_defaults_to_the_papers_chamfer() {
     let error = toml::from_str::<ReconConfig>("training_loss = \"l2\"").unwrap_err();
     assert!(error.to_string().contains("log_chamfer"), "{error}");
 }
+
+/// The log loss minimises each instance's ln CD, and its epoch mean reads
+/// back as the instances' geometric-mean CD (m²); the paper's loss is the
+/// CD itself.
+#[test]
+fn the_log_loss_is_the_ln_cd_shown_as_a_geometric_mean() {
+    let device = Device::flex();
+    let cd = || Tensor::<1>::from_data(TensorData::new(vec![1e-3f32, 4e-3], [2]), &device);
+    let log: Vec<f32> = TrainingLoss::LogChamfer
+        .objective(cd())
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    assert!((log[0] - 1e-3f32.ln()).abs() < 1e-6 && (log[1] - 4e-3f32.ln()).abs() < 1e-6);
+    let mean = (log[0] as f64 + log[1] as f64) / 2.0;
+    let shown = TrainingLoss::LogChamfer.shown()(mean);
+    assert!((shown - 2e-3).abs() < 1e-8, "geometric mean {shown}");
+    let plain: Vec<f32> = TrainingLoss::Chamfer
+        .objective(cd())
+        .into_data()
+        .try_to_vec()
+        .unwrap();
+    assert_eq!(plain, vec![1e-3, 4e-3]);
+    assert_eq!(TrainingLoss::Chamfer.shown()(2.5e-3), 2.5e-3);
+}
