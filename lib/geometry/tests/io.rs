@@ -506,7 +506,8 @@ fn ply_header_errors() {
         (
             "huge_count.ply",
             format!("{head}element vertex 123456789012345678901234567890\nend_header\n"),
-            "too large",
+            // (ply-rs-bw refuses a count that does not fit a u64.)
+            "Line 3: Invalid element",
         ),
         (
             "short_payload.ply",
@@ -514,7 +515,7 @@ fn ply_header_errors() {
                 "{head}element vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
                  end_header\n0 0 0\n1 0 0\n"
             ),
-            "Line 10",
+            "truncated?): ",
         ),
         (
             "two_corners.ply",

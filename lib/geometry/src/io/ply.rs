@@ -1,4 +1,5 @@
-//! PLY (Stanford polygon files), read and written with `ply-rs`.
+//! PLY (Stanford polygon files), read and written with `ply-rs-bw` (the
+//! maintained fork of `ply-rs`).
 //!
 //! Reading takes the `vertex` element's `x`, `y`, `z` (any scalar type, in
 //! any order among other properties, which are ignored) and the `face`
@@ -8,20 +9,18 @@
 //! `face` element reads as a point cloud (no triangles).
 //!
 //! Writing produces binary little endian files: `vertex` with float `x`, `y`,
-//! `z` and, for meshes, `face` with a `list uchar int vertex_indices`. The
-//! header and vertices go through `ply-rs`'s writer; the face lists are
-//! written by hand, because `ply-rs` 0.1.3's binary writer puts the element
-//! count, not the list's length, in front of every list.
+//! `z` and, for meshes, `face` with a `list uchar int vertex_indices`, all
+//! through the crate's writer.
 
 use std::io::Write;
 use std::path::Path;
 
-use ply_rs::parser::Parser;
-use ply_rs::ply::{
+use ply_rs_bw::parser::Parser;
+use ply_rs_bw::ply::{
     Addable, ElementDef, Encoding, Header, Property, PropertyAccess, PropertyDef, PropertyType,
     ScalarType,
 };
-use ply_rs::writer::Writer;
+use ply_rs_bw::writer::Writer;
 
 use crate::error::MeshError;
 use crate::mesh::TriMesh;
@@ -34,7 +33,7 @@ pub fn read(path: &Path) -> Result<TriMesh, MeshError> {
     parse(&data).map_err(|message| MeshError::parse(path, message))
 }
 
-/// One element of any kind, keeping only what meshes need; `ply-rs`'s
+/// One element of any kind, keeping only what meshes need; the crate's
 /// default element would be a hash map per vertex.
 #[derive(Debug, Default)]
 struct Record {
@@ -48,8 +47,8 @@ impl PropertyAccess for Record {
         Self::default()
     }
 
-    fn set_property(&mut self, name: String, property: Property) {
-        let axis = match name.as_str() {
+    fn set_property(&mut self, name: &str, property: Property) {
+        let axis = match name {
             "x" => 0,
             "y" => 1,
             "z" => 2,
@@ -98,12 +97,14 @@ fn integer_list(property: Property) -> Option<Vec<i64>> {
 }
 
 fn parse(data: &[u8]) -> Result<TriMesh, String> {
-    check_header_numbers(data)?;
     let ply = Parser::<Record>::new()
         .read_ply(&mut &data[..])
         .map_err(|e| {
             if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                "the file ends before all elements announced in the header (truncated?)".to_string()
+                format!(
+                    "the file ends before all elements announced in the header (truncated?): {}",
+                    one_line(&e.to_string())
+                )
             } else {
                 one_line(&e.to_string())
             }
@@ -174,31 +175,7 @@ fn parse(data: &[u8]) -> Result<TriMesh, String> {
     Ok(TriMesh::new(positions, triangles))
 }
 
-/// `ply-rs`'s header grammar unwraps every number as a `u64` (a huge element
-/// count panics); refuse such headers first.
-fn check_header_numbers(data: &[u8]) -> Result<(), String> {
-    for (number, line) in data.split(|&b| b == b'\n').enumerate() {
-        let line = String::from_utf8_lossy(line);
-        let line = line.trim();
-        if line == "end_header" {
-            break;
-        }
-        if line.starts_with("comment") || line.starts_with("obj_info") {
-            continue;
-        }
-        for digits in line.split(|c: char| !c.is_ascii_digit()) {
-            if !digits.is_empty() && digits.parse::<u64>().is_err() {
-                return Err(format!(
-                    "line {}: the number {digits} in the header is too large",
-                    number + 1
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// `ply-rs` messages span several tab-indented lines.
+/// The crate's messages span several tab-indented lines.
 fn one_line(message: &str) -> String {
     message
         .lines()
@@ -208,19 +185,29 @@ fn one_line(message: &str) -> String {
         .join("; ")
 }
 
-/// A vertex for `ply-rs`'s writer.
-struct VertexOut([f32; 3]);
+/// A vertex or a face for the crate's writer.
+enum ElementOut {
+    Vertex([f32; 3]),
+    Face([i32; 3]),
+}
 
-impl PropertyAccess for VertexOut {
+impl PropertyAccess for ElementOut {
     fn new() -> Self {
-        Self([0.0; 3])
+        Self::Vertex([0.0; 3])
     }
 
-    fn get_float(&self, name: &String) -> Option<f32> {
-        match name.as_str() {
-            "x" => Some(self.0[0]),
-            "y" => Some(self.0[1]),
-            "z" => Some(self.0[2]),
+    fn get_float(&self, name: &str) -> Option<f32> {
+        match (self, name) {
+            (Self::Vertex(p), "x") => Some(p[0]),
+            (Self::Vertex(p), "y") => Some(p[1]),
+            (Self::Vertex(p), "z") => Some(p[2]),
+            _ => None,
+        }
+    }
+
+    fn get_list_int(&self, name: &str) -> Option<&[i32]> {
+        match (self, name) {
+            (Self::Face(corners), "vertex_indices") => Some(corners),
             _ => None,
         }
     }
@@ -263,26 +250,22 @@ fn write(
     if let Some(triangles) = triangles {
         header.elements.add(face_def(triangles.len()));
     }
-    let writer = Writer::<VertexOut>::new();
+    let writer = Writer::<ElementOut>::new();
     // `write_header` uses `Write::write` (not `write_all`): go through a Vec.
     let mut header_bytes = Vec::new();
     writer
         .write_header(&mut header_bytes, &header)
         .map_err(|e| MeshError::io(path, &e))?;
-
+    let faces = face_def(triangles.map_or(0, <[_]>::len));
     super::write_file(path, |out| {
         out.write_all(&header_bytes)?;
         for &p in positions {
-            writer.write_little_endian_element(out, &VertexOut(p), &vertices)?;
+            writer.write_little_endian_element(out, &ElementOut::Vertex(p), &vertices)?;
         }
         for tri in triangles.unwrap_or_default() {
-            let mut record = [0u8; 13];
-            record[0] = 3;
-            for (k, &i) in tri.iter().enumerate() {
-                // Indices are below the vertex count, checked to fit an int.
-                record[1 + 4 * k..5 + 4 * k].copy_from_slice(&(i as i32).to_le_bytes());
-            }
-            out.write_all(&record)?;
+            // Indices are below the vertex count, checked to fit an int.
+            let face = ElementOut::Face(tri.map(|i| i as i32));
+            writer.write_little_endian_element(out, &face, &faces)?;
         }
         Ok(())
     })

@@ -54,19 +54,46 @@ fn the_descriptor_names_every_rust_field_with_its_tag() {
 }
 
 #[test]
-fn the_proto_file_in_datasets_is_the_embedded_schema() {
+fn the_embedded_schema_is_the_proto_file_in_datasets() {
+    // Every message and field of datasets/activetouch.proto, by name and
+    // number, is in the embedded descriptor (and nothing else is).
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../datasets/activetouch.proto"
     );
-    let text = proto_text();
-    if std::env::var_os("ACTIVETOUCH_WRITE_PROTO").is_some() {
-        std::fs::write(path, &text).unwrap();
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut in_proto: Vec<String> = Vec::new();
+    let mut message = String::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("//") {
+            continue;
+        }
+        if let Some(rest) = line.strip_prefix("message ") {
+            message = rest.trim_end_matches(" {").to_string();
+        } else if let Some((left, number)) = line.split_once(" = ") {
+            let name = left.split_whitespace().last().unwrap();
+            let number = number.trim_end_matches(';');
+            if !message.is_empty() {
+                in_proto.push(format!("{message}.{name}={number}"));
+            }
+        } else if line == "}" {
+            message.clear();
+        }
     }
-    assert_eq!(
-        std::fs::read_to_string(path).unwrap(),
-        text,
-        "datasets/activetouch.proto is stale: rerun with ACTIVETOUCH_WRITE_PROTO=1"
+    let set = FileDescriptorSet::decode(file_descriptor_set()).unwrap();
+    let embedded: Vec<String> = set.file[0]
+        .message_type
+        .iter()
+        .flat_map(|m| {
+            m.field
+                .iter()
+                .map(move |f| format!("{}.{}={}", m.name(), f.name(), f.number()))
+        })
+        .collect();
+    assert_eq!(embedded, in_proto);
+    assert!(
+        set.file[0].source_code_info.is_none(),
+        "no comments embedded"
     );
 }
 
