@@ -89,6 +89,28 @@ impl DeviceArg {
     }
 }
 
+/// `--grid`: one run folder per combination under `out`
+/// ([`run_grid`](activetouch_training::run::run_grid)), then the summary
+/// line naming the best run and `grid.tsv`.
+#[allow(dead_code)] // not every tool has a grid
+pub fn train_grid<T>(
+    tool: &str,
+    out: &std::path::Path,
+    combinations: &[T],
+    name: impl Fn(&T) -> String,
+    train: impl FnMut(&T, &std::path::Path) -> anyhow::Result<f64>,
+    log: &dyn Fn(&str),
+) -> anyhow::Result<()> {
+    let (best, loss) = activetouch_training::run::run_grid(out, combinations, name, train, log)?;
+    println!(
+        "{tool}: grid of {} runs; best {} (validation {loss:.4e}); {}",
+        combinations.len(),
+        best.display(),
+        out.join("grid.tsv").display()
+    );
+    Ok(())
+}
+
 /// The process's exit: success, or the error (with its causes) printed as
 /// `TOOL: error: …` and status 1.
 pub fn exit(tool: &str, result: anyhow::Result<()>) -> ExitCode {

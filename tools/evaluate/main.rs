@@ -9,12 +9,10 @@ use clap::Parser;
 #[path = "../common/mod.rs"]
 mod common;
 
+/// The paper's tables and figures (report.md, results.json, PNGs) for a folder
+/// of trained runs and a dataset.
 #[derive(Parser)]
-#[command(
-    name = "evaluate",
-    version,
-    about = "The paper's tables and figures (report.md, results.json, PNGs) for a folder of trained runs and a dataset"
-)]
+#[command(name = "evaluate", version)]
 struct Cli {
     /// The folder holding the dataset and the runs (as `quickstart.sh` makes).
     #[arg(long)]

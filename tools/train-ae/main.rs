@@ -4,7 +4,7 @@
 //! [--actions A,B,…]` prints the latent of a predicted mesh.
 
 use activetouch_config::protocol::ACTIONS;
-use activetouch_training::run::{TrainerConfig, run_grid};
+use activetouch_training::run::TrainerConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -17,12 +17,9 @@ use clap::{Parser, Subcommand};
 #[path = "../common/mod.rs"]
 mod common;
 
+/// Train the shape autoencoder from dataset shards and a reconstruction run.
 #[derive(Parser)]
-#[command(
-    name = "train-ae",
-    version,
-    about = "Train the shape autoencoder from dataset shards and a reconstruction run"
-)]
+#[command(name = "train-ae", version)]
 struct Cli {
     /// The config (TOML); presets: assets/configs/ae_quickstart.toml, ae_paper.toml.
     #[arg(long)]
@@ -133,26 +130,22 @@ fn run(cli: Cli) -> Result<()> {
         }
         return Ok(());
     }
-    let combinations = config.grid.combinations();
-    let (best, loss) = run_grid(
+    common::train_grid(
+        "train-ae",
         &out,
-        &combinations,
+        &config.grid.combinations(),
         |g| g.label(),
         |g, dir| {
-            let mut c = config.clone();
-            c.gcn = *g;
+            let c = AeConfig {
+                gcn: *g,
+                ..config.clone()
+            };
             let report = train(&c, dir, cli.trainer.resume, &log)?;
             print_report(&report);
             Ok(report.best_validation_loss)
         },
         &log,
-    )?;
-    println!(
-        "train-ae: grid of {} runs; best {} (validation {loss:.4e})",
-        combinations.len(),
-        best.display()
-    );
-    Ok(())
+    )
 }
 
 fn main() -> ExitCode {

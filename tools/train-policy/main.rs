@@ -18,12 +18,9 @@ use clap::Parser;
 #[path = "../common/mod.rs"]
 mod common;
 
+/// Fit and evaluate an active-touch policy from shards.
 #[derive(Parser)]
-#[command(
-    name = "train-policy",
-    version,
-    about = "Fit and evaluate an active-touch policy from shards"
-)]
+#[command(name = "train-policy", version)]
 struct Cli {
     /// The policy.
     #[arg(long, value_enum)]

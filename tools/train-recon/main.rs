@@ -3,7 +3,7 @@
 //! vision and touch-chart stages) into a run folder, then evaluates it on
 //! the test split; `--grid` runs the appendix's grid search.
 
-use activetouch_training::run::{TrainerConfig, run_grid};
+use activetouch_training::run::TrainerConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,12 +15,9 @@ use clap::Parser;
 #[path = "../common/mod.rs"]
 mod common;
 
+/// Train the reconstruction model from dataset shards.
 #[derive(Parser)]
-#[command(
-    name = "train-recon",
-    version,
-    about = "Train the reconstruction model from dataset shards"
-)]
+#[command(name = "train-recon", version)]
 struct Cli {
     /// The config (TOML); every field defaults to the appendix's value.
     /// Presets: assets/configs/recon_quickstart.toml, recon_paper.toml.
@@ -91,27 +88,22 @@ fn run(cli: Cli) -> Result<()> {
         print_report(&train(&config, &out, cli.trainer.resume, &log)?);
         return Ok(());
     }
-    let combinations = config.grid.combinations();
-    let (best, loss) = run_grid(
+    common::train_grid(
+        "train-recon",
         &out,
-        &combinations,
+        &config.grid.combinations(),
         |g| g.label(),
         |g, dir| {
-            let mut c = config.clone();
-            c.gcn = *g;
+            let c = ReconConfig {
+                gcn: *g,
+                ..config.clone()
+            };
             let report = train(&c, dir, cli.trainer.resume, &log)?;
             print_report(&report);
             Ok(report.best_validation_loss)
         },
         &log,
-    )?;
-    println!(
-        "train-recon: grid of {} runs; best {} (validation {loss:.4e}); {}",
-        combinations.len(),
-        best.display(),
-        out.join("grid.tsv").display()
-    );
-    Ok(())
+    )
 }
 
 fn main() -> ExitCode {

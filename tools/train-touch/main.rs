@@ -1,7 +1,7 @@
 //! `train-touch`: trains the touch CNN (appendix C.1) from a dataset's
 //! shards into a run folder; `--grid` runs the appendix's grid search.
 
-use activetouch_training::run::{TrainerConfig, run_grid};
+use activetouch_training::run::TrainerConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -12,12 +12,9 @@ use clap::Parser;
 #[path = "../common/mod.rs"]
 mod common;
 
+/// Train the touch CNN from dataset shards.
 #[derive(Parser)]
-#[command(
-    name = "train-touch",
-    version,
-    about = "Train the touch CNN from dataset shards"
-)]
+#[command(name = "train-touch", version)]
 struct Cli {
     /// The config (TOML); every field defaults to the appendix's value.
     /// Presets: assets/configs/touch_quickstart.toml, touch_paper.toml.
@@ -62,7 +59,8 @@ fn run(cli: Cli) -> Result<()> {
             combinations.push((lr, batch));
         }
     }
-    let (best, best_loss) = run_grid(
+    common::train_grid(
+        "train-touch",
         &cli.out,
         &combinations,
         |&(lr, batch)| format!("lr{lr:e}_batch{batch}"),
@@ -73,14 +71,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(train(&c, dir, cli.trainer.resume, &log)?.best_validation_loss)
         },
         &log,
-    )?;
-    println!(
-        "train-touch: grid of {} runs; best {} (validation {best_loss:.4e}); {}",
-        combinations.len(),
-        best.display(),
-        cli.out.join("grid.tsv").display()
-    );
-    Ok(())
+    )
 }
 
 fn main() -> ExitCode {

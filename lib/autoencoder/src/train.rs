@@ -31,7 +31,7 @@ use activetouch_recon::model::{ReconModel, Setting, setting_graph};
 use activetouch_recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, RunFolder, fit};
+use activetouch_training::run::{self, FitSettings, fit};
 
 /// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -406,8 +406,7 @@ pub fn train(
     resume: bool,
     progress: &dyn Fn(&str),
 ) -> Result<AeReport> {
-    activetouch_training::run::check_config(config)?;
-    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let (run, state) = config.open_run(out, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let shapes = Shapes::load(&config.recon, &device.clone().inner())
@@ -484,9 +483,6 @@ pub fn train(
         best_validation_loss: state.best_validation_loss,
         test,
     };
-    std::fs::write(
-        run.path("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )?;
+    run.write_report(&report)?;
     Ok(report)
 }

@@ -26,7 +26,8 @@ use crate::baselines::{
     EvenPolicy, NearestNeighbourPolicy, RandomPolicy, StoredGreedy, fit_leba, fit_mfba,
 };
 use crate::ddqn::{
-    DdqnConfig, DdqnReport, LatentQNetwork, MeshQNetwork, TrainingRun, mesh_state, train_ddqn,
+    DdqnConfig, DdqnPolicy, DdqnReport, LatentQNetwork, MeshQNetwork, QNetwork, TrainingRun,
+    mesh_state, train_ddqn,
 };
 use crate::environment::Episode;
 use crate::environment::{LatentFn, ReconEnvironment};
@@ -168,6 +169,22 @@ impl PolicyJob {
             _ => format!("seed = {}\n", self.seed),
         }
     }
+}
+
+/// A trained DDQN policy: its network saved in `out`, its training logged
+/// and kept for the report.
+fn ddqn_fitted<Q: QNetwork + activetouch_training::burn::store::ModuleSnapshot + 'static>(
+    policy: DdqnPolicy<Q>,
+    report: DdqnReport,
+    out: &Path,
+    progress: &dyn Fn(&str),
+    training: &mut Option<DdqnReport>,
+) -> Result<(Box<dyn Policy>, serde_json::Value)> {
+    save_weights(&policy.network, &out.join("network.safetensors"))?;
+    progress(&ddqn_line(&report));
+    let value = serde_json::to_value(&report)?;
+    *training = Some(report);
+    Ok((Box::new(policy), value))
 }
 
 /// What a run wrote (also `report.json`).
@@ -377,10 +394,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 &device,
                 training_run,
             )?;
-            save_weights(&p.network, &job.out.join("network.safetensors"))?;
-            progress(&ddqn_line(&report));
-            training = Some(report.clone());
-            (Box::new(p), serde_json::to_value(&report)?)
+            ddqn_fitted(p, report, &job.out, progress, &mut training)?
         }
         PolicyKind::DdqnM => {
             let config = &job.ddqn;
@@ -401,10 +415,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 &device,
                 training_run,
             )?;
-            save_weights(&p.network, &job.out.join("network.safetensors"))?;
-            progress(&ddqn_line(&report));
-            training = Some(report.clone());
-            (Box::new(p), serde_json::to_value(&report)?)
+            ddqn_fitted(p, report, &job.out, progress, &mut training)?
         }
         PolicyKind::Supervised => {
             let p = train_supervised(

@@ -32,7 +32,7 @@ use super::graph::MeshGraph;
 use super::model::{ReconModel, Setting, setting_graph};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, RunFolder, fit};
+use activetouch_training::run::{self, FitSettings, TrainerConfig, fit};
 
 mod config;
 pub use config::*;
@@ -289,8 +289,7 @@ pub fn train_until(
     progress: &dyn Fn(&str),
     stop_after: Option<u64>,
 ) -> Result<ReconReport> {
-    activetouch_training::run::check_config(config)?;
-    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let (run, state) = config.open_run(out, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let setting = config.setting;
@@ -371,18 +370,19 @@ pub fn train_until(
             ))
         },
     )?;
+    let mut report = ReconReport {
+        run: out.to_path_buf(),
+        setting,
+        touch_blind: config.touch_blind,
+        epochs_done: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_validation_loss: state.best_validation_loss,
+        train_objects: train_objects.len(),
+        validation_objects: validation_objects.len(),
+        test: None,
+    };
     if stopped {
-        return Ok(ReconReport {
-            run: out.to_path_buf(),
-            setting,
-            touch_blind: config.touch_blind,
-            epochs_done: state.epochs_done,
-            best_epoch: state.best_epoch,
-            best_validation_loss: state.best_validation_loss,
-            train_objects: train_objects.len(),
-            validation_objects: validation_objects.len(),
-            test: None,
-        });
+        return Ok(report);
     }
     let (_, best) = load_run(out, &device)?;
     let test_objects = load("test", config.max_test_objects)?;
@@ -410,21 +410,8 @@ pub fn train_until(
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
     }
-    let report = ReconReport {
-        run: out.to_path_buf(),
-        setting,
-        touch_blind: config.touch_blind,
-        epochs_done: state.epochs_done,
-        best_epoch: state.best_epoch,
-        best_validation_loss: state.best_validation_loss,
-        train_objects: train_objects.len(),
-        validation_objects: validation_objects.len(),
-        test,
-    };
-    std::fs::write(
-        run.path("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )?;
+    report.test = test;
+    run.write_report(&report)?;
     Ok(report)
 }
 

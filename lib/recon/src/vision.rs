@@ -150,15 +150,7 @@ pub fn bilinear(
         .into_data()
         .try_to_vec::<f32>()
         .expect("f32 coordinates");
-    // Top-left corners, so that the cell lies inside the map.
-    let u0: Vec<f32> = uv
-        .iter()
-        .map(|x| x.floor().min(w as f32 - 2.0).max(0.0))
-        .collect();
-    let v0: Vec<f32> = vv
-        .iter()
-        .map(|y| y.floor().min(h as f32 - 2.0).max(0.0))
-        .collect();
+    let (u0, v0) = (cell_corners(&uv, w), cell_corners(&vv, h));
     // One flat index per (instance, vertex, channel) into the maps as
     // they lie in memory, so that sampling and its gradient need no
     // per-instance copy of the maps (nor a permuted view: gradients stay
@@ -184,6 +176,15 @@ pub fn bilinear(
         + sample(1, 0) * (fu.clone() * one_v)
         + sample(0, 1) * (one_u * fv.clone())
         + sample(1, 1) * (fu * fv)
+}
+
+/// The top-left pixel of the 2 × 2 cell of each coordinate (pixels, a map
+/// `size` wide), so that the cell lies inside the map.
+fn cell_corners(coordinates: &[f32], size: usize) -> Vec<f32> {
+    coordinates
+        .iter()
+        .map(|x| x.floor().min(size as f32 - 2.0).max(0.0))
+        .collect()
 }
 
 /// The host path of [`pool`] (plain CPU backend): the projection as
@@ -337,14 +338,7 @@ mod gradient_tests {
         let v = row.mul_scalar(sy).clamp(0.0, h as f64 - 1.0);
         let uv: Vec<f32> = u.clone().into_data().try_to_vec::<f32>().unwrap();
         let vv: Vec<f32> = v.clone().into_data().try_to_vec::<f32>().unwrap();
-        let u0: Vec<f32> = uv
-            .iter()
-            .map(|x| x.floor().min(w as f32 - 2.0).max(0.0))
-            .collect();
-        let v0: Vec<f32> = vv
-            .iter()
-            .map(|y| y.floor().min(h as f32 - 2.0).max(0.0))
-            .collect();
+        let (u0, v0) = (super::cell_corners(&uv, w), super::cell_corners(&vv, h));
         let corner = |du: usize, dv: usize| -> Tensor<3, Int> {
             let idx: Vec<i64> = u0
                 .iter()

@@ -5,24 +5,16 @@
 //! Target (issue 4): under 1 ms per grasp. Run with `LP_NUM_THREADS=1` to
 //! keep lavapipe on one core.
 
-use activetouch_geometry::MeshSource;
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::renderer::{DepthRenderer, read_touches};
-use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
+use activetouch_simulation::grasp::GraspWorld;
 use activetouch_simulation::hand::HandModel;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn bench_touch(c: &mut Criterion) {
     let hand = HandModel::allegro_right().unwrap();
     let o = generate_object(2021, 1, &ProceduralSettings::default()).unwrap();
-    let mut world = GraspWorld::new(
-        &hand,
-        &o.mesh,
-        &MeshSource::generated("o"),
-        &GraspSettings::default(),
-    )
-    .unwrap();
-    let poses: Vec<_> = world.sensor_poses_of_every_action();
+    let poses = GraspWorld::default_sensor_views(&hand, &o.mesh, "o").unwrap();
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

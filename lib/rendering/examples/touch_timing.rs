@@ -5,12 +5,11 @@
 
 use std::time::Instant;
 
-use activetouch_geometry::MeshSource;
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::camera::contact_points;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::touch::{MAX_DEPTH, touch_image};
-use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
+use activetouch_simulation::grasp::GraspWorld;
 use activetouch_simulation::hand::HandModel;
 
 fn main() {
@@ -20,14 +19,7 @@ fn main() {
     }
     let hand = HandModel::allegro_right().unwrap();
     let o = generate_object(2021, 1, &ProceduralSettings::default()).unwrap();
-    let mut world = GraspWorld::new(
-        &hand,
-        &o.mesh,
-        &MeshSource::generated("o"),
-        &GraspSettings::default(),
-    )
-    .unwrap();
-    let poses: Vec<_> = world.sensor_poses_of_every_action();
+    let poses = GraspWorld::default_sensor_views(&hand, &o.mesh, "o").unwrap();
     let gpu = DepthRenderer::new(true);
     let cube = activetouch_geometry::primitives::cuboid([0.1, 0.1, 0.1]);
     println!("object {} triangles", o.mesh.triangle_count());

@@ -2,12 +2,11 @@
 //! the 200 touch-sensor views of a procedural object's 50 grasps: the same
 //! contact pixels but for a few on silhouettes, and the same depths.
 
-use activetouch_geometry::MeshSource;
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::raster::Rasteriser;
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
-use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
+use activetouch_simulation::grasp::GraspWorld;
 use activetouch_simulation::hand::HandModel;
 
 #[test]
@@ -17,14 +16,7 @@ fn the_rasteriser_sees_what_the_ray_caster_sees() {
     let mut worst = 0.0f32;
     for id in [1, 4] {
         let o = generate_object(2021, id, &ProceduralSettings::default()).unwrap();
-        let mut world = GraspWorld::new(
-            &hand,
-            &o.mesh,
-            &MeshSource::generated("o"),
-            &GraspSettings::default(),
-        )
-        .unwrap();
-        let poses: Vec<_> = world.sensor_poses_of_every_action();
+        let poses = GraspWorld::default_sensor_views(&hand, &o.mesh, "o").unwrap();
         let (caster, raster) = (RayCaster::new(&o.mesh), Rasteriser::new(&o.mesh));
         for pose in &poses {
             let (a, b) = (

@@ -445,6 +445,23 @@ impl<'h> GraspWorld<'h> {
             .collect()
     }
 
+    /// [`sensor_poses_of_every_action`](Self::sensor_poses_of_every_action)
+    /// of `object` (named `name`) grasped with the default settings: the
+    /// 200 sensor views the renderers' benches and tests look through.
+    pub fn default_sensor_views(
+        hand: &HandModel,
+        object: &TriMesh,
+        name: &str,
+    ) -> Result<Vec<Isometry3<f32>>, MeshError> {
+        let mut world = GraspWorld::new(
+            hand,
+            object,
+            &MeshSource::generated(name),
+            &GraspSettings::default(),
+        )?;
+        Ok(world.sensor_poses_of_every_action())
+    }
+
     pub fn grasp(&mut self, action: &Action) -> GraspRecord {
         let hand = self.hand;
         let Some(placement) = place_hand(

@@ -24,7 +24,7 @@ use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::model::{TouchCnn, to_object_frame};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, RunFolder, TrainState, fit};
+use activetouch_training::run::{self, FitSettings, TrainState, TrainerConfig, fit};
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
 /// defaults.
@@ -302,8 +302,7 @@ pub fn train_until(
     progress: &dyn Fn(&str),
     stop_after: Option<u64>,
 ) -> Result<TouchReport> {
-    activetouch_training::run::check_config(config)?;
-    let (run, state) = RunFolder::open(out, &run::stored_config(config, out)?, resume)?;
+    let (run, state) = config.open_run(out, resume)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = device(&config.device)?.autodiff();
     let train_keys = limit(
@@ -381,9 +380,6 @@ pub fn train_until(
         Some(evaluate(&best, &dataset, &test_keys, config, &device)?)
     };
     let report = report(&state, test_loss);
-    std::fs::write(
-        run.path("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )?;
+    run.write_report(&report)?;
     Ok(report)
 }

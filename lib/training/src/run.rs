@@ -105,6 +105,13 @@ impl RunFolder {
         self.dir.join(name)
     }
 
+    /// Writes what the run found, `report.json` (pretty JSON).
+    pub fn write_report(&self, report: &impl Serialize) -> Result<()> {
+        let path = self.path("report.json");
+        std::fs::write(&path, serde_json::to_string_pretty(report)?)
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+
     /// Every epoch logged so far.
     pub fn metrics(&self) -> Result<Vec<EpochMetrics>> {
         let path = self.path("metrics.jsonl");

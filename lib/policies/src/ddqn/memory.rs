@@ -29,7 +29,11 @@ pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) 
 
 /// The replay memory and the episode returns as safetensors (one row per
 /// transition: masks, states, actions, rewards, next masks, next states,
-/// done flags).
+/// done flags). Safetensors rather than burn's record store or a serde
+/// format (bincode, MessagePack): the file is named columns of plain
+/// arrays, so Python opens it with `safetensors.numpy.load_file` and
+/// neither burn's record layout nor our struct's field order is part of
+/// the format; the weights of the same run use the same container.
 pub(crate) fn write_memory(
     path: &std::path::Path,
     memory: &VecDeque<Transition>,

@@ -132,4 +132,16 @@ pub trait TrainerConfig:
     fn to_toml(&self) -> String {
         config_toml(self)
     }
+
+    /// A training's start: the config checked, then the run folder `out`
+    /// opened with the config stored in it (created, or resumed when
+    /// `resume` is set: see [`RunFolder::open`](super::RunFolder::open)).
+    fn open_run(
+        &self,
+        out: &Path,
+        resume: bool,
+    ) -> Result<(super::RunFolder, Option<super::TrainState>)> {
+        check_config(self)?;
+        super::RunFolder::open(out, &stored_config(self, out)?, resume)
+    }
 }
