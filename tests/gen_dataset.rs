@@ -1,21 +1,13 @@
 //! End-to-end: `gen-dataset` on small recipes, as a user runs it.
 
 use std::path::Path;
-use std::process::Command;
 
 use activetouch_geometry::io::{load_mesh, obj};
 use activetouch_geometry::primitives::icosphere;
 
-fn gen_dataset() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-}
-
-fn write_recipe(dir: &Path, body: &str) -> std::path::PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let path = dir.join("recipe.toml");
-    std::fs::write(&path, body).unwrap();
-    path
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::*;
 
 fn read_dir_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
@@ -81,24 +73,6 @@ fn kill_at(recipe: &Path, out: &Path, point: &str) {
 }
 
 const TINY: &str = "name = \"tiny\"\nseed = 7\n[objects]\ncount = 3\nground_truth_points = 500\n[shards]\nobjects_per_shard = 1\n";
-
-fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    let result = gen_dataset()
-        .arg("--recipe")
-        .arg(recipe)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        result.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&result.stdout),
-        String::from_utf8_lossy(&result.stderr)
-    );
-    result
-}
 
 #[test]
 fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interruption() {
@@ -224,17 +198,8 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     assert_eq!(dataset_files(&partial), expected, "nothing touched");
 
     // Verify passes; inspect prints and writes the object's files.
-    let verify = gen_dataset()
-        .arg("verify")
-        .arg(&reference)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stdout)
-    );
-    assert!(String::from_utf8_lossy(&verify.stdout).contains("no problems"));
+    let verify = run_ok(gen_dataset().arg("verify").arg(&reference));
+    assert!(verify.contains("no problems"));
     let inspect_dir = tmp.path().join("inspect");
     let inspect = gen_dataset()
         .arg("inspect")

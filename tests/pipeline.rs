@@ -91,17 +91,7 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         }
     }
     let cells = results["policies"].as_array().unwrap();
-    for policy in [
-        "Oracle",
-        "Random",
-        "Even",
-        "MFBA",
-        "LEBA",
-        "NN",
-        "DDQN_m",
-        "DDQN_l",
-        "Supervised",
-    ] {
+    for policy in activetouch_evaluation::POLICY_ORDER {
         let cell = cells
             .iter()
             .find(|c| c["setting"] == "t_g" && c["policy"] == policy)

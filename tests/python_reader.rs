@@ -7,6 +7,10 @@
 //! one up in a venv and runs it with `--include-ignored`, where a missing
 //! interpreter fails it.
 
+#[path = "support/cli.rs"]
+mod cli;
+use cli::*;
+
 use std::process::Command;
 
 #[test]
@@ -22,18 +26,7 @@ fn python_mcap_reads_a_generated_dataset() {
     )
     .unwrap();
     let out = tmp.path().join("ds");
-    let made = Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        made.status.success(),
-        "{}",
-        String::from_utf8_lossy(&made.stderr)
-    );
+    generate(&recipe, &out, &[]);
     // Some touches as activetouch's reader returns them, for the script to
     // recover from the depth codes alone and compare.
     let expected = tmp.path().join("expected");

@@ -2,19 +2,12 @@
 //! same moment on one folder, and `verify` and the reader on shards with
 //! flipped bytes and truncations (they must report, never crash).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn gen_dataset() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-}
-
-fn write_recipe(dir: &Path, body: &str) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let path = dir.join("recipe.toml");
-    std::fs::write(&path, body).unwrap();
-    path
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::*;
 
 /// Every file under `dir` (relative path, bytes), sorted.
 fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -35,16 +28,6 @@ fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
-fn ok(out: &std::process::Output) -> String {
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success(), "{text}");
-    text
-}
-
 const RECIPE: &str = "name = \"workers\"\nseed = 3\n[objects]\ncount = 4\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n";
 
 /// N workers of a Slurm array started at once on one empty folder, ten
@@ -55,14 +38,11 @@ fn workers_started_together_on_one_folder_all_succeed_with_the_same_bytes() {
     let tmp = tempfile::tempdir().unwrap();
     let recipe = write_recipe(tmp.path(), RECIPE);
     let reference = tmp.path().join("reference");
-    ok(&gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&reference)
-        .args(["--stage", "objects", "--threads", "1"])
-        .output()
-        .unwrap());
+    generate(
+        &recipe,
+        &reference,
+        &["--stage", "objects", "--threads", "1"],
+    );
     let expected = all_files(&reference);
     let (trials, workers) = (10, 5);
     let mut failures = Vec::new();
@@ -143,13 +123,7 @@ fn verify_and_the_reader_never_crash_on_damaged_shards() {
         "name = \"fuzz\"\nseed = 11\n[objects]\ncount = 2\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n",
     );
     let dataset = tmp.path().join("data");
-    ok(&gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&dataset)
-        .output()
-        .unwrap());
+    generate(&recipe, &dataset, &[]);
     // ACTIVETOUCH_FUZZ_TRIALS / _SEED run a longer or another loop by hand.
     let trials = std::env::var("ACTIVETOUCH_FUZZ_TRIALS")
         .ok()
@@ -175,14 +149,7 @@ fn verify_checks_the_sidecars() {
     let tmp = tempfile::tempdir().unwrap();
     let recipe = write_recipe(tmp.path(), &RECIPE.replace("count = 4", "count = 2"));
     let dataset = tmp.path().join("data");
-    ok(&gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&dataset)
-        .args(["--stage", "objects"])
-        .output()
-        .unwrap());
+    generate(&recipe, &dataset, &["--stage", "objects"]);
     let sidecar = dataset.join("objects/shard-00001.json");
     std::fs::write(&sidecar, "garbage {").unwrap();
     // `verify` must fail, and say why.
@@ -290,13 +257,7 @@ fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
     let tmp = tempfile::tempdir().unwrap();
     let recipe = write_recipe(tmp.path(), &RECIPE.replace("count = 4", "count = 3"));
     let reference = tmp.path().join("reference");
-    ok(&gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&reference)
-        .output()
-        .unwrap());
+    generate(&recipe, &reference, &[]);
     let expected = all_files(&reference);
     let total: usize = expected.iter().map(|(_, b)| b.len()).sum();
     // Room for about a third of the dataset.
@@ -323,14 +284,7 @@ fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
         "the shards made before the disk filled are kept"
     );
     disk.grow(4 * (total / 1_000_000 + 1) as u32);
-    let rerun = gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let text = ok(&rerun);
+    let text = ok(&generate(&recipe, &out, &[]));
     assert!(text.contains("kept as complete"), "{text}");
     assert_eq!(all_files(&out), expected);
 }

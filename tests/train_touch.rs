@@ -3,6 +3,10 @@
 //! stage adds the predicted chart of every touch to the dataset, and the
 //! reconstruction model trains on them.
 
+#[path = "support/cli.rs"]
+mod cli;
+use cli::*;
+
 use std::path::Path;
 
 use activetouch_dataset::recipe::load_recipe;
@@ -188,17 +192,12 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
 
     // The touch-charts stage: a chart for every touch, in the object frame,
     // next to its touch's local points; a rerun keeps the shard.
-    let charts = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-        .arg("touch-charts")
-        .arg(&config.dataset)
-        .arg("--touch-model")
-        .arg(&whole)
-        .output()
-        .unwrap();
-    assert!(
-        charts.status.success(),
-        "{}",
-        String::from_utf8_lossy(&charts.stderr)
+    run_ok(
+        gen_dataset()
+            .arg("touch-charts")
+            .arg(&config.dataset)
+            .arg("--touch-model")
+            .arg(&whole),
     );
     let dataset = activetouch_shards::Dataset::open(&config.dataset).unwrap();
     assert!(dataset.manifest().stages.contains_key("touch_charts"));
@@ -242,16 +241,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         }
     }
     assert!(checked > 0);
-    let verify = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-        .arg("verify")
-        .arg(&config.dataset)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stdout)
-    );
+    run_ok(gen_dataset().arg("verify").arg(&config.dataset));
 
     // The reconstruction model trains on those shards: a tiny overfitting
     // run lowers the training CD, and on the training objects 5 touches give
@@ -317,17 +307,12 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // (the only labelled split here), each step's choice the argmin of its
     // row, actions never repeated, and a recomputation equal to the stored
     // table.
-    let oracle = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-        .arg("oracle")
-        .arg(&recon.dataset)
-        .arg("--recon")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(
-        oracle.status.success(),
-        "{}",
-        String::from_utf8_lossy(&oracle.stderr)
+    run_ok(
+        gen_dataset()
+            .arg("oracle")
+            .arg(&recon.dataset)
+            .arg("--recon")
+            .arg(&run),
     );
     let dataset = activetouch_shards::Dataset::open(&recon.dataset).unwrap();
     let validation = dataset.split("validation").unwrap().to_vec();
