@@ -5,7 +5,7 @@
 
 use activetouch_autoencoder::train::AeConfig;
 use activetouch_config::check;
-use activetouch_config::testing::{Case, Value, check_cases, float, int, list};
+use activetouch_config::testing::{Case, check_cases};
 use activetouch_recon::train::ReconConfig;
 use activetouch_touch_cnn::train::TouchConfig;
 use activetouch_training::run::TrainerConfig;
@@ -13,72 +13,28 @@ use std::path::Path;
 
 fn gcn_cases() -> Vec<Case> {
     vec![
-        ("gcn.layers", int(0), "gcn.layers = 0: must be at least 1"),
-        ("gcn.hidden", int(0), "gcn.hidden = 0: must be at least 1"),
-        (
-            "gcn.shared",
-            float(0.0),
-            "gcn.shared = 0: must be within 0 < x ≤ 1",
-        ),
-        (
-            "gcn.shared",
-            float(1.5),
-            "gcn.shared = 1.5: must be within 0 < x ≤ 1",
-        ),
-        ("gcn.shared", float(0.0001), "must share at least one"),
-        (
-            "grid.layers",
-            list(vec![]),
-            "grid.layers = []: must list at least one value",
-        ),
-        (
-            "grid.layers",
-            list(vec![int(0)]),
-            "grid.layers[0] = 0: must be at least 1",
-        ),
-        (
-            "grid.hidden",
-            list(vec![int(0)]),
-            "grid.hidden[0] = 0: must be at least 1",
-        ),
-        (
-            "grid.shared",
-            list(vec![float(2.0)]),
-            "grid.shared[0] = 2: must be within 0 < x ≤ 1",
-        ),
+        "gcn.layers = 0 → gcn.layers = 0: must be at least 1",
+        "gcn.hidden = 0 → gcn.hidden = 0: must be at least 1",
+        "gcn.shared = 0.0 → gcn.shared = 0: must be within 0 < x ≤ 1",
+        "gcn.shared = 1.5 → gcn.shared = 1.5: must be within 0 < x ≤ 1",
+        "gcn.shared = 0.0001 → must share at least one",
+        "grid.layers = [] → grid.layers = []: must list at least one value",
+        "grid.layers = [0] → grid.layers[0] = 0: must be at least 1",
+        "grid.hidden = [0] → grid.hidden[0] = 0: must be at least 1",
+        "grid.shared = [2.0] → grid.shared[0] = 2: must be within 0 < x ≤ 1",
     ]
 }
 
 fn common_cases() -> Vec<Case> {
     vec![
-        (
-            "learning_rate",
-            float(0.0),
-            "learning_rate = 0: must be a finite number above 0",
-        ),
-        (
-            "learning_rate",
-            float(-1e-3),
-            "learning_rate = -0.001: must be a finite number above 0",
-        ),
-        (
-            "learning_rate",
-            float(f64::NAN),
-            "learning_rate = NaN: must be a finite number above 0",
-        ),
-        (
-            "adam_epsilon",
-            float(0.0),
-            "adam_epsilon = 0: must be a finite number above 0",
-        ),
-        ("epochs", int(0), "epochs = 0: must be at least 1"),
-        ("batch_size", int(0), "batch_size = 0: must be at least 1"),
-        ("patience", int(0), "patience = 0: must be at least 1"),
-        (
-            "device",
-            Value::String("gpu".into()),
-            "device = \"gpu\": must be one of cpu",
-        ),
+        "learning_rate = 0.0 → learning_rate = 0: must be a finite number above 0",
+        "learning_rate = -1e-3 → learning_rate = -0.001: must be a finite number above 0",
+        "learning_rate = nan → learning_rate = NaN: must be a finite number above 0",
+        "adam_epsilon = 0.0 → adam_epsilon = 0: must be a finite number above 0",
+        "epochs = 0 → epochs = 0: must be at least 1",
+        "batch_size = 0 → batch_size = 0: must be at least 1",
+        "patience = 0 → patience = 0: must be at least 1",
+        "device = \"gpu\" → device = \"gpu\": must be one of cpu",
     ]
 }
 
@@ -95,31 +51,11 @@ const ANY: &[&str] = &[
 fn touch_cases() -> Vec<Case> {
     let mut cases = common_cases();
     cases.extend([
-        (
-            "chart_points",
-            int(0),
-            "chart_points = 0: must be at least 1",
-        ),
-        (
-            "ground_truth_points",
-            int(0),
-            "ground_truth_points = 0: must be at least 1",
-        ),
-        (
-            "grid.learning_rate",
-            list(vec![]),
-            "grid.learning_rate = []",
-        ),
-        (
-            "grid.learning_rate",
-            list(vec![float(0.0)]),
-            "grid.learning_rate[0] = 0",
-        ),
-        (
-            "grid.batch_size",
-            list(vec![int(0)]),
-            "grid.batch_size[0] = 0: must be at least 1",
-        ),
+        "chart_points = 0 → chart_points = 0: must be at least 1",
+        "ground_truth_points = 0 → ground_truth_points = 0: must be at least 1",
+        "grid.learning_rate = [] → grid.learning_rate = []",
+        "grid.learning_rate = [0.0] → grid.learning_rate[0] = 0",
+        "grid.batch_size = [0] → grid.batch_size[0] = 0: must be at least 1",
     ]);
     cases
 }
@@ -128,33 +64,13 @@ fn recon_cases() -> Vec<Case> {
     let mut cases = common_cases();
     cases.extend(gcn_cases());
     cases.extend([
-        ("mesh_points", int(0), "mesh_points = 0: must be at least 1"),
-        (
-            "ground_truth_points",
-            int(0),
-            "ground_truth_points = 0: must be at least 1",
-        ),
-        ("eval_points", int(0), "eval_points = 0: must be at least 1"),
-        (
-            "eval_samplings",
-            int(0),
-            "eval_samplings = 0: must be at least 1",
-        ),
-        (
-            "f1_threshold",
-            float(0.0),
-            "f1_threshold = 0: must be a finite number above 0",
-        ),
-        (
-            "architecture.touch_locality_m",
-            float(-0.05),
-            "architecture.touch_locality_m = -0.05: must be a finite number at or above 0",
-        ),
-        (
-            "architecture.mask_init_std",
-            float(0.0),
-            "architecture.mask_init_std = 0: must be a finite number above 0",
-        ),
+        "mesh_points = 0 → mesh_points = 0: must be at least 1",
+        "ground_truth_points = 0 → ground_truth_points = 0: must be at least 1",
+        "eval_points = 0 → eval_points = 0: must be at least 1",
+        "eval_samplings = 0 → eval_samplings = 0: must be at least 1",
+        "f1_threshold = 0.0 → f1_threshold = 0: must be a finite number above 0",
+        "architecture.touch_locality_m = -0.05 → architecture.touch_locality_m = -0.05: must be a finite number at or above 0",
+        "architecture.mask_init_std = 0.0 → architecture.mask_init_std = 0: must be a finite number above 0",
     ]);
     cases
 }
@@ -163,12 +79,8 @@ fn ae_cases() -> Vec<Case> {
     let mut cases = common_cases();
     cases.extend(gcn_cases());
     cases.extend([
-        ("fold_hidden", int(0), "fold_hidden = 0: must be at least 1"),
-        (
-            "input_points",
-            int(0),
-            "input_points = 0: must be at least 1",
-        ),
+        "fold_hidden = 0 → fold_hidden = 0: must be at least 1",
+        "input_points = 0 → input_points = 0: must be at least 1",
     ]);
     cases
 }

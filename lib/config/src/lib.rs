@@ -286,17 +286,22 @@ pub mod testing {
     use super::{Validate, numeric_fields, refusal_of_field};
     pub use toml::Value;
 
-    /// A refusal case: (dotted field, bad value, what the error must say).
-    pub type Case = (&'static str, Value, &'static str);
+    /// A refusal case as one line, `field = value → what the error must
+    /// say`: the dotted field, the bad value in TOML, and a part of the
+    /// expected message.
+    pub type Case = &'static str;
 
-    pub fn int(v: i64) -> Value {
-        Value::Integer(v)
-    }
-    pub fn float(v: f64) -> Value {
-        Value::Float(v)
-    }
-    pub fn list(v: Vec<Value>) -> Value {
-        Value::Array(v)
+    /// The (field, value, expected text) of a [`Case`].
+    fn parse_case(case: &str) -> (&str, Value, &str) {
+        let (assignment, expected) = case
+            .split_once(" → ")
+            .unwrap_or_else(|| panic!("{case:?}: a case is `field = value → expected`"));
+        let (field, value) = assignment
+            .split_once(" = ")
+            .unwrap_or_else(|| panic!("{case:?}: a case is `field = value → expected`"));
+        let table: toml::Table = toml::from_str(&format!("v = {value}"))
+            .unwrap_or_else(|e| panic!("{case:?}: the value is not TOML: {e}"));
+        (field, table["v"].clone(), expected)
     }
 
     /// Every case is refused with its text and the file named, and every
@@ -306,7 +311,8 @@ pub mod testing {
     where
         T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
     {
-        for (field, value, expected) in cases {
+        let cases: Vec<_> = cases.iter().map(|c| parse_case(c)).collect();
+        for (field, value, expected) in &cases {
             let e = refusal_of_field::<T>(field, value.clone());
             assert!(
                 e.contains("config case.toml") && e.contains(expected),

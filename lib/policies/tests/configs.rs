@@ -3,7 +3,7 @@
 //! memory of 0 is not "unlimited", 0 layers do not become 1, a checkpoint
 //! interval of 0 does not become 1).
 
-use activetouch_config::testing::{Case, Value, check_cases, float, int, list};
+use activetouch_config::testing::{Case, Value, check_cases};
 use activetouch_config::{Validate, check};
 use activetouch_policies::ddqn::DdqnConfig;
 use activetouch_policies::fit::{DdqnGrid, SupervisedGrid};
@@ -20,121 +20,53 @@ where
 #[test]
 fn ddqn_config_fields_are_checked() {
     run_cases::<DdqnConfig>(&[
-        ("episodes", int(0), "episodes = 0: must be at least 1"),
-        (
-            "adam_epsilon",
-            float(-1.0),
-            "adam_epsilon = -1: must be a finite number above 0",
-        ),
-        (
-            "learning_rate",
-            float(0.0),
-            "learning_rate = 0: must be a finite number above 0",
-        ),
-        ("batch_size", int(0), "batch_size = 0: must be at least 1"),
-        (
-            "epsilon_decay",
-            float(0.0),
-            "epsilon_decay = 0: must be within 0 < x ≤ 1",
-        ),
-        ("epsilon_decay", float(1.01), "epsilon_decay = 1.01"),
-        (
-            "epsilon_min",
-            float(-0.1),
-            "epsilon_min = -0.1: must be within 0 ..= 1",
-        ),
-        (
-            "discount",
-            float(1.5),
-            "discount = 1.5: must be within 0 ..= 1",
-        ),
-        ("hidden", int(0), "hidden = 0: must be at least 1"),
-        ("layers", int(0), "layers = 0: must be at least 1"),
-        ("memory", int(0), "memory = 0: must be at least 12"),
-        ("memory", int(11), "memory = 11: must be at least 12"),
-        (
-            "target_every",
-            int(0),
-            "target_every = 0: must be at least 1",
-        ),
-        ("gcn_layers", int(0), "gcn_layers = 0: must be at least 1"),
-        ("gcn_shared", float(0.0), "gcn_shared = 0"),
-        ("gcn_shared", float(0.001), "share at least one"),
-        (
-            "checkpoint_every",
-            int(0),
-            "checkpoint_every = 0: must be at least 1",
-        ),
+        "episodes = 0 → episodes = 0: must be at least 1",
+        "adam_epsilon = -1.0 → adam_epsilon = -1: must be a finite number above 0",
+        "learning_rate = 0.0 → learning_rate = 0: must be a finite number above 0",
+        "batch_size = 0 → batch_size = 0: must be at least 1",
+        "epsilon_decay = 0.0 → epsilon_decay = 0: must be within 0 < x ≤ 1",
+        "epsilon_decay = 1.01 → epsilon_decay = 1.01",
+        "epsilon_min = -0.1 → epsilon_min = -0.1: must be within 0 ..= 1",
+        "discount = 1.5 → discount = 1.5: must be within 0 ..= 1",
+        "hidden = 0 → hidden = 0: must be at least 1",
+        "layers = 0 → layers = 0: must be at least 1",
+        "memory = 0 → memory = 0: must be at least 12",
+        "memory = 11 → memory = 11: must be at least 12",
+        "target_every = 0 → target_every = 0: must be at least 1",
+        "gcn_layers = 0 → gcn_layers = 0: must be at least 1",
+        "gcn_shared = 0.0 → gcn_shared = 0",
+        "gcn_shared = 0.001 → share at least one",
+        "checkpoint_every = 0 → checkpoint_every = 0: must be at least 1",
     ]);
 }
 
 #[test]
 fn supervised_config_fields_are_checked() {
     run_cases::<SupervisedConfig>(&[
-        ("epochs", int(0), "epochs = 0: must be at least 1"),
-        ("patience", int(0), "patience = 0: must be at least 1"),
-        ("batch_size", int(0), "batch_size = 0: must be at least 1"),
-        ("layers", int(0), "layers = 0: must be at least 1"),
-        ("hidden", int(0), "hidden = 0: must be at least 1"),
-        (
-            "adam_epsilon",
-            float(0.0),
-            "adam_epsilon = 0: must be a finite number above 0",
-        ),
-        (
-            "learning_rate",
-            float(f64::INFINITY),
-            "learning_rate = inf: must be a finite number",
-        ),
+        "epochs = 0 → epochs = 0: must be at least 1",
+        "patience = 0 → patience = 0: must be at least 1",
+        "batch_size = 0 → batch_size = 0: must be at least 1",
+        "layers = 0 → layers = 0: must be at least 1",
+        "hidden = 0 → hidden = 0: must be at least 1",
+        "adam_epsilon = 0.0 → adam_epsilon = 0: must be a finite number above 0",
+        "learning_rate = inf → learning_rate = inf: must be a finite number",
     ]);
 }
 
 #[test]
 fn grid_fields_are_checked() {
     run_cases::<DdqnGrid>(&[
-        (
-            "layers",
-            list(vec![int(0)]),
-            "layers[0] = 0: must be at least 1",
-        ),
-        (
-            "epsilon_decay",
-            list(vec![float(0.0)]),
-            "epsilon_decay[0] = 0",
-        ),
-        (
-            "discount",
-            list(vec![]),
-            "discount = []: must list at least one value",
-        ),
-        (
-            "hidden",
-            list(vec![int(0)]),
-            "hidden[0] = 0: must be at least 1",
-        ),
-        (
-            "memory",
-            list(vec![int(0)]),
-            "memory[0] = 0: must be at least 1",
-        ),
-        (
-            "reward",
-            list(vec![]),
-            "reward = []: must list at least one value",
-        ),
+        "layers = [0] → layers[0] = 0: must be at least 1",
+        "epsilon_decay = [0.0] → epsilon_decay[0] = 0",
+        "discount = [] → discount = []: must list at least one value",
+        "hidden = [0] → hidden[0] = 0: must be at least 1",
+        "memory = [0] → memory[0] = 0: must be at least 1",
+        "reward = [] → reward = []: must list at least one value",
     ]);
     run_cases::<SupervisedGrid>(&[
-        (
-            "layers",
-            list(vec![int(0)]),
-            "layers[0] = 0: must be at least 1",
-        ),
-        ("hidden", list(vec![]), "hidden = []"),
-        (
-            "learning_rate",
-            list(vec![float(-1.0)]),
-            "learning_rate[0] = -1",
-        ),
+        "layers = [0] → layers[0] = 0: must be at least 1",
+        "hidden = [] → hidden = []",
+        "learning_rate = [-1.0] → learning_rate[0] = -1",
     ]);
 }
 
