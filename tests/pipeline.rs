@@ -4,6 +4,9 @@
 
 use std::path::Path;
 
+#[path = "support/cli.rs"]
+mod cli;
+
 #[path = "support/fuzz.rs"]
 mod fuzz;
 use fuzz::fuzz_dataset;
@@ -154,7 +157,7 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         crashes.len()
     );
     assert!(crashes.is_empty(), "{}", crashes.join("\n"));
-    let verify = std::process::Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
+    let verify = cli::gen_dataset()
         .arg("verify")
         .arg(&dataset)
         .output()

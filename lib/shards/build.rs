@@ -10,21 +10,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let proto = datasets.join("activetouch.proto");
     println!("cargo:rerun-if-changed={}", proto.display());
     let mut compiler = protox::Compiler::new([&datasets])?;
-    // Without the comments' source info: the embedded schema is the
-    // messages alone (the comments are in the .proto and the Rust docs).
-    compiler.include_source_info(false);
-    compiler.include_imports(true);
+    // With the comments' source info, so the Rust types carry the docs.
+    compiler.include_source_info(true);
     compiler.open_file("activetouch.proto")?;
-    let set = compiler.file_descriptor_set();
+    let documented = compiler.file_descriptor_set();
+    // The embedded schema is the messages alone (the comments are in the
+    // .proto and the Rust docs).
+    let mut embedded = documented.clone();
+    for file in &mut embedded.file {
+        file.source_code_info = None;
+    }
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(
         out.join("activetouch.bin"),
-        prost::Message::encode_to_vec(&set),
+        prost::Message::encode_to_vec(&embedded),
     )?;
-    // The Rust docs come from the comments, so compile once more with them.
-    let mut documented = protox::Compiler::new([&datasets])?;
-    documented.include_source_info(true);
-    documented.open_file("activetouch.proto")?;
-    prost_build::Config::new().compile_fds(documented.file_descriptor_set())?;
+    prost_build::Config::new().compile_fds(documented)?;
     Ok(())
 }

@@ -4,9 +4,7 @@
 use std::path::Path;
 use std::process::Command;
 
-fn gen_dataset() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
-}
+use super::cli::gen_dataset;
 
 /// A small deterministic generator for the fuzz loop (xorshift64*).
 struct Fuzz(u64);

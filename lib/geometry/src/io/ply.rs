@@ -247,8 +247,9 @@ fn write(
         .push("written by activetouch-geometry".to_string());
     let vertices = vertex_def(positions.len());
     header.elements.add(vertices.clone());
-    if let Some(triangles) = triangles {
-        header.elements.add(face_def(triangles.len()));
+    let faces = triangles.map(|t| face_def(t.len()));
+    if let Some(faces) = &faces {
+        header.elements.add(faces.clone());
     }
     let writer = Writer::<ElementOut>::new();
     // `write_header` uses `Write::write` (not `write_all`): go through a Vec.
@@ -256,16 +257,17 @@ fn write(
     writer
         .write_header(&mut header_bytes, &header)
         .map_err(|e| MeshError::io(path, &e))?;
-    let faces = face_def(triangles.map_or(0, <[_]>::len));
     super::write_file(path, |out| {
         out.write_all(&header_bytes)?;
         for &p in positions {
             writer.write_little_endian_element(out, &ElementOut::Vertex(p), &vertices)?;
         }
-        for tri in triangles.unwrap_or_default() {
-            // Indices are below the vertex count, checked to fit an int.
-            let face = ElementOut::Face(tri.map(|i| i as i32));
-            writer.write_little_endian_element(out, &face, &faces)?;
+        if let (Some(triangles), Some(faces)) = (triangles, &faces) {
+            for tri in triangles {
+                // Indices are below the vertex count, checked to fit an int.
+                let face = ElementOut::Face(tri.map(|i| i as i32));
+                writer.write_little_endian_element(out, &face, faces)?;
+            }
         }
         Ok(())
     })
