@@ -90,6 +90,48 @@ pub fn contact_points(
     pose: &Isometry3<f32>,
     max_depth: f32,
 ) -> Vec<Point3<f32>> {
+    contact_points_as(camera, image, pose, max_depth, |p| p)
+}
+
+/// [`contact_points`], each point passed through `into` as it is made (for
+/// example into `[f32; 3]`, without a second vector).
+pub fn contact_points_as<T, F: Fn(Point3<f32>) -> T>(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+    into: F,
+) -> Vec<T> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { contact_points_avx2(camera, image, pose, max_depth, into) };
+    }
+    contact_points_lanes(camera, image, pose, max_depth, into)
+}
+
+/// [`contact_points_lanes`] compiled for AVX2 (the same operations: no fused
+/// multiply-adds, so the same points).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn contact_points_avx2<T, F: Fn(Point3<f32>) -> T>(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+    into: F,
+) -> Vec<T> {
+    contact_points_lanes(camera, image, pose, max_depth, into)
+}
+
+#[inline(always)]
+fn contact_points_lanes<T, F: Fn(Point3<f32>) -> T>(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+    into: F,
+) -> Vec<T> {
     // The rays of `pixel_direction`, one per column and one per row, moved
     // once into the object frame: a point is origin + d·(x_col + y_row − z).
     let (t, cx, cy) = (
@@ -107,31 +149,86 @@ pub fn contact_points(
     let columns: Vec<_> = (0..image.width)
         .map(|col| x_axis * ((col as f32 - cx) / cx * t * aspect))
         .collect();
+    // The same per axis (one slice per coordinate), for rows wholly in
+    // contact, where the three coordinates are computed a slice at a time.
+    let column_axes: [Vec<f32>; 3] =
+        std::array::from_fn(|k| columns.iter().map(|c| c[k]).collect());
+    let mut row_axes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; image.width]);
     let origin = pose.translation.vector;
-    let contact = image
-        .depth
-        .iter()
-        .filter(|&&d| crate::touch::in_contact(d, max_depth))
-        .count();
+    let in_contact = |d: f32| crate::touch::in_contact(d, max_depth);
+    let contact = image.depth.iter().filter(|&&d| in_contact(d)).count();
     let mut points = Vec::with_capacity(contact);
     for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
         let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
-        let point = |(column, &d): (&Vector3<f32>, &f32)| Point3::from(origin + (column + y) * d);
-        if depths
-            .iter()
-            .all(|&d| crate::touch::in_contact(d, max_depth))
-        {
-            // A row wholly in contact (most rows of a touch): no branch.
-            points.extend(columns.iter().zip(depths).map(point));
+        if depths.iter().filter(|&&d| in_contact(d)).count() == image.width {
+            // A row wholly in contact (most rows of a touch): no branch,
+            // origin + (column + y)·d coordinate by coordinate.
+            for ((out, column), k) in row_axes.iter_mut().zip(&column_axes).zip(0..3) {
+                let (o, yk) = (origin[k], y[k]);
+                for ((v, &c), &d) in out.iter_mut().zip(column).zip(depths) {
+                    *v = o + (c + yk) * d;
+                }
+            }
+            let [xs, ys, zs] = &row_axes;
+            points.extend(
+                xs.iter()
+                    .zip(ys)
+                    .zip(zs)
+                    .map(|((&x, &y), &z)| into(Point3::new(x, y, z))),
+            );
         } else {
             points.extend(
                 columns
                     .iter()
                     .zip(depths)
-                    .filter(|(_, d)| crate::touch::in_contact(**d, max_depth))
-                    .map(point),
+                    .filter(|(_, d)| in_contact(**d))
+                    .map(|(column, &d)| into(Point3::from(origin + (column + y) * d))),
             );
         }
     }
     points
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    /// A row wholly in contact is computed coordinate by coordinate, other
+    /// rows point by point: the same bits either way, and the points those
+    /// of `back_project` moved through the pose (to rounding).
+    #[test]
+    fn full_and_partial_rows_give_the_same_points() {
+        let camera = Camera::TOUCH;
+        let (w, h) = (camera.width, camera.height);
+        let depth: Vec<f32> = (0..w * h)
+            .map(|k| 0.01 + 0.005 * ((k % w) as f32 * 0.11).sin() * ((k / w) as f32 * 0.07).cos())
+            .collect();
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.1, -0.05, 0.2),
+            UnitQuaternion::from_euler_angles(0.3, -1.1, 2.0),
+        );
+        let full = DepthImage {
+            width: w,
+            height: h,
+            depth: depth.clone(),
+        };
+        // One pixel per row out of contact: every row takes the other path.
+        let mut holed = full.clone();
+        for r in 0..h {
+            holed.depth[r * w + (r * 7) % w] = 0.0;
+        }
+        let all = contact_points_as(&camera, &full, &pose, 0.025, |p| p);
+        let some = contact_points(&camera, &holed, &pose, 0.025);
+        assert_eq!(all.len(), w * h);
+        assert_eq!(some.len(), w * h - h);
+        let kept = (0..w * h).filter(|&k| k % w != ((k / w) * 7) % w);
+        for (k, q) in kept.zip(&some) {
+            assert_eq!(all[k], *q, "pixel {k}");
+        }
+        for (k, p) in all.iter().enumerate() {
+            let expected = pose * camera.back_project(k / w, k % w, depth[k]);
+            assert!((p - expected).norm() < 1e-6, "pixel {k}: {p} vs {expected}");
+        }
+    }
 }

@@ -7,7 +7,7 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::camera::{DepthImage, contact_points};
+use crate::camera::{DepthImage, contact_points, contact_points_as};
 use crate::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact, touch_image};
 
 /// Metres per unit of the code: 1 µm (the rendered depth is f32, finer than
@@ -75,7 +75,11 @@ impl TouchDepth {
 
     /// Pixels in contact (the number of local points).
     pub fn contact_pixels(&self) -> usize {
-        self.micrometres.iter().filter(|&&v| v != 0).count()
+        // (A sum of 0/1s rather than a filtered count: it vectorises.)
+        self.micrometres
+            .iter()
+            .map(|&v| u32::from(v != 0))
+            .sum::<u32>() as usize
     }
 
     /// Whether any pixel is in contact (the finger's outcome is TOUCH).
@@ -93,6 +97,18 @@ impl TouchDepth {
     /// in row-major pixel order.
     pub fn local_points(&self, sensor_to_object: &Isometry3<f32>) -> Vec<Point3<f32>> {
         contact_points(&SENSING_CAMERA, &self.depth(), sensor_to_object, MAX_DEPTH)
+    }
+
+    /// [`TouchDepth::image`] and [`TouchDepth::local_points`] (as `[x, y, z]`)
+    /// together, from one conversion of the code to metres: what a reader of
+    /// the dataset gets for a touch.
+    pub fn image_and_points(&self, sensor_to_object: &Isometry3<f32>) -> (Vec<u8>, Vec<[f32; 3]>) {
+        let depth = self.depth();
+        let image = touch_image(&depth.depth, self.width, self.height, MAX_DEPTH);
+        let points = contact_points_as(&SENSING_CAMERA, &depth, sensor_to_object, MAX_DEPTH, |p| {
+            [p.x, p.y, p.z]
+        });
+        (image, points)
     }
 }
 

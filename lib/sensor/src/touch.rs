@@ -280,22 +280,47 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 /// [`touch_image_reference`].
 pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { touch_image_avx2(depth, width, height, max_depth) };
+    }
+    touch_image_lanes(depth, width, height, max_depth)
+}
+
+/// [`touch_image_lanes`] compiled for AVX2 (the same operations: no fused
+/// multiply-adds, so the same pixels).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn touch_image_avx2(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
+    touch_image_lanes(depth, width, height, max_depth)
+}
+
+#[inline(always)]
+fn touch_image_lanes(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
     let m = max_depth;
     let contact = |d: f32| in_contact(d, m);
     // Bounding box of the contact pixels (d in (0, m)).
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
     let mut full_rows = 0;
     for (r, line) in depth.chunks_exact(width).enumerate() {
-        let Some(first) = line.iter().position(|&d| contact(d)) else {
+        // A count (which vectorises) first: most rows of a touch are all
+        // contact or none.
+        let count = line.iter().filter(|&&d| contact(d)).count();
+        if count == 0 {
             continue;
-        };
-        let last = line
-            .iter()
-            .rposition(|&d| contact(d))
-            .expect("a contact pixel");
-        if first == 0 && last == width - 1 && line.iter().all(|&d| contact(d)) {
-            full_rows += 1;
         }
+        let (first, last) = if count == width {
+            full_rows += 1;
+            (0, width - 1)
+        } else {
+            let first = line.iter().position(|&d| contact(d));
+            let last = line.iter().rposition(|&d| contact(d));
+            (
+                first.expect("a contact pixel"),
+                last.expect("a contact pixel"),
+            )
+        };
         r0 = r0.min(r);
         r1 = r + 1;
         c0 = c0.min(first);
@@ -308,14 +333,14 @@ pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -
     let grow =
         |lo: usize, hi: usize, by: usize, n: usize| (lo.saturating_sub(by), (hi + by).min(n));
     let radius = BOX_RADIUS as usize;
-    // Heights: 0.4 everywhere but contact pixels (steps 1–2) …
+    // Heights: 0.4 everywhere but contact pixels (steps 1–2; computed at
+    // every pixel of the box and selected, so the loop vectorises) …
     let mut h = vec![0.4f32; width * height];
     for r in r0..r1 {
-        for c in c0..c1 {
-            let d = depth[r * width + c];
-            if contact(d) {
-                h[r * width + c] = ((m - d) * 6.0 / m) / 30.0 + 0.4;
-            }
+        let span = r * width + c0..r * width + c1;
+        for (v, &d) in h[span.clone()].iter_mut().zip(&depth[span]) {
+            let g = ((m - d) * 6.0 / m) / 30.0 + 0.4;
+            *v = if contact(d) { g } else { 0.4 };
         }
     }
     // … then the box mean at the no-contact pixels within reach (step 3),
@@ -374,18 +399,21 @@ fn box_mean_outside_contact(
     let area = ((2 * radius + 1) * (2 * radius + 1)) as f64;
     let mut smoothed = Vec::new();
     for r in br0..br1 {
+        // The box's rows, reflected; `None` for those outside sr0..sr1,
+        // which hold no contact: 7 × 0.4.
+        let rows: [Option<usize>; 2 * BOX_RADIUS as usize + 1] = std::array::from_fn(|k| {
+            let rr = reflect(r as isize + k as isize - BOX_RADIUS, height as isize);
+            (sr0..sr1).contains(&rr).then(|| (rr - sr0) * span)
+        });
         for c in bc0..bc1 {
             if contact(depth[r * width + c]) {
                 continue;
             }
             let mut sum = 0.0f64;
-            for dr in -BOX_RADIUS..=BOX_RADIUS {
-                let rr = reflect(r as isize + dr, height as isize);
-                // Reflected rows outside sr0..sr1 hold no contact: 7 × 0.4.
-                sum += if (sr0..sr1).contains(&rr) {
-                    row_sums[(rr - sr0) * span + (c - bc0)]
-                } else {
-                    7.0 * 0.4f32 as f64
+            for row in rows {
+                sum += match row {
+                    Some(start) => row_sums[start + (c - bc0)],
+                    None => 7.0 * 0.4f32 as f64,
                 };
             }
             smoothed.push((r * width + c, (sum / area) as f32));

@@ -297,17 +297,18 @@ pub fn depth_of_png_image(
             info.width, info.height, info.color_type, info.bit_depth
         ));
     }
-    let mut samples = vec![0u8; width * height * 2];
+    // Decoded in place into the u16s (PNG's samples are big-endian), then
+    // swapped to the machine's order in one pass that vectorises.
+    let mut micrometres = vec![0u16; width * height];
     reader
-        .next_frame(&mut samples)
+        .next_frame(bytemuck::cast_slice_mut(&mut micrometres))
         .map_err(|e| format!("depth PNG does not decode: {e}"))?;
-    let micrometres: Vec<u16> = samples
-        .chunks_exact(2)
-        .map(|b| u16::from_be_bytes([b[0], b[1]]))
-        .collect();
-    if let Some(v) = micrometres
-        .iter()
-        .find(|&&v| v > activetouch_sensor::depth_code::MAX_CONTACT_CODE)
+    for v in &mut micrometres {
+        *v = u16::from_be(*v);
+    }
+    // (The largest code, not the first too large: a max vectorises.)
+    let largest = micrometres.iter().copied().max().unwrap_or(0);
+    if let Some(v) = (largest > activetouch_sensor::depth_code::MAX_CONTACT_CODE).then_some(largest)
     {
         return Err(format!(
             "depth code {v} µm is beyond the sensing depth (at most {})",

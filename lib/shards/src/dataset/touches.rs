@@ -60,15 +60,9 @@ pub(crate) fn assemble_touch(
             rgb8_of_image(image).map_err(fail)?,
             points_of_cloud(cloud).map_err(fail)?,
         ),
-        Some(Stored::Depth(depth)) => {
-            let depth = stored_depth(depth, f).map_err(fail)?;
-            let points = depth
-                .local_points(&sensor_to_object)
-                .into_iter()
-                .map(|p| [p.x, p.y, p.z])
-                .collect();
-            (depth.image(), points)
-        }
+        Some(Stored::Depth(depth)) => stored_depth(depth, f)
+            .map_err(fail)?
+            .image_and_points(&sensor_to_object),
         None => (no_contact.to_vec(), Vec::new()),
     };
     Ok(TouchRecord {
