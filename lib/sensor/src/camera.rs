@@ -102,11 +102,26 @@ pub fn contact_points_as<T, F: Fn(Point3<f32>) -> T>(
     max_depth: f32,
     into: F,
 ) -> Vec<T> {
-    // The same operations, eight lanes wide where the CPU has AVX2.
-    crate::with_avx2(
-        #[inline(always)]
-        || contact_points_lanes(camera, image, pose, max_depth, into),
-    )
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { contact_points_avx2(camera, image, pose, max_depth, into) };
+    }
+    contact_points_lanes(camera, image, pose, max_depth, into)
+}
+
+/// [`contact_points_lanes`] compiled for AVX2 (the same operations: no fused
+/// multiply-adds, so the same points).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn contact_points_avx2<T, F: Fn(Point3<f32>) -> T>(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+    into: F,
+) -> Vec<T> {
+    contact_points_lanes(camera, image, pose, max_depth, into)
 }
 
 #[inline(always)]

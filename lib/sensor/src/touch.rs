@@ -139,10 +139,27 @@ fn shade_window(
     cols: (usize, usize),
     out: &mut [u8],
 ) {
-    crate::with_avx2(
-        #[inline(always)]
-        || shade_window_lanes(h, width, height, rows, cols, out),
-    );
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { shade_window_avx2(h, width, height, rows, cols, out) };
+        return;
+    }
+    shade_window_lanes(h, width, height, rows, cols, out);
+}
+
+/// [`shade_window_lanes`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn shade_window_avx2(
+    h: &[f32],
+    width: usize,
+    height: usize,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    out: &mut [u8],
+) {
+    shade_window_lanes(h, width, height, rows, cols, out);
 }
 
 #[inline(always)]
@@ -263,11 +280,20 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 /// [`touch_image_reference`].
 pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
-    // The same operations, eight lanes wide where the CPU has AVX2.
-    crate::with_avx2(
-        #[inline(always)]
-        || touch_image_lanes(depth, width, height, max_depth),
-    )
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { touch_image_avx2(depth, width, height, max_depth) };
+    }
+    touch_image_lanes(depth, width, height, max_depth)
+}
+
+/// [`touch_image_lanes`] compiled for AVX2 (the same operations: no fused
+/// multiply-adds, so the same pixels).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn touch_image_avx2(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
+    touch_image_lanes(depth, width, height, max_depth)
 }
 
 #[inline(always)]
