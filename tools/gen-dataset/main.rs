@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_dataset::recipe::load_recipe;
+use activetouch_dataset::recipe::{LoadedRecipe, load_recipe};
 use activetouch_dataset::stages;
 use activetouch_dataset::stages::generate::GenerateOptions;
 use activetouch_dataset::stages::shard_files::{IncompleteStages, ShardSelection, merge_manifest};
@@ -382,10 +382,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let recipe = load_recipe(&recipe)?;
             let out = out.unwrap_or_else(|| {
-                PathBuf::from("output")
-                    .join(&recipe.recipe.name)
-                    .join("viewer")
-                    .join(format!("object_{object:05}_grasps.mcap"))
+                recipe_output(&recipe, "viewer").join(format!("object_{object:05}_grasps.mcap"))
             });
             let report = stages::grasp_viewer::run(&recipe, object, &out)?;
             println!("{}", report.summary());
@@ -397,11 +394,7 @@ fn run(cli: Cli) -> Result<()> {
             cpu,
         } => {
             let recipe = load_recipe(&recipe)?;
-            let out = out.unwrap_or_else(|| {
-                PathBuf::from("output")
-                    .join(&recipe.recipe.name)
-                    .join("preview")
-            });
+            let out = out.unwrap_or_else(|| recipe_output(&recipe, "preview"));
             let report = stages::preview::run(&recipe, object, &out, !cpu)?;
             println!(
                 "preview ({}): {}, {} and {} ({} of 50 middle-finger readings are touches; \
@@ -417,6 +410,14 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `output/<recipe name>/<folder>`: where a recipe's viewer and preview
+/// files go unless `--out` says otherwise.
+fn recipe_output(recipe: &LoadedRecipe, folder: &str) -> PathBuf {
+    PathBuf::from("output")
+        .join(&recipe.recipe.name)
+        .join(folder)
 }
 
 fn main() -> ExitCode {

@@ -119,17 +119,11 @@ impl Checks {
         }
     }
 
-    /// A finite number within `min < value ≤ max`.
-    pub fn within_open_below<T: Into<f64> + Display + Copy>(
-        &mut self,
-        field: &str,
-        value: T,
-        min: f64,
-        max: f64,
-    ) {
+    /// A fraction within `0 < value ≤ 1` (a share, a decay factor).
+    pub fn positive_fraction<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
         let v: f64 = value.into();
-        if !(v.is_finite() && v > min && v <= max) {
-            self.fail(field, value, &format!("must be within {min} < x ≤ {max}"));
+        if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+            self.fail(field, value, "must be within 0 < x ≤ 1");
         }
     }
 

@@ -98,7 +98,7 @@ impl activetouch_config::Validate for DdqnConfig {
         c.positive("learning_rate", self.learning_rate);
         c.positive("adam_epsilon", self.adam_epsilon);
         c.at_least("batch_size", self.batch_size, 1);
-        c.within_open_below("epsilon_decay", self.epsilon_decay, 0.0, 1.0);
+        c.positive_fraction("epsilon_decay", self.epsilon_decay);
         c.within("epsilon_min", self.epsilon_min, 0.0, 1.0);
         c.within("discount", self.discount, 0.0, 1.0);
         c.at_least("hidden", self.hidden, 1);
@@ -110,7 +110,7 @@ impl activetouch_config::Validate for DdqnConfig {
         c.at_least("gcn_layers", self.gcn_layers, 1);
         // DDQN_m's GCN is `hidden` wide: `gcn_shared` must keep at least one
         // of its features aggregated.
-        c.within_open_below("gcn_shared", self.gcn_shared, 0.0, 1.0);
+        c.positive_fraction("gcn_shared", self.gcn_shared);
         if shares_no_feature(self.gcn_shared, self.hidden) {
             c.fail(
                 "gcn_shared",

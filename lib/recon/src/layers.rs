@@ -85,7 +85,7 @@ impl activetouch_config::Validate for GcnShape {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.at_least("layers", self.layers, 1);
         c.at_least("hidden", self.hidden, 1);
-        c.within_open_below("shared", self.shared, 0.0, 1.0);
+        c.positive_fraction("shared", self.shared);
         if self.hidden >= 1 && self.shared > 0.0 && (self.shared * self.hidden as f64).round() < 1.0
         {
             c.fail(
@@ -104,9 +104,7 @@ impl activetouch_config::Validate for GcnGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
         c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
-        c.each("shared", &self.shared, |c, f, &v| {
-            c.within_open_below(f, v, 0.0, 1.0)
-        });
+        c.each("shared", &self.shared, |c, f, &v| c.positive_fraction(f, v));
         for &shared in &self.shared {
             for &hidden in &self.hidden {
                 if shares_no_feature(shared, hidden) {

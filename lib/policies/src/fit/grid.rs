@@ -42,7 +42,7 @@ impl Default for DdqnGrid {
 impl activetouch_config::Validate for DdqnGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.each("epsilon_decay", &self.epsilon_decay, |c, f, &v| {
-            c.within_open_below(f, v, 0.0, 1.0)
+            c.positive_fraction(f, v)
         });
         c.each("discount", &self.discount, |c, f, &v| {
             c.within(f, v, 0.0, 1.0)
