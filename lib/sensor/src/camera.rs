@@ -102,36 +102,45 @@ pub fn contact_points_as<T, F: Fn(Point3<f32>) -> T>(
     max_depth: f32,
     into: F,
 ) -> Vec<T> {
+    let view = ContactView {
+        camera,
+        image,
+        pose,
+        max_depth,
+    };
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { contact_points_avx2(camera, image, pose, max_depth, into) };
+        return unsafe { contact_points_avx2(view, into) };
     }
-    contact_points_lanes(camera, image, pose, max_depth, into)
+    contact_points_lanes(view, into)
+}
+
+/// The arguments of [`contact_points_as`] but the conversion.
+#[derive(Clone, Copy)]
+struct ContactView<'a> {
+    camera: &'a Camera,
+    image: &'a DepthImage,
+    pose: &'a Isometry3<f32>,
+    max_depth: f32,
 }
 
 /// [`contact_points_lanes`] compiled for AVX2 (the same operations: no fused
 /// multiply-adds, so the same points).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn contact_points_avx2<T, F: Fn(Point3<f32>) -> T>(
-    camera: &Camera,
-    image: &DepthImage,
-    pose: &Isometry3<f32>,
-    max_depth: f32,
-    into: F,
-) -> Vec<T> {
-    contact_points_lanes(camera, image, pose, max_depth, into)
+unsafe fn contact_points_avx2<T>(view: ContactView, into: impl Fn(Point3<f32>) -> T) -> Vec<T> {
+    contact_points_lanes(view, into)
 }
 
 #[inline(always)]
-fn contact_points_lanes<T, F: Fn(Point3<f32>) -> T>(
-    camera: &Camera,
-    image: &DepthImage,
-    pose: &Isometry3<f32>,
-    max_depth: f32,
-    into: F,
-) -> Vec<T> {
+fn contact_points_lanes<T>(view: ContactView, into: impl Fn(Point3<f32>) -> T) -> Vec<T> {
+    let ContactView {
+        camera,
+        image,
+        pose,
+        max_depth,
+    } = view;
     // The rays of `pixel_direction`, one per column and one per row, moved
     // once into the object frame: a point is origin + d·(x_col + y_row − z).
     let (t, cx, cy) = (
