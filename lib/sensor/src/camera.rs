@@ -204,8 +204,9 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion};
 
     /// A row wholly in contact is computed coordinate by coordinate, other
-    /// rows point by point: the same bits either way, and the points those
-    /// of `back_project` moved through the pose (to rounding).
+    /// rows point by point: the same bits either way, and on the AVX2 and
+    /// baseline builds; the points are those of `back_project` moved
+    /// through the pose (to rounding).
     #[test]
     fn full_and_partial_rows_give_the_same_points() {
         let camera = Camera::TOUCH;
@@ -228,6 +229,19 @@ mod tests {
             holed.depth[r * w + (r * 7) % w] = 0.0;
         }
         let all = contact_points_as(&camera, &full, &pose, 0.025, |p| p);
+        // The baseline build (called directly, not through the AVX2
+        // dispatch) gives the same bits.
+        let view = |image| ContactView {
+            camera: &camera,
+            image,
+            pose: &pose,
+            max_depth: 0.025,
+        };
+        assert_eq!(contact_points_lanes(view(&full), |p| p), all);
+        assert_eq!(
+            contact_points_lanes(view(&holed), |p| p),
+            contact_points(&camera, &holed, &pose, 0.025)
+        );
         let some = contact_points(&camera, &holed, &pose, 0.025);
         assert_eq!(all.len(), w * h);
         assert_eq!(some.len(), w * h - h);

@@ -308,10 +308,9 @@ pub fn depth_of_png_image(
     }
     // (The largest code, not the first too large: a max vectorises.)
     let largest = micrometres.iter().copied().max().unwrap_or(0);
-    if let Some(v) = (largest > activetouch_sensor::depth_code::MAX_CONTACT_CODE).then_some(largest)
-    {
+    if largest > activetouch_sensor::depth_code::MAX_CONTACT_CODE {
         return Err(format!(
-            "depth code {v} µm is beyond the sensing depth (at most {})",
+            "depth code {largest} µm is beyond the sensing depth (at most {})",
             activetouch_sensor::depth_code::MAX_CONTACT_CODE
         ));
     }

@@ -80,10 +80,11 @@ pub(crate) fn assemble_touch(
 /// outcome (a touch, with as many contact pixels as it says).
 pub(crate) fn stored_depth(image: &CompressedImage, f: &FingerTouch) -> Result<TouchDepth, String> {
     let depth = depth_of_png_image(image, SENSING_CAMERA.width, SENSING_CAMERA.height)?;
-    if depth.contact_pixels() != f.contact_pixels as usize || !depth.is_touch() {
+    // (A touch: at least one pixel, as many as the outcome counted.)
+    let pixels = depth.contact_pixels();
+    if pixels != f.contact_pixels as usize || pixels == 0 {
         return Err(format!(
-            "the depth image has {} contact pixels, the outcome says {}",
-            depth.contact_pixels(),
+            "the depth image has {pixels} contact pixels, the outcome says {}",
             f.contact_pixels
         ));
     }
