@@ -9,36 +9,19 @@ use activetouch_geometry::primitives::icosphere;
 mod cli;
 use cli::*;
 
-fn read_dir_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    files.sort();
-    files
-}
-
-/// Every file of a dataset folder (relative path, bytes), sorted.
+/// Every file of a dataset folder's base stages (relative path, bytes),
+/// sorted: the top-level files and those of objects/, vision/ and grasps/.
 fn dataset_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files = Vec::new();
-    for stage in ["", "objects", "vision", "grasps"] {
-        let d = dir.join(stage);
-        if !d.is_dir() {
-            continue;
+    let base_stage_file = |rel: &str| match rel.split_once('/') {
+        None => true,
+        Some((stage, name)) => {
+            ["objects", "vision", "grasps"].contains(&stage) && !name.contains('/')
         }
-        for (name, bytes) in read_dir_bytes(&d) {
-            files.push((format!("{stage}/{name}"), bytes));
-        }
-    }
-    files.sort();
-    files
+    };
+    files_under(dir)
+        .into_iter()
+        .filter(|(rel, _)| base_stage_file(rel))
+        .collect()
 }
 
 /// Runs the generator until it reaches `point` (`ACTIVETOUCH_PAUSE_AT`),
@@ -89,7 +72,7 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     let expected = dataset_files(&reference);
     let names: Vec<&str> = expected.iter().map(|(n, _)| n.as_str()).collect();
     assert!(
-        names.contains(&"/manifest.json") && names.contains(&"grasps/shard-00002.mcap"),
+        names.contains(&"manifest.json") && names.contains(&"grasps/shard-00002.mcap"),
         "{names:?}"
     );
 
@@ -201,18 +184,12 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     let verify = run_ok(gen_dataset().arg("verify").arg(&reference));
     assert!(verify.contains("no problems"));
     let inspect_dir = tmp.path().join("inspect");
-    let inspect = gen_dataset()
-        .arg("inspect")
-        .arg(&reference)
-        .args(["--object", "1", "--out"])
-        .arg(&inspect_dir)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&inspect.stdout);
-    assert!(
-        inspect.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&inspect.stderr)
+    let text = run_ok(
+        gen_dataset()
+            .arg("inspect")
+            .arg(&reference)
+            .args(["--object", "1", "--out"])
+            .arg(&inspect_dir),
     );
     assert!(
         text.contains("object 1:") && text.contains("action 49:"),
@@ -259,7 +236,7 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     let copy = |name: &str| {
         let dir = tmp.path().join(name);
         for (rel, bytes) in dataset_files(&clean) {
-            let path = dir.join(rel.trim_start_matches('/'));
+            let path = dir.join(rel);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             std::fs::write(path, bytes).unwrap();
         }
@@ -357,15 +334,13 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
         "name = \"mine\"\nseed = 1\n[objects]\nsource = \"folder\"\nfolder = \"meshes\"\ncount = 0\nground_truth_points = 500\n",
     );
     let out = tmp.path().join("out");
-    let result = gen_dataset()
-        .arg("--recipe")
-        .arg(&recipe)
-        .args(["--stage", "objects", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(result.status.success(), "{stderr}");
+    let stderr = run_ok(
+        gen_dataset()
+            .arg("--recipe")
+            .arg(&recipe)
+            .args(["--stage", "objects", "--out"])
+            .arg(&out),
+    );
     assert!(
         stderr.contains("c_broken.off") && stderr.contains("line"),
         "{stderr}"
@@ -430,34 +405,18 @@ fn grasp_viewer_writes_one_objects_grasps_as_mcap() {
         "name = \"tiny\"\nseed = 5\n[objects]\ncount = 3\n",
     );
     let out = tmp.path().join("viewer.mcap");
-    let result = gen_dataset()
-        .args(["grasp-viewer", "--recipe"])
-        .arg(&recipe)
-        .args(["--object", "1", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&result.stdout);
-    assert!(
-        result.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
-    assert!(
-        stdout.contains("middle:") && stdout.contains("touch"),
-        "{stdout}"
-    );
+    let viewer = || {
+        let mut c = gen_dataset();
+        c.args(["grasp-viewer", "--recipe"]).arg(&recipe);
+        c
+    };
+    let text = run_ok(viewer().args(["--object", "1", "--out"]).arg(&out));
+    assert!(text.contains("middle:") && text.contains("touch"), "{text}");
     let bytes = std::fs::read(&out).unwrap();
     assert_eq!(&bytes[..8], b"\x89MCAP0\r\n", "an MCAP file");
 
-    let missing = gen_dataset()
-        .args(["grasp-viewer", "--recipe"])
-        .arg(&recipe)
-        .args(["--object", "7"])
-        .output()
-        .unwrap();
-    assert!(!missing.status.success());
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("object 7 does not exist"));
+    let missing = run_err(viewer().args(["--object", "7"]));
+    assert!(missing.contains("object 7 does not exist"), "{missing}");
 }
 
 #[test]
@@ -468,16 +427,10 @@ fn preview_writes_the_vision_and_touch_sheets() {
         "name = \"tiny\"\nseed = 5\n[objects]\ncount = 4\n",
     );
     let out = tmp.path().join("preview");
-    let result = gen_dataset()
-        .args(["preview", "--recipe"])
-        .arg(&recipe)
-        .args(["--cpu", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(result.status.success(), "{stderr}");
-    assert!(stderr.contains("renderer: CPU rasteriser"), "{stderr}");
+    let mut preview = gen_dataset();
+    preview.args(["preview", "--recipe"]).arg(&recipe);
+    let text = run_ok(preview.args(["--cpu", "--out"]).arg(&out));
+    assert!(text.contains("renderer: CPU rasteriser"), "{text}");
     for name in ["vision_sheet.png", "touch_sheet_object_00000.png"] {
         let bytes = std::fs::read(out.join(name)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{name} is a PNG");

@@ -11,45 +11,14 @@ mod cli;
 mod fuzz;
 use fuzz::fuzz_dataset;
 
-fn write(path: &Path, text: &str) {
-    std::fs::write(path, text).unwrap();
-}
-
 #[test]
 fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path();
-    let recipe = root.join("toy.toml");
-    write(
-        &recipe,
-        "name = \"toy\"\nseed = 7\n[objects]\ncount = 6\nground_truth_points = 400\n[shards]\nobjects_per_shard = 3\n[splits]\nreconstruction_train = 1\nautoencoder_train = 1\npolicy_train = 1\nvalidation = 1\ntest = 2\n",
-    );
-    let configs = root.join("configs");
-    std::fs::create_dir_all(&configs).unwrap();
-    write(
-        &configs.join("touch_quickstart.toml"),
-        "epochs = 1\nbatch_size = 8\npatience = 1\nchart_points = 100\nground_truth_points = 100\nmax_train_touches = 16\nmax_validation_touches = 8\n",
-    );
-    write(
-        &configs.join("recon_quickstart.toml"),
-        "epochs = 1\nbatch_size = 2\npatience = 1\nmesh_points = 200\nground_truth_points = 200\neval_points = 200\neval_samplings = 1\n[gcn]\nlayers = 2\nhidden = 16\nshared = 0.33\n",
-    );
-    write(
-        &configs.join("ae_quickstart.toml"),
-        "epochs = 1\nbatch_size = 2\npatience = 1\ninput_points = 200\n[gcn]\nlayers = 2\nhidden = 16\nshared = 0.15\n",
-    );
-    write(
-        &configs.join("ddqn_quickstart.toml"),
-        "episodes = 4\nbatch_size = 2\nepsilon_decay = 0.9\nhidden = 8\nmemory = 50\ntarget_every = 2\ncheckpoint_every = 2\n",
-    );
-    write(
-        &configs.join("ddqn_m_quickstart.toml"),
-        "episodes = 2\nbatch_size = 2\nepsilon_decay = 0.9\nhidden = 8\nmemory = 50\ntarget_every = 2\ngcn_layers = 2\n",
-    );
-    write(
-        &configs.join("supervised_quickstart.toml"),
-        "epochs = 2\npatience = 2\nbatch_size = 2\nlayers = 2\nhidden = 8\n",
-    );
+    // The 6-object recipe and the tiny presets (tests/data/toy_pipeline).
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/toy_pipeline");
+    let recipe = data.join("toy.toml");
+    let configs = data.join("configs");
     let bin = Path::new(env!("CARGO_BIN_EXE_gen-dataset"))
         .parent()
         .unwrap();

@@ -9,25 +9,6 @@ use std::process::Command;
 mod cli;
 use cli::*;
 
-/// Every file under `dir` (relative path, bytes), sorted.
-fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                out.push((rel, std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 const RECIPE: &str = "name = \"workers\"\nseed = 3\n[objects]\ncount = 4\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n";
 
 /// N workers of a Slurm array started at once on one empty folder, ten
@@ -43,7 +24,7 @@ fn workers_started_together_on_one_folder_all_succeed_with_the_same_bytes() {
         &reference,
         &["--stage", "objects", "--threads", "1"],
     );
-    let expected = all_files(&reference);
+    let expected = files_under(&reference);
     let (trials, workers) = (10, 5);
     let mut failures = Vec::new();
     for trial in 0..trials {
@@ -75,7 +56,7 @@ fn workers_started_together_on_one_folder_all_succeed_with_the_same_bytes() {
         }
         ok(&gen_dataset().arg("manifest").arg(&out).output().unwrap());
         assert_eq!(
-            all_files(&out),
+            files_under(&out),
             expected,
             "trial {trial}: not one worker's bytes"
         );
@@ -241,7 +222,7 @@ impl Drop for SmallDisk {
 
 /// Every file whose name ends in `.tmp` under `dir`.
 fn tmp_files(dir: &Path) -> Vec<String> {
-    all_files(dir)
+    files_under(dir)
         .into_iter()
         .map(|(n, _)| n)
         .filter(|n| n.ends_with(".tmp"))
@@ -258,7 +239,7 @@ fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
     let recipe = write_recipe(tmp.path(), &RECIPE.replace("count = 4", "count = 3"));
     let reference = tmp.path().join("reference");
     generate(&recipe, &reference, &[]);
-    let expected = all_files(&reference);
+    let expected = files_under(&reference);
     let total: usize = expected.iter().map(|(_, b)| b.len()).sum();
     // Room for about a third of the dataset.
     let disk = SmallDisk::mount((total / 3 / 1_000_000).max(1) as u32);
@@ -278,7 +259,7 @@ fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
         Vec::<String>::new(),
         "temporary files left"
     );
-    let kept = all_files(&out);
+    let kept = files_under(&out);
     assert!(
         kept.iter().any(|(n, _)| n.ends_with(".mcap")),
         "the shards made before the disk filled are kept"
@@ -286,5 +267,5 @@ fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
     disk.grow(4 * (total / 1_000_000 + 1) as u32);
     let text = ok(&generate(&recipe, &out, &[]));
     assert!(text.contains("kept as complete"), "{text}");
-    assert_eq!(all_files(&out), expected);
+    assert_eq!(files_under(&out), expected);
 }

@@ -22,8 +22,9 @@ use activetouch_recon::train::{
 };
 use activetouch_shards::Stage;
 use activetouch_touch_cnn::model::TouchCnn;
-use activetouch_touch_cnn::train::{TouchConfig, load_weights, train_until};
+use activetouch_touch_cnn::train::{TouchConfig, load_weights, train};
 use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
+use activetouch_training::run::RunOptions;
 
 fn tiny_dataset(dir: &Path) -> std::path::PathBuf {
     let recipe = dir.join("tiny.toml");
@@ -67,7 +68,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     };
     let quiet = |_: &str| {};
     let whole = tmp.path().join("whole");
-    let report = train_until(&config, &whole, false, &quiet, None).unwrap();
+    let report = train(&config, &RunOptions::new(&whole, false, &quiet)).unwrap();
     assert_eq!(report.epochs_done, 3);
     let m = metrics(&whole);
     let first = m[0]["validation_loss"].as_f64().unwrap();
@@ -86,13 +87,17 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
 
     // Stopped after epoch 1 (as a kill after its checkpoint), then resumed.
     let resumed = tmp.path().join("resumed");
-    train_until(&config, &resumed, false, &quiet, Some(1)).unwrap();
+    train(
+        &config,
+        &RunOptions::new(&resumed, false, &quiet).stopping_after(1),
+    )
+    .unwrap();
     let logged_before = std::fs::read_to_string(resumed.join("metrics.jsonl")).unwrap();
-    let refused = train_until(&config, &resumed, false, &quiet, None)
+    let refused = train(&config, &RunOptions::new(&resumed, false, &quiet))
         .unwrap_err()
         .to_string();
     assert!(refused.contains("--resume"), "{refused}");
-    train_until(&config, &resumed, true, &quiet, None).unwrap();
+    train(&config, &RunOptions::new(&resumed, true, &quiet)).unwrap();
     let strip = |m: Vec<serde_json::Value>| -> Vec<(f64, f64)> {
         m.iter()
             .map(|e| {
@@ -119,7 +124,11 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // A checkpoint whose state was edited is refused on --resume, naming
     // the file, and nothing is trained on it.
     let edited = tmp.path().join("edited");
-    train_until(&config, &edited, false, &quiet, Some(0)).unwrap();
+    train(
+        &config,
+        &RunOptions::new(&edited, false, &quiet).stopping_after(0),
+    )
+    .unwrap();
     let state_path = edited.join("checkpoint/state.json");
     let state = std::fs::read_to_string(&state_path).unwrap();
     std::fs::write(
@@ -129,7 +138,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     .unwrap();
     let e = format!(
         "{:#}",
-        train_until(&config, &edited, true, &quiet, None).unwrap_err()
+        train(&config, &RunOptions::new(&edited, true, &quiet)).unwrap_err()
     );
     assert!(e.contains("state.json") && e.contains("digest"), "{e}");
     // Weights swapped for another run's are refused too.
@@ -141,7 +150,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     .unwrap();
     let e = format!(
         "{:#}",
-        train_until(&config, &edited, true, &quiet, None).unwrap_err()
+        train(&config, &RunOptions::new(&edited, true, &quiet)).unwrap_err()
     );
     assert!(e.contains("model.bpk") && e.contains("SHA-256"), "{e}");
     assert_eq!(
@@ -272,7 +281,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         ..Default::default()
     };
     let run = tmp.path().join("recon");
-    let report = recon_train(&recon, &run, false, &quiet).unwrap();
+    let report = recon_train(&recon, &RunOptions::new(&run, false, &quiet)).unwrap();
     assert_eq!(report.epochs_done, 40);
     assert!(report.test.is_none(), "the tiny dataset has no test split");
     let m = metrics(&run);

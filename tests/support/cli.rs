@@ -34,6 +34,14 @@ pub fn run_ok(command: &mut Command) -> String {
     ok(&command.output().unwrap())
 }
 
+/// Runs `command`, which must fail: its stderr.
+pub fn run_err(command: &mut Command) -> String {
+    let out = command.output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "it succeeded: {stderr}");
+    stderr
+}
+
 /// `gen-dataset --recipe RECIPE --out OUT EXTRA…`, which must succeed.
 pub fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> Output {
     let result = gen_dataset()
@@ -46,4 +54,23 @@ pub fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> Output {
         .unwrap();
     ok(&result);
     result
+}
+
+/// Every file under `dir` (relative path, bytes), sorted.
+pub fn files_under(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
 }

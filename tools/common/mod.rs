@@ -44,6 +44,10 @@ pub struct TrainerArgs {
     /// Continue the run in --out from its last checkpoint.
     #[arg(long)]
     pub resume: bool,
+    /// Run every combination of the config's [grid] (one run folder each
+    /// under --out) and report the best by validation loss.
+    #[arg(long)]
+    pub grid: bool,
     /// Where the model trains [default: the config's `device`].
     #[arg(long, value_enum)]
     pub device: Option<DeviceArg>,
@@ -89,26 +93,89 @@ impl DeviceArg {
     }
 }
 
-/// `--grid`: one run folder per combination under `out`
-/// ([`run_grid`](activetouch_training::run::run_grid)), then the summary
-/// line naming the best run and `grid.tsv`.
-#[allow(dead_code)] // not every tool has a grid
-pub fn train_grid<T>(
+/// What a trainer runs: one config, or (`--grid`) a grid of configs, each
+/// with the label that names its run folder.
+#[allow(dead_code)] // not every tool is a trainer
+pub enum Runs<C> {
+    One(C),
+    Grid(Vec<(String, C)>),
+}
+
+/// A trainer's runs: the one run into `out`, or each of the grid's (one
+/// run folder each under `out`,
+/// [`run_grid`](activetouch_training::run::run_grid)) and then the
+/// summary line naming the best run and `grid.tsv`. `train` trains one
+/// config as the options ask (its folder, `resume`, progress lines as
+/// `TOOL: …` on stderr) and returns its best validation loss.
+#[allow(dead_code)] // not every tool is a trainer
+pub fn train_runs<C>(
     tool: &str,
     out: &std::path::Path,
-    combinations: &[T],
-    name: impl Fn(&T) -> String,
-    train: impl FnMut(&T, &std::path::Path) -> anyhow::Result<f64>,
-    log: &dyn Fn(&str),
+    resume: bool,
+    runs: Runs<C>,
+    mut train: impl FnMut(&C, &activetouch_training::run::RunOptions) -> anyhow::Result<f64>,
 ) -> anyhow::Result<()> {
-    let (best, loss) = activetouch_training::run::run_grid(out, combinations, name, train, log)?;
+    use activetouch_training::run::{RunOptions, run_grid};
+    let log = |line: &str| eprintln!("{tool}: {line}");
+    let grid = match runs {
+        Runs::One(config) => {
+            return train(&config, &RunOptions::new(out, resume, &log)).map(|_| ());
+        }
+        Runs::Grid(grid) => grid,
+    };
+    let name = |(label, _): &(String, C)| label.clone();
+    let train_one =
+        |(_, c): &(String, C), dir: &std::path::Path| train(c, &RunOptions::new(dir, resume, &log));
+    let (best, loss) = run_grid(out, &grid, name, train_one, &log)?;
     println!(
         "{tool}: grid of {} runs; best {} (validation {loss:.4e}); {}",
-        combinations.len(),
+        grid.len(),
         best.display(),
         out.join("grid.tsv").display()
     );
     Ok(())
+}
+
+/// `config` alone, or with `--grid` one config per combination of a GCN
+/// grid (Table 7's K × H × C), named by its label; `with_gcn` makes the
+/// config of a GCN.
+#[allow(dead_code)] // only train-recon and train-ae search a GCN grid
+pub fn gcn_runs<C: Clone>(
+    grid: bool,
+    config: &C,
+    gcns: &activetouch_recon::layers::GcnGrid,
+    with_gcn: impl Fn(activetouch_recon::layers::GcnShape) -> C,
+) -> Runs<C> {
+    if !grid {
+        return Runs::One(config.clone());
+    }
+    let labelled = |gcn: activetouch_recon::layers::GcnShape| (gcn.label(), with_gcn(gcn));
+    Runs::Grid(gcns.combinations().into_iter().map(labelled).collect())
+}
+
+/// Prints a trainer's first report line, `WHAT: N epochs, best validation
+/// CD L m² at epoch E → RUN`, from a report with those fields.
+#[allow(unused_macros)] // only train-recon and train-ae report a CD
+macro_rules! print_best {
+    ($what:expr, $report:expr) => {{
+        let r = $report;
+        println!(
+            "{}: {} epochs, best validation CD {:.4e} m² at epoch {} → {}",
+            $what,
+            r.epochs_done,
+            r.best_validation_loss,
+            r.best_epoch,
+            r.run.display()
+        )
+    }};
+}
+#[allow(unused_imports)] // only train-recon and train-ae report a CD
+pub(crate) use print_best;
+
+/// `values`, each written by `cell`, joined by " | " (a report's row).
+#[allow(dead_code)] // not every tool prints a row
+pub fn row<T>(values: &[T], cell: impl Fn(&T) -> String) -> String {
+    values.iter().map(cell).collect::<Vec<_>>().join(" | ")
 }
 
 /// The process's exit: success, or the error (with its causes) printed as

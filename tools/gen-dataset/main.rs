@@ -69,6 +69,17 @@ struct GenerateArgs {
     cpu: bool,
 }
 
+/// One object of a recipe's dataset (`--recipe`, `--object`).
+#[derive(clap::Args)]
+struct RecipeObject {
+    /// The dataset recipe (TOML).
+    #[arg(long)]
+    recipe: PathBuf,
+    /// The object's id.
+    #[arg(long, default_value_t = 0)]
+    object: u64,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Merges the shards' sidecars into DIR/manifest.json (after all workers).
@@ -138,12 +149,8 @@ enum Command {
     /// Foxglove SceneUpdate and FrameTransforms messages (hand links, object,
     /// sensor frames) to scrub through in Foxglove.
     GraspViewer {
-        /// The dataset recipe (TOML).
-        #[arg(long)]
-        recipe: PathBuf,
-        /// The object's id.
-        #[arg(long, default_value_t = 0)]
-        object: u64,
+        #[command(flatten)]
+        of: RecipeObject,
         /// Output file [default: output/<recipe name>/viewer/object_<id>_grasps.mcap].
         #[arg(long)]
         out: Option<PathBuf>,
@@ -164,12 +171,8 @@ enum Command {
     /// Writes PNG pictures to check: a contact sheet of 16 objects' vision
     /// images and one object's 50 middle-finger touch images.
     Preview {
-        /// The dataset recipe (TOML).
-        #[arg(long)]
-        recipe: PathBuf,
-        /// The object whose touches are shown.
-        #[arg(long, default_value_t = 0)]
-        object: u64,
+        #[command(flatten)]
+        of: RecipeObject,
         /// Output folder [default: output/<recipe name>/preview].
         #[arg(long)]
         out: Option<PathBuf>,
@@ -376,8 +379,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::GraspViewer {
-            recipe,
-            object,
+            of: RecipeObject { recipe, object },
             out,
         } => {
             let recipe = load_recipe(&recipe)?;
@@ -388,8 +390,7 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", report.summary());
         }
         Command::Preview {
-            recipe,
-            object,
+            of: RecipeObject { recipe, object },
             out,
             cpu,
         } => {

@@ -32,9 +32,6 @@ struct Cli {
     /// Run folder [default: runs/ae_SETTING].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Every combination of the config's [grid], one run folder each.
-    #[arg(long)]
-    grid: bool,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -54,25 +51,11 @@ enum Command {
 }
 
 fn print_report(r: &AeReport) {
-    println!(
-        "train-ae {}: {} epochs, best validation CD {:.4e} m² at epoch {} → {}",
-        r.setting.name(),
-        r.epochs_done,
-        r.best_validation_loss,
-        r.best_epoch,
-        r.run.display()
-    );
+    common::print_best!(format!("train-ae {}", r.setting.name()), r);
     if let Some(t) = &r.test {
-        let cells: Vec<String> = t
-            .chamfer_by_grasps
-            .iter()
-            .map(|c| format!("{c:.4e}"))
-            .collect();
-        println!(
-            "  test ({} objects): autoencoder CD after 0..5 grasps: {}",
-            t.objects,
-            cells.join(" | ")
-        );
+        let n = t.objects;
+        let row = common::row(&t.chamfer_by_grasps, |c| format!("{c:.4e}"));
+        println!("  test ({n} objects): autoencoder CD after 0..5 grasps: {row}");
         for (object, near) in &t.neighbours {
             println!("  object {object}: nearest in latent space {near:?}");
         }
@@ -114,38 +97,25 @@ fn run(cli: Cli) -> Result<()> {
     }
     cli.trainer
         .override_config(&mut config.dataset, &mut config.device);
+    let runs = common::gcn_runs(cli.trainer.grid, &config, &config.grid, |gcn| AeConfig {
+        gcn,
+        ..config.clone()
+    });
     let setting = activetouch_recon::train::ReconConfig::from_run(&config.recon)?.setting;
     let out = cli
         .out
         .unwrap_or_else(|| PathBuf::from(format!("runs/ae_{}", setting.name())));
-    let log = |line: &str| eprintln!("train-ae: {line}");
-    if !cli.grid {
-        let report = train(&config, &out, cli.trainer.resume, &log)?;
+    common::train_runs("train-ae", &out, cli.trainer.resume, runs, |c, job| {
+        let report = train(c, job)?;
         print_report(&report);
         if let Some(t) = &report.test {
-            let dataset = activetouch_shards::Dataset::open(&config.dataset)?;
-            let png = out.join("latent_neighbours.png");
+            let dataset = activetouch_shards::Dataset::open(&c.dataset)?;
+            let png = job.out.join("latent_neighbours.png");
             activetouch_dataset::figures::latent_neighbours(&dataset, &t.neighbours, &png)?;
             println!("  {}", png.display());
         }
-        return Ok(());
-    }
-    common::train_grid(
-        "train-ae",
-        &out,
-        &config.grid.combinations(),
-        |g| g.label(),
-        |g, dir| {
-            let c = AeConfig {
-                gcn: *g,
-                ..config.clone()
-            };
-            let report = train(&c, dir, cli.trainer.resume, &log)?;
-            print_report(&report);
-            Ok(report.best_validation_loss)
-        },
-        &log,
-    )
+        Ok(report.best_validation_loss)
+    })
 }
 
 fn main() -> ExitCode {

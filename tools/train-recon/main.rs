@@ -31,10 +31,6 @@ struct Cli {
     /// Run folder [default: runs/recon_SETTING].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Run every combination of the config's [grid] (layers × hidden ×
-    /// shared; one run folder each under --out) and report the best.
-    #[arg(long)]
-    grid: bool,
     /// Train a model blind to touches (no touch in training or testing):
     /// the baseline `evaluate` compares the touch model's CDs with.
     #[arg(long)]
@@ -43,26 +39,12 @@ struct Cli {
     threads: common::Threads,
 }
 
-fn print_report(report: &ReconReport) {
-    println!(
-        "train-recon {}: {} epochs, best validation CD {:.4e} m² at epoch {} → {}",
-        report.setting.name(),
-        report.epochs_done,
-        report.best_validation_loss,
-        report.best_epoch,
-        report.run.display()
-    );
-    if let Some(t) = &report.test {
-        let row: Vec<String> = t
-            .percent_of_initial
-            .iter()
-            .map(|p| format!("{p:.2}"))
-            .collect();
-        println!(
-            "  test ({} objects): CD after 0..5 random actions, % of 0: {}",
-            t.objects,
-            row.join(" | ")
-        );
+fn print_report(r: &ReconReport) {
+    common::print_best!(format!("train-recon {}", r.setting.name()), r);
+    if let Some(t) = &r.test {
+        let row = common::row(&t.percent_of_initial, |p| format!("{p:.2}"));
+        let n = t.objects;
+        println!("  test ({n} objects): CD after 0..5 random actions, % of 0: {row}");
         if let (Some(a), Some(b)) = (t.f1_tau, t.f1_2tau) {
             println!("  no touch: F1^τ {a:.2}, F1^2τ {b:.2}");
         }
@@ -83,27 +65,15 @@ fn run(cli: Cli) -> Result<()> {
     let out = cli
         .out
         .unwrap_or_else(|| PathBuf::from(format!("runs/recon_{}", config.setting.name())));
-    let log = |line: &str| eprintln!("train-recon: {line}");
-    if !cli.grid {
-        print_report(&train(&config, &out, cli.trainer.resume, &log)?);
-        return Ok(());
-    }
-    common::train_grid(
-        "train-recon",
-        &out,
-        &config.grid.combinations(),
-        |g| g.label(),
-        |g, dir| {
-            let c = ReconConfig {
-                gcn: *g,
-                ..config.clone()
-            };
-            let report = train(&c, dir, cli.trainer.resume, &log)?;
-            print_report(&report);
-            Ok(report.best_validation_loss)
-        },
-        &log,
-    )
+    let runs = common::gcn_runs(cli.trainer.grid, &config, &config.grid, |gcn| ReconConfig {
+        gcn,
+        ..config.clone()
+    });
+    common::train_runs("train-recon", &out, cli.trainer.resume, runs, |c, job| {
+        let report = train(c, job)?;
+        print_report(&report);
+        Ok(report.best_validation_loss)
+    })
 }
 
 fn main() -> ExitCode {

@@ -25,10 +25,6 @@ struct Cli {
     /// Run folder [default: runs/touch].
     #[arg(long, default_value = "runs/touch")]
     out: PathBuf,
-    /// Run every combination of the config's [grid] (one run folder each
-    /// under --out) and report the best by validation loss.
-    #[arg(long)]
-    grid: bool,
     #[command(flatten)]
     threads: common::Threads,
 }
@@ -38,39 +34,43 @@ fn run(cli: Cli) -> Result<()> {
     let mut config = TouchConfig::load(&cli.config)?;
     cli.trainer
         .override_config(&mut config.dataset, &mut config.device);
-    let log = |line: &str| eprintln!("train-touch: {line}");
-    if !cli.grid {
-        let report = train(&config, &cli.out, cli.trainer.resume, &log)?;
-        println!(
-            "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
-            report.epochs_done,
-            report.best_validation_loss,
-            report.best_epoch,
-            report
-                .test_loss
-                .map_or("n/a".into(), |t| format!("{t:.4e}")),
-            cli.out.display()
+    let runs = if !cli.trainer.grid {
+        common::Runs::One(config.clone())
+    } else {
+        let g = &config.grid;
+        let lr_batch = itertools::iproduct!(
+            g.learning_rate.iter().copied(),
+            g.batch_size.iter().copied()
         );
-        return Ok(());
-    }
-    let mut combinations = Vec::new();
-    for &lr in &config.grid.learning_rate {
-        for &batch in &config.grid.batch_size {
-            combinations.push((lr, batch));
-        }
-    }
-    common::train_grid(
+        let labelled = |(learning_rate, batch_size)| {
+            let c = TouchConfig {
+                learning_rate,
+                batch_size,
+                ..config.clone()
+            };
+            (format!("lr{learning_rate:e}_batch{batch_size}"), c)
+        };
+        common::Runs::Grid(lr_batch.map(labelled).collect())
+    };
+    common::train_runs(
         "train-touch",
         &cli.out,
-        &combinations,
-        |&(lr, batch)| format!("lr{lr:e}_batch{batch}"),
-        |&(lr, batch), dir| {
-            let mut c = config.clone();
-            c.learning_rate = lr;
-            c.batch_size = batch;
-            Ok(train(&c, dir, cli.trainer.resume, &log)?.best_validation_loss)
+        cli.trainer.resume,
+        runs,
+        |c, job| {
+            let report = train(c, job)?;
+            println!(
+                "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
+                report.epochs_done,
+                report.best_validation_loss,
+                report.best_epoch,
+                report
+                    .test_loss
+                    .map_or("n/a".into(), |t| format!("{t:.4e}")),
+                job.out.display()
+            );
+            Ok(report.best_validation_loss)
         },
-        &log,
     )
 }
 

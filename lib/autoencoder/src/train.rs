@@ -30,8 +30,7 @@ use activetouch_recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
 use activetouch_recon::model::{ReconModel, Setting, setting_graph};
 use activetouch_recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
 use activetouch_training::chamfer::chamfer;
-use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, fit};
+use activetouch_training::run::{self, FitSettings, RunOptions, fit};
 
 /// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,23 +90,11 @@ impl Default for AeConfig {
     }
 }
 
-impl activetouch_training::run::TrainerConfig for AeConfig {}
-
-impl activetouch_training::run::FolderPaths for AeConfig {
-    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
-        vec![&mut self.dataset, &mut self.recon]
-    }
-}
+activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
 
 impl activetouch_config::Validate for AeConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        activetouch_training::run::check_fit_fields(
-            c,
-            self.learning_rate,
-            self.adam_epsilon,
-            [self.epochs, self.batch_size as u64, self.patience],
-            &self.device,
-        );
+        self.fit_fields().check(c);
         c.table("gcn", &self.gcn);
         c.at_least("fold_hidden", self.fold_hidden, 1);
         c.at_least("input_points", self.input_points, 1);
@@ -399,16 +386,13 @@ fn split_objects(
     load_objects(dataset, &ids, setting).with_context(|| format!("loading the {split} split"))
 }
 
-/// Trains the autoencoder into the run folder `out`.
-pub fn train(
-    config: &AeConfig,
-    out: &Path,
-    resume: bool,
-    progress: &dyn Fn(&str),
-) -> Result<AeReport> {
-    let (run, state) = config.open_run(out, resume)?;
+/// Trains the autoencoder into the run folder `out`; `job.out`, as `job` asks
+/// (resumed, stopped early).
+pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
+    let (out, progress) = (job.out, job.progress);
+    let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = device(&config.device)?.autodiff();
+    let device = config.fit_fields().autodiff_device()?;
     let shapes = Shapes::load(&config.recon, &device.clone().inner())
         .with_context(|| format!("the reconstruction run {}", config.recon.display()))?;
     let setting = shapes.setting();
@@ -440,26 +424,20 @@ pub fn train(
     let model = activetouch_training::device::seeded(&device, config.seed, || {
         Autoencoder::new(config.gcn, config.fold_hidden, &device)
     });
-    let settings = FitSettings {
-        learning_rate: config.learning_rate,
-        adam_epsilon: config.adam_epsilon,
-        epochs: config.epochs,
-        patience: config.patience,
-        batch_size: config.batch_size,
-        title: format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
-        train_loss_shown: std::convert::identity,
-        what: "autoencoder".into(),
-        stop_after: None,
-        progress,
+    let settings = FitSettings::new(
+        config.fit_fields(),
+        "autoencoder",
+        format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
+        job,
+    );
+    let epoch_batches = |epoch| {
+        Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
     };
-    let (_, state, _) = fit(
+    let (_, state, stopped) = fit(
         &run,
-        state,
         model,
         &settings,
-        |epoch| {
-            Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
-        },
+        epoch_batches,
         |ae, chunk, epoch| batch_loss(ae, &shapes, config, &train_objects, chunk, epoch, &device),
         |ae| {
             Ok(validation_loss(
@@ -471,11 +449,7 @@ pub fn train(
             ))
         },
     )?;
-    let (_, best) = load_run(out, &device)?;
-    let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
-    let test = (!test_objects.is_empty())
-        .then(|| evaluate(&best, &shapes, config, &test_objects, &device));
-    let report = AeReport {
+    let report = |test| AeReport {
         run: out.to_path_buf(),
         setting,
         epochs_done: state.epochs_done,
@@ -483,6 +457,15 @@ pub fn train(
         best_validation_loss: state.best_validation_loss,
         test,
     };
-    run.write_report(&report)?;
+    if stopped {
+        return Ok(report(None));
+    }
+    let (_, best) = load_run(out, &device)?;
+    let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
+    let report = report(
+        (!test_objects.is_empty())
+            .then(|| evaluate(&best, &shapes, config, &test_objects, &device)),
+    );
+    run.folder.write_report(&report)?;
     Ok(report)
 }

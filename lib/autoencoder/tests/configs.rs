@@ -5,38 +5,11 @@
 
 use activetouch_autoencoder::train::AeConfig;
 use activetouch_config::check;
-use activetouch_config::testing::{Case, check_cases};
+use activetouch_config::testing::{Case, cases, check_cases};
 use activetouch_recon::train::ReconConfig;
 use activetouch_touch_cnn::train::TouchConfig;
-use activetouch_training::run::TrainerConfig;
+use activetouch_training::run::{RunOptions, TrainerConfig};
 use std::path::Path;
-
-fn gcn_cases() -> Vec<Case> {
-    vec![
-        "gcn.layers = 0 → gcn.layers = 0: must be at least 1",
-        "gcn.hidden = 0 → gcn.hidden = 0: must be at least 1",
-        "gcn.shared = 0.0 → gcn.shared = 0: must be within 0 < x ≤ 1",
-        "gcn.shared = 1.5 → gcn.shared = 1.5: must be within 0 < x ≤ 1",
-        "gcn.shared = 0.0001 → must share at least one",
-        "grid.layers = [] → grid.layers = []: must list at least one value",
-        "grid.layers = [0] → grid.layers[0] = 0: must be at least 1",
-        "grid.hidden = [0] → grid.hidden[0] = 0: must be at least 1",
-        "grid.shared = [2.0] → grid.shared[0] = 2: must be within 0 < x ≤ 1",
-    ]
-}
-
-fn common_cases() -> Vec<Case> {
-    vec![
-        "learning_rate = 0.0 → learning_rate = 0: must be a finite number above 0",
-        "learning_rate = -1e-3 → learning_rate = -0.001: must be a finite number above 0",
-        "learning_rate = nan → learning_rate = NaN: must be a finite number above 0",
-        "adam_epsilon = 0.0 → adam_epsilon = 0: must be a finite number above 0",
-        "epochs = 0 → epochs = 0: must be at least 1",
-        "batch_size = 0 → batch_size = 0: must be at least 1",
-        "patience = 0 → patience = 0: must be at least 1",
-        "device = \"gpu\" → device = \"gpu\": must be one of cpu",
-    ]
-}
 
 /// Fields that take any value (seeds; `max_*` limits where 0 means all).
 const ANY: &[&str] = &[
@@ -48,41 +21,29 @@ const ANY: &[&str] = &[
     "max_test_objects",
 ];
 
+/// The refusal cases of a config: the fields every trainer has, then the
+/// files named (tests/cases/NAME.txt).
+fn cases_of(files: &[&'static str]) -> Vec<Case> {
+    let mut all = cases(include_str!("cases/fit.txt"));
+    for &text in files {
+        all.extend(cases(text));
+    }
+    all
+}
+
 fn touch_cases() -> Vec<Case> {
-    let mut cases = common_cases();
-    cases.extend([
-        "chart_points = 0 → chart_points = 0: must be at least 1",
-        "ground_truth_points = 0 → ground_truth_points = 0: must be at least 1",
-        "grid.learning_rate = [] → grid.learning_rate = []",
-        "grid.learning_rate = [0.0] → grid.learning_rate[0] = 0",
-        "grid.batch_size = [0] → grid.batch_size[0] = 0: must be at least 1",
-    ]);
-    cases
+    cases_of(&[include_str!("cases/touch.txt")])
 }
 
 fn recon_cases() -> Vec<Case> {
-    let mut cases = common_cases();
-    cases.extend(gcn_cases());
-    cases.extend([
-        "mesh_points = 0 → mesh_points = 0: must be at least 1",
-        "ground_truth_points = 0 → ground_truth_points = 0: must be at least 1",
-        "eval_points = 0 → eval_points = 0: must be at least 1",
-        "eval_samplings = 0 → eval_samplings = 0: must be at least 1",
-        "f1_threshold = 0.0 → f1_threshold = 0: must be a finite number above 0",
-        "architecture.touch_locality_m = -0.05 → architecture.touch_locality_m = -0.05: must be a finite number at or above 0",
-        "architecture.mask_init_std = 0.0 → architecture.mask_init_std = 0: must be a finite number above 0",
-    ]);
-    cases
+    cases_of(&[
+        include_str!("cases/gcn.txt"),
+        include_str!("cases/recon.txt"),
+    ])
 }
 
 fn ae_cases() -> Vec<Case> {
-    let mut cases = common_cases();
-    cases.extend(gcn_cases());
-    cases.extend([
-        "fold_hidden = 0 → fold_hidden = 0: must be at least 1",
-        "input_points = 0 → input_points = 0: must be at least 1",
-    ]);
-    cases
+    cases_of(&[include_str!("cases/gcn.txt"), include_str!("cases/ae.txt")])
 }
 
 #[test]
@@ -153,7 +114,7 @@ fn trainers_refuse_a_bad_config_before_any_work() {
         eval_points: 0,
         ..ReconConfig::default()
     };
-    let e = activetouch_recon::train::train(&config, &out, false, &|_| {})
+    let e = activetouch_recon::train::train(&config, &RunOptions::new(&out, false, &|_| {}))
         .unwrap_err()
         .to_string();
     assert!(e.contains("eval_points = 0"), "{e}");
@@ -166,7 +127,7 @@ fn trainers_refuse_a_bad_config_before_any_work() {
         },
         ..AeConfig::default()
     };
-    let e = activetouch_autoencoder::train::train(&config, &out, false, &|_| {})
+    let e = activetouch_autoencoder::train::train(&config, &RunOptions::new(&out, false, &|_| {}))
         .unwrap_err()
         .to_string();
     assert!(e.contains("gcn.layers = 0"), "{e}");

@@ -285,6 +285,15 @@ pub mod testing {
     /// expected message.
     pub type Case = &'static str;
 
+    /// The cases of a case file (one [`Case`] a line; blank lines and lines
+    /// starting with `#` are skipped), as `include_str!` gives it.
+    pub fn cases(text: &'static str) -> Vec<Case> {
+        text.lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty() && !l.starts_with('#'))
+            .collect()
+    }
+
     /// The (field, value, expected text) of a [`Case`].
     fn parse_case(case: &str) -> (&str, Value, &str) {
         let (assignment, expected) = case

@@ -298,104 +298,17 @@ mod tests {
     /// the field and its range (and a field added without one fails here).
     #[test]
     fn every_recipe_field_is_checked_at_load() {
-        let cases: &[(&str, &str, &str)] = &[
-            (
-                "objects",
-                "count = 0",
-                "objects.count = 0: must be at least 1",
-            ),
-            (
-                "objects",
-                "vertex_budget = 3",
-                "objects.vertex_budget = 3: must be at least 4",
-            ),
-            (
-                "objects",
-                "ground_truth_points = 0",
-                "objects.ground_truth_points = 0",
-            ),
-            (
-                "objects",
-                "grid_resolution = 2",
-                "objects.grid_resolution = 2: must be at least 4",
-            ),
-            (
-                "objects",
-                "union_probability = 1.5",
-                "objects.union_probability = 1.5: must be within 0 ..= 1",
-            ),
-            (
-                "objects",
-                "families = []",
-                "objects.families = []: must list at least one value",
-            ),
-            (
-                "objects",
-                "max_attempts = 0",
-                "objects.max_attempts = 0: must be at least 1",
-            ),
-            ("objects", "source = \"folder\"", "objects.folder = (none)"),
-            (
-                "grasps",
-                "dt = 0.0",
-                "grasps.dt = 0: must be a finite number above 0",
-            ),
-            (
-                "grasps",
-                "steps = 0",
-                "grasps.steps = 0: must be at least 1",
-            ),
-            (
-                "grasps",
-                "substeps = 0",
-                "grasps.substeps = 0: must be at least 1",
-            ),
-            ("grasps", "standoff = -0.01", "grasps.standoff = -0.01"),
-            ("grasps", "increments = 0", "grasps.increments = 0"),
-            (
-                "objects",
-                "longest_side_m = 0.0",
-                "objects.longest_side_m = 0: must be within 0.01 ..= 10",
-            ),
-            ("grasps", "aim = [0.0, 0.7]", "grasps.aim[1] = 0.7"),
-            ("grasps", "friction = -1.0", "grasps.friction = -1"),
-            ("grasps", "motor_gain = 0.0", "grasps.motor_gain = 0"),
-            (
-                "grasps",
-                "motor_max_torque = 0.0",
-                "grasps.motor_max_torque = 0",
-            ),
-            (
-                "grasps",
-                "prediction_distance = -1.0",
-                "grasps.prediction_distance = -1",
-            ),
-            (
-                "grasps",
-                "solver_iterations = 0",
-                "grasps.solver_iterations = 0",
-            ),
-            ("grasps", "backoff_step = 0.0", "grasps.backoff_step = 0"),
-            ("grasps", "max_backoff = -1.0", "grasps.max_backoff = -1"),
-            ("grasps", "min_link_mass = 0.0", "grasps.min_link_mass = 0"),
-            (
-                "shards",
-                "objects_per_shard = 0",
-                "shards.objects_per_shard = 0: must be at least 1",
-            ),
-            (
-                "shards",
-                "chunk_bytes = 0",
-                "shards.chunk_bytes = 0: must be within 1 ..= 67108864",
-            ),
-            (
-                "hand",
-                "sensor_frames = [\"\", \"b\", \"c\", \"d\"]",
-                "hand.sensor_frames[0]",
-            ),
-            ("hand", "open_pose = [100.0]", "hand.open_pose[0] = 100"),
-        ];
-        for (table, line, expected) in cases {
+        // TABLE | LINE | what the error says, one case a line.
+        let cases = include_str!("recipe_bad_fields.txt")
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(|l| {
+                let parts: Vec<&str> = l.split(" | ").collect();
+                assert_eq!(parts.len(), 3, "recipe_bad_fields.txt: {l}");
+                (parts[0], parts[1], parts[2])
+            })
+            .collect::<Vec<_>>();
+        for &(table, line, expected) in &cases {
             let e = load_recipe_text(&format!("name = \"x\"\nseed = 1\n[{table}]\n{line}\n"));
             assert!(e.contains("r.toml") && e.contains(expected), "{line}: {e}");
         }

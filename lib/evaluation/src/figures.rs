@@ -130,23 +130,11 @@ fn curves(path: &Path, results: &Results) -> Result<()> {
             .label_style(("sans-serif", 12))
             .draw()
             .map_err(|e| err(&e))?;
-        for (name, color, values) in series {
-            chart
-                .draw_series(LineSeries::new(
-                    values.iter().enumerate().map(|(i, v)| (i as f64, *v)),
-                    color.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-        }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 12))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| err(&e))?;
+        let lines = series.into_iter().map(|(name, color, values)| {
+            let points = values.iter().enumerate().map(|(i, v)| (i as f64, *v));
+            (name, color, points.collect())
+        });
+        activetouch_training::plot::labelled_lines(&mut chart, lines, 12, &err)?;
     }
     root.present().map_err(|e| err(&e))
 }

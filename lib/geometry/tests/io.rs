@@ -102,6 +102,32 @@ fn parse_message(e: &MeshError) -> &str {
     }
 }
 
+/// Loading the fixture `name` fails with a parse error whose message
+/// contains each of `fragments`.
+fn assert_parse_error_says(name: &str, fragments: &[&str]) {
+    let e = load_err(name);
+    let message = parse_message(&e);
+    for fragment in fragments {
+        assert!(message.contains(fragment), "{fragment:?}: {message}");
+    }
+}
+
+/// Each case (file name, contents, fragment), written into `dir`, fails to
+/// load with a one-line parse error that contains the fragment, in an
+/// error that names the file.
+fn assert_parse_errors<C: AsRef<[u8]>>(
+    dir: &tempfile::TempDir,
+    cases: impl IntoIterator<Item = (&'static str, C, &'static str)>,
+) {
+    for (name, contents, expected) in cases {
+        let e = load_mesh(&write_tmp(dir, name, contents)).expect_err(name);
+        let message = parse_message(&e);
+        assert!(message.contains(expected), "{name}: {message}");
+        assert!(!message.contains('\n'), "{name}: {message}");
+        assert!(e.to_string().contains(name), "{e}");
+    }
+}
+
 // ---------------------------------------------------------------- loaders
 
 #[test]
@@ -201,10 +227,7 @@ fn missing_file_is_an_io_error() {
 
 #[test]
 fn truncated_binary_stl_is_a_parse_error() {
-    let e = load_err("broken_truncated.stl");
-    let message = parse_message(&e);
-    assert!(message.contains("truncated"), "{message}");
-    assert!(message.contains("12 triangles"), "{message}");
+    assert_parse_error_says("broken_truncated.stl", &["truncated", "12 triangles"]);
 }
 
 #[test]
@@ -222,11 +245,10 @@ fn ply_face_index_out_of_range() {
 
 #[test]
 fn off_with_too_few_vertices() {
-    let e = load_err("broken_few_vertices.off");
-    let message = parse_message(&e);
-    assert!(message.contains("8 vertices"), "{message}");
-    assert!(message.contains("after 5"), "{message}");
-    assert!(message.contains("line 8"), "{message}");
+    assert_parse_error_says(
+        "broken_few_vertices.off",
+        &["8 vertices", "after 5", "line 8"],
+    );
 }
 
 #[test]
@@ -354,12 +376,7 @@ fn obj_parse_errors_name_the_line() {
         // Forward references are fine.
         // (see obj_forward_and_relative_references)
     ];
-    for (name, contents, expected) in cases {
-        let e = load_mesh(&write_tmp(&dir, name, contents)).expect_err(name);
-        let message = parse_message(&e);
-        assert!(message.contains(expected), "{name}: {message}");
-        assert!(e.to_string().contains(name), "{e}");
-    }
+    assert_parse_errors(&dir, cases);
 }
 
 #[test]
@@ -428,12 +445,7 @@ fn off_parse_errors_name_the_line() {
         ),
         ("binary.off", "OFF BINARY\n".to_string(), "binary OFF"),
     ];
-    for (name, contents, expected) in cases {
-        let e = load_mesh(&write_tmp(&dir, name, contents)).expect_err(name);
-        let message = parse_message(&e);
-        assert!(message.contains(expected), "{name}: {message}");
-        assert!(e.to_string().contains(name), "{e}");
-    }
+    assert_parse_errors(&dir, cases);
 }
 
 #[test]
@@ -527,13 +539,7 @@ fn ply_header_errors() {
             "face 0 has 2 corners",
         ),
     ];
-    for (name, contents, expected) in cases {
-        let e = load_mesh(&write_tmp(&dir, name, contents)).expect_err(name);
-        let message = parse_message(&e);
-        assert!(message.contains(expected), "{name}: {message}");
-        assert!(!message.contains('\n'), "{name}: {message}");
-        assert!(e.to_string().contains(name), "{e}");
-    }
+    assert_parse_errors(&dir, cases);
 }
 
 #[test]

@@ -70,6 +70,24 @@ fn grid_fields_are_checked() {
     ]);
 }
 
+/// The preset `configs/NAME.toml` and its `[grid]` table both read and
+/// pass their checks.
+fn check_preset<C, G>(configs: &Path, name: &str)
+where
+    C: serde::de::DeserializeOwned + Validate,
+    G: serde::de::DeserializeOwned + Validate + Default,
+{
+    let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
+    let mut table: toml::Table = text.parse().unwrap();
+    let grid: G = table
+        .remove("grid")
+        .map(|g| g.try_into().unwrap())
+        .unwrap_or_default();
+    let config: C = Value::Table(table).try_into().unwrap();
+    check(&config, Path::new(name)).unwrap();
+    check(&grid, Path::new(name)).unwrap();
+}
+
 #[test]
 fn the_defaults_and_the_shipped_presets_are_valid() {
     check(&DdqnConfig::default(), Path::new("defaults")).unwrap();
@@ -85,30 +103,14 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
         "ddqn_paper",
         "ddqn_m_paper",
     ] {
-        let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
-        let mut table: toml::Table = text.parse().unwrap();
-        let grid: DdqnGrid = table
-            .remove("grid")
-            .map(|g| g.try_into().unwrap())
-            .unwrap_or_default();
-        let config: DdqnConfig = Value::Table(table).try_into().unwrap();
-        check(&config, Path::new(name)).unwrap();
-        check(&grid, Path::new(name)).unwrap();
+        check_preset::<DdqnConfig, DdqnGrid>(&configs, name);
     }
     for name in [
         "supervised_quickstart",
         "supervised_mid",
         "supervised_paper",
     ] {
-        let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
-        let mut table: toml::Table = text.parse().unwrap();
-        let grid: SupervisedGrid = table
-            .remove("grid")
-            .map(|g| g.try_into().unwrap())
-            .unwrap_or_default();
-        let config: SupervisedConfig = Value::Table(table).try_into().unwrap();
-        check(&config, Path::new(name)).unwrap();
-        check(&grid, Path::new(name)).unwrap();
+        check_preset::<SupervisedConfig, SupervisedGrid>(&configs, name);
     }
     // The paper files hold the appendix's values and grids.
     let paper = |name: &str| -> toml::Table {

@@ -22,6 +22,7 @@ use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
 use super::locality::LocalTouch;
 use super::sphere::{BorderKey, ChartSphere};
 use activetouch_touch_cnn::chart;
+use activetouch_training::conv::{Operand::Rows, matmul};
 
 /// The fixed part of the graph for K slots.
 #[derive(Clone, Debug)]
@@ -381,18 +382,9 @@ impl BatchGraph {
                     at_centres[j * f..(j + 1) * f]
                         .copy_from_slice(&y[(bi * n + c) * f..(bi * n + c + 1) * f]);
                 }
-                activetouch_training::conv::matmul(
-                    n,
-                    f,
-                    k,
-                    &mut heard[bi * n * f..(bi + 1) * n * f],
-                    (f as isize, 1),
-                    false,
-                    &l.weights[bi * n * k..(bi + 1) * n * k],
-                    (k as isize, 1),
-                    &at_centres,
-                    (f as isize, 1),
-                );
+                let weights = Rows(&l.weights[bi * n * k..(bi + 1) * n * k]);
+                let dst = &mut heard[bi * n * f..(bi + 1) * n * f];
+                matmul(dst, [n, f, k], false, weights, Rows(&at_centres));
             }
             heard
         });

@@ -47,17 +47,13 @@ impl HostLinear {
         debug_assert_eq!(x.len(), rows * self.input);
         let (width, out) = (self.input, self.output);
         let mut y = vec![0.0f32; rows * out];
-        activetouch_training::conv::matmul(
-            rows,
-            out,
-            width,
+        use activetouch_training::conv::{Operand::Rows, matmul};
+        matmul(
             &mut y,
-            (out as isize, 1),
+            [rows, out, width],
             false,
-            x,
-            (width as isize, 1),
-            &self.weight,
-            (out as isize, 1),
+            Rows(x),
+            Rows(&self.weight),
         );
         if let Some(bias) = &self.bias {
             for row in y.chunks_exact_mut(out) {

@@ -51,20 +51,15 @@ impl GcnGrid {
         }
     }
 
+    /// Every combination, the last field varying fastest.
     pub fn combinations(&self) -> Vec<GcnShape> {
-        let mut out = Vec::new();
-        for &layers in &self.layers {
-            for &hidden in &self.hidden {
-                for &shared in &self.shared {
-                    out.push(GcnShape {
-                        layers,
-                        hidden,
-                        shared,
-                    });
-                }
-            }
-        }
-        out
+        itertools::iproduct!(&self.layers, &self.hidden, &self.shared)
+            .map(|(&layers, &hidden, &shared)| GcnShape {
+                layers,
+                hidden,
+                shared,
+            })
+            .collect()
     }
 }
 

@@ -12,7 +12,7 @@
 //! samplings (appendix: 30,000 and 3), and, with vision, F1^τ and F1^2τ
 //! with no touch (the analogue of Table 3).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
@@ -31,8 +31,7 @@ use super::data::{
 use super::graph::MeshGraph;
 use super::model::{ReconModel, Setting, setting_graph};
 use activetouch_training::chamfer::chamfer;
-use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, TrainerConfig, fit};
+use activetouch_training::run::{self, FitSettings, RunOptions, TrainerConfig, fit};
 
 mod config;
 pub use config::*;
@@ -271,27 +270,13 @@ fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
     Ok(ids)
 }
 
-/// Trains the reconstruction model into the run folder `out`.
-pub fn train(
-    config: &ReconConfig,
-    out: &Path,
-    resume: bool,
-    progress: &dyn Fn(&str),
-) -> Result<ReconReport> {
-    train_until(config, out, resume, progress, None)
-}
-
-/// As [`train`], stopping after epoch `stop_after` (0-based) if given.
-pub fn train_until(
-    config: &ReconConfig,
-    out: &Path,
-    resume: bool,
-    progress: &dyn Fn(&str),
-    stop_after: Option<u64>,
-) -> Result<ReconReport> {
-    let (run, state) = config.open_run(out, resume)?;
+/// Trains the reconstruction model into the run folder `out`; `job.out`, as `job` asks
+/// (resumed, stopped early).
+pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
+    let (out, progress) = (job.out, job.progress);
+    let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = device(&config.device)?.autodiff();
+    let device = config.fit_fields().autodiff_device()?;
     let setting = config.setting;
     let graph = setting_graph(setting);
     let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
@@ -329,33 +314,27 @@ pub fn train_until(
         ReconModel::with(setting, config.gcn, config.architecture, &device)
     });
     let settings = FitSettings {
-        learning_rate: config.learning_rate,
-        adam_epsilon: config.adam_epsilon,
-        epochs: config.epochs,
-        patience: config.patience,
-        batch_size: config.batch_size,
-        title: format!(
-            "reconstruction {}: Chamfer loss (m²){}",
-            setting.name(),
-            config.training_loss.curve_note()
-        ),
         train_loss_shown: config.training_loss.shown(),
-        what: format!("reconstruction model ({})", setting.name()),
-        stop_after,
-        progress,
+        ..FitSettings::new(
+            config.fit_fields(),
+            format!("reconstruction model ({})", setting.name()),
+            format!(
+                "reconstruction {}: Chamfer loss (m²){}",
+                setting.name(),
+                config.training_loss.curve_note()
+            ),
+            job,
+        )
+    };
+    let epoch_batches = |epoch| {
+        let batches = shuffled_batches(&train_objects, config.seed, epoch, config.batch_size);
+        Ok(as_configured(config, batches).into_iter())
     };
     let (_, state, stopped) = fit(
         &run,
-        state,
         model,
         &settings,
-        |epoch| {
-            Ok(as_configured(
-                config,
-                shuffled_batches(&train_objects, config.seed, epoch, config.batch_size),
-            )
-            .into_iter())
-        },
+        epoch_batches,
         |model, chunk, epoch| {
             let chamfer = batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device);
             config.training_loss.objective(chamfer)
@@ -405,13 +384,15 @@ pub fn train_until(
             &device.clone().inner(),
         );
         for (mesh, n) in meshes.iter().zip([0, super::data::BUDGET]) {
-            let path = run.path(&format!("prediction_object{}_{n}actions.obj", first.id));
+            let path = run
+                .folder
+                .path(&format!("prediction_object{}_{n}actions.obj", first.id));
             activetouch_geometry::io::write_mesh(&path, mesh)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
     }
     report.test = test;
-    run.write_report(&report)?;
+    run.folder.write_report(&report)?;
     Ok(report)
 }
 

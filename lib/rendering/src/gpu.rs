@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Matrix4};
 use wgpu::util::DeviceExt;
 
 use crate::camera::{Camera, DepthImage};
+use crate::vision::{RgbImage, VisionSetup};
 
 mod pipeline;
 use pipeline::*;
@@ -297,12 +298,7 @@ const VISION_UNIFORM_BYTES: usize = 144;
 impl GpuRenderer {
     /// The vision image of `mesh` (object frame) in `color` (linear RGB in
     /// 0..1) under `setup`'s camera and lights.
-    pub fn vision(
-        &self,
-        mesh: &TriMesh,
-        setup: &crate::vision::VisionSetup,
-        color: [f32; 3],
-    ) -> crate::vision::RgbImage {
+    pub fn vision(&self, mesh: &TriMesh, setup: &VisionSetup, color: [f32; 3]) -> RgbImage {
         let camera = &setup.camera;
         let (w, h) = (camera.width as u32, camera.height as u32);
         let d = &self.device;
@@ -381,7 +377,7 @@ impl GpuRenderer {
                 rgb.extend_from_slice(&px[..3]);
             }
         }
-        crate::vision::RgbImage {
+        RgbImage {
             width: w as usize,
             height: h as usize,
             rgb,

@@ -10,6 +10,7 @@ use crate::gpu::GpuRenderer;
 use crate::raster::Rasteriser;
 use crate::raycast::RayCaster;
 use crate::touch::SENSING_CAMERA;
+use crate::vision::{RgbImage, VisionSetup};
 use activetouch_sensor::TouchDepth;
 
 /// Which depth renderer runs.
@@ -116,12 +117,7 @@ pub fn read_touches(
 
 impl DepthRenderer {
     /// The vision image of `mesh` in `color` (RGB in 0..1).
-    pub fn vision(
-        &self,
-        mesh: &TriMesh,
-        setup: &crate::vision::VisionSetup,
-        color: [f32; 3],
-    ) -> crate::vision::RgbImage {
+    pub fn vision(&self, mesh: &TriMesh, setup: &VisionSetup, color: [f32; 3]) -> RgbImage {
         match self {
             DepthRenderer::Gpu(gpu) => gpu.vision(mesh, setup, color),
             DepthRenderer::RayCast => RayCaster::new(mesh).vision(setup, color),

@@ -122,55 +122,58 @@ pub fn touch_image_reference(
         }
     }
     let mut out = vec![0u8; width * height * 3];
-    shade_window(&h, width, height, (0, height), (0, width), &mut out);
+    let window = ShadeWindow {
+        h: &h,
+        width,
+        height,
+        rows: (0, height),
+        cols: (0, width),
+    };
+    shade_window(window, &mut out);
     out
 }
 
-/// Steps 4–7 for the rows `rows` and columns `cols` (half-open) of the
-/// height map `h`, written into `out`: eight lanes at a time where the CPU
-/// has AVX2, four otherwise (x86-64's baseline). The same IEEE operations
-/// in the same order either way (no fused multiply-adds), so the same
-/// pixels on every machine.
-fn shade_window(
-    h: &[f32],
+/// A window of a height map to shade: the rows `rows` and columns `cols`
+/// (half-open) of the `width` × `height` map `h`.
+#[derive(Clone, Copy)]
+struct ShadeWindow<'a> {
+    h: &'a [f32],
     width: usize,
     height: usize,
     rows: (usize, usize),
     cols: (usize, usize),
-    out: &mut [u8],
-) {
+}
+
+/// Steps 4–7 for the window, written into `out`: eight lanes at a time
+/// where the CPU has AVX2, four otherwise (x86-64's baseline). The same
+/// IEEE operations in the same order either way (no fused multiply-adds),
+/// so the same pixels on every machine.
+fn shade_window(window: ShadeWindow, out: &mut [u8]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        unsafe { shade_window_avx2(h, width, height, rows, cols, out) };
+        unsafe { shade_window_avx2(window, out) };
         return;
     }
-    shade_window_lanes(h, width, height, rows, cols, out);
+    shade_window_lanes(window, out);
 }
 
 /// [`shade_window_lanes`] compiled for AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn shade_window_avx2(
-    h: &[f32],
-    width: usize,
-    height: usize,
-    rows: (usize, usize),
-    cols: (usize, usize),
-    out: &mut [u8],
-) {
-    shade_window_lanes(h, width, height, rows, cols, out);
+unsafe fn shade_window_avx2(window: ShadeWindow, out: &mut [u8]) {
+    shade_window_lanes(window, out);
 }
 
 #[inline(always)]
-fn shade_window_lanes(
-    h: &[f32],
-    width: usize,
-    height: usize,
-    rows: (usize, usize),
-    cols: (usize, usize),
-    out: &mut [u8],
-) {
+fn shade_window_lanes(window: ShadeWindow, out: &mut [u8]) {
+    let ShadeWindow {
+        h,
+        width,
+        height,
+        rows,
+        cols,
+    } = window;
     // Step 4: gradients; neighbours `lo` and `hi` are the pixel itself at a
     // border, where the difference is one-sided (numpy.gradient).
     let neighbours = |i: usize, n: usize| -> (usize, usize, f32) {
@@ -352,7 +355,14 @@ fn touch_image_lanes(depth: &[f32], width: usize, height: usize, max_depth: f32)
     // Steps 4–7 within reach of the gradient.
     let rows = grow(r0, r1, radius + 1, height);
     let cols = grow(c0, c1, radius + 1, width);
-    shade_window(&h, width, height, rows, cols, &mut out);
+    let window = ShadeWindow {
+        h: &h,
+        width,
+        height,
+        rows,
+        cols,
+    };
+    shade_window(window, &mut out);
     out
 }
 
@@ -440,8 +450,15 @@ mod tests {
             })
             .collect();
         let (mut dispatched, mut baseline) = (vec![0u8; w * h * 3], vec![0u8; w * h * 3]);
-        shade_window(&heights, w, h, (0, h), (0, w), &mut dispatched);
-        shade_window_lanes(&heights, w, h, (0, h), (0, w), &mut baseline);
+        let window = ShadeWindow {
+            h: &heights,
+            width: w,
+            height: h,
+            rows: (0, h),
+            cols: (0, w),
+        };
+        shade_window(window, &mut dispatched);
+        shade_window_lanes(window, &mut baseline);
         assert_eq!(dispatched, baseline);
         assert!(
             baseline.iter().any(|&v| v != baseline[0]),

@@ -219,15 +219,11 @@ impl Dataset {
         let shard = self.shard(Stage::Objects, id)?;
         let t = object_time_ns(id);
         let scene: SceneUpdate = shard.decode(topic::OBJECT_MESH, t)?;
-        let mesh = mesh_of_scene(&scene).map_err(|p| ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!("mesh of object {id}: {p}"),
-        })?;
+        let mesh =
+            mesh_of_scene(&scene).map_err(|p| shard.fail(format!("mesh of object {id}: {p}")))?;
         let cloud: PointCloud = shard.decode(topic::GROUND_TRUTH, t)?;
-        let ground_truth = points_of_cloud(&cloud).map_err(|p| ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!("ground truth of object {id}: {p}"),
-        })?;
+        let ground_truth = points_of_cloud(&cloud)
+            .map_err(|p| shard.fail(format!("ground truth of object {id}: {p}")))?;
         Ok(ObjectRecord {
             info,
             mesh,
@@ -240,10 +236,8 @@ impl Dataset {
         let shard = self.shard(Stage::Vision, id)?;
         let t = object_time_ns(id);
         let image: RawImage = shard.decode(topic::VISION_IMAGE, t)?;
-        let rgb = rgb8_of_image(&image).map_err(|p| ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!("vision image of object {id}: {p}"),
-        })?;
+        let rgb = rgb8_of_image(&image)
+            .map_err(|p| shard.fail(format!("vision image of object {id}: {p}")))?;
         Ok(VisionRecord {
             object_id: id,
             width: image.width,
@@ -359,10 +353,8 @@ impl Dataset {
             return Ok(None);
         };
         let image: CompressedImage = shard.decode(&topic::touch_depth(finger), t)?;
-        let depth = stored_depth(&image, f).map_err(|p| ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!("object {id} action {action} finger {finger}: {p}"),
-        })?;
+        let depth = stored_depth(&image, f)
+            .map_err(|p| shard.fail(format!("object {id} action {action} finger {finger}: {p}")))?;
         Ok(Some((
             depth,
             f.sensor_to_object.unwrap_or_default().to_isometry(),
@@ -382,10 +374,8 @@ impl Dataset {
             .expect("the shard exists");
         let image: RawImage =
             shard.decode(topic::NO_CONTACT_IMAGE, object_time_ns(entry.first_object))?;
-        let rgb = rgb8_of_image(&image).map_err(|p| ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!("no-contact image: {p}"),
-        })?;
+        let rgb =
+            rgb8_of_image(&image).map_err(|p| shard.fail(format!("no-contact image: {p}")))?;
         Ok(self
             .no_contact
             .get_or_init(|| std::sync::Arc::new(rgb))

@@ -144,7 +144,8 @@ impl ShardReader {
         &self.path
     }
 
-    fn fail(&self, problem: String) -> ReadError {
+    /// An error naming this shard's file.
+    pub(crate) fn fail(&self, problem: String) -> ReadError {
         ReadError {
             path: self.path.clone(),
             problem,

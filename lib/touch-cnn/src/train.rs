@@ -23,8 +23,7 @@ use crate::chart::{VERTICES, triangles};
 use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::model::{TouchCnn, to_object_frame};
 use activetouch_training::chamfer::chamfer;
-use activetouch_training::device::device;
-use activetouch_training::run::{self, FitSettings, TrainState, TrainerConfig, fit};
+use activetouch_training::run::{self, FitSettings, RunOptions, TrainState, TrainerConfig, fit};
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
 /// defaults.
@@ -97,23 +96,11 @@ impl Default for TouchConfig {
     }
 }
 
-impl activetouch_training::run::TrainerConfig for TouchConfig {}
-
-impl activetouch_training::run::FolderPaths for TouchConfig {
-    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
-        vec![&mut self.dataset]
-    }
-}
+activetouch_training::trainer_config!(TouchConfig, folders: [dataset]);
 
 impl activetouch_config::Validate for TouchConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        activetouch_training::run::check_fit_fields(
-            c,
-            self.learning_rate,
-            self.adam_epsilon,
-            [self.epochs, self.batch_size as u64, self.patience],
-            &self.device,
-        );
+        self.fit_fields().check(c);
         c.at_least("chart_points", self.chart_points, 1);
         c.at_least("ground_truth_points", self.ground_truth_points, 1);
         // max_train_touches, max_validation_touches: any (0 = all); seed: any.
@@ -283,28 +270,13 @@ pub fn load_weights(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
     run::load_weights(model, path, "touch CNN")
 }
 
-/// Trains the touch CNN into the run folder `out`.
-pub fn train(
-    config: &TouchConfig,
-    out: &Path,
-    resume: bool,
-    progress: &dyn Fn(&str),
-) -> Result<TouchReport> {
-    train_until(config, out, resume, progress, None)
-}
-
-/// As [`train`], stopping after epoch `stop_after` (0-based) if given, as a
-/// run killed right after that epoch's checkpoint would (for tests).
-pub fn train_until(
-    config: &TouchConfig,
-    out: &Path,
-    resume: bool,
-    progress: &dyn Fn(&str),
-    stop_after: Option<u64>,
-) -> Result<TouchReport> {
-    let (run, state) = config.open_run(out, resume)?;
+/// Trains the touch CNN into the run folder `out`; `job.out`, as `job` asks
+/// (resumed, stopped early).
+pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
+    let out = job.out;
+    let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = device(&config.device)?.autodiff();
+    let device = config.fit_fields().autodiff_device()?;
     let train_keys = limit(
         touch_keys(&dataset, "reconstruction_train")?,
         config.max_train_touches,
@@ -333,34 +305,28 @@ pub fn train_until(
     // (Every parameter drawn now, in module order: see `seeded`.)
     let model =
         activetouch_training::device::seeded(&device, config.seed, || TouchCnn::new(&device));
-    let settings = FitSettings {
-        learning_rate: config.learning_rate,
-        adam_epsilon: config.adam_epsilon,
-        epochs: config.epochs,
-        patience: config.patience,
-        batch_size: config.batch_size,
-        title: "touch CNN: Chamfer loss (m²)".into(),
-        train_loss_shown: std::convert::identity,
-        what: "touch CNN".into(),
-        stop_after,
-        progress,
+    let settings = FitSettings::new(
+        config.fit_fields(),
+        "touch CNN",
+        "touch CNN: Chamfer loss (m²)",
+        job,
+    );
+    let epoch_batches = |epoch| {
+        Ok(prefetch(
+            dataset.clone(),
+            shuffled(&train_keys, config.seed, epoch),
+            config.batch_size,
+            config.ground_truth_points,
+            config.seed,
+            epoch,
+        )
+        .into_iter())
     };
     let (_, state, stopped) = fit(
         &run,
-        state,
         model,
         &settings,
-        |epoch| {
-            Ok(prefetch(
-                dataset.clone(),
-                shuffled(&train_keys, config.seed, epoch),
-                config.batch_size,
-                config.ground_truth_points,
-                config.seed,
-                epoch,
-            )
-            .into_iter())
-        },
+        epoch_batches,
         |model, batch, epoch| batch_loss(model, batch, config, epoch, &device),
         |model| evaluate(model, &dataset, &validation_keys, config, &device),
     )?;
@@ -373,13 +339,13 @@ pub fn train_until(
         config.max_validation_touches,
         config.seed,
     );
-    let best = load_weights(TouchCnn::new(&device), &run.path("best.safetensors"))?;
+    let best = load_weights(TouchCnn::new(&device), &run.folder.path("best.safetensors"))?;
     let test_loss = if test_keys.is_empty() {
         None
     } else {
         Some(evaluate(&best, &dataset, &test_keys, config, &device)?)
     };
     let report = report(&state, test_loss);
-    run.write_report(&report)?;
+    run.folder.write_report(&report)?;
     Ok(report)
 }

@@ -34,6 +34,7 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 mod lowering;
+use Operand::{Rows, Transposed};
 pub use lowering::*;
 
 /// Output positions per block of the patch matrix (see `blocks`).
@@ -132,7 +133,6 @@ fn geometry(
 
 fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
     let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
-    let image_len = g.in_channels * g.height * g.width;
     let per_task = images_per_task(g, batch);
     let mut y = vec![0.0f32; batch * co * n];
     y.par_chunks_mut(per_task * co * n)
@@ -145,31 +145,12 @@ fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32
             for (width, segments) in blocks(g, images) {
                 cols.resize(k * width, 0.0);
                 block.resize(co * width, 0.0);
-                for seg in &segments {
-                    im2col(
-                        g,
-                        &x[seg.image * image_len..][..image_len],
-                        seg,
-                        &mut cols,
-                        width,
-                    );
-                }
+                gather_columns(g, x, &segments, &mut cols, width);
                 for (o, row) in block.chunks_mut(width).enumerate() {
                     row.fill(b[o]);
                 }
                 // block [co, width] += W [co, k] · cols [k, width]
-                matmul(
-                    co,
-                    width,
-                    k,
-                    &mut block,
-                    (width as isize, 1),
-                    true,
-                    w,
-                    (k as isize, 1),
-                    &cols,
-                    (width as isize, 1),
-                );
+                matmul(&mut block, [co, width, k], true, Rows(w), Rows(&cols));
                 for seg in &segments {
                     let map = &mut y_task[(seg.image - first) * co * n..][..co * n];
                     block_to_map(g, &block, seg, width, map);
@@ -207,14 +188,8 @@ fn backward_values(
                 cols.resize(k * width, 0.0);
                 dcols.resize(k * width, 0.0);
                 block.resize(co * width, 0.0);
+                gather_columns(g, x, &segments, &mut cols, width);
                 for seg in &segments {
-                    im2col(
-                        g,
-                        &x[seg.image * image_len..][..image_len],
-                        seg,
-                        &mut cols,
-                        width,
-                    );
                     map_to_block(
                         g,
                         &dy[seg.image * co * n..][..co * n],
@@ -225,30 +200,20 @@ fn backward_values(
                 }
                 // dW [co, k] += dy [co, width] · colsᵀ [width, k]
                 matmul(
-                    co,
-                    k,
-                    width,
                     &mut dw,
-                    (k as isize, 1),
+                    [co, k, width],
                     b > 0,
-                    &block,
-                    (width as isize, 1),
-                    &cols,
-                    (1, width as isize),
+                    Rows(&block),
+                    Transposed(&cols),
                 );
                 if input_gradient {
                     // dcols [k, width] = Wᵀ [k, co] · dy [co, width]
                     matmul(
-                        k,
-                        width,
-                        co,
                         &mut dcols,
-                        (width as isize, 1),
+                        [k, width, co],
                         false,
-                        w,
-                        (1, k as isize),
-                        &block,
-                        (width as isize, 1),
+                        Transposed(w),
+                        Rows(&block),
                     );
                     for seg in &segments {
                         let dx_img = &mut dx_task[(seg.image - first) * image_len..][..image_len];

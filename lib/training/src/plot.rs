@@ -56,30 +56,45 @@ pub fn loss_curves(path: &Path, title: &str, metrics: &[EpochMetrics]) -> Result
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| err(&e))?;
-    for (name, color, pick) in [
-        (
-            "train",
-            BLUE,
-            (|m: &EpochMetrics| m.train_loss) as fn(&EpochMetrics) -> f64,
-        ),
-        ("validation", RED, |m: &EpochMetrics| m.validation_loss),
-    ] {
+    let line =
+        |pick: fn(&EpochMetrics) -> f64| metrics.iter().map(|m| (m.epoch, pick(m))).collect();
+    let series = [
+        ("train", BLUE, line(|m| m.train_loss)),
+        ("validation", RED, line(|m| m.validation_loss)),
+    ];
+    labelled_lines(&mut chart, series, 14, &err)?;
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Draws each series (name, colour, points) on `chart` as a 2-pixel line
+/// and the legend box naming them (labels in sans-serif of `font_size`);
+/// `err` makes the error of a failed draw.
+pub fn labelled_lines<'a, DB, CT, X, Y>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    series: impl IntoIterator<Item = (&'static str, RGBColor, Vec<(X, Y)>)>,
+    font_size: u32,
+    err: &dyn Fn(&dyn std::fmt::Display) -> anyhow::Error,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate<From = (X, Y)>,
+    X: Clone + 'static,
+    Y: Clone + 'static,
+{
+    for (name, color, points) in series {
         chart
-            .draw_series(LineSeries::new(
-                metrics.iter().map(|m| (m.epoch, pick(m))),
-                color.stroke_width(2),
-            ))
+            .draw_series(LineSeries::new(points, color.stroke_width(2)))
             .map_err(|e| err(&e))?
             .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
     }
     chart
         .configure_series_labels()
-        .label_font(("sans-serif", 14))
+        .label_font(("sans-serif", font_size))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
         .map_err(|e| err(&e))?;
-    root.present().map_err(|e| err(&e))?;
     Ok(())
 }

@@ -357,32 +357,73 @@ pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
         .init()
 }
 
-/// Checks the fields every trainer of [`fit`] has, by their config names:
-/// `learning_rate`, `adam_epsilon` (finite, above 0), `epochs`,
-/// `batch_size`, `patience` (at least 1) and `device`.
-pub fn check_fit_fields(
-    c: &mut activetouch_config::Checks,
-    learning_rate: f64,
-    adam_epsilon: f64,
-    [epochs, batch_size, patience]: [u64; 3],
-    device: &str,
-) {
-    c.positive("learning_rate", learning_rate);
-    c.positive("adam_epsilon", adam_epsilon);
-    c.at_least("epochs", epochs, 1);
-    c.at_least("batch_size", batch_size, 1);
-    c.at_least("patience", patience, 1);
-    crate::device::check_name(c, "device", device);
-}
-
-/// What the shared training loop needs to know of a trainer.
-pub struct FitSettings<'a> {
+/// The fields every trainer's config has for [`fit`], by their config
+/// names (a config exposes them through [`trainer_config!`]).
+#[derive(Debug, Clone, Copy)]
+pub struct FitFields<'a> {
     pub learning_rate: f64,
     /// Adam's ε.
     pub adam_epsilon: f64,
     pub epochs: u64,
-    pub patience: u64,
     pub batch_size: usize,
+    pub patience: u64,
+    /// "cpu" or "wgpu".
+    pub device: &'a str,
+}
+
+impl FitFields<'_> {
+    /// Checks them: `learning_rate`, `adam_epsilon` (finite, above 0),
+    /// `epochs`, `batch_size`, `patience` (at least 1) and `device`.
+    pub fn check(&self, c: &mut activetouch_config::Checks) {
+        c.positive("learning_rate", self.learning_rate);
+        c.positive("adam_epsilon", self.adam_epsilon);
+        c.at_least("epochs", self.epochs, 1);
+        c.at_least("batch_size", self.batch_size as u64, 1);
+        c.at_least("patience", self.patience, 1);
+        crate::device::check_name(c, "device", self.device);
+    }
+
+    /// The autodiff device the model trains on.
+    pub fn autodiff_device(&self) -> Result<burn::tensor::Device> {
+        Ok(crate::device::device(self.device)?.autodiff())
+    }
+}
+
+/// Implements [`TrainerConfig`] and [`FolderPaths`] for a config struct
+/// with the [`FitFields`] (`learning_rate`, `adam_epsilon`, `epochs`,
+/// `batch_size`, `patience`, `device`) and the folder fields named.
+///
+/// ```ignore
+/// activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
+/// ```
+#[macro_export]
+macro_rules! trainer_config {
+    ($config:ty, folders: [$($folder:ident),+]) => {
+        impl $crate::run::TrainerConfig for $config {
+            fn fit_fields(&self) -> $crate::run::FitFields<'_> {
+                $crate::run::FitFields {
+                    learning_rate: self.learning_rate,
+                    adam_epsilon: self.adam_epsilon,
+                    epochs: self.epochs,
+                    batch_size: self.batch_size,
+                    patience: self.patience,
+                    device: &self.device,
+                }
+            }
+        }
+
+        impl $crate::run::FolderPaths for $config {
+            fn folder_paths(&mut self) -> Vec<&mut std::path::PathBuf> {
+                vec![$(&mut self.$folder),+]
+            }
+        }
+    };
+}
+
+/// What the shared training loop needs to know of a trainer.
+pub struct FitSettings<'a> {
+    /// The config's learning rate, Adam ε, epochs, batch size, patience.
+    pub fit: FitFields<'a>,
     /// The loss curves' title.
     pub title: String,
     /// The epoch's training loss as recorded (metrics, curves, progress)
@@ -398,16 +439,76 @@ pub struct FitSettings<'a> {
     pub progress: &'a dyn Fn(&str),
 }
 
+impl<'a> FitSettings<'a> {
+    /// `what` ("touch CNN") trained with `fit` as `job` asks, its curves
+    /// titled `title`, the training loss shown as it is.
+    pub fn new(
+        fit: FitFields<'a>,
+        what: impl Into<String>,
+        title: impl Into<String>,
+        job: &RunOptions<'a>,
+    ) -> Self {
+        FitSettings {
+            fit,
+            title: title.into(),
+            train_loss_shown: std::convert::identity,
+            what: what.into(),
+            stop_after: job.stop_after,
+            progress: job.progress,
+        }
+    }
+}
+
+/// What a caller asks of a training run: its folder, whether to resume it,
+/// where to stop, and where progress lines go.
+#[derive(Clone, Copy)]
+pub struct RunOptions<'a> {
+    /// The run folder.
+    pub out: &'a Path,
+    /// Continue the run in `out` from its last checkpoint.
+    pub resume: bool,
+    /// Stop after this epoch (0-based), as a run killed right after that
+    /// epoch's checkpoint would (`resume` continues it).
+    pub stop_after: Option<u64>,
+    pub progress: &'a dyn Fn(&str),
+}
+
+impl<'a> RunOptions<'a> {
+    /// A whole run into `out`.
+    pub fn new(out: &'a Path, resume: bool, progress: &'a dyn Fn(&str)) -> Self {
+        RunOptions {
+            out,
+            resume,
+            stop_after: None,
+            progress,
+        }
+    }
+
+    /// The same run, stopping after `epoch` (0-based).
+    pub fn stopping_after(self, epoch: u64) -> Self {
+        RunOptions {
+            stop_after: Some(epoch),
+            ..self
+        }
+    }
+}
+
+/// A run folder opened for training, with the state of the checkpoint it
+/// resumes from (none for a fresh run).
+pub struct OpenedRun {
+    pub folder: RunFolder,
+    pub resumed: Option<TrainState>,
+}
+
 /// The training loop every trainer shares: Adam; per epoch the batches of
 /// `epoch_batches(epoch)`, each a step on the mean of `loss` (per-example
 /// losses [B]); then `validate`; the best model by validation loss saved as
 /// `best.safetensors` (+ `best.json`); patience; a checkpoint (model and
-/// optimizer) that a resumed run (`state` from [`RunFolder::open`])
-/// continues from; metrics and curves. Returns the last model, the state
-/// and whether it stopped at `stop_after`.
+/// optimizer) that a resumed run (the state of [`OpenedRun`]) continues
+/// from; metrics and curves. Returns the last model, the state and whether
+/// it stopped at `stop_after`.
 pub fn fit<M, B, I>(
-    run: &RunFolder,
-    state: Option<TrainState>,
+    opened: &OpenedRun,
     mut model: M,
     settings: &FitSettings,
     mut epoch_batches: impl FnMut(u64) -> Result<I>,
@@ -419,9 +520,10 @@ where
     I: Iterator<Item = Result<B>>,
 {
     use burn::optim::GradientsParams;
+    let run = &opened.folder;
     let progress = settings.progress;
-    let mut optimizer = adam(settings.adam_epsilon);
-    let mut state = match state {
+    let mut optimizer = adam(settings.fit.adam_epsilon);
+    let mut state = match opened.resumed.clone() {
         Some(s) => {
             let checkpoint = run.path("checkpoint");
             model = load_checkpoint_model(model, &checkpoint.join("model.bpk"), &settings.what)?;
@@ -439,7 +541,8 @@ where
             epochs_since_best: 0,
         },
     };
-    while state.epochs_done < settings.epochs && state.epochs_since_best < settings.patience {
+    while state.epochs_done < settings.fit.epochs && state.epochs_since_best < settings.fit.patience
+    {
         let epoch = state.epochs_done;
         let start = std::time::Instant::now();
         let (mut sum, mut n) = (0.0f64, 0usize);
@@ -449,7 +552,7 @@ where
             let mean = losses.mean();
             let value: f32 = mean.clone().into_scalar();
             let grads = GradientsParams::from_grads(mean.backward(), &model);
-            model = optimizer.step(settings.learning_rate, model, grads);
+            model = optimizer.step(settings.fit.learning_rate, model, grads);
             sum += value as f64 * examples as f64;
             n += examples;
         }
@@ -478,8 +581,8 @@ where
             train_loss,
             validation_loss: validation,
             best_validation_loss: state.best_validation_loss,
-            learning_rate: settings.learning_rate,
-            batch_size: settings.batch_size,
+            learning_rate: settings.fit.learning_rate,
+            batch_size: settings.fit.batch_size,
             train_examples: n,
             seconds: start.elapsed().as_secs_f64(),
             examples_per_second: n as f64 / train_seconds,

@@ -7,6 +7,7 @@ use crate::fit::{PolicyJob, PolicyKind, PolicyReport, train_policy};
 use crate::supervised::SupervisedConfig;
 use activetouch_training::run::run_grid;
 use anyhow::{Context, Result, bail};
+use itertools::iproduct;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -55,30 +56,30 @@ impl activetouch_config::Validate for DdqnGrid {
 }
 
 impl DdqnGrid {
+    /// Every combination of the values (the last table's varying
+    /// fastest), each in a copy of `base`.
     pub fn combinations(&self, base: &DdqnConfig) -> Vec<DdqnConfig> {
-        let mut v = Vec::new();
-        for &epsilon_decay in &self.epsilon_decay {
-            for &discount in &self.discount {
-                for &hidden in &self.hidden {
-                    for &layers in &self.layers {
-                        for &memory in &self.memory {
-                            for &reward in &self.reward {
-                                v.push(DdqnConfig {
-                                    epsilon_decay,
-                                    discount,
-                                    hidden,
-                                    layers,
-                                    memory,
-                                    reward,
-                                    ..base.clone()
-                                });
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        v
+        let g = self;
+        iproduct!(
+            &g.epsilon_decay,
+            &g.discount,
+            &g.hidden,
+            &g.layers,
+            &g.memory,
+            &g.reward
+        )
+        .map(
+            |(&epsilon_decay, &discount, &hidden, &layers, &memory, &reward)| DdqnConfig {
+                epsilon_decay,
+                discount,
+                hidden,
+                layers,
+                memory,
+                reward,
+                ..base.clone()
+            },
+        )
+        .collect()
     }
 }
 
@@ -113,21 +114,17 @@ impl activetouch_config::Validate for SupervisedGrid {
 }
 
 impl SupervisedGrid {
+    /// Every combination of the values (the last table's varying
+    /// fastest), each in a copy of `base`.
     pub fn combinations(&self, base: &SupervisedConfig) -> Vec<SupervisedConfig> {
-        let mut v = Vec::new();
-        for &layers in &self.layers {
-            for &hidden in &self.hidden {
-                for &learning_rate in &self.learning_rate {
-                    v.push(SupervisedConfig {
-                        layers,
-                        hidden,
-                        learning_rate,
-                        ..base.clone()
-                    });
-                }
-            }
-        }
-        v
+        iproduct!(&self.layers, &self.hidden, &self.learning_rate)
+            .map(|(&layers, &hidden, &learning_rate)| SupervisedConfig {
+                layers,
+                hidden,
+                learning_rate,
+                ..base.clone()
+            })
+            .collect()
     }
 }
 

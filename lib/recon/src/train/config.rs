@@ -5,6 +5,7 @@ use crate::ablation::ReconAblation;
 use crate::layers::{GcnGrid, GcnShape};
 use crate::locality::ReconArchitecture;
 use crate::model::Setting;
+use activetouch_training::run::TrainerConfig;
 use burn::tensor::Tensor;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -141,24 +142,12 @@ impl Default for ReconConfig {
     }
 }
 
-impl activetouch_training::run::TrainerConfig for ReconConfig {}
-
-impl activetouch_training::run::FolderPaths for ReconConfig {
-    fn folder_paths(&mut self) -> Vec<&mut PathBuf> {
-        vec![&mut self.dataset]
-    }
-}
+activetouch_training::trainer_config!(ReconConfig, folders: [dataset]);
 
 impl activetouch_config::Validate for ReconConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         // setting: an enum, checked by the parser.
-        activetouch_training::run::check_fit_fields(
-            c,
-            self.learning_rate,
-            self.adam_epsilon,
-            [self.epochs, self.batch_size as u64, self.patience],
-            &self.device,
-        );
+        self.fit_fields().check(c);
         c.table("gcn", &self.gcn);
         c.at_least("mesh_points", self.mesh_points, 1);
         c.at_least("ground_truth_points", self.ground_truth_points, 1);

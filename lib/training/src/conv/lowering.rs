@@ -189,22 +189,58 @@ pub(crate) fn map_to_block(
     }
 }
 
-/// `dst [m, n] (= dst if accumulate) + lhs · rhs` with explicit strides
-/// (row stride, column stride) for each operand; gemm on the calling
-/// thread (its callers parallelise).
-#[allow(clippy::too_many_arguments)]
-pub fn matmul(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [f32],
-    dst_strides: (isize, isize),
-    accumulate: bool,
-    lhs: &[f32],
-    lhs_strides: (isize, isize),
-    rhs: &[f32],
-    rhs_strides: (isize, isize),
+/// [`im2col`] of every segment's image of the batch `x` into the block's
+/// columns `cols` (`width` wide).
+pub(crate) fn gather_columns(
+    g: &ConvGeometry,
+    x: &[f32],
+    segments: &[Segment],
+    cols: &mut [f32],
+    width: usize,
 ) {
+    let image_len = g.in_channels * g.height * g.width;
+    for seg in segments {
+        im2col(
+            g,
+            &x[seg.image * image_len..][..image_len],
+            seg,
+            cols,
+            width,
+        );
+    }
+}
+
+/// An operand of [`matmul`]: a row-major matrix, or the transpose of one
+/// (its rows read as columns).
+#[derive(Clone, Copy)]
+pub enum Operand<'a> {
+    Rows(&'a [f32]),
+    Transposed(&'a [f32]),
+}
+
+impl<'a> Operand<'a> {
+    /// The values and (row, column) strides of this operand read as a
+    /// `rows × cols` matrix.
+    fn strided(self, rows: usize, cols: usize) -> (&'a [f32], (isize, isize)) {
+        match self {
+            Operand::Rows(v) => (v, (cols as isize, 1)),
+            Operand::Transposed(v) => (v, (1, rows as isize)),
+        }
+    }
+}
+
+/// `dst [m, n] (= dst if accumulate) + lhs [m, k] · rhs [k, n]`, `dst`
+/// row-major; gemm on the calling thread (its callers parallelise).
+pub fn matmul(
+    dst: &mut [f32],
+    [m, n, k]: [usize; 3],
+    accumulate: bool,
+    lhs: Operand,
+    rhs: Operand,
+) {
+    let dst_strides = (n as isize, 1);
+    let (lhs, lhs_strides) = lhs.strided(m, k);
+    let (rhs, rhs_strides) = rhs.strided(k, n);
     // Bounds: the last element each operand can reach.
     let reach = |rows: usize, cols: usize, (rs, cs): (isize, isize)| {
         (rows.max(1) - 1) as isize * rs + (cols.max(1) - 1) as isize * cs

@@ -116,6 +116,10 @@ pub fn config_toml<T: Serialize>(config: &T) -> String {
 pub trait TrainerConfig:
     Clone + Serialize + serde::de::DeserializeOwned + activetouch_config::Validate + FolderPaths
 {
+    /// The fields of [`fit`](super::fit) (written by
+    /// [`trainer_config!`](crate::trainer_config)).
+    fn fit_fields(&self) -> super::FitFields<'_>;
+
     /// Reads and checks a config file; relative paths in it are relative
     /// to the current directory.
     fn load(path: &Path) -> Result<Self> {
@@ -133,15 +137,14 @@ pub trait TrainerConfig:
         config_toml(self)
     }
 
-    /// A training's start: the config checked, then the run folder `out`
-    /// opened with the config stored in it (created, or resumed when
-    /// `resume` is set: see [`RunFolder::open`](super::RunFolder::open)).
-    fn open_run(
-        &self,
-        out: &Path,
-        resume: bool,
-    ) -> Result<(super::RunFolder, Option<super::TrainState>)> {
+    /// A training's start: the config checked, then the run folder
+    /// `job.out` opened with the config stored in it (created, or resumed
+    /// when `job.resume` is set: see
+    /// [`RunFolder::open`](super::RunFolder::open)).
+    fn open_run(&self, job: &super::RunOptions) -> Result<super::OpenedRun> {
         check_config(self)?;
-        super::RunFolder::open(out, &stored_config(self, out)?, resume)
+        let (folder, resumed) =
+            super::RunFolder::open(job.out, &stored_config(self, job.out)?, job.resume)?;
+        Ok(super::OpenedRun { folder, resumed })
     }
 }
