@@ -58,6 +58,30 @@ impl<'a> SurfaceSampler<'a> {
     }
 }
 
+/// The running totals of the areas of `triangles` (corner positions,
+/// metres): each area half its cross product's norm in f32, accumulated in
+/// f64 with 1e-12 added, so that no triangle of a collapsed prediction has
+/// zero probability. The CDF from which the models' differentiable
+/// samplers (the touch CNN's charts, the reconstruction's predicted
+/// meshes) draw triangles; the last total is the whole area.
+pub fn padded_area_cdf(triangles: impl IntoIterator<Item = [[f32; 3]; 3]>) -> Vec<f64> {
+    let mut total = 0.0f64;
+    triangles
+        .into_iter()
+        .map(|[a, b, c]| {
+            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            let n = [
+                u[1] * w[2] - u[2] * w[1],
+                u[2] * w[0] - u[0] * w[2],
+                u[0] * w[1] - u[1] * w[0],
+            ];
+            total += 0.5 * ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) as f64).sqrt() + 1e-12;
+            total
+        })
+        .collect()
+}
+
 /// `count` area-weighted uniform points on `mesh`, determined by `seed`.
 pub fn sample_surface(mesh: &TriMesh, count: usize, seed: u64) -> Vec<Point> {
     SurfaceSampler::new(mesh).sample(count, seed)

@@ -152,3 +152,21 @@ fn hull_of_a_sphere_agrees_with_parry_ray_casts() {
         );
     }
 }
+
+#[test]
+fn padded_area_cdf_accumulates_the_areas() {
+    use activetouch_geometry::sample::padded_area_cdf;
+    // A right triangle of legs 1 and 2 (area 1), a collapsed one (area 0)
+    // and a unit one (area 0.5), against their hand-computed areas.
+    let cdf = padded_area_cdf([
+        [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]],
+        [[1.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]],
+        [[0.0, 0.0, 5.0], [0.0, 1.0, 5.0], [0.0, 0.0, 6.0]],
+    ]);
+    let expected = [1.0 + 1e-12, 1.0 + 2e-12, 1.5 + 3e-12];
+    for (c, e) in cdf.iter().zip(expected) {
+        assert!((c - e).abs() < 1e-15, "{cdf:?}");
+    }
+    assert!(cdf[1] > cdf[0], "a collapsed triangle keeps a chance");
+    assert!(padded_area_cdf([]).is_empty());
+}

@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_geometry::sample::padded_area_cdf;
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -106,20 +107,8 @@ fn sample_predicted(
             let at = (i * v + k as usize) * 3;
             [values[at], values[at + 1], values[at + 2]]
         };
-        let mut cdf = Vec::with_capacity(faces.len());
-        let mut total = 0.0f64;
-        for f in faces {
-            let [a, bb, c] = f.map(p);
-            let u = [bb[0] - a[0], bb[1] - a[1], bb[2] - a[2]];
-            let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let n = [
-                u[1] * w[2] - u[2] * w[1],
-                u[2] * w[0] - u[0] * w[2],
-                u[0] * w[1] - u[1] * w[0],
-            ];
-            total += 0.5 * ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) as f64).sqrt() + 1e-12;
-            cdf.push(total);
-        }
+        let cdf = padded_area_cdf(faces.iter().map(|f| f.map(p)));
+        let total = cdf.last().copied().unwrap_or(0.0);
         let mut path = vec![MESH_STREAM];
         path.extend_from_slice(stream);
         path.push(i as u64);
@@ -179,63 +168,69 @@ fn truth_batch(
     Tensor::<3>::from_data(TensorData::new(data, [instances.len(), count, 3]), device)
 }
 
-/// Chamfer losses [B] of a batch.
-fn batch_loss(
-    model: &ReconModel,
-    graph: &MeshGraph,
-    config: &ReconConfig,
-    objects: &[ObjectData],
-    instances: &[Instance],
-    stream: u64,
-    device: &Device,
-) -> Tensor<1> {
-    let input = batch_input(graph, config.setting, objects, instances, device);
-    let predicted = model.forward(graph, &input);
-    let faces: Vec<Vec<[u32; 3]>> = instances
-        .iter()
-        .map(|inst| {
-            surface_faces(
-                graph,
-                &slot_classes(graph, &objects[inst.object], &inst.actions),
-            )
-        })
-        .collect();
-    let points = sample_predicted(
-        predicted,
-        &faces,
-        config.mesh_points,
-        config.seed,
-        &[stream],
-    );
-    let truth = truth_batch(
-        objects,
-        instances,
-        config.ground_truth_points,
-        config.seed,
-        stream,
-        device,
-    );
-    chamfer(points, truth)
+/// A split as the losses read it: its objects, with the config and the
+/// setting's mesh graph.
+#[derive(Clone, Copy)]
+struct Split<'a> {
+    config: &'a ReconConfig,
+    graph: &'a MeshGraph,
+    objects: &'a [ObjectData],
 }
 
-/// The validation loss: every object with its seeded random actions.
-fn validation_loss(
-    model: &ReconModel,
-    graph: &MeshGraph,
-    config: &ReconConfig,
-    objects: &[ObjectData],
-    device: &Device,
-) -> f64 {
-    let model = model.valid();
-    let plain = device.clone().inner();
-    run::mean_loss(
-        as_configured(
+impl Split<'_> {
+    /// Chamfer losses [B] of a batch of the split's instances.
+    fn loss(
+        &self,
+        model: &ReconModel,
+        instances: &[Instance],
+        stream: u64,
+        device: &Device,
+    ) -> Tensor<1> {
+        let Split {
             config,
-            validation_batches(objects, config.seed, config.batch_size),
-        ),
-        |chunk| batch_loss(&model, graph, config, objects, chunk, u64::MAX, &plain),
-    )
-    .expect("batches from memory")
+            graph,
+            objects,
+        } = *self;
+        let input = batch_input(graph, config.setting, objects, instances, device);
+        let predicted = model.forward(graph, &input);
+        let faces: Vec<Vec<[u32; 3]>> = instances
+            .iter()
+            .map(|inst| {
+                surface_faces(
+                    graph,
+                    &slot_classes(graph, &objects[inst.object], &inst.actions),
+                )
+            })
+            .collect();
+        let points = sample_predicted(
+            predicted,
+            &faces,
+            config.mesh_points,
+            config.seed,
+            &[stream],
+        );
+        let truth = truth_batch(
+            objects,
+            instances,
+            config.ground_truth_points,
+            config.seed,
+            stream,
+            device,
+        );
+        chamfer(points, truth)
+    }
+
+    /// The validation loss: every object with its seeded random actions.
+    fn validation_loss(&self, model: &ReconModel, device: &Device) -> f64 {
+        let model = model.valid();
+        let plain = device.clone().inner();
+        let config = self.config;
+        let batches = validation_batches(self.objects, config.seed, config.batch_size);
+        run::mean_loss(as_configured(config, batches), |chunk| {
+            self.loss(&model, chunk, u64::MAX, &plain)
+        })
+        .expect("batches from memory")
+    }
 }
 
 /// `batches` as `config` trains on them: a touch-blind model sees no
@@ -330,24 +325,25 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
         let batches = shuffled_batches(&train_objects, config.seed, epoch, config.batch_size);
         Ok(as_configured(config, batches).into_iter())
     };
+    let training = Split {
+        config,
+        graph: &graph,
+        objects: &train_objects,
+    };
+    let validation = Split {
+        objects: &validation_objects,
+        ..training
+    };
     let (_, state, stopped) = fit(
         &run,
         model,
         &settings,
         epoch_batches,
         |model, chunk, epoch| {
-            let chamfer = batch_loss(model, &graph, config, &train_objects, chunk, epoch, &device);
+            let chamfer = training.loss(model, chunk, epoch, &device);
             config.training_loss.objective(chamfer)
         },
-        |model| {
-            Ok(validation_loss(
-                model,
-                &graph,
-                config,
-                &validation_objects,
-                &device,
-            ))
-        },
+        |model| Ok(validation.validation_loss(model, &device)),
     )?;
     let mut report = ReconReport {
         run: out.to_path_buf(),

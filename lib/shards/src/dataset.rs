@@ -159,32 +159,27 @@ impl Dataset {
         let slot = &self.shards[stage_index][entry.index as usize];
         let path = self.root.join(&entry.file);
         let opened = slot.get_or_init(|| {
-            let size = std::fs::metadata(&path).map(|m| m.len()).map_err(|e| ReadError {
+            let fail = |problem: String| ReadError {
                 path: path.clone(),
-                problem: format!("cannot read: {e}"),
-            })?;
+                problem,
+            };
+            let size = std::fs::metadata(&path)
+                .map(|m| m.len())
+                .map_err(|e| fail(format!("cannot read: {e}")))?;
             if size != entry.bytes {
-                return Err(ReadError {
-                    path: path.clone(),
-                    problem: format!(
-                        "{size} bytes, the manifest says {} (truncated or replaced?)",
-                        entry.bytes
-                    ),
-                });
+                return Err(fail(format!(
+                    "{size} bytes, the manifest says {} (truncated or replaced?)",
+                    entry.bytes
+                )));
             }
             if self.check_hashes {
-                let (sha, _) = crate::manifest::file_sha256(&path).map_err(|e| ReadError {
-                    path: path.clone(),
-                    problem: e.problem,
-                })?;
+                let (sha, _) =
+                    crate::manifest::file_sha256(&path).map_err(|e| fail(e.problem))?;
                 if sha != entry.sha256 {
-                    return Err(ReadError {
-                        path: path.clone(),
-                        problem: format!(
-                            "SHA-256 {sha} differs from the manifest's {}: the file changed after it was made",
-                            entry.sha256
-                        ),
-                    });
+                    return Err(fail(format!(
+                        "SHA-256 {sha} differs from the manifest's {}: the file changed after it was made",
+                        entry.sha256
+                    )));
                 }
             }
             ShardReader::open(&path)

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
+use activetouch_geometry::sample::padded_area_cdf;
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
 use burn::module::Module;
@@ -151,22 +152,8 @@ fn chart_sampling(
             let at = (b * VERTICES + i) * 3;
             [vertices[at], vertices[at + 1], vertices[at + 2]]
         };
-        let mut cdf = Vec::with_capacity(tris.len());
-        let mut total = 0.0f64;
-        for t in &tris {
-            let [a, p, q] = t.map(v);
-            let (u, s) = (
-                [p[0] - a[0], p[1] - a[1], p[2] - a[2]],
-                [q[0] - a[0], q[1] - a[1], q[2] - a[2]],
-            );
-            let c = [
-                u[1] * s[2] - u[2] * s[1],
-                u[2] * s[0] - u[0] * s[2],
-                u[0] * s[1] - u[1] * s[0],
-            ];
-            total += 0.5 * ((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) as f64).sqrt() + 1e-12;
-            cdf.push(total);
-        }
+        let cdf = padded_area_cdf(tris.iter().map(|t| t.map(v)));
+        let total = cdf.last().copied().unwrap_or(0.0);
         let mut r = rng(derive_seed_path(
             seed,
             &[
