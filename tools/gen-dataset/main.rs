@@ -54,6 +54,20 @@ struct GenerateArgs {
     /// Which stage to make (each reads the earlier stages' shards).
     #[arg(long, value_enum, default_value = "all")]
     stage: StageArg,
+    #[command(flatten)]
+    worker: Worker,
+    #[command(flatten)]
+    threads: common::Threads,
+    /// Render on the CPU (touch depths rasterised, vision images ray cast)
+    /// even when a GPU adapter exists.
+    #[arg(long)]
+    cpu: bool,
+}
+
+/// Which shards this process makes (`--shard-index`, `--num-shards`): a
+/// worker of a Slurm array or a Kubernetes indexed job, or all of them.
+#[derive(Args)]
+struct Worker {
     /// This worker's index (0-based), with --num-shards: it makes shards
     /// i with i mod N = I (e.g. I = $SLURM_ARRAY_TASK_ID).
     #[arg(long, requires = "num_shards")]
@@ -61,12 +75,20 @@ struct GenerateArgs {
     /// Number of workers sharing the dataset.
     #[arg(long, requires = "shard_index")]
     num_shards: Option<u64>,
-    #[command(flatten)]
-    threads: common::Threads,
-    /// Render on the CPU (touch depths rasterised, vision images ray cast)
-    /// even when a GPU adapter exists.
-    #[arg(long)]
-    cpu: bool,
+}
+
+impl Worker {
+    fn selection(&self) -> Result<ShardSelection> {
+        match (self.shard_index, self.num_shards) {
+            (Some(index), Some(count)) if index < count => {
+                Ok(ShardSelection::Worker { index, count })
+            }
+            (Some(index), Some(count)) => {
+                bail!("--shard-index {index} must be below --num-shards {count}")
+            }
+            _ => Ok(ShardSelection::All),
+        }
+    }
 }
 
 /// One object of a recipe's dataset (`--recipe`, `--object`).
@@ -101,11 +123,8 @@ enum Command {
         /// The train-touch run folder (its best.safetensors is used).
         #[arg(long)]
         touch_model: PathBuf,
-        /// This worker's index, with --num-shards (as for generation).
-        #[arg(long, requires = "num_shards")]
-        shard_index: Option<u64>,
-        #[arg(long, requires = "shard_index")]
-        num_shards: Option<u64>,
+        #[command(flatten)]
+        worker: Worker,
         /// Where the model runs.
         #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
         device: common::DeviceArg,
@@ -124,11 +143,8 @@ enum Command {
         /// validation, test, autoencoder_train].
         #[arg(long, value_delimiter = ',')]
         splits: Vec<String>,
-        /// This worker's index, with --num-shards (as for generation).
-        #[arg(long, requires = "num_shards")]
-        shard_index: Option<u64>,
-        #[arg(long, requires = "shard_index")]
-        num_shards: Option<u64>,
+        #[command(flatten)]
+        worker: Worker,
         /// Where the model runs.
         #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
         device: common::DeviceArg,
@@ -183,16 +199,6 @@ enum Command {
 }
 
 /// The shards of worker `--shard-index` of `--num-shards`, or all.
-fn selection(index: Option<u64>, count: Option<u64>) -> Result<ShardSelection> {
-    match (index, count) {
-        (Some(index), Some(count)) if index < count => Ok(ShardSelection::Worker { index, count }),
-        (Some(index), Some(count)) => {
-            bail!("--shard-index {index} must be below --num-shards {count}")
-        }
-        _ => Ok(ShardSelection::All),
-    }
-}
-
 fn generate(args: GenerateArgs) -> Result<()> {
     let Some(recipe_path) = args.recipe else {
         bail!("give --recipe R to make a dataset, or a subcommand (see --help)");
@@ -208,7 +214,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
         StageArg::Grasps => vec![Stage::Grasps],
         StageArg::All => Stage::RECIPE.to_vec(),
     };
-    let selection = selection(args.shard_index, args.num_shards)?;
+    let selection = args.worker.selection()?;
     let options = GenerateOptions {
         out: out.clone(),
         stages,
@@ -279,11 +285,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::TouchCharts {
             dir,
             touch_model,
-            shard_index,
-            num_shards,
+            worker,
             device,
         } => {
-            let selection = selection(shard_index, num_shards)?;
+            let selection = worker.selection()?;
             let device = device.device()?;
             let report =
                 activetouch_labels::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
@@ -302,11 +307,10 @@ fn run(cli: Cli) -> Result<()> {
             dir,
             recon,
             splits,
-            shard_index,
-            num_shards,
+            worker,
             device,
         } => {
-            let selection = selection(shard_index, num_shards)?;
+            let selection = worker.selection()?;
             let device = device.device()?;
             let splits: Vec<&str> = if splits.is_empty() {
                 activetouch_labels::oracle::SPLITS.to_vec()
