@@ -138,16 +138,22 @@ pub fn fit_mfba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
         for &o in objects {
             counts[greedy_step(source, o, &sequence)?.0] += 1;
         }
-        let best = (0..ACTIONS)
-            .filter(|a| !sequence.contains(a))
-            .max_by(|&a, &b| counts[a].cmp(&counts[b]).then(b.cmp(&a)))
-            .expect("an unused action");
-        sequence.push(best);
+        // The most frequent: the lowest cost is the highest count.
+        sequence.push(best_unused(&sequence, |a| -(counts[a] as f64)));
     }
     Ok(FixedSequence {
         name: "MFBA".into(),
         sequence,
     })
+}
+
+/// The action not in `sequence` with the lowest `cost` (ties: the lower
+/// action).
+fn best_unused(sequence: &[usize], cost: impl Fn(usize) -> f64) -> usize {
+    (0..ACTIONS)
+        .filter(|a| !sequence.contains(a))
+        .min_by(|&a, &b| cost(a).total_cmp(&cost(b)).then(a.cmp(&b)))
+        .expect("an unused action")
 }
 
 /// LEBA: the same loop, appending the action with the lowest mean
@@ -166,11 +172,7 @@ pub fn fit_leba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
                 sums[a] += cd / cd0;
             }
         }
-        let best = (0..ACTIONS)
-            .filter(|a| !sequence.contains(a))
-            .min_by(|&a, &b| sums[a].total_cmp(&sums[b]).then(a.cmp(&b)))
-            .expect("an unused action");
-        sequence.push(best);
+        sequence.push(best_unused(&sequence, |a| sums[a]));
     }
     Ok(FixedSequence {
         name: "LEBA".into(),

@@ -7,7 +7,6 @@ use std::fmt;
 
 use activetouch_geometry::TriMesh;
 use nalgebra::{Isometry3, Matrix4};
-use wgpu::util::DeviceExt;
 
 use crate::camera::{Camera, DepthImage};
 use crate::vision::{RgbImage, VisionSetup};
@@ -168,16 +167,18 @@ impl GpuRenderer {
             // Nothing in any view; one degenerate triangle keeps the buffer valid.
             indices.extend_from_slice(&[0, 0, 0]);
         }
-        let vertex_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vertices"),
-            contents: bytemuck::cast_slice(&vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let index_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: bytemuck::cast_slice(&indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
+        let vertex_buffer = buffer(
+            d,
+            "vertices",
+            bytemuck::cast_slice(&vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
+        let index_buffer = buffer(
+            d,
+            "indices",
+            bytemuck::cast_slice(&indices),
+            wgpu::BufferUsages::INDEX,
+        );
         let proj = projection(camera);
         let mut uniforms = vec![0u8; (UNIFORM_STRIDE * views as u64) as usize];
         for (k, pose) in poses.iter().enumerate() {
@@ -189,11 +190,7 @@ impl GpuRenderer {
             let at = k * UNIFORM_STRIDE as usize;
             uniforms[at..at + 128].copy_from_slice(&slot);
         }
-        let uniform_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("views"),
-            contents: &uniforms,
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
+        let uniform_buffer = buffer(d, "views", &uniforms, wgpu::BufferUsages::UNIFORM);
         let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("views"),
             layout: &self.layout,
@@ -222,18 +219,7 @@ impl GpuRenderer {
                 height: rows * h,
                 depth_or_array_layers: 1,
             };
-            let color = texture(
-                d,
-                size,
-                wgpu::TextureFormat::R32Float,
-                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            );
-            let depth = texture(
-                d,
-                size,
-                wgpu::TextureFormat::Depth32Float,
-                wgpu::TextureUsages::RENDER_ATTACHMENT,
-            );
+            let (color, depth) = render_targets(d, size, wgpu::TextureFormat::R32Float);
             let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("depths"),
             });
@@ -315,22 +301,24 @@ impl GpuRenderer {
                 vertices.extend_from_slice(&n);
             }
         }
-        let vertex_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vision vertices"),
-            contents: bytemuck::cast_slice(&vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
+        let vertex_buffer = buffer(
+            d,
+            "vision vertices",
+            bytemuck::cast_slice(&vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
         let view_proj = projection(camera) * setup.pose.inverse().to_homogeneous();
         let mut uniform: Vec<f32> = view_proj.as_slice().to_vec();
         uniform.extend_from_slice(&[color[0], color[1], color[2], setup.ambient]);
         for (p, intensity) in &setup.lights {
             uniform.extend_from_slice(&[p[0], p[1], p[2], *intensity]);
         }
-        let uniform_buffer = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("scene"),
-            contents: bytemuck::cast_slice(&uniform),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
+        let uniform_buffer = buffer(
+            d,
+            "scene",
+            bytemuck::cast_slice(&uniform),
+            wgpu::BufferUsages::UNIFORM,
+        );
         let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("scene"),
             layout: &self.vision_layout,
@@ -344,18 +332,8 @@ impl GpuRenderer {
             height: h,
             depth_or_array_layers: 1,
         };
-        let color_texture = texture(
-            d,
-            size,
-            wgpu::TextureFormat::Rgba8Unorm,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let depth_texture = texture(
-            d,
-            size,
-            wgpu::TextureFormat::Depth32Float,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let (color_texture, depth_texture) =
+            render_targets(d, size, wgpu::TextureFormat::Rgba8Unorm);
         let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("vision"),
         });

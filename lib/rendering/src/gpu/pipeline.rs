@@ -167,6 +167,40 @@ pub(crate) fn begin_pass<'e>(
     })
 }
 
+/// A buffer holding `contents` for `usage` (vertices, indices, uniforms).
+pub(crate) fn buffer(
+    device: &wgpu::Device,
+    label: &str,
+    contents: &[u8],
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage,
+    })
+}
+
+/// A render target of `size`: a colour texture in `color_format` (read
+/// back after the pass) and its Depth32Float depth buffer.
+pub(crate) fn render_targets(
+    device: &wgpu::Device,
+    size: wgpu::Extent3d,
+    color_format: wgpu::TextureFormat,
+) -> (wgpu::Texture, wgpu::Texture) {
+    let usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
+    (
+        texture(
+            device,
+            size,
+            color_format,
+            usage | wgpu::TextureUsages::COPY_SRC,
+        ),
+        texture(device, size, wgpu::TextureFormat::Depth32Float, usage),
+    )
+}
+
 /// A 2-D texture of `size`.
 pub(crate) fn texture(
     device: &wgpu::Device,
