@@ -334,13 +334,8 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
         "name = \"mine\"\nseed = 1\n[objects]\nsource = \"folder\"\nfolder = \"meshes\"\ncount = 0\nground_truth_points = 500\n",
     );
     let out = tmp.path().join("out");
-    let stderr = run_ok(
-        gen_dataset()
-            .arg("--recipe")
-            .arg(&recipe)
-            .args(["--stage", "objects", "--out"])
-            .arg(&out),
-    );
+    let result = generate(&recipe, &out, &["--stage", "objects"]);
+    let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(
         stderr.contains("c_broken.off") && stderr.contains("line"),
         "{stderr}"
