@@ -55,15 +55,21 @@ fn kill_at(recipe: &Path, out: &Path, point: &str) {
     panic!("never paused at {point}: {}", seen.join("\n"));
 }
 
-const TINY: &str = "name = \"tiny\"\nseed = 7\n[objects]\ncount = 3\nground_truth_points = 500\n[shards]\nobjects_per_shard = 1\n";
-
 #[test]
 fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interruption() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), TINY);
     // Reference: one process, two threads.
-    let reference = tmp.path().join("reference");
-    let out = generate(&recipe, &reference, &["--threads", "2"]);
+    let Generated {
+        recipe,
+        dataset: reference,
+        output: out,
+        ..
+    } = generated(
+        tmp.path(),
+        &sharded_recipe("tiny", 7, 3, 500),
+        "reference",
+        &["--threads", "2"],
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("9 shards made") && stdout.contains("dataset ready"),
@@ -209,17 +215,9 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
     // Another recipe into the same folder is refused, nothing touched.
     let other = write_recipe(
         &tmp.path().join("other"),
-        &TINY.replace("seed = 7", "seed = 8"),
+        &sharded_recipe("tiny", 8, 3, 500),
     );
-    let refused = gen_dataset()
-        .arg("--recipe")
-        .arg(&other)
-        .arg("--out")
-        .arg(&reference)
-        .output()
-        .unwrap();
-    assert!(!refused.status.success());
-    let stderr = String::from_utf8_lossy(&refused.stderr);
+    let stderr = generate_err(&other, &reference, &[]);
     assert!(
         stderr.contains("holds a dataset of recipe") && stderr.contains("another --out"),
         "{stderr}"
@@ -230,9 +228,12 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
 #[test]
 fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), &TINY.replace("count = 3", "count = 2"));
-    let clean = tmp.path().join("clean");
-    generate(&recipe, &clean, &["--stage", "objects"]);
+    let Generated { dataset: clean, .. } = generated(
+        tmp.path(),
+        &sharded_recipe("tiny", 7, 2, 500),
+        "clean",
+        &["--stage", "objects"],
+    );
     let copy = |name: &str| {
         let dir = tmp.path().join(name);
         for (rel, bytes) in dataset_files(&clean) {
@@ -395,10 +396,7 @@ fn a_bad_recipe_is_refused_with_the_file_and_the_field_named() {
 #[test]
 fn grasp_viewer_writes_one_objects_grasps_as_mcap() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(
-        tmp.path(),
-        "name = \"tiny\"\nseed = 5\n[objects]\ncount = 3\n",
-    );
+    let recipe = write_recipe(tmp.path(), &procedural_recipe("tiny", 5, 3));
     let out = tmp.path().join("viewer.mcap");
     let viewer = || {
         let mut c = gen_dataset();
@@ -417,10 +415,7 @@ fn grasp_viewer_writes_one_objects_grasps_as_mcap() {
 #[test]
 fn preview_writes_the_vision_and_touch_sheets() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(
-        tmp.path(),
-        "name = \"tiny\"\nseed = 5\n[objects]\ncount = 4\n",
-    );
+    let recipe = write_recipe(tmp.path(), &procedural_recipe("tiny", 5, 4));
     let out = tmp.path().join("preview");
     let mut preview = gen_dataset();
     preview.args(["preview", "--recipe"]).arg(&recipe);

@@ -19,14 +19,8 @@ fn python_mcap_reads_a_generated_dataset() {
     let python = std::env::var_os("ACTIVETOUCH_PYTHON")
         .expect("ACTIVETOUCH_PYTHON must name a python with mcap and mcap-protobuf-support");
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = tmp.path().join("py.toml");
-    std::fs::write(
-        &recipe,
-        "name = \"py\"\nseed = 3\n[objects]\ncount = 2\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n",
-    )
-    .unwrap();
-    let out = tmp.path().join("ds");
-    generate(&recipe, &out, &[]);
+    let Generated { dataset: out, .. } =
+        generated(tmp.path(), &sharded_recipe("py", 3, 2, 300), "ds", &[]);
     // Some touches as activetouch's reader returns them, for the script to
     // recover from the depth codes alone and compare.
     let expected = tmp.path().join("expected");

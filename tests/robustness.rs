@@ -9,15 +9,13 @@ use std::process::Command;
 mod cli;
 use cli::*;
 
-const RECIPE: &str = "name = \"workers\"\nseed = 3\n[objects]\ncount = 4\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n";
-
 /// N workers of a Slurm array started at once on one empty folder, ten
 /// times over: every worker succeeds and the merged dataset is byte-identical
 /// to one process's.
 #[test]
 fn workers_started_together_on_one_folder_all_succeed_with_the_same_bytes() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), RECIPE);
+    let recipe = write_recipe(tmp.path(), &sharded_recipe("workers", 3, 4, 300));
     let reference = tmp.path().join("reference");
     generate(
         &recipe,
@@ -71,25 +69,18 @@ fn workers_started_together_on_one_folder_all_succeed_with_the_same_bytes() {
     // A worker of another recipe on the same folder is refused.
     let other = write_recipe(
         &tmp.path().join("other"),
-        &RECIPE.replace("seed = 3", "seed = 4"),
+        &sharded_recipe("workers", 4, 4, 300),
     );
-    let refused = gen_dataset()
-        .arg("--recipe")
-        .arg(&other)
-        .arg("--out")
-        .arg(tmp.path().join("trial_0"))
-        .args([
-            "--stage",
-            "objects",
-            "--shard-index",
-            "0",
-            "--num-shards",
-            "2",
-        ])
-        .output()
-        .unwrap();
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("holds a dataset of recipe"));
+    let worker = [
+        "--stage",
+        "objects",
+        "--shard-index",
+        "0",
+        "--num-shards",
+        "2",
+    ];
+    let stderr = generate_err(&other, &tmp.path().join("trial_0"), &worker);
+    assert!(stderr.contains("holds a dataset of recipe"), "{stderr}");
 }
 
 #[path = "support/fuzz.rs"]
@@ -99,12 +90,8 @@ use fuzz::fuzz_dataset;
 #[test]
 fn verify_and_the_reader_never_crash_on_damaged_shards() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(
-        tmp.path(),
-        "name = \"fuzz\"\nseed = 11\n[objects]\ncount = 2\nground_truth_points = 300\n[shards]\nobjects_per_shard = 1\n",
-    );
-    let dataset = tmp.path().join("data");
-    generate(&recipe, &dataset, &[]);
+    let Generated { dataset, .. } =
+        generated(tmp.path(), &sharded_recipe("fuzz", 11, 2, 300), "data", &[]);
     // ACTIVETOUCH_FUZZ_TRIALS / _SEED run a longer or another loop by hand.
     let trials = std::env::var("ACTIVETOUCH_FUZZ_TRIALS")
         .ok()
@@ -128,9 +115,12 @@ fn verify_and_the_reader_never_crash_on_damaged_shards() {
 #[test]
 fn verify_checks_the_sidecars() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), &RECIPE.replace("count = 4", "count = 2"));
-    let dataset = tmp.path().join("data");
-    generate(&recipe, &dataset, &["--stage", "objects"]);
+    let Generated { dataset, .. } = generated(
+        tmp.path(),
+        &sharded_recipe("workers", 3, 2, 300),
+        "data",
+        &["--stage", "objects"],
+    );
     let sidecar = dataset.join("objects/shard-00001.json");
     std::fs::write(&sidecar, "garbage {").unwrap();
     // `verify` must fail, and say why.
@@ -236,9 +226,16 @@ fn tmp_files(dir: &Path) -> Vec<String> {
 #[ignore = "needs root to mount a small tmpfs (a full disk); .ci/run runs it"]
 fn a_full_disk_is_named_and_cleaned_up_and_a_rerun_finishes() {
     let tmp = tempfile::tempdir().unwrap();
-    let recipe = write_recipe(tmp.path(), &RECIPE.replace("count = 4", "count = 3"));
-    let reference = tmp.path().join("reference");
-    generate(&recipe, &reference, &[]);
+    let Generated {
+        recipe,
+        dataset: reference,
+        ..
+    } = generated(
+        tmp.path(),
+        &sharded_recipe("workers", 3, 3, 300),
+        "reference",
+        &[],
+    );
     let expected = files_under(&reference);
     let total: usize = expected.iter().map(|(_, b)| b.len()).sum();
     // Room for about a third of the dataset.

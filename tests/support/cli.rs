@@ -10,6 +10,19 @@ pub fn gen_dataset() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
 }
 
+/// The text of a recipe of `count` procedural objects (every other setting
+/// the default).
+pub fn procedural_recipe(name: &str, seed: u64, count: usize) -> String {
+    format!("name = \"{name}\"\nseed = {seed}\n[objects]\ncount = {count}\n")
+}
+
+/// [`procedural_recipe`] with `ground_truth_points` points per object and
+/// one object per shard (the small recipes of the generation tests).
+pub fn sharded_recipe(name: &str, seed: u64, count: usize, ground_truth_points: usize) -> String {
+    procedural_recipe(name, seed, count)
+        + &format!("ground_truth_points = {ground_truth_points}\n[shards]\nobjects_per_shard = 1\n")
+}
+
 /// `dir/recipe.toml` holding `body` (`dir` created).
 pub fn write_recipe(dir: &Path, body: &str) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();
@@ -42,18 +55,50 @@ pub fn run_err(command: &mut Command) -> String {
     stderr
 }
 
-/// `gen-dataset --recipe RECIPE --out OUT EXTRA…`, which must succeed.
-pub fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> Output {
-    let result = gen_dataset()
+/// `gen-dataset --recipe RECIPE --out OUT EXTRA…`.
+fn generation(recipe: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut command = gen_dataset();
+    command
         .arg("--recipe")
         .arg(recipe)
         .arg("--out")
         .arg(out)
-        .args(extra)
-        .output()
-        .unwrap();
+        .args(extra);
+    command
+}
+
+/// `gen-dataset --recipe RECIPE --out OUT EXTRA…`, which must succeed.
+pub fn generate(recipe: &Path, out: &Path, extra: &[&str]) -> Output {
+    let result = generation(recipe, out, extra).output().unwrap();
     ok(&result);
     result
+}
+
+/// `gen-dataset --recipe RECIPE --out OUT EXTRA…`, which must fail: its
+/// stderr.
+pub fn generate_err(recipe: &Path, out: &Path, extra: &[&str]) -> String {
+    run_err(&mut generation(recipe, out, extra))
+}
+
+/// A dataset generated for a test: its recipe file, its folder and the
+/// run's output.
+pub struct Generated {
+    pub recipe: PathBuf,
+    pub dataset: PathBuf,
+    pub output: Output,
+}
+
+/// Writes `recipe_text` as `dir/recipe.toml` and generates it into
+/// `dir/<folder>` with `extra` arguments (which must succeed).
+pub fn generated(dir: &Path, recipe_text: &str, folder: &str, extra: &[&str]) -> Generated {
+    let recipe = write_recipe(dir, recipe_text);
+    let dataset = dir.join(folder);
+    let output = generate(&recipe, &dataset, extra);
+    Generated {
+        recipe,
+        dataset,
+        output,
+    }
 }
 
 /// Every file under `dir` (relative path, bytes), sorted.

@@ -24,9 +24,7 @@ use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
 #[test]
 fn a_generated_dataset_reads_back_exactly() {
     let tmp = tempfile::tempdir().unwrap();
-    let text = "name = \"rb\"\nseed = 11\n[objects]\ncount = 2\nground_truth_points = 800\n[shards]\nobjects_per_shard = 2\n[splits]\nreconstruction_train = 1\nautoencoder_train = 0\npolicy_train = 0\nvalidation = 0\ntest = 1\n";
-    let path = tmp.path().join("rb.toml");
-    std::fs::write(&path, text).unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/rb.toml");
     let recipe: LoadedRecipe = activetouch_dataset::recipe::load_recipe(&path).unwrap();
     let out = tmp.path().join("ds");
     let report = generate(&recipe, &GenerateOptions::everything(out.clone())).unwrap();

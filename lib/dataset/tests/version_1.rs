@@ -18,9 +18,7 @@ use prost::Message;
 #[test]
 fn a_version_1_dataset_reads_as_it_was_written() {
     let tmp = tempfile::tempdir().unwrap();
-    let text = "name = \"v1\"\nseed = 5\n[objects]\ncount = 2\nground_truth_points = 200\n[shards]\nobjects_per_shard = 2\n[splits]\nreconstruction_train = 1\nautoencoder_train = 0\npolicy_train = 0\nvalidation = 0\ntest = 1\n";
-    let path = tmp.path().join("v1.toml");
-    std::fs::write(&path, text).unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/v1.toml");
     let out = tmp.path().join("ds");
     generate(
         &load_recipe(&path).unwrap(),

@@ -139,23 +139,15 @@ pub fn fit_mfba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
             counts[greedy_step(source, o, &sequence)?.0] += 1;
         }
         // The most frequent: the lowest cost is the highest count.
-        sequence.push(best_unused(&sequence, |a| -(counts[a] as f64)));
+        sequence.push(crate::policy::least_cost_unused(&sequence, |a| {
+            -(counts[a] as f64)
+        }));
     }
     Ok(FixedSequence {
         name: "MFBA".into(),
         sequence,
     })
 }
-
-/// The action not in `sequence` with the lowest `cost` (ties: the lower
-/// action).
-fn best_unused(sequence: &[usize], cost: impl Fn(usize) -> f64) -> usize {
-    (0..ACTIONS)
-        .filter(|a| !sequence.contains(a))
-        .min_by(|&a, &b| cost(a).total_cmp(&cost(b)).then(a.cmp(&b)))
-        .expect("an unused action")
-}
-
 /// LEBA: the same loop, appending the action with the lowest mean
 /// CD_t / CD_0 over the training objects (ties: the lower action).
 pub fn fit_leba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<FixedSequence> {
@@ -172,7 +164,7 @@ pub fn fit_leba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
                 sums[a] += cd / cd0;
             }
         }
-        sequence.push(best_unused(&sequence, |a| sums[a]));
+        sequence.push(crate::policy::least_cost_unused(&sequence, |a| sums[a]));
     }
     Ok(FixedSequence {
         name: "LEBA".into(),

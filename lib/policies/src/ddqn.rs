@@ -157,12 +157,10 @@ impl<Q: QNetwork> Policy for DdqnPolicy<Q> {
         &self.name
     }
     fn choose(&mut self, state: &State) -> usize {
+        // The highest value: the least negated one (f64::total_cmp of
+        // negated values is the reverse order, so the same choice).
         let v = self.values(state);
-        state
-            .unused()
-            .into_iter()
-            .max_by(|&a, &b| v[a].total_cmp(&v[b]).then(b.cmp(&a)))
-            .expect("an unused action")
+        state.least_cost_unused(|a| -f64::from(v[a]))
     }
 }
 

@@ -38,6 +38,20 @@ impl State {
         let m = self.taken_mask();
         (0..ACTIONS).filter(|&a| !m[a]).collect()
     }
+
+    /// The unused action of least `cost` (ties: the lower action).
+    pub fn least_cost_unused(&self, cost: impl Fn(usize) -> f64) -> usize {
+        least_cost_unused(&self.actions, cost)
+    }
+}
+
+/// The action not in `used` of least `cost` (`f64::total_cmp`; ties: the
+/// lower action): what every greedy choice here picks.
+pub fn least_cost_unused(used: &[usize], cost: impl Fn(usize) -> f64) -> usize {
+    (0..ACTIONS)
+        .filter(|a| !used.contains(a))
+        .min_by(|&a, &b| cost(a).total_cmp(&cost(b)).then(a.cmp(&b)))
+        .expect("an unused action")
 }
 
 pub trait Policy {

@@ -206,11 +206,7 @@ impl Policy for SupervisedPolicy {
     }
     fn choose(&mut self, state: &State) -> usize {
         let p = self.predict(state);
-        state
-            .unused()
-            .into_iter()
-            .min_by(|&a, &b| p[a].total_cmp(&p[b]).then(a.cmp(&b)))
-            .expect("an unused action")
+        state.least_cost_unused(|a| f64::from(p[a]))
     }
 }
 

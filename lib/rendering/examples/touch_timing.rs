@@ -95,22 +95,18 @@ pub fn formula_alone() {
     let depth: Vec<f32> = (0..121 * 121)
         .map(|i| 0.01 + 1e-5 * (i % 121) as f32)
         .collect();
-    let t = Instant::now();
-    for _ in 0..200 {
-        std::hint::black_box(touch_image(&depth, 121, 121, MAX_DEPTH));
-    }
-    println!(
-        "full-contact touch image: {:.1} µs",
-        t.elapsed().as_secs_f64() / 200.0 * 1e6
-    );
+    let time = |what: &str, depth: &[f32]| {
+        let t = Instant::now();
+        for _ in 0..200 {
+            std::hint::black_box(touch_image(depth, 121, 121, MAX_DEPTH));
+        }
+        println!(
+            "{what} touch image: {:.1} µs",
+            t.elapsed().as_secs_f64() / 200.0 * 1e6
+        );
+    };
+    time("full-contact", &depth);
     let mut half = depth.clone();
     half[..60 * 121].iter_mut().for_each(|d| *d = 0.0);
-    let t = Instant::now();
-    for _ in 0..200 {
-        std::hint::black_box(touch_image(&half, 121, 121, MAX_DEPTH));
-    }
-    println!(
-        "half-contact touch image: {:.1} µs",
-        t.elapsed().as_secs_f64() / 200.0 * 1e6
-    );
+    time("half-contact", &half);
 }

@@ -46,6 +46,11 @@ impl<'a> Cursor<'a> {
         self.at = end;
         Some(out)
     }
+    /// `n` bytes, for a length read from the file (`None` past the end or
+    /// beyond the address space).
+    fn take_u64(&mut self, n: u64) -> Option<&'a [u8]> {
+        self.take(usize::try_from(n).ok()?)
+    }
     fn u8(&mut self) -> Option<u8> {
         self.take(1).map(|b| b[0])
     }
@@ -204,14 +209,11 @@ impl ShardReader {
             .take(name_len)
             .ok_or_else(|| short("compression name"))?;
         let records_len = cursor.u64().ok_or_else(|| short("header"))?;
-        let compressed = usize::try_from(records_len)
-            .ok()
-            .and_then(|n| cursor.take(n))
-            .ok_or_else(|| {
-                bad(format!(
-                    "declares {records_len} bytes of records, past its end"
-                ))
-            })?;
+        let compressed = cursor.take_u64(records_len).ok_or_else(|| {
+            bad(format!(
+                "declares {records_len} bytes of records, past its end"
+            ))
+        })?;
         if declared != chunk.uncompressed_size {
             return Err(bad(format!(
                 "declares {declared} uncompressed bytes, its index {}",
@@ -273,14 +275,11 @@ impl ShardReader {
             let length = cursor
                 .u64()
                 .ok_or_else(|| bad("a record's length is cut".into()))?;
-            let content = usize::try_from(length)
-                .ok()
-                .and_then(|n| cursor.take(n))
-                .ok_or_else(|| {
-                    bad(format!(
-                        "a record of {length} bytes at offset {record_at} runs past the chunk"
-                    ))
-                })?;
+            let content = cursor.take_u64(length).ok_or_else(|| {
+                bad(format!(
+                    "a record of {length} bytes at offset {record_at} runs past the chunk"
+                ))
+            })?;
             if opcode != mcap::records::op::MESSAGE {
                 if one {
                     return Err(bad(format!("no message at offset {record_at}")));

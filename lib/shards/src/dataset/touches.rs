@@ -4,7 +4,7 @@
 
 use crate::foxglove_convert::{depth_of_png_image, points_of_cloud, rgb8_of_image};
 use crate::layout::{action_time_ns, key_of_time, topic};
-use crate::reader::{ReadError, ShardReader};
+use crate::reader::{RawMessage, ReadError, ShardReader};
 use crate::schema::{FingerTouch, GraspOutcome, Outcome};
 use activetouch_sensor::TouchDepth;
 use activetouch_sensor::touch::SENSING_CAMERA;
@@ -98,11 +98,16 @@ pub(crate) fn stream_touches(
     wanted: std::collections::HashSet<u64>,
     no_contact: std::sync::Arc<Vec<u8>>,
 ) -> impl Iterator<Item = Result<TouchRecord, DatasetError>> + '_ {
-    let images: Vec<String> = (0..4).map(topic::touch_image).collect();
-    let points: Vec<String> = (0..4).map(topic::touch_points).collect();
-    let depths: Vec<String> = (0..4).map(topic::touch_depth).collect();
-    let mut outcome: Option<GraspOutcome> = None;
-    let mut pending: [Option<RawImage>; 4] = Default::default();
+    let mut stream = TouchStream {
+        shard,
+        format_version,
+        no_contact,
+        images: (0..4).map(topic::touch_image).collect(),
+        points: (0..4).map(topic::touch_points).collect(),
+        depths: (0..4).map(topic::touch_depth).collect(),
+        outcome: None,
+        pending: Default::default(),
+    };
     shard
         .messages()
         .filter_map(move |m| {
@@ -114,82 +119,97 @@ pub(crate) fn stream_touches(
             if action.is_none() || !wanted.contains(&object) {
                 return None;
             }
-            let bad = |what: &str, e: prost::DecodeError| {
-                Some(vec![Err(DatasetError::Read(ReadError {
-                    path: shard.path().to_path_buf(),
-                    problem: format!("{what} at {} ns does not decode: {e}", m.log_time),
-                }))])
-            };
-            if m.topic == topic::GRASP_OUTCOME {
-                let o = match GraspOutcome::decode(m.data.as_slice()) {
-                    Ok(o) => o,
-                    Err(e) => return bad(&m.topic, e),
-                };
-                // Fingers without a touch are complete with the outcome alone.
-                let records: Vec<_> = (0..4)
-                    .filter(|&f| {
-                        o.fingers
-                            .get(f)
-                            .is_some_and(|x| x.outcome() != Outcome::Touch)
-                    })
-                    .map(|f| assemble_touch(shard, &o, f, None, &no_contact))
-                    .collect();
-                outcome = Some(o);
-                return Some(records);
+            match stream.on_message(&m) {
+                Ok(records) if records.is_empty() => None,
+                Ok(records) => Some(records),
+                Err(e) => Some(vec![Err(e)]),
             }
-            let missing = |what: &str| {
-                Some(vec![Err(DatasetError::Read(ReadError {
-                    path: shard.path().to_path_buf(),
-                    problem: format!("{} at {} ns comes without its {what}", m.topic, m.log_time),
-                }))])
-            };
-            let this_outcome = || {
-                outcome
-                    .as_ref()
-                    .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
-            };
-            if format_version >= 2 {
-                let f = depths.iter().position(|t| *t == m.topic)?;
-                let depth = match CompressedImage::decode(m.data.as_slice()) {
-                    Ok(d) => d,
-                    Err(e) => return bad(&m.topic, e),
-                };
-                let Some(o) = this_outcome() else {
-                    return missing("grasp outcome");
-                };
-                return Some(vec![assemble_touch(
-                    shard,
-                    o,
-                    f,
-                    Some(Stored::Depth(&depth)),
-                    &[],
-                )]);
-            }
-            if let Some(f) = images.iter().position(|t| *t == m.topic) {
-                match RawImage::decode(m.data.as_slice()) {
-                    Ok(i) => pending[f] = Some(i),
-                    Err(e) => return bad(&m.topic, e),
-                }
-                return None;
-            }
-            let f = points.iter().position(|t| *t == m.topic)?;
-            let cloud = match PointCloud::decode(m.data.as_slice()) {
-                Ok(c) => c,
-                Err(e) => return bad(&m.topic, e),
-            };
-            let Some(o) = this_outcome() else {
-                return missing("grasp outcome");
-            };
-            let Some(image) = pending[f].take() else {
-                return missing("image");
-            };
-            Some(vec![assemble_touch(
-                shard,
-                o,
-                f,
-                Some(Stored::ImageAndPoints(&image, &cloud)),
-                &[],
-            )])
         })
         .flatten()
+}
+
+/// What [`stream_touches`] holds between messages: the current grasp's
+/// outcome and (version 1) the images waiting for their points.
+struct TouchStream<'a> {
+    shard: &'a ShardReader,
+    format_version: u32,
+    no_contact: std::sync::Arc<Vec<u8>>,
+    images: Vec<String>,
+    points: Vec<String>,
+    depths: Vec<String>,
+    outcome: Option<GraspOutcome>,
+    pending: [Option<RawImage>; 4],
+}
+
+impl TouchStream<'_> {
+    /// An error at message `m`.
+    fn fail(&self, m: &RawMessage, problem: String) -> DatasetError {
+        DatasetError::Read(ReadError {
+            path: self.shard.path().to_path_buf(),
+            problem: format!("{} at {} ns {problem}", m.topic, m.log_time),
+        })
+    }
+
+    fn decode<T: Message + Default>(&self, m: &RawMessage) -> Result<T, DatasetError> {
+        T::decode(m.data.as_slice()).map_err(|e| self.fail(m, format!("does not decode: {e}")))
+    }
+
+    /// The outcome of `m`'s grasp (it comes first in the file).
+    fn outcome_of(&self, m: &RawMessage) -> Result<&GraspOutcome, DatasetError> {
+        self.outcome
+            .as_ref()
+            .filter(|o| action_time_ns(o.object_id, o.action as usize) == m.log_time)
+            .ok_or_else(|| self.fail(m, "comes without its grasp outcome".into()))
+    }
+
+    /// The touches that message `m` completes: none, one, or for an
+    /// outcome those of its fingers without a touch.
+    fn on_message(
+        &mut self,
+        m: &RawMessage,
+    ) -> Result<Vec<Result<TouchRecord, DatasetError>>, DatasetError> {
+        if m.topic == topic::GRASP_OUTCOME {
+            let o: GraspOutcome = self.decode(m)?;
+            // Fingers without a touch are complete with the outcome alone.
+            let records = (0..4)
+                .filter(|&f| {
+                    o.fingers
+                        .get(f)
+                        .is_some_and(|x| x.outcome() != Outcome::Touch)
+                })
+                .map(|f| assemble_touch(self.shard, &o, f, None, &self.no_contact))
+                .collect();
+            self.outcome = Some(o);
+            return Ok(records);
+        }
+        if self.format_version >= 2 {
+            let Some(f) = self.depths.iter().position(|t| *t == m.topic) else {
+                return Ok(Vec::new());
+            };
+            let depth: CompressedImage = self.decode(m)?;
+            let o = self.outcome_of(m)?;
+            let stored = Some(Stored::Depth(&depth));
+            return Ok(vec![assemble_touch(self.shard, o, f, stored, &[])]);
+        }
+        if let Some(f) = self.images.iter().position(|t| *t == m.topic) {
+            self.pending[f] = Some(self.decode(m)?);
+            return Ok(Vec::new());
+        }
+        let Some(f) = self.points.iter().position(|t| *t == m.topic) else {
+            return Ok(Vec::new());
+        };
+        let cloud: PointCloud = self.decode(m)?;
+        self.outcome_of(m)?;
+        let image = self.pending[f]
+            .take()
+            .ok_or_else(|| self.fail(m, "comes without its image".into()))?;
+        let stored = Some(Stored::ImageAndPoints(&image, &cloud));
+        Ok(vec![assemble_touch(
+            self.shard,
+            self.outcome_of(m)?,
+            f,
+            stored,
+            &[],
+        )])
+    }
 }
