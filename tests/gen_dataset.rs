@@ -172,15 +172,9 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         "{stderr}"
     );
     assert_eq!(dataset_files(&partial), expected, "the manifest as before");
-    let strict = gen_dataset()
-        .arg("manifest")
-        .arg(&partial)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&strict.stderr);
+    let stderr = run_err(gen_dataset().arg("manifest").arg(&partial));
     assert!(
-        !strict.status.success()
-            && stderr.contains("not every shard is made yet")
+        stderr.contains("not every shard is made yet")
             && stderr.contains("oracle_t_g: shards [1, 2]"),
         "{stderr}"
     );
@@ -303,12 +297,9 @@ fn corrupt_shards_and_a_wrong_manifest_are_reported_by_verify_and_the_reader() {
     );
     // Not a manifest at all.
     std::fs::write(&path, "{").unwrap();
-    let out = gen_dataset().arg("verify").arg(&wrong).output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stderr = run_err(gen_dataset().arg("verify").arg(&wrong));
     assert!(
-        !out.status.success()
-            && stderr.contains("manifest.json")
-            && stderr.contains("not a valid manifest"),
+        stderr.contains("manifest.json") && stderr.contains("not a valid manifest"),
         "{stderr}"
     );
     let e = activetouch_shards::Dataset::open(&wrong)

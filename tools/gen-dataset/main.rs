@@ -288,8 +288,7 @@ fn run(cli: Cli) -> Result<()> {
             worker,
             device,
         } => {
-            let selection = worker.selection()?;
-            let device = device.device()?;
+            let (selection, device) = (worker.selection()?, device.device()?);
             let report =
                 activetouch_labels::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
             println!(
@@ -310,8 +309,7 @@ fn run(cli: Cli) -> Result<()> {
             worker,
             device,
         } => {
-            let selection = worker.selection()?;
-            let device = device.device()?;
+            let (selection, device) = (worker.selection()?, device.device()?);
             let splits: Vec<&str> = if splits.is_empty() {
                 activetouch_labels::oracle::SPLITS.to_vec()
             } else {

@@ -110,15 +110,20 @@ fn several_bad_fields_are_one_error_naming_the_file() {
 fn trainers_refuse_a_bad_config_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
+    let options = RunOptions::new(&out, false, &|_| {});
+    let refused = |result: anyhow::Result<()>, field: &str| {
+        let e = result.unwrap_err().to_string();
+        assert!(e.contains(field), "{e}");
+        assert!(!out.exists(), "nothing written");
+    };
     let config = ReconConfig {
         eval_points: 0,
         ..ReconConfig::default()
     };
-    let e = activetouch_recon::train::train(&config, &RunOptions::new(&out, false, &|_| {}))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("eval_points = 0"), "{e}");
-    assert!(!out.exists(), "nothing written");
+    refused(
+        activetouch_recon::train::train(&config, &options).map(drop),
+        "eval_points = 0",
+    );
     let config = AeConfig {
         gcn: activetouch_recon::layers::GcnShape {
             layers: 0,
@@ -127,9 +132,8 @@ fn trainers_refuse_a_bad_config_before_any_work() {
         },
         ..AeConfig::default()
     };
-    let e = activetouch_autoencoder::train::train(&config, &RunOptions::new(&out, false, &|_| {}))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("gcn.layers = 0"), "{e}");
-    assert!(!out.exists(), "nothing written");
+    refused(
+        activetouch_autoencoder::train::train(&config, &options).map(drop),
+        "gcn.layers = 0",
+    );
 }

@@ -36,10 +36,7 @@ use anyhow::{Context, Result};
 use rayon::prelude::*;
 
 use activetouch_dataset::progress::Progress;
-use activetouch_dataset::stages::shard_files::{
-    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_after_run,
-    write_shard_file,
-};
+use activetouch_dataset::stages::shard_files::{Plan, ShardSelection};
 
 /// The splits the oracle labels.
 pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencoder_train"];
@@ -218,69 +215,58 @@ pub fn run(
     for split in splits {
         labelled.extend(dataset.split(split)?.iter().copied());
     }
-    let shards: Vec<u64> = (0..plan.num_shards)
-        .filter(|&s| selection.includes(s))
-        .collect();
+    let shards = crate::ModelShards {
+        dir,
+        plan: &plan,
+        stage,
+        selection,
+        chunk_bytes,
+        model_id,
+    };
     let in_shard = |index: u64| {
         let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
         (a..b)
             .filter(|o| labelled.contains(o))
             .collect::<Vec<u64>>()
     };
-    let total: u64 = shards.iter().map(|&s| in_shard(s).len() as u64).sum();
+    let total: u64 = shards
+        .indices()
+        .iter()
+        .map(|&s| in_shard(s).len() as u64)
+        .sum();
     let progress = Progress::new(&format!("oracle {}", setting.name()), "objects", total);
     let start = Instant::now();
-    let (mut made, mut kept, mut objects) = (0, 0, 0);
-    for &index in &shards {
+    let mut objects = 0;
+    let kept_objects = |index| in_shard(index).len() as u64;
+    let made = shards.make(&progress, kept_objects, |index, file| {
         let ids = in_shard(index);
-        if let Completeness::Complete =
-            check_complete_with(dir, stage, index, &plan.recipe_hash, Some(&model_id))?
-        {
-            kept += 1;
-            progress.inc(ids.len() as u64);
-            continue;
+        // The shard's objects in parallel (each table is one object's
+        // own computation, so the bytes do not depend on the thread
+        // count): whole objects keep both cores busy where one
+        // object's 45–50 candidates, cut into chunks of
+        // INFERENCE_CHUNK, leave one idle part of the time.
+        let tables: Vec<OracleTable> = ids
+            .par_iter()
+            .map(|&id| {
+                let object =
+                    load_object(&dataset, id, setting).with_context(|| format!("object {id}"))?;
+                let table = greedy_table(&model, &graph, &config, &object, device);
+                progress.inc(1);
+                Ok(table)
+            })
+            .collect::<Result<_>>()?;
+        for (&id, table) in ids.iter().zip(&tables) {
+            file.write(topic::ORACLE, object_time_ns(id), table)?;
+            objects += 1;
         }
-        let target = ShardTarget {
-            out: dir,
-            plan: &plan,
-            stage,
-            index,
-            chunk_bytes,
-            renderer: None,
-            model: Some(model_id.clone()),
-        };
-        write_shard_file(target, |file| {
-            // The shard's objects in parallel (each table is one object's
-            // own computation, so the bytes do not depend on the thread
-            // count): whole objects keep both cores busy where one
-            // object's 45–50 candidates, cut into chunks of
-            // INFERENCE_CHUNK, leave one idle part of the time.
-            let tables: Vec<OracleTable> = ids
-                .par_iter()
-                .map(|&id| {
-                    let object = load_object(&dataset, id, setting)
-                        .with_context(|| format!("object {id}"))?;
-                    let table = greedy_table(&model, &graph, &config, &object, device);
-                    progress.inc(1);
-                    Ok(table)
-                })
-                .collect::<Result<_>>()?;
-            for (&id, table) in ids.iter().zip(&tables) {
-                file.write(topic::ORACLE, object_time_ns(id), table)?;
-                objects += 1;
-            }
-            Ok(Vec::new())
-        })?;
-        made += 1;
-    }
-    progress.finish();
-    let manifest = merge_after_run(dir, selection)?;
+        Ok(())
+    })?;
     Ok(OracleReport {
         setting: setting.name().into(),
-        made,
-        kept,
+        made: made.made,
+        kept: made.kept,
         objects,
         seconds: start.elapsed().as_secs_f64(),
-        manifest,
+        manifest: made.manifest,
     })
 }

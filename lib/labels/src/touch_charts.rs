@@ -20,10 +20,7 @@ use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
 use anyhow::{Context, Result};
 
 use activetouch_dataset::progress::Progress;
-use activetouch_dataset::stages::shard_files::{
-    Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_after_run,
-    write_shard_file,
-};
+use activetouch_dataset::stages::shard_files::{Plan, ShardSelection};
 
 /// Touches per forward pass.
 const BATCH: usize = 32;
@@ -50,104 +47,82 @@ pub fn run(
     let model = load_weights(TouchCnn::new(device), &weights)?;
     let (sha, _) = file_sha256(&weights)?;
     let model_id = format!("touch CNN {} sha256 {sha}", weights.display());
-    let shards: Vec<u64> = (0..plan.num_shards)
-        .filter(|&s| selection.includes(s))
-        .collect();
-    let progress = Progress::new(
-        "touch charts",
-        "objects",
-        shards
-            .iter()
-            .map(|&s| {
-                let (a, b) = shard_objects(s, plan.objects_per_shard, plan.objects);
-                b - a
-            })
-            .sum(),
-    );
+    let shards = crate::ModelShards {
+        dir,
+        plan: &plan,
+        stage: Stage::TouchCharts,
+        selection,
+        chunk_bytes,
+        model_id,
+    };
+    let objects_of = |index| {
+        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
+        a..b
+    };
+    let kept_objects = |index| {
+        let objects = objects_of(index);
+        objects.end - objects.start
+    };
+    let total = shards.indices().into_iter().map(kept_objects).sum();
+    let progress = Progress::new("touch charts", "objects", total);
     // Objects a base stage skipped (no mesh, or no grasps) have no touches.
     let skipped: std::collections::BTreeSet<u64> =
         dataset.manifest().skipped.iter().map(|s| s.id).collect();
-    let (mut made, mut kept, mut charts) = (0, 0, 0u64);
-    for &index in &shards {
-        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
-        if let Completeness::Complete = check_complete_with(
-            dir,
-            Stage::TouchCharts,
-            index,
-            &plan.recipe_hash,
-            Some(&model_id),
-        )? {
-            kept += 1;
-            progress.inc(b - a);
-            continue;
-        }
-        let target = ShardTarget {
-            out: dir,
-            plan: &plan,
-            stage: Stage::TouchCharts,
-            index,
-            chunk_bytes,
-            renderer: None,
-            model: Some(model_id.clone()),
-        };
-        write_shard_file(target, |file| {
-            for object in a..b {
-                if skipped.contains(&object) {
-                    progress.inc(1);
-                    continue;
-                }
-                let mut grasps = Vec::with_capacity(50);
-                let mut touches = Vec::new();
-                for action in 0..ACTIONS {
-                    let g = dataset.grasp(object, action)?;
-                    for (finger, f) in g.fingers.iter().enumerate() {
-                        if f.outcome() == Outcome::Touch {
-                            touches.push((action, finger));
-                        }
-                    }
-                    grasps.push(g);
-                }
-                let vertices = predict(&model, &dataset, object, &touches, device)?;
-                for (action, g) in grasps.iter().enumerate() {
-                    let charts_of_action = g
-                        .fingers
-                        .iter()
-                        .enumerate()
-                        .map(|(finger, f)| TouchChart {
-                            finger: finger as u32,
-                            outcome: f.outcome,
-                            vertices: touches
-                                .iter()
-                                .position(|&t| t == (action, finger))
-                                .map(|k| vertices[k * 75..(k + 1) * 75].to_vec())
-                                .unwrap_or_default(),
-                        })
-                        .collect();
-                    let t = action_time_ns(object, action);
-                    file.write(
-                        topic::TOUCH_CHARTS,
-                        t,
-                        &TouchCharts {
-                            object_id: object,
-                            action: action as u32,
-                            charts: charts_of_action,
-                        },
-                    )?;
-                }
-                charts += touches.len() as u64;
+    let mut charts = 0u64;
+    let made = shards.make(&progress, kept_objects, |index, file| {
+        for object in objects_of(index) {
+            if skipped.contains(&object) {
                 progress.inc(1);
+                continue;
             }
-            Ok(Vec::new())
-        })?;
-        made += 1;
-    }
-    progress.finish();
-    let manifest = merge_after_run(dir, selection)?;
+            let mut grasps = Vec::with_capacity(50);
+            let mut touches = Vec::new();
+            for action in 0..ACTIONS {
+                let g = dataset.grasp(object, action)?;
+                for (finger, f) in g.fingers.iter().enumerate() {
+                    if f.outcome() == Outcome::Touch {
+                        touches.push((action, finger));
+                    }
+                }
+                grasps.push(g);
+            }
+            let vertices = predict(&model, &dataset, object, &touches, device)?;
+            for (action, g) in grasps.iter().enumerate() {
+                let charts_of_action = g
+                    .fingers
+                    .iter()
+                    .enumerate()
+                    .map(|(finger, f)| TouchChart {
+                        finger: finger as u32,
+                        outcome: f.outcome,
+                        vertices: touches
+                            .iter()
+                            .position(|&t| t == (action, finger))
+                            .map(|k| vertices[k * 75..(k + 1) * 75].to_vec())
+                            .unwrap_or_default(),
+                    })
+                    .collect();
+                let t = action_time_ns(object, action);
+                file.write(
+                    topic::TOUCH_CHARTS,
+                    t,
+                    &TouchCharts {
+                        object_id: object,
+                        action: action as u32,
+                        charts: charts_of_action,
+                    },
+                )?;
+            }
+            charts += touches.len() as u64;
+            progress.inc(1);
+        }
+        Ok(())
+    })?;
     Ok(TouchChartsReport {
-        made,
-        kept,
+        made: made.made,
+        kept: made.kept,
         charts,
-        manifest,
+        manifest: made.manifest,
     })
 }
 

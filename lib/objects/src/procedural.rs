@@ -306,40 +306,36 @@ impl Primitive {
             Family::Box => Primitive::Box {
                 half: [u(0.06, 0.25), u(0.06, 0.25), u(0.06, 0.25)],
             },
-            Family::RoundedBox => {
+            Family::RoundedBox | Family::ChamferedBox => {
                 let half = [u(0.06, 0.25), u(0.06, 0.25), u(0.06, 0.25)];
-                let m = half[0].min(half[1]).min(half[2]);
-                Primitive::RoundedBox {
-                    half,
-                    radius: frac(r, 0.15, 0.5) * m,
-                }
-            }
-            Family::ChamferedBox => {
-                let half = [u(0.06, 0.25), u(0.06, 0.25), u(0.06, 0.25)];
-                let m = half[0].min(half[1]).min(half[2]);
-                Primitive::ChamferedBox {
-                    half,
-                    chamfer: frac(r, 0.15, 0.6) * m,
+                let edge = edge(r, family, half[0].min(half[1]).min(half[2]));
+                match family {
+                    Family::RoundedBox => Primitive::RoundedBox { half, radius: edge },
+                    _ => Primitive::ChamferedBox {
+                        half,
+                        chamfer: edge,
+                    },
                 }
             }
             Family::Cylinder => Primitive::Cylinder {
                 radius: u(0.06, 0.25),
                 half_height: u(0.06, 0.25),
             },
-            Family::RoundedCylinder => {
+            Family::RoundedCylinder | Family::ChamferedCylinder => {
                 let (radius, half_height) = (u(0.06, 0.25), u(0.06, 0.25));
-                Primitive::RoundedCylinder {
-                    radius,
-                    half_height,
-                    rounding: frac(r, 0.15, 0.5) * radius.min(half_height),
-                }
-            }
-            Family::ChamferedCylinder => {
-                let (radius, half_height) = (u(0.06, 0.25), u(0.06, 0.25));
-                Primitive::ChamferedCylinder {
-                    radius,
-                    half_height,
-                    chamfer: frac(r, 0.15, 0.6) * radius.min(half_height),
+                let edge = edge(r, family, radius.min(half_height));
+                let (r, h) = (radius, half_height);
+                match family {
+                    Family::RoundedCylinder => Primitive::RoundedCylinder {
+                        radius: r,
+                        half_height: h,
+                        rounding: edge,
+                    },
+                    _ => Primitive::ChamferedCylinder {
+                        radius: r,
+                        half_height: h,
+                        chamfer: edge,
+                    },
                 }
             }
             Family::Cone => {
@@ -447,6 +443,17 @@ impl Shape {
             .iter()
             .fold(self.parts[0].aabb(), |b, part| b.merged(&part.aabb()))
     }
+}
+
+/// The edge of a rounded (radius up to half of `size`) or chamfered (up to
+/// 0.6 of it) box or cylinder, at least 0.15 of `size`; `size` is its
+/// shortest half-extent.
+fn edge(r: &mut Rng, family: Family, size: f32) -> f32 {
+    let most: f32 = match family {
+        Family::RoundedBox | Family::RoundedCylinder => 0.5,
+        _ => 0.6,
+    };
+    r.random_range(0.15..most) * size
 }
 
 fn random_rotation(r: &mut Rng) -> UnitQuaternion<f32> {

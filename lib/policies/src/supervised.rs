@@ -411,6 +411,27 @@ mod tests {
     use crate::environment::TableSource;
     use std::collections::HashMap;
 
+    /// [`train_supervised`] on a toy: objects 0–3, validation object 4,
+    /// two-wide latents, on the CPU.
+    fn train_toy(
+        config: &SupervisedConfig,
+        toy: &mut dyn ChamferSource,
+        latent: &mut LatentFn,
+        run: Option<TrainingRun>,
+    ) -> SupervisedPolicy {
+        train_supervised(
+            config,
+            toy,
+            &[0, 1, 2, 3],
+            &[4],
+            latent,
+            2,
+            &Device::flex(),
+            run,
+        )
+        .unwrap()
+    }
+
     /// An oracle table (initial CD, then per greedy step the CD of every
     /// unused action) as a CD source; along the table's own sequence the
     /// supervised targets are its rows divided by the previous step's CD.
@@ -472,17 +493,7 @@ mod tests {
         };
         let mut latent =
             |o: u64, _: &[usize]| -> Result<Vec<f32>> { Ok(vec![o as f32 * 0.1, 1.0]) };
-        let mut policy = train_supervised(
-            &config,
-            &mut Toy,
-            &[0, 1, 2, 3],
-            &[4],
-            &mut latent,
-            2,
-            &Device::flex(),
-            None,
-        )
-        .unwrap();
+        let mut policy = train_toy(&config, &mut Toy, &mut latent, None);
         let e = crate::environment::play_with_latents(&mut policy, &mut Toy, 7, Some(&mut latent))
             .unwrap();
         assert_eq!(e.actions[0], 17, "{:?}", e.actions);
@@ -508,21 +519,12 @@ mod tests {
             let mut latent = |o: u64, a: &[usize]| -> Result<Vec<f32>> {
                 Ok(vec![o as f32 * 0.1, a.len() as f32])
             };
-            train_supervised(
-                &config,
-                &mut Toy,
-                &[0, 1, 2, 3],
-                &[4],
-                &mut latent,
-                2,
-                &Device::flex(),
-                Some(TrainingRun {
-                    folder: &folder,
-                    state,
-                    stop_after,
-                }),
-            )
-            .unwrap()
+            let run = TrainingRun {
+                folder: &folder,
+                state,
+                stop_after,
+            };
+            train_toy(&config, &mut Toy, &mut latent, Some(run))
         };
         let whole = train(&tmp.path().join("whole"), false, None);
         let cut = train(&tmp.path().join("cut"), false, Some(2));

@@ -172,19 +172,11 @@ impl ZnGcn {
         graph: &BatchGraph,
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
-        if activetouch_training::device::is_plain_cpu(&x.device()) {
-            return self.forward_local_host(x, graph, local);
-        }
-        self.forward_local_tensors(x, graph, local)
-    }
-
-    fn forward_local_host(
-        &self,
-        x: Tensor<3>,
-        graph: &BatchGraph,
-        local: Option<&LocalTouch>,
-    ) -> Tensor<3> {
         let device = x.device();
+        if !activetouch_training::device::is_plain_cpu(&device) {
+            return self.forward_local_tensors(x, graph, local);
+        }
+        // On the host (the same digits, `forward_values`).
         let [b, n, _] = x.dims();
         let local = local.map(super::graph::HostLocal::new);
         let (total, out) = self.forward_values(super::host::values(x), b, n, graph, local.as_ref());

@@ -146,7 +146,6 @@ fn ddqn_learns_the_always_best_action() {
         discount: 0.9,
         ..Default::default()
     };
-    let device = Device::flex();
     let mut latent = |o: u64, _: &[usize]| -> Result<Vec<f32>> { Ok(vec![o as f32 * 0.1, 1.0]) };
     let (mut policy, report) = train_ddqn(
         &config,
@@ -156,7 +155,7 @@ fn ddqn_learns_the_always_best_action() {
         &mut latent,
         |d| LatentQNetwork::new(2, 32, 2, d),
         "DDQN_l",
-        &device,
+        &Device::flex(),
         None,
     )
     .unwrap();
@@ -186,7 +185,6 @@ fn ddqn_m_learns_the_always_best_action() {
         discount: 0.9,
         ..Default::default()
     };
-    let device = Device::flex();
     let mut mesh = |_: u64, a: &[usize]| -> Result<Vec<f32>> {
         let class = if a.is_empty() { MASK_EMPTY } else { MASK_TOUCH };
         Ok(mesh_state(&vertices, &[class]))
@@ -205,7 +203,7 @@ fn ddqn_m_learns_the_always_best_action() {
         &mut mesh,
         |d| MeshQNetwork::new(graph.clone(), shape, d),
         "DDQN_m",
-        &device,
+        &Device::flex(),
         None,
     )
     .unwrap();
