@@ -472,8 +472,9 @@ mod tests {
             let features =
                 Tensor::<3>::random([2, n, 7], Distribution::Uniform(-1.0, 1.0), &device);
             for local in [None, Some(&local)] {
+                // (`forward_local` on the plain CPU device is the host path.)
                 activetouch_training::testing::assert_same_bits(
-                    gcn.forward_local_host(features.clone(), &batch, local),
+                    gcn.forward_local(features.clone(), &batch, local),
                     gcn.forward_local_tensors(features.clone(), &batch, local),
                 );
             }
