@@ -238,7 +238,7 @@ pub fn run(
     let start = Instant::now();
     let mut objects = 0;
     let kept_objects = |index| in_shard(index).len() as u64;
-    let made = shards.make(&progress, kept_objects, |index, file| {
+    let done = shards.make(&progress, kept_objects, |index, file| {
         let ids = in_shard(index);
         // The shard's objects in parallel (each table is one object's
         // own computation, so the bytes do not depend on the thread
@@ -263,10 +263,10 @@ pub fn run(
     })?;
     Ok(OracleReport {
         setting: setting.name().into(),
-        made: made.made,
-        kept: made.kept,
+        made: done.made,
+        kept: done.kept,
         objects,
         seconds: start.elapsed().as_secs_f64(),
-        manifest: made.manifest,
+        manifest: done.manifest,
     })
 }

@@ -69,7 +69,7 @@ pub fn run(
     let skipped: std::collections::BTreeSet<u64> =
         dataset.manifest().skipped.iter().map(|s| s.id).collect();
     let mut charts = 0u64;
-    let made = shards.make(&progress, kept_objects, |index, file| {
+    let done = shards.make(&progress, kept_objects, |index, file| {
         for object in objects_of(index) {
             if skipped.contains(&object) {
                 progress.inc(1);
@@ -119,10 +119,10 @@ pub fn run(
         Ok(())
     })?;
     Ok(TouchChartsReport {
-        made: made.made,
-        kept: made.kept,
+        made: done.made,
+        kept: done.kept,
         charts,
-        manifest: made.manifest,
+        manifest: done.manifest,
     })
 }
 
