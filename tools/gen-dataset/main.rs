@@ -78,6 +78,7 @@ struct Worker {
 }
 
 impl Worker {
+    /// The shards of worker `--shard-index` of `--num-shards`, or all.
     fn selection(&self) -> Result<ShardSelection> {
         match (self.shard_index, self.num_shards) {
             (Some(index), Some(count)) if index < count => {
@@ -198,7 +199,6 @@ enum Command {
     },
 }
 
-/// The shards of worker `--shard-index` of `--num-shards`, or all.
 fn generate(args: GenerateArgs) -> Result<()> {
     let Some(recipe_path) = args.recipe else {
         bail!("give --recipe R to make a dataset, or a subcommand (see --help)");

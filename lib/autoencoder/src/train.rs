@@ -386,8 +386,8 @@ fn split_objects(
     load_objects(dataset, &ids, setting).with_context(|| format!("loading the {split} split"))
 }
 
-/// Trains the autoencoder into the run folder `out`; `job.out`, as `job` asks
-/// (resumed, stopped early).
+/// Trains the autoencoder into the run folder `job.out`, resumed or
+/// stopped early as `job` asks.
 pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     let (out, progress) = (job.out, job.progress);
     let run = config.open_run(job)?;

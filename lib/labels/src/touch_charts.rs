@@ -59,17 +59,17 @@ pub fn run(
         let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
         a..b
     };
-    let kept_objects = |index| {
+    let shard_size = |index| {
         let objects = objects_of(index);
         objects.end - objects.start
     };
-    let total = shards.indices().into_iter().map(kept_objects).sum();
+    let total = shards.indices().into_iter().map(shard_size).sum();
     let progress = Progress::new("touch charts", "objects", total);
     // Objects a base stage skipped (no mesh, or no grasps) have no touches.
     let skipped: std::collections::BTreeSet<u64> =
         dataset.manifest().skipped.iter().map(|s| s.id).collect();
     let mut charts = 0u64;
-    let done = shards.make(&progress, kept_objects, |index, file| {
+    let done = shards.make(&progress, shard_size, |index, file| {
         for object in objects_of(index) {
             if skipped.contains(&object) {
                 progress.inc(1);

@@ -265,8 +265,8 @@ fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
     Ok(ids)
 }
 
-/// Trains the reconstruction model into the run folder `out`; `job.out`, as `job` asks
-/// (resumed, stopped early).
+/// Trains the reconstruction model into the run folder `job.out`, resumed
+/// or stopped early as `job` asks.
 pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let (out, progress) = (job.out, job.progress);
     let run = config.open_run(job)?;

@@ -257,8 +257,8 @@ pub fn load_weights(model: TouchCnn, path: &Path) -> Result<TouchCnn> {
     run::load_weights(model, path, "touch CNN")
 }
 
-/// Trains the touch CNN into the run folder `out`; `job.out`, as `job` asks
-/// (resumed, stopped early).
+/// Trains the touch CNN into the run folder `job.out`, resumed or stopped
+/// early as `job` asks.
 pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     let out = job.out;
     let run = config.open_run(job)?;

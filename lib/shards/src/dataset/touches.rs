@@ -4,7 +4,7 @@
 
 use crate::foxglove_convert::{depth_of_png_image, points_of_cloud, rgb8_of_image};
 use crate::layout::{action_time_ns, key_of_time, topic};
-use crate::reader::{RawMessage, ReadError, ShardReader};
+use crate::reader::{RawMessage, ShardReader};
 use crate::schema::{FingerTouch, GraspOutcome, Outcome};
 use activetouch_sensor::TouchDepth;
 use activetouch_sensor::touch::SENSING_CAMERA;
@@ -33,13 +33,10 @@ pub(crate) fn assemble_touch(
     no_contact: &[u8],
 ) -> Result<TouchRecord, DatasetError> {
     let fail = |p: String| {
-        DatasetError::Read(ReadError {
-            path: shard.path().to_path_buf(),
-            problem: format!(
-                "object {} action {} finger {finger}: {p}",
-                outcome.object_id, outcome.action
-            ),
-        })
+        DatasetError::Read(shard.fail(format!(
+            "object {} action {} finger {finger}: {p}",
+            outcome.object_id, outcome.action
+        )))
     };
     let f = outcome.fingers.get(finger).ok_or_else(|| {
         fail(format!(
@@ -144,10 +141,10 @@ struct TouchStream<'a> {
 impl TouchStream<'_> {
     /// An error at message `m`.
     fn fail(&self, m: &RawMessage, problem: String) -> DatasetError {
-        DatasetError::Read(ReadError {
-            path: self.shard.path().to_path_buf(),
-            problem: format!("{} at {} ns {problem}", m.topic, m.log_time),
-        })
+        DatasetError::Read(
+            self.shard
+                .fail(format!("{} at {} ns {problem}", m.topic, m.log_time)),
+        )
     }
 
     fn decode<T: Message + Default>(&self, m: &RawMessage) -> Result<T, DatasetError> {
@@ -199,6 +196,8 @@ impl TouchStream<'_> {
             return Ok(Vec::new());
         };
         let cloud: PointCloud = self.decode(m)?;
+        // (The outcome checked before the image is taken, as the errors'
+        // order has it; looked up again after, for the borrow.)
         self.outcome_of(m)?;
         let image = self.pending[f]
             .take()
