@@ -266,14 +266,23 @@ impl BatchGraph {
         let [rows, f] = flat.dims();
         let device = flat.device();
         let values: Vec<f32> = flat.into_data().try_to_vec::<f32>().expect("f32 features");
-        let mut out = values.clone();
+        let out = self.neighbour_sums_host(&values, f);
+        Tensor::from_data(TensorData::new(out, [rows, f]), &device)
+    }
+
+    /// [`neighbour_sums`](Self::neighbour_sums) of rows of width `f` on the
+    /// host: a copy of `values`, then each edge's source row added to its
+    /// target row, edge by edge (whole rows at a time, which the compiler
+    /// vectorises; each element sees the same additions in the same order).
+    fn neighbour_sums_host(&self, values: &[f32], f: usize) -> Vec<f32> {
+        let mut out = values.to_vec();
         for &(s, t) in &self.host_edges {
-            let (s, t) = (s * f, t * f);
-            for j in 0..f {
-                out[t + j] += values[s + j];
+            let source = &values[s * f..(s + 1) * f];
+            for (o, v) in out[t * f..(t + 1) * f].iter_mut().zip(source) {
+                *o += v;
             }
         }
-        Tensor::from_data(TensorData::new(out, [rows, f]), &device)
+        out
     }
 
     fn neighbour_sums_tensors(&self, flat: Tensor<2>) -> Tensor<2> {
@@ -388,30 +397,34 @@ impl BatchGraph {
             }
             heard
         });
-        let mut total = y.clone();
-        for &(s, t) in &self.host_edges {
-            let (s, t) = (s * f, t * f);
-            for j in 0..f {
-                total[t + j] += y[s + j];
-            }
-        }
+        let mut total = self.neighbour_sums_host(&y, f);
         if self.centres.is_some() && self.borders.is_some() {
+            let mut over_centres = vec![0.0f32; f];
+            let mut over_borders = vec![0.0f32; f];
             for bi in 0..b {
-                let mut over_centres = vec![0.0f32; f];
-                let mut over_borders = vec![0.0f32; f];
-                for v in 0..n {
-                    let row = &y[(bi * n + v) * f..(bi * n + v + 1) * f];
-                    let (c, border) = (self.host_centres[bi * n + v], self.host_borders[v]);
-                    for j in 0..f {
-                        over_centres[j] += row[j] * c;
-                        over_borders[j] += row[j] * border;
+                let rows = bi * n..(bi + 1) * n;
+                let centres = &self.host_centres[rows.clone()];
+                let instance = &y[bi * n * f..(bi + 1) * n * f];
+                over_centres.fill(0.0);
+                over_borders.fill(0.0);
+                for ((row, &c), &border) in instance
+                    .chunks_exact(f)
+                    .zip(centres)
+                    .zip(&self.host_borders)
+                {
+                    for ((oc, ob), &x) in over_centres.iter_mut().zip(&mut over_borders).zip(row) {
+                        *oc += x * c;
+                        *ob += x * border;
                     }
                 }
-                for v in 0..n {
-                    let (c, border) = (self.host_centres[bi * n + v], self.host_borders[v]);
-                    let row = &mut total[(bi * n + v) * f..(bi * n + v + 1) * f];
-                    for j in 0..f {
-                        row[j] = row[j] + border * over_centres[j] + c * over_borders[j];
+                let instance = &mut total[bi * n * f..(bi + 1) * n * f];
+                for ((row, &c), &border) in instance
+                    .chunks_exact_mut(f)
+                    .zip(centres)
+                    .zip(&self.host_borders)
+                {
+                    for ((t, &oc), &ob) in row.iter_mut().zip(&over_centres).zip(&over_borders) {
+                        *t = *t + border * oc + c * ob;
                     }
                 }
             }

@@ -116,7 +116,8 @@ pub struct ImageMaps {
     /// computed per instance).
     deformed: Option<Tensor<3>>,
     /// The second CNN's maps on the host (`recon::host`), made at their
-    /// first use.
+    /// first use: dims `[U, C, H, W]`, values channel-last (`[U, H, W, C]`,
+    /// see [`vision::channels_last`]).
     second_host: std::sync::OnceLock<Vec<([usize; 4], Vec<f32>)>>,
 }
 
@@ -125,7 +126,13 @@ impl ImageMaps {
         self.second_host.get_or_init(|| {
             self.second
                 .iter()
-                .map(|m| (m.dims(), super::host::values(m.clone())))
+                .map(|m| {
+                    let dims = m.dims();
+                    (
+                        dims,
+                        vision::channels_last(&super::host::values(m.clone()), dims),
+                    )
+                })
                 .collect()
         })
     }

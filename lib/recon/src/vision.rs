@@ -187,11 +187,28 @@ fn cell_corners(coordinates: &[f32], size: usize) -> Vec<f32> {
         .collect()
 }
 
+/// `[U, C, H, W]` values (row-major) rearranged channel-last, `[U, H, W, C]`:
+/// a pixel's channels side by side, as [`pool_values`] reads them.
+pub(crate) fn channels_last(values: &[f32], [u, c, h, w]: [usize; 4]) -> Vec<f32> {
+    let mut out = vec![0.0f32; values.len()];
+    for (i, image) in values.chunks_exact(c * h * w).enumerate() {
+        let out = &mut out[i * c * h * w..(i + 1) * c * h * w];
+        for (ch, plane) in image.chunks_exact(h * w).enumerate() {
+            for (p, &v) in plane.iter().enumerate() {
+                out[p * c + ch] = v;
+            }
+        }
+    }
+    debug_assert_eq!(out.len(), u * c * h * w);
+    out
+}
+
 /// The host path of [`pool`] (plain CPU backend): the projection as
 /// burn's, then every map's bilinear samples computed as [`bilinear`]
 /// computes them (the same f32 operations in the same order: the same
 /// digits, a test checks it), concatenated: `[B·N, 118]` values. `maps`
-/// holds each map's dimensions `[U, C, H, W]` and values.
+/// holds each map's dimensions `[U, C, H, W]` and its values channel-last
+/// ([`channels_last`]).
 pub(crate) fn pool_values(
     maps: &[([usize; 4], Vec<f32>)],
     image_of: Option<&[i64]>,
@@ -231,15 +248,12 @@ pub(crate) fn pool_values(
             let pixel = |du: usize, dv: usize| {
                 (y0 as usize + dv).min(h - 1) * w + (x0 as usize + du).min(w - 1)
             };
-            let corners = [pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)];
             let image = &map[images[k / n] as usize * c * h * w..][..c * h * w];
+            let [p00, p10, p01, p11] =
+                [pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)].map(|p| &image[p * c..][..c]);
             let row_out = &mut out[k * features + offset..][..c];
-            for (ch, o) in row_out.iter_mut().enumerate() {
-                let plane = &image[ch * h * w..];
-                *o = plane[corners[0]] * weights[0]
-                    + plane[corners[1]] * weights[1]
-                    + plane[corners[2]] * weights[2]
-                    + plane[corners[3]] * weights[3];
+            for ((((o, a), b), d), e) in row_out.iter_mut().zip(p00).zip(p10).zip(p01).zip(p11) {
+                *o = a * weights[0] + b * weights[1] + d * weights[2] + e * weights[3];
             }
         }
         offset += c;
