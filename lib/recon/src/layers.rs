@@ -209,11 +209,18 @@ impl ZnGcn {
                 .flat_map(|row| row[..k].iter().copied())
                 .collect();
             let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
-            h = Vec::with_capacity(rows * out);
-            for (own, heard) in y.chunks_exact(out).zip(shared.chunks_exact(k)) {
-                h.extend(heard.iter().map(|&v| v.max(0.0)));
-                h.extend(own[k..].iter().map(|&v| v.max(0.0)));
+            // relu([shared, own]), written over y.
+            let mut y = y;
+            for (row, heard) in y.chunks_exact_mut(out).zip(shared.chunks_exact(k)) {
+                let (aggregated, own) = row.split_at_mut(k);
+                for (v, &heard) in aggregated.iter_mut().zip(heard) {
+                    *v = heard.max(0.0);
+                }
+                for v in own {
+                    *v = v.max(0.0);
+                }
             }
+            h = y;
         }
         unreachable!("the last layer returns")
     }
@@ -299,12 +306,37 @@ pub(crate) fn nerf_values(p: &[f32]) -> Vec<f32> {
     for q in p.chunks_exact(3) {
         out.extend_from_slice(q);
         for &w in &frequencies {
-            let scaled = [q[0] * w, q[1] * w, q[2] * w];
-            out.extend(scaled.iter().map(|x| x.sin()));
-            out.extend(scaled.iter().map(|x| x.cos()));
+            let (mut sines, mut cosines) = ([0.0f32; 3], [0.0f32; 3]);
+            for ((s, c), &x) in sines.iter_mut().zip(&mut cosines).zip(q) {
+                (*s, *c) = sin_cos(x * w);
+            }
+            out.extend_from_slice(&sines);
+            out.extend_from_slice(&cosines);
         }
     }
     out
+}
+
+/// `(x.sin(), x.cos())`, the same digits. With glibc, one `sincosf` call:
+/// its sine and cosine are those of `sinf` and `cosf` (glibc ≥ 2.28
+/// computes all three with one reduction and polynomials; checked for all
+/// 2³² floats against glibc 2.36), in about 3/4 of their time.
+#[inline]
+pub(crate) fn sin_cos(x: f32) -> (f32, f32) {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        unsafe extern "C" {
+            fn sincosf(x: f32, sin: *mut f32, cos: *mut f32);
+        }
+        let (mut sin, mut cos) = (0.0f32, 0.0f32);
+        // SAFETY: glibc's sincosf writes one f32 through each pointer.
+        unsafe { sincosf(x, &mut sin, &mut cos) };
+        (sin, cos)
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        (x.sin(), x.cos())
+    }
 }
 
 /// γ(p) through 3 fully connected layers to `width` features, widths
@@ -347,6 +379,33 @@ impl PositionalEmbedding {
             }
         }
         h
+    }
+
+    /// [`forward_values`](Self::forward_values) with every distinct point
+    /// (by its bits) computed once and copied to each place it occurs: a
+    /// row's embedding is its own product over its own inputs, so the same
+    /// digits. (The oracle's candidates share most of their touch charts.)
+    pub(crate) fn forward_values_distinct(&self, p: &[f32]) -> Vec<f32> {
+        let mut first: std::collections::HashMap<[u32; 3], usize> = Default::default();
+        let mut distinct: Vec<f32> = Vec::new();
+        let which: Vec<usize> = p
+            .chunks_exact(3)
+            .map(|q| {
+                *first
+                    .entry([q[0].to_bits(), q[1].to_bits(), q[2].to_bits()])
+                    .or_insert_with(|| {
+                        distinct.extend_from_slice(q);
+                        distinct.len() / 3 - 1
+                    })
+            })
+            .collect();
+        let rows = self.forward_values(&distinct);
+        let width = self.width();
+        let mut out = Vec::with_capacity(which.len() * width);
+        for u in which {
+            out.extend_from_slice(&rows[u * width..(u + 1) * width]);
+        }
+        out
     }
 
     pub fn forward(&self, points: Tensor<3>) -> Tensor<3> {
@@ -410,6 +469,24 @@ impl MaskEmbedding {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `sin_cos` gives `sin` and `cos` bit for bit, on one float in every
+    /// 1,021 (all signs and exponents; the nerf embedding's whole range).
+    #[test]
+    fn sin_cos_is_sin_and_cos() {
+        for bits in (0..=u32::MAX).step_by(1021) {
+            let x = f32::from_bits(bits);
+            if !x.is_finite() {
+                continue;
+            }
+            let (s, c) = sin_cos(x);
+            assert_eq!(
+                (s.to_bits(), c.to_bits()),
+                (x.sin().to_bits(), x.cos().to_bits()),
+                "at {x:e}"
+            );
+        }
+    }
 
     /// The host path gives the tensors' numbers, every bit.
     #[test]

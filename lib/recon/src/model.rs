@@ -432,13 +432,14 @@ impl ReconModel {
         // The positional embedding row by row (each row is its own
         // product over the same few inputs, so computing a row once for
         // every place it occurs gives the same digits): the slots never
-        // move, so theirs is computed once for every deformation, and a
+        // move, so theirs is computed once for every deformation (each
+        // distinct slot vertex once: the instances share charts), and a
         // vision chart shared by every instance (the sphere, or one
         // object's first deformation) once for all of them.
         let slot_positions: Vec<f32> = (0..b)
             .flat_map(|i| x[(i * n + vv) * 3..(i + 1) * n * 3].iter().copied())
             .collect();
-        let slot_positional = self.positional.forward_values(&slot_positions);
+        let slot_positional = self.positional.forward_values_distinct(&slot_positions);
         let positional_of = |x: &[f32]| -> Vec<f32> {
             let vision_of = |i: usize| &x[i * n * 3..(i * n + vv) * 3];
             let shared = (1..b).all(|i| {
