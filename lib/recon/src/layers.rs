@@ -204,10 +204,10 @@ impl ZnGcn {
                 return (graph.aggregate_local_host(y, b, n, out, local), out);
             }
             let k = self.shared[i];
-            let shared_part: Vec<f32> = y
-                .chunks_exact(out)
-                .flat_map(|row| row[..k].iter().copied())
-                .collect();
+            let mut shared_part: Vec<f32> = Vec::with_capacity(rows * k);
+            for row in y.chunks_exact(out) {
+                shared_part.extend_from_slice(&row[..k]);
+            }
             let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
             // relu([shared, own]), written over y.
             let mut y = y;

@@ -384,7 +384,7 @@ impl ReconModel {
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
         let sphere: Vec<f32> = graph.initial[..vv].iter().flatten().copied().collect();
-        let vision: Vec<f32> = (0..b).flat_map(|_| sphere.iter().copied()).collect();
+        let vision: Vec<f32> = sphere.repeat(b);
         self.deform_host(
             graph,
             input,
@@ -436,9 +436,10 @@ impl ReconModel {
         // distinct slot vertex once: the instances share charts), and a
         // vision chart shared by every instance (the sphere, or one
         // object's first deformation) once for all of them.
-        let slot_positions: Vec<f32> = (0..b)
-            .flat_map(|i| x[(i * n + vv) * 3..(i + 1) * n * 3].iter().copied())
-            .collect();
+        let mut slot_positions: Vec<f32> = Vec::with_capacity(b * slot_rows * 3);
+        for i in 0..b {
+            slot_positions.extend_from_slice(&x[(i * n + vv) * 3..(i + 1) * n * 3]);
+        }
         let slot_positional = self.positional.forward_values_distinct(&slot_positions);
         let positional_of = |x: &[f32]| -> Vec<f32> {
             let vision_of = |i: usize| &x[i * n * 3..(i * n + vv) * 3];
@@ -451,7 +452,10 @@ impl ReconModel {
             let vision_positional = if shared {
                 self.positional.forward_values(vision_of(0))
             } else {
-                let rows: Vec<f32> = (0..b).flat_map(|i| vision_of(i).iter().copied()).collect();
+                let mut rows: Vec<f32> = Vec::with_capacity(b * vv * 3);
+                for i in 0..b {
+                    rows.extend_from_slice(vision_of(i));
+                }
                 self.positional.forward_values(&rows)
             };
             let width = self.positional.width();
