@@ -12,7 +12,8 @@
 //! mid preset's model (`assets/configs/recon_mid.toml`: GCN 4 × 64, the
 //! touch locality at 5 cm) in T_G and V&T_G, printing `burn S s per step`
 //! lines, and writes each setting's graph to DIR/graph_SETTING.json for
-//! the PyTorch twin (`tests/python/recon_torch.py`).
+//! the PyTorch twin (`tests/python/recon_torch.py`);
+//! `ACTIVETOUCH_BENCH_SETTINGS=t_g` (or `vt_g`) times one setting alone.
 
 use std::time::Instant;
 
@@ -99,7 +100,15 @@ fn twin(dir: &std::path::Path, steps: usize) {
         "reconstruction model (the mid preset: GCN 4 × 64, locality 5 cm), batch {BATCH}, burn flex on {} threads, {steps} steps after one warm-up:",
         rayon::current_num_threads()
     );
+    // (`ACTIVETOUCH_BENCH_SETTINGS=t_g` times one setting, to profile it.)
+    let only = std::env::var("ACTIVETOUCH_BENCH_SETTINGS").ok();
     for setting in [Setting::TG, Setting::VtG] {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|n| n == setting.name()))
+        {
+            continue;
+        }
         let device = Device::flex().autodiff();
         device.seed(0);
         let mut model = ReconModel::with(setting, gcn, architecture, &device);
