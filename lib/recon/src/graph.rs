@@ -402,8 +402,7 @@ impl BatchGraph {
             let mut over_centres = vec![0.0f32; f];
             let mut over_borders = vec![0.0f32; f];
             for bi in 0..b {
-                let rows = bi * n..(bi + 1) * n;
-                let centres = &self.host_centres[rows.clone()];
+                let centres = &self.host_centres[bi * n..(bi + 1) * n];
                 let instance = &y[bi * n * f..(bi + 1) * n * f];
                 over_centres.fill(0.0);
                 over_borders.fill(0.0);

@@ -249,11 +249,14 @@ pub(crate) fn pool_values(
                 (y0 as usize + dv).min(h - 1) * w + (x0 as usize + du).min(w - 1)
             };
             let image = &map[images[k / n] as usize * c * h * w..][..c * h * w];
-            let [p00, p10, p01, p11] =
+            // The four corners' channels (channel-last: side by side).
+            let [c00, c10, c01, c11] =
                 [pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)].map(|p| &image[p * c..][..c]);
             let row_out = &mut out[k * features + offset..][..c];
-            for ((((o, a), b), d), e) in row_out.iter_mut().zip(p00).zip(p10).zip(p01).zip(p11) {
-                *o = a * weights[0] + b * weights[1] + d * weights[2] + e * weights[3];
+            for ((((o, v00), v10), v01), v11) in
+                row_out.iter_mut().zip(c00).zip(c10).zip(c01).zip(c11)
+            {
+                *o = v00 * weights[0] + v10 * weights[1] + v01 * weights[2] + v11 * weights[3];
             }
         }
         offset += c;
