@@ -190,6 +190,7 @@ fn cell_corners(coordinates: &[f32], size: usize) -> Vec<f32> {
 /// `[U, C, H, W]` values (row-major) rearranged channel-last, `[U, H, W, C]`:
 /// a pixel's channels side by side, as [`pool_values`] reads them.
 pub(crate) fn channels_last(values: &[f32], [u, c, h, w]: [usize; 4]) -> Vec<f32> {
+    assert_eq!(values.len(), u * c * h * w, "[U, C, H, W] values");
     let mut out = vec![0.0f32; values.len()];
     for (i, image) in values.chunks_exact(c * h * w).enumerate() {
         let out = &mut out[i * c * h * w..(i + 1) * c * h * w];
@@ -199,7 +200,6 @@ pub(crate) fn channels_last(values: &[f32], [u, c, h, w]: [usize; 4]) -> Vec<f32
             }
         }
     }
-    debug_assert_eq!(out.len(), u * c * h * w);
     out
 }
 
