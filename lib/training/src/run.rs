@@ -39,6 +39,11 @@ pub struct EpochMetrics {
     pub train_examples: usize,
     pub seconds: f64,
     pub examples_per_second: f64,
+    /// Seconds of the epoch's training pass spent waiting for its next
+    /// batch: the data loading the previous step did not hide (all of the
+    /// first batch's). 0 in runs logged before it was measured.
+    #[serde(default)]
+    pub data_wait_seconds: f64,
 }
 
 /// Where training stands after an epoch (`checkpoint/state.json`).
@@ -512,7 +517,12 @@ where
         let epoch = state.epochs_done;
         let start = std::time::Instant::now();
         let (mut sum, mut n) = (0.0f64, 0usize);
-        for batch in epoch_batches(epoch)? {
+        let mut batches = epoch_batches(epoch)?;
+        let mut data_wait_seconds = 0.0;
+        loop {
+            let waiting = std::time::Instant::now();
+            let Some(batch) = batches.next() else { break };
+            data_wait_seconds += waiting.elapsed().as_secs_f64();
             let losses = loss(&model, &batch?, epoch);
             let [examples] = losses.dims();
             let mean = losses.mean();
@@ -552,6 +562,7 @@ where
             train_examples: n,
             seconds: start.elapsed().as_secs_f64(),
             examples_per_second: n as f64 / train_seconds,
+            data_wait_seconds,
         };
         run.checkpoint(&state, |dir| {
             save_checkpoint_model(&model, &dir.join("model.bpk"))?;
@@ -560,10 +571,11 @@ where
         run.log(&metrics)?;
         crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
         progress(&format!(
-            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s)",
+            "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s, {:.1}% of training waiting for data)",
             if improved { " (best)" } else { "" },
             metrics.seconds,
-            metrics.examples_per_second
+            metrics.examples_per_second,
+            100.0 * data_wait_seconds / train_seconds.max(1e-9)
         ));
         if settings.stop_after == Some(epoch) {
             return Ok((model, state, true));
