@@ -1,6 +1,11 @@
 //! The stored depth code's alternatives, measured on a dataset's touches:
-//! bytes per touch and decode microseconds per touch of a 16-bit PNG with
-//! each row filter and deflate level, and of zstd over the raw samples.
+//! bytes per touch and encode and decode microseconds per touch of a 16-bit
+//! PNG with each row filter and deflate level, and of zstd over the raw
+//! samples; then, for the stored choice (Sub, level 4), the inflate alone
+//! with png's decoder (fdeflate) and with zlib-rs, so the rest of a PNG
+//! decode (unfiltering, row handling, checksums) is the difference. Each
+//! time is the best of [`PASSES`] passes over the touches, since a shared
+//! VM's speed drifts within a run.
 //!
 //!     cargo run --release -p activetouch-shards --example depth_codecs -- DATASET [TOUCHES]
 
@@ -11,6 +16,21 @@ use activetouch_shards::Dataset;
 use activetouch_shards::foxglove_convert::depth_of_png_image;
 use activetouch_shards::schema::Outcome;
 use foxglove::messages::CompressedImage;
+
+/// Passes over the touches per timing; the fastest counts.
+const PASSES: usize = 3;
+
+/// Microseconds per item of the fastest of [`PASSES`] runs of `work` over
+/// `items` items.
+fn best_micros(items: usize, mut work: impl FnMut()) -> f64 {
+    (0..PASSES)
+        .map(|_| {
+            let start = Instant::now();
+            work();
+            start.elapsed().as_secs_f64() / items as f64 * 1e6
+        })
+        .fold(f64::INFINITY, f64::min)
+}
 
 fn png(samples: &[u16], filter: png::Filter, compression: png::DeflateCompression) -> Vec<u8> {
     let mut out = Vec::new();
@@ -24,6 +44,19 @@ fn png(samples: &[u16], filter: png::Filter, compression: png::DeflateCompressio
     w.write_image_data(&bytes).unwrap();
     drop(w);
     out
+}
+
+/// The zlib stream of a PNG: its IDAT chunks' data, concatenated.
+fn zlib_stream(png: &[u8]) -> Vec<u8> {
+    let (mut at, mut stream) = (8, Vec::new());
+    while at + 12 <= png.len() {
+        let length = u32::from_be_bytes(png[at..at + 4].try_into().unwrap()) as usize;
+        if &png[at + 4..at + 8] == b"IDAT" {
+            stream.extend_from_slice(&png[at + 8..at + 8 + length]);
+        }
+        at += 12 + length;
+    }
+    stream
 }
 
 fn main() {
@@ -65,49 +98,74 @@ fn main() {
             ("6", C::Level(6)),
             ("9", C::Level(9)),
         ] {
-            let start = Instant::now();
-            let encoded: Vec<Vec<u8>> = depths
-                .iter()
-                .map(|d| png(&d.micrometres, filter, compression))
-                .collect();
-            let encode = start.elapsed().as_secs_f64() / n * 1e6;
+            let mut encoded = Vec::new();
+            let encode = best_micros(depths.len(), || {
+                encoded = depths
+                    .iter()
+                    .map(|d| png(&d.micrometres, filter, compression))
+                    .collect();
+            });
             let bytes: usize = encoded.iter().map(Vec::len).sum();
-            let start = Instant::now();
-            for e in &encoded {
-                let image = CompressedImage {
+            let images: Vec<CompressedImage> = encoded
+                .iter()
+                .map(|e| CompressedImage {
                     timestamp: None,
                     frame_id: String::new(),
                     data: e.clone().into(),
                     format: "png".into(),
-                };
-                std::hint::black_box(depth_of_png_image(&image, 121, 121).unwrap());
-            }
+                })
+                .collect();
+            let decode = best_micros(depths.len(), || {
+                for image in &images {
+                    std::hint::black_box(depth_of_png_image(image, 121, 121).unwrap());
+                }
+            });
             println!(
-                "png {name:>8} {level:>8}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {:5.1} µs",
-                bytes as f64 / n,
-                start.elapsed().as_secs_f64() / n * 1e6
+                "png {name:>8} {level:>8}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {decode:5.1} µs",
+                bytes as f64 / n
             );
         }
     }
     for level in [3, 19] {
-        let start = Instant::now();
-        let encoded: Vec<Vec<u8>> = depths
-            .iter()
-            .map(|d| {
-                let raw: Vec<u8> = d.micrometres.iter().flat_map(|v| v.to_le_bytes()).collect();
-                zstd::bulk::compress(&raw, level).unwrap()
-            })
-            .collect();
-        let encode = start.elapsed().as_secs_f64() / n * 1e6;
+        let mut encoded = Vec::new();
+        let encode = best_micros(depths.len(), || {
+            encoded = depths
+                .iter()
+                .map(|d| {
+                    let raw: Vec<u8> = d.micrometres.iter().flat_map(|v| v.to_le_bytes()).collect();
+                    zstd::bulk::compress(&raw, level).unwrap()
+                })
+                .collect();
+        });
         let bytes: usize = encoded.iter().map(Vec::len).sum();
-        let start = Instant::now();
-        for e in &encoded {
-            std::hint::black_box(zstd::bulk::decompress(e, 121 * 121 * 2).unwrap());
-        }
+        let decode = best_micros(depths.len(), || {
+            for e in &encoded {
+                std::hint::black_box(zstd::bulk::decompress(e, 121 * 121 * 2).unwrap());
+            }
+        });
         println!(
-            "raw u16 + zstd {level:>2}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {:5.1} µs",
-            bytes as f64 / n,
-            start.elapsed().as_secs_f64() / n * 1e6
+            "raw u16 + zstd {level:>2}: {:7.0} bytes/touch, encode {encode:6.1} µs, decode {decode:5.1} µs",
+            bytes as f64 / n
         );
     }
+    // The stored choice's inflate alone, by two decoders.
+    let streams: Vec<Vec<u8>> = depths
+        .iter()
+        .map(|d| zlib_stream(&png(&d.micrometres, F::Sub, C::Level(4))))
+        .collect();
+    let fdeflate = best_micros(depths.len(), || {
+        for s in &streams {
+            std::hint::black_box(fdeflate::decompress_to_vec(s).unwrap());
+        }
+    });
+    let zlib_rs = best_micros(depths.len(), || {
+        for s in &streams {
+            let mut out = Vec::with_capacity(121 * (1 + 121 * 2));
+            flate2::Decompress::new(true)
+                .decompress_vec(s, &mut out, flate2::FlushDecompress::Finish)
+                .unwrap();
+            std::hint::black_box(out);
+        }
+    });
+    println!("png sub 4, inflate alone: fdeflate {fdeflate:5.1} µs, zlib-rs {zlib_rs:5.1} µs");
 }
