@@ -102,11 +102,27 @@ pub fn contact_points_as<T, F: Fn(Point3<f32>) -> T>(
     max_depth: f32,
     into: F,
 ) -> Vec<T> {
+    let rows = crate::touch::contact_row_counts(&image.depth, image.width, max_depth);
+    contact_points_counted(camera, image, pose, max_depth, &rows, into)
+}
+
+/// [`contact_points_as`] given `rows`, the image's
+/// [`crate::touch::contact_row_counts`].
+pub(crate) fn contact_points_counted<T, F: Fn(Point3<f32>) -> T>(
+    camera: &Camera,
+    image: &DepthImage,
+    pose: &Isometry3<f32>,
+    max_depth: f32,
+    rows: &[u32],
+    into: F,
+) -> Vec<T> {
+    assert_eq!(rows.len(), image.height, "one contact count per row");
     let view = ContactView {
         camera,
         image,
         pose,
         max_depth,
+        rows,
     };
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -123,6 +139,8 @@ struct ContactView<'a> {
     image: &'a DepthImage,
     pose: &'a Isometry3<f32>,
     max_depth: f32,
+    /// Contact pixels per row.
+    rows: &'a [u32],
 }
 
 /// [`contact_points_lanes`] compiled for AVX2 (the same operations: no fused
@@ -140,6 +158,7 @@ fn contact_points_lanes<T>(view: ContactView, into: impl Fn(Point3<f32>) -> T) -
         image,
         pose,
         max_depth,
+        rows,
     } = view;
     // The rays of `pixel_direction`, one per column and one per row, moved
     // once into the object frame: a point is origin + d·(x_col + y_row − z).
@@ -165,11 +184,14 @@ fn contact_points_lanes<T>(view: ContactView, into: impl Fn(Point3<f32>) -> T) -
     let mut row_axes: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; image.width]);
     let origin = pose.translation.vector;
     let in_contact = |d: f32| crate::touch::in_contact(d, max_depth);
-    let contact = image.depth.iter().filter(|&&d| in_contact(d)).count();
-    let mut points = Vec::with_capacity(contact);
-    for (row, depths) in image.depth.chunks_exact(image.width).enumerate() {
+    let contact: u32 = rows.iter().sum();
+    let mut points = Vec::with_capacity(contact as usize);
+    for (row, (depths, &count)) in image.depth.chunks_exact(image.width).zip(rows).enumerate() {
+        if count == 0 {
+            continue;
+        }
         let y = y_axis * (-(row as f32 - cy) / cy * t) - z_axis;
-        if depths.iter().filter(|&&d| in_contact(d)).count() == image.width {
+        if count as usize == image.width {
             // A row wholly in contact (most rows of a touch): no branch,
             // origin + (column + y)·d coordinate by coordinate.
             for ((out, column), k) in row_axes.iter_mut().zip(&column_axes).zip(0..3) {
@@ -231,15 +253,18 @@ mod tests {
         let all = contact_points_as(&camera, &full, &pose, 0.025, |p| p);
         // The baseline build (called directly, not through the AVX2
         // dispatch) gives the same bits.
-        let view = |image| ContactView {
+        let rows = |image: &DepthImage| crate::touch::contact_row_counts(&image.depth, w, 0.025);
+        let (full_rows, holed_rows) = (rows(&full), rows(&holed));
+        let view = |image, rows| ContactView {
             camera: &camera,
             image,
             pose: &pose,
             max_depth: 0.025,
+            rows,
         };
-        assert_eq!(contact_points_lanes(view(&full), |p| p), all);
+        assert_eq!(contact_points_lanes(view(&full, &full_rows), |p| p), all);
         assert_eq!(
-            contact_points_lanes(view(&holed), |p| p),
+            contact_points_lanes(view(&holed, &holed_rows), |p| p),
             contact_points(&camera, &holed, &pose, 0.025)
         );
         let some = contact_points(&camera, &holed, &pose, 0.025);

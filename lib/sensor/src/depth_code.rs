@@ -7,8 +7,8 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::camera::{DepthImage, contact_points, contact_points_as};
-use crate::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact, touch_image};
+use crate::camera::{DepthImage, contact_points, contact_points_counted};
+use crate::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact, touch_image, touch_image_counted};
 
 /// Metres per unit of the code: 1 µm (the rendered depth is f32, finer than
 /// this; a 1 µm step moves a local point by at most 0.5 µm along its ray).
@@ -99,15 +99,37 @@ impl TouchDepth {
         contact_points(&SENSING_CAMERA, &self.depth(), sensor_to_object, MAX_DEPTH)
     }
 
+    /// The contact pixels of each row, counted on the code: exactly the
+    /// codes 1..=24,999 become metres in (0, 25 mm) (tested for every u16),
+    /// so these are the counts [`crate::touch::contact_row_counts`] gives
+    /// on [`TouchDepth::depth`].
+    pub fn contact_row_counts(&self) -> Vec<u32> {
+        self.micrometres
+            .chunks_exact(self.width)
+            .map(|line| {
+                line.iter()
+                    .map(|&v| u32::from(v.wrapping_sub(1) < MAX_CONTACT_CODE))
+                    .sum()
+            })
+            .collect()
+    }
+
     /// [`TouchDepth::image`] and [`TouchDepth::local_points`] (as `[x, y, z]`)
-    /// together, from one conversion of the code to metres: what a reader of
-    /// the dataset gets for a touch.
+    /// together, from one conversion of the code to metres and one count of
+    /// the contact pixels per row: what a reader of the dataset gets for a
+    /// touch.
     pub fn image_and_points(&self, sensor_to_object: &Isometry3<f32>) -> (Vec<u8>, Vec<[f32; 3]>) {
         let depth = self.depth();
-        let image = touch_image(&depth.depth, self.width, self.height, MAX_DEPTH);
-        let points = contact_points_as(&SENSING_CAMERA, &depth, sensor_to_object, MAX_DEPTH, |p| {
-            [p.x, p.y, p.z]
-        });
+        let rows = self.contact_row_counts();
+        let image = touch_image_counted(&depth.depth, self.width, self.height, MAX_DEPTH, &rows);
+        let points = contact_points_counted(
+            &SENSING_CAMERA,
+            &depth,
+            sensor_to_object,
+            MAX_DEPTH,
+            &rows,
+            |p| [p.x, p.y, p.z],
+        );
         (image, points)
     }
 }
@@ -140,5 +162,47 @@ mod tests {
         assert_eq!(code.contact_pixels(), 3);
         assert!(code.is_touch());
         assert!(!TouchDepth::no_contact(3, 2).is_touch());
+    }
+
+    /// Counting contact on the code gives the counts on the metres, for
+    /// every u16 (those beyond the sensing depth included), and the image
+    /// and points from those counts are the ones from the metres.
+    #[test]
+    fn contact_counted_on_the_code_is_contact_in_metres() {
+        let code = TouchDepth {
+            width: 256,
+            height: 256,
+            micrometres: (0..=u16::MAX).collect(),
+        };
+        let metres = code.depth();
+        assert_eq!(
+            code.contact_row_counts(),
+            crate::touch::contact_row_counts(&metres.depth, 256, MAX_DEPTH)
+        );
+        // A touch-sized code with a few rows out of contact.
+        let (w, h) = (SENSING_CAMERA.width, SENSING_CAMERA.height);
+        let touch = TouchDepth {
+            width: w,
+            height: h,
+            micrometres: (0..w * h)
+                .map(|k| {
+                    let (r, c) = (k / w, k % w);
+                    if r < 5 || (r == 60 && c > 90) {
+                        0
+                    } else {
+                        (5_000 + 40 * r + 3 * c) as u16
+                    }
+                })
+                .collect(),
+        };
+        let pose = Isometry3::translation(0.01, -0.02, 0.3);
+        let (image, points) = touch.image_and_points(&pose);
+        assert_eq!(image, touch.image());
+        let expected: Vec<[f32; 3]> = touch
+            .local_points(&pose)
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        assert_eq!(points, expected);
     }
 }

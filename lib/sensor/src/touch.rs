@@ -283,33 +283,75 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 /// [`touch_image_reference`].
 pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
+    let rows = contact_row_counts(depth, width, max_depth);
+    touch_image_counted(depth, width, height, max_depth, &rows)
+}
+
+/// The contact pixels of each row of a depth image `width` wide: what
+/// [`touch_image`] and [`crate::camera::contact_points`] look at first
+/// (most rows of a touch are all contact or none).
+pub fn contact_row_counts(depth: &[f32], width: usize, max_depth: f32) -> Vec<u32> {
+    // (A sum of 0/1s rather than a filtered count: it vectorises.)
+    depth
+        .chunks_exact(width)
+        .map(|line| {
+            line.iter()
+                .map(|&d| u32::from(in_contact(d, max_depth)))
+                .sum()
+        })
+        .collect()
+}
+
+/// [`touch_image`] given `rows`, the image's [`contact_row_counts`] (a
+/// reader of the depth code counts them from the code, without a pass
+/// over the metres).
+pub(crate) fn touch_image_counted(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    max_depth: f32,
+    rows: &[u32],
+) -> Vec<u8> {
+    assert_eq!(depth.len(), width * height, "depth image size");
+    assert_eq!(rows.len(), height, "one contact count per row");
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { touch_image_avx2(depth, width, height, max_depth) };
+        return unsafe { touch_image_avx2(depth, width, height, max_depth, rows) };
     }
-    touch_image_lanes(depth, width, height, max_depth)
+    touch_image_lanes(depth, width, height, max_depth, rows)
 }
 
 /// [`touch_image_lanes`] compiled for AVX2 (the same operations: no fused
 /// multiply-adds, so the same pixels).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn touch_image_avx2(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
-    touch_image_lanes(depth, width, height, max_depth)
+unsafe fn touch_image_avx2(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    max_depth: f32,
+    rows: &[u32],
+) -> Vec<u8> {
+    touch_image_lanes(depth, width, height, max_depth, rows)
 }
 
 #[inline(always)]
-fn touch_image_lanes(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
+fn touch_image_lanes(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    max_depth: f32,
+    rows: &[u32],
+) -> Vec<u8> {
     let m = max_depth;
     let contact = |d: f32| in_contact(d, m);
-    // Bounding box of the contact pixels (d in (0, m)).
+    // Bounding box of the contact pixels (d in (0, m)), from the rows'
+    // counts, looking inside only the rows partly in contact.
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
     let mut full_rows = 0;
-    for (r, line) in depth.chunks_exact(width).enumerate() {
-        // A count (which vectorises) first: most rows of a touch are all
-        // contact or none.
-        let count = line.iter().filter(|&&d| contact(d)).count();
+    for (r, (line, &count)) in depth.chunks_exact(width).zip(rows).enumerate() {
+        let count = count as usize;
         if count == 0 {
             continue;
         }
