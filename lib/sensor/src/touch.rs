@@ -314,36 +314,49 @@ pub(crate) fn touch_image_counted(
 ) -> Vec<u8> {
     assert_eq!(depth.len(), width * height, "depth image size");
     assert_eq!(rows.len(), height, "one contact count per row");
+    let view = CountedDepth {
+        depth,
+        width,
+        height,
+        max_depth,
+        rows,
+    };
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { touch_image_avx2(depth, width, height, max_depth, rows) };
+        return unsafe { touch_image_avx2(view) };
     }
-    touch_image_lanes(depth, width, height, max_depth, rows)
+    touch_image_lanes(view)
+}
+
+/// The arguments of [`touch_image_counted`].
+#[derive(Clone, Copy)]
+struct CountedDepth<'a> {
+    depth: &'a [f32],
+    width: usize,
+    height: usize,
+    max_depth: f32,
+    /// Contact pixels per row.
+    rows: &'a [u32],
 }
 
 /// [`touch_image_lanes`] compiled for AVX2 (the same operations: no fused
 /// multiply-adds, so the same pixels).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn touch_image_avx2(
-    depth: &[f32],
-    width: usize,
-    height: usize,
-    max_depth: f32,
-    rows: &[u32],
-) -> Vec<u8> {
-    touch_image_lanes(depth, width, height, max_depth, rows)
+unsafe fn touch_image_avx2(view: CountedDepth) -> Vec<u8> {
+    touch_image_lanes(view)
 }
 
 #[inline(always)]
-fn touch_image_lanes(
-    depth: &[f32],
-    width: usize,
-    height: usize,
-    max_depth: f32,
-    rows: &[u32],
-) -> Vec<u8> {
+fn touch_image_lanes(view: CountedDepth) -> Vec<u8> {
+    let CountedDepth {
+        depth,
+        width,
+        height,
+        max_depth,
+        rows,
+    } = view;
     let m = max_depth;
     let contact = |d: f32| in_contact(d, m);
     // Bounding box of the contact pixels (d in (0, m)), from the rows'
