@@ -78,13 +78,13 @@ impl TouchDepth {
         // (A sum of 0/1s rather than a filtered count: it vectorises.)
         self.micrometres
             .iter()
-            .map(|&v| u32::from(v != 0))
+            .map(|&v| u32::from(is_contact_code(v)))
             .sum::<u32>() as usize
     }
 
     /// Whether any pixel is in contact (the finger's outcome is TOUCH).
     pub fn is_touch(&self) -> bool {
-        self.micrometres.iter().any(|&v| v != 0)
+        self.micrometres.iter().any(|&v| is_contact_code(v))
     }
 
     /// The touch image (row-major RGB) of this depth (assets/paper.md §3).
@@ -99,18 +99,13 @@ impl TouchDepth {
         contact_points(&SENSING_CAMERA, &self.depth(), sensor_to_object, MAX_DEPTH)
     }
 
-    /// The contact pixels of each row, counted on the code: exactly the
-    /// codes 1..=24,999 become metres in (0, 25 mm) (tested for every u16),
-    /// so these are the counts [`crate::touch::contact_row_counts`] gives
-    /// on [`TouchDepth::depth`].
+    /// The contact pixels of each row, counted on the code
+    /// ([`is_contact_code`]), the counts [`crate::touch::contact_row_counts`]
+    /// gives on [`TouchDepth::depth`].
     pub fn contact_row_counts(&self) -> Vec<u32> {
         self.micrometres
             .chunks_exact(self.width)
-            .map(|line| {
-                line.iter()
-                    .map(|&v| u32::from(v.wrapping_sub(1) < MAX_CONTACT_CODE))
-                    .sum()
-            })
+            .map(|line| line.iter().map(|&v| u32::from(is_contact_code(v))).sum())
             .collect()
     }
 
@@ -132,6 +127,14 @@ impl TouchDepth {
         );
         (image, points)
     }
+}
+
+/// Whether a pixel of code `v` is in contact: exactly the codes
+/// 1..=24,999 become metres in (0, 25 mm) (tested for every u16). Every
+/// code [`TouchDepth::encode`] makes or a reader accepts is one of those
+/// or 0.
+fn is_contact_code(v: u16) -> bool {
+    v.wrapping_sub(1) < MAX_CONTACT_CODE
 }
 
 #[cfg(test)]

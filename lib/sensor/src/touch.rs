@@ -282,7 +282,7 @@ pub fn no_contact_image(width: usize, height: usize) -> Vec<u8> {
 /// the no-contact image is copied, inside it steps 3–7 run as in
 /// [`touch_image_reference`].
 pub fn touch_image(depth: &[f32], width: usize, height: usize, max_depth: f32) -> Vec<u8> {
-    assert_eq!(depth.len(), width * height, "depth image size");
+    // (touch_image_counted checks the image's size.)
     let rows = contact_row_counts(depth, width, max_depth);
     touch_image_counted(depth, width, height, max_depth, &rows)
 }
