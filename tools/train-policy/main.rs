@@ -66,8 +66,10 @@ struct Cli {
 }
 
 /// A policy config file: the policy's fields and an optional [grid], each
-/// field checked against its range (one error naming the file and field).
-fn load<C, G>(path: &Option<PathBuf>) -> Result<(C, G)>
+/// field checked against its range (one error naming the file and field);
+/// a field of `unread` (in the table or its grid) is refused with its
+/// reason.
+fn load<C, G>(path: &Option<PathBuf>, unread: &[(&str, &str)]) -> Result<(C, G)>
 where
     C: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
     G: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
@@ -80,6 +82,24 @@ where
             let mut table: toml::Table = text
                 .parse()
                 .map_err(|e| anyhow::anyhow!("{}: not valid TOML: {e}", p.display()))?;
+            let mut problems = Vec::new();
+            for (field, why) in unread {
+                if table.contains_key(*field) {
+                    problems.push(format!("{field}: {why}; remove it"));
+                }
+                if table.get("grid").and_then(|g| g.get(field)).is_some() {
+                    problems.push(format!("grid.{field}: {why}; remove it"));
+                }
+            }
+            if !problems.is_empty() {
+                bail!(
+                    "config {}: {} unread field{}:\n  {}",
+                    p.display(),
+                    problems.len(),
+                    if problems.len() == 1 { "" } else { "s" },
+                    problems.join("\n  ")
+                );
+            }
             let grid = match table.remove("grid") {
                 Some(g) => g
                     .try_into()
@@ -105,10 +125,12 @@ fn run(cli: Cli) -> Result<()> {
     let (mut ddqn, mut supervised) = (DdqnConfig::default(), SupervisedConfig::default());
     match cli.policy {
         PolicyKind::DdqnL | PolicyKind::DdqnM => {
-            (ddqn, ddqn_grid) = load::<DdqnConfig, DdqnGrid>(&cli.config)?;
+            (ddqn, ddqn_grid) =
+                load::<DdqnConfig, DdqnGrid>(&cli.config, cli.policy.unread_fields())?;
         }
         PolicyKind::Supervised => {
-            (supervised, supervised_grid) = load::<SupervisedConfig, SupervisedGrid>(&cli.config)?;
+            (supervised, supervised_grid) =
+                load::<SupervisedConfig, SupervisedGrid>(&cli.config, &[])?;
         }
         other => {
             if let Some(p) = &cli.config {

@@ -94,12 +94,34 @@ activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
 
 impl activetouch_config::Validate for AeConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        use activetouch_config::limits::{MAX_POINTS, MAX_WIDTH};
         self.fit_fields().check(c);
+        self.check_folders(c);
         c.table("gcn", &self.gcn);
-        c.at_least("fold_hidden", self.fold_hidden, 1);
-        c.at_least("input_points", self.input_points, 1);
+        c.between("fold_hidden", self.fold_hidden, 1, MAX_WIDTH);
+        c.between("input_points", self.input_points, 1, MAX_POINTS);
         // max_*_objects: any (0 = all); seed: any.
         c.table("grid", &self.grid);
+        // The chart sphere's vision vertices: every setting's mesh has them.
+        let vertices = activetouch_recon::sphere::CHARTS * SLOT_VERTICES;
+        let gcn = self
+            .grid
+            .combinations()
+            .into_iter()
+            .chain([self.gcn])
+            .map(|g| g.training_bytes(self.batch_size, vertices))
+            .fold(0.0, f64::max);
+        let b = self.batch_size as f64;
+        let folding = b * POINTS as f64 * self.fold_hidden as f64 * 4.0
+            + 2.0 * self.fold_hidden as f64 * self.fold_hidden as f64 * 16.0;
+        c.fits_in_memory(
+            &format!(
+                "a training step (the decoder's {POINTS} × {} Chamfer distances per shape, \
+                 its {}-wide foldings and the GCN of {} shapes, with Adam's state)",
+                self.input_points, self.fold_hidden, self.batch_size
+            ),
+            activetouch_recon::train::chamfer_bytes(POINTS, self.input_points) + folding + gcn,
+        );
     }
 }
 
@@ -411,6 +433,12 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     if train_objects.is_empty() {
         bail!(
             "{}: the autoencoder_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    if validation_objects.is_empty() {
+        bail!(
+            "{}: the validation split has no objects (the best epoch is chosen on it)",
             config.dataset.display()
         );
     }

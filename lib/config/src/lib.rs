@@ -13,6 +13,7 @@
 //! Nothing is silently changed: a value outside its range is refused, never
 //! clamped.
 
+pub mod limits;
 pub mod protocol;
 
 use std::fmt::Display;
@@ -135,6 +136,35 @@ impl Checks {
                 format!("{value:?}"),
                 &format!("must be one of {}", allowed.join(", ")),
             );
+        }
+    }
+
+    /// A config's estimated memory, `bytes` (what it is made of in
+    /// `what`), against this machine's physical memory
+    /// ([`limits::physical_memory`]): refused, with both figures, when it
+    /// does not fit. Only checked when every field so far is valid (an
+    /// estimate from refused values says nothing more).
+    pub fn fits_in_memory(&mut self, what: &str, bytes: f64) {
+        if !self.problems.is_empty() {
+            return;
+        }
+        let Some(total) = limits::physical_memory() else {
+            return;
+        };
+        if !(bytes <= total as f64) {
+            self.problems.push(format!(
+                "{}memory: {what} needs at least {}, more than this machine's {}: lower those sizes",
+                self.prefix,
+                limits::gib(bytes),
+                limits::gib(total as f64)
+            ));
+        }
+    }
+
+    /// A path that names something (not `""`).
+    pub fn path(&mut self, field: &str, path: &Path) {
+        if path.as_os_str().is_empty() {
+            self.fail(field, "\"\"", "must name a folder");
         }
     }
 

@@ -90,26 +90,35 @@ impl activetouch_config::Validate for Recipe {
         c.table("hand", &self.hand);
         c.table("grasps", &self.grasps);
         c.table("shards", &self.shards);
-        // Folder sources are checked against the files found, when generating.
-        if let Some(splits) = &self.splits
-            && self.objects.source == activetouch_objects::SourceKind::Procedural
-            && splits.total() != self.objects.count as u64
-        {
-            c.fail(
-                "splits",
-                format!("{} objects in all", splits.total()),
-                &format!(
-                    "[splits] must add up to [objects] count = {}",
-                    self.objects.count
-                ),
-            );
+        if let Some(splits) = &self.splits {
+            c.table("splits", splits);
+            // Folder sources are checked against the files found, when
+            // generating.
+            if let Some(total) = splits.checked_total()
+                && self.objects.source == activetouch_objects::SourceKind::Procedural
+                && total != self.objects.count as u64
+            {
+                c.fail(
+                    "splits",
+                    format!("{total} objects in all"),
+                    &format!(
+                        "[splits] must add up to [objects] count = {}",
+                        self.objects.count
+                    ),
+                );
+            }
         }
     }
 }
 
 impl activetouch_config::Validate for ShardSettings {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.at_least("objects_per_shard", self.objects_per_shard, 1);
+        c.between(
+            "objects_per_shard",
+            self.objects_per_shard,
+            1,
+            activetouch_config::limits::MAX_OBJECTS,
+        );
         // Readers refuse chunks over 256 MiB uncompressed (a damaged size
         // field must not allocate exabytes): a chunk closes after this many
         // bytes plus one message.
@@ -176,8 +185,27 @@ impl SplitSizes {
         ]
     }
 
+    /// The objects of all five splits (each at most
+    /// [`MAX_OBJECTS`](activetouch_config::limits::MAX_OBJECTS), as a
+    /// checked recipe's are, so the sum cannot overflow).
     pub fn total(&self) -> u64 {
-        self.named().iter().map(|(_, n)| n).sum()
+        self.checked_total()
+            .expect("split sizes are checked at load: each at most MAX_OBJECTS")
+    }
+
+    /// The objects of all five splits, or `None` if the sum overflows.
+    pub fn checked_total(&self) -> Option<u64> {
+        self.named()
+            .iter()
+            .try_fold(0u64, |sum, (_, n)| sum.checked_add(*n))
+    }
+}
+
+impl activetouch_config::Validate for SplitSizes {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        for (name, size) in self.named() {
+            c.between(name, size, 0, activetouch_config::limits::MAX_OBJECTS);
+        }
     }
 }
 
@@ -313,12 +341,7 @@ mod tests {
             assert!(e.contains("r.toml") && e.contains(expected), "{line}: {e}");
         }
         // Fields that take any value.
-        let any = [
-            "seed",
-            "objects.count",
-            "grasps.settle_steps",
-            "grasps.bisections",
-        ];
+        let any = ["seed"];
         let recipe = Recipe::parse("name = \"x\"\nseed = 1\n", Path::new("x")).unwrap();
         let value = toml::Value::try_from(&recipe).unwrap();
         let mut fields = Vec::new();

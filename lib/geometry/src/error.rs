@@ -42,6 +42,15 @@ pub enum MeshProblem {
     #[error("vertex {vertex} has a non-finite coordinate {position:?}")]
     NonFiniteVertex { vertex: usize, position: [f32; 3] },
     #[error(
+        "vertex {vertex} has a coordinate out of range {position:?}: coordinates must be within \
+         ±{limit:e} (in the file's units; beyond it areas overflow f32)"
+    )]
+    OutOfRangeVertex {
+        vertex: usize,
+        position: [f32; 3],
+        limit: f32,
+    },
+    #[error(
         "triangle {triangle} refers to vertex {index}, but there are only {vertex_count} vertices"
     )]
     IndexOutOfRange {

@@ -35,6 +35,12 @@ impl EdgeReport {
     }
 }
 
+/// The largest coordinate a mesh may have (in its own units, before
+/// normalisation): a triangle's doubled area is the norm of a cross product
+/// of edge vectors, whose squared components overflow f32 for coordinates
+/// beyond about 6e9.
+pub const MAX_COORDINATE: f32 = 1e9;
+
 impl TriMesh {
     pub fn new(positions: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Self {
         Self {
@@ -96,7 +102,8 @@ impl TriMesh {
     }
 
     /// Checks what every consumer relies on: at least one vertex and one
-    /// triangle, finite coordinates, indices in range, no degenerate triangle
+    /// triangle, finite coordinates within ±[`MAX_COORDINATE`], indices in
+    /// range, no degenerate triangle
     /// (repeated index or zero area). `source` names the mesh in the error.
     pub fn validate(&self, source: &MeshSource) -> Result<(), MeshError> {
         let err = |problem| Err(MeshError::new(source.clone(), problem));
@@ -113,6 +120,18 @@ impl TriMesh {
             .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
         {
             return err(MeshProblem::NonFiniteVertex { vertex, position });
+        }
+        if let Some((vertex, &position)) = self
+            .positions
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.iter().any(|c| c.abs() > MAX_COORDINATE))
+        {
+            return err(MeshProblem::OutOfRangeVertex {
+                vertex,
+                position,
+                limit: MAX_COORDINATE,
+            });
         }
         let vertex_count = self.positions.len();
         for (triangle, &indices) in self.triangles.iter().enumerate() {

@@ -82,6 +82,19 @@ pub fn padded_area_cdf(triangles: impl IntoIterator<Item = [[f32; 3]; 3]>) -> Ve
         .collect()
 }
 
+/// The index of a triangle drawn from `cdf` (a [`padded_area_cdf`]) with
+/// one draw of `r`: area-weighted. When the total is not finite (a
+/// diverged prediction's NaN vertices) it is triangle 0 without a draw:
+/// the points are NaN then, and the trainer reports the NaN loss.
+pub fn draw_triangle(cdf: &[f64], r: &mut crate::rng::Rng) -> usize {
+    let total = cdf.last().copied().unwrap_or(0.0);
+    if !(total.is_finite() && total > 0.0) {
+        return 0;
+    }
+    let x = r.random_range(0.0..total);
+    cdf.partition_point(|&c| c < x).min(cdf.len() - 1)
+}
+
 /// `count` area-weighted uniform points on `mesh`, determined by `seed`.
 pub fn sample_surface(mesh: &TriMesh, count: usize, seed: u64) -> Vec<Point> {
     SurfaceSampler::new(mesh).sample(count, seed)

@@ -75,13 +75,24 @@ impl Default for ObjectsConfig {
 
 impl activetouch_config::Validate for ObjectsConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        use activetouch_config::limits::{MAX_OBJECTS, MAX_POINTS};
+        let max_objects = MAX_OBJECTS as usize;
         match self.source {
             SourceKind::Procedural => {
-                c.at_least("count", self.count, 1);
+                c.between("count", self.count, 1, max_objects);
                 c.non_empty("families", &self.families);
+                if let Some(folder) = &self.folder {
+                    c.fail(
+                        "folder",
+                        format!("{:?}", folder.display().to_string()),
+                        "is read only with source = \"folder\" (this recipe's objects are procedural): \
+                         remove it, or set source = \"folder\"",
+                    );
+                }
             }
             SourceKind::Folder => {
-                // count: any (0 = every file of the folder).
+                // 0 = every file of the folder.
+                c.between("count", self.count, 0, max_objects);
                 if self.folder.is_none() {
                     c.fail(
                         "folder",
@@ -91,11 +102,18 @@ impl activetouch_config::Validate for ObjectsConfig {
                 }
             }
         }
-        c.at_least("vertex_budget", self.vertex_budget, 4);
-        c.at_least("ground_truth_points", self.ground_truth_points, 1);
-        c.at_least("grid_resolution", self.grid_resolution, 4);
+        c.between("vertex_budget", self.vertex_budget, 4, MAX_POINTS);
+        c.between(
+            "ground_truth_points",
+            self.ground_truth_points,
+            1,
+            MAX_POINTS,
+        );
+        // The signed-distance grid holds resolution³ values: 512³ is half a
+        // GB and several seconds an object (the default: 48).
+        c.between("grid_resolution", self.grid_resolution, 4, 512);
         c.within("union_probability", self.union_probability, 0.0, 1.0);
-        c.at_least("max_attempts", self.max_attempts, 1);
+        c.between("max_attempts", self.max_attempts, 1, 1_000);
         c.within("longest_side_m", self.longest_side_m, 0.01, 10.0);
     }
 }
@@ -171,6 +189,8 @@ pub struct ObjectCatalog {
     config: ObjectsConfig,
     seed: u64,
     files: Vec<PathBuf>,
+    /// The folder of a folder source (resolved against the recipe).
+    folder: Option<PathBuf>,
 }
 
 impl ObjectCatalog {
@@ -181,8 +201,8 @@ impl ObjectCatalog {
         if !checks.problems().is_empty() {
             return Err(ObjectError::Config(checks.problems().join("; ")));
         }
-        let files = match config.source {
-            SourceKind::Procedural => Vec::new(),
+        let (files, folder) = match config.source {
+            SourceKind::Procedural => (Vec::new(), None),
             SourceKind::Folder => {
                 let folder = config.folder.as_ref().ok_or_else(|| {
                     ObjectError::Config("source = \"folder\" needs folder = \"PATH\"".into())
@@ -203,13 +223,31 @@ impl ObjectCatalog {
                 if config.count > 0 {
                     files.truncate(config.count);
                 }
-                files
+                (files, Some(folder))
             }
         };
         Ok(Self {
             config: config.clone(),
             seed,
             files,
+            folder,
+        })
+    }
+
+    /// For a folder source whose `count` asks for more files than the
+    /// folder holds: a warning saying how many objects the dataset gets.
+    pub fn shortfall(&self) -> Option<String> {
+        let folder = self.folder.as_ref()?;
+        (self.config.count > self.files.len()).then(|| {
+            format!(
+                "[objects] count = {} but {} holds {} mesh file{}: the dataset has {} object{}",
+                self.config.count,
+                folder.display(),
+                self.files.len(),
+                if self.files.len() == 1 { "" } else { "s" },
+                self.files.len(),
+                if self.files.len() == 1 { "" } else { "s" },
+            )
         })
     }
 

@@ -16,14 +16,14 @@ use activetouch_training::burn::store::ModuleSnapshot;
 use activetouch_training::burn::tensor::{Device, Int, Tensor, TensorData};
 use activetouch_training::device::seeded;
 use activetouch_training::run::{
-    RunFolder, TrainState, load_checkpoint_model, load_optimizer, load_weights,
+    RunFolder, TrainState, TrainingPoint, load_checkpoint_model, load_optimizer, load_weights,
     save_checkpoint_model, save_optimizer, save_weights,
 };
 use anyhow::Result;
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-use activetouch_recon::layers::shares_no_feature;
+use activetouch_recon::layers::{GcnShape, shares_no_feature};
 
 use crate::environment::{ChamferSource, LatentFn, RewardNormalisation, reward};
 use crate::policy::{BUDGET, Policy, State};
@@ -94,20 +94,21 @@ impl Default for DdqnConfig {
 
 impl activetouch_config::Validate for DdqnConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        use activetouch_config::limits::{MAX_BATCH, MAX_LAYERS, MAX_MEMORY, MAX_WIDTH};
         c.at_least("episodes", self.episodes, 1);
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
-        c.at_least("batch_size", self.batch_size, 1);
+        c.positive_fraction("learning_rate", self.learning_rate);
+        c.positive_fraction("adam_epsilon", self.adam_epsilon);
+        c.between("batch_size", self.batch_size, 1, MAX_BATCH);
         c.positive_fraction("epsilon_decay", self.epsilon_decay);
         c.within("epsilon_min", self.epsilon_min, 0.0, 1.0);
         c.within("discount", self.discount, 0.0, 1.0);
-        c.at_least("hidden", self.hidden, 1);
-        c.at_least("layers", self.layers, 1);
+        c.between("hidden", self.hidden, 1, MAX_WIDTH);
+        c.between("layers", self.layers, 1, MAX_LAYERS);
         // The memory holds at least one batch (no value means "unlimited").
-        c.at_least("memory", self.memory, self.batch_size.max(1));
+        c.between("memory", self.memory, self.batch_size.max(1), MAX_MEMORY);
         c.at_least("target_every", self.target_every, 1);
         // reward: an enum, checked by the parser.
-        c.at_least("gcn_layers", self.gcn_layers, 1);
+        c.between("gcn_layers", self.gcn_layers, 1, MAX_LAYERS);
         // DDQN_m's GCN is `hidden` wide: `gcn_shared` must keep at least one
         // of its features aggregated.
         c.positive_fraction("gcn_shared", self.gcn_shared);
@@ -119,6 +120,27 @@ impl activetouch_config::Validate for DdqnConfig {
             );
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
+        // DDQN_l's fully connected layers (online and target network, the
+        // online one with gradients and Adam's moments: 6 copies); DDQN_m's
+        // GCN the same way over the chart sphere's vision vertices.
+        let (h, l) = (self.hidden as f64, self.layers as f64);
+        let latent = 6.0 * 4.0 * (l * h * h);
+        let mesh = GcnShape {
+            layers: self.gcn_layers,
+            hidden: self.hidden,
+            shared: self.gcn_shared,
+        }
+        .training_bytes(
+            2 * self.batch_size,
+            activetouch_recon::sphere::CHARTS * activetouch_recon::graph::SLOT_VERTICES,
+        );
+        c.fits_in_memory(
+            &format!(
+                "the networks ({} × {} wide, or DDQN_m's {}-layer GCN over {} meshes)",
+                self.layers, self.hidden, self.gcn_layers, self.batch_size
+            ),
+            latent.max(mesh),
+        );
     }
 }
 
@@ -349,6 +371,14 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 let q = online.values(m, &states).gather(1, idx);
                 let y = Tensor::<2>::from_data(TensorData::new(y, [b, 1]), &ad);
                 let loss = (q - y).powf_scalar(2.0).mean();
+                TrainingPoint {
+                    what: name,
+                    epoch: episode,
+                    step: step as u64,
+                    unit: "episode",
+                    learning_rate: config.learning_rate,
+                }
+                .check_loss(loss.clone().into_scalar::<f32>() as f64)?;
                 let grads = GradientsParams::from_grads(loss.backward(), &online);
                 online = optimizer.step(config.learning_rate, online, grads);
                 updates += 1;
@@ -360,9 +390,20 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         returns.push(total);
         let done = episode + 1;
         let at_checkpoint = done % config.checkpoint_every == 0 || done == config.episodes;
+        let point = TrainingPoint {
+            what: name,
+            epoch: episode,
+            step: BUDGET as u64,
+            unit: "episode",
+            learning_rate: config.learning_rate,
+        };
+        if at_checkpoint {
+            point.check_weights(&online)?;
+        }
         if at_checkpoint && !validation.is_empty() {
             let current = online.valid();
             let score = validation_score(&current, source, features, validation, device)?;
+            point.check_validation(score)?;
             if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
                 best = Some((score, done, current));
             }

@@ -87,6 +87,29 @@ impl PolicyKind {
         )
     }
 
+    /// Fields of the shared DDQN config (and its `[grid]`) this policy
+    /// does not read, each with why: a config that sets one is refused
+    /// rather than silently ignored.
+    pub fn unread_fields(self) -> &'static [(&'static str, &'static str)] {
+        match self {
+            PolicyKind::DdqnM => &[(
+                "layers",
+                "DDQN_m has no fully connected layers of its own (its depth is gcn_layers)",
+            )],
+            PolicyKind::DdqnL => &[
+                (
+                    "gcn_layers",
+                    "DDQN_l reads latents, not meshes: it has no GCN",
+                ),
+                (
+                    "gcn_shared",
+                    "DDQN_l reads latents, not meshes: it has no GCN",
+                ),
+            ],
+            _ => &[],
+        }
+    }
+
     /// The learned policies' names, for messages.
     pub fn learned_names() -> String {
         PolicyKind::LEARNED.map(PolicyKind::name).join(", ")

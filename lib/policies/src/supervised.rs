@@ -23,7 +23,7 @@ use crate::ddqn::TrainingRun;
 use crate::environment::{ChamferSource, LatentFn};
 use crate::policy::{ACTIONS, BUDGET, Policy, State};
 use activetouch_training::device::seeded;
-use activetouch_training::run::{TrainState, load_weights, save_weights};
+use activetouch_training::run::{TrainState, TrainingPoint, load_weights, save_weights};
 
 /// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
 /// 200}, learning rate {1e-3, 3e-4}).
@@ -58,14 +58,22 @@ impl Default for SupervisedConfig {
 
 impl activetouch_config::Validate for SupervisedConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        use activetouch_config::limits::{MAX_BATCH, MAX_LAYERS, MAX_WIDTH};
         c.at_least("epochs", self.epochs, 1);
         c.at_least("patience", self.patience, 1);
-        c.at_least("batch_size", self.batch_size, 1);
-        c.at_least("layers", self.layers, 1);
-        c.at_least("hidden", self.hidden, 1);
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
+        c.between("batch_size", self.batch_size, 1, MAX_BATCH);
+        c.between("layers", self.layers, 1, MAX_LAYERS);
+        c.between("hidden", self.hidden, 1, MAX_WIDTH);
+        c.positive_fraction("learning_rate", self.learning_rate);
+        c.positive_fraction("adam_epsilon", self.adam_epsilon);
         // seed: any.
+        // Five networks, each with gradients and Adam's moments while it
+        // trains.
+        let (h, l) = (self.hidden as f64, self.layers as f64);
+        c.fits_in_memory(
+            &format!("the five {} × {} wide networks", self.layers, self.hidden),
+            (BUDGET as f64 + 3.0) * 4.0 * l * h * h,
+        );
     }
 }
 
@@ -274,17 +282,29 @@ fn train_step(
                 &[0x73757076, t as u64, epoch],
             )),
         );
-        for chunk in order.chunks(config.batch_size.max(1)) {
+        let what = format!("supervised policy's network {}", t + 1);
+        let point = |step| TrainingPoint {
+            what: &what,
+            epoch,
+            step,
+            unit: "epoch",
+            learning_rate: config.learning_rate,
+        };
+        for (step, chunk) in order.chunks(config.batch_size.max(1)).enumerate() {
             let l = loss(&net, chunk, ad);
+            point(step as u64).check_loss(l.clone().into_scalar::<f32>() as f64)?;
             let grads = GradientsParams::from_grads(l.backward(), &net);
             net = optimizer.step(config.learning_rate, net, grads);
         }
+        let steps = order.len().div_ceil(config.batch_size.max(1)) as u64;
+        point(steps).check_weights(&net)?;
         let check: Vec<&Example> = if validation_examples.is_empty() {
             train_examples.iter().collect()
         } else {
             validation_examples.iter().collect()
         };
         let v = loss(&net.valid(), &check, device).into_scalar::<f32>() as f64;
+        point(steps).check_validation(v)?;
         if v < best_loss {
             (best, best_loss, since) = (net.valid(), v, 0);
         } else {

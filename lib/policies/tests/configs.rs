@@ -21,19 +21,26 @@ where
 fn ddqn_config_fields_are_checked() {
     run_cases::<DdqnConfig>(&[
         "episodes = 0 → episodes = 0: must be at least 1",
-        "adam_epsilon = -1.0 → adam_epsilon = -1: must be a finite number above 0",
-        "learning_rate = 0.0 → learning_rate = 0: must be a finite number above 0",
-        "batch_size = 0 → batch_size = 0: must be at least 1",
+        "adam_epsilon = -1.0 → adam_epsilon = -1: must be within 0 < x ≤ 1",
+        "learning_rate = 0.0 → learning_rate = 0: must be within 0 < x ≤ 1",
+        "learning_rate = 1e12 → learning_rate = 1000000000000: must be within 0 < x ≤ 1",
+        "batch_size = 0 → batch_size = 0: must be within 1 ..= 65536",
+        "batch_size = 1000000000000 → batch_size = 1000000000000: must be within 1 ..= 65536",
         "epsilon_decay = 0.0 → epsilon_decay = 0: must be within 0 < x ≤ 1",
         "epsilon_decay = 1.01 → epsilon_decay = 1.01",
         "epsilon_min = -0.1 → epsilon_min = -0.1: must be within 0 ..= 1",
         "discount = 1.5 → discount = 1.5: must be within 0 ..= 1",
-        "hidden = 0 → hidden = 0: must be at least 1",
-        "layers = 0 → layers = 0: must be at least 1",
-        "memory = 0 → memory = 0: must be at least 12",
-        "memory = 11 → memory = 11: must be at least 12",
+        "hidden = 0 → hidden = 0: must be within 1 ..= 65536",
+        "hidden = 1000000000000 → hidden = 1000000000000: must be within 1 ..= 65536",
+        "hidden = 65536 → memory: the networks",
+        "layers = 0 → layers = 0: must be within 1 ..= 1000",
+        "layers = 1000000000000 → layers = 1000000000000: must be within 1 ..= 1000",
+        "memory = 0 → memory = 0: must be within 12 ..= 100000000",
+        "memory = 11 → memory = 11: must be within 12 ..= 100000000",
+        "memory = 1000000000000 → memory = 1000000000000: must be within 12 ..= 100000000",
         "target_every = 0 → target_every = 0: must be at least 1",
-        "gcn_layers = 0 → gcn_layers = 0: must be at least 1",
+        "gcn_layers = 0 → gcn_layers = 0: must be within 1 ..= 1000",
+        "gcn_layers = 1000000000000 → gcn_layers = 1000000000000: must be within 1 ..= 1000",
         "gcn_shared = 0.0 → gcn_shared = 0",
         "gcn_shared = 0.001 → share at least one",
         "checkpoint_every = 0 → checkpoint_every = 0: must be at least 1",
@@ -45,28 +52,35 @@ fn supervised_config_fields_are_checked() {
     run_cases::<SupervisedConfig>(&[
         "epochs = 0 → epochs = 0: must be at least 1",
         "patience = 0 → patience = 0: must be at least 1",
-        "batch_size = 0 → batch_size = 0: must be at least 1",
-        "layers = 0 → layers = 0: must be at least 1",
-        "hidden = 0 → hidden = 0: must be at least 1",
-        "adam_epsilon = 0.0 → adam_epsilon = 0: must be a finite number above 0",
-        "learning_rate = inf → learning_rate = inf: must be a finite number",
+        "batch_size = 0 → batch_size = 0: must be within 1 ..= 65536",
+        "layers = 0 → layers = 0: must be within 1 ..= 1000",
+        "layers = 1000000000000 → layers = 1000000000000: must be within 1 ..= 1000",
+        "hidden = 0 → hidden = 0: must be within 1 ..= 65536",
+        "hidden = 1000000000000 → hidden = 1000000000000: must be within 1 ..= 65536",
+        "hidden = 65536 → memory: the five 3 × 65536 wide networks",
+        "adam_epsilon = 0.0 → adam_epsilon = 0: must be within 0 < x ≤ 1",
+        "learning_rate = inf → learning_rate = inf: must be within 0 < x ≤ 1",
     ]);
 }
 
 #[test]
 fn grid_fields_are_checked() {
     run_cases::<DdqnGrid>(&[
-        "layers = [0] → layers[0] = 0: must be at least 1",
+        "layers = [0] → layers[0] = 0: must be within 1 ..= 1000",
+        "layers = [1000000000000] → layers[0] = 1000000000000: must be within 1 ..= 1000",
         "epsilon_decay = [0.0] → epsilon_decay[0] = 0",
         "discount = [] → discount = []: must list at least one value",
-        "hidden = [0] → hidden[0] = 0: must be at least 1",
-        "memory = [0] → memory[0] = 0: must be at least 1",
+        "hidden = [0] → hidden[0] = 0: must be within 1 ..= 65536",
+        "hidden = [1000000000000] → hidden[0] = 1000000000000: must be within 1 ..= 65536",
+        "memory = [0] → memory[0] = 0: must be within 1 ..= 100000000",
         "reward = [] → reward = []: must list at least one value",
     ]);
     run_cases::<SupervisedGrid>(&[
-        "layers = [0] → layers[0] = 0: must be at least 1",
+        "layers = [0] → layers[0] = 0: must be within 1 ..= 1000",
         "hidden = [] → hidden = []",
+        "hidden = [1000000000000] → hidden[0] = 1000000000000: must be within 1 ..= 65536",
         "learning_rate = [-1.0] → learning_rate[0] = -1",
+        "learning_rate = [1e12] → learning_rate[0] = 1000000000000: must be within 0 < x ≤ 1",
     ]);
 }
 
@@ -147,6 +161,9 @@ fn a_policy_job_with_a_bad_config_is_refused_before_any_work() {
         "{:#}",
         train_policy_grid(&job, &grid, &SupervisedGrid::default(), &|_| {}).unwrap_err()
     );
-    assert!(e.contains("memory = 5: must be at least 12"), "{e}");
+    assert!(
+        e.contains("memory = 5: must be within 12 ..= 100000000"),
+        "{e}"
+    );
     assert!(!out.exists(), "nothing written");
 }

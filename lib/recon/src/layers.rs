@@ -76,10 +76,12 @@ pub fn shares_no_feature(shared: f64, hidden: usize) -> bool {
     hidden >= 1 && shared > 0.0 && (shared * hidden as f64).round() < 1.0
 }
 
+use activetouch_config::limits::{MAX_LAYERS, MAX_WIDTH};
+
 impl activetouch_config::Validate for GcnShape {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.at_least("layers", self.layers, 1);
-        c.at_least("hidden", self.hidden, 1);
+        c.between("layers", self.layers, 1, MAX_LAYERS);
+        c.between("hidden", self.hidden, 1, MAX_WIDTH);
         c.positive_fraction("shared", self.shared);
         if self.hidden >= 1 && self.shared > 0.0 && (self.shared * self.hidden as f64).round() < 1.0
         {
@@ -97,8 +99,12 @@ impl activetouch_config::Validate for GcnShape {
 
 impl activetouch_config::Validate for GcnGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
-        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("layers", &self.layers, |c, f, &v| {
+            c.between(f, v, 1, MAX_LAYERS)
+        });
+        c.each("hidden", &self.hidden, |c, f, &v| {
+            c.between(f, v, 1, MAX_WIDTH)
+        });
         c.each("shared", &self.shared, |c, f, &v| c.positive_fraction(f, v));
         for &shared in &self.shared {
             for &hidden in &self.hidden {
@@ -117,6 +123,16 @@ impl activetouch_config::Validate for GcnGrid {
 }
 
 impl GcnShape {
+    /// The least bytes a training step of this GCN holds for `batch`
+    /// meshes of `vertices` vertices: one activation per layer and vertex
+    /// (f32), and the weights with their gradients and Adam's two moments.
+    pub fn training_bytes(&self, batch: usize, vertices: usize) -> f64 {
+        let (layers, hidden) = (self.layers as f64, self.hidden as f64);
+        let activations = batch as f64 * vertices as f64 * hidden * layers * 4.0;
+        let weights = (layers - 1.0).max(0.0) * hidden * hidden * 4.0 * 4.0;
+        activations + weights
+    }
+
     /// A run folder's name for this shape.
     pub fn label(&self) -> String {
         format!(

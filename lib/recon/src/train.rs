@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
-use activetouch_geometry::sample::padded_area_cdf;
+use activetouch_geometry::sample::{draw_triangle, padded_area_cdf};
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -108,14 +108,12 @@ fn sample_predicted(
             [values[at], values[at + 1], values[at + 2]]
         };
         let cdf = padded_area_cdf(faces.iter().map(|f| f.map(p)));
-        let total = cdf.last().copied().unwrap_or(0.0);
         let mut path = vec![MESH_STREAM];
         path.extend_from_slice(stream);
         path.push(i as u64);
         let mut r = rng(derive_seed_path(seed, &path));
         for k in 0..points {
-            let x = r.random_range(0.0..total);
-            let t = cdf.partition_point(|&c| c < x).min(faces.len() - 1);
+            let t = draw_triangle(&cdf, &mut r);
             let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
             let s = r1.sqrt();
             weight[i * points + k] = [1.0 - s, s * (1.0 - r2), s * r2];
@@ -293,6 +291,12 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     if train_objects.is_empty() {
         bail!(
             "{}: the reconstruction_train split has no objects",
+            config.dataset.display()
+        );
+    }
+    if validation_objects.is_empty() {
+        bail!(
+            "{}: the validation split has no objects (the best epoch is chosen on it)",
             config.dataset.display()
         );
     }

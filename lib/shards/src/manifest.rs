@@ -152,6 +152,11 @@ impl Manifest {
     pub fn save(&self, dir: &Path) -> Result<PathBuf, ManifestError> {
         let path = dir.join("manifest.json");
         let text = serde_json::to_string_pretty(self).expect("a manifest serialises");
+        // A rerun that changes nothing writes nothing (so it also works on
+        // a read-only or full disk).
+        if std::fs::read(&path).is_ok_and(|old| old == text.as_bytes()) {
+            return Ok(path);
+        }
         write_atomically(&path, text.as_bytes())?;
         Ok(path)
     }

@@ -509,6 +509,12 @@ impl activetouch_config::Validate for HandConfig {
                     "\"\"",
                     "must name a link of the URDF",
                 );
+            } else if self.sensor_frames[..f].contains(name) {
+                c.fail(
+                    &format!("sensor_frames[{f}]"),
+                    format!("{name:?}"),
+                    "names the same link as an earlier finger: each finger needs its own sensor link",
+                );
             }
         }
         if let Some(pose) = &self.open_pose {

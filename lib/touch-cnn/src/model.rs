@@ -74,6 +74,19 @@ pub const RUNNING_STATISTICS: usize = 1_984;
 /// Side of the input image.
 pub const INPUT: usize = 121;
 
+/// Floats of one touch's convolution outputs (each layer's, once): what a
+/// training step holds per touch at least.
+pub fn activations_per_touch() -> usize {
+    let mut side = INPUT;
+    CONVOLUTIONS
+        .iter()
+        .map(|&(_, out, stride)| {
+            side = side.div_ceil(stride);
+            side * side * out
+        })
+        .sum()
+}
+
 /// Scale of the network's raw output (metres per unit): offsets start
 /// within millimetres of the template.
 const OFFSET_SCALE: f64 = 0.01;

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use activetouch_geometry::rng::{derive_seed_path, rng};
-use activetouch_geometry::sample::padded_area_cdf;
+use activetouch_geometry::sample::{draw_triangle, padded_area_cdf};
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
 use burn::module::Module;
@@ -101,21 +101,47 @@ activetouch_training::trainer_config!(TouchConfig, folders: [dataset]);
 
 impl activetouch_config::Validate for TouchConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        use activetouch_config::limits::MAX_POINTS;
         self.fit_fields().check(c);
-        c.at_least("chart_points", self.chart_points, 1);
-        c.at_least("ground_truth_points", self.ground_truth_points, 1);
+        self.check_folders(c);
+        c.between("chart_points", self.chart_points, 1, MAX_POINTS);
+        c.between(
+            "ground_truth_points",
+            self.ground_truth_points,
+            1,
+            MAX_POINTS,
+        );
         // max_train_touches, max_validation_touches: any (0 = all); seed: any.
         c.table("grid", &self.grid);
+        let batch = self
+            .grid
+            .batch_size
+            .iter()
+            .copied()
+            .chain([self.batch_size])
+            .max()
+            .unwrap_or(1);
+        let chamfer = self.chart_points as f64 * self.ground_truth_points as f64 * 4.0;
+        let activations = batch as f64 * crate::model::activations_per_touch() as f64 * 4.0;
+        let weights = crate::model::PARAMETERS as f64 * 4.0 * 4.0;
+        c.fits_in_memory(
+            &format!(
+                "a training step (one touch's {} × {} Chamfer distances, the network's \
+                 activations of {batch} touches and its weights with Adam's state)",
+                self.chart_points, self.ground_truth_points
+            ),
+            chamfer + activations + weights,
+        );
     }
 }
 
 impl activetouch_config::Validate for Grid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         c.each("learning_rate", &self.learning_rate, |c, f, &v| {
-            c.positive(f, v)
+            c.positive_fraction(f, v)
         });
         c.each("batch_size", &self.batch_size, |c, f, &v| {
-            c.at_least(f, v, 1)
+            c.between(f, v, 1, activetouch_config::limits::MAX_BATCH)
         });
     }
 }
@@ -153,7 +179,6 @@ fn chart_sampling(
             [vertices[at], vertices[at + 1], vertices[at + 2]]
         };
         let cdf = padded_area_cdf(tris.iter().map(|t| t.map(v)));
-        let total = cdf.last().copied().unwrap_or(0.0);
         let mut r = rng(derive_seed_path(
             seed,
             &[
@@ -165,8 +190,7 @@ fn chart_sampling(
             ],
         ));
         for p in 0..points {
-            let x = r.random_range(0.0..total);
-            let t = cdf.partition_point(|&c| c < x).min(tris.len() - 1);
+            let t = draw_triangle(&cdf, &mut r);
             let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
             let s = r1.sqrt();
             let bary = [1.0 - s, s * (1.0 - r2), s * r2];
@@ -277,6 +301,12 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     if train_keys.is_empty() {
         bail!(
             "{}: the reconstruction_train split has no touches",
+            config.dataset.display()
+        );
+    }
+    if validation_keys.is_empty() {
+        bail!(
+            "{}: the validation split has no touches (the best epoch is chosen on it)",
             config.dataset.display()
         );
     }

@@ -27,6 +27,9 @@ pub use configs::*;
 mod grid;
 pub use grid::*;
 
+mod finite;
+pub use finite::*;
+
 /// One epoch's line in `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochMetrics {
@@ -343,13 +346,21 @@ pub struct FitFields<'a> {
 }
 
 impl FitFields<'_> {
-    /// Checks them: `learning_rate`, `adam_epsilon` (finite, above 0),
-    /// `epochs`, `batch_size`, `patience` (at least 1) and `device`.
+    /// Checks them: `learning_rate`, `adam_epsilon` (0 < x ≤ 1: Adam's
+    /// step is about the learning rate, so a step of more than 1 m or 1
+    /// unit of weight is a typo), `epochs`, `patience` (at least 1),
+    /// `batch_size` (1 ..= [`MAX_BATCH`](activetouch_config::limits::MAX_BATCH))
+    /// and `device`.
     pub fn check(&self, c: &mut activetouch_config::Checks) {
-        c.positive("learning_rate", self.learning_rate);
-        c.positive("adam_epsilon", self.adam_epsilon);
+        c.positive_fraction("learning_rate", self.learning_rate);
+        c.positive_fraction("adam_epsilon", self.adam_epsilon);
         c.at_least("epochs", self.epochs, 1);
-        c.at_least("batch_size", self.batch_size as u64, 1);
+        c.between(
+            "batch_size",
+            self.batch_size,
+            1,
+            activetouch_config::limits::MAX_BATCH,
+        );
         c.at_least("patience", self.patience, 1);
         crate::device::check_name(c, "device", self.device);
     }
@@ -370,6 +381,13 @@ impl FitFields<'_> {
 #[macro_export]
 macro_rules! trainer_config {
     ($config:ty, folders: [$($folder:ident),+]) => {
+        impl $config {
+            /// Checks that every folder field names a folder.
+            fn check_folders(&self, c: &mut activetouch_config::Checks) {
+                $(c.path(stringify!($folder), &self.$folder);)+
+            }
+        }
+
         impl $crate::run::TrainerConfig for $config {
             fn fit_fields(&self) -> $crate::run::FitFields<'_> {
                 $crate::run::FitFields {
@@ -519,6 +537,14 @@ where
         let (mut sum, mut n) = (0.0f64, 0usize);
         let mut batches = epoch_batches(epoch)?;
         let mut data_wait_seconds = 0.0;
+        let point = |step| TrainingPoint {
+            what: &settings.what,
+            epoch,
+            step,
+            unit: "epoch",
+            learning_rate: settings.fit.learning_rate,
+        };
+        let mut step = 0;
         loop {
             let waiting = std::time::Instant::now();
             let Some(batch) = batches.next() else { break };
@@ -527,16 +553,21 @@ where
             let [examples] = losses.dims();
             let mean = losses.mean();
             let value: f32 = mean.clone().into_scalar();
+            point(step).check_loss(value as f64)?;
+            step += 1;
             let grads = GradientsParams::from_grads(mean.backward(), &model);
             model = optimizer.step(settings.fit.learning_rate, model, grads);
             sum += value as f64 * examples as f64;
             n += examples;
         }
         let train_seconds = start.elapsed().as_secs_f64();
+        // Nothing of an epoch whose weights or losses are not finite is
+        // written: the run keeps its last good checkpoint.
+        point(step).check_weights(&model)?;
         let validation = validate(&model)?;
+        point(step).check_validation(validation)?;
         let train_loss = (settings.train_loss_shown)(sum / n.max(1) as f64);
-        let improved =
-            validation < state.best_validation_loss || (validation.is_nan() && epoch == 0);
+        let improved = validation < state.best_validation_loss;
         if improved {
             state.best_validation_loss = validation;
             state.best_epoch = epoch;

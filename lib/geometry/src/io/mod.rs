@@ -92,8 +92,31 @@ fn unsupported(path: &Path, ext: &str) -> MeshError {
     )
 }
 
-/// The whole file, or an I/O error naming it.
+/// The largest mesh file read (bytes): a binary STL of 21 million
+/// triangles; objects are simplified to about 500 vertices anyway.
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+
+/// The size of `path` in bytes, refused above [`MAX_FILE_BYTES`] (before
+/// anything is read).
+pub(crate) fn file_size(path: &Path) -> Result<u64, MeshError> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| MeshError::io(path, &e))?
+        .len();
+    if len > MAX_FILE_BYTES {
+        return Err(MeshError::parse(
+            path,
+            format!(
+                "the file has {len} bytes, more than the {MAX_FILE_BYTES} a mesh file may have \
+                 (simplify it first)"
+            ),
+        ));
+    }
+    Ok(len)
+}
+
+/// The whole file (at most [`MAX_FILE_BYTES`]), or an error naming it.
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, MeshError> {
+    file_size(path)?;
     std::fs::read(path).map_err(|e| MeshError::io(path, &e))
 }
 

@@ -95,16 +95,17 @@ fn word_lines(data: &[u8]) -> impl Iterator<Item = Vec<&[u8]>> {
 /// before the first vertex, a huge one) into a huge `usize` and overflows on
 /// it (a panic in debug builds). Reports the line instead.
 fn check_face_indices(data: &[u8]) -> Result<(), String> {
-    const KINDS: [(&[u8], &str); 3] = [
-        (b"v", "vertex"),
-        (b"vt", "texture coordinate"),
-        (b"vn", "normal"),
+    // (keyword, singular, plural)
+    const KINDS: [(&[u8], &str, &str); 3] = [
+        (b"v", "vertex", "vertices"),
+        (b"vt", "texture coordinate", "texture coordinates"),
+        (b"vn", "normal", "normals"),
     ];
     let mut totals = [0i64; 3];
     for words in word_lines(data) {
         if let Some(k) = words
             .first()
-            .and_then(|w| KINDS.iter().position(|(kw, _)| kw == w))
+            .and_then(|w| KINDS.iter().position(|(kw, _, _)| kw == w))
         {
             totals[k] += 1;
         }
@@ -114,7 +115,7 @@ fn check_face_indices(data: &[u8]) -> Result<(), String> {
         let Some(&keyword) = words.first() else {
             continue;
         };
-        if let Some(k) = KINDS.iter().position(|(kw, _)| *kw == keyword) {
+        if let Some(k) = KINDS.iter().position(|(kw, _, _)| *kw == keyword) {
             seen[k] += 1;
             continue;
         }
@@ -136,10 +137,11 @@ fn check_face_indices(data: &[u8]) -> Result<(), String> {
                     _ => false,
                 };
                 if !exists {
-                    let (_, kind) = KINDS[k];
+                    let (_, kind, kinds) = KINDS[k];
+                    let total = if totals[k] == 1 { kind } else { kinds };
                     return Err(format!(
                         "line {}: face corner `{}` refers to {kind} {value}, which does not \
-                         exist (the file has {} {kind}s, {} before this line)",
+                         exist (the file has {} {total}, {} before this line)",
                         index + 1,
                         String::from_utf8_lossy(corner),
                         totals[k],

@@ -22,8 +22,42 @@ const FACET_LEN: u64 = 50;
 /// Parses an STL file. `stl_io` already merges corners with bit-identical
 /// positions; there is no further welding or validation here.
 pub fn read(path: &Path) -> Result<TriMesh, MeshError> {
+    check_binary_size(path)?;
     let data = super::read_bytes(path)?;
     parse(&data).map_err(|message| MeshError::parse(path, message))
+}
+
+/// Bytes a binary STL may have after its last triangle (some exporters pad).
+const TRAILING_SLACK: u64 = 4096;
+
+/// Before the file is read: a binary STL (one not starting with `solid`)
+/// must be as long as its header's triangle count says, give or take
+/// [`TRAILING_SLACK`] bytes of padding, so a damaged or sparse file is
+/// refused without reading gigabytes.
+fn check_binary_size(path: &Path) -> Result<(), MeshError> {
+    use std::io::Read;
+    let len = super::file_size(path)?;
+    let mut prefix = [0u8; PREFIX_LEN];
+    let mut file = std::fs::File::open(path).map_err(|e| MeshError::io(path, &e))?;
+    if len < PREFIX_LEN as u64
+        || file.read_exact(&mut prefix).is_err()
+        || prefix.starts_with(b"solid")
+    {
+        // Too short for a binary header (parse reports it), or ASCII.
+        return Ok(());
+    }
+    let count = u32::from_le_bytes([prefix[80], prefix[81], prefix[82], prefix[83]]);
+    let needed = PREFIX_LEN as u64 + FACET_LEN * u64::from(count);
+    if len > needed + TRAILING_SLACK {
+        return Err(MeshError::parse(
+            path,
+            format!(
+                "not a binary STL: the header announces {count} triangles ({needed} bytes) but the \
+                 file has {len} bytes"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn parse(data: &[u8]) -> Result<TriMesh, String> {

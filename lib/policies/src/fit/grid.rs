@@ -5,6 +5,7 @@ use crate::ddqn::DdqnConfig;
 use crate::environment::RewardNormalisation;
 use crate::fit::{PolicyJob, PolicyKind, PolicyReport, train_policy};
 use crate::supervised::SupervisedConfig;
+use activetouch_config::limits::{MAX_LAYERS, MAX_MEMORY, MAX_WIDTH};
 use activetouch_training::run::run_grid;
 use anyhow::{Context, Result, bail};
 use itertools::iproduct;
@@ -21,7 +22,7 @@ pub struct DdqnGrid {
     pub discount: Vec<f64>,
     pub hidden: Vec<usize>,
     /// DDQN_l's hidden layers L (appendix C.4: {2, 3}); DDQN_m's network
-    /// does not read it (list one value).
+    /// does not read it (a DDQN_m config that sets it is refused).
     pub layers: Vec<usize>,
     pub memory: Vec<usize>,
     pub reward: Vec<RewardNormalisation>,
@@ -48,9 +49,15 @@ impl activetouch_config::Validate for DdqnGrid {
         c.each("discount", &self.discount, |c, f, &v| {
             c.within(f, v, 0.0, 1.0)
         });
-        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
-        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
-        c.each("memory", &self.memory, |c, f, &v| c.at_least(f, v, 1));
+        c.each("hidden", &self.hidden, |c, f, &v| {
+            c.between(f, v, 1, MAX_WIDTH)
+        });
+        c.each("layers", &self.layers, |c, f, &v| {
+            c.between(f, v, 1, MAX_LAYERS)
+        });
+        c.each("memory", &self.memory, |c, f, &v| {
+            c.between(f, v, 1, MAX_MEMORY)
+        });
         c.non_empty("reward", &self.reward);
     }
 }
@@ -105,10 +112,14 @@ impl Default for SupervisedGrid {
 
 impl activetouch_config::Validate for SupervisedGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("layers", &self.layers, |c, f, &v| c.at_least(f, v, 1));
-        c.each("hidden", &self.hidden, |c, f, &v| c.at_least(f, v, 1));
+        c.each("layers", &self.layers, |c, f, &v| {
+            c.between(f, v, 1, MAX_LAYERS)
+        });
+        c.each("hidden", &self.hidden, |c, f, &v| {
+            c.between(f, v, 1, MAX_WIDTH)
+        });
         c.each("learning_rate", &self.learning_rate, |c, f, &v| {
-            c.positive(f, v)
+            c.positive_fraction(f, v)
         });
     }
 }
@@ -141,7 +152,19 @@ pub fn train_policy_grid(
     progress: &dyn Fn(&str),
 ) -> Result<(PathBuf, PolicyReport)> {
     let jobs: Vec<PolicyJob> = match job.policy {
-        PolicyKind::DdqnL | PolicyKind::DdqnM => ddqn_grid
+        // DDQN_m does not read `layers`: one value, not duplicate runs.
+        PolicyKind::DdqnM => DdqnGrid {
+            layers: vec![job.ddqn.layers],
+            ..ddqn_grid.clone()
+        }
+        .combinations(&job.ddqn)
+        .into_iter()
+        .map(|ddqn| PolicyJob {
+            ddqn,
+            ..job.clone()
+        })
+        .collect(),
+        PolicyKind::DdqnL => ddqn_grid
             .combinations(&job.ddqn)
             .into_iter()
             .map(|ddqn| PolicyJob {

@@ -147,15 +147,48 @@ activetouch_training::trainer_config!(ReconConfig, folders: [dataset]);
 impl activetouch_config::Validate for ReconConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         // setting: an enum, checked by the parser.
+        use activetouch_config::limits::{MAX_POINTS, MAX_SAMPLINGS};
         self.fit_fields().check(c);
+        self.check_folders(c);
         c.table("gcn", &self.gcn);
-        c.at_least("mesh_points", self.mesh_points, 1);
-        c.at_least("ground_truth_points", self.ground_truth_points, 1);
-        c.at_least("eval_points", self.eval_points, 1);
-        c.at_least("eval_samplings", self.eval_samplings, 1);
-        c.positive("f1_threshold", self.f1_threshold);
+        c.between("mesh_points", self.mesh_points, 1, MAX_POINTS);
+        c.between(
+            "ground_truth_points",
+            self.ground_truth_points,
+            1,
+            MAX_POINTS,
+        );
+        c.between("eval_points", self.eval_points, 1, MAX_POINTS);
+        c.between("eval_samplings", self.eval_samplings, 1, MAX_SAMPLINGS);
+        // Metres: objects are at most 10 m long, and a τ of 1 m already
+        // counts every point of a 0.5 m object as matched.
+        c.positive_fraction("f1_threshold", self.f1_threshold);
         // max_*_objects: any (0 = all); seed: any.
         c.table("grid", &self.grid);
         c.table("architecture", &self.architecture);
+        let widest = self
+            .grid
+            .combinations()
+            .into_iter()
+            .chain([self.gcn])
+            .map(|g| g.training_bytes(self.batch_size, MIN_VERTICES))
+            .fold(0.0, f64::max);
+        c.fits_in_memory(
+            &format!(
+                "a training step (one instance's {} × {} Chamfer distances, the GCN's \
+                 activations of {} instances and its weights with Adam's state)",
+                self.mesh_points, self.ground_truth_points, self.batch_size
+            ),
+            chamfer_bytes(self.mesh_points, self.ground_truth_points) + widest,
+        );
     }
+}
+
+/// The vertices every setting's mesh has at least: the vision charts.
+const MIN_VERTICES: usize = crate::sphere::CHARTS * crate::graph::SLOT_VERTICES;
+
+/// The bytes of one instance's pairwise distances between `a` and `b`
+/// points in the differentiable Chamfer distance (held at least once).
+pub fn chamfer_bytes(a: usize, b: usize) -> f64 {
+    a as f64 * b as f64 * 4.0
 }

@@ -113,21 +113,28 @@ pub enum Closing {
 
 impl activetouch_config::Validate for GraspSettings {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.positive("dt", self.dt);
-        c.at_least("steps", self.steps, 1);
-        c.at_least("substeps", self.substeps, 1);
-        // settle_steps: any (0 = none).
-        c.non_negative("standoff", self.standoff);
+        // Upper bounds: physical ranges for a hand of 0.1–0.2 m fingers
+        // (the release: dt 1/240 s, friction 0.5), and step counts whose
+        // 50 × objects grasps still finish (each bound 100–2,000× the
+        // default).
+        c.within("dt", self.dt, 1e-6, 0.1);
+        c.between("steps", self.steps, 1, 10_000);
+        c.between("substeps", self.substeps, 1, 1_000);
+        c.between("settle_steps", self.settle_steps, 0, 10_000);
+        // Beyond 0.1 m from the surface no fingertip of the Allegro reaches it.
+        c.within("standoff", self.standoff, 0.0, 0.1);
         c.each("aim", &self.aim, |c, name, &v| c.within(name, v, -0.5, 0.5));
-        c.non_negative("friction", self.friction);
-        c.positive("motor_gain", self.motor_gain);
-        c.positive("motor_max_torque", self.motor_max_torque);
-        c.non_negative("prediction_distance", self.prediction_distance);
-        c.at_least("solver_iterations", self.solver_iterations, 1);
-        c.positive("backoff_step", self.backoff_step);
-        c.non_negative("max_backoff", self.max_backoff);
-        c.positive("min_link_mass", self.min_link_mass);
-        c.at_least("increments", self.increments, 1);
+        c.within("friction", self.friction, 0.0, 10.0);
+        c.within("motor_gain", self.motor_gain, 1e-6, 1e6);
+        c.within("motor_max_torque", self.motor_max_torque, 1e-6, 1e3);
+        c.within("prediction_distance", self.prediction_distance, 0.0, 0.1);
+        c.between("solver_iterations", self.solver_iterations, 1, 1_000);
+        c.within("backoff_step", self.backoff_step, 1e-6, 0.1);
+        c.within("max_backoff", self.max_backoff, 0.0, 1.0);
+        c.within("min_link_mass", self.min_link_mass, 1e-6, 100.0);
+        c.between("increments", self.increments, 1, 10_000);
+        // f32 angles: 24 halvings reach the mantissa's resolution.
+        c.between("bisections", self.bisections, 0, 24);
     }
 }
 

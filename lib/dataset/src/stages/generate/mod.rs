@@ -102,6 +102,12 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     let r = &recipe.recipe;
     let catalog = ObjectCatalog::new(&r.objects, r.seed, recipe.dir())
         .with_context(|| format!("recipe {}", recipe.path.display()))?;
+    if let Some(warning) = catalog.shortfall() {
+        eprintln!(
+            "gen-dataset: warning: recipe {}: {warning}",
+            recipe.path.display()
+        );
+    }
     let objects = catalog.len() as u64;
     let sizes = r.split_sizes(objects);
     if sizes.total() != objects {
