@@ -9,16 +9,20 @@
 //! - a clear error: exit status 1 or 2, an `error` line, no panic;
 //! - accepted: exit 0 and every number it wrote finite (metrics, reports,
 //!   weights), or still running with output at the time limit;
-//! - a panic, an abort (a signal: failed allocation, the OOM killer), a
-//!   hang (the time limit without output for a while), or a silent NaN
-//!   (exit 0 with a non-finite number written).
+//! - an unclear error (any other exit status), a panic, an abort (a
+//!   signal: failed allocation, the OOM killer), a hang (the time limit
+//!   without output for 30 s), or a silent NaN (exit 0 with a non-finite
+//!   number written).
 //!
-//! The test fails on any of the last four. The short form (the default,
+//! The test fails on any of these last five. The short form (the default,
 //! run by `.ci/run`) runs a seeded sample of the cases; the long form
 //! (`ACTIVETOUCH_CONFIG_FUZZ=long`) runs all of them, and
 //! `ACTIVETOUCH_CONFIG_FUZZ_REPORT=FILE` writes every case's outcome as
-//! TSV. Children run under a 12 GiB address-space limit, so an allocation
-//! of terabytes aborts instead of taking the machine's memory.
+//! TSV (`ACTIVETOUCH_CONFIG_FUZZ_BIN=DIR` runs another build's tools,
+//! `ACTIVETOUCH_CONFIG_FUZZ_CASES=FILE` only the cases named in FILE, one
+//! a line as the report names them). Children run under an 8 GiB
+//! address-space limit, so an allocation of terabytes aborts instead of
+//! taking the machine's memory.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -252,11 +256,17 @@ struct Fixtures {
     ae: PathBuf,
 }
 
+/// The tool `name`: this build's, or `ACTIVETOUCH_CONFIG_FUZZ_BIN`'s (a
+/// folder of another build's tools, e.g. an earlier commit's, for a
+/// before-and-after count).
 fn bin(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_gen-dataset"))
-        .parent()
-        .unwrap()
-        .join(name)
+    match std::env::var_os("ACTIVETOUCH_CONFIG_FUZZ_BIN") {
+        Some(dir) => PathBuf::from(dir).join(name),
+        None => Path::new(env!("CARGO_BIN_EXE_gen-dataset"))
+            .parent()
+            .unwrap()
+            .join(name),
+    }
 }
 
 fn fixtures(root: &Path, dir: &Path) -> Fixtures {
@@ -372,8 +382,10 @@ fn run_limited(
         }
         if start.elapsed() > limit {
             // The whole process group: a tool's worker processes too.
+            // (`--`: procps' kill reads `-KILL -PID` otherwise as
+            // something else, which killed every process of the user.)
             let _ = Command::new("kill")
-                .args(["-KILL", &format!("-{}", child.id())])
+                .args(["-s", "KILL", "--", &format!("-{}", child.id())])
                 .status();
             let _ = child.kill();
             let _ = child.wait();
@@ -538,12 +550,16 @@ fn run_case(case: &Case, root: &Path, fx: &Fixtures, dir: &Path) -> (Ending, Str
             arg(&out);
         }
     }
+    // A grid's values are read by a grid search.
+    if case.field.starts_with("grid.") {
+        arg(&"--grid");
+    }
     let limit = Duration::from_secs(if case.quick() { 240 } else { 30 });
     let mut command = Command::new("bash");
     command
         .arg("-c")
-        // 12 GiB of address space; its own process group (killed whole).
-        .arg("ulimit -v 12582912; exec setsid \"$0\" \"$@\"")
+        // 8 GiB of address space; its own process group (killed whole).
+        .arg("ulimit -v 8388608; exec setsid \"$0\" \"$@\"")
         .arg(bin(tool))
         .args(&args)
         .current_dir(root)
@@ -593,7 +609,19 @@ fn every_field_of_every_shipped_config_and_recipe_survives_absurd_values() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cases = all_cases(root);
     let long = std::env::var("ACTIVETOUCH_CONFIG_FUZZ").is_ok_and(|v| v == "long");
-    let selected: Vec<&Case> = if long {
+    let listed: Option<Vec<String>> =
+        std::env::var("ACTIVETOUCH_CONFIG_FUZZ_CASES")
+            .ok()
+            .map(|f| {
+                std::fs::read_to_string(f)
+                    .unwrap()
+                    .lines()
+                    .map(String::from)
+                    .collect()
+            });
+    let selected: Vec<&Case> = if let Some(names) = &listed {
+        cases.iter().filter(|c| names.contains(&c.name())).collect()
+    } else if long {
         cases.iter().collect()
     } else {
         // A seeded sample: every 97th case from a seeded start, and the
@@ -619,13 +647,24 @@ fn every_field_of_every_shipped_config_and_recipe_survives_absurd_values() {
     let tmp = tempfile::tempdir().unwrap();
     let fx = fixtures(root, &tmp.path().join("fixtures"));
     let mut counts: BTreeMap<Ending, usize> = BTreeMap::new();
-    let mut lines = vec!["case\tending\tseconds\toutput".to_string()];
+    // The report is written as the cases finish (a long run can be read
+    // while it goes).
+    let mut report = std::env::var("ACTIVETOUCH_CONFIG_FUZZ_REPORT")
+        .ok()
+        .map(|path| std::fs::File::create(path).unwrap());
+    let mut line = |text: String| {
+        if let Some(f) = &mut report {
+            use std::io::Write;
+            writeln!(f, "{text}").unwrap();
+        }
+    };
+    line("case\tending\tseconds\toutput".to_string());
     let mut bad = Vec::new();
     for (i, case) in selected.iter().enumerate() {
         let start = Instant::now();
         let (ending, tail) = run_case(case, root, &fx, &tmp.path().join(format!("case{i}")));
         *counts.entry(ending).or_default() += 1;
-        lines.push(format!(
+        line(format!(
             "{}\t{ending:?}\t{:.1}\t{}",
             case.name(),
             start.elapsed().as_secs_f64(),
@@ -637,9 +676,6 @@ fn every_field_of_every_shipped_config_and_recipe_survives_absurd_values() {
         if long && i % 50 == 0 {
             eprintln!("config fuzz: {i} of {} cases: {counts:?}", selected.len());
         }
-    }
-    if let Ok(path) = std::env::var("ACTIVETOUCH_CONFIG_FUZZ_REPORT") {
-        std::fs::write(path, lines.join("\n") + "\n").unwrap();
     }
     println!(
         "config fuzz ({}): {} of {} cases: {counts:?}",

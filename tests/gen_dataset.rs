@@ -81,6 +81,16 @@ fn datasets_are_identical_whatever_the_threads_the_worker_split_or_an_interrupti
         names.contains(&"manifest.json") && names.contains(&"grasps/shard-00002.mcap"),
         "{names:?}"
     );
+    // A rerun of a complete dataset writes nothing, the manifest included
+    // (the same inode and modification time: not even rewritten in place).
+    let stamp = |p: &Path| {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(p).unwrap();
+        (m.ino(), m.modified().unwrap())
+    };
+    let before = stamp(&reference.join("manifest.json"));
+    generate(&recipe, &reference, &["--threads", "2"]);
+    assert_eq!(stamp(&reference.join("manifest.json")), before);
 
     // Three workers of one thread each, then the merge.
     let split = tmp.path().join("split");
@@ -359,6 +369,27 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
     assert!(small.info.source_file.ends_with("b_small.obj"));
     let e = dataset.object(1).unwrap_err().to_string();
     assert!(e.contains("skipped") && e.contains("c_broken.off"), "{e}");
+
+    // Asking for more objects than the folder has files is said.
+    let recipe = write_recipe(
+        &tmp.path().join("more"),
+        &format!(
+            "name = \"mine\"\nseed = 1\n[objects]\nsource = \"folder\"\nfolder = \"{}\"\ncount = 10\nground_truth_points = 500\n",
+            meshes.display()
+        ),
+    );
+    let result = generate(
+        &recipe,
+        &tmp.path().join("more/out"),
+        &["--stage", "objects"],
+    );
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(
+        stderr.contains("warning")
+            && stderr.contains("count = 10 but")
+            && stderr.contains("holds 4 mesh files: the dataset has 4 objects"),
+        "{stderr}"
+    );
 }
 
 #[test]

@@ -9,7 +9,8 @@ use std::process::ExitCode;
 
 use activetouch_policies::ddqn::DdqnConfig;
 use activetouch_policies::fit::{
-    DdqnGrid, PolicyJob, PolicyKind, PolicyReport, SupervisedGrid, train_policy, train_policy_grid,
+    DdqnGrid, PolicyJob, PolicyKind, PolicyReport, SupervisedGrid, load_policy_config,
+    train_policy, train_policy_grid,
 };
 use activetouch_policies::supervised::SupervisedConfig;
 use anyhow::{Result, bail};
@@ -65,59 +66,6 @@ struct Cli {
     device: common::DeviceArg,
 }
 
-/// A policy config file: the policy's fields and an optional [grid], each
-/// field checked against its range (one error naming the file and field);
-/// a field of `unread` (in the table or its grid) is refused with its
-/// reason.
-fn load<C, G>(path: &Option<PathBuf>, unread: &[(&str, &str)]) -> Result<(C, G)>
-where
-    C: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
-    G: Default + serde::de::DeserializeOwned + activetouch_config::Validate,
-{
-    match path {
-        None => Ok((C::default(), G::default())),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?;
-            let mut table: toml::Table = text
-                .parse()
-                .map_err(|e| anyhow::anyhow!("{}: not valid TOML: {e}", p.display()))?;
-            let mut problems = Vec::new();
-            for (field, why) in unread {
-                if table.contains_key(*field) {
-                    problems.push(format!("{field}: {why}; remove it"));
-                }
-                if table.get("grid").and_then(|g| g.get(field)).is_some() {
-                    problems.push(format!("grid.{field}: {why}; remove it"));
-                }
-            }
-            if !problems.is_empty() {
-                bail!(
-                    "config {}: {} unread field{}:\n  {}",
-                    p.display(),
-                    problems.len(),
-                    if problems.len() == 1 { "" } else { "s" },
-                    problems.join("\n  ")
-                );
-            }
-            let grid = match table.remove("grid") {
-                Some(g) => g
-                    .try_into()
-                    .map_err(|e| anyhow::anyhow!("{}: [grid]: {e}", p.display()))?,
-                None => G::default(),
-            };
-            let config: C = toml::Value::Table(table)
-                .try_into()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let mut checks = activetouch_config::Checks::new();
-            config.validate(&mut checks);
-            checks.table("grid", &grid);
-            checks.into_result(p)?;
-            Ok((config, grid))
-        }
-    }
-}
-
 fn run(cli: Cli) -> Result<()> {
     // The hyper-parameters first: a bad field is reported before anything
     // else is read.
@@ -126,11 +74,13 @@ fn run(cli: Cli) -> Result<()> {
     match cli.policy {
         PolicyKind::DdqnL | PolicyKind::DdqnM => {
             (ddqn, ddqn_grid) =
-                load::<DdqnConfig, DdqnGrid>(&cli.config, cli.policy.unread_fields())?;
+                load_policy_config::<DdqnConfig, DdqnGrid>(cli.config.as_deref(), cli.policy)?;
         }
         PolicyKind::Supervised => {
-            (supervised, supervised_grid) =
-                load::<SupervisedConfig, SupervisedGrid>(&cli.config, &[])?;
+            (supervised, supervised_grid) = load_policy_config::<SupervisedConfig, SupervisedGrid>(
+                cli.config.as_deref(),
+                cli.policy,
+            )?;
         }
         other => {
             if let Some(p) = &cli.config {

@@ -359,7 +359,8 @@ fn obj_parse_errors_name_the_line() {
         (
             "bounds.obj",
             "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
-            "line 4: face corner `9` refers to vertex 9, which does not exist",
+            "line 4: face corner `9` refers to vertex 9, which does not exist (the file has 3 \
+             vertices, 3 before this line)",
         ),
         ("zero.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "line 4"),
         // Indices that tobj would overflow on.
@@ -377,6 +378,43 @@ fn obj_parse_errors_name_the_line() {
         // (see obj_forward_and_relative_references)
     ];
     assert_parse_errors(&dir, cases);
+}
+
+/// Hostile files are refused before they are read whole: a binary STL
+/// much longer than its header's triangle count (a sparse or damaged
+/// file), any mesh file over 1 GiB; coordinates that overflow the area
+/// arithmetic are named as out of range, not as a degenerate triangle.
+#[test]
+fn oversized_files_and_huge_coordinates_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let sparse = |name: &str, len: u64| {
+        let path = dir.path().join(name);
+        let f = std::fs::File::create(&path).unwrap();
+        f.set_len(len).unwrap();
+        path
+    };
+    let e = load_mesh(&sparse("zeros.stl", 10 << 20)).unwrap_err();
+    assert!(
+        parse_message(&e).contains(
+            "not a binary STL: the header announces 0 triangles (84 bytes) but the file has \
+             10485760 bytes"
+        ),
+        "{e}"
+    );
+    for name in ["huge.stl", "huge.obj", "huge.ply", "huge.off"] {
+        let e = load_mesh(&sparse(name, 2 << 30)).unwrap_err();
+        assert!(
+            parse_message(&e).contains("the file has 2147483648 bytes, more than the 1073741824"),
+            "{name}: {e}"
+        );
+    }
+    let text = "v 0 0 0\nv 1e38 0 0\nv 0 1e38 0\nv 0 0 1e38\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+    let e = load_mesh(&write_tmp(&dir, "far.obj", text)).unwrap_err();
+    assert!(
+        matches!(e.problem, MeshProblem::OutOfRangeVertex { vertex: 1, .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("out of range"), "{e}");
 }
 
 #[test]

@@ -236,9 +236,12 @@ impl ObjectCatalog {
 
     /// For a folder source whose `count` asks for more files than the
     /// folder holds: a warning saying how many objects the dataset gets.
+    /// (A count left at its default, the paper's 26,100, reads as "at most
+    /// that many" and says nothing.)
     pub fn shortfall(&self) -> Option<String> {
         let folder = self.folder.as_ref()?;
-        (self.config.count > self.files.len()).then(|| {
+        let asked = self.config.count != ObjectsConfig::default().count;
+        (asked && self.config.count > self.files.len()).then(|| {
             format!(
                 "[objects] count = {} but {} holds {} mesh file{}: the dataset has {} object{}",
                 self.config.count,

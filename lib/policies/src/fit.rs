@@ -38,6 +38,9 @@ use crate::supervised::{SupervisedConfig, network_file, train_supervised};
 mod grid;
 pub use grid::*;
 
+mod config;
+pub use config::*;
+
 /// Every policy `train-policy` knows (`--policy`, by its command-line name).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
 #[value(rename_all = "snake_case")]

@@ -3,10 +3,10 @@
 //! memory of 0 is not "unlimited", 0 layers do not become 1, a checkpoint
 //! interval of 0 does not become 1).
 
-use activetouch_config::testing::{Case, Value, check_cases};
+use activetouch_config::testing::{Case, check_cases};
 use activetouch_config::{Validate, check};
 use activetouch_policies::ddqn::DdqnConfig;
-use activetouch_policies::fit::{DdqnGrid, SupervisedGrid};
+use activetouch_policies::fit::{DdqnGrid, PolicyKind, SupervisedGrid, load_policy_config};
 use activetouch_policies::supervised::SupervisedConfig;
 use std::path::Path;
 
@@ -84,22 +84,43 @@ fn grid_fields_are_checked() {
     ]);
 }
 
-/// The preset `configs/NAME.toml` and its `[grid]` table both read and
-/// pass their checks.
-fn check_preset<C, G>(configs: &Path, name: &str)
+/// The preset `configs/NAME.toml` of `policy` and its `[grid]` table
+/// both read and pass their checks, as train-policy reads them.
+fn check_preset<C, G>(configs: &Path, name: &str, policy: PolicyKind)
 where
-    C: serde::de::DeserializeOwned + Validate,
+    C: serde::de::DeserializeOwned + Validate + Default,
     G: serde::de::DeserializeOwned + Validate + Default,
 {
-    let text = std::fs::read_to_string(configs.join(format!("{name}.toml"))).unwrap();
-    let mut table: toml::Table = text.parse().unwrap();
-    let grid: G = table
-        .remove("grid")
-        .map(|g| g.try_into().unwrap())
-        .unwrap_or_default();
-    let config: C = Value::Table(table).try_into().unwrap();
-    check(&config, Path::new(name)).unwrap();
-    check(&grid, Path::new(name)).unwrap();
+    let path = configs.join(format!("{name}.toml"));
+    load_policy_config::<C, G>(Some(&path), policy).unwrap();
+}
+
+/// A field the policy does not read is refused, in the table or its grid,
+/// with the reason (DDQN_m has no fully connected layers; DDQN_l no GCN).
+#[test]
+fn fields_a_policy_does_not_read_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ddqn_m.toml");
+    std::fs::write(&path, "hidden = 32\nlayers = 2\n[grid]\nlayers = [2, 3]\n").unwrap();
+    let e = load_policy_config::<DdqnConfig, DdqnGrid>(Some(&path), PolicyKind::DdqnM)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("ddqn_m.toml") && e.contains("2 bad fields"),
+        "{e}"
+    );
+    assert!(
+        e.contains("layers = 2: DDQN_m has no fully connected layers of its own")
+            && e.contains("grid.layers = [2, 3]: DDQN_m"),
+        "{e}"
+    );
+    std::fs::write(&path, "gcn_layers = 3\n").unwrap();
+    let e = load_policy_config::<DdqnConfig, DdqnGrid>(Some(&path), PolicyKind::DdqnL)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("gcn_layers = 3: DDQN_l reads latents"), "{e}");
+    // The same file is DDQN_m's own.
+    load_policy_config::<DdqnConfig, DdqnGrid>(Some(&path), PolicyKind::DdqnM).unwrap();
 }
 
 #[test]
@@ -109,22 +130,18 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     check(&DdqnGrid::default(), Path::new("defaults")).unwrap();
     check(&SupervisedGrid::default(), Path::new("defaults")).unwrap();
     let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/configs");
-    for name in [
-        "ddqn_quickstart",
-        "ddqn_m_quickstart",
-        "ddqn_mid",
-        "ddqn_m_mid",
-        "ddqn_paper",
-        "ddqn_m_paper",
-    ] {
-        check_preset::<DdqnConfig, DdqnGrid>(&configs, name);
+    for name in ["ddqn_quickstart", "ddqn_mid", "ddqn_paper"] {
+        check_preset::<DdqnConfig, DdqnGrid>(&configs, name, PolicyKind::DdqnL);
+    }
+    for name in ["ddqn_m_quickstart", "ddqn_m_mid", "ddqn_m_paper"] {
+        check_preset::<DdqnConfig, DdqnGrid>(&configs, name, PolicyKind::DdqnM);
     }
     for name in [
         "supervised_quickstart",
         "supervised_mid",
         "supervised_paper",
     ] {
-        check_preset::<SupervisedConfig, SupervisedGrid>(&configs, name);
+        check_preset::<SupervisedConfig, SupervisedGrid>(&configs, name, PolicyKind::Supervised);
     }
     // The paper files hold the appendix's values and grids.
     let paper = |name: &str| -> toml::Table {
@@ -138,6 +155,7 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     assert_eq!(m["batch_size"].as_integer(), Some(128));
     assert_eq!(l["grid"]["layers"].as_array().unwrap().len(), 2);
     assert_eq!(m["grid"]["hidden"].as_array().unwrap().len(), 2);
+    assert!(m.get("layers").is_none() && l.get("gcn_layers").is_none());
     assert_eq!(l["episodes"].as_integer(), Some(500_000));
 }
 
