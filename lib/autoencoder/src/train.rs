@@ -116,11 +116,13 @@ impl activetouch_config::Validate for AeConfig {
             + 2.0 * self.fold_hidden as f64 * self.fold_hidden as f64 * 16.0;
         c.fits_in_memory(
             &format!(
-                "a training step (the decoder's {POINTS} × {} Chamfer distances per shape, \
-                 its {}-wide foldings and the GCN of {} shapes, with Adam's state)",
-                self.input_points, self.fold_hidden, self.batch_size
+                "a training step ({} shapes' {POINTS} × {} Chamfer distances, the decoder's \
+                 {}-wide foldings and the GCN, with Adam's state)",
+                self.batch_size, self.input_points, self.fold_hidden
             ),
-            activetouch_recon::train::chamfer_bytes(POINTS, self.input_points) + folding + gcn,
+            activetouch_recon::train::chamfer_bytes(self.batch_size, POINTS, self.input_points)
+                + folding
+                + gcn,
         );
     }
 }

@@ -287,6 +287,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             best = Some((score, episodes, network.valid()));
         }
     }
+    let mut last_line = std::time::Instant::now();
     for episode in first_episode..config.episodes {
         let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e, episode]));
         let object = objects[r.random_range(0..objects.len())];
@@ -439,9 +440,26 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 break;
             }
         }
+        // A line at each checkpoint, and at least every 20 s between.
+        if let Some(run) = &run
+            && (at_checkpoint || last_line.elapsed().as_secs() >= 20)
+        {
+            last_line = std::time::Instant::now();
+            let (tail, late) = late_return(&returns);
+            (run.progress)(&format!(
+                "{name}: episode {done} of {}: ε {epsilon:.3}, {updates} updates, mean return of \
+                 the last {tail} episodes {late:.4}{}",
+                config.episodes,
+                match &best {
+                    Some((score, episodes, _)) => format!(
+                        ", best validation CD after 5 actions {score:.2}% of none (episode {episodes})"
+                    ),
+                    None => String::new(),
+                }
+            ));
+        }
     }
-    let tail = (returns.len() / 10).max(1);
-    let late_return = returns[returns.len() - tail..].iter().sum::<f64>() / tail as f64;
+    let (_, late_return) = late_return(&returns);
     let (network, best_episode, best_validation) = match best {
         Some((score, episodes, network)) => (network, Some(episodes), Some(score)),
         None => (online.valid(), None, None),
@@ -463,13 +481,22 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     ))
 }
 
+/// The episodes of the last tenth of `returns` (at least one) and their
+/// mean return.
+fn late_return(returns: &[f64]) -> (usize, f64) {
+    let tail = (returns.len() / 10).max(1).min(returns.len());
+    let sum: f64 = returns[returns.len() - tail..].iter().sum();
+    (tail, sum / tail.max(1) as f64)
+}
+
 /// A trainer's run folder: where checkpoints go, the state a resumed run
-/// starts from ([`RunFolder::open`]), and (for tests) where to stop as a
-/// killed run would.
+/// starts from ([`RunFolder::open`]), (for tests) where to stop as a
+/// killed run would, and where a line goes at each checkpoint.
 pub struct TrainingRun<'a> {
     pub folder: &'a RunFolder,
     pub state: Option<TrainState>,
     pub stop_after: Option<u64>,
+    pub progress: &'a dyn Fn(&str),
 }
 
 /// Whether two safetensors files hold the same tensors, bit for bit (their

@@ -300,6 +300,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         folder: f,
         state: s.clone(),
         stop_after: job.stop_after,
+        progress,
     });
     let dataset = Dataset::open(&dataset_dir)?;
     let train = ids(&dataset, "policy_train", job.max_train_objects)?;

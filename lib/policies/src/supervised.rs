@@ -414,6 +414,10 @@ pub fn train_supervised(
                 }
                 Ok(())
             })?;
+            (run.progress)(&format!(
+                "supervised: network {} of {BUDGET} trained",
+                t + 1
+            ));
             if run.stop_after.is_some_and(|s| t as u64 + 1 >= s) {
                 break;
             }
@@ -543,6 +547,7 @@ mod tests {
                 folder: &folder,
                 state,
                 stop_after,
+                progress: &|_| {},
             };
             train_toy(&config, &mut Toy, &mut latent, Some(run))
         };

@@ -99,9 +99,12 @@ impl ReconArchitecture {
 
 impl activetouch_config::Validate for ReconArchitecture {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        // 0: off.
-        c.non_negative("touch_locality_m", self.touch_locality_m);
-        c.positive("mask_init_std", self.mask_init_std);
+        // 0: off. Beyond 1 m (three times the default objects' longest
+        // side) every slot weighs the same, so larger values say nothing.
+        c.within("touch_locality_m", self.touch_locality_m, 0.0, 1.0);
+        // burn's, PyTorch's and the release's 1; at 1e12 the embedding
+        // swamps every other feature and the CDs reach 1e22 m².
+        c.within("mask_init_std", self.mask_init_std, 1e-6, 10.0);
     }
 }
 

@@ -121,13 +121,16 @@ impl activetouch_config::Validate for TouchConfig {
             .chain([self.batch_size])
             .max()
             .unwrap_or(1);
-        let chamfer = self.chart_points as f64 * self.ground_truth_points as f64 * 4.0;
+        // Autodiff keeps every touch's clamped chart × ground-truth
+        // distances (f32) until the backward pass.
+        let chamfer =
+            batch as f64 * self.chart_points as f64 * self.ground_truth_points as f64 * 4.0;
         let activations = batch as f64 * crate::model::activations_per_touch() as f64 * 4.0;
         let weights = crate::model::PARAMETERS as f64 * 4.0 * 4.0;
         c.fits_in_memory(
             &format!(
-                "a training step (one touch's {} × {} Chamfer distances, the network's \
-                 activations of {batch} touches and its weights with Adam's state)",
+                "a training step ({batch} touches' {} × {} Chamfer distances, the network's \
+                 activations and its weights with Adam's state)",
                 self.chart_points, self.ground_truth_points
             ),
             chamfer + activations + weights,

@@ -247,6 +247,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
                 folder: &folder,
                 state,
                 stop_after,
+                progress: &|_| {},
             }),
         )
         .unwrap();

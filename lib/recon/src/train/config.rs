@@ -36,7 +36,8 @@ pub struct ReconConfig {
     /// Evaluation: points per side and samplings (appendix: 30,000, 3).
     pub eval_points: usize,
     pub eval_samplings: usize,
-    /// F1's distance threshold τ (metres; objects' longest side is 0.5 m).
+    /// F1's distance threshold τ (metres; objects' longest side is 0.3226 m
+    /// by default).
     pub f1_threshold: f32,
     /// Most objects used from the training / validation / test split
     /// (0 = all); quickstart knobs.
@@ -161,7 +162,7 @@ impl activetouch_config::Validate for ReconConfig {
         c.between("eval_points", self.eval_points, 1, MAX_POINTS);
         c.between("eval_samplings", self.eval_samplings, 1, MAX_SAMPLINGS);
         // Metres: objects are at most 10 m long, and a τ of 1 m already
-        // counts every point of a 0.5 m object as matched.
+        // counts every point of a default (0.3226 m) object as matched.
         c.positive_fraction("f1_threshold", self.f1_threshold);
         // max_*_objects: any (0 = all); seed: any.
         c.table("grid", &self.grid);
@@ -175,11 +176,11 @@ impl activetouch_config::Validate for ReconConfig {
             .fold(0.0, f64::max);
         c.fits_in_memory(
             &format!(
-                "a training step (one instance's {} × {} Chamfer distances, the GCN's \
-                 activations of {} instances and its weights with Adam's state)",
-                self.mesh_points, self.ground_truth_points, self.batch_size
+                "a training step ({} instances' {} × {} Chamfer distances, the GCN's \
+                 activations and its weights with Adam's state)",
+                self.batch_size, self.mesh_points, self.ground_truth_points
             ),
-            chamfer_bytes(self.mesh_points, self.ground_truth_points) + widest,
+            chamfer_bytes(self.batch_size, self.mesh_points, self.ground_truth_points) + widest,
         );
     }
 }
@@ -187,8 +188,10 @@ impl activetouch_config::Validate for ReconConfig {
 /// The vertices every setting's mesh has at least: the vision charts.
 const MIN_VERTICES: usize = crate::sphere::CHARTS * crate::graph::SLOT_VERTICES;
 
-/// The bytes of one instance's pairwise distances between `a` and `b`
-/// points in the differentiable Chamfer distance (held at least once).
-pub fn chamfer_bytes(a: usize, b: usize) -> f64 {
-    a as f64 * b as f64 * 4.0
+/// The bytes of a batch's pairwise distances between `a` and `b` points
+/// in the differentiable Chamfer distance (`activetouch_training::
+/// chamfer`): autodiff keeps each instance's `a × b` clamped distances
+/// (f32) until the backward pass.
+pub fn chamfer_bytes(batch: usize, a: usize, b: usize) -> f64 {
+    batch as f64 * a as f64 * b as f64 * 4.0
 }
