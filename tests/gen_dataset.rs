@@ -359,7 +359,7 @@ fn a_folder_of_user_meshes_is_normalised_and_bad_files_are_skipped_with_reasons(
     let sphere = dataset.object(0).unwrap().mesh;
     assert!(sphere.vertex_count() <= 500 && sphere.vertex_count() > 400);
     assert!(sphere.is_closed());
-    assert!((sphere.aabb().unwrap().longest_side() - 0.5).abs() < 1e-5);
+    assert!((sphere.aabb().unwrap().longest_side() - 1.0 / 3.1).abs() < 1e-5);
     let small = dataset.object(3).unwrap();
     assert_eq!(
         small.mesh.vertex_count(),

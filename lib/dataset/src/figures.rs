@@ -10,7 +10,7 @@ use activetouch_shards::Dataset;
 use anyhow::{Context, Result};
 
 /// The vision camera's direction and lights, pulled back to 0.7 m so that
-/// a whole object (longest side 0.5 m) is in the frame: the view of every
+/// a whole object (longest side up to 0.5 m) is in the frame: the view of every
 /// figure of shapes.
 pub fn whole_object_view() -> VisionSetup {
     let mut setup = VisionSetup::default();

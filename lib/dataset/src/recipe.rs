@@ -240,12 +240,17 @@ pub enum RecipeError {
 }
 
 impl Recipe {
-    /// Parses a recipe from TOML text; `path` only names it in errors.
+    /// Parses a recipe from TOML text; `path` only names it in errors. The
+    /// shipped hand's open poses, when the recipe leaves them out, are
+    /// filled in like every other default, so the recipe's hash covers
+    /// them.
     pub fn parse(text: &str, path: &Path) -> Result<Recipe, RecipeError> {
-        toml::from_str(text).map_err(|e| RecipeError::Invalid {
+        let mut recipe: Recipe = toml::from_str(text).map_err(|e| RecipeError::Invalid {
             path: path.to_path_buf(),
             message: e.to_string(),
-        })
+        })?;
+        recipe.hand = recipe.hand.with_defaults_spelled_out();
+        Ok(recipe)
     }
 
     /// The canonical TOML form (defaults filled in).

@@ -195,7 +195,8 @@ impl Default for EvaluationProtocol {
         Self {
             points: 30_000,
             samplings: 3,
-            // 1 cm on objects whose longest side is 0.5 m (2 % of the size).
+            // 1 cm: 3 % of the default objects' longest side (0.3226 m; 2 % of
+            // the appendix's 0.5 m).
             f1_threshold: 0.01,
         }
     }

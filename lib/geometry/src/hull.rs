@@ -9,7 +9,7 @@ use parry3d::shape::ConvexPolyhedron;
 use crate::error::{MeshError, MeshProblem, MeshSource};
 use crate::math::to_parry;
 use crate::mesh::TriMesh;
-use crate::point::{Point, cross, dot, normalize, sub};
+use crate::point::{Point, cross, dot, norm, normalize, sub};
 
 /// The convex hull of a mesh as triangles and the plane of each triangle.
 #[derive(Clone)]
@@ -34,6 +34,42 @@ pub struct HullHit {
     pub face: usize,
 }
 
+/// The outward plane (unit normal n, offset n·x) of every face of a
+/// convex mesh, for [`ConvexHull::cast_ray`]. Each normal is oriented so
+/// that the vertices' centroid lies inside, whatever the face's winding;
+/// a face too thin to have a normal (a sliver among coplanar points: the
+/// caps of cylinders, prisms and discs) bounds nothing the other faces do
+/// not, and gets the plane every point satisfies (normal 0). A sliver's
+/// NaN or flipped normal made every ray miss such hulls.
+fn face_planes(mesh: &TriMesh) -> Vec<(Point, f32)> {
+    let n = mesh.positions.len().max(1) as f32;
+    let centroid = mesh.positions.iter().fold([0.0f32; 3], |c, p| {
+        [c[0] + p[0] / n, c[1] + p[1] / n, c[2] + p[2] / n]
+    });
+    let scale = mesh
+        .aabb()
+        .map(|b| b.diagonal())
+        .unwrap_or(1.0)
+        .max(f32::MIN_POSITIVE);
+    (0..mesh.triangle_count())
+        .map(|t| {
+            let [a, b, c] = mesh.triangle_corners(t);
+            let cross_ab = cross(sub(b, a), sub(c, a));
+            if norm(cross_ab) <= 1e-10 * scale * scale {
+                // No plane: a plane that every point satisfies.
+                return ([0.0, 0.0, 0.0], 0.0);
+            }
+            let mut normal = normalize(cross_ab);
+            let mut offset = dot(normal, a);
+            if dot(normal, centroid) > offset {
+                normal = [-normal[0], -normal[1], -normal[2]];
+                offset = -offset;
+            }
+            (normal, offset)
+        })
+        .collect()
+}
+
 impl ConvexHull {
     /// The convex hull of a mesh's vertices. Fails (naming `source`) when the
     /// points are degenerate (fewer than 4, or all coplanar).
@@ -56,7 +92,7 @@ impl ConvexHull {
         // parry's hull of many coplanar points (a cylinder's caps) can hold
         // sliver faces that `from_convex_mesh` refuses: then the hull of
         // the points snapped to a grid of 10 µm, 0.1 mm or 1 mm (well
-        // below the objects' 0.5 m; a hull that builds as it is keeps its
+        // below the objects' 0.32 m; a hull that builds as it is keeps its
         // exact vertices).
         for grid in [1e-5f32, 1e-4, 1e-3] {
             if polyhedron.is_some() {
@@ -85,13 +121,7 @@ impl ConvexHull {
             vertices.iter().map(|v| [v.x, v.y, v.z]).collect(),
             triangles,
         );
-        let planes = (0..mesh.triangle_count())
-            .map(|t| {
-                let [a, b, c] = mesh.triangle_corners(t);
-                let n = normalize(cross(sub(b, a), sub(c, a)));
-                (n, dot(n, a))
-            })
-            .collect();
+        let planes = face_planes(&mesh);
         Ok(Self {
             mesh,
             planes,

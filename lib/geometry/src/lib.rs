@@ -9,6 +9,7 @@
 pub mod bounding_volume;
 pub mod chamfer;
 pub mod error;
+pub mod extent;
 pub mod hull;
 pub mod io;
 pub mod math;

@@ -1,11 +1,20 @@
-//! Normalisation as in the appendix (A.1): the object's bounding box is
-//! centred at the origin and its longest side scaled to 0.5 m.
+//! Normalisation: the object's bounding box is centred at the origin and
+//! its longest side scaled to a given length. The appendix (A.1) says
+//! 0.5 m; the code that made the paper's data scaled every object to
+//! 1/3.1 ≈ 0.3226 m ([`RELEASE_LONGEST_SIDE`], the objects' default here;
+//! assets/paper.md §2).
 
 use crate::mesh::TriMesh;
 use crate::point::{Point, scale, sub};
 
-/// Longest side of a normalised object (metres), appendix A.1.
+/// Longest side of a normalised object (metres) as appendix A.1 gives it.
 pub const NORMALISED_LONGEST_SIDE: f32 = 0.5;
+
+/// Longest side of the objects the authors' release made its data with
+/// (metres): its `scale_points` divides the mesh, shifted to the positive
+/// octant, by its largest coordinate and then by 3.1. The default of
+/// every recipe (`[objects] longest_side_m`).
+pub const RELEASE_LONGEST_SIDE: f32 = 1.0 / 3.1;
 
 /// The similarity applied by [`normalize`]: `normalised = (original − center) · scale`.
 #[derive(Debug, Clone, Copy, PartialEq)]

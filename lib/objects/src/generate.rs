@@ -35,7 +35,7 @@ impl Default for ProceduralSettings {
             union_probability: 0.4,
             families: Family::DEFAULT.to_vec(),
             max_attempts: 8,
-            longest_side: activetouch_geometry::normalize::NORMALISED_LONGEST_SIDE,
+            longest_side: activetouch_geometry::normalize::RELEASE_LONGEST_SIDE,
         }
     }
 }
@@ -47,7 +47,8 @@ pub struct ProceduralObject {
     pub shape: Shape,
     /// The draw that succeeded (0 = first).
     pub attempt: u32,
-    /// Closed, normalised mesh (metres, object frame, longest side 0.5 m).
+    /// Closed, normalised mesh (metres, object frame, longest side the
+    /// settings' `longest_side`).
     pub mesh: TriMesh,
 }
 

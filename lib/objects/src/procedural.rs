@@ -3,7 +3,8 @@
 //! Every object is a union of 1–4 parts, each a primitive solid given by an
 //! implicit function (negative inside) at a pose; the union's zero set is
 //! meshed by marching tetrahedra, simplified to the vertex budget and
-//! normalised (longest side 0.5 m). Everything is drawn from
+//! normalised (longest side the recipe's, 0.3226 m by default). Everything
+//! is drawn from
 //! `(seed, index, attempt)`, so an object never depends on any other.
 //!
 //! Families and their parameter ranges (before normalisation; lengths in
@@ -28,9 +29,11 @@
 //!
 //! `plate`, `rod` and `disc` are the thin families: CAD collections such as
 //! the paper's ABC objects are full of sheets, rods and washers, whose
-//! thinnest side is a small fraction of their longest. They are not in
-//! [`Family::DEFAULT`] (what a recipe that names no families draws), so
-//! older recipes keep their bytes; a recipe lists them to draw them.
+//! thinnest side is a small fraction of their longest (both of the
+//! release's sample objects are thin: extents 0.008 × 0.021 × 0.385 and
+//! 0.092 × 0.015 × 0.385). [`Family::DEFAULT`] (what a recipe that names
+//! no families draws) holds every family; a recipe that lists the first
+//! eleven draws the mix of the first releases.
 //!
 //! Every part gets a uniformly random orientation. A part of a union is
 //! placed with its centre strictly inside an earlier part, so unions are
@@ -86,9 +89,14 @@ impl Family {
         Family::Disc,
     ];
 
-    /// The families drawn when a recipe names none: the first eleven of
-    /// [`Family::ALL`], those of the first release (all but the thin ones).
-    pub const DEFAULT: &[Family] = Family::ALL.split_at(11).0;
+    /// The families drawn when a recipe names none: all of them, the thin
+    /// ones included.
+    pub const DEFAULT: &[Family] = &Family::ALL;
+
+    /// The families the first releases drew by default (all but the thin
+    /// ones): also the parts of a union when a recipe lists only
+    /// `union`, as it always was, so such a recipe keeps its bytes.
+    pub const FIRST_RELEASE: &[Family] = Family::ALL.split_at(11).0;
 
     /// The name used in recipes and metadata.
     pub fn name(self) -> &'static str {
@@ -536,14 +544,14 @@ pub fn shape_seed(seed: u64, index: u64, attempt: u64) -> u64 {
 }
 
 /// The families a union's parts are drawn from: `families` without the
-/// union, or the default ones without it if that leaves none.
+/// union, or [`Family::FIRST_RELEASE`] without it if that leaves none.
 pub fn part_families(families: &[Family]) -> Vec<Family> {
     let without_union = |f: &[Family]| -> Vec<Family> {
         f.iter().copied().filter(|&f| f != Family::Union).collect()
     };
     let parts = without_union(families);
     if parts.is_empty() {
-        without_union(Family::DEFAULT)
+        without_union(Family::FIRST_RELEASE)
     } else {
         parts
     }

@@ -45,9 +45,10 @@ pub struct ObjectsConfig {
     /// Procedural: draws tried per object before it is skipped.
     pub max_attempts: u32,
     /// Every object's longest side after normalisation (metres). The
-    /// appendix (A.1): 0.5; the authors' release scaled its objects to
-    /// about 0.32 (its `scale_points` with 3.1), which makes them smaller
-    /// beside the same Allegro hand.
+    /// default is the authors' release's, 1/3.1 ≈ 0.3226 (its
+    /// `scale_points` with 3.1, the data the paper's numbers come from);
+    /// the appendix (A.1) says 0.5, which makes the objects larger beside
+    /// the same Allegro hand (assets/paper.md §2).
     pub longest_side_m: f32,
     /// Folder: skip meshes that are not closed (the grasp and Chamfer
     /// pipelines assume closed surfaces).
@@ -153,7 +154,8 @@ pub struct Object {
     pub index: u64,
     pub origin: ObjectOrigin,
     /// Closed (for procedural objects; checked for files when required),
-    /// normalised mesh: metres, object frame, longest side 0.5 m.
+    /// normalised mesh: metres, object frame, longest side the recipe's
+    /// `longest_side_m`.
     pub mesh: TriMesh,
 }
 

@@ -73,7 +73,7 @@ fn every_family_yields_valid_closed_meshes_over_many_seeds() {
             assert!(m.vertex_count() <= settings.vertex_budget);
             let b = m.aabb().unwrap();
             assert!(
-                (b.longest_side() - 0.5).abs() < 1e-5,
+                (b.longest_side() - 1.0 / 3.1).abs() < 1e-5,
                 "{family} {index}: {b:?}"
             );
             assert!(b.center().iter().all(|c| c.abs() < 1e-5));
@@ -120,8 +120,7 @@ fn a_cylinder_with_coplanar_caps_has_a_hull() {
         vertex_budget: 500,
         ..ProceduralSettings::default()
     };
-    let object = generate_object(2021, 815, &settings).unwrap();
-    assert_eq!(object.shape.family, Family::Cylinder);
+    let object = generate_object_of_family(2021, 815, Family::Cylinder, &settings).unwrap();
     let hull = activetouch_geometry::hull::ConvexHull::of_mesh(
         &object.mesh,
         &MeshSource::generated("object 815"),
@@ -132,4 +131,47 @@ fn a_cylinder_with_coplanar_caps_has_a_hull() {
         (hull_volume - volume).abs() < 0.01 * volume,
         "hull {hull_volume} m³, mesh {volume} m³"
     );
+}
+
+/// Every ray from outside towards an object's centre enters its hull, for
+/// the families whose hulls hold many coplanar points (caps, faces): the
+/// hull's planes once took slivers' NaN or flipped normals as given, and
+/// every ray missed such objects (so every grasp of them failed).
+#[test]
+fn rays_towards_the_centre_hit_the_hull_of_flat_faced_objects() {
+    use nalgebra::{Point3, Vector3};
+    let settings = ProceduralSettings::default();
+    let mut objects = 0;
+    for family in [
+        Family::Box,
+        Family::Cylinder,
+        Family::ChamferedCylinder,
+        Family::Prism,
+        Family::Disc,
+        Family::Plate,
+    ] {
+        for index in 0..8 {
+            let Ok(o) = generate_object_of_family(2021, index, family, &settings) else {
+                continue;
+            };
+            objects += 1;
+            let hull = activetouch_geometry::hull::ConvexHull::of_mesh(
+                &o.mesh,
+                &MeshSource::generated("o"),
+            )
+            .unwrap();
+            for k in 0..200 {
+                let z = -1.0 + 2.0 * (k as f32 + 0.5) / 200.0;
+                let phi = k as f32 * 2.399_963;
+                let s = (1.0 - z * z).sqrt();
+                let origin = Point3::new(s * phi.cos(), s * phi.sin(), z);
+                let direction: Vector3<f32> = -origin.coords;
+                assert!(
+                    hull.cast_ray(&origin, &direction).is_some(),
+                    "{family} {index}: ray {k} misses the hull"
+                );
+            }
+        }
+    }
+    assert!(objects >= 40, "{objects} objects made");
 }

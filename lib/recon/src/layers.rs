@@ -273,8 +273,8 @@ pub const POSITIONAL_WIDTH: usize = 3 + 3 * 2 * FREQUENCIES;
 /// (`reconstruction/vision/model.py`, `Positional_Encoder`): π, then 2πi for
 /// i = 1..9 (up to 18π). NeRF's 2^i·π reaches 512π rad/m, where a 2.6 mm
 /// shift moved the features by half their spread across touches and
-/// finite differences at 1 mm disagreed with the gradient: on objects 0.5 m
-/// across the release's frequencies are the usable ones (assets/paper.md §5).
+/// finite differences at 1 mm disagreed with the gradient: on objects of
+/// 0.32–0.5 m the release's frequencies are the usable ones (assets/paper.md §5).
 pub fn frequency(i: usize) -> f64 {
     if i == 0 {
         std::f64::consts::PI

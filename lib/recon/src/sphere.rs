@@ -16,7 +16,9 @@ use std::collections::HashMap;
 
 /// Vision charts on the sphere.
 pub const CHARTS: usize = 76;
-/// Radius of the initial sphere (metres; objects' longest side is 0.5 m).
+/// Radius of the initial sphere (metres): the release's chart sphere
+/// (`vision_charts.obj`, mean radius 0.252 m), sized for its objects of
+/// longest side 1/3.1 m, the default here, which it encloses.
 pub const RADIUS: f32 = 0.25;
 
 /// Identity of a border vertex shared between charts: a Voronoi corner (a

@@ -1,6 +1,7 @@
 //! The CPU rasteriser against the ray caster (one ray per pixel centre) on
 //! the 200 touch-sensor views of a procedural object's 50 grasps: the same
-//! contact pixels but for a few on silhouettes, and the same depths.
+//! contact pixels but for a few on silhouettes, and the same depths (but
+//! for a few where the view grazes the surface).
 
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_rendering::raster::Rasteriser;
@@ -13,6 +14,8 @@ use activetouch_simulation::hand::HandModel;
 fn the_rasteriser_sees_what_the_ray_caster_sees() {
     let hand = HandModel::allegro_right().unwrap();
     let (mut views, mut pixels, mut contact, mut differ) = (0, 0usize, 0usize, 0usize);
+    // Contact pixels whose depths differ by more than 2 µm.
+    let mut far = 0usize;
     let mut worst = 0.0f32;
     for id in [1, 4] {
         let o = generate_object(2021, id, &ProceduralSettings::default()).unwrap();
@@ -33,6 +36,7 @@ fn the_rasteriser_sees_what_the_ray_caster_sees() {
                     view_differ += 1;
                 } else if cx {
                     worst = worst.max((x - y).abs());
+                    far += usize::from((x - y).abs() > 2e-6);
                 }
             }
             assert!(
@@ -43,7 +47,8 @@ fn the_rasteriser_sees_what_the_ray_caster_sees() {
         }
     }
     println!(
-        "{views} views, {contact} of {pixels} pixels in contact, {differ} differ in contact, depths within {worst:e} m"
+        "{views} views, {contact} of {pixels} pixels in contact, {differ} differ in contact, \
+         {far} depths more than 2 µm apart, all within {worst:e} m"
     );
     assert!(
         contact > 100_000,
@@ -53,5 +58,12 @@ fn the_rasteriser_sees_what_the_ray_caster_sees() {
         (differ as f64) < 1e-3 * contact as f64,
         "{differ} of {contact} contact pixels differ"
     );
-    assert!(worst < 2e-6, "depths differ by up to {worst} m");
+    // Where a view grazes the surface the depth changes by millimetres
+    // across a pixel and f32 interpolation differs from the exact hit by
+    // up to 15 µm (13 of 3.9 million pixels on these objects).
+    assert!(
+        (far as f64) < 1e-5 * contact as f64,
+        "{far} of {contact} depths more than 2 µm apart"
+    );
+    assert!(worst < 3e-5, "depths differ by up to {worst} m");
 }

@@ -4,7 +4,7 @@
 //! `min_link_mass settle_steps motor_max_torque prediction_distance substeps`, e.g.
 //! `cargo run --release -p activetouch-simulation --example grasp_quality -- 0.15 4 0.3 0.005 1`.
 use activetouch_geometry::MeshSource;
-use activetouch_geometry::math::{isometry_to_parry, to_parry};
+use activetouch_geometry::math::to_parry;
 use activetouch_geometry::primitives::{cuboid, icosphere};
 use activetouch_objects::{ProceduralSettings, generate_object};
 use activetouch_simulation::actions::paper_actions;
@@ -40,7 +40,7 @@ fn main() {
         s.motor_max_torque = torque;
         s.prediction_distance = pred;
         s.substeps = c[4] as u32;
-        let (mut worst, mut pen, mut proc_pen, mut over) = (0f32, 0f32, 0f32, 0usize);
+        let (mut worst, mut pen, mut over) = (0f32, 0f32, 0usize);
         for (mi, m) in meshes.iter().enumerate() {
             let shape = P::new(
                 m.positions.iter().map(|&p| to_parry(p)).collect(),
@@ -50,29 +50,19 @@ fn main() {
             let mut w = GraspWorld::new(&hand, m, &MeshSource::generated("o"), &s).unwrap();
             for a in &actions {
                 let r = w.grasp(a);
-                if proc_pen > 0.001 {
-                    over += 1;
-                }
-                proc_pen = 0.0;
                 for (k, &q) in r.joint_angles.iter().enumerate() {
                     let (lo, hi) = limits[k];
                     worst = worst.max((lo - q).max(q - hi));
                 }
-                for (g, sh, pose) in w.hand_colliders() {
-                    if let Ok(Some(ct)) = parry3d::query::contact(
-                        &isometry_to_parry(&pose),
-                        sh,
-                        &parry3d::math::Pose::IDENTITY,
-                        &shape,
-                        0.0,
-                    ) {
-                        let _ = g;
-                        if mi >= 3 {
-                            pen = pen.max(-ct.dist);
-                        } else {
-                            proc_pen = proc_pen.max(-ct.dist);
-                        }
-                    }
+                let depth = w
+                    .link_penetrations(&shape)
+                    .into_iter()
+                    .map(|(_, d)| d)
+                    .fold(0.0f32, f32::max);
+                if mi >= 3 {
+                    pen = pen.max(depth);
+                } else if depth > 0.001 {
+                    over += 1;
                 }
             }
         }

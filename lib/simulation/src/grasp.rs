@@ -237,9 +237,10 @@ impl<'h> GraspWorld<'h> {
         &self.hull
     }
 
-    /// Puts the hand, open, at `base_pose` (hand frame → object frame).
-    fn reset(&mut self, base_pose: &Isometry3<f32>) {
-        let poses = self.hand.link_poses(&self.hand.open_angles());
+    /// Puts the hand, open at `open` (joint angles), at `base_pose` (hand
+    /// frame → object frame).
+    fn reset(&mut self, base_pose: &Isometry3<f32>, open: &[f32]) {
+        let poses = self.hand.link_poses(open);
         for g in &self.groups {
             let pose = base_pose * poses[g.root_link];
             let body = &mut self.world.bodies[g.body];
@@ -276,9 +277,10 @@ impl<'h> GraspWorld<'h> {
             .collect()
     }
 
-    /// Whether the open hand at `base_pose` intersects the object.
-    fn open_hand_intersects(&self, base_pose: &Isometry3<f32>) -> bool {
-        let poses = self.hand.link_poses(&self.hand.open_angles());
+    /// Whether the hand open at `open` and at `base_pose` intersects the
+    /// object.
+    fn open_hand_intersects(&self, base_pose: &Isometry3<f32>, open: &[f32]) -> bool {
+        let poses = self.hand.link_poses(open);
         let all: Vec<usize> = (0..self.groups.len()).collect();
         self.groups_intersect(base_pose, &poses, &all)
     }
@@ -322,9 +324,10 @@ impl<'h> GraspWorld<'h> {
     }
 
     /// Kinematic closing (see [`Closing::Kinematic`]) of the hand at
-    /// `base_pose`: the final joint angles (joint-angle order).
-    fn close_kinematic(&self, base_pose: &Isometry3<f32>) -> Vec<f32> {
-        let open = self.hand.open_angles();
+    /// `base_pose` from the open angles `open`: the final joint angles
+    /// (joint-angle order).
+    fn close_kinematic(&self, base_pose: &Isometry3<f32>, open: &[f32]) -> Vec<f32> {
+        let open = open.to_vec();
         let closed = self.hand.closed_angles();
         let n = self.settings.increments.max(1);
         // Whether the links beyond joint k meet the object at `angles`.
@@ -383,25 +386,36 @@ impl<'h> GraspWorld<'h> {
         })
     }
 
-    /// The placement's pose, backed off along the hit normal until the open
-    /// hand is clear of the object (or `max_backoff` is reached).
-    fn clear_start(&self, placement: &Placement) -> (Isometry3<f32>, f32) {
+    /// Where and how the hand starts: the placement's pose and the first of
+    /// the hand's open poses ([`HandModel::open_pose_candidates`]) that is
+    /// clear of the object there; if none is, the pose backed off along the
+    /// hit normal, step by step, until one is (or `max_backoff` is reached,
+    /// with the last candidate, the most compact). Returns the pose, the
+    /// back-off (metres), the open angles and the candidate's index.
+    fn clear_start(&self, placement: &Placement) -> (Isometry3<f32>, f32, Vec<f32>, usize) {
         let n = placement.hit_normal.into_inner();
+        let candidates = self.hand.open_pose_candidates();
         let mut backoff = 0.0;
         loop {
             let pose = nalgebra::Translation3::from(n * backoff) * placement.base_pose;
-            if !self.open_hand_intersects(&pose) || backoff >= self.settings.max_backoff {
-                return (pose, backoff);
+            if let Some(k) = candidates
+                .iter()
+                .position(|open| !self.open_hand_intersects(&pose, open))
+            {
+                return (pose, backoff, candidates[k].clone(), k);
+            }
+            if backoff >= self.settings.max_backoff {
+                let k = candidates.len() - 1;
+                return (pose, backoff, candidates[k].clone(), k);
             }
             backoff += self.settings.backoff_step;
         }
     }
 
-    fn close(&mut self) {
+    fn close(&mut self, open: &[f32]) {
         // "5 maximal joint updates": every joint is driven at the speed that
         // covers its whole range (open → upper limit) in `steps` steps;
         // contacts and the limits stop it.
-        let open = self.hand.open_angles();
         let closed = self.hand.closed_angles();
         let steps = self.settings.steps.max(1);
         let duration = steps as f32 * self.settings.dt;
@@ -478,6 +492,7 @@ impl<'h> GraspWorld<'h> {
                 placement: None,
                 base_pose: Isometry3::identity(),
                 backoff: 0.0,
+                open_pose: 0,
                 joint_angles: open,
                 sensor_poses: hand.sensors.map(|s| poses[s]),
                 link_poses: poses,
@@ -485,10 +500,10 @@ impl<'h> GraspWorld<'h> {
                 fingers: [FingerOutcome::NoIntersection; 4],
             };
         };
-        let (base_pose, backoff) = self.clear_start(&placement);
+        let (base_pose, backoff, open, open_pose) = self.clear_start(&placement);
         let (link_poses, joint_angles, physics_contact) = match self.settings.closing {
             Closing::Kinematic => {
-                let angles = self.close_kinematic(&base_pose);
+                let angles = self.close_kinematic(&base_pose, &open);
                 let poses: Vec<Isometry3<f32>> = self
                     .hand
                     .link_poses(&angles)
@@ -506,8 +521,8 @@ impl<'h> GraspWorld<'h> {
                 (poses, angles, contact)
             }
             Closing::Dynamic => {
-                self.reset(&base_pose);
-                self.close();
+                self.reset(&base_pose, &open);
+                self.close(&open);
                 let link_poses = self.current_link_poses();
                 let joint_angles = self.joint_angles(&link_poses);
                 let physics_contact = [0, 1, 2, 3].map(|f| {
@@ -534,6 +549,7 @@ impl<'h> GraspWorld<'h> {
             placement: Some(placement),
             base_pose,
             backoff,
+            open_pose,
             joint_angles,
             sensor_poses: hand.sensors.map(|s| link_poses[s]),
             link_poses,
@@ -543,16 +559,59 @@ impl<'h> GraspWorld<'h> {
     }
 
     /// The hand's collision shapes with their poses after the last grasp
-    /// (object frame), for penetration checks and visualisation.
+    /// (object frame), for penetration checks and visualisation. Each pose
+    /// is its body's times the collider's offset: rapier moves a collider
+    /// to its body only at the next physics step, and the kinematic closing
+    /// sets the bodies without stepping.
     pub fn hand_colliders(&self) -> Vec<(usize, &dyn parry3d::shape::Shape, Isometry3<f32>)> {
         let mut out = Vec::new();
         for (g, group) in self.groups.iter().enumerate() {
             for &c in &group.colliders {
                 let col = &self.world.colliders[c];
-                out.push((g, col.shape(), parry_to_isometry(col.position())));
+                let pose = match (col.parent(), col.position_wrt_parent()) {
+                    (Some(body), Some(offset)) => *self.world.bodies[body].position() * *offset,
+                    _ => *col.position(),
+                };
+                out.push((g, col.shape(), parry_to_isometry(&pose)));
             }
         }
         out
+    }
+
+    /// How deep each of the hand's colliders is inside `object` (metres;
+    /// the object as an unoriented parry mesh of its triangles) after the
+    /// last grasp, group by group ([`Self::hand_colliders`] order): the
+    /// contact depth of a collider that intersects the surface, the
+    /// distance to the surface of one wholly inside it (its centre inside
+    /// the closed mesh), else 0. (parry's `contact` of a shape that only
+    /// touches a triangle reports spurious depths of millimetres, so it is
+    /// read only for shapes that intersect.)
+    pub fn link_penetrations(&self, object: &parry3d::shape::TriMesh) -> Vec<(usize, f32)> {
+        use parry3d::math::Pose;
+        use parry3d::query::PointQuery;
+        self.hand_colliders()
+            .into_iter()
+            .map(|(g, shape, pose)| {
+                let p = isometry_to_parry(&pose);
+                let intersecting =
+                    parry3d::query::intersection_test(&p, shape, &Pose::IDENTITY, object)
+                        .is_ok_and(|i| i.intersecting);
+                let depth = if intersecting {
+                    parry3d::query::contact(&p, shape, &Pose::IDENTITY, object, 0.0)
+                        .ok()
+                        .flatten()
+                        .map_or(0.0, |c| (-c.dist).max(0.0))
+                } else {
+                    let centre = p.translation;
+                    if object.contains_local_point(centre) {
+                        (object.project_local_point(centre, false).point - centre).length()
+                    } else {
+                        0.0
+                    }
+                };
+                (g, depth)
+            })
+            .collect()
     }
 
     /// Name of the root link of each rigid group (group order of

@@ -121,6 +121,9 @@ pub struct HandModel {
     /// The pose the hand opens to before each grasp (`None`: zeros clamped
     /// into the limits).
     pub open_pose: Option<Vec<f32>>,
+    /// Open poses tried after `open_pose`, in order, when the open hand at
+    /// a placement would start inside the object (before any back-off).
+    pub fallback_poses: Vec<Vec<f32>>,
 }
 
 /// The shipped right Allegro hand's URDF (`assets/hand/allegro_right.urdf`),
@@ -131,13 +134,46 @@ pub const DEFAULT_HAND_URDF: &str = include_str!("../../../assets/hand/allegro_r
 /// How errors and the dataset's provenance name the embedded hand.
 pub const DEFAULT_HAND_SOURCE: &str = "(built in) assets/hand/allegro_right.urdf";
 
-/// The shipped hand's open pose: fingers straight (all zeros); the thumb,
-/// which at zero stands 26 mm in front of the fingers' pads and would start
-/// inside the object, folded to its least protruding configuration within
-/// its limits (a grid search over its 4 joints: 4 mm in front of them).
+/// The shipped hand's open pose, the release's (assets/paper.md §2):
+/// fingers straight (all zeros), the thumb opposed to them (its joints 0
+/// and 2 at 1.2 and 0.7 rad), standing about 10 cm in front of the palm.
 pub const ALLEGRO_OPEN_POSE: [f32; 16] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.2, 0.0, 0.7, 0.0,
+];
+
+/// The thumb half opposed (joint 0 at 0.7 rad instead of 1.2, joints 1
+/// and 3 at their lower limits, joint 2 at the release's 0.7): the first
+/// fallback of the shipped hand when the opposed thumb would start inside
+/// the object (a grid search over the thumb's 4 joints on the quickstart
+/// objects, README.md "The hand and the grasp").
+pub const ALLEGRO_HALF_OPPOSED_THUMB: [f32; 16] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.7, -0.105, 0.7, -0.162,
+];
+
+/// The thumb spread beside the palm, its pad towards the object (joints
+/// 0.263, 1.163, 0.218, 0.25 rad): the second fallback.
+pub const ALLEGRO_SPREAD_THUMB: [f32; 16] = [
+    0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.263, 1.163, 0.218, 0.25,
+];
+
+/// The thumb folded to its least protruding configuration within its
+/// limits (a grid search over its 4 joints: 4 mm in front of the fingers'
+/// pads; the first releases' open pose): the last fallback.
+pub const ALLEGRO_FOLDED_THUMB: [f32; 16] = [
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.263, -0.105, 1.644, -0.162,
 ];
+
+/// The shipped hand's fallback open poses, in the order they are tried.
+pub const ALLEGRO_FALLBACK_POSES: [[f32; 16]; 3] = [
+    ALLEGRO_HALF_OPPOSED_THUMB,
+    ALLEGRO_SPREAD_THUMB,
+    ALLEGRO_FOLDED_THUMB,
+];
+
+/// [`ALLEGRO_FALLBACK_POSES`] as the poses a hand model takes.
+pub fn allegro_fallback_poses() -> Vec<Vec<f32>> {
+    ALLEGRO_FALLBACK_POSES.iter().map(|p| p.to_vec()).collect()
+}
 
 /// The sensor frame names of the shipped hand.
 pub const DEFAULT_SENSOR_FRAMES: [&str; 4] = [
@@ -165,6 +201,7 @@ impl HandModel {
             &DEFAULT_SENSOR_FRAMES.map(String::from),
         )?;
         hand.set_open_pose(&ALLEGRO_OPEN_POSE)?;
+        hand.set_fallback_poses(&allegro_fallback_poses())?;
         Ok(hand)
     }
 
@@ -365,6 +402,7 @@ impl HandModel {
             sensors,
             root,
             open_pose: None,
+            fallback_poses: Vec::new(),
         })
     }
 
@@ -408,25 +446,45 @@ impl HandModel {
     /// Sets the open pose (one angle per actuated joint, clamped into the
     /// limits); fails on a wrong length.
     pub fn set_open_pose(&mut self, angles: &[f32]) -> Result<(), HandError> {
+        self.open_pose = Some(self.clamped_pose("open pose", angles)?);
+        Ok(())
+    }
+
+    /// Sets the fallback open poses (each as [`Self::set_open_pose`]).
+    pub fn set_fallback_poses(&mut self, poses: &[Vec<f32>]) -> Result<(), HandError> {
+        self.fallback_poses = poses
+            .iter()
+            .map(|p| self.clamped_pose("fallback pose", p))
+            .collect::<Result<_, _>>()?;
+        Ok(())
+    }
+
+    /// The open poses a grasp may start from, in the order they are tried:
+    /// [`Self::open_angles`], then the fallbacks.
+    pub fn open_pose_candidates(&self) -> Vec<Vec<f32>> {
+        std::iter::once(self.open_angles())
+            .chain(self.fallback_poses.iter().cloned())
+            .collect()
+    }
+
+    /// `angles` clamped into the joint limits; an error on a wrong length.
+    fn clamped_pose(&self, what: &str, angles: &[f32]) -> Result<Vec<f32>, HandError> {
         if angles.len() != self.dof() {
             return Err(HandError::Invalid {
                 path: self.source.clone(),
                 message: format!(
-                    "open pose has {} angles, the hand has {} joints",
+                    "{what} has {} angles, the hand has {} joints",
                     angles.len(),
                     self.dof()
                 ),
             });
         }
         let limits = self.limits();
-        self.open_pose = Some(
-            angles
-                .iter()
-                .zip(&limits)
-                .map(|(a, &(lo, hi))| a.clamp(lo, hi))
-                .collect(),
-        );
-        Ok(())
+        Ok(angles
+            .iter()
+            .zip(&limits)
+            .map(|(a, &(lo, hi))| a.clamp(lo, hi))
+            .collect())
     }
 
     /// The closing targets: every joint at its upper limit.
@@ -488,6 +546,11 @@ pub struct HandConfig {
     /// [`ALLEGRO_OPEN_POSE`] for the shipped hand, zeros clamped into the
     /// limits for any other.
     pub open_pose: Option<Vec<f32>>,
+    /// Open poses tried in order when the open pose would start inside the
+    /// object at a placement, before the hand is backed off (each as
+    /// `open_pose`); `None`: [`ALLEGRO_FALLBACK_POSES`] for the shipped
+    /// hand, none for any other.
+    pub fallback_poses: Option<Vec<Vec<f32>>>,
 }
 
 impl Default for HandConfig {
@@ -496,6 +559,7 @@ impl Default for HandConfig {
             urdf: None,
             sensor_frames: DEFAULT_SENSOR_FRAMES.map(String::from),
             open_pose: None,
+            fallback_poses: None,
         }
     }
 }
@@ -517,15 +581,21 @@ impl activetouch_config::Validate for HandConfig {
                 );
             }
         }
-        if let Some(pose) = &self.open_pose {
+        let angles = |c: &mut activetouch_config::Checks, field: &str, pose: &[f32]| {
             for (j, &a) in pose.iter().enumerate() {
                 c.within(
-                    &format!("open_pose[{j}]"),
+                    &format!("{field}[{j}]"),
                     a,
                     -std::f64::consts::TAU,
                     std::f64::consts::TAU,
                 );
             }
+        };
+        if let Some(pose) = &self.open_pose {
+            angles(c, "open_pose", pose);
+        }
+        for (k, pose) in self.fallback_poses.iter().flatten().enumerate() {
+            angles(c, &format!("fallback_poses[{k}]"), pose);
         }
     }
 }
@@ -541,6 +611,7 @@ impl HandConfig {
                     &self.sensor_frames,
                 )?;
                 h.set_open_pose(&ALLEGRO_OPEN_POSE)?;
+                h.set_fallback_poses(&allegro_fallback_poses())?;
                 h
             }
             Some(p) => HandModel::load(&base_dir.join(p), &self.sensor_frames)?,
@@ -548,6 +619,22 @@ impl HandConfig {
         if let Some(pose) = &self.open_pose {
             hand.set_open_pose(pose)?;
         }
+        if let Some(poses) = &self.fallback_poses {
+            hand.set_fallback_poses(poses)?;
+        }
         Ok(hand)
+    }
+
+    /// The shipped hand's defaults written out (its open pose and
+    /// fallbacks where the table leaves them out), so that a recipe's
+    /// canonical form, and its hash, name the poses its grasps start from.
+    pub fn with_defaults_spelled_out(mut self) -> Self {
+        if self.urdf.is_none() {
+            self.open_pose
+                .get_or_insert_with(|| ALLEGRO_OPEN_POSE.to_vec());
+            self.fallback_poses
+                .get_or_insert_with(allegro_fallback_poses);
+        }
+        self
     }
 }

@@ -1,6 +1,6 @@
 //! Placement and grasps on analytic objects: a sphere and a box.
 
-use activetouch_geometry::math::{isometry_to_parry, to_parry};
+use activetouch_geometry::math::to_parry;
 use activetouch_geometry::primitives::{cuboid, icosphere};
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_simulation::actions::paper_actions;
@@ -107,30 +107,13 @@ fn closed_fingers_do_not_penetrate_and_the_middle_finger_touches_the_sphere() {
             if record.fingers[MIDDLE_FINGER] == FingerOutcome::Touch {
                 middle_touches += 1;
             }
-            for (group, collider, pose) in world.hand_colliders() {
-                let contact = parry3d::query::contact(
-                    &isometry_to_parry(&pose),
-                    collider,
-                    &parry3d::math::Pose::IDENTITY,
-                    &shape,
-                    0.0,
-                )
-                .unwrap();
-                if let Some(c) = contact {
-                    assert!(
-                        c.dist > -1e-3,
-                        "{name} action {}: {} penetrates by {:.2} mm",
-                        action.index,
-                        world.group_names()[group],
-                        -c.dist * 1e3
-                    );
-                }
-                // No link ends up wholly inside the object either.
-                let centre = pose.translation.vector;
+            for (group, depth) in world.link_penetrations(&shape) {
                 assert!(
-                    !shape.contains_local_point(to_parry([centre.x, centre.y, centre.z])),
-                    "{name} action {}: a link is inside the object",
-                    action.index
+                    depth < 1e-3,
+                    "{name} action {}: {} is {:.2} mm inside the object",
+                    action.index,
+                    world.group_names()[group],
+                    depth * 1e3
                 );
             }
             // Sensor poses are the sensor links' poses, in the object frame.

@@ -46,7 +46,10 @@ fn sixteen_joints_with_the_reference_limits() {
     let names = h.joint_names();
     assert_eq!(names[0], "joint_0.0");
     assert_eq!(names[15], "joint_15.0");
-    assert_eq!(h.open_angles()[12], 0.263);
+    // The release's opposed thumb, then the fallbacks.
+    assert_eq!(h.open_angles()[12], 1.2);
+    assert_eq!(h.open_pose_candidates().len(), 4);
+    assert_eq!(h.open_pose_candidates()[3][12], 0.263);
 }
 
 #[test]

@@ -28,6 +28,11 @@ pub struct GraspRecord {
     /// How far the hand was backed off along the hit normal so the open hand
     /// starts clear of the object (metres).
     pub backoff: f32,
+    /// Which of the hand's open poses the grasp started from (0: its open
+    /// pose; k: its k-th fallback, [`HandModel::open_pose_candidates`]).
+    ///
+    /// [`HandModel::open_pose_candidates`]: crate::hand::HandModel::open_pose_candidates
+    pub open_pose: usize,
     /// The 16 joint angles after closing (radians, URDF joint order).
     pub joint_angles: Vec<f32>,
     /// Sensor camera frames → object frame, index, middle, ring, thumb.
