@@ -27,7 +27,7 @@ use activetouch_recon::data::{
 };
 use activetouch_recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use activetouch_recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
-use activetouch_recon::model::{ReconModel, Setting, setting_graph};
+use activetouch_recon::model::{ReconModel, Setting};
 use activetouch_recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::run::{self, FitSettings, RunOptions, fit};
@@ -138,7 +138,7 @@ impl Shapes {
     pub fn load(run: &Path, device: &Device) -> Result<Shapes> {
         let (config, model) = load_recon(run, device)?;
         Ok(Shapes {
-            graph: setting_graph(config.setting),
+            graph: config.graph(),
             model: model.valid(),
             config,
         })

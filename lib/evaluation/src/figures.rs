@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use activetouch_recon::data::{Instance, load_object};
-use activetouch_recon::model::setting_graph;
+
 use activetouch_recon::train::{load_run, predict_meshes};
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
@@ -192,7 +192,7 @@ fn shapes(
     device: &Device,
 ) -> Result<()> {
     let (config, model) = load_run(recon, device)?;
-    let graph = setting_graph(config.setting);
+    let graph = config.graph();
     let setup = activetouch_dataset::figures::whole_object_view();
     let mut images = Vec::new();
     for episode in policy.episodes.iter().take(4) {

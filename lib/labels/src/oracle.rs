@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use activetouch_recon::data::{ACTIONS, BUDGET, Instance, ObjectData, load_object};
 use activetouch_recon::graph::MeshGraph;
-use activetouch_recon::model::{ReconModel, setting_graph};
+use activetouch_recon::model::ReconModel;
 use activetouch_recon::train::{
     ReconConfig, TruthDraws, load_run, meshes_of, object_chamfer_seed, object_image_maps,
     predict_object_vertices,
@@ -210,7 +210,7 @@ pub fn run(
         config.seed,
         splits.join(",")
     );
-    let graph = setting_graph(setting);
+    let graph = config.graph();
     let mut labelled = BTreeSet::new();
     for split in splits {
         labelled.extend(dataset.split(split)?.iter().copied());

@@ -13,7 +13,7 @@ use std::path::Path;
 use activetouch_recon::data::slot_classes;
 use activetouch_recon::data::{Instance, ObjectData, load_object};
 use activetouch_recon::graph::MeshGraph;
-use activetouch_recon::model::{ImageMaps, ReconModel, setting_graph};
+use activetouch_recon::model::{ImageMaps, ReconModel};
 use activetouch_recon::train::{
     ReconConfig, load_run, meshes_of, object_chamfers, object_image_maps, predict_object_vertices,
 };
@@ -146,7 +146,7 @@ impl ReconEnvironment {
         let device = device.clone();
         let (config, model) = load_run(recon_run, &device)?;
         Ok(ReconEnvironment {
-            graph: setting_graph(config.setting),
+            graph: config.graph(),
             model: activetouch_training::burn::module::Module::valid(&model),
             dataset: Dataset::open(dataset)?,
             config,

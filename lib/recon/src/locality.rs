@@ -77,6 +77,12 @@ pub struct ReconArchitecture {
     /// Standard deviation of the mask embedding's initial N(0, s²) (burn's
     /// and PyTorch's default, the release's: 1).
     pub mask_init_std: f64,
+    /// Radius of the sphere the vision charts start on (metres): the
+    /// release's 0.25 by default, sized so that it encloses every object of
+    /// longest side 1/3.1 m. A model must first pull every vertex in to the
+    /// object's surface; a smaller sphere starts closer (a departure for
+    /// short trainings, README.md "Training the reconstruction model").
+    pub sphere_radius_m: f64,
 }
 
 impl Default for ReconArchitecture {
@@ -86,6 +92,7 @@ impl Default for ReconArchitecture {
             locality_paths: LocalityPaths::Both,
             locality_weights: LocalityWeights::Softmax,
             mask_init_std: 1.0,
+            sphere_radius_m: crate::sphere::RADIUS as f64,
         }
     }
 }
@@ -105,6 +112,7 @@ impl activetouch_config::Validate for ReconArchitecture {
         // burn's, PyTorch's and the release's 1; at 1e12 the embedding
         // swamps every other feature and the CDs reach 1e22 m².
         c.within("mask_init_std", self.mask_init_std, 1e-6, 10.0);
+        c.within("sphere_radius_m", self.sphere_radius_m, 0.01, 1.0);
     }
 }
 

@@ -559,5 +559,14 @@ pub fn setting_graph(setting: Setting) -> MeshGraph {
     MeshGraph::new(&ChartSphere::new(), setting.slots())
 }
 
+/// [`setting_graph`] with the vision charts on a sphere of `radius_m`
+/// metres instead of the release's [`RADIUS`](crate::sphere::RADIUS).
+pub fn setting_graph_with(setting: Setting, radius_m: f32) -> MeshGraph {
+    MeshGraph::new(
+        &ChartSphere::with(crate::sphere::CHARTS, radius_m),
+        setting.slots(),
+    )
+}
+
 #[cfg(test)]
 mod tests;

@@ -30,7 +30,7 @@ use super::data::{
     slot_classes, surface_faces, validation_batches,
 };
 use super::graph::MeshGraph;
-use super::model::{ReconModel, Setting, setting_graph};
+use super::model::{ReconModel, Setting};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::run::{self, FitSettings, RunOptions, TrainerConfig, fit};
 
@@ -271,7 +271,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = config.fit_fields().autodiff_device()?;
     let setting = config.setting;
-    let graph = setting_graph(setting);
+    let graph = config.graph();
     let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
         let ids = split_ids(&dataset, split, max)?;
         let mut objects = load_objects(&dataset, &ids, setting).with_context(|| {

@@ -109,6 +109,14 @@ impl TrainingLoss {
     }
 }
 
+impl ReconConfig {
+    /// The mesh graph this config's model deforms: its setting's slots,
+    /// the vision charts on the architecture's sphere.
+    pub fn graph(&self) -> crate::graph::MeshGraph {
+        crate::model::setting_graph_with(self.setting, self.architecture.sphere_radius_m as f32)
+    }
+}
+
 impl Default for ReconConfig {
     fn default() -> Self {
         ReconConfig {

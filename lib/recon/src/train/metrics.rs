@@ -3,7 +3,7 @@
 //! object, and a split's evaluation.
 
 use crate::data::{Instance, ObjectData, random_actions};
-use crate::model::{ReconModel, setting_graph};
+use crate::model::ReconModel;
 use crate::train::{ReconConfig, ReconEvaluation, predict_meshes};
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{
@@ -27,7 +27,7 @@ pub fn evaluate(
     objects: &[ObjectData],
     device: &Device,
 ) -> ReconEvaluation {
-    let graph = setting_graph(config.setting);
+    let graph = config.graph();
     let model = model.valid();
     let plain = device.clone().inner();
     let mut curves: Vec<Vec<f64>> = Vec::with_capacity(objects.len());
