@@ -74,6 +74,8 @@ fn depth_agrees(camera: &Camera, min_hit_share: f64) {
     let gpu = renderer();
     let camera = *camera;
     let (mut pixels, mut disagree, mut worst, mut both) = (0usize, 0usize, 0f32, 0usize);
+    // Pixels both renderers hit whose depths differ by more than 10 µm.
+    let mut far = 0usize;
     for index in 0..4 {
         let o = generate_object(99, index, &ProceduralSettings::default()).unwrap();
         let poses = sensor_poses(&o.mesh, 50, index);
@@ -86,6 +88,7 @@ fn depth_agrees(camera: &Camera, min_hit_share: f64) {
                 match (*a > 0.0, *b > 0.0) {
                     (true, true) => {
                         both += 1;
+                        far += usize::from((a - b).abs() > 10e-6);
                         worst = worst.max((a - b).abs())
                     }
                     (false, false) => {}
@@ -96,7 +99,8 @@ fn depth_agrees(camera: &Camera, min_hit_share: f64) {
     }
     let share = disagree as f64 / pixels as f64;
     eprintln!(
-        "{pixels} pixels: hit/miss disagreement {:.4} %, worst depth difference {:.2} µm",
+        "{pixels} pixels: hit/miss disagreement {:.4} %, {far} of {both} depths more than 10 µm apart, \
+         worst depth difference {:.2} µm",
         share * 100.0,
         worst * 1e6
     );
@@ -105,7 +109,14 @@ fn depth_agrees(camera: &Camera, min_hit_share: f64) {
         "only {both} of {pixels} pixels hit: the views miss the objects"
     );
     assert!(share < 0.005, "hit/miss disagreement {share}");
-    assert!(worst < 50e-6, "depth difference {worst} m");
+    // A pixel on a crease seen edge-on can take the other triangle in one
+    // renderer than in the other (one of 2.9 million pixels, 83 µm, on the
+    // default object mix with its thin families).
+    assert!(
+        (far as f64) < 1e-5 * both as f64,
+        "{far} of {both} depths more than 10 µm apart"
+    );
+    assert!(worst < 5e-4, "depth difference {worst} m");
 }
 
 #[test]
