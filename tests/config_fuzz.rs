@@ -20,7 +20,8 @@
 //! `ACTIVETOUCH_CONFIG_FUZZ_REPORT=FILE` writes every case's outcome as
 //! TSV (`ACTIVETOUCH_CONFIG_FUZZ_BIN=DIR` runs another build's tools,
 //! `ACTIVETOUCH_CONFIG_FUZZ_CASES=FILE` only the cases named in FILE, one
-//! a line as the report names them). Children run under an 8 GiB
+//! a line as the report names them; `ACTIVETOUCH_CONFIG_FUZZ=list` prints
+//! every case's name and runs none). Children run under an 8 GiB
 //! address-space limit, so an allocation of terabytes aborts instead of
 //! taking the machine's memory.
 
@@ -616,7 +617,14 @@ fn run_case(case: &Case, root: &Path, fx: &Fixtures, dir: &Path) -> (Ending, Str
 fn every_field_of_every_shipped_config_and_recipe_survives_absurd_values() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let cases = all_cases(root);
-    let long = std::env::var("ACTIVETOUCH_CONFIG_FUZZ").is_ok_and(|v| v == "long");
+    let mode = std::env::var("ACTIVETOUCH_CONFIG_FUZZ").unwrap_or_default();
+    if mode == "list" {
+        for case in &cases {
+            println!("{}", case.name());
+        }
+        return;
+    }
+    let long = mode == "long";
     let listed: Option<Vec<String>> =
         std::env::var("ACTIVETOUCH_CONFIG_FUZZ_CASES")
             .ok()
