@@ -20,6 +20,10 @@ struct Cli {
     /// The policy whose shapes Figure 4 shows [default: DDQN_l, else Oracle].
     #[arg(long)]
     figure_policy: Option<String>,
+    /// Adam steps of the chart sphere's direct fit to each test object's
+    /// ground truth (the representation's floor in the report; 0 = none).
+    #[arg(long, default_value_t = activetouch_recon::baselines::DirectFit::default().steps)]
+    direct_fit_steps: usize,
     /// Where Figure 4's reconstructions run.
     #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
     device: common::DeviceArg,
@@ -27,8 +31,16 @@ struct Cli {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     let device = cli.device.device()?;
-    let (out, results) =
-        activetouch_evaluation::evaluate(&cli.run, cli.figure_policy.as_deref(), &device)?;
+    let options = activetouch_evaluation::EvaluateOptions {
+        figure_policy: cli.figure_policy.as_deref(),
+        direct_fit: activetouch_recon::baselines::DirectFit {
+            steps: cli.direct_fit_steps,
+            ..Default::default()
+        },
+    };
+    let (out, results) = activetouch_evaluation::evaluate(&cli.run, options, &device, &|line| {
+        eprintln!("evaluate: {line}")
+    })?;
     eprintln!(
         "evaluate: {} policy cells, {} settings, {} figures",
         results.policies.len(),

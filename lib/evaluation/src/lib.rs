@@ -12,6 +12,7 @@
 //! test row); several policy runs of one policy and setting (different
 //! seeds) give a mean ± std.
 
+pub mod baselines;
 pub mod figures;
 
 use std::collections::BTreeMap;
@@ -127,6 +128,10 @@ pub struct Results {
     pub f1: BTreeMap<String, [f64; 2]>,
     /// Table 4: autoencoder CD (m²) after 0..=5 grasps, by setting.
     pub autoencoder: BTreeMap<String, Vec<f64>>,
+    /// Beside the policy table: what the touches give without learning
+    /// and the chart sphere's direct fit, by setting (see [`baselines`]).
+    #[serde(default)]
+    pub baselines: BTreeMap<String, baselines::Baselines>,
     /// The policy table.
     pub policies: Vec<PolicyCell>,
     /// The PNGs written, relative to the report folder.
@@ -318,13 +323,24 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
     Ok(r)
 }
 
+/// What [`evaluate`] computes besides what the runs report.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EvaluateOptions<'a> {
+    /// The policy whose shapes Figure 4 shows (DDQN_l, else Oracle).
+    pub figure_policy: Option<&'a str>,
+    /// The chart sphere's direct fit of [`baselines`] (`steps = 0`: none).
+    pub direct_fit: activetouch_recon::baselines::DirectFit,
+}
+
 /// Runs the whole evaluation of `dir`; returns the report folder and the
 /// results.
 pub fn evaluate(
     dir: &Path,
-    figure_policy: Option<&str>,
+    options: EvaluateOptions<'_>,
     device: &Device,
+    progress: &dyn Fn(&str),
 ) -> Result<(PathBuf, Results)> {
+    let figure_policy = options.figure_policy;
     let runs = discover(dir)?;
     if runs.recon.is_empty() && runs.policies.is_empty() {
         bail!(
@@ -334,6 +350,9 @@ pub fn evaluate(
     }
     let mut r = results(dir, &runs)?;
     r.stage_seconds = stage_seconds(dir)?;
+    if let Some(dataset) = &runs.dataset {
+        r.baselines = baselines::baselines(dataset, &runs.recon, options.direct_fit, progress)?;
+    }
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     r.figures = figures::write_all(&out, &runs, &r, figure_policy, device)?;

@@ -54,6 +54,18 @@ impl<'a> IndexedCloud<'a> {
             .distance
     }
 
+    /// The index (into [`points`](Self::points)) of the point nearest to
+    /// `p` (a gradient of the Chamfer distance needs which point, not only
+    /// how far).
+    #[inline]
+    pub fn nearest_index(&self, p: &Point) -> usize {
+        self.tree
+            .query(p)
+            .nearest_one::<SquaredEuclidean<f32>>()
+            .execute()
+            .item as usize
+    }
+
     /// Squared nearest-neighbour distance of every query point, in order.
     pub fn nearest_squared_distances(&self, queries: &[Point]) -> Vec<f32> {
         let mut out = vec![0.0f32; queries.len()];

@@ -7,8 +7,6 @@
 //! ground-truth points, a 256 × 256 RGB image, 50 × 4 charts — about 0.5 MB
 //! for the paper's 30,000-point clouds).
 
-use std::sync::Arc;
-
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_shards::Dataset;
 use activetouch_shards::schema::Outcome;
@@ -169,11 +167,7 @@ pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<Objec
 }
 
 /// Loads the objects `ids` in parallel.
-pub fn load_objects(
-    dataset: &Arc<Dataset>,
-    ids: &[u64],
-    setting: Setting,
-) -> Result<Vec<ObjectData>> {
+pub fn load_objects(dataset: &Dataset, ids: &[u64], setting: Setting) -> Result<Vec<ObjectData>> {
     ids.par_iter()
         .map(|&id| load_object(dataset, id, setting))
         .collect()

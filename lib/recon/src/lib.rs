@@ -3,10 +3,12 @@
 //! slots (`graph`), the layers of Table 7 and the embeddings (`layers`),
 //! the image CNN of Table 6 with perceptual pooling (`vision`), the model
 //! in its four settings (`model`), an optional touch locality that is not
-//! the paper's (`locality`), batches from shards (`data`), training
+//! the paper's (`locality`), an optional global code of all the touches,
+//! not the paper's either (`touch_code`), batches from shards (`data`), training
 //! and evaluation (`train`).
 
 pub mod ablation;
+pub mod baselines;
 pub mod data;
 pub mod graph;
 mod host;
@@ -14,5 +16,6 @@ pub mod layers;
 pub mod locality;
 pub mod model;
 pub mod sphere;
+pub mod touch_code;
 pub mod train;
 pub mod vision;

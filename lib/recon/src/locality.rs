@@ -83,6 +83,9 @@ pub struct ReconArchitecture {
     /// object's surface; a smaller sphere starts closer (a departure for
     /// short trainings, README.md "Training the reconstruction model").
     pub sphere_radius_m: f64,
+    /// Width of the global touch code's encoder (`recon::touch_code`); 0 =
+    /// off, the paper's model.
+    pub touch_code_width: usize,
 }
 
 impl Default for ReconArchitecture {
@@ -93,6 +96,7 @@ impl Default for ReconArchitecture {
             locality_weights: LocalityWeights::Softmax,
             mask_init_std: 1.0,
             sphere_radius_m: crate::sphere::RADIUS as f64,
+            touch_code_width: 0,
         }
     }
 }
@@ -113,6 +117,12 @@ impl activetouch_config::Validate for ReconArchitecture {
         // swamps every other feature and the CDs reach 1e22 m².
         c.within("mask_init_std", self.mask_init_std, 1e-6, 10.0);
         c.within("sphere_radius_m", self.sphere_radius_m, 0.01, 1.0);
+        c.between(
+            "touch_code_width",
+            self.touch_code_width,
+            0,
+            activetouch_config::limits::MAX_WIDTH,
+        );
     }
 }
 

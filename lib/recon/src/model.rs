@@ -23,6 +23,7 @@ use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
 use super::locality::{LocalTouch, LocalityWeights, ReconArchitecture, local_touch};
 use super::sphere::ChartSphere;
+use super::touch_code::TouchCode;
 use super::vision::{self, ImageCnn, VisionCameras};
 use activetouch_config::protocol::{BUDGET, GRASPING_FINGERS, POKING_FINGERS};
 
@@ -155,6 +156,8 @@ pub struct ReconModel {
     locality_weights: LocalityWeights,
     /// The locality's offset feature (3 → features), when on.
     offsets: Option<Linear>,
+    /// The global code of all the touches, when on (`recon::touch_code`).
+    touch_code: Option<TouchCode>,
 }
 
 impl ReconModel {
@@ -186,6 +189,10 @@ impl ReconModel {
             locality_weights: architecture.locality_weights,
             offsets: (local && architecture.locality_paths.offsets())
                 .then(|| LinearConfig::new(3, f).init(device)),
+            // (Drawn last, so that without it every other parameter is drawn
+            // as before.)
+            touch_code: (architecture.touch_code_width > 0)
+                .then(|| TouchCode::new(architecture.touch_code_width, f, device)),
         }
     }
 
@@ -219,6 +226,14 @@ impl ReconModel {
             )
         });
         (self.local_messages.then_some(local), features)
+    }
+
+    /// The touch code broadcast over `n` vertices, `[B, n, features]`
+    /// (`None` when off).
+    fn code_of(&self, input: &ReconInput, n: usize) -> Option<Tensor<3>> {
+        self.touch_code
+            .as_ref()
+            .map(|code| code.per_vertex(input.slot_vertices.clone(), &input.filled, n))
     }
 
     /// The image CNNs' maps of `images` [U, 3, H, W]; `None` for a
@@ -335,6 +350,7 @@ impl ReconModel {
                     );
                 }
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
+                let code = self.code_of(input, x.dims()[1]);
                 for _ in 0..2 {
                     let (local, offsets) = self.locality_of(graph, &x, &input.classes);
                     let mut features = vision::pool(&image_maps.second, index, x.clone(), cameras)
@@ -342,6 +358,9 @@ impl ReconModel {
                         + self.mask.forward(input.classes.clone());
                     if let Some(offsets) = offsets {
                         features = features + offsets;
+                    }
+                    if let Some(code) = &code {
+                        features = features + code.clone();
                     }
                     x = x + self.second.forward_local(features, &full, local.as_ref())
                         * movable.clone();
@@ -354,12 +373,16 @@ impl ReconModel {
             (_, _, false) => {
                 let vision_vertices = initial_vision_vertices(graph, b, &device);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
+                let code = self.code_of(input, x.dims()[1]);
                 for step in 0..3 {
                     let (local, offsets) = self.locality_of(graph, &x, &input.classes);
                     let mut features = self.positional.forward(x.clone())
                         + self.mask.forward(input.classes.clone());
                     if let Some(offsets) = offsets {
                         features = features + offsets;
+                    }
+                    if let Some(code) = &code {
+                        features = features + code.clone();
                     }
                     let gcn = if step == 0 { &self.first } else { &self.second };
                     x = x + gcn.forward_local(features, &full, local.as_ref()) * movable.clone();
@@ -470,6 +493,7 @@ impl ReconModel {
             out
         };
         let offsets_linear = self.offsets.as_ref().map(super::host::HostLinear::new);
+        let code = self.code_of(input, n).map(super::host::values);
         for gcn in gcns {
             // (The positions as a tensor, for burn's projection and
             // locality weights.)
@@ -514,6 +538,9 @@ impl ReconModel {
                 if self.local_messages {
                     local = Some(super::graph::HostLocal::new(&touch));
                 }
+            }
+            if let Some(code) = &code {
+                super::host::add_in_place(&mut features, code);
             }
             let (moved, _) = gcn.forward_values(features, b, n, full, local.as_ref());
             // x + offset · movable (1 on the vision charts, 0 on the slots).

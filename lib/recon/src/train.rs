@@ -263,6 +263,23 @@ fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
     Ok(ids)
 }
 
+/// The first `max` objects (0 = all) of `split` of `dataset` as `config`'s
+/// model sees them (its setting's fingers, its slot ablation).
+pub fn load_split(
+    config: &ReconConfig,
+    dataset: &Dataset,
+    split: &str,
+    max: usize,
+) -> Result<Vec<ObjectData>> {
+    let ids = split_ids(dataset, split, max)?;
+    let mut objects = load_objects(dataset, &ids, config.setting)
+        .with_context(|| format!("loading the {split} split of {}", dataset.root().display()))?;
+    for object in &mut objects {
+        apply_slot_source(object, config.ablation.slots, config.setting.fingers());
+    }
+    Ok(objects)
+}
+
 /// Trains the reconstruction model into the run folder `job.out`, resumed
 /// or stopped early as `job` asks.
 pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
@@ -272,16 +289,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let device = config.fit_fields().autodiff_device()?;
     let setting = config.setting;
     let graph = config.graph();
-    let load = |split: &str, max: usize| -> Result<Vec<ObjectData>> {
-        let ids = split_ids(&dataset, split, max)?;
-        let mut objects = load_objects(&dataset, &ids, setting).with_context(|| {
-            format!("loading the {split} split of {}", config.dataset.display())
-        })?;
-        for object in &mut objects {
-            apply_slot_source(object, config.ablation.slots, setting.fingers());
-        }
-        Ok(objects)
-    };
+    let load = |split: &str, max: usize| load_split(config, &dataset, split, max);
     let train_objects = load("reconstruction_train", config.max_train_objects)?;
     let validation_objects = if config.ablation.validate_on_training {
         train_objects.clone()

@@ -121,8 +121,8 @@ fn default_architecture_is_the_papers_model() {
 /// On the plain CPU backend the forward pass runs on the host
 /// (`recon::host`); it gives the tensor path's numbers (the autodiff
 /// backend's forward, which takes no host path), every bit: in all four
-/// settings, with and without the locality, with and without shared
-/// image maps.
+/// settings, with and without the locality and the touch code, with and
+/// without shared image maps.
 #[test]
 fn host_forward_equals_the_tensor_forward() {
     let plain = Device::flex();
@@ -132,6 +132,10 @@ fn host_forward_equals_the_tensor_forward() {
         locality(crate::locality::LocalityPaths::Both),
         ReconArchitecture {
             locality_weights: crate::locality::LocalityWeights::Gated,
+            ..locality(crate::locality::LocalityPaths::Both)
+        },
+        ReconArchitecture {
+            touch_code_width: 16,
             ..locality(crate::locality::LocalityPaths::Both)
         },
     ];

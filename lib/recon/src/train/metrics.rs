@@ -20,6 +20,18 @@ use rayon::prelude::*;
 /// Stream of the evaluation's random actions ("eval").
 pub(crate) const EVAL_STREAM: u64 = 0x6576616c;
 
+/// The test evaluation's first `n` random actions on object `id` (each
+/// `n` extends `n − 1`'s).
+pub fn evaluation_actions(config: &ReconConfig, id: u64, n: usize) -> Vec<usize> {
+    random_actions(config.seed, EVAL_STREAM, id, n)
+}
+
+/// The sampling seed of the test evaluation's CD of object `id` after `n`
+/// actions.
+pub fn evaluation_seed(config: &ReconConfig, id: u64, n: usize) -> u64 {
+    derive_seed_path(config.seed, &[EVAL_STREAM, id, n as u64])
+}
+
 /// CD after 0..=5 random actions on `objects` (and F1 with vision).
 pub fn evaluate(
     model: &ReconModel,
@@ -41,14 +53,14 @@ pub fn evaluate(
                 actions: if config.touch_blind {
                     Vec::new()
                 } else {
-                    random_actions(config.seed, EVAL_STREAM, object.id, n)
+                    evaluation_actions(config, object.id, n)
                 },
             })
             .collect();
         let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
         let mut curve = Vec::with_capacity(meshes.len());
         for (n, mesh) in meshes.iter().enumerate() {
-            let seed = derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]);
+            let seed = evaluation_seed(config, object.id, n);
             curve.push(mesh_chamfer(mesh, &object.ground_truth, config, seed));
             if n == 0 && config.setting.uses_vision() {
                 let predicted = sample_surface(mesh, config.eval_points, seed);
