@@ -85,6 +85,45 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         assert!(row.iter().all(|v| v.as_f64().unwrap().is_finite()));
     }
     assert!(results["touch_test_chamfer"].as_f64().unwrap().is_finite());
+    // Every setting's yardsticks and shapes, and the exported predictions.
+    for setting in ["t_p", "t_g", "vt_p", "vt_g"] {
+        let b = &results["baselines"][setting];
+        for column in [
+            "model_no_touch",
+            "model",
+            "nearest_training_object",
+            "direct_fit",
+        ] {
+            let mean = b[column]["mean"].as_f64();
+            assert!(mean.is_some_and(f64::is_finite), "{setting} {column}: {b}");
+        }
+        let shape = &results["shapes"][setting];
+        assert!(
+            shape["truth_thinness"]
+                .as_array()
+                .is_some_and(|v| !v.is_empty()),
+            "{setting}: {shape}"
+        );
+        let exported = report.join("predictions").join(setting);
+        assert!(
+            exported.join("predictions.mcap").is_file(),
+            "{}",
+            exported.display()
+        );
+        let plys = std::fs::read_dir(&exported)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .path()
+                    .extension()
+                    .is_some_and(|x| x == "ply")
+            })
+            .count();
+        assert!(plys >= 7, "{plys} PLY files in {}", exported.display());
+    }
+    assert!(md.contains("convex hull of touches"), "{md}");
+    assert!(md.contains("Is the shape taken?"), "{md}");
     for f in results["figures"].as_array().unwrap() {
         let path = report.join(f.as_str().unwrap());
         assert!(

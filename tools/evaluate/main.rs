@@ -24,6 +24,10 @@ struct Cli {
     /// ground truth (the representation's floor in the report; 0 = none).
     #[arg(long, default_value_t = activetouch_recon::baselines::DirectFit::default().steps)]
     direct_fit_steps: usize,
+    /// How many test objects' predicted meshes (after 0..5 actions, per
+    /// setting) go to `report/predictions/` as PLY and MCAP (0 = none).
+    #[arg(long, default_value_t = 10)]
+    export_predictions: usize,
     /// Where Figure 4's reconstructions run.
     #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
     device: common::DeviceArg,
@@ -37,6 +41,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             steps: cli.direct_fit_steps,
             ..Default::default()
         },
+        export_predictions: cli.export_predictions,
     };
     let (out, results) = activetouch_evaluation::evaluate(&cli.run, options, &device, &|line| {
         eprintln!("evaluate: {line}")

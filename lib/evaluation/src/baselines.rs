@@ -180,8 +180,8 @@ pub fn markdown(baselines: &BTreeMap<String, Baselines>) -> String {
     let mut md = format!(
         "## Where the model stands: CD (m²) after {BUDGET} random actions against what the touches give without learning\n\n\
          On the test objects and actions of each setting's reconstruction run (mean ± 95% CI over test objects). \
-         *Convex hull*: the hull of every touched chart vertex as the prediction (objects whose touches span a \
-         volume). *Nearest training object*: the reconstruction_train object whose ground truth lies closest to \
+         *Convex hull*: the hull of every touched chart vertex as the prediction (on the objects \
+         with touches). *Nearest training object*: the reconstruction_train object whose ground truth lies closest to \
          the touched vertices (mean squared distance), its ground truth as the prediction. *Sphere fitted to the \
          truth*: the vision charts' sphere the model deforms, fitted by {steps} Adam steps on the Chamfer \
          distance to the object's own ground truth, no network and no touch: about the best the model's output \

@@ -14,6 +14,7 @@
 
 pub mod baselines;
 pub mod figures;
+pub mod predictions;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -132,6 +133,13 @@ pub struct Results {
     /// and the chart sphere's direct fit, by setting (see [`baselines`]).
     #[serde(default)]
     pub baselines: BTreeMap<String, baselines::Baselines>,
+    /// Whether the predictions take the test objects' shapes, by setting
+    /// (see [`predictions`]).
+    #[serde(default)]
+    pub shapes: BTreeMap<String, predictions::ShapeTaken>,
+    /// Whether `report/predictions/` holds exported meshes.
+    #[serde(default)]
+    pub predictions_exported: bool,
     /// The policy table.
     pub policies: Vec<PolicyCell>,
     /// The PNGs written, relative to the report folder.
@@ -330,6 +338,8 @@ pub struct EvaluateOptions<'a> {
     pub figure_policy: Option<&'a str>,
     /// The chart sphere's direct fit of [`baselines`] (`steps = 0`: none).
     pub direct_fit: activetouch_recon::baselines::DirectFit,
+    /// How many test objects' predicted meshes [`predictions`] writes.
+    pub export_predictions: usize,
 }
 
 /// Runs the whole evaluation of `dir`; returns the report folder and the
@@ -355,6 +365,17 @@ pub fn evaluate(
     }
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    if let Some(dataset) = &runs.dataset {
+        r.shapes = predictions::predictions(
+            &out,
+            dataset,
+            &runs.recon,
+            options.export_predictions,
+            device,
+            progress,
+        )?;
+        r.predictions_exported = options.export_predictions > 0 && !r.shapes.is_empty();
+    }
     r.figures = figures::write_all(&out, &runs, &r, figure_policy, device)?;
     std::fs::write(out.join("results.json"), serde_json::to_string_pretty(&r)?)
         .with_context(|| format!("cannot write {}", out.join("results.json").display()))?;

@@ -127,6 +127,10 @@ pub fn markdown(r: &Results) -> String {
         md.push('\n');
     }
     md.push_str(&crate::baselines::markdown(&r.baselines));
+    md.push_str(&crate::predictions::markdown(
+        &r.shapes,
+        r.predictions_exported,
+    ));
     if !r.f1.is_empty() {
         md.push_str("## Table 3's columns: vision only (no touch), F1 (%)\n\n| setting | F1^τ | F1^2τ |\n|---|---|---|\n");
         for (s, [a, b]) in &r.f1 {

@@ -342,6 +342,12 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
         )
         .into_iter())
     };
+    (job.progress)(&format!(
+        "{} training and {} validation touches, batches of {}",
+        train_keys.len(),
+        validation_keys.len(),
+        config.batch_size
+    ));
     let (_, state, stopped) = fit(
         &run,
         model,

@@ -30,6 +30,9 @@ pub use grid::*;
 mod finite;
 pub use finite::*;
 
+mod heartbeat;
+pub use heartbeat::*;
+
 /// One epoch's line in `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochMetrics {
@@ -530,6 +533,9 @@ where
             epochs_since_best: 0,
         },
     };
+    // A line at least every 20 s, whatever the work (a large batch's step
+    // or a validation pass can take minutes on a CPU).
+    let heartbeat = Heartbeat::start(&settings.what, std::time::Duration::from_secs(20));
     while state.epochs_done < settings.fit.epochs && state.epochs_since_best < settings.fit.patience
     {
         let epoch = state.epochs_done;
@@ -545,6 +551,7 @@ where
             learning_rate: settings.fit.learning_rate,
         };
         let mut step = 0;
+        heartbeat.at(format!("epoch {epoch}, step 0"));
         loop {
             let waiting = std::time::Instant::now();
             let Some(batch) = batches.next() else { break };
@@ -559,7 +566,9 @@ where
             model = optimizer.step(settings.fit.learning_rate, model, grads);
             sum += value as f64 * examples as f64;
             n += examples;
+            heartbeat.at(format!("epoch {epoch}, step {step} ({n} examples)"));
         }
+        heartbeat.at(format!("epoch {epoch}'s validation"));
         let train_seconds = start.elapsed().as_secs_f64();
         // Nothing of an epoch whose weights or losses are not finite is
         // written: the run keeps its last good checkpoint.
@@ -601,6 +610,7 @@ where
         })?;
         run.log(&metrics)?;
         crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+        heartbeat.printed();
         progress(&format!(
             "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s, {:.1}% of training waiting for data)",
             if improved { " (best)" } else { "" },

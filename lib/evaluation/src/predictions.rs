@@ -1,0 +1,211 @@
+//! The test objects' predicted shapes, per setting: whether the model takes
+//! an object's shape (its thinness against the ground truth's, over the
+//! test objects, with no touch and after the random actions of the test
+//! evaluation), and the meshes themselves to look at: PLY files beside the
+//! ground truth and an MCAP of Foxglove `SceneUpdate`s to scrub through.
+//!
+//! `report/predictions/<setting>/`:
+//! - `object<id>_truth.ply`, `object<id>_<k>actions.ply` (k = 0..=5; object
+//!   frame, metres), `object<id>_touches_<k>actions.ply` (the touched chart
+//!   vertices, a point cloud);
+//! - `predictions.mcap`: test object `i` after `k` actions at time
+//!   `6·i + k` seconds: `/truth` and `/prediction` (SceneUpdate, frame
+//!   `object`), `/touches` (PointCloud of the touched chart vertices).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use activetouch_geometry::extent::thinness;
+use activetouch_geometry::io::{write_mesh, write_points};
+use activetouch_geometry::sample::sample_surface;
+use activetouch_recon::baselines::touched_points;
+use activetouch_recon::data::{BUDGET, Instance};
+use activetouch_recon::train::{
+    ReconReport, evaluation_actions, evaluation_seed, load_run, load_split, predict_meshes,
+};
+use activetouch_shards::Dataset;
+use activetouch_shards::foxglove_convert::{color, mesh_scene, point_cloud};
+use activetouch_shards::writer::McapFile;
+use activetouch_training::burn::tensor::Device;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::statistics::pearson;
+
+/// Whether the predictions take the objects' shapes: thinness (smallest
+/// over largest principal extent) of the predicted surface against the
+/// ground truth's, over the test objects.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShapeTaken {
+    /// Pearson's r of predicted against true thinness, with no touch and
+    /// after [`BUDGET`] random actions.
+    pub thinness_r_no_touch: f64,
+    pub thinness_r: f64,
+    pub objects: Vec<u64>,
+    pub truth_thinness: Vec<f64>,
+    pub predicted_thinness_no_touch: Vec<f64>,
+    pub predicted_thinness: Vec<f64>,
+}
+
+/// Time between two frames of `predictions.mcap` (one second).
+const SECOND: u64 = 1_000_000_000;
+
+/// Points drawn on a predicted surface for its thinness.
+const THINNESS_POINTS: usize = 3000;
+
+/// The shapes of every setting's reconstruction run in `recon` on
+/// `dataset`'s test objects, and the first `export` objects' meshes written
+/// below `out/predictions/`.
+pub fn predictions(
+    out: &Path,
+    dataset: &Path,
+    recon: &BTreeMap<String, (PathBuf, ReconReport)>,
+    export: usize,
+    device: &Device,
+    progress: &dyn Fn(&str),
+) -> Result<BTreeMap<String, ShapeTaken>> {
+    let data = Dataset::open(dataset)?;
+    let mut shapes = BTreeMap::new();
+    for (setting, (folder, report)) in recon {
+        if report.test.is_none() {
+            continue;
+        }
+        let (config, model) = load_run(folder, device)?;
+        let graph = config.graph();
+        let objects = load_split(&config, &data, "test", config.max_test_objects)?;
+        progress(&format!(
+            "predictions {setting}: {} test objects, {} exported",
+            objects.len(),
+            export.min(objects.len())
+        ));
+        let dir = out.join("predictions").join(setting);
+        if export > 0 && !objects.is_empty() {
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let mut mcap = if export > 0 && !objects.is_empty() {
+            Some(McapFile::create(&dir.join("predictions.mcap"))?)
+        } else {
+            None
+        };
+        let mut taken = ShapeTaken {
+            thinness_r_no_touch: f64::NAN,
+            thinness_r: f64::NAN,
+            objects: Vec::new(),
+            truth_thinness: Vec::new(),
+            predicted_thinness_no_touch: Vec::new(),
+            predicted_thinness: Vec::new(),
+        };
+        for (i, object) in objects.iter().enumerate() {
+            let exported = i < export;
+            let counts: Vec<usize> = if exported {
+                (0..=BUDGET).collect()
+            } else {
+                vec![0, BUDGET]
+            };
+            let instances: Vec<Instance> = counts
+                .iter()
+                .map(|&n| Instance {
+                    object: i,
+                    actions: if config.touch_blind {
+                        Vec::new()
+                    } else {
+                        evaluation_actions(&config, object.id, n)
+                    },
+                })
+                .collect();
+            let meshes =
+                predict_meshes(&model, &graph, config.setting, &objects, &instances, device);
+            let shape_of = |k: usize| {
+                let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
+                let seed = evaluation_seed(&config, object.id, k);
+                f64::from(thinness(&sample_surface(mesh, THINNESS_POINTS, seed)))
+            };
+            taken.objects.push(object.id);
+            taken
+                .truth_thinness
+                .push(f64::from(thinness(&object.ground_truth)));
+            taken.predicted_thinness_no_touch.push(shape_of(0));
+            taken.predicted_thinness.push(shape_of(BUDGET));
+            if !exported {
+                continue;
+            }
+            let truth = data.object(object.id)?.mesh;
+            let write = |name: &str, mesh: &activetouch_geometry::TriMesh| {
+                let path = dir.join(name);
+                write_mesh(&path, mesh).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+            };
+            write(&format!("object{}_truth.ply", object.id), &truth)?;
+            let file = mcap.as_mut().expect("exporting");
+            for (&k, mesh) in counts.iter().zip(&meshes) {
+                write(&format!("object{}_{k}actions.ply", object.id), mesh)?;
+                let touches = touched_points(object, &instances[k].actions);
+                if !touches.is_empty() {
+                    let path = dir.join(format!("object{}_touches_{k}actions.ply", object.id));
+                    write_points(&path, &touches)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                }
+                let t = ((BUDGET as u64 + 1) * i as u64 + k as u64) * SECOND;
+                let truth_color = color(0.95, 0.6, 0.25, 0.35);
+                file.write(
+                    "/truth",
+                    t,
+                    &mesh_scene(&truth, "truth", "object", truth_color, t),
+                )?;
+                let predicted_color = color(0.6, 0.7, 0.85, 1.0);
+                file.write(
+                    "/prediction",
+                    t,
+                    &mesh_scene(mesh, "prediction", "object", predicted_color, t),
+                )?;
+                file.write("/touches", t, &point_cloud(&touches, "object", t))?;
+            }
+        }
+        if let Some(file) = mcap {
+            file.finish()?;
+        }
+        taken.thinness_r_no_touch =
+            pearson(&taken.truth_thinness, &taken.predicted_thinness_no_touch);
+        taken.thinness_r = pearson(&taken.truth_thinness, &taken.predicted_thinness);
+        shapes.insert(setting.clone(), taken);
+    }
+    Ok(shapes)
+}
+
+/// The report's section on [`ShapeTaken`] (empty without any).
+pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String {
+    if shapes.is_empty() {
+        return String::new();
+    }
+    let mut md = format!(
+        "## Is the shape taken? Thinness of the prediction against the ground truth's\n\n\
+         Thinness is the smallest over the largest principal extent (1 for a ball, near 0 for a sheet \
+         or a rod); Pearson's r over the test objects of the predicted surface's thinness against the \
+         ground truth's, with no touch and after {BUDGET} random actions (the test evaluation's).\n\n\
+         | setting | objects | r, no touch | r, {BUDGET} actions | mean true thinness | mean predicted, {BUDGET} actions |\n\
+         |---|---|---|---|---|---|\n"
+    );
+    for s in crate::SETTINGS {
+        if let Some(t) = shapes.get(s) {
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+            md.push_str(&format!(
+                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+                s.to_uppercase(),
+                t.objects.len(),
+                t.thinness_r_no_touch,
+                t.thinness_r,
+                mean(&t.truth_thinness),
+                mean(&t.predicted_thinness)
+            ));
+        }
+    }
+    if exported {
+        md.push_str(
+            "\nThe first test objects' predictions after 0..5 actions are in `predictions/<setting>/` \
+             beside their ground truth (PLY), and in `predictions.mcap` there to scrub through in \
+             Foxglove (object i after k actions at 6·i + k seconds).\n",
+        );
+    }
+    md.push('\n');
+    md
+}
