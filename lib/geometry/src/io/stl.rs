@@ -32,8 +32,8 @@ const TRAILING_SLACK: u64 = 4096;
 
 /// Before the file is read: a binary STL (one not starting with `solid`)
 /// must be as long as its header's triangle count says, give or take
-/// [`TRAILING_SLACK`] bytes of padding, so a damaged or sparse file is
-/// refused without reading gigabytes.
+/// [`TRAILING_SLACK`] bytes of padding after it, so a damaged, truncated or
+/// sparse file is refused without reading it.
 fn check_binary_size(path: &Path) -> Result<(), MeshError> {
     use std::io::Read;
     let len = super::file_size(path)?;
@@ -48,6 +48,15 @@ fn check_binary_size(path: &Path) -> Result<(), MeshError> {
     }
     let count = u32::from_le_bytes([prefix[80], prefix[81], prefix[82], prefix[83]]);
     let needed = PREFIX_LEN as u64 + FACET_LEN * u64::from(count);
+    if len < needed {
+        return Err(MeshError::parse(
+            path,
+            format!(
+                "truncated binary STL: the header announces {count} triangles ({needed} bytes) \
+                 but the file has {len} bytes"
+            ),
+        ));
+    }
     if len > needed + TRAILING_SLACK {
         return Err(MeshError::parse(
             path,
