@@ -140,23 +140,24 @@ impl Checks {
     }
 
     /// A config's estimated memory, `bytes` (what it is made of in
-    /// `what`), against this machine's physical memory
-    /// ([`limits::physical_memory`]): refused, with both figures, when it
-    /// does not fit. Only checked when every field so far is valid (an
-    /// estimate from refused values says nothing more).
+    /// `what`), against the memory this process may use
+    /// ([`limits::memory_limit`]: the machine's, or less under `ulimit -v`
+    /// or a cgroup limit): refused, with both figures, when it does not
+    /// fit. Only checked when every field so far is valid (an estimate
+    /// from refused values says nothing more).
     pub fn fits_in_memory(&mut self, what: &str, bytes: f64) {
         if !self.problems.is_empty() {
             return;
         }
-        let Some(total) = limits::physical_memory() else {
+        let Some((limit, by)) = limits::memory_limit() else {
             return;
         };
-        if !(bytes <= total as f64) {
+        if !(bytes <= limit as f64) {
             self.problems.push(format!(
-                "{}memory: {what} needs at least {}, more than this machine's {}: lower those sizes",
+                "{}memory: {what} needs at least {}, more than the {} of {by}: lower those sizes",
                 self.prefix,
                 limits::gib(bytes),
-                limits::gib(total as f64)
+                limits::gib(limit as f64)
             ));
         }
     }

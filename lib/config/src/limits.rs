@@ -46,6 +46,42 @@ pub fn physical_memory() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// The most memory this process may use, and what sets it: the least of
+/// this machine's physical memory ([`physical_memory`]), the process's
+/// address-space limit (`ulimit -v`: the soft `Max address space` of
+/// `/proc/self/limits`) and its cgroup's `memory.max` (cgroup v2, as
+/// Slurm and Kubernetes set it); `None` where none can be read.
+pub fn memory_limit() -> Option<(u64, &'static str)> {
+    let mut limits: Vec<(u64, &'static str)> = Vec::new();
+    if let Some(total) = physical_memory() {
+        limits.push((total, "this machine's memory"));
+    }
+    if let Some(bytes) = std::fs::read_to_string("/proc/self/limits")
+        .ok()
+        .and_then(|text| address_space_limit(&text))
+    {
+        limits.push((bytes, "this process's address-space limit (ulimit -v)"));
+    }
+    if let Some(bytes) = std::fs::read_to_string("/sys/fs/cgroup/memory.max")
+        .ok()
+        .and_then(|text| text.trim().parse::<u64>().ok())
+    {
+        limits.push((bytes, "this process's cgroup memory limit (memory.max)"));
+    }
+    limits.into_iter().min_by_key(|&(bytes, _)| bytes)
+}
+
+/// The soft address-space limit (bytes) in the text of
+/// `/proc/self/limits`; `None` when unlimited or absent.
+fn address_space_limit(text: &str) -> Option<u64> {
+    let line = text.lines().find(|l| l.starts_with("Max address space"))?;
+    line["Max address space".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
 /// `bytes` as GiB for messages ("12.5 GiB", "3.1e+09 GiB").
 pub fn gib(bytes: f64) -> String {
     let g = bytes / (1u64 << 30) as f64;
@@ -53,5 +89,25 @@ pub fn gib(bytes: f64) -> String {
         format!("{g:.1} GiB")
     } else {
         format!("{g:.1e} GiB")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_address_space_limit_is_read_from_proc_self_limits() {
+        let limited = "Limit                     Soft Limit           Hard Limit           Units\n\
+                       Max stack size            8388608              unlimited            bytes\n\
+                       Max address space         8589934592           unlimited            bytes\n";
+        assert_eq!(address_space_limit(limited), Some(8 << 30));
+        let unlimited = "Max address space         unlimited            unlimited            bytes\n";
+        assert_eq!(address_space_limit(unlimited), None);
+        assert_eq!(address_space_limit(""), None);
+        // This process's own limit, whatever it is, is at most the machine's.
+        if let (Some((least, _)), Some(total)) = (memory_limit(), physical_memory()) {
+            assert!(least <= total);
+        }
     }
 }
