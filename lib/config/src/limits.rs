@@ -102,7 +102,8 @@ mod tests {
                        Max stack size            8388608              unlimited            bytes\n\
                        Max address space         8589934592           unlimited            bytes\n";
         assert_eq!(address_space_limit(limited), Some(8 << 30));
-        let unlimited = "Max address space         unlimited            unlimited            bytes\n";
+        let unlimited =
+            "Max address space         unlimited            unlimited            bytes\n";
         assert_eq!(address_space_limit(unlimited), None);
         assert_eq!(address_space_limit(""), None);
         // This process's own limit, whatever it is, is at most the machine's.

@@ -288,6 +288,11 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         }
     }
     let mut last_line = std::time::Instant::now();
+    // (A line after 20 s without one even within one update: the paper
+    // batch's first update can take longer than that on a loaded CPU.)
+    let heartbeat = run.as_ref().map(|_| {
+        activetouch_training::run::Heartbeat::start(name, std::time::Duration::from_secs(20))
+    });
     for episode in first_episode..config.episodes {
         let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e, episode]));
         let object = objects[r.random_range(0..objects.len())];
@@ -302,6 +307,14 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         let mut current = initial;
         let mut total = 0.0;
         for step in 0..BUDGET {
+            if let Some(h) = &heartbeat {
+                h.at(format!(
+                    "episode {} of {}, action {} of {BUDGET} ({updates} updates)",
+                    episode + 1,
+                    config.episodes,
+                    step + 1
+                ));
+            }
             let latents = state_vector(&state);
             let mask = state.taken_mask();
             let unused = state.unused();
@@ -393,6 +406,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 && last_line.elapsed().as_secs() >= 20
             {
                 last_line = std::time::Instant::now();
+                heartbeat.iter().for_each(|h| h.printed());
                 (run.progress)(&format!(
                     "{name}: episode {} of {}: action {} of {BUDGET}, {updates} updates",
                     episode + 1,
@@ -458,6 +472,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             && (at_checkpoint || last_line.elapsed().as_secs() >= 20)
         {
             last_line = std::time::Instant::now();
+            heartbeat.iter().for_each(|h| h.printed());
             let (tail, late) = late_return(&returns);
             (run.progress)(&format!(
                 "{name}: episode {done} of {}: ε {epsilon:.3}, {updates} updates, mean return of \
