@@ -152,7 +152,7 @@ impl Checks {
         let Some((limit, by)) = limits::memory_limit() else {
             return;
         };
-        if !(bytes <= limit as f64) {
+        if bytes.is_nan() || bytes > limit as f64 {
             self.problems.push(format!(
                 "{}memory: {what} needs at least {}, more than the {} of {by}: lower those sizes",
                 self.prefix,
