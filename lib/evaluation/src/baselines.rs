@@ -6,22 +6,19 @@
 //! truth; beside them the model's CD with no touch and after 5 actions.
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use activetouch_recon::baselines::{
     DirectFit, TrainingShapes, convex_hull_chamfer, direct_fit, nearest_training_shape_chamfer,
 };
 use activetouch_recon::data::BUDGET;
-use activetouch_recon::train::{
-    ReconConfig, ReconReport, evaluation_actions, evaluation_seed, load_split, mesh_chamfer,
-};
+use activetouch_recon::train::{evaluation_actions, evaluation_seed, load_split, mesh_chamfer};
 use activetouch_shards::Dataset;
-use activetouch_training::run::TrainerConfig;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::statistics::confidence;
+use crate::test_sets::TestSet;
 
 /// A mean over test objects (m²) with the half-width of its 95% interval.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -63,26 +60,23 @@ pub struct Baselines {
     pub direct_fit_steps: usize,
 }
 
-/// The baselines of every setting's reconstruction run in `recon` (the
-/// run folder, its report), on `dataset`. The direct fit depends only on
-/// the sphere and the object, so it is computed once per sphere radius.
+/// The baselines of every setting's test set on `data`. The direct fit
+/// depends only on the sphere and the object, so it is computed once per
+/// sphere radius.
 pub fn baselines(
-    dataset: &Path,
-    recon: &BTreeMap<String, (std::path::PathBuf, ReconReport)>,
+    data: &Dataset,
+    sets: &[TestSet<'_>],
     fit: DirectFit,
     progress: &dyn Fn(&str),
 ) -> Result<BTreeMap<String, Baselines>> {
-    let data = Dataset::open(dataset)?;
     let mut fits: BTreeMap<(u64, u64), f64> = BTreeMap::new();
     let mut out = BTreeMap::new();
-    for (setting, (folder, report)) in recon {
-        let Some(test) = &report.test else { continue };
-        let config = ReconConfig::from_run(folder)
-            .with_context(|| format!("{}: the run's config", folder.display()))?;
-        let test_objects = load_split(&config, &data, "test", config.max_test_objects)?;
+    for set in sets {
+        let (setting, config, test, test_objects) =
+            (set.setting, &set.config, set.test, &set.objects);
         let training = load_split(
-            &config,
-            &data,
+            config,
+            data,
             "reconstruction_train",
             config.max_train_objects,
         )?;
@@ -95,11 +89,11 @@ pub fn baselines(
         let per_object: Vec<(Option<f64>, Option<f64>)> = test_objects
             .par_iter()
             .map(|object| {
-                let actions = evaluation_actions(&config, object.id, BUDGET);
-                let seed = evaluation_seed(&config, object.id, BUDGET);
+                let actions = evaluation_actions(config, object.id, BUDGET);
+                let seed = evaluation_seed(config, object.id, BUDGET);
                 (
-                    convex_hull_chamfer(object, &actions, &config, seed),
-                    nearest_training_shape_chamfer(&shapes, object, &actions, &config, seed),
+                    convex_hull_chamfer(object, &actions, config, seed),
+                    nearest_training_shape_chamfer(&shapes, object, &actions, config, seed),
                 )
             })
             .collect();
@@ -118,7 +112,7 @@ pub fn baselines(
                 .par_iter()
                 .map(|&o| {
                     let object = &test_objects[o];
-                    let seed = evaluation_seed(&config, object.id, 0);
+                    let seed = evaluation_seed(config, object.id, 0);
                     let mesh = direct_fit(&graph, &object.ground_truth, fit, seed);
                     (
                         object.id,
@@ -143,7 +137,7 @@ pub fn baselines(
             .filter_map(|o| fits.get(&(radius, o.id)).copied())
             .collect();
         out.insert(
-            setting.clone(),
+            setting.to_string(),
             Baselines {
                 actions: BUDGET,
                 model_no_touch: MeanCd::of(&column(0)),

@@ -15,6 +15,7 @@
 pub mod baselines;
 pub mod figures;
 pub mod predictions;
+pub mod test_sets;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -360,16 +361,16 @@ pub fn evaluate(
     }
     let mut r = results(dir, &runs)?;
     r.stage_seconds = stage_seconds(dir)?;
-    if let Some(dataset) = &runs.dataset {
-        r.baselines = baselines::baselines(dataset, &runs.recon, options.direct_fit, progress)?;
-    }
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     if let Some(dataset) = &runs.dataset {
+        let data = Dataset::open(dataset)?;
+        let sets = test_sets::test_sets(&data, &runs.recon)?;
+        r.baselines = baselines::baselines(&data, &sets, options.direct_fit, progress)?;
         r.shapes = predictions::predictions(
             &out,
-            dataset,
-            &runs.recon,
+            &data,
+            &sets,
             options.export_predictions,
             device,
             progress,

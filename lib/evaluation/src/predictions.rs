@@ -13,16 +13,14 @@
 //!   `object`), `/touches` (PointCloud of the touched chart vertices).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use activetouch_geometry::extent::thinness;
 use activetouch_geometry::io::{write_mesh, write_points};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_recon::baselines::touched_points;
 use activetouch_recon::data::{BUDGET, Instance};
-use activetouch_recon::train::{
-    ReconReport, evaluation_actions, evaluation_seed, load_run, load_split, predict_meshes,
-};
+use activetouch_recon::train::{evaluation_actions, evaluation_seed, load_run, predict_meshes};
 use activetouch_shards::Dataset;
 use activetouch_shards::foxglove_convert::{color, mesh_scene, point_cloud};
 use activetouch_shards::writer::McapFile;
@@ -31,6 +29,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::statistics::pearson;
+use crate::test_sets::TestSet;
 
 /// Whether the predictions take the objects' shapes: thinness (smallest
 /// over largest principal extent) of the predicted surface against the
@@ -53,26 +52,21 @@ const SECOND: u64 = 1_000_000_000;
 /// Points drawn on a predicted surface for its thinness.
 const THINNESS_POINTS: usize = 3000;
 
-/// The shapes of every setting's reconstruction run in `recon` on
-/// `dataset`'s test objects, and the first `export` objects' meshes written
-/// below `out/predictions/`.
+/// The shapes of every setting's test set on `data`, and the first
+/// `export` objects' meshes written below `out/predictions/`.
 pub fn predictions(
     out: &Path,
-    dataset: &Path,
-    recon: &BTreeMap<String, (PathBuf, ReconReport)>,
+    data: &Dataset,
+    sets: &[TestSet<'_>],
     export: usize,
     device: &Device,
     progress: &dyn Fn(&str),
 ) -> Result<BTreeMap<String, ShapeTaken>> {
-    let data = Dataset::open(dataset)?;
     let mut shapes = BTreeMap::new();
-    for (setting, (folder, report)) in recon {
-        if report.test.is_none() {
-            continue;
-        }
-        let (config, model) = load_run(folder, device)?;
+    for set in sets {
+        let (setting, config, objects) = (set.setting, &set.config, &set.objects);
+        let (_, model) = load_run(set.folder, device)?;
         let graph = config.graph();
-        let objects = load_split(&config, &data, "test", config.max_test_objects)?;
         progress(&format!(
             "predictions {setting}: {} test objects, {} exported",
             objects.len(),
@@ -110,7 +104,7 @@ pub fn predictions(
                     actions: if config.touch_blind {
                         Vec::new()
                     } else {
-                        evaluation_actions(&config, object.id, n)
+                        evaluation_actions(config, object.id, n)
                     },
                 })
                 .collect();
@@ -118,7 +112,7 @@ pub fn predictions(
                 predict_meshes(&model, &graph, config.setting, &objects, &instances, device);
             let shape_of = |k: usize| {
                 let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
-                let seed = evaluation_seed(&config, object.id, k);
+                let seed = evaluation_seed(config, object.id, k);
                 f64::from(thinness(&sample_surface(mesh, THINNESS_POINTS, seed)))
             };
             taken.objects.push(object.id);
@@ -167,7 +161,7 @@ pub fn predictions(
         taken.thinness_r_no_touch =
             pearson(&taken.truth_thinness, &taken.predicted_thinness_no_touch);
         taken.thinness_r = pearson(&taken.truth_thinness, &taken.predicted_thinness);
-        shapes.insert(setting.clone(), taken);
+        shapes.insert(setting.to_string(), taken);
     }
     Ok(shapes)
 }
