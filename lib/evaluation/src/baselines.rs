@@ -116,7 +116,7 @@ pub fn baselines(
                     let mesh = direct_fit(&graph, &object.ground_truth, fit, seed);
                     (
                         object.id,
-                        mesh_chamfer(&mesh, &object.ground_truth, &config, seed),
+                        mesh_chamfer(&mesh, &object.ground_truth, config, seed),
                     )
                 })
                 .collect();

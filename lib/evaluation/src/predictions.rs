@@ -109,7 +109,7 @@ pub fn predictions(
                 })
                 .collect();
             let meshes =
-                predict_meshes(&model, &graph, config.setting, &objects, &instances, device);
+                predict_meshes(&model, &graph, config.setting, objects, &instances, device);
             let shape_of = |k: usize| {
                 let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
                 let seed = evaluation_seed(config, object.id, k);
