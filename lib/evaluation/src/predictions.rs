@@ -20,7 +20,7 @@ use activetouch_geometry::io::{write_mesh, write_points};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_recon::baselines::touched_points;
 use activetouch_recon::data::{BUDGET, Instance};
-use activetouch_recon::train::{evaluation_actions, evaluation_seed, load_run, predict_meshes};
+use activetouch_recon::train::{evaluation_instance, evaluation_seed, load_run, predict_meshes};
 use activetouch_shards::Dataset;
 use activetouch_shards::foxglove_convert::{color, mesh_scene, point_cloud};
 use activetouch_shards::writer::McapFile;
@@ -99,14 +99,7 @@ pub fn predictions(
             };
             let instances: Vec<Instance> = counts
                 .iter()
-                .map(|&n| Instance {
-                    object: i,
-                    actions: if config.touch_blind {
-                        Vec::new()
-                    } else {
-                        evaluation_actions(config, object.id, n)
-                    },
-                })
+                .map(|&n| evaluation_instance(config, i, object.id, n))
                 .collect();
             let meshes =
                 predict_meshes(&model, &graph, config.setting, objects, &instances, device);

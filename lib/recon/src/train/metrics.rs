@@ -26,6 +26,21 @@ pub fn evaluation_actions(config: &ReconConfig, id: u64, n: usize) -> Vec<usize>
     random_actions(config.seed, EVAL_STREAM, id, n)
 }
 
+/// The test evaluation's instance of object `object` (its index among the
+/// evaluated objects, id `id`) after `n` actions: none at any `n` for a
+/// touch-blind model (each `n` keeps its sampling seed, so its CDs pair
+/// with a touch model's).
+pub fn evaluation_instance(config: &ReconConfig, object: usize, id: u64, n: usize) -> Instance {
+    Instance {
+        object,
+        actions: if config.touch_blind {
+            Vec::new()
+        } else {
+            evaluation_actions(config, id, n)
+        },
+    }
+}
+
 /// The sampling seed of the test evaluation's CD of object `id` after `n`
 /// actions.
 pub fn evaluation_seed(config: &ReconConfig, id: u64, n: usize) -> u64 {
@@ -45,17 +60,8 @@ pub fn evaluate(
     let mut curves: Vec<Vec<f64>> = Vec::with_capacity(objects.len());
     let (mut f1, mut f1_2) = (0.0f64, 0.0f64);
     for (o, object) in objects.iter().enumerate() {
-        // (A touch-blind model gets no touch at any k; each k keeps its
-        // sampling seed, so its CDs pair with a touch model's.)
         let instances: Vec<Instance> = (0..=crate::data::BUDGET)
-            .map(|n| Instance {
-                object: o,
-                actions: if config.touch_blind {
-                    Vec::new()
-                } else {
-                    evaluation_actions(config, object.id, n)
-                },
-            })
+            .map(|n| evaluation_instance(config, o, object.id, n))
             .collect();
         let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
         let mut curve = Vec::with_capacity(meshes.len());
