@@ -36,6 +36,22 @@ pub struct ReconAblation {
     /// Validate (and keep the best epoch) on the training objects, not the
     /// validation split: a memorisation test.
     pub validate_on_training: bool,
+    /// n > 0: every training and validation instance of an object takes
+    /// the same first n actions of one seeded order (the memorisation test
+    /// with fixed grasps); 0 = the paper's random count and order per
+    /// epoch. The test evaluation is unchanged.
+    pub fixed_actions: usize,
+}
+
+impl activetouch_config::Validate for ReconAblation {
+    fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.between(
+            "fixed_actions",
+            self.fixed_actions,
+            0,
+            activetouch_config::protocol::BUDGET,
+        );
+    }
 }
 
 /// Pitch of the oracle's chart grid (metres).

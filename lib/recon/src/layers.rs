@@ -4,11 +4,11 @@
 use burn::module::Module;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use burn::tensor::activation::relu;
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::graph::BatchGraph;
-use super::locality::LocalTouch;
+mod gcn;
+pub use gcn::{GcnBlocks, ZnGcn};
 
 /// Table 7's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -139,128 +139,6 @@ impl GcnShape {
             "layers{}_hidden{}_shared{}",
             self.layers, self.hidden, self.shared
         )
-    }
-}
-
-/// Table 7: K − 1 Zero-Neighbour GCN layers of width H, then a plain GCN
-/// layer to O outputs. A ZN-GCN layer: Y = XW + b, then
-/// out = ReLU([Â·Y[:, :k] ∥ Y[:, k:]]) with k = round(C·H); the last layer
-/// Â·(XW + b) with no activation. (Â's rows sum to one, so Â·(XW + b) =
-/// Â·XW + b.)
-#[derive(Module, Debug)]
-pub struct ZnGcn {
-    layers: Vec<Linear>,
-    shared: Vec<usize>,
-}
-
-impl ZnGcn {
-    pub fn new(input: usize, output: usize, shape: GcnShape, device: &Device) -> ZnGcn {
-        assert!(shape.layers >= 1, "a GCN needs at least one layer");
-        let mut widths = vec![input];
-        widths.extend(std::iter::repeat_n(shape.hidden, shape.layers - 1));
-        widths.push(output);
-        let layers = widths
-            .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
-            .collect();
-        // (Configs are checked at load: `shared` keeps at least one feature.)
-        let k = ((shape.shared * shape.hidden as f64).round() as usize).clamp(1, shape.hidden);
-        ZnGcn {
-            layers,
-            shared: vec![k; shape.layers - 1],
-        }
-    }
-
-    /// `x [B, N, input]` → `[B, N, output]`.
-    pub fn forward(&self, x: Tensor<3>, graph: &BatchGraph) -> Tensor<3> {
-        self.forward_local(x, graph, None)
-    }
-
-    /// [`forward`](Self::forward) with the touch locality's extra
-    /// neighbours in every aggregation (`recon::locality`). At inference on
-    /// the CPU backend, on the host: the same matrix products (the `gemm`
-    /// calls burn's flex makes, with the same sizes and strides), sums and
-    /// products in the same order, so the same digits (a test checks it),
-    /// without a tensor allocated and filled per operation.
-    pub fn forward_local(
-        &self,
-        x: Tensor<3>,
-        graph: &BatchGraph,
-        local: Option<&LocalTouch>,
-    ) -> Tensor<3> {
-        let device = x.device();
-        if !activetouch_training::device::is_plain_cpu(&device) {
-            return self.forward_local_tensors(x, graph, local);
-        }
-        // On the host (the same digits, `forward_values`).
-        let [b, n, _] = x.dims();
-        let local = local.map(super::graph::HostLocal::new);
-        let (total, out) = self.forward_values(super::host::values(x), b, n, graph, local.as_ref());
-        Tensor::from_data(TensorData::new(total, [b, n, out]), &device)
-    }
-
-    /// The host path of [`forward_local`](Self::forward_local) on the
-    /// values of `x [B, N, input]`: the output's values and width.
-    pub(crate) fn forward_values(
-        &self,
-        x: Vec<f32>,
-        b: usize,
-        n: usize,
-        graph: &BatchGraph,
-        local: Option<&super::graph::HostLocal>,
-    ) -> (Vec<f32>, usize) {
-        let rows = b * n;
-        let mut h = x;
-        let last = self.layers.len() - 1;
-        for (i, layer) in self.layers.iter().enumerate() {
-            let layer = super::host::HostLinear::new(layer);
-            let out = layer.output;
-            let y = layer.forward(&h, rows);
-            if i == last {
-                return (graph.aggregate_local_host(y, b, n, out, local), out);
-            }
-            let k = self.shared[i];
-            let mut shared_part: Vec<f32> = Vec::with_capacity(rows * k);
-            for row in y.chunks_exact(out) {
-                shared_part.extend_from_slice(&row[..k]);
-            }
-            let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
-            // relu([shared, own]), written over y.
-            let mut y = y;
-            for (row, heard) in y.chunks_exact_mut(out).zip(shared.chunks_exact(k)) {
-                let (aggregated, own) = row.split_at_mut(k);
-                for (v, &heard) in aggregated.iter_mut().zip(heard) {
-                    *v = heard.max(0.0);
-                }
-                for v in own {
-                    *v = v.max(0.0);
-                }
-            }
-            h = y;
-        }
-        unreachable!("the last layer returns")
-    }
-
-    fn forward_local_tensors(
-        &self,
-        x: Tensor<3>,
-        graph: &BatchGraph,
-        local: Option<&LocalTouch>,
-    ) -> Tensor<3> {
-        let mut h = x;
-        let last = self.layers.len() - 1;
-        for (i, layer) in self.layers.iter().enumerate() {
-            let y = layer.forward(h);
-            if i == last {
-                return graph.aggregate_local(y, local);
-            }
-            let [b, n, f] = y.dims();
-            let k = self.shared[i];
-            let own = y.clone().slice([0..b, 0..n, k..f]);
-            let shared = graph.aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
-            h = relu(Tensor::cat(vec![shared, own], 2));
-        }
-        unreachable!("the last layer returns")
     }
 }
 
@@ -485,6 +363,8 @@ impl MaskEmbedding {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::graph::BatchGraph;
+    use burn::tensor::TensorData;
 
     /// `sin_cos` gives `sin` and `cos` bit for bit, on one float in every
     /// 1,021 (all signs and exponents; the nerf embedding's whole range).
@@ -561,15 +441,26 @@ mod tests {
                 hidden: 16,
                 shared,
             };
-            let gcn = ZnGcn::new(7, 3, shape, &device);
             let features =
                 Tensor::<3>::random([2, n, 7], Distribution::Uniform(-1.0, 1.0), &device);
-            for local in [None, Some(&local)] {
-                // (`forward_local` on the plain CPU device is the host path.)
-                activetouch_training::testing::assert_same_bits(
-                    gcn.forward_local(features.clone(), &batch, local),
-                    gcn.forward_local_tensors(features.clone(), &batch, local),
-                );
+            for (residual, layer_norm) in [(false, false), (true, false), (true, true)] {
+                let blocks = GcnBlocks {
+                    residual,
+                    layer_norm,
+                };
+                let gcn = ZnGcn::with_blocks(7, 3, shape, blocks, &device);
+                for local in [None, Some(&local)] {
+                    // (`forward_local` on the plain CPU device is the host path.)
+                    let host = gcn.forward_local(features.clone(), &batch, local);
+                    let tensors = gcn.forward_local_tensors(features.clone(), &batch, local);
+                    if layer_norm {
+                        // (The host's norm sums in its own order: to rounding.)
+                        let gap: f32 = (host - tensors).abs().max().into_scalar();
+                        assert!(gap < 1e-5, "{blocks:?}: {gap}");
+                    } else {
+                        activetouch_training::testing::assert_same_bits(host, tensors);
+                    }
+                }
             }
         }
     }

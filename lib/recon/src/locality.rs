@@ -86,6 +86,12 @@ pub struct ReconArchitecture {
     /// Width of the global touch code's encoder (`recon::touch_code`); 0 =
     /// off, the paper's model.
     pub touch_code_width: usize,
+    /// Identity skips around the GCNs' hidden layers (`layers::GcnBlocks`);
+    /// false = the paper's plain stack.
+    pub gcn_residual: bool,
+    /// A layer normalisation in every hidden GCN layer before its ReLU;
+    /// false = the paper's.
+    pub gcn_layer_norm: bool,
 }
 
 impl Default for ReconArchitecture {
@@ -97,6 +103,8 @@ impl Default for ReconArchitecture {
             mask_init_std: 1.0,
             sphere_radius_m: crate::sphere::RADIUS as f64,
             touch_code_width: 0,
+            gcn_residual: false,
+            gcn_layer_norm: false,
         }
     }
 }
@@ -105,6 +113,14 @@ impl ReconArchitecture {
     /// Whether the touch locality is on.
     pub fn local(&self) -> bool {
         self.touch_locality_m > 0.0
+    }
+
+    /// How the GCNs' hidden layers are joined.
+    pub fn blocks(&self) -> crate::layers::GcnBlocks {
+        crate::layers::GcnBlocks {
+            residual: self.gcn_residual,
+            layer_norm: self.gcn_layer_norm,
+        }
     }
 }
 

@@ -180,8 +180,14 @@ impl ReconModel {
         ReconModel {
             positional: PositionalEmbedding::new(f, device),
             mask: MaskEmbedding::with_std(f, architecture.mask_init_std, device),
-            first: ZnGcn::new(if vision { f + 3 } else { f }, 3, gcn, device),
-            second: ZnGcn::new(f, 3, gcn, device),
+            first: ZnGcn::with_blocks(
+                if vision { f + 3 } else { f },
+                3,
+                gcn,
+                architecture.blocks(),
+                device,
+            ),
+            second: ZnGcn::with_blocks(f, 3, gcn, architecture.blocks(), device),
             first_cnn: vision.then(|| ImageCnn::new(device)),
             second_cnn: vision.then(|| ImageCnn::new(device)),
             locality: architecture.touch_locality_m,

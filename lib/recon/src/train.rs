@@ -224,29 +224,42 @@ impl Split<'_> {
         let plain = device.clone().inner();
         let config = self.config;
         let batches = validation_batches(self.objects, config.seed, config.batch_size);
-        run::mean_loss(as_configured(config, batches), |chunk| {
+        run::mean_loss(as_configured(config, self.objects, batches), |chunk| {
             self.loss(&model, chunk, u64::MAX, &plain)
         })
         .expect("batches from memory")
     }
 }
 
-/// `batches` as `config` trains on them: a touch-blind model sees no
-/// action at all.
+/// Stream of the memorisation test's fixed actions ("fixd").
+const FIXED_STREAM: u64 = 0x66697864;
+
+/// `batches` of `objects` as `config` trains on them: a touch-blind model
+/// sees no action at all; with `[ablation] fixed_actions` = n, every
+/// instance of an object takes the same n actions.
 fn as_configured(
     config: &ReconConfig,
+    objects: &[ObjectData],
     batches: Vec<Result<Vec<Instance>>>,
 ) -> Vec<Result<Vec<Instance>>> {
-    if !config.touch_blind {
+    let fixed = config.ablation.fixed_actions;
+    if !config.touch_blind && fixed == 0 {
         return batches;
     }
+    let actions_of = |i: &Instance| {
+        if config.touch_blind {
+            Vec::new()
+        } else {
+            random_actions(config.seed, FIXED_STREAM, objects[i.object].id, fixed)
+        }
+    };
     batches
         .into_iter()
         .map(|b| {
             b.map(|v| {
                 v.into_iter()
                     .map(|i| Instance {
-                        actions: Vec::new(),
+                        actions: actions_of(&i),
                         ..i
                     })
                     .collect()
@@ -335,7 +348,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     };
     let epoch_batches = |epoch| {
         let batches = shuffled_batches(&train_objects, config.seed, epoch, config.batch_size);
-        Ok(as_configured(config, batches).into_iter())
+        Ok(as_configured(config, &train_objects, batches).into_iter())
     };
     let training = Split {
         config,

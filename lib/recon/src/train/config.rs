@@ -175,6 +175,7 @@ impl activetouch_config::Validate for ReconConfig {
         // max_*_objects: any (0 = all); seed: any.
         c.table("grid", &self.grid);
         c.table("architecture", &self.architecture);
+        c.table("ablation", &self.ablation);
         let widest = self
             .grid
             .combinations()

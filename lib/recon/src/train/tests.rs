@@ -170,3 +170,44 @@ fn the_log_loss_is_the_ln_cd_shown_as_a_geometric_mean() {
     assert_eq!(plain, vec![1e-3, 4e-3]);
     assert_eq!(TrainingLoss::Chamfer.shown()(2.5e-3), 2.5e-3);
 }
+
+/// With `[ablation] fixed_actions` = n every instance of an object, in
+/// every epoch's training batches and in validation, takes the same n
+/// actions; without it, the epochs draw their own.
+#[test]
+fn fixed_actions_give_every_instance_the_same_actions() {
+    let objects: Vec<ObjectData> = (0..6).map(|id| object(id, Setting::TG)).collect();
+    let mut config = ReconConfig::default();
+    let of = |config: &ReconConfig, epoch: u64| -> Vec<(u64, Vec<usize>)> {
+        let batches = shuffled_batches(&objects, config.seed, epoch, 4);
+        let mut seen: Vec<(u64, Vec<usize>)> = as_configured(config, &objects, batches)
+            .into_iter()
+            .flat_map(|b| b.unwrap())
+            .map(|i| (objects[i.object].id, i.actions))
+            .collect();
+        seen.sort();
+        seen
+    };
+    assert_ne!(
+        of(&config, 0),
+        of(&config, 1),
+        "the paper's draws differ by epoch"
+    );
+    config.ablation.fixed_actions = 5;
+    let first = of(&config, 0);
+    assert_eq!(first, of(&config, 1));
+    assert_eq!(first.len(), objects.len());
+    for (_, actions) in &first {
+        assert_eq!(actions.len(), 5);
+    }
+    let validation: Vec<(u64, Vec<usize>)> = as_configured(
+        &config,
+        &objects,
+        validation_batches(&objects, config.seed, 4),
+    )
+    .into_iter()
+    .flat_map(|b| b.unwrap())
+    .map(|i| (objects[i.object].id, i.actions))
+    .collect();
+    assert_eq!(validation, first);
+}
