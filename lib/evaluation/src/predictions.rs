@@ -44,6 +44,60 @@ pub struct ShapeTaken {
     pub truth_thinness: Vec<f64>,
     pub predicted_thinness_no_touch: Vec<f64>,
     pub predicted_thinness: Vec<f64>,
+    /// The test evaluation's per-object CD after k actions as % of its
+    /// CD with none, by the ground truth's thinness class.
+    #[serde(default)]
+    pub classes: Vec<ThinnessClass>,
+}
+
+/// The test objects of one thinness class (`lower` ≤ thinness < `upper`)
+/// and their CD after k = 0..=5 random actions as % of none: the mean over
+/// the class's objects and its 95% CI's half-width.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThinnessClass {
+    pub lower: f64,
+    pub upper: f64,
+    pub objects: usize,
+    pub percent_of_none: Vec<f64>,
+    pub half_width: Vec<f64>,
+}
+
+/// The thinness classes' bounds: sheets and rods, slabs, chunky, round.
+pub const THINNESS_BOUNDS: [f64; 5] = [0.0, 0.15, 0.3, 0.5, 1.0 + 1e-9];
+
+/// The classes of `thinness` (per object) over `per_object` (per object,
+/// CD after k = 0..=5 actions).
+pub fn thinness_classes(thinness: &[f64], per_object: &[Vec<f64>]) -> Vec<ThinnessClass> {
+    THINNESS_BOUNDS
+        .windows(2)
+        .filter_map(|w| {
+            let members: Vec<&Vec<f64>> = thinness
+                .iter()
+                .zip(per_object)
+                .filter(|(t, cd)| (w[0]..w[1]).contains(*t) && cd.first().is_some_and(|&c| c > 0.0))
+                .map(|(_, cd)| cd)
+                .collect();
+            if members.is_empty() {
+                return None;
+            }
+            let (percent_of_none, half_width) = (0..=BUDGET)
+                .map(|k| {
+                    let values: Vec<f64> = members
+                        .iter()
+                        .filter_map(|cd| cd.get(k).map(|c| 100.0 * c / cd[0]))
+                        .collect();
+                    crate::statistics::confidence(&values)
+                })
+                .unzip();
+            Some(ThinnessClass {
+                lower: w[0],
+                upper: w[1].min(1.0),
+                objects: members.len(),
+                percent_of_none,
+                half_width,
+            })
+        })
+        .collect()
 }
 
 /// Time between two frames of `predictions.mcap` (one second).
@@ -89,6 +143,7 @@ pub fn predictions(
             truth_thinness: Vec::new(),
             predicted_thinness_no_touch: Vec::new(),
             predicted_thinness: Vec::new(),
+            classes: Vec::new(),
         };
         for (i, object) in objects.iter().enumerate() {
             let exported = i < export;
@@ -154,6 +209,11 @@ pub fn predictions(
         taken.thinness_r_no_touch =
             pearson(&taken.truth_thinness, &taken.predicted_thinness_no_touch);
         taken.thinness_r = pearson(&taken.truth_thinness, &taken.predicted_thinness);
+        // (The test evaluation's per-object curves are over the same
+        // objects in the same order.)
+        if set.test.per_object.len() == objects.len() {
+            taken.classes = thinness_classes(&taken.truth_thinness, &set.test.per_object);
+        }
         shapes.insert(setting.to_string(), taken);
     }
     Ok(shapes)
@@ -183,6 +243,30 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
                 t.thinness_r,
                 mean(&t.truth_thinness),
                 mean(&t.predicted_thinness)
+            ));
+        }
+    }
+    md.push_str(&format!(
+        "\nBy the ground truth's thinness: the test evaluation's CD after k random actions as % of \
+         none, mean over the class's objects ± the 95% CI's half-width.\n\n\
+         | setting | thinness | objects |{} \n|---|---|---|{}\n",
+        (0..=BUDGET).map(|k| format!(" {k} |")).collect::<String>(),
+        "---|".repeat(BUDGET + 1)
+    ));
+    for s in crate::SETTINGS {
+        for c in shapes.get(s).map_or(&[][..], |t| &t.classes[..]) {
+            let cells: String = c
+                .percent_of_none
+                .iter()
+                .zip(&c.half_width)
+                .map(|(m, h)| format!(" {m:.1} ± {h:.1} |"))
+                .collect();
+            md.push_str(&format!(
+                "| {} | {:.2}–{:.2} | {} |{cells}\n",
+                s.to_uppercase(),
+                c.lower,
+                c.upper,
+                c.objects
             ));
         }
     }

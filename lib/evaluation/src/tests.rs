@@ -174,3 +174,40 @@ fn discovery_finds_the_dataset_and_the_runs_by_what_they_hold() {
     let e = discover(&d.join("missing")).unwrap_err().to_string();
     assert!(e.contains("no such run folder"), "{e}");
 }
+
+/// Objects fall in their thinness class (bounds inclusive below), each
+/// class's % of none is the mean of its objects' ratios, and a class
+/// without objects is left out.
+#[test]
+fn thinness_classes_average_their_objects_ratios() {
+    use crate::predictions::thinness_classes;
+    let thinness = [0.1, 0.15, 0.2, 0.9, 1.0];
+    let curve = |first: f64, last: f64| vec![first, first, first, first, first, last];
+    let per_object = [
+        curve(2.0, 1.0),
+        curve(4.0, 1.0),
+        curve(4.0, 3.0),
+        curve(1.0, 0.5),
+        curve(1.0, 1.5),
+    ];
+    let classes = thinness_classes(&thinness, &per_object);
+    let bounds: Vec<(f64, f64, usize)> = classes
+        .iter()
+        .map(|c| (c.lower, c.upper, c.objects))
+        .collect();
+    assert_eq!(bounds, [(0.0, 0.15, 1), (0.15, 0.3, 2), (0.5, 1.0, 2)]);
+    assert_eq!(
+        classes[0].percent_of_none,
+        [100.0; 5].iter().copied().chain([50.0]).collect::<Vec<_>>()
+    );
+    assert!(
+        (classes[1].percent_of_none[5] - 50.0).abs() < 1e-12,
+        "(25 + 75) / 2"
+    );
+    assert!(
+        (classes[2].percent_of_none[5] - 100.0).abs() < 1e-12,
+        "(50 + 150) / 2"
+    );
+    assert!(classes[0].half_width[5].is_nan(), "one object: no interval");
+    assert!(classes[1].half_width[5] > 0.0);
+}
