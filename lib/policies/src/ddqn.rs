@@ -400,20 +400,6 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                     target = online.clone().valid();
                 }
             }
-            // (A large network's episode can take longer than the 20 s.)
-            if let Some(run) = &run
-                && step + 1 < BUDGET
-                && last_line.elapsed().as_secs() >= 20
-            {
-                last_line = std::time::Instant::now();
-                heartbeat.iter().for_each(|h| h.printed());
-                (run.progress)(&format!(
-                    "{name}: episode {} of {}: action {} of {BUDGET}, {updates} updates",
-                    episode + 1,
-                    config.episodes,
-                    step + 1
-                ));
-            }
         }
         returns.push(total);
         let done = episode + 1;
