@@ -24,7 +24,8 @@ BATCH = 12
 SLOT_VERTICES = 25
 FREQUENCIES = 10
 SIGMA = 0.05
-MASK_EMPTY, MASK_TOUCH, MASK_NO_TOUCH, MASK_VISION = 0, 1, 2, 3
+# lib/recon/src/layers.rs: the mask classes.
+MASK_EMPTY, MASK_NO_TOUCH, MASK_TOUCH, MASK_VISION = 0, 1, 2, 3
 # Table 6: (in, out, padding, stride); the outputs of layers 1, 5, 9, 13 pooled.
 IMAGE_LAYERS = [(3, 6, 2, 1), (6, 6, 1, 1), (6, 16, 1, 2), (16, 16, 1, 1), (16, 6, 1, 1),
                 (6, 16, 1, 1), (16, 32, 1, 2), (32, 32, 1, 1), (32, 32, 1, 1), (32, 32, 1, 1),
@@ -148,8 +149,12 @@ def pool(maps, points, rotation, translation, tan_half_fov):
 
 
 class Recon(nn.Module):
-    def __init__(self, g, vision):
+    """The model of lib/recon/src/model.rs; `local`: the touch locality
+    (the mid preset's departure) or the paper's graph alone."""
+
+    def __init__(self, g, vision, local=True):
         super().__init__()
+        self.local = local
         f = 118 if vision else 50
         self.vision = vision
         self.g = g
@@ -195,7 +200,7 @@ class Recon(nn.Module):
             steps = [self.first, self.second, self.second]
         x = torch.cat([vision, slots], 1)
         for gcn in steps:
-            local, offsets = self.locality(x, touched)
+            local, offsets = self.locality(x, touched) if self.local else (None, 0.0)
             features = self.positional(x) + self.mask(classes) + offsets
             if self.vision:
                 features = features + pool(second_maps, x, rotation, translation, tan)

@@ -78,6 +78,8 @@ fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value 
         "vision_border": graph.vision_border,
         "slot_centres": (0..graph.slots).map(|s| graph.slot_centre(s)).collect::<Vec<_>>(),
         "initial": graph.initial,
+        "faces": graph.faces,
+        "vision_faces": graph.vision_faces,
     })
 }
 
