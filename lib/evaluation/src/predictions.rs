@@ -249,7 +249,7 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
     md.push_str(&format!(
         "\nBy the ground truth's thinness: the test evaluation's CD after k random actions as % of \
          none, mean over the class's objects ± the 95% CI's half-width.\n\n\
-         | setting | thinness | objects |{} \n|---|---|---|{}\n",
+         | setting | thinness | objects |{}\n|---|---|---|{}\n",
         (0..=BUDGET).map(|k| format!(" {k} |")).collect::<String>(),
         "---|".repeat(BUDGET + 1)
     ));
