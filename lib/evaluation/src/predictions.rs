@@ -246,28 +246,31 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
             ));
         }
     }
-    md.push_str(&format!(
+    // (Reports from before the classes, or without a test curve, have none.)
+    if shapes.values().any(|t| !t.classes.is_empty()) {
+        md.push_str(&format!(
         "\nBy the ground truth's thinness: the test evaluation's CD after k random actions as % of \
          none, mean over the class's objects ± the 95% CI's half-width.\n\n\
          | setting | thinness | objects |{}\n|---|---|---|{}\n",
         (0..=BUDGET).map(|k| format!(" {k} |")).collect::<String>(),
         "---|".repeat(BUDGET + 1)
     ));
-    for s in crate::SETTINGS {
-        for c in shapes.get(s).map_or(&[][..], |t| &t.classes[..]) {
-            let cells: String = c
-                .percent_of_none
-                .iter()
-                .zip(&c.half_width)
-                .map(|(m, h)| format!(" {m:.1} ± {h:.1} |"))
-                .collect();
-            md.push_str(&format!(
-                "| {} | {:.2}–{:.2} | {} |{cells}\n",
-                s.to_uppercase(),
-                c.lower,
-                c.upper,
-                c.objects
-            ));
+        for s in crate::SETTINGS {
+            for c in shapes.get(s).map_or(&[][..], |t| &t.classes[..]) {
+                let cells: String = c
+                    .percent_of_none
+                    .iter()
+                    .zip(&c.half_width)
+                    .map(|(m, h)| format!(" {m:.1} ± {h:.1} |"))
+                    .collect();
+                md.push_str(&format!(
+                    "| {} | {:.2}–{:.2} | {} |{cells}\n",
+                    s.to_uppercase(),
+                    c.lower,
+                    c.upper,
+                    c.objects
+                ));
+            }
         }
     }
     if exported {
