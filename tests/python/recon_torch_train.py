@@ -77,10 +77,9 @@ def pose_points(pose, points):
     return (points.astype(np.float64) @ r.T + np.array([pose.px, pose.py, pose.pz])).astype(np.float32)
 
 
-def load(root, wanted):
+def load(root, manifest, wanted):
     """Per wanted object: ground truth [P, 3] and, per action, 4 slots of
     (class, vertices [25, 3]), as lib/recon/src/data.rs fills them."""
-    manifest = json.loads((root / "manifest.json").read_text())
     stages = manifest["stages"]
     truth, charts, poses = {}, {}, {}
     # The ground truth is keyed by log time (object id * 1e9): read with times.
@@ -114,7 +113,7 @@ def load(root, wanted):
                     per.append((MASK_EMPTY, np.zeros((SLOT_VERTICES, 3), dtype=np.float32)))
             slots.append(per)
         objects[oid] = (truth[oid], slots)
-    return manifest["splits"], objects
+    return objects
 
 
 class Batches:
@@ -225,22 +224,22 @@ def main():
     train_ids = splits["reconstruction_train"][: args.max_train or None]
     wanted = set(train_ids) | set(splits["validation"]) | set(splits["test"])
     t0 = time.time()
-    _, objects = load(root, wanted)
+    objects = load(root, manifest, wanted)
     print(f"twin: {len(train_ids)} training, {len(splits['validation'])} validation, "
           f"{len(splits['test'])} test objects read in {time.time() - t0:.0f} s", flush=True)
     batches = Batches(g, objects)
     model = Recon(g, vision=False, local=args.locality)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
 
-    def draw(oid, n):
+    def draw(n):
         return list(rng.permutation(ACTIONS)[:n])
 
-    validation = [(oid, draw(oid, int(rng.integers(0, BUDGET + 1)))) for oid in splits["validation"]]
+    validation = [(oid, draw(int(rng.integers(0, BUDGET + 1)))) for oid in splits["validation"]]
     best, best_state, curve = float("inf"), None, []
     steps = 0
     for epoch in range(args.epochs):
         t = time.time()
-        instances = [(oid, draw(oid, int(rng.integers(0, BUDGET + 1)))) for oid in train_ids]
+        instances = [(oid, draw(int(rng.integers(0, BUDGET + 1)))) for oid in train_ids]
         order = rng.permutation(len(instances))
         logs = []
         model.train()
@@ -273,7 +272,7 @@ def main():
     with torch.no_grad():
         test_gen = torch.Generator().manual_seed(args.seed + 2)
         for oid in splits["test"]:
-            order = draw(oid, BUDGET)
+            order = draw(BUDGET)
             instances = [(oid, order[:n]) for n in range(BUDGET + 1)]
             cds = instance_cds(model, batches, instances, args.eval_points, args.eval_points, test_gen, True)
             per_object.append([float(c) for c in cds])
