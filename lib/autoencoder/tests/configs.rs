@@ -55,15 +55,17 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
     for name in ["touch_paper", "touch_quickstart", "touch_mid"] {
         TouchConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }
-    for name in [
-        "recon_paper",
-        "recon_quickstart",
-        "recon_mid",
-        "recon_mid_vt_p",
-        "recon_mid_vt_g",
-    ] {
-        ReconConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
+    // Every shipped reconstruction preset, the per-setting ones included.
+    let mut recon = 0;
+    for entry in std::fs::read_dir(&configs).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("recon_") && name.ends_with(".toml") {
+            ReconConfig::load(&path).unwrap();
+            recon += 1;
+        }
     }
+    assert!(recon >= 6, "{recon} reconstruction presets in {configs:?}");
     for name in ["ae_paper", "ae_quickstart", "ae_mid"] {
         AeConfig::load(&configs.join(format!("{name}.toml"))).unwrap();
     }

@@ -4,7 +4,7 @@
 //! from here.
 
 /// Actions per object: the points of Deserno's placement on the sphere
-/// around it (`activetouch_simulation::actions`), each a grasp.
+/// around it (`activetouch_geometry::actions`), each a grasp.
 pub const ACTIONS: usize = 50;
 
 /// Actions per episode (the paper's five grasps or pokes); also the most
@@ -23,3 +23,57 @@ pub const POKING_FINGERS: [usize; 1] = [MIDDLE_FINGER];
 
 /// The fingers read per action when grasping: all four.
 pub const GRASPING_FINGERS: [usize; 4] = [0, 1, 2, 3];
+
+/// The release's five splits of a dataset's objects, in the order the
+/// shuffled object ids are cut (appendix A.2). Their names are the
+/// manifest's and the shards' (`"reconstruction_train"`, …).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Split {
+    ReconstructionTrain,
+    AutoencoderTrain,
+    PolicyTrain,
+    Validation,
+    Test,
+}
+
+impl Split {
+    /// Every split, in cutting order.
+    pub const ALL: [Split; 5] = [
+        Split::ReconstructionTrain,
+        Split::AutoencoderTrain,
+        Split::PolicyTrain,
+        Split::Validation,
+        Split::Test,
+    ];
+
+    /// The split's name in the manifest and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::ReconstructionTrain => "reconstruction_train",
+            Split::AutoencoderTrain => "autoencoder_train",
+            Split::PolicyTrain => "policy_train",
+            Split::Validation => "validation",
+            Split::Test => "test",
+        }
+    }
+}
+
+impl std::fmt::Display for Split {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Split {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Split, String> {
+        Split::ALL
+            .into_iter()
+            .find(|split| split.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Split::ALL.iter().map(|s| s.name()).collect();
+                format!("no split {s:?}: the splits are {}", names.join(", "))
+            })
+    }
+}

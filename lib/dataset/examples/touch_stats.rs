@@ -9,13 +9,13 @@
 //! `touch_stats RECIPE [OBJECTS]`.
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::extent::thinness;
 use activetouch_geometry::math::to_parry;
 use activetouch_geometry::sample::sample_surface;
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::GraspWorld;
 
 fn main() -> anyhow::Result<()> {

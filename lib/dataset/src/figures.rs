@@ -9,20 +9,11 @@ use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::Dataset;
 use anyhow::{Context, Result};
 
-/// The vision camera's direction and lights, pulled back to 0.7 m so that
-/// a whole object (longest side up to 0.5 m) is in the frame: the view of every
-/// figure of shapes.
-pub fn whole_object_view() -> VisionSetup {
-    let mut setup = VisionSetup::default();
-    setup.pose.translation.vector *= 0.7 / activetouch_rendering::vision::CAMERA_DISTANCE;
-    setup
-}
-
 /// Figure 2's layout: one row per query object, the object first, then its
 /// nearest neighbours in latent space; each cell the object's ground-truth
 /// mesh seen from the vision camera's direction (256 × 256).
 pub fn latent_neighbours(dataset: &Dataset, rows: &[(u64, Vec<u64>)], path: &Path) -> Result<()> {
-    let setup = whole_object_view();
+    let setup = VisionSetup::whole_object();
     let columns = rows.iter().map(|(_, n)| n.len() + 1).max().unwrap_or(1);
     let mut images = Vec::new();
     for (query, near) in rows {

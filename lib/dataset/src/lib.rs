@@ -5,7 +5,6 @@
 //! stages wrote and writes its own output.
 
 pub mod figures;
-pub mod progress;
 pub mod recipe;
 pub mod sensing;
 pub mod splits;

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use activetouch_config::protocol::Split;
 use activetouch_objects::ObjectsConfig;
 use activetouch_simulation::grasp::GraspSettings;
 use activetouch_simulation::hand::HandConfig;
@@ -176,13 +177,14 @@ impl Default for SplitSizes {
 impl SplitSizes {
     /// (name, size) in cutting order.
     pub fn named(&self) -> [(&'static str, u64); 5] {
-        [
-            ("reconstruction_train", self.reconstruction_train),
-            ("autoencoder_train", self.autoencoder_train),
-            ("policy_train", self.policy_train),
-            ("validation", self.validation),
-            ("test", self.test),
-        ]
+        let size = |split| match split {
+            Split::ReconstructionTrain => self.reconstruction_train,
+            Split::AutoencoderTrain => self.autoencoder_train,
+            Split::PolicyTrain => self.policy_train,
+            Split::Validation => self.validation,
+            Split::Test => self.test,
+        };
+        Split::ALL.map(|split| (split.name(), size(split)))
     }
 
     /// The objects of all five splits (each at most

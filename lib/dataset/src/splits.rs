@@ -2,8 +2,6 @@
 //! the order reconstruction-train, autoencoder-train, policy-train,
 //! validation, test.
 
-use std::collections::BTreeMap;
-
 use activetouch_geometry::rng::{derive_seed, rng, shuffle};
 
 use crate::recipe::SplitSizes;
@@ -31,29 +29,10 @@ pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'stati
     split
 }
 
-/// Split name → sorted object ids (all five splits, empty or not),
-/// leaving out `skipped` ids.
-pub fn split_lists<S: AsRef<str>>(split: &[S], skipped: &[u64]) -> BTreeMap<String, Vec<u64>> {
-    // Every split is listed, empty ones included.
-    let mut lists: BTreeMap<String, Vec<u64>> = SplitSizes::default()
-        .named()
-        .iter()
-        .map(|(name, _)| (name.to_string(), Vec::new()))
-        .collect();
-    for (id, name) in split.iter().enumerate() {
-        if !skipped.contains(&(id as u64)) {
-            lists
-                .entry(name.as_ref().to_string())
-                .or_default()
-                .push(id as u64);
-        }
-    }
-    lists
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use activetouch_shards::shard_files::split_lists;
 
     #[test]
     fn splits_have_their_sizes_and_depend_on_the_seed() {

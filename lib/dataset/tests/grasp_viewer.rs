@@ -3,8 +3,8 @@
 
 use activetouch_dataset::stages::grasp_viewer::write_grasp_viewer;
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::primitives::cuboid;
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use foxglove::schemas::FrameTransforms;

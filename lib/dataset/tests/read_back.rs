@@ -11,6 +11,7 @@ use activetouch_dataset::sensing::sense_grasps;
 use activetouch_dataset::stages::generate::{GROUND_TRUTH_STREAM, GenerateOptions, generate};
 use activetouch_dataset::stages::preview::object_color;
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::rng::derive_seed_path;
 use activetouch_geometry::sample::sample_surface;
 use activetouch_objects::ObjectCatalog;
@@ -18,7 +19,6 @@ use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::Dataset;
 use activetouch_shards::schema::{Outcome, Pose};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{FingerOutcome, GraspWorld};
 
 #[test]

@@ -8,12 +8,12 @@ use std::path::Path;
 
 use activetouch_recon::data::{Instance, load_object};
 
+use activetouch_geometry::actions::paper_actions;
 use activetouch_recon::train::{load_run, predict_meshes};
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
 use activetouch_shards::Dataset;
-use activetouch_simulation::actions::paper_actions;
 use activetouch_training::burn::tensor::Device;
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
@@ -193,7 +193,7 @@ fn shapes(
 ) -> Result<()> {
     let (config, model) = load_run(recon, device)?;
     let graph = config.graph();
-    let setup = activetouch_dataset::figures::whole_object_view();
+    let setup = VisionSetup::whole_object();
     let mut images = Vec::new();
     for episode in policy.episodes.iter().take(4) {
         let object = load_object(dataset, episode.object, config.setting)?;

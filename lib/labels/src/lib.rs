@@ -1,6 +1,6 @@
 //! The stages of `gen-dataset` that run a trained model over the base
 //! stages' shards, each writing shards of its own with the same bookkeeping
-//! (`activetouch_dataset::stages::shard_files`):
+//! (`activetouch_shards::shard_files`):
 //!
 //! - [`touch_charts`]: the touch CNN's predicted chart of every touch;
 //! - [`oracle`]: the greedy oracle's labels (the best next action at each
@@ -14,13 +14,13 @@ pub mod touch_charts;
 
 use std::path::{Path, PathBuf};
 
-use activetouch_dataset::progress::Progress;
-use activetouch_dataset::stages::shard_files::{
+use activetouch_shards::McapFile;
+use activetouch_shards::layout::Stage;
+use activetouch_shards::progress::Progress;
+use activetouch_shards::shard_files::{
     Completeness, Plan, ShardSelection, ShardTarget, check_complete_with, merge_after_run,
     write_shard_file,
 };
-use activetouch_shards::McapFile;
-use activetouch_shards::layout::Stage;
 use anyhow::Result;
 
 /// The shards a model stage makes: this worker's shards of `stage` in the

@@ -35,8 +35,8 @@ use activetouch_training::burn::tensor::Device;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 
-use activetouch_dataset::progress::Progress;
-use activetouch_dataset::stages::shard_files::{Plan, ShardSelection};
+use activetouch_shards::progress::Progress;
+use activetouch_shards::shard_files::{Plan, ShardSelection};
 
 /// The splits the oracle labels.
 pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencoder_train"];

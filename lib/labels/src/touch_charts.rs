@@ -19,8 +19,8 @@ use activetouch_touch_cnn::train::load_weights;
 use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
 use anyhow::{Context, Result};
 
-use activetouch_dataset::progress::Progress;
-use activetouch_dataset::stages::shard_files::{Plan, ShardSelection};
+use activetouch_shards::progress::Progress;
+use activetouch_shards::shard_files::{Plan, ShardSelection};
 
 /// Touches per forward pass.
 const BATCH: usize = 32;

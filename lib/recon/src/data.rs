@@ -127,7 +127,7 @@ pub fn load_object(dataset: &Dataset, id: u64, setting: Setting) -> Result<Objec
                         .to_isometry();
                     SlotChart {
                         class: MASK_NO_TOUCH,
-                        vertices: activetouch_touch_cnn::chart::template()
+                        vertices: activetouch_geometry::chart::template()
                             .iter()
                             .map(|v| {
                                 let p = pose * nalgebra::Point3::new(v[0], v[1], v[2]);

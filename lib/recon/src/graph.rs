@@ -21,7 +21,7 @@ use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData};
 
 use super::locality::LocalTouch;
 use super::sphere::{BorderKey, ChartSphere};
-use activetouch_touch_cnn::chart;
+use activetouch_geometry::chart;
 use activetouch_training::conv::{Operand::Rows, matmul};
 
 /// The fixed part of the graph for K slots.

@@ -53,6 +53,15 @@ impl Default for VisionSetup {
 }
 
 impl VisionSetup {
+    /// The vision camera's direction and lights, pulled back to 0.7 m so
+    /// that a whole object (longest side up to 0.5 m) is in the frame: the
+    /// view of every figure of shapes.
+    pub fn whole_object() -> VisionSetup {
+        let mut setup = VisionSetup::default();
+        setup.pose.translation.vector *= 0.7 / CAMERA_DISTANCE;
+        setup
+    }
+
     /// Shade of a surface point with unit normal `n` (object frame), before
     /// multiplying by the colour: ambient + (1 − ambient) × the
     /// intensity-weighted mean of the lights' Lambert terms, so four lights

@@ -4,8 +4,8 @@
 //! Also the one-off cost of building an object's physics world.
 
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_objects::{ProceduralSettings, generate_object};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use criterion::{Criterion, criterion_group, criterion_main};

@@ -4,10 +4,10 @@
 //! `min_link_mass settle_steps motor_max_torque prediction_distance substeps`, e.g.
 //! `cargo run --release -p activetouch-simulation --example grasp_quality -- 0.15 4 0.3 0.005 1`.
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::math::to_parry;
 use activetouch_geometry::primitives::{cuboid, icosphere};
 use activetouch_objects::{ProceduralSettings, generate_object};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use parry3d::shape::TriMesh as P;

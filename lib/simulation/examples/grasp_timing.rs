@@ -1,7 +1,7 @@
 //! Where a grasp's time goes: `cargo run --release -p activetouch-simulation --example grasp_timing`.
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_objects::{ProceduralSettings, generate_object};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use std::time::Instant;

@@ -14,9 +14,9 @@ use activetouch_geometry::{MeshError, MeshProblem, MeshSource, TriMesh};
 use nalgebra::{Isometry3, UnitQuaternion};
 use rapier3d::prelude::*;
 
-use crate::actions::Action;
 use crate::hand::{HandModel, JointKind};
 use crate::placement::{Placement, place_hand};
+use activetouch_geometry::actions::Action;
 
 mod settings;
 pub use settings::*;
@@ -453,7 +453,7 @@ impl<'h> GraspWorld<'h> {
     /// The 4 sensor poses (sensor → object frame) of each of the paper's
     /// 50 grasps, in action order: 200 views of the object.
     pub fn sensor_poses_of_every_action(&mut self) -> Vec<Isometry3<f32>> {
-        crate::actions::paper_actions()
+        activetouch_geometry::actions::paper_actions()
             .iter()
             .flat_map(|a| self.grasp(a).sensor_poses)
             .collect()

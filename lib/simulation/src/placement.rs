@@ -11,8 +11,8 @@ use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
 
-use crate::actions::Action;
 use crate::hand::{HandModel, MIDDLE_FINGER};
+use activetouch_geometry::actions::Action;
 
 /// The middle fingertip sensor's plane's distance from the surface at the
 /// hit point before any back-off (metres): the release's 13 mm.

@@ -1,9 +1,9 @@
 //! Placement and grasps on analytic objects: a sphere and a box.
 
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::math::to_parry;
 use activetouch_geometry::primitives::{cuboid, icosphere};
 use activetouch_geometry::{MeshSource, TriMesh};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{FingerOutcome, GraspSettings, GraspWorld, TouchMode};
 use activetouch_simulation::hand::{HandModel, MIDDLE_FINGER};
 use activetouch_simulation::placement::{DEFAULT_STANDOFF, place_hand};

@@ -28,7 +28,7 @@ use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
-use crate::chart::{VERTICES, template};
+use activetouch_geometry::chart::{VERTICES, template};
 
 /// (input channels, output channels, stride) of the 20 convolutions.
 pub const CONVOLUTIONS: [(usize, usize, usize); 20] = [

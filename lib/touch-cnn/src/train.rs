@@ -20,9 +20,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
-use crate::chart::{VERTICES, triangles};
 use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::model::{TouchCnn, to_object_frame};
+use activetouch_geometry::chart::{VERTICES, triangles};
 use activetouch_training::chamfer::chamfer;
 use activetouch_training::run::{self, FitSettings, RunOptions, TrainState, TrainerConfig, fit};
 

@@ -15,13 +15,13 @@
 
 use std::path::{Path, PathBuf};
 
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_objects::ObjectCatalog;
 use activetouch_shards::foxglove_convert::{
     color, frame_transform, pose, timestamp, triangle_list, vector3,
 };
 use activetouch_shards::writer::{McapFile, ShardError};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::{FingerOutcome, GraspRecord, GraspWorld};
 use activetouch_simulation::hand::{FINGERS, HandModel, LinkGeometry};
 use anyhow::{Context, Result, bail};

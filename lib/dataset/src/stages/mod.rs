@@ -5,4 +5,3 @@ pub mod grasp_viewer;
 pub mod inspect;
 pub mod preview;
 pub mod read_bench;
-pub mod shard_files;

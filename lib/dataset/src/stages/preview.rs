@@ -6,13 +6,13 @@
 use std::path::{Path, PathBuf};
 
 use activetouch_geometry::MeshSource;
+use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
-use activetouch_simulation::actions::paper_actions;
 use activetouch_simulation::grasp::GraspWorld;
 use activetouch_simulation::hand::MIDDLE_FINGER;
 use anyhow::{Context, Result};

@@ -1,6 +1,7 @@
 //! The grasps stage: each object's 50 grasps simulated, their outcome
 //! tables, sensor poses and touch depths.
 
+use activetouch_geometry::actions::{Action, paper_actions};
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_rendering::renderer::{DepthRenderer, TouchReading};
 use activetouch_rendering::touch::no_contact_image;
@@ -10,7 +11,6 @@ use activetouch_shards::layout::{
 };
 use activetouch_shards::manifest::{ShardEntry, SkippedObject};
 use activetouch_shards::schema::{FingerTouch, GraspOutcome, Outcome, Pose};
-use activetouch_simulation::actions::{Action, paper_actions};
 use activetouch_simulation::grasp::{FingerOutcome, GraspRecord, GraspSettings, GraspWorld};
 use activetouch_simulation::hand::HandModel;
 use anyhow::Result;
@@ -180,7 +180,7 @@ pub fn grasp_object(
 mod tests {
     use super::*;
     use activetouch_geometry::TriMesh;
-    use activetouch_simulation::actions::paper_actions;
+    use activetouch_geometry::actions::paper_actions;
     use activetouch_simulation::grasp::GraspSettings;
 
     /// A mesh the physics cannot take (here none at all: no vertices, no

@@ -11,7 +11,7 @@
 //!   count or worker split (for one depth renderer: wgpu and ray casting
 //!   differ by micrometres).
 //! - Resumable: each shard is written, checked and merged as
-//!   `stages::shard_files` does it for every stage.
+//!   `activetouch_shards::shard_files` does it for every stage.
 //! - Each stage reads only earlier stages' shards: vision and grasps read
 //!   the meshes from the objects shard.
 //!
@@ -34,10 +34,10 @@ use activetouch_simulation::hand::HandModel;
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 
-use crate::progress::Progress;
 use crate::recipe::LoadedRecipe;
 use crate::splits::assign_splits;
-use crate::stages::shard_files::{
+use activetouch_shards::progress::Progress;
+use activetouch_shards::shard_files::{
     Completeness, Plan, ShardSelection, ShardTarget, check_complete, merge_after_run,
     prepare_folder, write_shard_file,
 };

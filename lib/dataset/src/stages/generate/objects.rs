@@ -17,7 +17,7 @@ use foxglove::messages::SceneUpdate;
 use crate::stages::preview::object_color;
 
 use super::{GROUND_TRUTH_STREAM, Job, in_batches, write_shard};
-use crate::stages::shard_files::{Completeness, check_complete};
+use activetouch_shards::shard_files::{Completeness, check_complete};
 
 /// One object's objects-stage data, or why it was skipped.
 enum ObjectData {

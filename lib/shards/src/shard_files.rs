@@ -15,16 +15,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use activetouch_shards::McapFile;
-use activetouch_shards::layout::{Stage, shard_file, shard_objects, sidecar_file};
-use activetouch_shards::manifest::{
+use crate::McapFile;
+use crate::layout::{Stage, shard_file, shard_objects, sidecar_file};
+use crate::manifest::{
     Manifest, Published, ShardEntry, SkippedObject, file_sha256, load_sidecar, publish_once,
     remove_stale_tmp_files, write_atomically,
 };
+use activetouch_config::protocol::Split;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-
-use crate::splits::split_lists;
 
 /// The dataset's fixed facts, written first (`DIR/plan.json`) by every
 /// worker with the same bytes: what `gen-dataset manifest` merges against.
@@ -82,6 +81,25 @@ impl ShardSelection {
             ShardSelection::Worker { index, count } => shard % count == index,
         }
     }
+}
+
+/// Split name → sorted object ids (all five splits, empty or not),
+/// leaving out `skipped` ids.
+pub fn split_lists<S: AsRef<str>>(split: &[S], skipped: &[u64]) -> BTreeMap<String, Vec<u64>> {
+    // Every split is listed, empty ones included.
+    let mut lists: BTreeMap<String, Vec<u64>> = Split::ALL
+        .iter()
+        .map(|split| (split.name().to_string(), Vec::new()))
+        .collect();
+    for (id, name) in split.iter().enumerate() {
+        if !skipped.contains(&(id as u64)) {
+            lists
+                .entry(name.as_ref().to_string())
+                .or_default()
+                .push(id as u64);
+        }
+    }
+    lists
 }
 
 /// Creates `out` and its `plan.json` and `recipe.toml`, or checks that an
