@@ -63,11 +63,11 @@ fn the_quickstart_pipeline_runs_end_to_end_and_reports_finite_numbers() {
         }
     }
     let cells = results["policies"].as_array().unwrap();
-    for policy in activetouch_evaluation::POLICY_ORDER {
+    for policy in activetouch_policies::policy::PolicyKind::TABLE_ORDER {
         let cell = cells
             .iter()
-            .find(|c| c["setting"] == "t_g" && c["policy"] == policy)
-            .unwrap_or_else(|| panic!("no T_G cell for {policy}"));
+            .find(|c| c["setting"] == "t_g" && c["policy"] == policy.label())
+            .unwrap_or_else(|| panic!("no T_G cell for {}", policy.label()));
         assert!(cell["mean"].as_f64().unwrap().is_finite(), "{cell}");
     }
     let random = cells

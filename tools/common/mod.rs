@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use activetouch_training::burn::tensor::Device;
 
 // mimalloc: the model stages allocate and free buffers of megabytes per
 // operation; the system allocator hands them back to the kernel each time
@@ -50,48 +49,23 @@ pub struct TrainerArgs {
     pub grid: bool,
     /// Where the model trains [default: the config's `device`].
     #[arg(long, value_enum)]
-    pub device: Option<DeviceArg>,
+    pub device: Option<DeviceKind>,
 }
 
 #[allow(dead_code)] // not every tool is a trainer
 impl TrainerArgs {
     /// A config's dataset and device, replaced by those given.
-    pub fn override_config(&self, dataset: &mut PathBuf, device: &mut String) {
+    pub fn override_config(&self, dataset: &mut PathBuf, device: &mut DeviceKind) {
         if let Some(d) = &self.dataset {
             *dataset = d.clone();
         }
         if let Some(d) = self.device {
-            *device = d.name().into();
+            *device = d;
         }
     }
 }
 
-/// Where a model runs (`--device`).
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DeviceArg {
-    /// burn's CPU backend (flex).
-    #[value(alias = "flex")]
-    Cpu,
-    /// burn's wgpu backend: any Vulkan GPU, or lavapipe (a build with
-    /// `--features gpu`).
-    Wgpu,
-}
-
-#[allow(dead_code)] // not every tool uses both
-impl DeviceArg {
-    /// The name a config's `device` field takes.
-    pub fn name(self) -> &'static str {
-        match self {
-            DeviceArg::Cpu => "cpu",
-            DeviceArg::Wgpu => "wgpu",
-        }
-    }
-
-    /// The device (an error in a build without the GPU backend).
-    pub fn device(self) -> anyhow::Result<Device> {
-        activetouch_training::device::device(self.name())
-    }
-}
+pub use activetouch_training::device::DeviceKind;
 
 /// What a trainer runs: one config, or (`--grid`) a grid of configs, each
 /// with the label that names its run folder.

@@ -1,6 +1,7 @@
 //! `evaluate --run DIR`: the paper's tables and figures for a folder of
 //! trained runs and a dataset (see `activetouch_evaluation`).
 
+use activetouch_policies::policy::PolicyKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -17,9 +18,9 @@ struct Cli {
     /// The folder holding the dataset and the runs (as `quickstart.sh` makes).
     #[arg(long)]
     run: PathBuf,
-    /// The policy whose shapes Figure 4 shows [default: DDQN_l, else Oracle].
-    #[arg(long)]
-    figure_policy: Option<String>,
+    /// The policy whose shapes Figure 4 shows [default: ddqn_l, else oracle].
+    #[arg(long, value_enum)]
+    figure_policy: Option<PolicyKind>,
     /// Adam steps of the chart sphere's direct fit to each test object's
     /// ground truth (the representation's floor in the report; 0 = none).
     #[arg(long, default_value_t = activetouch_recon::baselines::DirectFit::default().steps)]
@@ -29,14 +30,14 @@ struct Cli {
     #[arg(long, default_value_t = 10)]
     export_predictions: usize,
     /// Where Figure 4's reconstructions run.
-    #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
-    device: common::DeviceArg,
+    #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
+    device: common::DeviceKind,
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     let device = cli.device.device()?;
     let options = activetouch_evaluation::EvaluateOptions {
-        figure_policy: cli.figure_policy.as_deref(),
+        figure_policy: cli.figure_policy,
         direct_fit: activetouch_recon::baselines::DirectFit {
             steps: cli.direct_fit_steps,
             ..Default::default()

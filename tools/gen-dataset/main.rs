@@ -8,8 +8,8 @@ use std::process::ExitCode;
 use activetouch_dataset::recipe::{LoadedRecipe, load_recipe};
 use activetouch_dataset::stages;
 use activetouch_dataset::stages::generate::GenerateOptions;
-use activetouch_dataset::stages::shard_files::{IncompleteStages, ShardSelection, merge_manifest};
 use activetouch_shards::Stage;
+use activetouch_shards::shard_files::{IncompleteStages, ShardSelection, merge_manifest};
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
@@ -127,8 +127,8 @@ enum Command {
         #[command(flatten)]
         worker: Worker,
         /// Where the model runs.
-        #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
-        device: common::DeviceArg,
+        #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
+        device: common::DeviceKind,
     },
     /// Adds an oracle stage: the greedy oracle's 5 × 50 table of CDs of a
     /// trained reconstruction model (one setting) for every object of the
@@ -147,8 +147,8 @@ enum Command {
         #[command(flatten)]
         worker: Worker,
         /// Where the model runs.
-        #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
-        device: common::DeviceArg,
+        #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
+        device: common::DeviceKind,
     },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
@@ -335,7 +335,7 @@ fn run(cli: Cli) -> Result<()> {
                 if splits.contains(&"test") && !dataset.split("test")?.is_empty() {
                     let row = activetouch_labels::oracle::greedy_percentages(
                         &dataset,
-                        &report.setting,
+                        report.setting,
                         "test",
                     )?;
                     let cells: Vec<String> = row.iter().map(|p| format!("{p:.2}")).collect();

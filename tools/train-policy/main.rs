@@ -9,9 +9,10 @@ use std::process::ExitCode;
 
 use activetouch_policies::ddqn::DdqnConfig;
 use activetouch_policies::fit::{
-    DdqnGrid, PolicyJob, PolicyKind, PolicyReport, SupervisedGrid, load_policy_config,
-    train_policy, train_policy_grid,
+    DdqnGrid, PolicyJob, PolicyReport, SupervisedGrid, load_policy_config, train_policy,
+    train_policy_grid,
 };
+use activetouch_policies::policy::PolicyKind;
 use activetouch_policies::supervised::SupervisedConfig;
 use anyhow::{Result, bail};
 use clap::Parser;
@@ -62,8 +63,8 @@ struct Cli {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Where the models run.
-    #[arg(long, value_enum, default_value_t = common::DeviceArg::Cpu)]
-    device: common::DeviceArg,
+    #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
+    device: common::DeviceKind,
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -85,18 +86,22 @@ fn run(cli: Cli) -> Result<()> {
         other => {
             if let Some(p) = &cli.config {
                 bail!(
-                    "--config {}: policy {other} has no hyper-parameters to read (only {} do)",
+                    "--config {}: policy {} has no hyper-parameters to read (only {} do)",
                     p.display(),
+                    other.name(),
                     PolicyKind::learned_names()
                 );
             }
         }
     }
     let setting = activetouch_recon::train::ReconConfig::from_run(&cli.recon)?.setting;
-    let out = cli
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/policy_{}_{}", cli.policy, setting.name())));
+    let out = cli.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/policy_{}_{}",
+            cli.policy.name(),
+            setting.name()
+        ))
+    });
     let mut job = PolicyJob::new(cli.policy, &cli.recon, &out);
     job.ae = cli.ae.clone();
     job.dataset = cli.dataset.clone();
@@ -129,7 +134,7 @@ fn print_row(report: &PolicyReport, out: &std::path::Path) {
         .collect();
     println!(
         "train-policy {} {}: test ({} objects) CD after 0..5 actions, % of 0: {}",
-        report.policy,
+        report.policy.label(),
         report.setting,
         report.test.objects,
         cells.join(" | ")

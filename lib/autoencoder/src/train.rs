@@ -57,7 +57,7 @@ pub struct AeConfig {
     pub max_validation_objects: usize,
     pub max_test_objects: usize,
     pub seed: u64,
-    pub device: String,
+    pub device: activetouch_training::device::DeviceKind,
     /// (A partly given `[grid]` takes the reconstruction grid's values
     /// for its missing fields.)
     pub grid: GcnGrid,
@@ -84,7 +84,7 @@ impl Default for AeConfig {
             max_validation_objects: 0,
             max_test_objects: 0,
             seed: 0,
-            device: "cpu".into(),
+            device: activetouch_training::device::DeviceKind::Cpu,
             grid: GcnGrid::autoencoder(),
         }
     }

@@ -11,6 +11,7 @@ use activetouch_recon::baselines::{
     DirectFit, TrainingShapes, convex_hull_chamfer, direct_fit, nearest_training_shape_chamfer,
 };
 use activetouch_recon::data::BUDGET;
+use activetouch_recon::model::Setting;
 use activetouch_recon::train::{evaluation_actions, evaluation_seed, load_split, mesh_chamfer};
 use activetouch_shards::Dataset;
 use anyhow::Result;
@@ -68,7 +69,7 @@ pub fn baselines(
     sets: &[TestSet<'_>],
     fit: DirectFit,
     progress: &dyn Fn(&str),
-) -> Result<BTreeMap<String, Baselines>> {
+) -> Result<BTreeMap<Setting, Baselines>> {
     let mut fits: BTreeMap<(u64, u64), f64> = BTreeMap::new();
     let mut out = BTreeMap::new();
     for set in sets {
@@ -137,7 +138,7 @@ pub fn baselines(
             .filter_map(|o| fits.get(&(radius, o.id)).copied())
             .collect();
         out.insert(
-            setting.to_string(),
+            setting,
             Baselines {
                 actions: BUDGET,
                 model_no_touch: MeanCd::of(&column(0)),
@@ -157,7 +158,7 @@ pub fn baselines(
 }
 
 /// The report's section on [`Baselines`] (empty without any).
-pub fn markdown(baselines: &BTreeMap<String, Baselines>) -> String {
+pub fn markdown(baselines: &BTreeMap<Setting, Baselines>) -> String {
     if baselines.is_empty() {
         return String::new();
     }
@@ -183,11 +184,11 @@ pub fn markdown(baselines: &BTreeMap<String, Baselines>) -> String {
          | setting | model, no touch | model, {BUDGET} actions | convex hull of touches | nearest training object | sphere fitted to the truth |\n\
          |---|---|---|---|---|---|\n"
     );
-    for s in crate::SETTINGS {
-        if let Some(b) = baselines.get(s) {
+    for s in Setting::ALL {
+        if let Some(b) = baselines.get(&s) {
             md.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} |\n",
-                s.to_uppercase(),
+                s.label(),
                 cell(&b.model_no_touch),
                 cell(&b.model),
                 cell(&b.convex_hull),

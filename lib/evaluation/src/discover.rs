@@ -3,6 +3,7 @@
 
 use activetouch_autoencoder::train::AeReport;
 use activetouch_policies::fit::PolicyReport;
+use activetouch_recon::model::Setting;
 use activetouch_recon::train::ReconReport;
 use activetouch_touch_cnn::train::TouchReport;
 use anyhow::{Context, Result, bail};
@@ -14,10 +15,10 @@ use std::path::{Path, PathBuf};
 pub struct Runs {
     pub dataset: Option<PathBuf>,
     pub touch: Option<(PathBuf, TouchReport)>,
-    pub recon: BTreeMap<String, (PathBuf, ReconReport)>,
+    pub recon: BTreeMap<Setting, (PathBuf, ReconReport)>,
     /// Reconstruction runs blind to touches, by setting.
-    pub blind: BTreeMap<String, (PathBuf, ReconReport)>,
-    pub autoencoders: BTreeMap<String, (PathBuf, AeReport)>,
+    pub blind: BTreeMap<Setting, (PathBuf, ReconReport)>,
+    pub autoencoders: BTreeMap<Setting, (PathBuf, AeReport)>,
     pub policies: Vec<(PathBuf, PolicyReport)>,
 }
 
@@ -55,8 +56,7 @@ pub fn discover(dir: &Path) -> Result<Runs> {
         } else if report["test"].get("chamfer_by_grasps").is_some() {
             let r: AeReport = serde_json::from_value(report)
                 .with_context(|| format!("{}: not an autoencoder report", path.display()))?;
-            runs.autoencoders
-                .insert(r.setting.name().to_string(), (path, r));
+            runs.autoencoders.insert(r.setting, (path, r));
         } else if report.get("setting").is_some() {
             let r: ReconReport = serde_json::from_value(report)
                 .with_context(|| format!("{}: not a reconstruction report", path.display()))?;
@@ -65,7 +65,7 @@ pub fn discover(dir: &Path) -> Result<Runs> {
             } else {
                 &mut runs.recon
             };
-            runs_of.insert(r.setting.name().to_string(), (path, r));
+            runs_of.insert(r.setting, (path, r));
         } else if report.get("train_touches").is_some() {
             let r: TouchReport = serde_json::from_value(report)
                 .with_context(|| format!("{}: not a touch report", path.display()))?;

@@ -18,7 +18,10 @@ use activetouch_training::burn::tensor::Device;
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
 
-use crate::{Results, Runs, SETTINGS};
+use activetouch_policies::policy::PolicyKind;
+use activetouch_recon::model::Setting;
+
+use crate::{Results, Runs};
 
 /// What the figures show, for the report.
 pub const LEGEND: &str = "Figure 1: mean CD after 0..5 actions as % of the initial CD, random actions (blue) and the greedy oracle (red), one panel per setting. \
@@ -32,7 +35,7 @@ pub fn write_all(
     out: &Path,
     runs: &Runs,
     results: &Results,
-    figure_policy: Option<&str>,
+    figure_policy: Option<PolicyKind>,
     device: &Device,
 ) -> Result<Vec<String>> {
     let mut written = Vec::new();
@@ -52,18 +55,18 @@ pub fn write_all(
             written.push(name);
         }
     }
-    for setting in SETTINGS {
-        let cells: Vec<(&str, &[u64])> = runs
+    for setting in Setting::ALL {
+        let cells: Vec<(PolicyKind, &[u64])> = runs
             .policies
             .iter()
             .filter(|(_, p)| p.setting == setting)
-            .map(|(_, p)| (p.policy.as_str(), p.test.action_counts.as_slice()))
+            .map(|(_, p)| (p.policy, p.test.action_counts.as_slice()))
             .collect();
         if cells.is_empty() {
             continue;
         }
         let mut ordered = cells.clone();
-        ordered.sort_by_key(|(p, _)| crate::POLICY_ORDER.iter().position(|q| q == p));
+        ordered.sort_by_key(|(p, _)| PolicyKind::TABLE_ORDER.iter().position(|q| q == p));
         ordered.dedup_by_key(|(p, _)| *p);
         let name = format!("figure3_actions_{setting}.png");
         let images: Vec<RgbImage> = ordered.iter().map(|(_, c)| action_map(c)).collect();
@@ -73,19 +76,23 @@ pub fn write_all(
     }
     if let Some(dataset) = &runs.dataset {
         let dataset = Dataset::open(dataset)?;
-        let wanted = figure_policy.unwrap_or("DDQN_l");
+        let wanted = figure_policy.unwrap_or(PolicyKind::DdqnL);
         let chosen = runs
             .policies
             .iter()
             .find(|(_, p)| p.policy == wanted)
-            .or_else(|| runs.policies.iter().find(|(_, p)| p.policy == "Oracle"))
+            .or_else(|| {
+                runs.policies
+                    .iter()
+                    .find(|(_, p)| p.policy == PolicyKind::Oracle)
+            })
             .or_else(|| runs.policies.first());
         if let Some((_, policy)) = chosen
             && let Some((recon, _)) = runs.recon.get(&policy.setting)
         {
             let name = format!(
                 "figure4_shapes_{}_{}.png",
-                policy.policy.to_lowercase(),
+                policy.policy.name(),
                 policy.setting
             );
             shapes(&out.join(&name), &dataset, recon, policy, device)?;
@@ -98,18 +105,17 @@ pub fn write_all(
 /// Figure 1: one panel per setting, random and greedy curves.
 fn curves(path: &Path, results: &Results) -> Result<()> {
     activetouch_training::plot::register_font();
-    let settings: Vec<&str> = SETTINGS
-        .iter()
-        .copied()
-        .filter(|s| results.random.contains_key(*s))
+    let settings: Vec<Setting> = Setting::ALL
+        .into_iter()
+        .filter(|s| results.random.contains_key(s))
         .collect();
     let root = BitMapBackend::new(path, (400 * settings.len() as u32, 340)).into_drawing_area();
     let err = |e: &dyn std::fmt::Display| anyhow!("{}: {e}", path.display());
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let panels = root.split_evenly((1, settings.len()));
     for (panel, setting) in panels.iter().zip(&settings) {
-        let mut series = vec![("random", BLUE, &results.random[*setting])];
-        if let Some(g) = results.greedy.get(*setting) {
+        let mut series = vec![("random", BLUE, &results.random[setting])];
+        if let Some(g) = results.greedy.get(setting) {
             series.push(("greedy", RED, g));
         }
         let lo = series
@@ -117,7 +123,7 @@ fn curves(path: &Path, results: &Results) -> Result<()> {
             .flat_map(|(_, _, v)| v.iter().copied())
             .fold(100.0f64, f64::min);
         let mut chart = ChartBuilder::on(panel)
-            .caption(setting.to_uppercase(), ("sans-serif", 20))
+            .caption(setting.label(), ("sans-serif", 20))
             .margin(10)
             .x_label_area_size(35)
             .y_label_area_size(45)

@@ -21,6 +21,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use activetouch_policies::fit::PolicyReport;
+use activetouch_policies::policy::PolicyKind;
+use activetouch_recon::model::Setting;
 use activetouch_shards::Dataset;
 use activetouch_training::burn::tensor::Device;
 use anyhow::{Context, Result, bail};
@@ -35,27 +37,11 @@ pub use statistics::*;
 mod tables;
 pub use tables::*;
 
-/// The settings in the paper's order.
-pub const SETTINGS: [&str; 4] = ["t_p", "t_g", "vt_p", "vt_g"];
-
-/// The policies in the paper's column order.
-pub const POLICY_ORDER: [&str; 9] = [
-    "Oracle",
-    "Random",
-    "Even",
-    "MFBA",
-    "LEBA",
-    "NN",
-    "DDQN_m",
-    "DDQN_l",
-    "Supervised",
-];
-
 /// One cell of the policy table: a policy in a setting over seeds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PolicyCell {
-    pub setting: String,
-    pub policy: String,
+    pub setting: Setting,
+    pub policy: PolicyKind,
     /// Final CD after 5 actions as % of the initial CD, per run (seed).
     pub runs: Vec<f64>,
     pub mean: f64,
@@ -107,37 +93,37 @@ pub struct Results {
     /// Table 1: % of the initial CD after 0..=5 random actions, by setting
     /// (the paper's measure: the mean over test objects of each object's
     /// ratio).
-    pub random: BTreeMap<String, Vec<f64>>,
+    pub random: BTreeMap<Setting, Vec<f64>>,
     /// Table 2: the same for the greedy oracle (from the oracle stage).
-    pub greedy: BTreeMap<String, Vec<f64>>,
+    pub greedy: BTreeMap<Setting, Vec<f64>>,
     /// Beside Tables 1 and 2: the mean CDs (m²) after 0..=5 actions and
     /// their ratio, 100·mean(CD_k)/mean(CD_0), by setting.
     #[serde(default)]
-    pub random_mean_chamfer: BTreeMap<String, Vec<f64>>,
+    pub random_mean_chamfer: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
-    pub random_percent_of_mean_initial: BTreeMap<String, Vec<f64>>,
+    pub random_percent_of_mean_initial: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
-    pub greedy_mean_chamfer: BTreeMap<String, Vec<f64>>,
+    pub greedy_mean_chamfer: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
-    pub greedy_percent_of_mean_initial: BTreeMap<String, Vec<f64>>,
+    pub greedy_percent_of_mean_initial: BTreeMap<Setting, Vec<f64>>,
     /// Against a model blind to touches (same setting, test objects and
     /// sampling seeds): the mean over test objects of CD_k(touch model) /
     /// CD_k(touch-blind model), %, after 0..=5 random actions; below 100
     /// means touches help beyond what the shape prior alone gives.
     #[serde(default)]
-    pub touch_vs_blind: BTreeMap<String, Vec<f64>>,
+    pub touch_vs_blind: BTreeMap<Setting, Vec<f64>>,
     /// Table 3's columns: F1^τ and F1^2τ (%) with vision and no touch.
-    pub f1: BTreeMap<String, [f64; 2]>,
+    pub f1: BTreeMap<Setting, [f64; 2]>,
     /// Table 4: autoencoder CD (m²) after 0..=5 grasps, by setting.
-    pub autoencoder: BTreeMap<String, Vec<f64>>,
+    pub autoencoder: BTreeMap<Setting, Vec<f64>>,
     /// Beside the policy table: what the touches give without learning
     /// and the chart sphere's direct fit, by setting (see [`baselines`]).
     #[serde(default)]
-    pub baselines: BTreeMap<String, baselines::Baselines>,
+    pub baselines: BTreeMap<Setting, baselines::Baselines>,
     /// Whether the predictions take the test objects' shapes, by setting
     /// (see [`predictions`]).
     #[serde(default)]
-    pub shapes: BTreeMap<String, predictions::ShapeTaken>,
+    pub shapes: BTreeMap<Setting, predictions::ShapeTaken>,
     /// Whether `report/predictions/` holds exported meshes.
     #[serde(default)]
     pub predictions_exported: bool,
@@ -225,14 +211,13 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
         .or_else(git_commit);
     for (setting, (_, report)) in &runs.recon {
         if let Some(test) = &report.test {
-            r.random
-                .insert(setting.clone(), test.percent_of_initial.clone());
+            r.random.insert(*setting, test.percent_of_initial.clone());
             r.random_mean_chamfer
-                .insert(setting.clone(), test.chamfer_by_actions.clone());
+                .insert(*setting, test.chamfer_by_actions.clone());
             r.random_percent_of_mean_initial
-                .insert(setting.clone(), test.percent_of_mean_initial.clone());
+                .insert(*setting, test.percent_of_mean_initial.clone());
             if let (Some(a), Some(b)) = (test.f1_tau, test.f1_2tau) {
-                r.f1.insert(setting.clone(), [a, b]);
+                r.f1.insert(*setting, [a, b]);
             }
         }
         if let Some(d) = &dataset
@@ -243,13 +228,11 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
             use activetouch_geometry::chamfer::{
                 mean_curve, mean_percent_of_initial, percent_of_mean_initial,
             };
-            let curves = activetouch_labels::oracle::greedy_curves(d, setting, "test")?;
-            r.greedy
-                .insert(setting.clone(), mean_percent_of_initial(&curves));
-            r.greedy_mean_chamfer
-                .insert(setting.clone(), mean_curve(&curves));
+            let curves = activetouch_labels::oracle::greedy_curves(d, *setting, "test")?;
+            r.greedy.insert(*setting, mean_percent_of_initial(&curves));
+            r.greedy_mean_chamfer.insert(*setting, mean_curve(&curves));
             r.greedy_percent_of_mean_initial
-                .insert(setting.clone(), percent_of_mean_initial(&curves));
+                .insert(*setting, percent_of_mean_initial(&curves));
         }
     }
     for (setting, (_, report)) in &runs.recon {
@@ -258,37 +241,29 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
             && !touch.per_object.is_empty()
             && touch.per_object.len() == blind.per_object.len()
         {
-            r.touch_vs_blind.insert(
-                setting.clone(),
-                ratio_to(&touch.per_object, &blind.per_object),
-            );
+            r.touch_vs_blind
+                .insert(*setting, ratio_to(&touch.per_object, &blind.per_object));
         }
     }
     for (setting, (_, report)) in &runs.autoencoders {
         if let Some(test) = &report.test {
             r.autoencoder
-                .insert(setting.clone(), test.chamfer_by_grasps.clone());
+                .insert(*setting, test.chamfer_by_grasps.clone());
         }
     }
-    let mut groups: BTreeMap<(String, String), Vec<&PolicyReport>> = BTreeMap::new();
+    let mut groups: BTreeMap<(Setting, PolicyKind), Vec<&PolicyReport>> = BTreeMap::new();
     for (_, p) in &runs.policies {
-        groups
-            .entry((p.setting.clone(), p.policy.clone()))
-            .or_default()
-            .push(p);
+        groups.entry((p.setting, p.policy)).or_default().push(p);
     }
-    let finals_by_cell: BTreeMap<(String, String), BTreeMap<u64, f64>> = groups
+    let finals_by_cell: BTreeMap<(Setting, PolicyKind), BTreeMap<u64, f64>> = groups
         .iter()
-        .filter_map(|(k, reports)| per_object_final(reports).map(|f| (k.clone(), f)))
+        .filter_map(|(k, reports)| per_object_final(reports).map(|f| (*k, f)))
         .collect();
     for ((setting, policy), reports) in groups {
-        let own = finals_by_cell.get(&(setting.clone(), policy.clone()));
+        let own = finals_by_cell.get(&(setting, policy));
         let ci95 = own.map(|f| confidence(&f.values().copied().collect::<Vec<_>>()).1);
-        let vs_random = match (
-            own,
-            finals_by_cell.get(&(setting.clone(), "Random".to_string())),
-        ) {
-            (Some(own), Some(random)) if policy != "Random" => {
+        let vs_random = match (own, finals_by_cell.get(&(setting, PolicyKind::Random))) {
+            (Some(own), Some(random)) if policy != PolicyKind::Random => {
                 let diffs: Vec<f64> = own
                     .iter()
                     .filter_map(|(o, v)| random.get(o).map(|r| v - r))
@@ -325,8 +300,8 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
     }
     r.policies.sort_by_key(|c| {
         (
-            SETTINGS.iter().position(|s| *s == c.setting),
-            POLICY_ORDER.iter().position(|p| *p == c.policy),
+            Setting::ALL.iter().position(|s| *s == c.setting),
+            PolicyKind::TABLE_ORDER.iter().position(|p| *p == c.policy),
         )
     });
     Ok(r)
@@ -334,9 +309,9 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
 
 /// What [`evaluate`] computes besides what the runs report.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct EvaluateOptions<'a> {
+pub struct EvaluateOptions {
     /// The policy whose shapes Figure 4 shows (DDQN_l, else Oracle).
-    pub figure_policy: Option<&'a str>,
+    pub figure_policy: Option<PolicyKind>,
     /// The chart sphere's direct fit of [`baselines`] (`steps = 0`: none).
     pub direct_fit: activetouch_recon::baselines::DirectFit,
     /// How many test objects' predicted meshes [`predictions`] writes.
@@ -347,7 +322,7 @@ pub struct EvaluateOptions<'a> {
 /// results.
 pub fn evaluate(
     dir: &Path,
-    options: EvaluateOptions<'_>,
+    options: EvaluateOptions,
     device: &Device,
     progress: &dyn Fn(&str),
 ) -> Result<(PathBuf, Results)> {

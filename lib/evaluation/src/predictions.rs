@@ -20,6 +20,7 @@ use activetouch_geometry::io::{write_mesh, write_points};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_recon::baselines::touched_points;
 use activetouch_recon::data::{BUDGET, Instance};
+use activetouch_recon::model::Setting;
 use activetouch_recon::train::{evaluation_instance, evaluation_seed, load_run, predict_meshes};
 use activetouch_shards::Dataset;
 use activetouch_shards::foxglove_convert::{color, mesh_scene, point_cloud};
@@ -115,7 +116,7 @@ pub fn predictions(
     export: usize,
     device: &Device,
     progress: &dyn Fn(&str),
-) -> Result<BTreeMap<String, ShapeTaken>> {
+) -> Result<BTreeMap<Setting, ShapeTaken>> {
     let mut shapes = BTreeMap::new();
     for set in sets {
         let (setting, config, objects) = (set.setting, &set.config, &set.objects);
@@ -126,7 +127,7 @@ pub fn predictions(
             objects.len(),
             export.min(objects.len())
         ));
-        let dir = out.join("predictions").join(setting);
+        let dir = out.join("predictions").join(setting.name());
         if export > 0 && !objects.is_empty() {
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
@@ -214,13 +215,13 @@ pub fn predictions(
         if set.test.per_object.len() == objects.len() {
             taken.classes = thinness_classes(&taken.truth_thinness, &set.test.per_object);
         }
-        shapes.insert(setting.to_string(), taken);
+        shapes.insert(setting, taken);
     }
     Ok(shapes)
 }
 
 /// The report's section on [`ShapeTaken`] (empty without any).
-pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String {
+pub fn markdown(shapes: &BTreeMap<Setting, ShapeTaken>, exported: bool) -> String {
     if shapes.is_empty() {
         return String::new();
     }
@@ -232,12 +233,12 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
          | setting | objects | r, no touch | r, {BUDGET} actions | mean true thinness | mean predicted, {BUDGET} actions |\n\
          |---|---|---|---|---|---|\n"
     );
-    for s in crate::SETTINGS {
-        if let Some(t) = shapes.get(s) {
+    for s in Setting::ALL {
+        if let Some(t) = shapes.get(&s) {
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
             md.push_str(&format!(
                 "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-                s.to_uppercase(),
+                s.label(),
                 t.objects.len(),
                 t.thinness_r_no_touch,
                 t.thinness_r,
@@ -255,8 +256,8 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
         (0..=BUDGET).map(|k| format!(" {k} |")).collect::<String>(),
         "---|".repeat(BUDGET + 1)
     ));
-        for s in crate::SETTINGS {
-            for c in shapes.get(s).map_or(&[][..], |t| &t.classes[..]) {
+        for s in Setting::ALL {
+            for c in shapes.get(&s).map_or(&[][..], |t| &t.classes[..]) {
                 let cells: String = c
                     .percent_of_none
                     .iter()
@@ -265,7 +266,7 @@ pub fn markdown(shapes: &BTreeMap<String, ShapeTaken>, exported: bool) -> String
                     .collect();
                 md.push_str(&format!(
                     "| {} | {:.2}–{:.2} | {} |{cells}\n",
-                    s.to_uppercase(),
+                    s.label(),
                     c.lower,
                     c.upper,
                     c.objects

@@ -1,7 +1,10 @@
 //! The report as Markdown: every table of results.json, in the paper's
 //! layout.
 
-use crate::{POLICY_ORDER, PolicyCell, Results, SETTINGS, figures};
+use activetouch_policies::policy::PolicyKind;
+use activetouch_recon::model::Setting;
+
+use crate::{PolicyCell, Results, figures};
 
 pub(crate) fn row(values: &[f64], digits: usize) -> String {
     values
@@ -26,20 +29,19 @@ pub fn markdown(r: &Results) -> String {
             .map_or("(none found)".into(), |d| d.display().to_string())
     ));
     if !r.policies.is_empty() {
-        let settings: Vec<&str> = SETTINGS
-            .iter()
-            .copied()
+        let settings: Vec<Setting> = Setting::ALL
+            .into_iter()
             .filter(|s| r.policies.iter().any(|c| c.setting == *s))
             .collect();
-        let policies: Vec<&str> = POLICY_ORDER
-            .iter()
-            .copied()
+        let policies: Vec<PolicyKind> = PolicyKind::TABLE_ORDER
+            .into_iter()
             .filter(|p| r.policies.iter().any(|c| c.policy == *p))
             .collect();
+        let labels: Vec<&str> = policies.iter().map(|p| p.label()).collect();
         md.push_str(
             "## Policies: CD after 5 actions, % of the initial CD (mean ± 95% CI over test objects)\n\n",
         );
-        md.push_str(&format!("| setting | {} |\n", policies.join(" | ")));
+        md.push_str(&format!("| setting | {} |\n", labels.join(" | ")));
         md.push_str(&format!("|---|{}\n", "---|".repeat(policies.len())));
         for s in &settings {
             let cells: Vec<String> = policies
@@ -55,11 +57,7 @@ pub fn markdown(r: &Results) -> String {
                         })
                 })
                 .collect();
-            md.push_str(&format!(
-                "| {} | {} |\n",
-                s.to_uppercase(),
-                cells.join(" | ")
-            ));
+            md.push_str(&format!("| {} | {} |\n", s.label(), cells.join(" | ")));
         }
         let runs = r.policies.iter().map(|c| c.runs.len()).max().unwrap_or(0);
         let objects = r.policies.iter().map(|c| c.objects).max().unwrap_or(0);
@@ -83,8 +81,8 @@ pub fn markdown(r: &Results) -> String {
                 let d = c.vs_random.expect("filtered");
                 md.push_str(&format!(
                     "| {} | {} | {:+.2} | [{:+.2}, {:+.2}] | {} |\n",
-                    c.setting.to_uppercase(),
-                    c.policy,
+                    c.setting.label(),
+                    c.policy.label(),
                     d.mean_diff,
                     d.mean_diff - d.ci95,
                     d.mean_diff + d.ci95,
@@ -104,9 +102,9 @@ pub fn markdown(r: &Results) -> String {
         md.push_str(&format!(
             "## {title}: CD after 0..5 actions, % of the initial CD\n\n| setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n"
         ));
-        for s in SETTINGS {
-            if let Some(v) = table.get(s) {
-                md.push_str(&format!("| {} | {} |\n", s.to_uppercase(), row(v, 2)));
+        for s in Setting::ALL {
+            if let Some(v) = table.get(&s) {
+                md.push_str(&format!("| {} | {} |\n", s.label(), row(v, 2)));
             }
         }
         md.push('\n');
@@ -119,9 +117,9 @@ pub fn markdown(r: &Results) -> String {
              (and training with them) help beyond the shape prior.\n\n\
              | setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n",
         );
-        for s in SETTINGS {
-            if let Some(v) = r.touch_vs_blind.get(s) {
-                md.push_str(&format!("| {} | {} |\n", s.to_uppercase(), row(v, 2)));
+        for s in Setting::ALL {
+            if let Some(v) = r.touch_vs_blind.get(&s) {
+                md.push_str(&format!("| {} | {} |\n", s.label(), row(v, 2)));
             }
         }
         md.push('\n');
@@ -134,7 +132,7 @@ pub fn markdown(r: &Results) -> String {
     if !r.f1.is_empty() {
         md.push_str("## Table 3's columns: vision only (no touch), F1 (%)\n\n| setting | F1^τ | F1^2τ |\n|---|---|---|\n");
         for (s, [a, b]) in &r.f1 {
-            md.push_str(&format!("| {} | {a:.2} | {b:.2} |\n", s.to_uppercase()));
+            md.push_str(&format!("| {} | {a:.2} | {b:.2} |\n", s.label()));
         }
         md.push_str("\nτ = the reconstruction config's `f1_threshold` (metres).\n\n");
     }
@@ -143,7 +141,7 @@ pub fn markdown(r: &Results) -> String {
         for (s, v) in &r.autoencoder {
             md.push_str(&format!(
                 "| {} | {} |\n",
-                s.to_uppercase(),
+                s.label(),
                 v.iter()
                     .map(|x| format!("{x:.4e}"))
                     .collect::<Vec<_>>()

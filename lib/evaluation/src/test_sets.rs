@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use activetouch_recon::data::ObjectData;
+use activetouch_recon::model::Setting;
 use activetouch_recon::train::{ReconConfig, ReconEvaluation, ReconReport, load_split};
 use activetouch_shards::Dataset;
 use activetouch_training::run::TrainerConfig;
@@ -13,7 +14,7 @@ use anyhow::{Context, Result};
 
 /// A tested reconstruction run and the test objects as its model sees them.
 pub struct TestSet<'a> {
-    pub setting: &'a str,
+    pub setting: Setting,
     pub folder: &'a Path,
     pub test: &'a ReconEvaluation,
     pub config: ReconConfig,
@@ -23,7 +24,7 @@ pub struct TestSet<'a> {
 /// The test sets of the runs in `recon` that have a test evaluation.
 pub fn test_sets<'a>(
     data: &Dataset,
-    recon: &'a BTreeMap<String, (PathBuf, ReconReport)>,
+    recon: &'a BTreeMap<Setting, (PathBuf, ReconReport)>,
 ) -> Result<Vec<TestSet<'a>>> {
     recon
         .iter()
@@ -35,7 +36,7 @@ pub fn test_sets<'a>(
                 .with_context(|| format!("{}: the run's config", folder.display()))?;
             let objects = load_split(&config, data, "test", config.max_test_objects)?;
             Ok(TestSet {
-                setting,
+                setting: *setting,
                 folder,
                 test,
                 config,

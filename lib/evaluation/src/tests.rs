@@ -48,12 +48,20 @@ fn random_and_oracle() -> Runs {
 fn policies_are_compared_with_random_object_by_object() {
     let runs = random_and_oracle();
     let r = results(Path::new("."), &runs).unwrap();
-    let oracle = r.policies.iter().find(|c| c.policy == "Oracle").unwrap();
+    let oracle = r
+        .policies
+        .iter()
+        .find(|c| c.policy == PolicyKind::Oracle)
+        .unwrap();
     let d = oracle.vs_random.unwrap();
     assert_eq!(d.objects, 3);
     assert!((d.mean_diff - -20.0).abs() < 1e-9, "{d:?}");
     assert!((d.ci95 - 4.303 * 10.0 / 3f64.sqrt()).abs() < 1e-6, "{d:?}");
-    let random = r.policies.iter().find(|c| c.policy == "Random").unwrap();
+    let random = r
+        .policies
+        .iter()
+        .find(|c| c.policy == PolicyKind::Random)
+        .unwrap();
     assert!(random.vs_random.is_none());
     // Random's own interval: per-object means 60, 60, 60 → zero width.
     assert!(random.ci95.unwrap().abs() < 1e-9);
@@ -151,16 +159,16 @@ fn discovery_finds_the_dataset_and_the_runs_by_what_they_hold() {
     }
     let runs = discover(d).unwrap();
     assert_eq!(runs.dataset, Some(d.join("data")));
-    let found: Vec<(PathBuf, &str)> = runs
+    let found: Vec<(PathBuf, PolicyKind)> = runs
         .policies
         .iter()
-        .map(|(p, r)| (p.clone(), r.policy.as_str()))
+        .map(|(p, r)| (p.clone(), r.policy))
         .collect();
     assert_eq!(
         found,
         [
-            (d.join("a_oracle"), "Oracle"),
-            (d.join("b_random"), "Random")
+            (d.join("a_oracle"), PolicyKind::Oracle),
+            (d.join("b_random"), PolicyKind::Random)
         ]
     );
     assert!(runs.touch.is_none() && runs.recon.is_empty() && runs.autoencoders.is_empty());

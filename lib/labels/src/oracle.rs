@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use activetouch_recon::data::{ACTIONS, BUDGET, Instance, ObjectData, load_object};
 use activetouch_recon::graph::MeshGraph;
-use activetouch_recon::model::ReconModel;
+use activetouch_recon::model::{ReconModel, Setting};
 use activetouch_recon::train::{
     ReconConfig, TruthDraws, load_run, meshes_of, object_chamfer_seed, object_image_maps,
     predict_object_vertices,
@@ -43,7 +43,7 @@ pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencode
 
 /// What the stage did.
 pub struct OracleReport {
-    pub setting: String,
+    pub setting: Setting,
     pub made: usize,
     pub kept: usize,
     pub objects: usize,
@@ -161,7 +161,7 @@ pub fn greedy_curve(table: &OracleTable) -> Vec<f64> {
 /// The analogue of the appendix's Table 2 from the stage alone: the CD
 /// after 0..=5 greedy actions as % of the CD with none, the paper's measure
 /// (the mean over a split's objects of each object's ratio).
-pub fn greedy_percentages(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<f64>> {
+pub fn greedy_percentages(dataset: &Dataset, setting: Setting, split: &str) -> Result<Vec<f64>> {
     let curves = greedy_curves(dataset, setting, split)?;
     Ok(activetouch_geometry::chamfer::mean_percent_of_initial(
         &curves,
@@ -169,11 +169,11 @@ pub fn greedy_percentages(dataset: &Dataset, setting: &str, split: &str) -> Resu
 }
 
 /// Every greedy curve (CD after 0..=5 actions) of a split's objects.
-pub fn greedy_curves(dataset: &Dataset, setting: &str, split: &str) -> Result<Vec<Vec<f64>>> {
+pub fn greedy_curves(dataset: &Dataset, setting: Setting, split: &str) -> Result<Vec<Vec<f64>>> {
     dataset
         .split(split)?
         .iter()
-        .map(|&id| Ok(greedy_curve(&dataset.oracle(setting, id)?)))
+        .map(|&id| Ok(greedy_curve(&dataset.oracle(setting.name(), id)?)))
         .collect()
 }
 
@@ -262,7 +262,7 @@ pub fn run(
         Ok(())
     })?;
     Ok(OracleReport {
-        setting: setting.name().into(),
+        setting,
         made: done.made,
         kept: done.kept,
         objects,

@@ -9,7 +9,7 @@ use anyhow::Result;
 use rand::RngExt;
 
 use crate::environment::ChamferSource;
-use crate::policy::{ACTIONS, BUDGET, Policy, State, first_unused};
+use crate::policy::{ACTIONS, BUDGET, Policy, PolicyKind, State, first_unused};
 
 /// Uniform among the unused actions; draws seeded by (seed, object).
 pub struct RandomPolicy {
@@ -27,8 +27,8 @@ impl RandomPolicy {
 }
 
 impl Policy for RandomPolicy {
-    fn name(&self) -> &str {
-        "Random"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Random
     }
     fn start(&mut self, object: u64) {
         self.rng = rng(derive_seed_path(self.seed, &[0x726e64, object]));
@@ -58,8 +58,8 @@ impl EvenPolicy {
 }
 
 impl Policy for EvenPolicy {
-    fn name(&self) -> &str {
-        "Even"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Even
     }
     fn start(&mut self, object: u64) {
         self.offset =
@@ -103,8 +103,8 @@ pub fn greedy_step(
 }
 
 impl Policy for OraclePolicy<'_> {
-    fn name(&self) -> &str {
-        "Oracle"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Oracle
     }
     fn choose(&mut self, state: &State) -> usize {
         greedy_step(self.source, state.object, &state.actions)
@@ -115,13 +115,14 @@ impl Policy for OraclePolicy<'_> {
 
 /// A fixed sequence for every object (MFBA, LEBA).
 pub struct FixedSequence {
-    pub name: String,
+    /// MFBA or LEBA.
+    pub kind: PolicyKind,
     pub sequence: Vec<usize>,
 }
 
 impl Policy for FixedSequence {
-    fn name(&self) -> &str {
-        &self.name
+    fn kind(&self) -> PolicyKind {
+        self.kind
     }
     fn choose(&mut self, state: &State) -> usize {
         first_unused(&self.sequence, state)
@@ -144,7 +145,7 @@ pub fn fit_mfba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
         }));
     }
     Ok(FixedSequence {
-        name: "MFBA".into(),
+        kind: PolicyKind::Mfba,
         sequence,
     })
 }
@@ -167,7 +168,7 @@ pub fn fit_leba(source: &mut dyn ChamferSource, objects: &[u64]) -> Result<Fixed
         sequence.push(crate::policy::least_cost_unused(&sequence, |a| sums[a]));
     }
     Ok(FixedSequence {
-        name: "LEBA".into(),
+        kind: PolicyKind::Leba,
         sequence,
     })
 }
@@ -203,8 +204,8 @@ impl NearestNeighbourPolicy {
 }
 
 impl Policy for NearestNeighbourPolicy {
-    fn name(&self) -> &str {
-        "NN"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Nn
     }
     fn choose(&mut self, state: &State) -> usize {
         let t = state.actions.len().min(BUDGET - 1);
@@ -236,8 +237,8 @@ pub struct StoredGreedy {
 }
 
 impl Policy for StoredGreedy {
-    fn name(&self) -> &str {
-        "Oracle"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Oracle
     }
     fn choose(&mut self, state: &State) -> usize {
         let seq = self
@@ -286,7 +287,7 @@ mod tests {
             Box::new(RandomPolicy::new(1)),
             Box::new(EvenPolicy::new(2)),
             Box::new(FixedSequence {
-                name: "fixed".into(),
+                kind: PolicyKind::Mfba,
                 sequence: vec![4, 4, 4],
             }),
             Box::new(StoredGreedy {
@@ -303,7 +304,7 @@ mod tests {
                 let mut s = e.actions.clone();
                 s.sort();
                 s.dedup();
-                assert_eq!(s.len(), 5, "{}: {:?}", p.name(), e.actions);
+                assert_eq!(s.len(), 5, "{}: {:?}", p.kind().label(), e.actions);
                 assert_eq!(e.chamfer.len(), 6);
             }
         }

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use activetouch_recon::layers::{GcnShape, shares_no_feature};
 
 use crate::environment::{ChamferSource, LatentFn, RewardNormalisation, reward};
-use crate::policy::{BUDGET, Policy, State};
+use crate::policy::{BUDGET, Policy, PolicyKind, State};
 
 mod networks;
 pub use networks::*;
@@ -148,7 +148,8 @@ impl activetouch_config::Validate for DdqnConfig {
 pub struct DdqnPolicy<Q: QNetwork> {
     pub network: Q,
     pub device: Device,
-    pub name: String,
+    /// DDQN_l or DDQN_m.
+    pub kind: PolicyKind,
 }
 
 /// The state vector of a state: its `latent` ∥ `initial_latent`.
@@ -175,8 +176,8 @@ impl<Q: QNetwork> DdqnPolicy<Q> {
 }
 
 impl<Q: QNetwork> Policy for DdqnPolicy<Q> {
-    fn name(&self) -> &str {
-        &self.name
+    fn kind(&self) -> PolicyKind {
+        self.kind
     }
     fn choose(&mut self, state: &State) -> usize {
         // The highest value: the least negated one (f64::total_cmp of
@@ -222,12 +223,13 @@ fn validation_score<Q: QNetwork>(
     source: &mut dyn ChamferSource,
     features: &mut LatentFn,
     objects: &[u64],
+    kind: PolicyKind,
     device: &Device,
 ) -> Result<f64> {
     let mut policy = DdqnPolicy {
         network: network.clone(),
         device: device.clone(),
-        name: "validation".into(),
+        kind,
     };
     let (result, _) =
         crate::evaluate::evaluate_policy(&mut policy, source, objects, Some(features))?;
@@ -252,10 +254,11 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     validation: &[u64],
     features: &mut LatentFn,
     network: impl Fn(&Device) -> Q,
-    name: &str,
+    kind: PolicyKind,
     device: &Device,
     run: Option<TrainingRun>,
 ) -> Result<(DdqnPolicy<Q>, DdqnReport)> {
+    let name = kind.label();
     let ad = device.clone().autodiff();
     let mut online = seeded(&ad, config.seed, || network(&ad));
     let mut target = online.clone().valid();
@@ -416,7 +419,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         }
         if at_checkpoint && !validation.is_empty() {
             let current = online.valid();
-            let score = validation_score(&current, source, features, validation, device)?;
+            let score = validation_score(&current, source, features, validation, kind, device)?;
             point.check_validation(score)?;
             if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
                 best = Some((score, done, current));
@@ -482,7 +485,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
         DdqnPolicy {
             network,
             device: device.clone(),
-            name: name.into(),
+            kind,
         },
         DdqnReport {
             episodes: returns.len() as u64,

@@ -104,7 +104,7 @@ pub fn play_with_latents(
         if a >= crate::policy::ACTIONS || state.actions.contains(&a) {
             bail!(
                 "policy {} chose action {a} after {:?}",
-                policy.name(),
+                policy.kind().label(),
                 state.actions
             );
         }

@@ -6,12 +6,12 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use crate::environment::{ChamferSource, Episode, LatentFn, play_with_latents};
-use crate::policy::{BUDGET, Policy};
+use crate::policy::{BUDGET, Policy, PolicyKind};
 
 /// A policy's results on a set of objects.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PolicyResult {
-    pub policy: String,
+    pub policy: PolicyKind,
     pub objects: usize,
     /// Mean CD (m²) after 0..=5 actions.
     pub chamfer: Vec<f64>,
@@ -51,7 +51,7 @@ pub fn evaluate_policy(
     let curves: Vec<Vec<f64>> = episodes.iter().map(|e| e.chamfer.clone()).collect();
     Ok((
         PolicyResult {
-            policy: policy.name().to_string(),
+            policy: policy.kind(),
             objects: objects.len(),
             chamfer,
             percent_of_initial: mean_percent_of_initial(&curves),

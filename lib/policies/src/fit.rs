@@ -32,7 +32,7 @@ use crate::ddqn::{
 use crate::environment::Episode;
 use crate::environment::{LatentFn, ReconEnvironment};
 use crate::evaluate::{PolicyResult, evaluate_policy};
-use crate::policy::Policy;
+use crate::policy::{Policy, PolicyKind};
 use crate::supervised::{SupervisedConfig, network_file, train_supervised};
 
 mod grid;
@@ -41,42 +41,11 @@ pub use grid::*;
 mod config;
 pub use config::*;
 
-/// Every policy `train-policy` knows (`--policy`, by its command-line name).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
-#[value(rename_all = "snake_case")]
-pub enum PolicyKind {
-    Random,
-    Even,
-    Oracle,
-    Mfba,
-    Leba,
-    Nn,
-    DdqnL,
-    DdqnM,
-    Supervised,
-}
-
 impl PolicyKind {
     /// The policies that train networks (they have checkpoints, `--resume`
     /// and a grid).
     pub const LEARNED: [PolicyKind; 3] =
         [PolicyKind::DdqnL, PolicyKind::DdqnM, PolicyKind::Supervised];
-
-    /// The command-line name (`random`, …, `ddqn_l`: clap's, as a test
-    /// checks).
-    pub fn name(self) -> &'static str {
-        match self {
-            PolicyKind::Random => "random",
-            PolicyKind::Even => "even",
-            PolicyKind::Oracle => "oracle",
-            PolicyKind::Mfba => "mfba",
-            PolicyKind::Leba => "leba",
-            PolicyKind::Nn => "nn",
-            PolicyKind::DdqnL => "ddqn_l",
-            PolicyKind::DdqnM => "ddqn_m",
-            PolicyKind::Supervised => "supervised",
-        }
-    }
 
     pub fn is_learned(self) -> bool {
         PolicyKind::LEARNED.contains(&self)
@@ -116,12 +85,6 @@ impl PolicyKind {
     /// The learned policies' names, for messages.
     pub fn learned_names() -> String {
         PolicyKind::LEARNED.map(PolicyKind::name).join(", ")
-    }
-}
-
-impl std::fmt::Display for PolicyKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
     }
 }
 
@@ -216,8 +179,8 @@ fn ddqn_fitted<Q: QNetwork + activetouch_training::burn::store::ModuleSnapshot +
 /// What a run wrote (also `report.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PolicyReport {
-    pub policy: String,
-    pub setting: String,
+    pub policy: PolicyKind,
+    pub setting: activetouch_recon::model::Setting,
     /// The reconstruction run, relative to this run's folder.
     pub recon: PathBuf,
     pub test: PolicyResult,
@@ -277,7 +240,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     if needs_ae && job.ae.is_none() {
         bail!(
             "--policy {} needs --ae RUN (a train-ae run of the same setting)",
-            job.policy
+            job.policy.name()
         );
     }
     let recon_config = ReconConfig::from_run(&job.recon)?;
@@ -377,7 +340,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     };
     progress(&format!(
         "fitting {} on {} policy-train objects ({})",
-        job.policy,
+        job.policy.name(),
         train.len(),
         setting.name()
     ));
@@ -417,7 +380,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 &validation,
                 &mut features,
                 |d| LatentQNetwork::new(LATENT, hidden, layers, d),
-                "DDQN_l",
+                PolicyKind::DdqnL,
                 &device,
                 training_run,
             )?;
@@ -438,7 +401,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
                 &validation,
                 &mut features,
                 |d| MeshQNetwork::new(graph.clone(), shape, d),
-                "DDQN_m",
+                PolicyKind::DdqnM,
                 &device,
                 training_run,
             )?;
@@ -481,8 +444,8 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     )
     .with_context(|| format!("cannot write {}", job.out.join("policy.json").display()))?;
     let report = PolicyReport {
-        policy: result.policy.clone(),
-        setting: setting.name().into(),
+        policy: result.policy,
+        setting,
         // Relative to the run folder, like every run folder's paths.
         recon: activetouch_training::run::relative_to(&job.recon, &job.out)?,
         test: result,
@@ -541,5 +504,21 @@ mod tests {
                 "supervised"
             ]
         );
+    }
+
+    /// Reports (`report.json`, `results.json`) name a policy by its label,
+    /// and read it back.
+    #[test]
+    fn policies_serialise_as_their_labels() {
+        for k in PolicyKind::value_variants() {
+            let json = serde_json::to_string(k).unwrap();
+            assert_eq!(json, format!("\"{}\"", k.label()));
+            assert_eq!(serde_json::from_str::<PolicyKind>(&json).unwrap(), *k);
+        }
+        let mut table = PolicyKind::TABLE_ORDER.to_vec();
+        table.sort();
+        let mut all = PolicyKind::value_variants().to_vec();
+        all.sort();
+        assert_eq!(table, all, "the table lists every policy once");
     }
 }

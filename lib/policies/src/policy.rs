@@ -2,6 +2,7 @@
 //! the next action (never one already taken; 5 per episode).
 
 pub use activetouch_config::protocol::{ACTIONS, BUDGET};
+use serde::{Deserialize, Serialize};
 
 /// What a policy sees at a step.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -54,9 +55,93 @@ pub fn least_cost_unused(used: &[usize], cost: impl Fn(usize) -> f64) -> usize {
         .expect("an unused action")
 }
 
+/// Every policy of the paper's Table 2 (`train-policy --policy`, by its
+/// command-line name; in reports and tables by its label).
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+)]
+#[value(rename_all = "snake_case")]
+pub enum PolicyKind {
+    #[serde(rename = "Random")]
+    Random,
+    #[serde(rename = "Even")]
+    Even,
+    #[serde(rename = "Oracle")]
+    Oracle,
+    #[serde(rename = "MFBA")]
+    Mfba,
+    #[serde(rename = "LEBA")]
+    Leba,
+    #[serde(rename = "NN")]
+    Nn,
+    #[serde(rename = "DDQN_l")]
+    DdqnL,
+    #[serde(rename = "DDQN_m")]
+    DdqnM,
+    #[serde(rename = "Supervised")]
+    Supervised,
+}
+
+impl PolicyKind {
+    /// The policies in the paper's column order (Table 2).
+    pub const TABLE_ORDER: [PolicyKind; 9] = [
+        PolicyKind::Oracle,
+        PolicyKind::Random,
+        PolicyKind::Even,
+        PolicyKind::Mfba,
+        PolicyKind::Leba,
+        PolicyKind::Nn,
+        PolicyKind::DdqnM,
+        PolicyKind::DdqnL,
+        PolicyKind::Supervised,
+    ];
+
+    /// The command-line name (`random`, …, `ddqn_l`: clap's, as a test
+    /// checks), which run folders are named by.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Random => "random",
+            PolicyKind::Even => "even",
+            PolicyKind::Oracle => "oracle",
+            PolicyKind::Mfba => "mfba",
+            PolicyKind::Leba => "leba",
+            PolicyKind::Nn => "nn",
+            PolicyKind::DdqnL => "ddqn_l",
+            PolicyKind::DdqnM => "ddqn_m",
+            PolicyKind::Supervised => "supervised",
+        }
+    }
+
+    /// The paper's label, in tables, figures and reports ("Random",
+    /// "MFBA", "DDQN_l", …: what it serialises as, as a test checks).
+    pub fn label(self) -> &'static str {
+        match self {
+            PolicyKind::Random => "Random",
+            PolicyKind::Even => "Even",
+            PolicyKind::Oracle => "Oracle",
+            PolicyKind::Mfba => "MFBA",
+            PolicyKind::Leba => "LEBA",
+            PolicyKind::Nn => "NN",
+            PolicyKind::DdqnL => "DDQN_l",
+            PolicyKind::DdqnM => "DDQN_m",
+            PolicyKind::Supervised => "Supervised",
+        }
+    }
+}
+
 pub trait Policy {
-    /// The policy's name in tables ("Random", "MFBA", …).
-    fn name(&self) -> &str;
+    /// Which policy it is (its label names it in tables: "Random", "MFBA", …).
+    fn kind(&self) -> PolicyKind;
     /// The next action: one of `state.unused()`.
     fn choose(&mut self, state: &State) -> usize;
     /// Called when an episode starts (policies with per-episode draws).

@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ddqn::TrainingRun;
 use crate::environment::{ChamferSource, LatentFn};
-use crate::policy::{ACTIONS, BUDGET, Policy, State};
+use crate::policy::{ACTIONS, BUDGET, Policy, PolicyKind, State};
 use activetouch_training::device::seeded;
 use activetouch_training::run::{TrainState, TrainingPoint, load_weights, save_weights};
 
@@ -209,8 +209,8 @@ impl SupervisedPolicy {
 }
 
 impl Policy for SupervisedPolicy {
-    fn name(&self) -> &str {
-        "Supervised"
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Supervised
     }
     fn choose(&mut self, state: &State) -> usize {
         let p = self.predict(state);

@@ -6,7 +6,8 @@
 use activetouch_config::testing::{Case, check_cases};
 use activetouch_config::{Validate, check};
 use activetouch_policies::ddqn::DdqnConfig;
-use activetouch_policies::fit::{DdqnGrid, PolicyKind, SupervisedGrid, load_policy_config};
+use activetouch_policies::fit::{DdqnGrid, SupervisedGrid, load_policy_config};
+use activetouch_policies::policy::PolicyKind;
 use activetouch_policies::supervised::SupervisedConfig;
 use std::path::Path;
 
@@ -163,7 +164,8 @@ fn the_defaults_and_the_shipped_presets_are_valid() {
 /// combination before its first run (a memory smaller than a batch).
 #[test]
 fn a_policy_job_with_a_bad_config_is_refused_before_any_work() {
-    use activetouch_policies::fit::{PolicyJob, PolicyKind, train_policy, train_policy_grid};
+    use activetouch_policies::fit::{PolicyJob, train_policy, train_policy_grid};
+    use activetouch_policies::policy::PolicyKind;
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let mut job = PolicyJob::new(PolicyKind::DdqnL, &dir.path().join("no_recon"), &out);

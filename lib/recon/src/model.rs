@@ -17,7 +17,6 @@
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use serde::{Deserialize, Serialize};
 
 use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
@@ -25,66 +24,8 @@ use super::locality::{LocalTouch, LocalityWeights, ReconArchitecture, local_touc
 use super::sphere::ChartSphere;
 use super::touch_code::TouchCode;
 use super::vision::{self, ImageCnn, VisionCameras};
-use activetouch_config::protocol::{BUDGET, GRASPING_FINGERS, POKING_FINGERS};
 
-/// The four learning settings (`t_p`, `t_g`, `vt_p`, `vt_g` in configs,
-/// file names and on the command line).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Setting {
-    /// Touch only, poking: the middle finger's touch per action.
-    #[value(name = "t_p")]
-    TP,
-    /// Touch only, grasping: the 4 fingers' touches per action.
-    #[value(name = "t_g")]
-    TG,
-    /// Vision and touch, poking.
-    #[value(name = "vt_p")]
-    VtP,
-    /// Vision and touch, grasping.
-    #[value(name = "vt_g")]
-    VtG,
-}
-
-impl Setting {
-    pub const ALL: [Setting; 4] = [Setting::TP, Setting::TG, Setting::VtP, Setting::VtG];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Setting::TP => "t_p",
-            Setting::TG => "t_g",
-            Setting::VtP => "vt_p",
-            Setting::VtG => "vt_g",
-        }
-    }
-
-    pub fn uses_vision(self) -> bool {
-        matches!(self, Setting::VtP | Setting::VtG)
-    }
-
-    /// Fingers read per action: the middle finger when poking, all when
-    /// grasping (assets/paper.md §2).
-    pub fn fingers(self) -> &'static [usize] {
-        match self {
-            Setting::TP | Setting::VtP => &POKING_FINGERS,
-            Setting::TG | Setting::VtG => &GRASPING_FINGERS,
-        }
-    }
-
-    /// Touch-chart slots K: 5 actions × fingers per action.
-    pub fn slots(self) -> usize {
-        BUDGET * self.fingers().len()
-    }
-
-    /// Feature width of the GCN input: 50 touch only, 118 with vision.
-    pub fn features(self) -> usize {
-        if self.uses_vision() {
-            vision::FEATURES
-        } else {
-            50
-        }
-    }
-}
+pub use crate::setting::Setting;
 
 /// One batch's inputs: touch charts in their slots and, with vision, the
 /// images and cameras.

@@ -55,7 +55,7 @@ pub struct TouchConfig {
     /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
     /// "cpu" (burn's flex backend) or "wgpu" (built with `--features wgpu`).
-    pub device: String,
+    pub device: activetouch_training::device::DeviceKind,
     /// Grid search values (`--grid`): every combination is a run.
     pub grid: Grid,
 }
@@ -91,7 +91,7 @@ impl Default for TouchConfig {
             max_train_touches: 0,
             max_validation_touches: 0,
             seed: 0,
-            device: "cpu".into(),
+            device: activetouch_training::device::DeviceKind::Cpu,
             grid: Grid::default(),
         }
     }

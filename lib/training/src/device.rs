@@ -3,42 +3,64 @@
 //! GPU, or lavapipe; needs the root package's `gpu` feature, which turns on
 //! this crate's `wgpu`).
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
 
-/// The device named `name`.
-pub fn device(name: &str) -> Result<Device> {
-    match name {
-        "cpu" | "flex" => Ok(Device::flex()),
-        #[cfg(feature = "wgpu")]
-        "wgpu" => Ok(Device::wgpu(Default::default())),
-        #[cfg(not(feature = "wgpu"))]
-        "wgpu" => bail!(
-            "device \"wgpu\" needs a build with `--features gpu` (cargo build --release --features gpu)"
-        ),
-        other => bail!("unknown device {other:?}: use \"cpu\" or \"wgpu\""),
+/// Where a model runs: a config's `device` field and the tools' `--device`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceKind {
+    /// burn's CPU backend (flex).
+    #[default]
+    #[serde(alias = "flex")]
+    #[value(alias = "flex")]
+    Cpu,
+    /// burn's wgpu backend: any Vulkan GPU, or lavapipe (a build with
+    /// `--features gpu`).
+    Wgpu,
+}
+
+impl DeviceKind {
+    /// The name a config's `device` field takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            DeviceKind::Cpu => "cpu",
+            DeviceKind::Wgpu => "wgpu",
+        }
+    }
+
+    /// Whether this build has the backend.
+    pub fn is_built(self) -> bool {
+        match self {
+            DeviceKind::Cpu => true,
+            DeviceKind::Wgpu => cfg!(feature = "wgpu"),
+        }
+    }
+
+    /// The device (an error in a build without its backend).
+    pub fn device(self) -> Result<Device> {
+        match self {
+            DeviceKind::Cpu => Ok(Device::flex()),
+            #[cfg(feature = "wgpu")]
+            DeviceKind::Wgpu => Ok(Device::wgpu(Default::default())),
+            #[cfg(not(feature = "wgpu"))]
+            DeviceKind::Wgpu => anyhow::bail!(
+                "device \"wgpu\" needs a build with `--features gpu` (cargo build --release --features gpu)"
+            ),
+        }
     }
 }
 
-/// The device names this build accepts.
-#[cfg(feature = "wgpu")]
-pub const DEVICES: [&str; 3] = ["cpu", "flex", "wgpu"];
-#[cfg(not(feature = "wgpu"))]
-pub const DEVICES: [&str; 2] = ["cpu", "flex"];
-
-/// Checks a config's device field against [`DEVICES`] (a build without the
-/// `wgpu` feature refuses "wgpu" at load, before any work).
-pub fn check_name(c: &mut activetouch_config::Checks, field: &str, name: &str) {
-    if !DEVICES.contains(&name) {
-        let hint = if name == "wgpu" {
-            " (this build has no GPU backend: build with `--features gpu`)"
-        } else {
-            ""
-        };
+/// Checks a config's device field: a build without the `wgpu` feature
+/// refuses "wgpu" at load, before any work (names it does not know are
+/// refused when the config is read).
+pub fn check(c: &mut activetouch_config::Checks, field: &str, kind: DeviceKind) {
+    if !kind.is_built() {
         c.fail(
             field,
-            format!("{name:?}"),
-            &format!("must be one of {}{hint}", DEVICES.join(", ")),
+            format!("{:?}", kind.name()),
+            "must be \"cpu\" (this build has no GPU backend: build with `--features gpu`)",
         );
     }
 }

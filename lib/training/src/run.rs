@@ -337,18 +337,17 @@ pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
 /// The fields every trainer's config has for [`fit`], by their config
 /// names (a config exposes them through [`trainer_config!`]).
 #[derive(Debug, Clone, Copy)]
-pub struct FitFields<'a> {
+pub struct FitFields {
     pub learning_rate: f64,
     /// Adam's ε.
     pub adam_epsilon: f64,
     pub epochs: u64,
     pub batch_size: usize,
     pub patience: u64,
-    /// "cpu" or "wgpu".
-    pub device: &'a str,
+    pub device: crate::device::DeviceKind,
 }
 
-impl FitFields<'_> {
+impl FitFields {
     /// Checks them: `learning_rate`, `adam_epsilon` (0 < x ≤ 1: Adam's
     /// step is about the learning rate, so a step of more than 1 m or 1
     /// unit of weight is a typo), `epochs`, `patience` (at least 1),
@@ -365,12 +364,12 @@ impl FitFields<'_> {
             activetouch_config::limits::MAX_BATCH,
         );
         c.at_least("patience", self.patience, 1);
-        crate::device::check_name(c, "device", self.device);
+        crate::device::check(c, "device", self.device);
     }
 
     /// The autodiff device the model trains on.
     pub fn autodiff_device(&self) -> Result<burn::tensor::Device> {
-        Ok(crate::device::device(self.device)?.autodiff())
+        Ok(self.device.device()?.autodiff())
     }
 }
 
@@ -392,14 +391,14 @@ macro_rules! trainer_config {
         }
 
         impl $crate::run::TrainerConfig for $config {
-            fn fit_fields(&self) -> $crate::run::FitFields<'_> {
+            fn fit_fields(&self) -> $crate::run::FitFields {
                 $crate::run::FitFields {
                     learning_rate: self.learning_rate,
                     adam_epsilon: self.adam_epsilon,
                     epochs: self.epochs,
                     batch_size: self.batch_size,
                     patience: self.patience,
-                    device: &self.device,
+                    device: self.device,
                 }
             }
         }
@@ -415,7 +414,7 @@ macro_rules! trainer_config {
 /// What the shared training loop needs to know of a trainer.
 pub struct FitSettings<'a> {
     /// The config's learning rate, Adam ε, epochs, batch size, patience.
-    pub fit: FitFields<'a>,
+    pub fit: FitFields,
     /// The loss curves' title.
     pub title: String,
     /// The epoch's training loss as recorded (metrics, curves, progress)
@@ -435,7 +434,7 @@ impl<'a> FitSettings<'a> {
     /// `what` ("touch CNN") trained with `fit` as `job` asks, its curves
     /// titled `title`, the training loss shown as it is.
     pub fn new(
-        fit: FitFields<'a>,
+        fit: FitFields,
         what: impl Into<String>,
         title: impl Into<String>,
         job: &RunOptions<'a>,

@@ -36,7 +36,7 @@ fn train(
         epochs: 3,
         batch_size: 1,
         patience: 10,
-        device: "cpu",
+        device: activetouch_training::device::DeviceKind::Cpu,
     };
     let job = RunOptions::new(dir, false, &|_| {});
     let (folder, resumed) = RunFolder::open(dir, "x = 1\n", false)?;

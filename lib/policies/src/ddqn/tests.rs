@@ -154,7 +154,7 @@ fn ddqn_learns_the_always_best_action() {
         &[],
         &mut latent,
         |d| LatentQNetwork::new(2, 32, 2, d),
-        "DDQN_l",
+        PolicyKind::DdqnL,
         &Device::flex(),
         None,
     )
@@ -202,7 +202,7 @@ fn ddqn_m_learns_the_always_best_action() {
         &[0, 1],
         &mut mesh,
         |d| MeshQNetwork::new(graph.clone(), shape, d),
-        "DDQN_m",
+        PolicyKind::DdqnM,
         &Device::flex(),
         None,
     )
@@ -241,7 +241,7 @@ fn a_resumed_run_equals_an_uninterrupted_one() {
             &[1, 2],
             &mut latent,
             |d| LatentQNetwork::new(2, 8, 2, d),
-            "DDQN_l",
+            PolicyKind::DdqnL,
             &Device::flex(),
             Some(TrainingRun {
                 folder: &folder,

@@ -181,8 +181,9 @@ pub fn train_policy_grid(
             })
             .collect(),
         other => bail!(
-            "--grid is for the learned policies ({}), not {other}",
-            PolicyKind::learned_names()
+            "--grid is for the learned policies ({}), not {}",
+            PolicyKind::learned_names(),
+            other.name()
         ),
     };
     let name = |j: &PolicyJob| match j.policy {

@@ -45,7 +45,7 @@ pub struct ReconConfig {
     pub max_validation_objects: usize,
     pub max_test_objects: usize,
     pub seed: u64,
-    pub device: String,
+    pub device: activetouch_training::device::DeviceKind,
     pub grid: GcnGrid,
     /// A model blind to touches: trained and evaluated with no touch at all
     /// (every instance's actions dropped). The baseline the touch model's
@@ -141,7 +141,7 @@ impl Default for ReconConfig {
             max_validation_objects: 0,
             max_test_objects: 0,
             seed: 0,
-            device: "cpu".into(),
+            device: activetouch_training::device::DeviceKind::Cpu,
             grid: GcnGrid::reconstruction(),
             touch_blind: false,
             ablation: ReconAblation::default(),

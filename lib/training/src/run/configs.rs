@@ -118,7 +118,7 @@ pub trait TrainerConfig:
 {
     /// The fields of [`fit`](super::fit) (written by
     /// [`trainer_config!`](crate::trainer_config)).
-    fn fit_fields(&self) -> super::FitFields<'_>;
+    fn fit_fields(&self) -> super::FitFields;
 
     /// Reads and checks a config file; relative paths in it are relative
     /// to the current directory.
