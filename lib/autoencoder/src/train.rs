@@ -201,9 +201,6 @@ pub fn ae_batch(
     }
 }
 
-/// Stream of the input-mesh samplings ("aein").
-const INPUT_STREAM: u64 = 0x6165696e;
-
 fn targets(
     meshes: &[activetouch_geometry::TriMesh],
     instances: &[Instance],
@@ -218,7 +215,7 @@ fn targets(
         let s = derive_seed_path(
             seed,
             &[
-                INPUT_STREAM,
+                activetouch_geometry::rng::streams::AUTOENCODER_INPUT,
                 stream,
                 objects[inst.object].id,
                 inst.actions.len() as u64,
@@ -311,9 +308,6 @@ pub struct AeReport {
     pub test: Option<AeEvaluation>,
 }
 
-/// Stream of the evaluation's random grasps ("eval", as the reconstruction's).
-const EVAL_STREAM: u64 = 0x6576616c;
-
 pub fn evaluate(
     ae: &Autoencoder,
     shapes: &Shapes,
@@ -329,7 +323,12 @@ pub fn evaluate(
         let instances: Vec<Instance> = (0..=BUDGET)
             .map(|n| Instance {
                 object: o,
-                actions: random_actions(config.seed, EVAL_STREAM, object.id, n),
+                actions: random_actions(
+                    config.seed,
+                    activetouch_geometry::rng::streams::EVALUATION,
+                    object.id,
+                    n,
+                ),
             })
             .collect();
         let batch = ae_batch(shapes, objects, &instances, &plain);
@@ -354,7 +353,14 @@ pub fn evaluate(
             let truth = sample_surface(
                 mesh,
                 config.input_points,
-                derive_seed_path(config.seed, &[EVAL_STREAM, object.id, n as u64]),
+                derive_seed_path(
+                    config.seed,
+                    &[
+                        activetouch_geometry::rng::streams::EVALUATION,
+                        object.id,
+                        n as u64,
+                    ],
+                ),
             );
             sums[n] += chamfer_distance(&points, &truth);
         }
@@ -363,7 +369,10 @@ pub fn evaluate(
     let mut picks: Vec<usize> = (0..objects.len()).collect();
     shuffle(
         &mut picks,
-        &mut rng(derive_seed_path(config.seed, &[EVAL_STREAM, 2])),
+        &mut rng(derive_seed_path(
+            config.seed,
+            &[activetouch_geometry::rng::streams::EVALUATION, 2],
+        )),
     );
     let neighbours = picks
         .iter()

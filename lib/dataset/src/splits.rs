@@ -6,9 +6,6 @@ use activetouch_geometry::rng::{derive_seed, rng, shuffle};
 
 use crate::recipe::SplitSizes;
 
-/// Stream label of the split shuffle ("split").
-const SPLIT_STREAM: u64 = 0x73706c6974;
-
 /// Split name of every object id `0..objects` (sizes must add up to it).
 pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'static str> {
     assert_eq!(
@@ -17,7 +14,10 @@ pub fn assign_splits(seed: u64, objects: u64, sizes: &SplitSizes) -> Vec<&'stati
         "split sizes must add up to the objects"
     );
     let mut ids: Vec<u64> = (0..objects).collect();
-    shuffle(&mut ids, &mut rng(derive_seed(seed, SPLIT_STREAM)));
+    shuffle(
+        &mut ids,
+        &mut rng(derive_seed(seed, activetouch_geometry::rng::streams::SPLIT)),
+    );
     let mut split = vec![""; objects as usize];
     let mut at = 0usize;
     for (name, size) in sizes.named() {

@@ -8,7 +8,7 @@ use std::path::Path;
 use activetouch_dataset::LoadedRecipe;
 use activetouch_dataset::recipe::Recipe;
 use activetouch_dataset::sensing::sense_grasps;
-use activetouch_dataset::stages::generate::{GROUND_TRUTH_STREAM, GenerateOptions, generate};
+use activetouch_dataset::stages::generate::{GenerateOptions, generate};
 use activetouch_dataset::stages::preview::object_color;
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::actions::paper_actions;
@@ -45,7 +45,10 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
         let cloud = sample_surface(
             &object.mesh,
             800,
-            derive_seed_path(r.seed, &[GROUND_TRUTH_STREAM, id]),
+            derive_seed_path(
+                r.seed,
+                &[activetouch_geometry::rng::streams::GROUND_TRUTH, id],
+            ),
         );
         assert_eq!(read.ground_truth, cloud);
         let vision = dataset.vision(id).unwrap();

@@ -2,6 +2,8 @@
 //! a `u64` seed; independent streams are derived from a parent seed and a
 //! path of stream labels, so results never depend on thread count or order.
 
+pub mod streams;
+
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 

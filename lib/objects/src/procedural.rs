@@ -538,9 +538,10 @@ pub fn draw_shape(family: Family, seed: u64, part_families: &[Family]) -> Shape 
 
 /// The seed of attempt `attempt` of object `index` of a dataset seeded `seed`.
 pub fn shape_seed(seed: u64, index: u64, attempt: u64) -> u64 {
-    /// Stream label of the object generator ("objects" in ASCII).
-    const STREAM: u64 = 0x6f626a6563747300;
-    derive_seed_path(seed, &[STREAM, index, attempt])
+    derive_seed_path(
+        seed,
+        &[activetouch_geometry::rng::streams::OBJECTS, index, attempt],
+    )
 }
 
 /// The families a union's parts are drawn from: `families` without the

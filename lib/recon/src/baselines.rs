@@ -174,9 +174,6 @@ impl Default for DirectFit {
     }
 }
 
-/// Stream label of the direct fit's draws ("dfit").
-const DIRECT_FIT_STREAM: u64 = 0x64666974;
-
 /// The vision charts of `graph` (the sphere the model deforms, without its
 /// touch slots) with their vertices fitted to `ground_truth` by Adam on the
 /// Chamfer distance ([`DirectFit`]; β = 0.9, 0.999, ε = 1e-8). Each step
@@ -195,7 +192,10 @@ pub fn direct_fit(graph: &MeshGraph, ground_truth: &[Point], fit: DirectFit, see
     let mut m = vec![[0.0f32; 3]; vertices.len()];
     let mut v = vec![[0.0f32; 3]; vertices.len()];
     for step in 0..fit.steps {
-        let mut r = rng(derive_seed_path(seed, &[DIRECT_FIT_STREAM, step as u64]));
+        let mut r = rng(derive_seed_path(
+            seed,
+            &[activetouch_geometry::rng::streams::DIRECT_FIT, step as u64],
+        ));
         let cdf = padded_area_cdf(faces.iter().map(|f| f.map(|i| vertices[i as usize])));
         // Each drawn point: its face and corner weights.
         let draws: Vec<(usize, [f32; 3])> = (0..fit.points)

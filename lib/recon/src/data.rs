@@ -180,16 +180,16 @@ pub struct Instance {
     pub actions: Vec<usize>,
 }
 
-/// Stream label of action draws ("actn").
-const ACTION_STREAM: u64 = 0x6163746e;
-
 /// The first `count` actions of object `id`'s seeded random order (so an
 /// instance with n actions extends the one with n − 1).
 pub fn random_actions(seed: u64, stream: u64, id: u64, count: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..ACTIONS).collect();
     shuffle(
         &mut order,
-        &mut rng(derive_seed_path(seed, &[ACTION_STREAM, stream, id])),
+        &mut rng(derive_seed_path(
+            seed,
+            &[activetouch_geometry::rng::streams::ACTIONS, stream, id],
+        )),
     );
     order.truncate(count);
     order
@@ -202,7 +202,10 @@ pub fn epoch_instances(objects: &[ObjectData], seed: u64, epoch: u64) -> Vec<Ins
         .iter()
         .enumerate()
         .map(|(i, o)| {
-            let mut r = rng(derive_seed_path(seed, &[ACTION_STREAM, epoch, o.id, 1]));
+            let mut r = rng(derive_seed_path(
+                seed,
+                &[activetouch_geometry::rng::streams::ACTIONS, epoch, o.id, 1],
+            ));
             let n = r.random_range(0..=BUDGET);
             Instance {
                 object: i,

@@ -80,10 +80,6 @@ pub struct ReconReport {
     pub test: Option<ReconEvaluation>,
 }
 
-/// Stream labels of the loss's point draws ("mesh", "grnd").
-const MESH_STREAM: u64 = 0x6d657368;
-const TRUTH_STREAM: u64 = 0x67726e64;
-
 /// Differentiable points on each instance's predicted surface: faces drawn
 /// by area (from the current values), uniform barycentric weights.
 fn sample_predicted(
@@ -108,7 +104,7 @@ fn sample_predicted(
             [values[at], values[at + 1], values[at + 2]]
         };
         let cdf = padded_area_cdf(faces.iter().map(|f| f.map(p)));
-        let mut path = vec![MESH_STREAM];
+        let mut path = vec![activetouch_geometry::rng::streams::MESH];
         path.extend_from_slice(stream);
         path.push(i as u64);
         let mut r = rng(derive_seed_path(seed, &path));
@@ -152,7 +148,11 @@ fn truth_batch(
         let cloud = &objects[inst.object].ground_truth;
         let mut r = rng(derive_seed_path(
             seed,
-            &[TRUTH_STREAM, stream, objects[inst.object].id],
+            &[
+                activetouch_geometry::rng::streams::TRUTH,
+                stream,
+                objects[inst.object].id,
+            ],
         ));
         for k in 0..count {
             let p = if cloud.len() >= count && stream == u64::MAX {
@@ -231,9 +231,6 @@ impl Split<'_> {
     }
 }
 
-/// Stream of the memorisation test's fixed actions ("fixd").
-const FIXED_STREAM: u64 = 0x66697864;
-
 /// `batches` of `objects` as `config` trains on them: a touch-blind model
 /// sees no action at all; with `[ablation] fixed_actions` = n, every
 /// instance of an object takes the same n actions.
@@ -250,7 +247,12 @@ fn as_configured(
         if config.touch_blind {
             Vec::new()
         } else {
-            random_actions(config.seed, FIXED_STREAM, objects[i.object].id, fixed)
+            random_actions(
+                config.seed,
+                activetouch_geometry::rng::streams::FIXED_ACTIONS,
+                objects[i.object].id,
+                fixed,
+            )
         }
     };
     batches
@@ -393,7 +395,12 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
             .iter()
             .map(|&n| Instance {
                 object: 0,
-                actions: random_actions(config.seed, EVAL_STREAM, first.id, n),
+                actions: random_actions(
+                    config.seed,
+                    activetouch_geometry::rng::streams::EVALUATION,
+                    first.id,
+                    n,
+                ),
             })
             .collect();
         let meshes = predict_meshes(

@@ -101,9 +101,6 @@ pub fn network_inputs(t: &TouchRecord) -> (Vec<f32>, [f32; 9], [f32; 3]) {
 /// One touch's image, rotation, translation and points, flat.
 type Example = (Vec<f32>, [f32; 9], [f32; 3], Vec<f32>);
 
-/// Stream label of ground-truth point draws ("gtpt").
-const POINTS_STREAM: u64 = 0x67747074;
-
 /// Reads the touches `keys` into a batch; the point draws of a touch depend
 /// on (`seed`, `epoch`, key) only.
 pub fn load_batch(
@@ -126,7 +123,7 @@ pub fn load_batch(
             let mut r = rng(derive_seed_path(
                 seed,
                 &[
-                    POINTS_STREAM,
+                    activetouch_geometry::rng::streams::TOUCH_POINTS,
                     epoch,
                     k.object,
                     k.action as u64,

@@ -161,9 +161,6 @@ pub struct TouchReport {
     pub validation_touches: usize,
 }
 
-/// Stream label of chart point draws ("chrt").
-const CHART_STREAM: u64 = 0x63687274;
-
 /// The [B, P, 25] matrix whose rows place P points uniformly by area on each
 /// chart (3 barycentric weights per row), from the charts' vertices
 /// [B, 25, 3] as plain numbers; draws depend on (seed, epoch, key).
@@ -185,7 +182,7 @@ fn chart_sampling(
         let mut r = rng(derive_seed_path(
             seed,
             &[
-                CHART_STREAM,
+                activetouch_geometry::rng::streams::CHART,
                 epoch,
                 k.object,
                 k.action as u64,

@@ -21,13 +21,13 @@ use rand::RngExt;
 use crate::recipe::LoadedRecipe;
 use crate::sensing::sense_grasps;
 
-/// Stream label of object colours ("color").
-const COLOR_STREAM: u64 = 0x636f6c6f72;
-
 /// The random colour of object `id` (appendix A.2), drawn from the recipe
 /// seed: a saturated hue, never too dark.
 pub fn object_color(seed: u64, id: u64) -> [f32; 3] {
-    let mut r = rng(derive_seed_path(seed, &[COLOR_STREAM, id]));
+    let mut r = rng(derive_seed_path(
+        seed,
+        &[activetouch_geometry::rng::streams::COLOR, id],
+    ));
     let hue: f32 = r.random_range(0.0..6.0);
     let (s, v) = (r.random_range(0.5..0.9f32), r.random_range(0.7..1.0f32));
     let c = v * s;

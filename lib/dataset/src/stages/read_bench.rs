@@ -37,9 +37,6 @@ pub struct ReadBenchReport {
     pub micros_parts: Option<[f64; 3]>,
 }
 
-/// Stream label of the bench's draws ("rdbn").
-const DRAWS_STREAM: u64 = 0x7264626e;
-
 /// Reads `reads` random touches of `dir` on one thread and on `threads`
 /// (the machine's, if 0).
 pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> {
@@ -72,7 +69,10 @@ pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> 
         bail!("{}: the dataset has no touch to read", dir.display());
     }
     let draws = |thread: u64, n: usize| -> Vec<TouchKey> {
-        let mut r = rng(derive_seed_path(0, &[DRAWS_STREAM, thread]));
+        let mut r = rng(derive_seed_path(
+            0,
+            &[activetouch_geometry::rng::streams::READ_BENCH, thread],
+        ));
         (0..n)
             .map(|_| keys[r.random_range(0..keys.len())])
             .collect()

@@ -17,13 +17,15 @@ use burn::tensor::Device;
 use rand::RngExt;
 use rayon::prelude::*;
 
-/// Stream of the evaluation's random actions ("eval").
-pub(crate) const EVAL_STREAM: u64 = 0x6576616c;
-
 /// The test evaluation's first `n` random actions on object `id` (each
 /// `n` extends `n − 1`'s).
 pub fn evaluation_actions(config: &ReconConfig, id: u64, n: usize) -> Vec<usize> {
-    random_actions(config.seed, EVAL_STREAM, id, n)
+    random_actions(
+        config.seed,
+        activetouch_geometry::rng::streams::EVALUATION,
+        id,
+        n,
+    )
 }
 
 /// The test evaluation's instance of object `object` (its index among the
@@ -44,7 +46,10 @@ pub fn evaluation_instance(config: &ReconConfig, object: usize, id: u64, n: usiz
 /// The sampling seed of the test evaluation's CD of object `id` after `n`
 /// actions.
 pub fn evaluation_seed(config: &ReconConfig, id: u64, n: usize) -> u64 {
-    derive_seed_path(config.seed, &[EVAL_STREAM, id, n as u64])
+    derive_seed_path(
+        config.seed,
+        &[activetouch_geometry::rng::streams::EVALUATION, id, n as u64],
+    )
 }
 
 /// CD after 0..=5 random actions on `objects` (and F1 with vision).
@@ -93,9 +98,6 @@ pub fn evaluate(
     }
 }
 
-/// Stream of the CDs that compare predictions of one object ("cdob").
-pub(crate) const OBJECT_CHAMFER_STREAM: u64 = 0x63646f62;
-
 /// The seed of every CD that ranks predictions of one object against each
 /// other (the oracle's candidates, the policy environment's states): one
 /// seed per object, so that all of them see the same ground-truth subsample
@@ -104,7 +106,13 @@ pub(crate) const OBJECT_CHAMFER_STREAM: u64 = 0x63646f62;
 /// seed per candidate the minimum of 45–50 noisy CDs is biased low and the
 /// greedy curve rises where nothing improved.
 pub fn object_chamfer_seed(config: &ReconConfig, object_id: u64) -> u64 {
-    derive_seed_path(config.seed, &[OBJECT_CHAMFER_STREAM, object_id])
+    derive_seed_path(
+        config.seed,
+        &[
+            activetouch_geometry::rng::streams::OBJECT_CHAMFER,
+            object_id,
+        ],
+    )
 }
 
 /// The evaluation CDs (m²) of predicted meshes of `object`, in parallel,

@@ -43,9 +43,6 @@ use activetouch_shards::shard_files::{
 };
 pub use grasps::grasp_object;
 
-/// Stream label of the ground-truth sampling ("gt").
-pub const GROUND_TRUTH_STREAM: u64 = 0x6774;
-
 /// What to generate, where.
 #[derive(Debug, Clone)]
 pub struct GenerateOptions {

@@ -16,7 +16,7 @@ use foxglove::messages::SceneUpdate;
 
 use crate::stages::preview::object_color;
 
-use super::{GROUND_TRUTH_STREAM, Job, in_batches, write_shard};
+use super::{Job, in_batches, write_shard};
 use activetouch_shards::shard_files::{Completeness, check_complete};
 
 /// One object's objects-stage data, or why it was skipped.
@@ -44,7 +44,10 @@ pub(super) fn make_objects_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                         let cloud = sample_surface(
                             &object.mesh,
                             r.objects.ground_truth_points,
-                            derive_seed_path(r.seed, &[GROUND_TRUTH_STREAM, id]),
+                            derive_seed_path(
+                                r.seed,
+                                &[activetouch_geometry::rng::streams::GROUND_TRUTH, id],
+                            ),
                         );
                         let (family, parts, attempt, source) = match &object.origin {
                             ObjectOrigin::Procedural {
