@@ -11,8 +11,11 @@ pub const ACTIONS: usize = 50;
 /// actions a reconstruction instance takes.
 pub const BUDGET: usize = 5;
 
+/// How many fingers the hand has, each with a touch sensor at its tip.
+pub const FINGER_COUNT: usize = 4;
+
 /// The fingers, in sensor order.
-pub const FINGERS: [&str; 4] = ["index", "middle", "ring", "thumb"];
+pub const FINGERS: [&str; FINGER_COUNT] = ["index", "middle", "ring", "thumb"];
 
 /// The finger whose fingertip is placed at the action's hit point and whose
 /// sensor alone is used in the poking settings.
@@ -22,7 +25,7 @@ pub const MIDDLE_FINGER: usize = 1;
 pub const POKING_FINGERS: [usize; 1] = [MIDDLE_FINGER];
 
 /// The fingers read per action when grasping: all four.
-pub const GRASPING_FINGERS: [usize; 4] = [0, 1, 2, 3];
+pub const GRASPING_FINGERS: [usize; FINGER_COUNT] = [0, 1, 2, 3];
 
 /// The release's five splits of a dataset's objects, in the order the
 /// shuffled object ids are cut (appendix A.2). Their names are the

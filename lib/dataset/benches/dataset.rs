@@ -10,6 +10,7 @@
 //! Targets: a whole object (50 actions × 4 touches, vision image, ground
 //! truth) in under 100 ms on one core; random touch reads at 10,000/s.
 
+use activetouch_config::protocol::FINGER_COUNT;
 use std::path::Path;
 use std::time::Instant;
 
@@ -78,7 +79,8 @@ fn read(dir: &Path) {
                         let mut points = 0;
                         for _ in 0..draws / threads {
                             let id = rng.random_range(0..objects);
-                            let (a, f) = (rng.random_range(0..50), rng.random_range(0..4));
+                            let (a, f) =
+                                (rng.random_range(0..50), rng.random_range(0..FINGER_COUNT));
                             points += dataset.touch(id, a, f).unwrap().local_points.len();
                         }
                         points

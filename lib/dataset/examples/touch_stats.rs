@@ -7,6 +7,7 @@
 //! the touches of the thin (< 0.3) and the other objects apart, and how
 //! far they reach from their centre (against the 0.25 m chart sphere).
 //! `touch_stats RECIPE [OBJECTS]`.
+use activetouch_config::protocol::FINGER_COUNT;
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::actions::paper_actions;
@@ -27,7 +28,11 @@ fn main() -> anyhow::Result<()> {
     let catalog = ObjectCatalog::new(&r.objects, r.seed, recipe.dir())?;
     let hand = r.hand.load(recipe.dir())?;
     let renderer = DepthRenderer::new(true);
-    let (mut physics, mut sensor, mut both) = ([0usize; 4], [0usize; 4], [0usize; 4]);
+    let (mut physics, mut sensor, mut both) = (
+        [0usize; FINGER_COUNT],
+        [0usize; FINGER_COUNT],
+        [0usize; FINGER_COUNT],
+    );
     let mut sizes: Vec<usize> = Vec::new();
     let mut nearest: Vec<f32> = Vec::new();
     let mut grasps = 0usize;
@@ -86,7 +91,7 @@ fn main() -> anyhow::Result<()> {
             }
             *open_poses.entry(g.open_pose).or_insert(0usize) += 1;
             let depths = renderer.depths(&o.mesh, &SENSING_CAMERA, &g.sensor_poses);
-            for f in 0..4 {
+            for f in 0..FINGER_COUNT {
                 let d = &depths[f].depth;
                 let contact = d.iter().filter(|&&v| in_contact(v, MAX_DEPTH)).count();
                 let p = g.physics_contact[f];

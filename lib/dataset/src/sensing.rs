@@ -2,6 +2,7 @@
 //! grasps rendered in one submission, and each finger's outcome set from its
 //! sensor (the physics contact stays in the record as a diagnostic).
 
+use activetouch_config::protocol::FINGER_COUNT;
 use activetouch_geometry::TriMesh;
 use activetouch_rendering::renderer::{DepthRenderer, TouchReading, read_touches};
 use activetouch_simulation::grasp::GraspRecord;
@@ -13,7 +14,7 @@ pub fn sense_grasps(
     renderer: &DepthRenderer,
     mesh: &TriMesh,
     records: &mut [GraspRecord],
-) -> Vec<[TouchReading; 4]> {
+) -> Vec<[TouchReading; FINGER_COUNT]> {
     let poses: Vec<_> = records
         .iter()
         .filter(|r| r.placement.is_some())
@@ -26,7 +27,7 @@ pub fn sense_grasps(
             if record.placement.is_none() {
                 return std::array::from_fn(|f| TouchReading::no_contact(record.sensor_poses[f]));
             }
-            let readings: [TouchReading; 4] =
+            let readings: [TouchReading; FINGER_COUNT] =
                 std::array::from_fn(|_| rendered.next().expect("one reading per sensor pose"));
             record.set_sensor_touches(readings.each_ref().map(|r| r.touch()));
             readings

@@ -6,6 +6,17 @@ use activetouch_recon::model::Setting;
 
 use crate::{PolicyCell, Results, figures};
 
+/// A table header with one column per number of actions, 0..=BUDGET:
+/// `| first | 0 | 1 | … | 5 |` and its rule.
+pub(crate) fn by_actions_header(first: &str) -> String {
+    use activetouch_policies::policy::BUDGET;
+    format!(
+        "| {first} |{}\n|---|{}\n",
+        (0..=BUDGET).map(|k| format!(" {k} |")).collect::<String>(),
+        "---|".repeat(BUDGET + 1)
+    )
+}
+
 pub(crate) fn row(values: &[f64], digits: usize) -> String {
     values
         .iter()
@@ -100,7 +111,8 @@ pub fn markdown(r: &Results) -> String {
             continue;
         }
         md.push_str(&format!(
-            "## {title}: CD after 0..5 actions, % of the initial CD\n\n| setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n"
+            "## {title}: CD after 0..5 actions, % of the initial CD\n\n{}",
+            by_actions_header("setting")
         ));
         for s in Setting::ALL {
             if let Some(v) = table.get(&s) {
@@ -114,9 +126,9 @@ pub fn markdown(r: &Results) -> String {
             "## Against a model blind to touches: CD after 0..5 random actions, % of the touch-blind model's CD\n\n\
              The same architecture trained and tested with no touch (`train-recon --touch-blind`); \
              mean over test objects of each object's ratio, same sampling seeds. Below 100: touches \
-             (and training with them) help beyond the shape prior.\n\n\
-             | setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n",
+             (and training with them) help beyond the shape prior.\n\n",
         );
+        md.push_str(&by_actions_header("setting"));
         for s in Setting::ALL {
             if let Some(v) = r.touch_vs_blind.get(&s) {
                 md.push_str(&format!("| {} | {} |\n", s.label(), row(v, 2)));
@@ -137,7 +149,8 @@ pub fn markdown(r: &Results) -> String {
         md.push_str("\nτ = the reconstruction config's `f1_threshold` (metres).\n\n");
     }
     if !r.autoencoder.is_empty() {
-        md.push_str("## Table 4: autoencoder CD (m²) after 0..5 grasps\n\n| setting | 0 | 1 | 2 | 3 | 4 | 5 |\n|---|---|---|---|---|---|---|\n");
+        md.push_str("## Table 4: autoencoder CD (m²) after 0..5 grasps\n\n");
+        md.push_str(&by_actions_header("setting"));
         for (s, v) in &r.autoencoder {
             md.push_str(&format!(
                 "| {} | {} |\n",

@@ -28,7 +28,7 @@ use activetouch_recon::layers::{GcnShape, shares_no_feature};
 use crate::environment::{ChamferSource, LatentFn, RewardNormalisation, reward};
 use crate::policy::{BUDGET, Policy, PolicyKind, State};
 
-mod networks;
+pub(crate) mod networks;
 pub use networks::*;
 
 mod memory;

@@ -15,7 +15,7 @@ use activetouch_training::burn::nn::Linear;
 use activetouch_training::burn::optim::GradientsParams;
 use activetouch_training::burn::tensor::activation::relu;
 use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
-use activetouch_training::mlp::{forward_mlp, mlp};
+use activetouch_training::mlp::forward_mlp;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
@@ -85,11 +85,13 @@ pub struct ImprovementNetwork {
 
 impl ImprovementNetwork {
     pub fn new(latent: usize, config: &SupervisedConfig, device: &Device) -> Self {
-        let action = mlp(&[ACTIONS, 100, 50], device);
-        let mut widths = vec![50 + 2 * latent];
-        widths.extend(std::iter::repeat_n(config.hidden, config.layers));
-        widths.push(ACTIONS);
-        let value = mlp(&widths, device);
+        let (action, value) = crate::ddqn::networks::mask_and_latent_mlps(
+            &[100],
+            latent,
+            config.hidden,
+            config.layers,
+            device,
+        );
         ImprovementNetwork { action, value }
     }
 

@@ -12,6 +12,7 @@ use super::data::{ACTIONS, ObjectData, SlotChart};
 use super::graph::SLOT_VERTICES;
 use super::layers::MASK_TOUCH;
 use super::sphere::fibonacci_points;
+use activetouch_config::protocol::FINGER_COUNT;
 
 /// What fills the slot of finger k in action a.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -62,10 +63,10 @@ pub fn apply_slot_source(object: &mut ObjectData, source: SlotSource, fingers: &
     match source {
         SlotSource::TouchCharts => {}
         SlotSource::GroundTruthSupport => {
-            let directions = fibonacci_points(4 * ACTIONS);
+            let directions = fibonacci_points(FINGER_COUNT * ACTIONS);
             for (a, per_finger) in object.charts.iter_mut().enumerate() {
                 for (slot, &finger) in per_finger.iter_mut().zip(fingers) {
-                    let d = directions[4 * a + finger];
+                    let d = directions[FINGER_COUNT * a + finger];
                     *slot = support_chart(&object.ground_truth, d);
                 }
             }

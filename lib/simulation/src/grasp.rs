@@ -8,6 +8,7 @@
 //!
 //! A [`GraspWorld`] is built once per object and reset for each action.
 
+use activetouch_config::protocol::FINGER_COUNT;
 use activetouch_geometry::hull::ConvexHull;
 use activetouch_geometry::math::{isometry_to_parry, parry_to_isometry, to_parry};
 use activetouch_geometry::{MeshError, MeshProblem, MeshSource, TriMesh};
@@ -374,7 +375,7 @@ impl<'h> GraspWorld<'h> {
 
     /// Per finger: whether its distal link's colliders are within
     /// `gap` (metres) of the object with the links at `poses` (object frame).
-    fn distal_near(&self, poses: &[Isometry3<f32>], gap: f32) -> [bool; 4] {
+    fn distal_near(&self, poses: &[Isometry3<f32>], gap: f32) -> [bool; FINGER_COUNT] {
         let object = self.world.colliders[self.object_collider].shape();
         [0, 1, 2, 3].map(|f| {
             let g = self.link_group[self.hand.sensors[f]].0;
@@ -496,8 +497,8 @@ impl<'h> GraspWorld<'h> {
                 joint_angles: open,
                 sensor_poses: hand.sensors.map(|s| poses[s]),
                 link_poses: poses,
-                physics_contact: [false; 4],
-                fingers: [FingerOutcome::NoIntersection; 4],
+                physics_contact: [false; FINGER_COUNT],
+                fingers: [FingerOutcome::NoIntersection; FINGER_COUNT],
             };
         };
         let (base_pose, backoff, open, open_pose) = self.clear_start(&placement);

@@ -7,6 +7,7 @@
 //! order index, middle, ring, thumb; each sensor frame is a camera looking
 //! along its −z with +y up in the image (see `assets/hand/allegro_right.urdf`).
 
+use activetouch_config::protocol::FINGER_COUNT;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -116,7 +117,7 @@ pub struct HandModel {
     /// order of every joint-angle array.
     pub actuated: Vec<usize>,
     /// Link indices of the sensor frames, in [`FINGERS`] order.
-    pub sensors: [usize; 4],
+    pub sensors: [usize; FINGER_COUNT],
     pub root: usize,
     /// The pose the hand opens to before each grasp (`None`: zeros clamped
     /// into the limits).
@@ -176,7 +177,7 @@ pub fn allegro_fallback_poses() -> Vec<Vec<f32>> {
 }
 
 /// The sensor frame names of the shipped hand.
-pub const DEFAULT_SENSOR_FRAMES: [&str; 4] = [
+pub const DEFAULT_SENSOR_FRAMES: [&str; FINGER_COUNT] = [
     "index_sensor",
     "middle_sensor",
     "ring_sensor",
@@ -207,7 +208,7 @@ impl HandModel {
 
     /// Reads a URDF hand whose four sensor frames are the links named
     /// `sensor_frames` (index, middle, ring, thumb order).
-    pub fn load(path: &Path, sensor_frames: &[String; 4]) -> Result<Self, HandError> {
+    pub fn load(path: &Path, sensor_frames: &[String; FINGER_COUNT]) -> Result<Self, HandError> {
         let text = std::fs::read_to_string(path).map_err(|e| HandError::Read {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -220,7 +221,7 @@ impl HandModel {
     pub fn load_text(
         text: &str,
         path: &Path,
-        sensor_frames: &[String; 4],
+        sensor_frames: &[String; FINGER_COUNT],
     ) -> Result<Self, HandError> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| HandError::Read {
             path: path.to_path_buf(),
@@ -232,7 +233,7 @@ impl HandModel {
     fn from_robot(
         robot: &urdf_rs::Robot,
         path: &Path,
-        sensor_frames: &[String; 4],
+        sensor_frames: &[String; FINGER_COUNT],
     ) -> Result<Self, HandError> {
         let invalid = |message: String| HandError::Invalid {
             path: path.to_path_buf(),
@@ -384,7 +385,7 @@ impl HandModel {
                     .expect("joint exists")
             })
             .collect();
-        let mut sensors = [0usize; 4];
+        let mut sensors = [0usize; FINGER_COUNT];
         for (f, name) in sensor_frames.iter().enumerate() {
             sensors[f] = *index_of.get(name.as_str()).ok_or_else(|| {
                 invalid(format!(
@@ -512,7 +513,7 @@ impl HandModel {
     }
 
     /// The four sensor frames → hand frame at the given joint angles.
-    pub fn sensor_poses(&self, angles: &[f32]) -> [Isometry3<f32>; 4] {
+    pub fn sensor_poses(&self, angles: &[f32]) -> [Isometry3<f32>; FINGER_COUNT] {
         let poses = self.link_poses(angles);
         self.sensors.map(|s| poses[s])
     }
@@ -541,7 +542,7 @@ pub struct HandConfig {
     /// shipped right Allegro hand.
     pub urdf: Option<PathBuf>,
     /// Sensor frame link names: index, middle, ring, thumb.
-    pub sensor_frames: [String; 4],
+    pub sensor_frames: [String; FINGER_COUNT],
     /// Open pose (radians, one per revolute joint in URDF order); `None`:
     /// [`ALLEGRO_OPEN_POSE`] for the shipped hand, zeros clamped into the
     /// limits for any other.

@@ -13,6 +13,7 @@
 //! It lives beside the simulator rather than in the shard crate, so that a
 //! reader of the dataset compiles no physics engine.
 
+use activetouch_config::protocol::FINGER_COUNT;
 use std::path::{Path, PathBuf};
 
 use activetouch_geometry::actions::paper_actions;
@@ -36,7 +37,7 @@ use crate::recipe::LoadedRecipe;
 pub struct ViewerReport {
     pub path: PathBuf,
     /// Per finger: (touch, no touch, no intersection) counts over 50 grasps.
-    pub outcomes: [[usize; 3]; 4],
+    pub outcomes: [[usize; 3]; FINGER_COUNT],
 }
 
 impl ViewerReport {
@@ -70,7 +71,7 @@ pub fn run(recipe: &LoadedRecipe, id: u64, out: &Path) -> Result<ViewerReport> {
     let source = MeshSource::generated(format!("object {id}"));
     let mut world = GraspWorld::new(&hand, &object.mesh, &source, &r.grasps)?;
     let grasps: Vec<_> = paper_actions().iter().map(|a| world.grasp(a)).collect();
-    let mut outcomes = [[0usize; 3]; 4];
+    let mut outcomes = [[0usize; 3]; FINGER_COUNT];
     for g in &grasps {
         for (counts, outcome) in outcomes.iter_mut().zip(g.fingers) {
             let k = match outcome {

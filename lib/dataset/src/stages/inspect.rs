@@ -4,7 +4,7 @@
 //! `object_N_mesh.ply`, `object_N_ground_truth.ply` and
 //! `object_N_touch_points.ply` (every touch's local points, object frame).
 
-use activetouch_config::protocol::ACTIONS;
+use activetouch_config::protocol::{ACTIONS, FINGER_COUNT};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -105,7 +105,7 @@ pub fn run(dir: &Path, id: u64, out: &Path) -> Result<InspectReport> {
         )?;
         let mut images = Vec::new();
         let mut points = Vec::new();
-        let mut touches = [0usize; 4];
+        let mut touches = [0usize; FINGER_COUNT];
         for action in 0..ACTIONS {
             let g = dataset.grasp(id, action)?;
             let mut row = String::new();

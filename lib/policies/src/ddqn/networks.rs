@@ -16,6 +16,30 @@ use activetouch_training::burn::tensor::activation::relu;
 use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
 use activetouch_training::mlp::{forward_mlp, mlp};
 
+/// Width of the code of the taken-actions mask that the latent networks
+/// concatenate with the state's latents (appendix C.4, DDQN_l; C.5, the
+/// supervised policy).
+pub const MASK_CODE: usize = 50;
+
+/// The two stacks of a network over (mask, latents): the mask through
+/// `mask_hidden` to a [`MASK_CODE`]-wide code, then the code and the two
+/// latents (`2 · latent`) through `layers` × `hidden` to the 50 actions.
+pub(crate) fn mask_and_latent_mlps(
+    mask_hidden: &[usize],
+    latent: usize,
+    hidden: usize,
+    layers: usize,
+    device: &Device,
+) -> (Vec<Linear>, Vec<Linear>) {
+    let mut mask = vec![ACTIONS];
+    mask.extend_from_slice(mask_hidden);
+    mask.push(MASK_CODE);
+    let mut widths = vec![MASK_CODE + 2 * latent];
+    widths.extend(std::iter::repeat_n(hidden, layers));
+    widths.push(ACTIONS);
+    (mlp(&mask, device), mlp(&widths, device))
+}
+
 #[derive(Module, Debug)]
 pub struct LatentQNetwork {
     pub(crate) action: Vec<Linear>,
@@ -24,11 +48,8 @@ pub struct LatentQNetwork {
 
 impl LatentQNetwork {
     pub fn new(latent: usize, hidden: usize, layers: usize, device: &Device) -> Self {
-        let action = mlp(&[ACTIONS, 50, 50, 50], device);
-        let mut widths = vec![50 + 2 * latent];
-        widths.extend(std::iter::repeat_n(hidden, layers));
-        widths.push(ACTIONS);
-        let value = mlp(&widths, device);
+        let (action, value) =
+            mask_and_latent_mlps(&[MASK_CODE, MASK_CODE], latent, hidden, layers, device);
         LatentQNetwork { action, value }
     }
 

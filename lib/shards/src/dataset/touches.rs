@@ -6,6 +6,7 @@ use crate::foxglove_convert::{depth_of_png_image, points_of_cloud, rgb8_of_image
 use crate::layout::{action_time_ns, key_of_time, topic};
 use crate::reader::{RawMessage, ShardReader};
 use crate::schema::{FingerTouch, GraspOutcome, Outcome};
+use activetouch_config::protocol::FINGER_COUNT;
 use activetouch_sensor::TouchDepth;
 use activetouch_sensor::touch::SENSING_CAMERA;
 use foxglove::messages::{CompressedImage, PointCloud, RawImage};
@@ -99,9 +100,9 @@ pub(crate) fn stream_touches(
         shard,
         format_version,
         no_contact,
-        images: (0..4).map(topic::touch_image).collect(),
-        points: (0..4).map(topic::touch_points).collect(),
-        depths: (0..4).map(topic::touch_depth).collect(),
+        images: (0..FINGER_COUNT).map(topic::touch_image).collect(),
+        points: (0..FINGER_COUNT).map(topic::touch_points).collect(),
+        depths: (0..FINGER_COUNT).map(topic::touch_depth).collect(),
         outcome: None,
         pending: Default::default(),
     };
@@ -135,7 +136,7 @@ struct TouchStream<'a> {
     points: Vec<String>,
     depths: Vec<String>,
     outcome: Option<GraspOutcome>,
-    pending: [Option<RawImage>; 4],
+    pending: [Option<RawImage>; FINGER_COUNT],
 }
 
 impl TouchStream<'_> {
@@ -168,7 +169,7 @@ impl TouchStream<'_> {
         if m.topic == topic::GRASP_OUTCOME {
             let o: GraspOutcome = self.decode(m)?;
             // Fingers without a touch are complete with the outcome alone.
-            let records = (0..4)
+            let records = (0..FINGER_COUNT)
                 .filter(|&f| {
                     o.fingers
                         .get(f)

@@ -2,6 +2,7 @@
 //! sensors' frames.
 
 use crate::placement::Placement;
+use activetouch_config::protocol::FINGER_COUNT;
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -36,24 +37,24 @@ pub struct GraspRecord {
     /// The 16 joint angles after closing (radians, URDF joint order).
     pub joint_angles: Vec<f32>,
     /// Sensor camera frames → object frame, index, middle, ring, thumb.
-    pub sensor_poses: [Isometry3<f32>; 4],
+    pub sensor_poses: [Isometry3<f32>; FINGER_COUNT],
     /// Every URDF link's frame → object frame after closing.
     pub link_poses: Vec<Isometry3<f32>>,
     /// Per finger: contact of its distal link's colliders with the object
     /// in the physics after closing (a diagnostic; not the touch outcome).
-    pub physics_contact: [bool; 4],
+    pub physics_contact: [bool; FINGER_COUNT],
     /// Per finger outcome. Straight from the simulator this is the physics
     /// contact; [`GraspRecord::set_sensor_touches`] replaces it with the
     /// sensor's verdict (a depth pixel within the sensing range), which is
     /// what datasets store.
-    pub fingers: [FingerOutcome; 4],
+    pub fingers: [FingerOutcome; FINGER_COUNT],
 }
 
 impl GraspRecord {
     /// Sets every finger's outcome from its sensor: touch when its depth
     /// image holds a pixel in contact. Failed placements stay "no
     /// intersection".
-    pub fn set_sensor_touches(&mut self, touches: [bool; 4]) {
+    pub fn set_sensor_touches(&mut self, touches: [bool; FINGER_COUNT]) {
         if self.placement.is_none() {
             return;
         }

@@ -1,6 +1,7 @@
 //! The grasps stage: each object's 50 grasps simulated, their outcome
 //! tables, sensor poses and touch depths.
 
+use activetouch_config::protocol::FINGER_COUNT;
 use activetouch_geometry::actions::{Action, paper_actions};
 use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_rendering::renderer::{DepthRenderer, TouchReading};
@@ -72,7 +73,7 @@ pub(super) fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                 };
                 for (record, touches) in records.iter().zip(&readings) {
                     let t = action_time_ns(id, record.action);
-                    let fingers = (0..4)
+                    let fingers = (0..FINGER_COUNT)
                         .map(|f| FingerTouch {
                             finger: f as u32,
                             finger_name: activetouch_shards::layout::FINGERS[f].into(),
@@ -110,7 +111,7 @@ pub(super) fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
                         &record.base_pose,
                         t,
                     )];
-                    for f in 0..4 {
+                    for f in 0..FINGER_COUNT {
                         transforms.push(frame_transform(
                             frame::OBJECT,
                             &frame::sensor(f),
@@ -154,7 +155,7 @@ pub fn grasp_object(
     id: u64,
     settings: &GraspSettings,
     actions: &[Action],
-) -> std::result::Result<(Vec<GraspRecord>, Vec<[TouchReading; 4]>), String> {
+) -> std::result::Result<(Vec<GraspRecord>, Vec<[TouchReading; FINGER_COUNT]>), String> {
     let source = MeshSource::generated(format!("object {id}"));
     let run = || -> std::result::Result<_, String> {
         let mut world =
