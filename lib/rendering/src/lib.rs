@@ -1,8 +1,11 @@
-//! Rendering of activetouch: sensor and vision cameras, the touch signal
-//! computed from a sensor's depth image (assets/paper.md §3), the touch's
-//! ground-truth local points, and a CPU depth renderer by ray casting
-//! against parry's BVH (the reference a GPU renderer is checked against,
-//! and the fallback when no GPU adapter exists).
+//! The sensors' renderers (the sensors themselves, cameras and the touch
+//! signal, are `lib/sensor`'s, re-exported here): the CPU ray caster against
+//! parry's BVH (`raycast`: the vision images, and the reference the others
+//! are checked against), the CPU rasteriser of touch depths (`raster`), the
+//! wgpu renderer (`gpu`: many depth views in one submission, and vision
+//! images), the choice between them and the touch readings of sensor poses
+//! (`renderer`), the vision camera, lights and object colours (`vision`),
+//! and contact sheets of images as PNG (`sheet`).
 
 pub mod gpu;
 pub mod raster;

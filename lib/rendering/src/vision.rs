@@ -99,3 +99,28 @@ impl RgbImage {
         self.pixel(row, col) != [0, 0, 0]
     }
 }
+
+/// The random colour of object `id` (appendix A.2), drawn from the recipe
+/// seed: a saturated hue, never too dark.
+pub fn object_color(seed: u64, id: u64) -> [f32; 3] {
+    use activetouch_geometry::rng::{derive_seed_path, rng};
+    use rand::RngExt;
+    let mut r = rng(derive_seed_path(
+        seed,
+        &[activetouch_geometry::rng::streams::COLOR, id],
+    ));
+    let hue: f32 = r.random_range(0.0..6.0);
+    let (s, v) = (r.random_range(0.5..0.9f32), r.random_range(0.7..1.0f32));
+    let c = v * s;
+    let x = c * (1.0 - (hue % 2.0 - 1.0).abs());
+    let (a, b, d) = match hue as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [a + m, b + m, d + m]
+}

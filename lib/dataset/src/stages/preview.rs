@@ -7,42 +7,17 @@ use std::path::{Path, PathBuf};
 
 use activetouch_geometry::MeshSource;
 use activetouch_geometry::actions::paper_actions;
-use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::touch::{MAX_DEPTH, SENSING_CAMERA, in_contact};
-use activetouch_rendering::vision::{RgbImage, VisionSetup};
+use activetouch_rendering::vision::{RgbImage, VisionSetup, object_color};
 use activetouch_simulation::grasp::GraspWorld;
 use activetouch_simulation::hand::MIDDLE_FINGER;
 use anyhow::{Context, Result};
-use rand::RngExt;
 
 use crate::recipe::LoadedRecipe;
 use crate::sensing::sense_grasps;
-
-/// The random colour of object `id` (appendix A.2), drawn from the recipe
-/// seed: a saturated hue, never too dark.
-pub fn object_color(seed: u64, id: u64) -> [f32; 3] {
-    let mut r = rng(derive_seed_path(
-        seed,
-        &[activetouch_geometry::rng::streams::COLOR, id],
-    ));
-    let hue: f32 = r.random_range(0.0..6.0);
-    let (s, v) = (r.random_range(0.5..0.9f32), r.random_range(0.7..1.0f32));
-    let c = v * s;
-    let x = c * (1.0 - (hue % 2.0 - 1.0).abs());
-    let (a, b, d) = match hue as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = v - c;
-    [a + m, b + m, d + m]
-}
 
 /// The two sheets written.
 pub struct PreviewReport {

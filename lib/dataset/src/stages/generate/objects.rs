@@ -14,7 +14,7 @@ use activetouch_shards::schema::ObjectInfo;
 use anyhow::{Result, bail};
 use foxglove::messages::SceneUpdate;
 
-use crate::stages::preview::object_color;
+use activetouch_rendering::vision::object_color;
 
 use super::{Job, in_batches, write_shard};
 use activetouch_shards::shard_files::{Completeness, check_complete};

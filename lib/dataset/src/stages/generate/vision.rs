@@ -10,7 +10,7 @@ use anyhow::Result;
 use foxglove::messages::FrameTransforms;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-use crate::stages::preview::object_color;
+use activetouch_rendering::vision::object_color;
 
 use super::objects::shard_meshes;
 use super::{Job, in_batches, write_shard};
