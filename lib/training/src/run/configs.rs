@@ -1,5 +1,7 @@
 //! A trainer's config on disk: loaded and checked, stored in its run folder
-//! with paths relative to it, read back on --resume.
+//! with paths relative to it, read back on --resume; and the part every
+//! trainer's config shares (`FitFields`, gathered by `trainer_config!`;
+//! the one Adam, `adam`).
 
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
@@ -147,4 +149,94 @@ pub trait TrainerConfig:
             super::RunFolder::open(job.out, &stored_config(self, job.out)?, job.resume)?;
         Ok(super::OpenedRun { folder, resumed })
     }
+}
+
+/// PyTorch's (and the authors' release's) Adam ε. burn's default is
+/// 1e-5, which is above the gradients' RMS of our raw m² losses (a touch
+/// CD is about 1e-5–1e-4) and shrinks Adam's steps several-fold.
+pub const ADAM_EPSILON: f64 = 1e-8;
+
+/// The one Adam every trainer uses: β = (0.9, 0.999), the given ε (a
+/// config field of every trainer, [`ADAM_EPSILON`] by default).
+pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
+    burn::optim::AdamConfig::new()
+        .with_epsilon(epsilon as f32)
+        .init()
+}
+
+/// The fields every trainer's config has for [`fit`], by their config
+/// names (a config exposes them through [`trainer_config!`]).
+#[derive(Debug, Clone, Copy)]
+pub struct FitFields {
+    pub learning_rate: f64,
+    /// Adam's ε.
+    pub adam_epsilon: f64,
+    pub epochs: u64,
+    pub batch_size: usize,
+    pub patience: u64,
+    pub device: crate::device::DeviceKind,
+}
+
+impl FitFields {
+    /// Checks them: `learning_rate`, `adam_epsilon` (0 < x ≤ 1: Adam's
+    /// step is about the learning rate, so a step of more than 1 m or 1
+    /// unit of weight is a typo), `epochs`, `patience` (at least 1),
+    /// `batch_size` (1 ..= [`MAX_BATCH`](activetouch_config::limits::MAX_BATCH))
+    /// and `device`.
+    pub fn check(&self, c: &mut activetouch_config::Checks) {
+        c.positive_fraction("learning_rate", self.learning_rate);
+        c.positive_fraction("adam_epsilon", self.adam_epsilon);
+        c.at_least("epochs", self.epochs, 1);
+        c.between(
+            "batch_size",
+            self.batch_size,
+            1,
+            activetouch_config::limits::MAX_BATCH,
+        );
+        c.at_least("patience", self.patience, 1);
+        crate::device::check(c, "device", self.device);
+    }
+
+    /// The autodiff device the model trains on.
+    pub fn autodiff_device(&self) -> Result<burn::tensor::Device> {
+        Ok(self.device.device()?.autodiff())
+    }
+}
+
+/// Implements [`TrainerConfig`] and [`FolderPaths`] for a config struct
+/// with the [`FitFields`] (`learning_rate`, `adam_epsilon`, `epochs`,
+/// `batch_size`, `patience`, `device`) and the folder fields named.
+///
+/// ```ignore
+/// activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
+/// ```
+#[macro_export]
+macro_rules! trainer_config {
+    ($config:ty, folders: [$($folder:ident),+]) => {
+        impl $config {
+            /// Checks that every folder field names a folder.
+            fn check_folders(&self, c: &mut activetouch_config::Checks) {
+                $(c.path(stringify!($folder), &self.$folder);)+
+            }
+        }
+
+        impl $crate::run::TrainerConfig for $config {
+            fn fit_fields(&self) -> $crate::run::FitFields {
+                $crate::run::FitFields {
+                    learning_rate: self.learning_rate,
+                    adam_epsilon: self.adam_epsilon,
+                    epochs: self.epochs,
+                    batch_size: self.batch_size,
+                    patience: self.patience,
+                    device: self.device,
+                }
+            }
+        }
+
+        impl $crate::run::FolderPaths for $config {
+            fn folder_paths(&mut self) -> Vec<&mut std::path::PathBuf> {
+                vec![$(&mut self.$folder),+]
+            }
+        }
+    };
 }
