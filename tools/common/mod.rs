@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-
 // mimalloc: the model stages allocate and free buffers of megabytes per
 // operation; the system allocator hands them back to the kernel each time
 // (page faults were a third of the oracle stage's time).
