@@ -3,7 +3,7 @@
 # evaluation report:
 #
 #   tools/quickstart.sh                      # datasets/quickstart.toml → output/quickstart_run/
-#   PRESET=mid tools/quickstart.sh           # datasets/mid.toml → output/mid_run/ (about 80 min
+#   PRESET=mid tools/quickstart.sh           # datasets/mid.toml → output/mid_run/ (about 110 min
 #                                            # on 2 cores: the mid-scale reproduction)
 #
 # Environment (all optional): PRESET (quickstart or mid: the recipe, the
