@@ -293,7 +293,9 @@ pub struct AeEvaluation {
     /// after 0..=5 random grasps (Table 4's layout).
     pub chamfer_by_grasps: Vec<f64>,
     /// Figure 2's data: test objects with their 4 nearest neighbours in
-    /// latent space (no grasp).
+    /// latent space, each object's latent that of its prediction after 5
+    /// random grasps (with no grasp a touch-only model predicts one shape
+    /// for every object, whose latents cannot tell objects apart).
     pub neighbours: Vec<(u64, Vec<u64>)>,
     pub objects: usize,
 }
@@ -318,7 +320,7 @@ pub fn evaluate(
     let ae = ae.valid();
     let plain = device.clone().inner();
     let mut sums = [0.0f64; BUDGET + 1];
-    let mut none = Vec::new();
+    let mut grasped = Vec::new();
     for (o, object) in objects.iter().enumerate() {
         let instances: Vec<Instance> = (0..=BUDGET)
             .map(|n| Instance {
@@ -333,9 +335,9 @@ pub fn evaluate(
             .collect();
         let batch = ae_batch(shapes, objects, &instances, &plain);
         let z = ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph);
-        none.push(
+        grasped.push(
             z.clone()
-                .slice([0..1, 0..LATENT])
+                .slice([BUDGET..BUDGET + 1, 0..LATENT])
                 .into_data()
                 .try_to_vec::<f32>()
                 .expect("f32"),
@@ -380,7 +382,7 @@ pub fn evaluate(
         .map(|&q| {
             (
                 objects[q].id,
-                nearest(&none, q, 5)
+                nearest(&grasped, q, 5)
                     .into_iter()
                     .skip(1)
                     .map(|i| objects[i].id)
