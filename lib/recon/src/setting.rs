@@ -8,20 +8,9 @@ use activetouch_config::protocol::{BUDGET, GRASPING_FINGERS, POKING_FINGERS};
 
 /// The four learning settings (`t_p`, `t_g`, `vt_p`, `vt_g` in configs,
 /// file names and on the command line).
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    PartialOrd,
-    Ord,
-    Hash,
-    Serialize,
-    Deserialize,
-    clap::ValueEnum,
-)]
+#[derive(Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Setting {
     /// Touch only, poking: the middle finger's touch per action.
     #[value(name = "t_p")]
