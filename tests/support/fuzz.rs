@@ -143,7 +143,7 @@ pub fn fuzz_dataset(dataset: &Path, trials: u64, seed: u64) -> (Vec<String>, usi
         // The library reader, as a trainer reads: errors, never panics.
         let read = std::panic::catch_unwind(|| {
             if let Ok(d) = activetouch_shards::Dataset::open(dataset) {
-                for id in 0..d.manifest().objects {
+                for id in 0..d.manifest().identity.objects {
                     let _ = d.object(id);
                 }
             }

@@ -62,9 +62,9 @@ fn run(recipe_text: &str, dir: &Path, name: &str) -> f64 {
 
 fn read(dir: &Path) {
     let dataset = Dataset::open(dir).unwrap();
-    let objects = dataset.manifest().objects;
+    let objects = dataset.manifest().identity.objects;
     // Open (and hash-check) every shard first, so the timing is of reads.
-    for id in (0..objects).step_by(dataset.manifest().objects_per_shard as usize) {
+    for id in (0..objects).step_by(dataset.manifest().identity.objects_per_shard as usize) {
         dataset.touch(id, 0, 0).unwrap();
     }
     let draws = 20_000;

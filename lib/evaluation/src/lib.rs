@@ -202,8 +202,8 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
         None => None,
     };
     if let Some(d) = &dataset {
-        r.recipe_name = Some(d.manifest().recipe_name.clone());
-        r.recipe_hash = Some(d.manifest().recipe_hash.clone());
+        r.recipe_name = Some(d.manifest().identity.recipe_name.clone());
+        r.recipe_hash = Some(d.manifest().identity.recipe_hash.clone());
     }
     r.tool_version = env!("CARGO_PKG_VERSION").to_string();
     r.commit = option_env!("ACTIVETOUCH_COMMIT")

@@ -46,7 +46,7 @@ pub(crate) struct ShardsMade {
 impl ModelShards<'_> {
     /// This worker's shard indices.
     pub fn indices(&self) -> Vec<u64> {
-        (0..self.plan.num_shards)
+        (0..self.plan.identity.num_shards)
             .filter(|&s| self.selection.includes(s))
             .collect()
     }
@@ -67,7 +67,7 @@ impl ModelShards<'_> {
                 self.dir,
                 self.stage,
                 index,
-                &self.plan.recipe_hash,
+                &self.plan.identity.recipe_hash,
                 Some(&self.model_id),
             )?;
             if let Completeness::Complete = complete {

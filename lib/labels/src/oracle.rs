@@ -28,7 +28,7 @@ use activetouch_recon::train::{
     predict_object_vertices,
 };
 use activetouch_shards::Dataset;
-use activetouch_shards::layout::{Stage, object_time_ns, shard_objects, topic};
+use activetouch_shards::layout::{Stage, object_time_ns, topic};
 use activetouch_shards::manifest::file_sha256;
 use activetouch_shards::schema::{OracleStep, OracleTable};
 use activetouch_training::burn::tensor::Device;
@@ -224,7 +224,7 @@ pub fn run(
         model_id,
     };
     let in_shard = |index: u64| {
-        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
+        let (a, b) = plan.identity.shard_range(index);
         (a..b)
             .filter(|o| labelled.contains(o))
             .collect::<Vec<u64>>()

@@ -10,7 +10,7 @@ use activetouch_config::protocol::ACTIONS;
 use std::path::{Path, PathBuf};
 
 use activetouch_shards::Dataset;
-use activetouch_shards::layout::{Stage, action_time_ns, shard_objects, topic};
+use activetouch_shards::layout::{Stage, action_time_ns, topic};
 use activetouch_shards::manifest::file_sha256;
 use activetouch_shards::schema::{Outcome, TouchChart, TouchCharts};
 use activetouch_touch_cnn::data::network_inputs;
@@ -56,7 +56,7 @@ pub fn run(
         model_id,
     };
     let objects_of = |index| {
-        let (a, b) = shard_objects(index, plan.objects_per_shard, plan.objects);
+        let (a, b) = plan.identity.shard_range(index);
         a..b
     };
     let shard_size = |index| {

@@ -65,7 +65,7 @@ fn main() {
     let wanted: usize = args.get(2).map_or(500, |n| n.parse().unwrap());
     let dataset = Dataset::open(&dir).unwrap();
     let mut depths = Vec::new();
-    'objects: for id in 0..dataset.manifest().objects {
+    'objects: for id in 0..dataset.manifest().identity.objects {
         for a in 0..50 {
             let g = dataset.grasp(id, a).unwrap();
             for (f, finger) in g.fingers.iter().enumerate() {

@@ -152,7 +152,7 @@ impl Dataset {
             self.request(format!(
                 "stage {} has no shard holding object {object} (objects 0..{}; is the stage generated?)",
                 stage.name(),
-                self.manifest.objects
+                self.manifest.identity.objects
             ))
         })?;
         let stage_index = Stage::ALL.iter().position(|s| *s == stage).unwrap();
@@ -387,12 +387,12 @@ impl Dataset {
         ids.sort_unstable();
         let mut shards: Vec<u64> = ids
             .iter()
-            .map(|id| id / self.manifest.objects_per_shard.max(1))
+            .map(|id| id / self.manifest.identity.objects_per_shard.max(1))
             .collect();
         shards.dedup();
         let wanted: std::collections::HashSet<u64> = ids.into_iter().collect();
         Ok(shards.into_iter().flat_map(move |s| {
-            let first = s * self.manifest.objects_per_shard;
+            let first = s * self.manifest.identity.objects_per_shard;
             let shard = self
                 .shard(Stage::Grasps, first)
                 .and_then(|shard| Ok((shard, self.no_contact_image(first)?)));

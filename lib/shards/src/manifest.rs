@@ -55,13 +55,11 @@ impl ShardEntry {
     }
 }
 
-/// The whole dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    pub format: String,
-    pub format_version: u32,
-    /// activetouch's version that wrote it.
-    pub tool_version: String,
+/// What a dataset is made from and how it is cut into shards: the same
+/// in its plan (`plan.json`, written first) and its manifest (the same
+/// keys, in the same place of each file).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DatasetIdentity {
     pub recipe_name: String,
     pub recipe_hash: String,
     /// The recipe in canonical TOML (every default filled in).
@@ -70,6 +68,25 @@ pub struct Manifest {
     pub objects: u64,
     pub objects_per_shard: u64,
     pub num_shards: u64,
+}
+
+impl DatasetIdentity {
+    /// The objects `[first, end)` of shard `index` (every stage's shard
+    /// `index` covers the same ones).
+    pub fn shard_range(&self, index: u64) -> (u64, u64) {
+        crate::layout::shard_objects(index, self.objects_per_shard, self.objects)
+    }
+}
+
+/// The whole dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub format_version: u32,
+    /// activetouch's version that wrote it.
+    pub tool_version: String,
+    #[serde(flatten)]
+    pub identity: DatasetIdentity,
     /// Split name → object ids (sorted), skipped objects left out.
     pub splits: BTreeMap<String, Vec<u64>>,
     pub skipped: Vec<SkippedObject>,
@@ -95,28 +112,16 @@ fn err(path: &Path, problem: impl Into<String>) -> ManifestError {
 impl Manifest {
     /// A manifest for the dataset's fixed facts; stages are filled by
     /// [`Manifest::add_shard`].
-    #[allow(clippy::too_many_arguments)]
     pub fn new(
         format_version: u32,
-        recipe_name: &str,
-        recipe_hash: &str,
-        recipe: &str,
-        seed: u64,
-        objects: u64,
-        objects_per_shard: u64,
+        identity: DatasetIdentity,
         splits: BTreeMap<String, Vec<u64>>,
     ) -> Self {
         Manifest {
             format: FORMAT_NAME.into(),
             format_version,
             tool_version: env!("CARGO_PKG_VERSION").into(),
-            recipe_name: recipe_name.into(),
-            recipe_hash: recipe_hash.into(),
-            recipe: recipe.into(),
-            seed,
-            objects,
-            objects_per_shard,
-            num_shards: crate::layout::shard_count(objects, objects_per_shard),
+            identity,
             splits,
             skipped: Vec::new(),
             stages: BTreeMap::new(),
@@ -173,7 +178,7 @@ impl Manifest {
     pub fn shard_of(&self, stage: Stage, object: u64) -> Option<&ShardEntry> {
         let shards = self.stages.get(stage.name())?;
         shards
-            .get((object / self.objects_per_shard.max(1)) as usize)
+            .get((object / self.identity.objects_per_shard.max(1)) as usize)
             .filter(|s| (s.first_object..s.end_object).contains(&object))
     }
 }

@@ -16,10 +16,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use crate::McapFile;
-use crate::layout::{Stage, shard_file, shard_objects, sidecar_file};
+use crate::layout::{Stage, shard_file, sidecar_file};
 use crate::manifest::{
-    Manifest, Published, ShardEntry, SkippedObject, file_sha256, load_sidecar, publish_once,
-    remove_stale_tmp_files, write_atomically,
+    DatasetIdentity, Manifest, Published, ShardEntry, SkippedObject, file_sha256, load_sidecar,
+    publish_once, remove_stale_tmp_files, write_atomically,
 };
 use activetouch_config::protocol::Split;
 use anyhow::{Context, Result, bail};
@@ -29,13 +29,8 @@ use serde::{Deserialize, Serialize};
 /// worker with the same bytes: what `gen-dataset manifest` merges against.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
-    pub recipe_name: String,
-    pub recipe_hash: String,
-    pub recipe: String,
-    pub seed: u64,
-    pub objects: u64,
-    pub objects_per_shard: u64,
-    pub num_shards: u64,
+    #[serde(flatten)]
+    pub identity: DatasetIdentity,
     /// Split of every object id.
     pub splits: Vec<String>,
     /// The format version of the dataset's shards (`datasets/FORMAT.md`);
@@ -113,15 +108,15 @@ pub fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
     let text = serde_json::to_string_pretty(plan).expect("a plan serialises");
     if publish_once(&plan_path, text.as_bytes())? == Published::AlreadyThere {
         let existing = Plan::load(out)?;
-        if existing.recipe_hash != plan.recipe_hash {
+        if existing.identity.recipe_hash != plan.identity.recipe_hash {
             bail!(
                 "{} holds a dataset of recipe {:?} (hash {}); this recipe {:?} has hash {}: \
                  choose another --out, or remove the folder to start again",
                 out.display(),
-                existing.recipe_name,
-                existing.recipe_hash,
-                plan.recipe_name,
-                plan.recipe_hash
+                existing.identity.recipe_name,
+                existing.identity.recipe_hash,
+                plan.identity.recipe_name,
+                plan.identity.recipe_hash
             );
         }
         if existing.format_version != plan.format_version {
@@ -143,10 +138,10 @@ pub fn prepare_folder(out: &Path, plan: &Plan) -> Result<()> {
         }
     }
     let recipe_path = out.join("recipe.toml");
-    if publish_once(&recipe_path, plan.recipe.as_bytes())? == Published::AlreadyThere {
+    if publish_once(&recipe_path, plan.identity.recipe.as_bytes())? == Published::AlreadyThere {
         let existing = std::fs::read_to_string(&recipe_path)
             .with_context(|| format!("cannot read {}", recipe_path.display()))?;
-        if existing != plan.recipe {
+        if existing != plan.identity.recipe {
             bail!(
                 "{}: differs from the plan's recipe (edited by hand?); restore it or choose another --out",
                 recipe_path.display()
@@ -263,8 +258,7 @@ pub fn write_shard_file(
     let messages = file.counts().clone();
     file.finish()?;
     let (sha256, bytes) = file_sha256(&path)?;
-    let (first_object, end_object) =
-        shard_objects(index, target.plan.objects_per_shard, target.plan.objects);
+    let (first_object, end_object) = target.plan.identity.shard_range(index);
     let entry = ShardEntry {
         stage: stage.name().into(),
         index,
@@ -274,7 +268,7 @@ pub fn write_shard_file(
         messages,
         bytes,
         sha256,
-        recipe_hash: target.plan.recipe_hash.clone(),
+        recipe_hash: target.plan.identity.recipe_hash.clone(),
         renderer: target.renderer,
         model: target.model,
         skipped,
@@ -313,16 +307,16 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
     for stage in Stage::ALL {
         let mut entries = Vec::new();
         let mut absent = Vec::new();
-        for index in 0..plan.num_shards {
+        for index in 0..plan.identity.num_shards {
             let sidecar = dir.join(sidecar_file(stage, index));
             if sidecar.exists() {
                 let entry = load_sidecar(&sidecar)?;
-                if entry.recipe_hash != plan.recipe_hash {
+                if entry.recipe_hash != plan.identity.recipe_hash {
                     bail!(
                         "{}: made from recipe hash {}, the dataset's is {}",
                         sidecar.display(),
                         entry.recipe_hash,
-                        plan.recipe_hash
+                        plan.identity.recipe_hash
                     );
                 }
                 entries.push(entry);
@@ -365,7 +359,9 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
     }
     let skipped: Vec<SkippedObject> = first_reason.into_values().collect();
     let skipped_ids: Vec<u64> = skipped.iter().map(|s| s.id).collect();
-    if stages.contains_key(Stage::Objects.name()) && skipped_ids.len() as u64 == plan.objects {
+    if stages.contains_key(Stage::Objects.name())
+        && skipped_ids.len() as u64 == plan.identity.objects
+    {
         let reasons: Vec<String> = skipped
             .iter()
             .take(3)
@@ -374,7 +370,7 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
         bail!(
             "{}: no usable object: all {} were skipped ({}{}); fix the meshes or the recipe",
             dir.display(),
-            plan.objects,
+            plan.identity.objects,
             reasons.join("; "),
             if skipped.len() > 3 { "; …" } else { "" }
         );
@@ -386,12 +382,7 @@ pub fn merge_manifest(dir: &Path, incomplete: IncompleteStages) -> Result<PathBu
     }
     let mut manifest = Manifest::new(
         plan.format_version,
-        &plan.recipe_name,
-        &plan.recipe_hash,
-        &plan.recipe,
-        plan.seed,
-        plan.objects,
-        plan.objects_per_shard,
+        plan.identity.clone(),
         split_lists(&plan.splits, &skipped_ids),
     );
     manifest.skipped = skipped;

@@ -212,17 +212,20 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
     let mut report = VerifyReport::default();
     let mut problems = Vec::new();
     // The manifest itself.
-    let expected_shards = shard_count(manifest.objects, manifest.objects_per_shard);
+    let expected_shards = shard_count(
+        manifest.identity.objects,
+        manifest.identity.objects_per_shard,
+    );
     let mut seen = HashSet::new();
     for (name, ids) in &manifest.splits {
         for &id in ids {
-            if id >= manifest.objects {
+            if id >= manifest.identity.objects {
                 problems.push(problem(
                     &manifest_path,
                     "splits",
                     format!(
                         "split {name} lists object {id}, beyond the {} objects",
-                        manifest.objects
+                        manifest.identity.objects
                     ),
                 ));
             }
@@ -264,13 +267,13 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
                     ),
                 ));
             }
-            if entry.recipe_hash != manifest.recipe_hash {
+            if entry.recipe_hash != manifest.identity.recipe_hash {
                 problems.push(problem(
                     &manifest_path,
                     "stages",
                     format!(
                         "stage {stage} shard {k} was made from recipe {}, the dataset's is {}",
-                        entry.recipe_hash, manifest.recipe_hash
+                        entry.recipe_hash, manifest.identity.recipe_hash
                     ),
                 ));
             }

@@ -35,11 +35,11 @@ fn outcome_letter(o: Outcome) -> char {
 pub fn run(dir: &Path, id: u64, out: &Path) -> Result<InspectReport> {
     let dataset = Dataset::open(dir)?;
     let m = dataset.manifest();
-    if id >= m.objects {
+    if id >= m.identity.objects {
         anyhow::bail!(
             "{}: object {id} does not exist (the dataset has objects 0..{})",
             dir.display(),
-            m.objects
+            m.identity.objects
         );
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

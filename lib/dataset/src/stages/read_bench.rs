@@ -46,7 +46,7 @@ pub fn run(dir: &Path, reads: usize, threads: usize) -> Result<ReadBenchReport> 
     let dataset = Dataset::open(dir)?;
     let manifest = dataset.manifest();
     let mut keys = Vec::new();
-    for id in 0..manifest.objects {
+    for id in 0..manifest.identity.objects {
         if manifest.skipped.iter().any(|s| s.id == id) {
             continue;
         }

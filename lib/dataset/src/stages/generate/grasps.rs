@@ -7,9 +7,7 @@ use activetouch_geometry::{MeshSource, TriMesh};
 use activetouch_rendering::renderer::{DepthRenderer, TouchReading};
 use activetouch_rendering::touch::no_contact_image;
 use activetouch_shards::foxglove_convert::{depth_png_image, frame_transform, rgb8_image};
-use activetouch_shards::layout::{
-    Stage, action_time_ns, frame, object_time_ns, shard_objects, topic,
-};
+use activetouch_shards::layout::{Stage, action_time_ns, frame, object_time_ns, topic};
 use activetouch_shards::manifest::{ShardEntry, SkippedObject};
 use activetouch_shards::schema::{FingerTouch, GraspOutcome, Outcome, Pose};
 use activetouch_simulation::grasp::{FingerOutcome, GraspRecord, GraspSettings, GraspWorld};
@@ -34,7 +32,7 @@ fn outcome(o: FingerOutcome) -> Outcome {
 
 pub(super) fn make_grasps_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
     let meshes = shard_meshes(ctx, index)?;
-    let (a, b) = shard_objects(index, ctx.plan.objects_per_shard, ctx.plan.objects);
+    let (a, b) = ctx.plan.identity.shard_range(index);
     let (depth, name) = renderer(ctx);
     let hand = ctx.hand.as_ref().expect("the hand is loaded for grasps");
     let settings = &ctx.recipe.recipe.grasps;

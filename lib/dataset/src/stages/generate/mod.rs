@@ -28,8 +28,8 @@ use std::time::{Duration, Instant};
 use activetouch_objects::ObjectCatalog;
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_shards::McapFile;
-use activetouch_shards::layout::{FORMAT_VERSION, Stage, shard_count, shard_objects};
-use activetouch_shards::manifest::{ShardEntry, SkippedObject};
+use activetouch_shards::layout::{FORMAT_VERSION, Stage, shard_count};
+use activetouch_shards::manifest::{DatasetIdentity, ShardEntry, SkippedObject};
 use activetouch_simulation::hand::HandModel;
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
@@ -116,13 +116,15 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     }
     let per_shard = r.shards.objects_per_shard;
     let plan = Plan {
-        recipe_name: r.name.clone(),
-        recipe_hash: recipe.hash.clone(),
-        recipe: r.to_toml(),
-        seed: r.seed,
-        objects,
-        objects_per_shard: per_shard,
-        num_shards: shard_count(objects, per_shard),
+        identity: DatasetIdentity {
+            recipe_name: r.name.clone(),
+            recipe_hash: recipe.hash.clone(),
+            recipe: r.to_toml(),
+            seed: r.seed,
+            objects,
+            objects_per_shard: per_shard,
+            num_shards: shard_count(objects, per_shard),
+        },
         splits: assign_splits(r.seed, objects, &sizes)
             .into_iter()
             .map(String::from)
@@ -131,7 +133,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     };
     prepare_folder(&options.out, &plan)?;
 
-    let shards: Vec<u64> = (0..plan.num_shards)
+    let shards: Vec<u64> = (0..plan.identity.num_shards)
         .filter(|&s| options.selection.includes(s))
         .collect();
     let needs_renderer = options
@@ -154,7 +156,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     let work: u64 = shards
         .iter()
         .map(|&s| {
-            let (a, b) = shard_objects(s, per_shard, objects);
+            let (a, b) = plan.identity.shard_range(s);
             b - a
         })
         .sum::<u64>()
@@ -176,8 +178,8 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
     let (mut made, mut kept, mut redone) = (Vec::new(), 0, 0);
     for &shard in &shards {
         for &stage in Stage::ALL.iter().filter(|s| options.stages.contains(s)) {
-            let (a, b) = shard_objects(shard, per_shard, objects);
-            match check_complete(&ctx.out, stage, shard, &ctx.plan.recipe_hash)? {
+            let (a, b) = ctx.plan.identity.shard_range(shard);
+            match check_complete(&ctx.out, stage, shard, &ctx.plan.identity.recipe_hash)? {
                 Completeness::Complete => {
                     kept += 1;
                     ctx.progress.inc(b - a);

@@ -8,7 +8,7 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_objects::ObjectOrigin;
 use activetouch_shards::ShardReader;
 use activetouch_shards::foxglove_convert::{color, mesh_of_scene, mesh_scene, point_cloud};
-use activetouch_shards::layout::{Stage, frame, object_time_ns, shard_file, shard_objects, topic};
+use activetouch_shards::layout::{Stage, frame, object_time_ns, shard_file, topic};
 use activetouch_shards::manifest::{ShardEntry, SkippedObject};
 use activetouch_shards::schema::ObjectInfo;
 use anyhow::{Result, bail};
@@ -30,7 +30,7 @@ enum ObjectData {
 }
 
 pub(super) fn make_objects_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
-    let (a, b) = shard_objects(index, ctx.plan.objects_per_shard, ctx.plan.objects);
+    let (a, b) = ctx.plan.identity.shard_range(index);
     let r = &ctx.recipe.recipe;
     write_shard(ctx, Stage::Objects, index, None, |file| {
         let mut skipped = Vec::new();
@@ -136,7 +136,12 @@ pub(super) fn make_objects_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
 /// The meshes of shard `index`, read from its (complete) objects shard.
 pub(super) fn shard_meshes(ctx: &Job, index: u64) -> Result<BTreeMap<u64, TriMesh>> {
     let path = ctx.out.join(shard_file(Stage::Objects, index));
-    match check_complete(&ctx.out, Stage::Objects, index, &ctx.plan.recipe_hash)? {
+    match check_complete(
+        &ctx.out,
+        Stage::Objects,
+        index,
+        &ctx.plan.identity.recipe_hash,
+    )? {
         Completeness::Complete => {}
         _ => bail!(
             "{}: the objects stage of shard {index} is missing or incomplete; run --stage objects first",
@@ -144,7 +149,7 @@ pub(super) fn shard_meshes(ctx: &Job, index: u64) -> Result<BTreeMap<u64, TriMes
         ),
     }
     let shard = ShardReader::open(&path)?;
-    let (a, b) = shard_objects(index, ctx.plan.objects_per_shard, ctx.plan.objects);
+    let (a, b) = ctx.plan.identity.shard_range(index);
     let mut meshes = BTreeMap::new();
     for id in a..b {
         let t = object_time_ns(id);

@@ -3,7 +3,7 @@
 use activetouch_rendering::renderer::DepthRenderer;
 use activetouch_rendering::vision::VisionSetup;
 use activetouch_shards::foxglove_convert::{camera_calibration, frame_transform, rgb8_image};
-use activetouch_shards::layout::{Stage, frame, object_time_ns, shard_objects, topic};
+use activetouch_shards::layout::{Stage, frame, object_time_ns, topic};
 use activetouch_shards::manifest::ShardEntry;
 use activetouch_shards::schema::{CameraModel, Pose};
 use anyhow::Result;
@@ -23,7 +23,7 @@ pub(super) fn renderer<'j>(ctx: &'j Job) -> &'j (DepthRenderer, String) {
 
 pub(super) fn make_vision_shard(ctx: &Job, index: u64) -> Result<ShardEntry> {
     let meshes = shard_meshes(ctx, index)?;
-    let (a, b) = shard_objects(index, ctx.plan.objects_per_shard, ctx.plan.objects);
+    let (a, b) = ctx.plan.identity.shard_range(index);
     let (depth, name) = renderer(ctx);
     let setup = VisionSetup::default();
     let seed = ctx.recipe.recipe.seed;
