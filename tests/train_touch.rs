@@ -297,7 +297,10 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         / 5.0;
     assert!(late < early, "training CD {early} → {late}");
     let dataset = std::sync::Arc::new(activetouch_shards::Dataset::open(&recon.dataset).unwrap());
-    let ids = dataset.split("reconstruction_train").unwrap().to_vec();
+    let ids = dataset
+        .split(activetouch_shards::Split::ReconstructionTrain)
+        .unwrap()
+        .to_vec();
     let objects = load_objects(&dataset, &ids, Setting::TG).unwrap();
     let (_, model) = load_run(&run, &Device::flex()).unwrap();
     let e = evaluate(&model, &recon, &objects, &Device::flex());
@@ -324,7 +327,10 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
             .arg(&run),
     );
     let dataset = activetouch_shards::Dataset::open(&recon.dataset).unwrap();
-    let validation = dataset.split("validation").unwrap().to_vec();
+    let validation = dataset
+        .split(activetouch_shards::Split::Validation)
+        .unwrap()
+        .to_vec();
     assert_eq!(validation.len(), 1);
     let table = dataset.oracle("t_g", validation[0]).unwrap();
     assert_eq!(table.steps.len(), 5);

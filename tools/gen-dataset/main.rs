@@ -143,7 +143,7 @@ enum Command {
         /// The splits labelled (comma-separated) [default: policy_train,
         /// validation, test, autoencoder_train].
         #[arg(long, value_delimiter = ',')]
-        splits: Vec<String>,
+        splits: Vec<activetouch_config::protocol::Split>,
         #[command(flatten)]
         worker: Worker,
         /// Where the model runs.
@@ -310,10 +310,10 @@ fn run(cli: Cli) -> Result<()> {
             device,
         } => {
             let (selection, device) = (worker.selection()?, device.device()?);
-            let splits: Vec<&str> = if splits.is_empty() {
+            let splits = if splits.is_empty() {
                 activetouch_labels::oracle::SPLITS.to_vec()
             } else {
-                splits.iter().map(String::as_str).collect()
+                splits
             };
             let report =
                 activetouch_labels::oracle::run(&dir, &recon, selection, 1, &splits, &device)?;
@@ -332,11 +332,12 @@ fn run(cli: Cli) -> Result<()> {
             );
             if report.manifest.is_some() {
                 let dataset = activetouch_shards::Dataset::open(&dir)?;
-                if splits.contains(&"test") && !dataset.split("test")?.is_empty() {
+                use activetouch_config::protocol::Split;
+                if splits.contains(&Split::Test) && !dataset.split(Split::Test)?.is_empty() {
                     let row = activetouch_labels::oracle::greedy_percentages(
                         &dataset,
                         report.setting,
-                        "test",
+                        Split::Test,
                     )?;
                     let cells: Vec<String> = row.iter().map(|p| format!("{p:.2}")).collect();
                     println!(

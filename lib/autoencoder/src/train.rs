@@ -7,6 +7,7 @@
 //! of Table 4) and the latent-space neighbours of a few objects (the data
 //! of Figure 2).
 
+use activetouch_config::protocol::Split;
 use activetouch_training::run::TrainerConfig;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -410,7 +411,7 @@ pub fn load_run(run_dir: &Path, device: &Device) -> Result<(AeConfig, Autoencode
 
 fn split_objects(
     dataset: &Arc<Dataset>,
-    split: &str,
+    split: Split,
     max: usize,
     setting: Setting,
 ) -> Result<Vec<ObjectData>> {
@@ -433,13 +434,13 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     let setting = shapes.setting();
     let train_objects = split_objects(
         &dataset,
-        "autoencoder_train",
+        Split::AutoencoderTrain,
         config.max_train_objects,
         setting,
     )?;
     let validation_objects = split_objects(
         &dataset,
-        "validation",
+        Split::Validation,
         config.max_validation_objects,
         setting,
     )?;
@@ -502,7 +503,7 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
         return Ok(report(None));
     }
     let (_, best) = load_run(out, &device)?;
-    let test_objects = split_objects(&dataset, "test", config.max_test_objects, setting)?;
+    let test_objects = split_objects(&dataset, Split::Test, config.max_test_objects, setting)?;
     let report = report(
         (!test_objects.is_empty())
             .then(|| evaluate(&best, &shapes, config, &test_objects, &device)),

@@ -101,7 +101,10 @@ fn read(dir: &Path) {
     let start = Instant::now();
     let mut n = 0usize;
     let mut touches = 0usize;
-    for t in dataset.touches("reconstruction_train").unwrap() {
+    for t in dataset
+        .touches(activetouch_shards::Split::ReconstructionTrain)
+        .unwrap()
+    {
         let t = t.unwrap();
         n += 1;
         touches += usize::from(!t.local_points.is_empty());

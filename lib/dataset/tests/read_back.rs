@@ -3,6 +3,7 @@
 //! images and local points, by random access, by streaming, and from two
 //! threads at once.
 
+use activetouch_config::protocol::Split;
 use std::path::Path;
 
 use activetouch_dataset::LoadedRecipe;
@@ -101,7 +102,7 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
     }
     // Streaming over the splits gives the same records, in order.
     let mut streamed = Vec::new();
-    for split in ["reconstruction_train", "test"] {
+    for split in [Split::ReconstructionTrain, Split::Test] {
         let ids = dataset.split(split).unwrap().to_vec();
         let from_stream: Vec<_> = dataset
             .touches(split)
@@ -138,6 +139,6 @@ fn check(r: &Recipe, out: &Path, dir: &Path) {
     // Bad requests name the folder and the problem.
     let e = dataset.touch(0, 50, 0).unwrap_err().to_string();
     assert!(e.contains("actions are 0..50"), "{e}");
-    let e = dataset.split("train").unwrap_err().to_string();
+    let e = "train".parse::<Split>().unwrap_err();
     assert!(e.contains("no split \"train\""), "{e}");
 }

@@ -3,6 +3,7 @@
 //! version 1 from what the reader derives gives the same touches, by
 //! random access and streamed.
 
+use activetouch_config::protocol::Split;
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, generate};
 use activetouch_shards::foxglove_convert::{point_cloud, rgb8_image};
@@ -89,10 +90,10 @@ fn a_version_1_dataset_reads_as_it_was_written() {
     for t in &expected {
         assert_eq!(&v1.touch(t.object_id, t.action, t.finger).unwrap(), t);
     }
-    let mut streamed: Vec<_> = ["reconstruction_train", "test"]
+    let mut streamed: Vec<_> = [Split::ReconstructionTrain, Split::Test]
         .iter()
         .flat_map(|s| {
-            v1.touches(s)
+            v1.touches(*s)
                 .unwrap()
                 .map(|t| t.unwrap())
                 .collect::<Vec<_>>()

@@ -5,6 +5,7 @@
 //! nearest to them, and the chart sphere fitted directly to the ground
 //! truth; beside them the model's CD with no touch and after 5 actions.
 
+use activetouch_shards::Split;
 use std::collections::BTreeMap;
 
 use activetouch_recon::baselines::{
@@ -78,7 +79,7 @@ pub fn baselines(
         let training = load_split(
             config,
             data,
-            "reconstruction_train",
+            Split::ReconstructionTrain,
             config.max_train_objects,
         )?;
         let shapes = TrainingShapes::new(&training);

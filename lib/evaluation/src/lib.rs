@@ -228,7 +228,11 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
             use activetouch_geometry::chamfer::{
                 mean_curve, mean_percent_of_initial, percent_of_mean_initial,
             };
-            let curves = activetouch_labels::oracle::greedy_curves(d, *setting, "test")?;
+            let curves = activetouch_labels::oracle::greedy_curves(
+                d,
+                *setting,
+                activetouch_shards::Split::Test,
+            )?;
             r.greedy.insert(*setting, mean_percent_of_initial(&curves));
             r.greedy_mean_chamfer.insert(*setting, mean_curve(&curves));
             r.greedy_percent_of_mean_initial

@@ -2,6 +2,7 @@
 //! loaded once for the report's per-object sections ([`crate::baselines`],
 //! [`crate::predictions`]).
 
+use activetouch_shards::Split;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -34,7 +35,7 @@ pub fn test_sets<'a>(
         .map(|(setting, folder, test)| {
             let config = ReconConfig::from_run(folder)
                 .with_context(|| format!("{}: the run's config", folder.display()))?;
-            let objects = load_split(&config, data, "test", config.max_test_objects)?;
+            let objects = load_split(&config, data, Split::Test, config.max_test_objects)?;
             Ok(TestSet {
                 setting: *setting,
                 folder,

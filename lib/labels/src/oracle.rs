@@ -15,6 +15,7 @@
 //! resumable like the other stages (a shard is kept only if it was made
 //! with the same weights and settings).
 
+use activetouch_config::protocol::Split;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -39,7 +40,12 @@ use activetouch_shards::progress::Progress;
 use activetouch_shards::shard_files::{Plan, ShardSelection};
 
 /// The splits the oracle labels.
-pub const SPLITS: [&str; 4] = ["policy_train", "validation", "test", "autoencoder_train"];
+pub const SPLITS: [Split; 4] = [
+    Split::PolicyTrain,
+    Split::Validation,
+    Split::Test,
+    Split::AutoencoderTrain,
+];
 
 /// What the stage did.
 pub struct OracleReport {
@@ -161,7 +167,7 @@ pub fn greedy_curve(table: &OracleTable) -> Vec<f64> {
 /// The analogue of the appendix's Table 2 from the stage alone: the CD
 /// after 0..=5 greedy actions as % of the CD with none, the paper's measure
 /// (the mean over a split's objects of each object's ratio).
-pub fn greedy_percentages(dataset: &Dataset, setting: Setting, split: &str) -> Result<Vec<f64>> {
+pub fn greedy_percentages(dataset: &Dataset, setting: Setting, split: Split) -> Result<Vec<f64>> {
     let curves = greedy_curves(dataset, setting, split)?;
     Ok(activetouch_geometry::chamfer::mean_percent_of_initial(
         &curves,
@@ -169,7 +175,7 @@ pub fn greedy_percentages(dataset: &Dataset, setting: Setting, split: &str) -> R
 }
 
 /// Every greedy curve (CD after 0..=5 actions) of a split's objects.
-pub fn greedy_curves(dataset: &Dataset, setting: Setting, split: &str) -> Result<Vec<Vec<f64>>> {
+pub fn greedy_curves(dataset: &Dataset, setting: Setting, split: Split) -> Result<Vec<Vec<f64>>> {
     dataset
         .split(split)?
         .iter()
@@ -184,14 +190,16 @@ pub fn run(
     run: &Path,
     selection: ShardSelection,
     chunk_bytes: u64,
-    splits: &[&str],
+    splits: &[Split],
     device: &Device,
 ) -> Result<OracleReport> {
     for split in splits {
         if !SPLITS.contains(split) {
+            let known: Vec<&str> = SPLITS.iter().map(|s| s.name()).collect();
             anyhow::bail!(
-                "oracle: unknown split {split:?}: one of {}",
-                SPLITS.join(", ")
+                "oracle: split {:?} has no oracle table: one of {}",
+                split.name(),
+                known.join(", ")
             );
         }
     }
@@ -208,12 +216,16 @@ pub fn run(
         config.eval_points,
         config.eval_samplings,
         config.seed,
-        splits.join(",")
+        splits
+            .iter()
+            .map(|s| s.name())
+            .collect::<Vec<_>>()
+            .join(",")
     );
     let graph = config.graph();
     let mut labelled = BTreeSet::new();
     for split in splits {
-        labelled.extend(dataset.split(split)?.iter().copied());
+        labelled.extend(dataset.split(*split)?.iter().copied());
     }
     let shards = crate::ModelShards {
         dir,

@@ -6,6 +6,7 @@
 //! the weights, `policy.json` (what was fitted) and `report.json` (the
 //! test row, every test episode and the validation row when asked).
 
+use activetouch_config::protocol::Split;
 use activetouch_training::run::TrainerConfig;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -194,7 +195,7 @@ pub struct PolicyReport {
     pub reconstructions_per_second: f64,
 }
 
-fn ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+fn ids(dataset: &Dataset, split: Split, max: usize) -> Result<Vec<u64>> {
     let mut v = dataset.split(split)?.to_vec();
     if max > 0 {
         v.truncate(max);
@@ -266,9 +267,9 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         progress,
     });
     let dataset = Dataset::open(&dataset_dir)?;
-    let train = ids(&dataset, "policy_train", job.max_train_objects)?;
-    let validation = ids(&dataset, "validation", job.max_test_objects)?;
-    let test = ids(&dataset, "test", job.max_test_objects)?;
+    let train = ids(&dataset, Split::PolicyTrain, job.max_train_objects)?;
+    let validation = ids(&dataset, Split::Validation, job.max_test_objects)?;
+    let test = ids(&dataset, Split::Test, job.max_test_objects)?;
     let mut env = ReconEnvironment::open(&dataset_dir, &job.recon, &job.device)?;
     let greedy = |objects: &[u64]| -> Result<HashMap<u64, Vec<usize>>> {
         objects

@@ -12,6 +12,7 @@
 //! samplings (appendix: 30,000 and 3), and, with vision, F1^τ and F1^2τ
 //! with no touch (the analogue of Table 3).
 
+use activetouch_config::protocol::Split as DatasetSplit;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -270,7 +271,7 @@ fn as_configured(
         .collect()
 }
 
-fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
+fn split_ids(dataset: &Dataset, split: DatasetSplit, max: usize) -> Result<Vec<u64>> {
     let mut ids = dataset.split(split)?.to_vec();
     if max > 0 {
         ids.truncate(max);
@@ -283,7 +284,7 @@ fn split_ids(dataset: &Dataset, split: &str, max: usize) -> Result<Vec<u64>> {
 pub fn load_split(
     config: &ReconConfig,
     dataset: &Dataset,
-    split: &str,
+    split: DatasetSplit,
     max: usize,
 ) -> Result<Vec<ObjectData>> {
     let ids = split_ids(dataset, split, max)?;
@@ -304,12 +305,12 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let device = config.fit_fields().autodiff_device()?;
     let setting = config.setting;
     let graph = config.graph();
-    let load = |split: &str, max: usize| load_split(config, &dataset, split, max);
-    let train_objects = load("reconstruction_train", config.max_train_objects)?;
+    let load = |split: DatasetSplit, max: usize| load_split(config, &dataset, split, max);
+    let train_objects = load(DatasetSplit::ReconstructionTrain, config.max_train_objects)?;
     let validation_objects = if config.ablation.validate_on_training {
         train_objects.clone()
     } else {
-        load("validation", config.max_validation_objects)?
+        load(DatasetSplit::Validation, config.max_validation_objects)?
     };
     if train_objects.is_empty() {
         bail!(
@@ -387,7 +388,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
         return Ok(report);
     }
     let (_, best) = load_run(out, &device)?;
-    let test_objects = load("test", config.max_test_objects)?;
+    let test_objects = load(DatasetSplit::Test, config.max_test_objects)?;
     let test = (!test_objects.is_empty()).then(|| evaluate(&best, config, &test_objects, &device));
     // Example predictions of the first test object, as OBJ.
     if let Some(first) = test_objects.first() {

@@ -3,6 +3,7 @@
 //! indexes, and streaming iteration over a split's touches. A `Dataset` is
 //! `Sync`: share one between worker threads; shards open lazily, once.
 
+use activetouch_config::protocol::Split;
 use activetouch_config::protocol::{ACTIONS, FINGERS};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -134,7 +135,8 @@ impl Dataset {
     }
 
     /// The object ids of split `name`.
-    pub fn split(&self, name: &str) -> Result<&[u64], DatasetError> {
+    pub fn split(&self, split: Split) -> Result<&[u64], DatasetError> {
+        let name = split.name();
         self.manifest
             .splits
             .get(name)
@@ -381,7 +383,7 @@ impl Dataset {
     /// order), streamed shard by shard, one chunk decompressed at a time.
     pub fn touches<'a>(
         &'a self,
-        split: &str,
+        split: Split,
     ) -> Result<impl Iterator<Item = Result<TouchRecord, DatasetError>> + 'a, DatasetError> {
         let mut ids: Vec<u64> = self.split(split)?.to_vec();
         ids.sort_unstable();

@@ -18,6 +18,7 @@ pub mod shard_files;
 pub mod verify;
 pub mod writer;
 
+pub use activetouch_config::protocol::Split;
 pub use dataset::{Dataset, DatasetError, ObjectRecord, TouchRecord, VisionRecord};
 pub use layout::Stage;
 pub use manifest::{Manifest, ShardEntry};

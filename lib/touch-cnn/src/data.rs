@@ -5,6 +5,7 @@
 //! training.
 
 use activetouch_config::protocol::ACTIONS;
+use activetouch_config::protocol::Split;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 
@@ -24,7 +25,7 @@ pub struct TouchKey {
 }
 
 /// Every touch (outcome "touch") of the objects of `split`, in order.
-pub fn touch_keys(dataset: &Dataset, split: &str) -> Result<Vec<TouchKey>> {
+pub fn touch_keys(dataset: &Dataset, split: Split) -> Result<Vec<TouchKey>> {
     let ids = dataset.split(split)?.to_vec();
     let per_object: Vec<Result<Vec<TouchKey>>> = ids
         .par_iter()

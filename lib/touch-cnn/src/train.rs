@@ -8,6 +8,7 @@
 //! from the touch's ground-truth local points, `chart_points` and
 //! `ground_truth_points` of each (the appendix: 4,000 and 4,000).
 
+use activetouch_config::protocol::Split;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -289,12 +290,12 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
     let device = config.fit_fields().autodiff_device()?;
     let train_keys = limit(
-        touch_keys(&dataset, "reconstruction_train")?,
+        touch_keys(&dataset, Split::ReconstructionTrain)?,
         config.max_train_touches,
         config.seed,
     );
     let validation_keys = limit(
-        touch_keys(&dataset, "validation")?,
+        touch_keys(&dataset, Split::Validation)?,
         config.max_validation_touches,
         config.seed,
     );
@@ -358,7 +359,7 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     }
     // Test loss of the best model.
     let test_keys = limit(
-        touch_keys(&dataset, "test")?,
+        touch_keys(&dataset, Split::Test)?,
         config.max_validation_touches,
         config.seed,
     );
