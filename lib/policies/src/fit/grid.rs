@@ -151,27 +151,22 @@ pub fn train_policy_grid(
     supervised_grid: &SupervisedGrid,
     progress: &dyn Fn(&str),
 ) -> Result<(PathBuf, PolicyReport)> {
-    let jobs: Vec<PolicyJob> = match job.policy {
-        // DDQN_m does not read `layers`: one value, not duplicate runs.
-        PolicyKind::DdqnM => DdqnGrid {
-            layers: vec![job.ddqn.layers],
-            ..ddqn_grid.clone()
-        }
-        .combinations(&job.ddqn)
-        .into_iter()
-        .map(|ddqn| PolicyJob {
-            ddqn,
-            ..job.clone()
-        })
-        .collect(),
-        PolicyKind::DdqnL => ddqn_grid
-            .combinations(&job.ddqn)
+    let ddqn_jobs = |grid: &DdqnGrid| -> Vec<PolicyJob> {
+        grid.combinations(&job.ddqn)
             .into_iter()
             .map(|ddqn| PolicyJob {
                 ddqn,
                 ..job.clone()
             })
-            .collect(),
+            .collect()
+    };
+    let jobs: Vec<PolicyJob> = match job.policy {
+        // DDQN_m does not read `layers`: one value, not duplicate runs.
+        PolicyKind::DdqnM => ddqn_jobs(&DdqnGrid {
+            layers: vec![job.ddqn.layers],
+            ..ddqn_grid.clone()
+        }),
+        PolicyKind::DdqnL => ddqn_jobs(ddqn_grid),
         PolicyKind::Supervised => supervised_grid
             .combinations(&job.supervised)
             .into_iter()
