@@ -10,9 +10,10 @@
 //! Targets: a whole object (50 actions × 4 touches, vision image, ground
 //! truth) in under 100 ms on one core; random touch reads at 10,000/s.
 
-use activetouch_config::protocol::FINGER_COUNT;
 use std::path::Path;
 use std::time::Instant;
+
+use activetouch_config::protocol::FINGER_COUNT;
 
 use activetouch_dataset::recipe::load_recipe;
 use activetouch_dataset::stages::generate::{GenerateOptions, generate};

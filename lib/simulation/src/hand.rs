@@ -7,9 +7,10 @@
 //! order index, middle, ring, thumb; each sensor frame is a camera looking
 //! along its −z with +y up in the image (see `assets/hand/allegro_right.urdf`).
 
-use activetouch_config::protocol::FINGER_COUNT;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+
+use activetouch_config::protocol::FINGER_COUNT;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 

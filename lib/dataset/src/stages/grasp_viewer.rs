@@ -13,8 +13,9 @@
 //! It lives beside the simulator rather than in the shard crate, so that a
 //! reader of the dataset compiles no physics engine.
 
-use activetouch_config::protocol::FINGER_COUNT;
 use std::path::{Path, PathBuf};
+
+use activetouch_config::protocol::FINGER_COUNT;
 
 use activetouch_geometry::actions::paper_actions;
 use activetouch_geometry::{MeshSource, TriMesh};
