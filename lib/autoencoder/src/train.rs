@@ -16,7 +16,7 @@ use activetouch_geometry::chamfer::chamfer_distance;
 use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
 use activetouch_geometry::sample::sample_surface;
 use activetouch_shards::Dataset;
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -444,18 +444,12 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
         config.max_validation_objects,
         setting,
     )?;
-    if train_objects.is_empty() {
-        bail!(
-            "{}: the autoencoder_train split has no objects",
-            config.dataset.display()
-        );
-    }
-    if validation_objects.is_empty() {
-        bail!(
-            "{}: the validation split has no objects (the best epoch is chosen on it)",
-            config.dataset.display()
-        );
-    }
+    activetouch_training::run::check_split_sizes(
+        &config.dataset,
+        Split::AutoencoderTrain,
+        train_objects.len(),
+        validation_objects.len(),
+    )?;
     progress(&format!(
         "{}: {} training and {} validation objects",
         setting.name(),

@@ -19,7 +19,7 @@ use std::sync::Arc;
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::{draw_triangle, padded_area_cdf};
 use activetouch_shards::Dataset;
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use burn::module::Module;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::RngExt;
@@ -312,18 +312,12 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     } else {
         load(DatasetSplit::Validation, config.max_validation_objects)?
     };
-    if train_objects.is_empty() {
-        bail!(
-            "{}: the reconstruction_train split has no objects",
-            config.dataset.display()
-        );
-    }
-    if validation_objects.is_empty() {
-        bail!(
-            "{}: the validation split has no objects (the best epoch is chosen on it)",
-            config.dataset.display()
-        );
-    }
+    activetouch_training::run::check_split_sizes(
+        &config.dataset,
+        DatasetSplit::ReconstructionTrain,
+        train_objects.len(),
+        validation_objects.len(),
+    )?;
     progress(&format!(
         "{}: {} training and {} validation objects, {} vertices, {} slots",
         setting.name(),
