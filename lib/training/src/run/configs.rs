@@ -240,27 +240,3 @@ macro_rules! trainer_config {
         }
     };
 }
-
-/// Refuses a run whose training or validation split holds no objects,
-/// naming the dataset and the split (the best epoch is chosen on the
-/// validation split, so a trainer needs both).
-pub fn check_split_sizes(
-    dataset: &Path,
-    train_split: activetouch_config::protocol::Split,
-    train_objects: usize,
-    validation_objects: usize,
-) -> Result<()> {
-    if train_objects == 0 {
-        bail!(
-            "{}: the {train_split} split has no objects",
-            dataset.display()
-        );
-    }
-    if validation_objects == 0 {
-        bail!(
-            "{}: the validation split has no objects (the best epoch is chosen on it)",
-            dataset.display()
-        );
-    }
-    Ok(())
-}
