@@ -125,24 +125,7 @@ fn effective(path: &Path, kind: Kind) -> toml::Table {
 
 /// Every leaf of `table`: (dotted path, value).
 fn leaves(table: &toml::Table) -> Vec<(String, Value)> {
-    fn walk(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
-        match v {
-            Value::Table(t) => {
-                for (k, v) in t {
-                    let name = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    walk(&name, v, out);
-                }
-            }
-            other => out.push((prefix.to_string(), other.clone())),
-        }
-    }
-    let mut out = Vec::new();
-    walk("", &Value::Table(table.clone()), &mut out);
-    out
+    activetouch_config::leaves(&Value::Table(table.clone()))
 }
 
 /// The absurd values for a field holding `original`, each with its label.
@@ -497,7 +480,7 @@ fn every_field_of_every_shipped_config_and_recipe_survives_absurd_values() {
         // A seeded sample: every 97th case from a seeded start, and the
         // cases the issue of this test named.
         let named = [
-            "touch_quickstart.toml learning_rate = 1e12",
+            "touch_quickstart.toml fit.learning_rate = 1e12",
             "recon_quickstart.toml mesh_points = 1e12",
             "recon_quickstart.toml eval_samplings = 1e12",
             "ae_quickstart.toml fold_hidden = 1e12",

@@ -17,14 +17,14 @@ use activetouch_recon::layers::GcnShape;
 use activetouch_recon::locality::ReconArchitecture;
 use activetouch_recon::model::{ReconModel, Setting, setting_graph};
 use activetouch_recon::train::{
-    ReconConfig, evaluate, load_run, mesh_chamfer, object_chamfer_seed, predict_meshes,
+    Predictor, ReconConfig, evaluate, load_run, mesh_chamfer, object_chamfer_seed,
     train as recon_train,
 };
 use activetouch_shards::Stage;
 use activetouch_touch_cnn::model::TouchCnn;
 use activetouch_touch_cnn::train::{TouchConfig, load_weights, train};
 use activetouch_training::burn::tensor::{Device, Tensor, TensorData};
-use activetouch_training::run::RunOptions;
+use activetouch_training::run::{FitConfig, RunOptions};
 
 fn tiny_dataset(dir: &Path) -> std::path::PathBuf {
     let recipe = dir.join("tiny.toml");
@@ -55,10 +55,13 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
     let config = TouchConfig {
         dataset: tiny_dataset(tmp.path()),
-        learning_rate: 1e-3,
-        epochs: 3,
-        batch_size: 8,
-        patience: 3,
+        fit: FitConfig {
+            learning_rate: 1e-3,
+            epochs: 3,
+            batch_size: 8,
+            patience: 3,
+            ..TouchConfig::default().fit
+        },
         chart_points: 200,
         ground_truth_points: 200,
         max_train_touches: 16,
@@ -258,10 +261,13 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     let recon = ReconConfig {
         dataset: config.dataset.clone(),
         setting: Setting::TG,
-        learning_rate: 1e-3,
-        epochs: 40,
-        batch_size: 2,
-        patience: 40,
+        fit: FitConfig {
+            learning_rate: 1e-3,
+            epochs: 40,
+            batch_size: 2,
+            patience: 40,
+            ..ReconConfig::default().fit
+        },
         gcn: GcnShape {
             layers: 3,
             hidden: 32,
@@ -365,7 +371,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     assert_eq!(format!("{recomputed:?}"), format!("{table:?}"));
     // The oracle's shortcuts (the vision stage once per object, the truth's
     // draws and trees once per object) change no digit: the same greedy
-    // search with every candidate through `predict_meshes` and
+    // search with every candidate through `Predictor::meshes` and
     // `mesh_chamfer`, in T_G with the trained model and in V&T_G with an
     // untrained one with the touch locality (its vision stage is reused).
     let plain = |model: &ReconModel, config: &ReconConfig, setting: Setting| {
@@ -381,7 +387,8 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
         let seed = object_chamfer_seed(config, object.id);
         let objects = std::slice::from_ref(&object);
         let reference = greedy_table_with(object.id, config, |instances| {
-            predict_meshes(model, &graph, setting, objects, instances, &Device::flex())
+            Predictor::new(model, &graph, setting, &Device::flex())
+                .meshes(objects, instances)
                 .iter()
                 .map(|mesh| mesh_chamfer(mesh, &object.ground_truth, config, seed))
                 .collect()

@@ -96,7 +96,7 @@ fn run(cli: Cli) -> Result<()> {
         config.recon = r;
     }
     cli.trainer
-        .override_config(&mut config.dataset, &mut config.device);
+        .override_config(&mut config.dataset, &mut config.fit.device);
     let runs = common::gcn_runs(cli.trainer.grid, &config, &config.grid, |gcn| AeConfig {
         gcn,
         ..config.clone()

@@ -58,7 +58,7 @@ fn run(cli: Cli) -> Result<()> {
         config.setting = s;
     }
     cli.trainer
-        .override_config(&mut config.dataset, &mut config.device);
+        .override_config(&mut config.dataset, &mut config.fit.device);
     if cli.touch_blind {
         config.touch_blind = true;
     }

@@ -1,7 +1,7 @@
 //! `train-touch`: trains the touch CNN (appendix C.1) from a dataset's
 //! shards into a run folder; `--grid` runs the appendix's grid search.
 
-use activetouch_training::run::TrainerConfig;
+use activetouch_training::run::{FitConfig, TrainerConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -33,7 +33,7 @@ fn run(cli: Cli) -> Result<()> {
     cli.threads.apply()?;
     let mut config = TouchConfig::load(&cli.config)?;
     cli.trainer
-        .override_config(&mut config.dataset, &mut config.device);
+        .override_config(&mut config.dataset, &mut config.fit.device);
     let runs = if !cli.trainer.grid {
         common::Runs::One(config.clone())
     } else {
@@ -44,8 +44,11 @@ fn run(cli: Cli) -> Result<()> {
         );
         let labelled = |(learning_rate, batch_size)| {
             let c = TouchConfig {
-                learning_rate,
-                batch_size,
+                fit: FitConfig {
+                    learning_rate,
+                    batch_size,
+                    ..config.fit
+                },
                 ..config.clone()
             };
             (format!("lr{learning_rate:e}_batch{batch_size}"), c)

@@ -29,9 +29,9 @@ use activetouch_recon::data::{
 use activetouch_recon::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
 use activetouch_recon::layers::{GcnGrid, GcnShape, MASK_EMPTY, MASK_TOUCH};
 use activetouch_recon::model::{ReconModel, Setting};
-use activetouch_recon::train::{ReconConfig, load_run as load_recon, meshes_of, predict_vertices};
+use activetouch_recon::train::{Predictor, ReconConfig, load_run as load_recon, meshes_of};
 use activetouch_training::chamfer::chamfer;
-use activetouch_training::run::{self, FitSettings, RunOptions, fit};
+use activetouch_training::run::{self, FitConfig, FitSettings, RunOptions, fit};
 
 /// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,13 +41,8 @@ pub struct AeConfig {
     /// The train-recon run whose predictions are encoded (its setting is
     /// the autoencoder's).
     pub recon: PathBuf,
-    /// Appendix: 0.0001, 1000 epochs, batch 12, patience 70.
-    pub learning_rate: f64,
-    /// Adam's ε (PyTorch's and the release's 1e-8).
-    pub adam_epsilon: f64,
-    pub epochs: u64,
-    pub batch_size: usize,
-    pub patience: u64,
+    /// Appendix: learning rate 0.0001, 1000 epochs, batch 12, patience 70.
+    pub fit: FitConfig,
     /// Table 7's K, H, C (grid {8, 10, 12, 15} × {300, 350, 400} × {8%, 15%}).
     pub gcn: GcnShape,
     /// Width of the FoldingNet decoder's hidden layers (FoldingNet: 512).
@@ -58,9 +53,8 @@ pub struct AeConfig {
     pub max_validation_objects: usize,
     pub max_test_objects: usize,
     pub seed: u64,
-    pub device: activetouch_training::device::DeviceKind,
-    /// (A partly given `[grid]` takes the reconstruction grid's values
-    /// for its missing fields.)
+    /// The autoencoder's grid (a `[grid]` given in part keeps its values
+    /// for the fields it leaves out).
     pub grid: GcnGrid,
 }
 
@@ -69,11 +63,14 @@ impl Default for AeConfig {
         AeConfig {
             dataset: PathBuf::from("output/paper"),
             recon: PathBuf::from("runs/recon_vt_g"),
-            learning_rate: 1e-4,
-            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
-            epochs: 1000,
-            batch_size: 12,
-            patience: 70,
+            fit: FitConfig {
+                learning_rate: 1e-4,
+                adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+                epochs: 1000,
+                batch_size: 12,
+                patience: 70,
+                device: activetouch_training::device::DeviceKind::Cpu,
+            },
             gcn: GcnShape {
                 layers: 10,
                 hidden: 350,
@@ -85,7 +82,6 @@ impl Default for AeConfig {
             max_validation_objects: 0,
             max_test_objects: 0,
             seed: 0,
-            device: activetouch_training::device::DeviceKind::Cpu,
             grid: GcnGrid::autoencoder(),
         }
     }
@@ -96,8 +92,7 @@ activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
 impl activetouch_config::Validate for AeConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         use activetouch_config::limits::{MAX_POINTS, MAX_WIDTH};
-        self.fit_fields().check(c);
-        self.check_folders(c);
+        self.check_fit_and_folders(c);
         c.table("gcn", &self.gcn);
         c.between("fold_hidden", self.fold_hidden, 1, MAX_WIDTH);
         c.between("input_points", self.input_points, 1, MAX_POINTS);
@@ -107,21 +102,17 @@ impl activetouch_config::Validate for AeConfig {
         let vertices = activetouch_recon::sphere::CHARTS * SLOT_VERTICES;
         let gcn = self
             .grid
-            .combinations()
-            .into_iter()
-            .chain([self.gcn])
-            .map(|g| g.training_bytes(self.batch_size, vertices))
-            .fold(0.0, f64::max);
-        let b = self.batch_size as f64;
+            .widest_training_bytes(self.gcn, self.fit.batch_size, vertices);
+        let b = self.fit.batch_size as f64;
         let folding = b * POINTS as f64 * self.fold_hidden as f64 * 4.0
             + 2.0 * self.fold_hidden as f64 * self.fold_hidden as f64 * 16.0;
         c.fits_in_memory(
             &format!(
                 "a training step ({} shapes' {POINTS} × {} Chamfer distances, the decoder's \
                  {}-wide foldings and the GCN, with Adam's state)",
-                self.batch_size, self.input_points, self.fold_hidden
+                self.fit.batch_size, self.input_points, self.fold_hidden
             ),
-            activetouch_recon::train::chamfer_bytes(self.batch_size, POINTS, self.input_points)
+            activetouch_recon::train::chamfer_bytes(self.fit.batch_size, POINTS, self.input_points)
                 + folding
                 + gcn,
         );
@@ -168,14 +159,8 @@ pub fn ae_batch(
     device: &Device,
 ) -> AeBatch {
     let plain = device.clone().inner();
-    let values = predict_vertices(
-        &shapes.model,
-        &shapes.graph,
-        shapes.setting(),
-        objects,
-        instances,
-        &plain,
-    );
+    let values = Predictor::new(&shapes.model, &shapes.graph, shapes.setting(), &plain)
+        .vertices(objects, instances);
     let meshes = meshes_of(&shapes.graph, objects, instances, &values);
     let (b, v) = (instances.len(), shapes.graph.vertices());
     let mut present = vec![0.0f32; b * v];
@@ -264,7 +249,7 @@ fn validation_loss(
     let valid = ae.valid();
     let plain = device.clone().inner();
     run::mean_loss(
-        validation_batches(objects, config.seed, config.batch_size),
+        validation_batches(objects, config.seed, config.fit.batch_size),
         |chunk| batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain),
     )
     .expect("batches from memory")
@@ -428,7 +413,7 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     let (out, progress) = (job.out, job.progress);
     let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = config.fit_fields().autodiff_device()?;
+    let device = config.fit.autodiff_device()?;
     let shapes = Shapes::load(&config.recon, &device.clone().inner())
         .with_context(|| format!("the reconstruction run {}", config.recon.display()))?;
     let setting = shapes.setting();
@@ -461,13 +446,13 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
         Autoencoder::new(config.gcn, config.fold_hidden, &device)
     });
     let settings = FitSettings::new(
-        config.fit_fields(),
+        config.fit,
         "autoencoder",
         format!("autoencoder {}: Chamfer loss (m²)", setting.name()),
         job,
     );
     let epoch_batches = |epoch| {
-        Ok(shuffled_batches(&train_objects, config.seed, epoch, config.batch_size).into_iter())
+        Ok(shuffled_batches(&train_objects, config.seed, epoch, config.fit.batch_size).into_iter())
     };
     let (_, state, stopped) = fit(
         &run,

@@ -93,7 +93,7 @@ fn several_bad_fields_are_one_error_naming_the_file() {
     let path = dir.path().join("recon.toml");
     std::fs::write(
         &path,
-        "epochs = 0\neval_points = 0\n[gcn]\nlayers = 0\nhidden = 8\nshared = 0.5\n",
+        "eval_points = 0\n[fit]\nepochs = 0\n[gcn]\nlayers = 0\nhidden = 8\nshared = 0.5\n",
     )
     .unwrap();
     let e = format!("{:#}", ReconConfig::load(&path).unwrap_err());
@@ -101,7 +101,7 @@ fn several_bad_fields_are_one_error_naming_the_file() {
         e.contains("recon.toml") && e.contains("3 bad fields"),
         "{e}"
     );
-    for f in ["epochs = 0", "eval_points = 0", "gcn.layers = 0"] {
+    for f in ["fit.epochs = 0", "eval_points = 0", "gcn.layers = 0"] {
         assert!(e.contains(f), "{f} in {e}");
     }
 }
@@ -138,4 +138,89 @@ fn trainers_refuse_a_bad_config_before_any_work() {
         activetouch_autoencoder::train::train(&config, &options).map(drop),
         "gcn.layers = 0",
     );
+}
+
+/// A `[fit]` given in part keeps the trainer's own defaults (the
+/// appendix's), not one shared default, for the fields it leaves out.
+#[test]
+fn a_fit_table_given_in_part_keeps_the_trainers_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("recon.toml");
+    std::fs::write(&path, "[fit]\nepochs = 3\n").unwrap();
+    let fit = ReconConfig::load(&path).unwrap().fit;
+    let defaults = ReconConfig::default().fit;
+    assert_eq!(fit.epochs, 3);
+    assert_eq!(
+        (fit.learning_rate, fit.batch_size, fit.patience),
+        (
+            defaults.learning_rate,
+            defaults.batch_size,
+            defaults.patience
+        )
+    );
+}
+
+/// Config files and run folders written before `[fit]` (its fields at the
+/// top level) read as the same config; a field given in both places is
+/// refused, naming it.
+#[test]
+fn the_layout_before_fit_reads_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let (old, new) = (dir.path().join("old.toml"), dir.path().join("new.toml"));
+    std::fs::write(
+        &old,
+        "learning_rate = 0.01\nepochs = 5\ndevice = \"cpu\"\nseed = 2\n",
+    )
+    .unwrap();
+    std::fs::write(
+        &new,
+        "seed = 2\n[fit]\nlearning_rate = 0.01\nepochs = 5\ndevice = \"cpu\"\n",
+    )
+    .unwrap();
+    assert_eq!(
+        TouchConfig::load(&old).unwrap(),
+        TouchConfig::load(&new).unwrap()
+    );
+    std::fs::write(&old, "epochs = 5\n[fit]\nepochs = 6\n").unwrap();
+    let e = format!("{:#}", TouchConfig::load(&old).unwrap_err());
+    assert!(
+        e.contains("old.toml") && e.contains("epochs is given both"),
+        "{e}"
+    );
+}
+
+/// A run folder of an earlier version (its config.toml in the layout before
+/// `[fit]`) resumes with the same config, its config.toml untouched; another
+/// config is still refused.
+#[test]
+fn a_run_folder_in_the_layout_before_fit_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let config = AeConfig {
+        dataset: dir.path().join("dataset"),
+        recon: dir.path().join("recon"),
+        ..AeConfig::default()
+    };
+    let fresh = RunOptions::new(&out, false, &|_| {});
+    config.open_run(&fresh).unwrap();
+    // The same config as an earlier version stored it.
+    let stored = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let mut table: toml::Table = toml::from_str(&stored).unwrap();
+    let fit = table.remove("fit").unwrap();
+    table.extend(fit.as_table().unwrap().clone());
+    let legacy = toml::to_string(&table).unwrap();
+    std::fs::write(out.join("config.toml"), &legacy).unwrap();
+    assert_eq!(AeConfig::from_run(&out).unwrap().fit, config.fit);
+    let resume = RunOptions::new(&out, true, &|_| {});
+    config.open_run(&resume).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(out.join("config.toml")).unwrap(),
+        legacy
+    );
+    let other = AeConfig {
+        seed: 7,
+        ..config.clone()
+    };
+    let e = format!("{:#}", other.open_run(&resume).err().unwrap());
+    assert!(e.contains("another configuration"), "{e}");
 }

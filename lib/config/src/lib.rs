@@ -219,31 +219,89 @@ pub fn check<T: Validate>(config: &T, source: &Path) -> Result<(), ConfigError> 
     checks.into_result(source)
 }
 
-/// Parses `text` as a config (`path` only names it in errors) and checks it.
-pub fn parse<T: serde::de::DeserializeOwned + Validate>(
+/// Parses `text` as a config over `T`'s defaults (`path` only names it in
+/// errors) and checks it. A field the file leaves out takes its default,
+/// in a table the file gives in part too: `[fit]` with only `epochs` keeps
+/// the trainer's learning rate, not a table type's own default.
+pub fn parse<T>(text: &str, path: &Path) -> Result<T, ConfigError>
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
+    parse_migrated(text, path, |_| Ok(()))
+}
+
+/// [`parse`], with `migrate` first rewriting the file's top-level table
+/// from an older layout of the same config (it may refuse the file with a
+/// message).
+pub fn parse_migrated<T>(
     text: &str,
     path: &Path,
-) -> Result<T, ConfigError> {
-    let config: T = toml::from_str(text).map_err(|e| ConfigError::Parse {
+    migrate: impl FnOnce(&mut toml::Table) -> Result<(), String>,
+) -> Result<T, ConfigError>
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
+    let parse_error = |message: String| ConfigError::Parse {
         path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    let mut given: toml::Table = toml::from_str(text).map_err(|e| parse_error(e.to_string()))?;
+    let before = given.clone();
+    migrate(&mut given).map_err(parse_error)?;
+    let migrated = given != before;
+    let mut merged = toml::Table::try_from(T::default()).expect("a config's defaults serialise");
+    merge_tables(&mut merged, given);
+    let config: T = toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| {
+            // The merged table has no positions: the file's own error (the same
+            // unknown field or wrong type, with its line) where it has one.
+            let own = (!migrated)
+                .then(|| toml::from_str::<T>(text).err())
+                .flatten()
+                .map(|e| e.to_string())
+                .filter(|m| !m.contains("missing field"));
+            parse_error(own.unwrap_or_else(|| e.to_string()))
+        })?;
     check(&config, path)?;
     Ok(config)
 }
 
-/// Reads a TOML config file and checks every field.
-pub fn load<T: serde::de::DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+/// `given` laid over `base`: a table in both is merged key by key, any
+/// other value of `given` replaces `base`'s.
+fn merge_tables(base: &mut toml::Table, given: toml::Table) {
+    for (key, value) in given {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(g)) => merge_tables(b, g),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// Reads a TOML config file and checks every field ([`parse`]).
+pub fn load<T>(path: &Path) -> Result<T, ConfigError>
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
+    parse(&read(path)?, path)
+}
+
+/// A config file's text.
+pub fn read(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
         path: path.to_path_buf(),
         error,
-    })?;
-    parse(&text, path)
+    })
 }
 
 /// For tests of a config type: parses `text` (a snippet of TOML) and
 /// returns the error's text, or panics when the config is accepted.
-pub fn refusal<T: serde::de::DeserializeOwned + Validate>(text: &str) -> String {
+pub fn refusal<T>(text: &str) -> String
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
+{
     match parse::<T>(text, Path::new("case.toml")) {
         Ok(_) => panic!("accepted: {text}"),
         Err(e) => e.to_string(),
@@ -272,13 +330,10 @@ where
     refusal::<T>(&toml::to_string(&root).expect("TOML"))
 }
 
-/// For tests of a config type: every field (`table.field` for nested
-/// tables, dotted) that holds a number or a list of numbers in `T`'s
-/// defaults, so a test can check that each of them has a refusal case.
-pub fn numeric_fields<T: serde::Serialize + Default>() -> Vec<String> {
-    let value = toml::Value::try_from(T::default()).expect("a config serialises");
-    let mut out = Vec::new();
-    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+/// Every leaf of `value` (a value that is not a table), with its dotted
+/// path (`table.field` for nested tables).
+pub fn leaves(value: &toml::Value) -> Vec<(String, toml::Value)> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
         match v {
             toml::Value::Table(t) => {
                 for (k, v) in t {
@@ -290,17 +345,25 @@ pub fn numeric_fields<T: serde::Serialize + Default>() -> Vec<String> {
                     walk(&name, v, out);
                 }
             }
-            toml::Value::Integer(_) | toml::Value::Float(_) => out.push(prefix.to_string()),
-            toml::Value::Array(a)
-                if a.iter()
-                    .any(|x| matches!(x, toml::Value::Integer(_) | toml::Value::Float(_))) =>
-            {
-                out.push(prefix.to_string())
-            }
-            _ => {}
+            other => out.push((prefix.to_string(), other.clone())),
         }
     }
-    walk("", &value, &mut out);
+    let mut out = Vec::new();
+    walk("", value, &mut out);
+    out
+}
+
+/// For tests of a config type: every field (`table.field` for nested
+/// tables, dotted) that holds a number or a list of numbers in `T`'s
+/// defaults, so a test can check that each of them has a refusal case.
+pub fn numeric_fields<T: serde::Serialize + Default>() -> Vec<String> {
+    let value = toml::Value::try_from(T::default()).expect("a config serialises");
+    let number = |v: &toml::Value| matches!(v, toml::Value::Integer(_) | toml::Value::Float(_));
+    let mut out: Vec<String> = leaves(&value)
+        .into_iter()
+        .filter(|(_, v)| number(v) || v.as_array().is_some_and(|a| a.iter().any(number)))
+        .map(|(name, _)| name)
+        .collect();
     out.sort();
     out
 }
@@ -371,6 +434,7 @@ mod tests {
     #[serde(deny_unknown_fields, default)]
     struct Inner {
         layers: usize,
+        width: usize,
     }
     impl Validate for Inner {
         fn validate(&self, c: &mut Checks) {
@@ -394,7 +458,10 @@ mod tests {
                 epochs: 3,
                 device: "cpu".into(),
                 grid: vec![0.5],
-                inner: Inner { layers: 2 },
+                inner: Inner {
+                    layers: 2,
+                    width: 5,
+                },
             }
         }
     }
@@ -435,8 +502,31 @@ mod tests {
     fn numeric_fields_lists_nested_and_list_fields() {
         assert_eq!(
             numeric_fields::<Example>(),
-            ["epochs", "grid", "inner.layers", "rate"]
+            ["epochs", "grid", "inner.layers", "inner.width", "rate"]
         );
+    }
+
+    #[test]
+    fn a_table_given_in_part_keeps_the_configs_defaults_for_the_rest() {
+        // Inner's own default width is 0; the config's is 5.
+        let e: Example = parse("[inner]\nlayers = 3\n", Path::new("x")).unwrap();
+        assert_eq!((e.inner.layers, e.inner.width, e.epochs), (3, 5, 3));
+        // A wrong type or an unknown field still names its line.
+        for text in ["epochs = \"x\"\n", "[inner]\nlayers = 3\nwidht = 1\n"] {
+            let e = refusal::<Example>(text);
+            assert!(e.contains("line"), "{e}");
+        }
+        // An older layout moved into place before the defaults are laid under it.
+        let e: Example = parse_migrated("layers = 4\n", Path::new("x"), |t| {
+            let v = t.remove("layers").unwrap();
+            t.insert(
+                "inner".into(),
+                toml::Value::Table([("layers".into(), v)].into_iter().collect()),
+            );
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((e.inner.layers, e.inner.width), (4, 5));
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::path::Path;
 use activetouch_recon::data::{Instance, load_object};
 
 use activetouch_geometry::actions::paper_actions;
-use activetouch_recon::train::{load_run, predict_meshes};
+use activetouch_recon::train::{Predictor, load_run};
 use activetouch_rendering::raycast::RayCaster;
 use activetouch_rendering::sheet::{contact_sheet, write_png};
 use activetouch_rendering::vision::{RgbImage, VisionSetup};
@@ -204,18 +204,15 @@ fn shapes(
     for episode in policy.episodes.iter().take(4) {
         let object = load_object(dataset, episode.object, config.setting)?;
         let truth = dataset.object(episode.object)?.mesh;
-        let predicted = predict_meshes(
-            &model,
-            &graph,
-            config.setting,
-            std::slice::from_ref(&object),
-            &[Instance {
-                object: 0,
-                actions: episode.actions.clone(),
-            }],
-            device,
-        )
-        .remove(0);
+        let predicted = Predictor::new(&model, &graph, config.setting, device)
+            .meshes(
+                std::slice::from_ref(&object),
+                &[Instance {
+                    object: 0,
+                    actions: episode.actions.clone(),
+                }],
+            )
+            .remove(0);
         images.push(RayCaster::new(&truth).vision(&setup, [0.95, 0.6, 0.25]));
         images.push(RayCaster::new(&predicted).vision(&setup, [0.6, 0.7, 0.85]));
     }

@@ -21,7 +21,7 @@ use activetouch_geometry::sample::sample_surface;
 use activetouch_recon::baselines::touched_points;
 use activetouch_recon::data::{BUDGET, Instance};
 use activetouch_recon::model::Setting;
-use activetouch_recon::train::{evaluation_instance, evaluation_seed, load_run, predict_meshes};
+use activetouch_recon::train::{Predictor, evaluation_instance, evaluation_seed, load_run};
 use activetouch_shards::Dataset;
 use activetouch_shards::foxglove_convert::{color, mesh_scene, point_cloud};
 use activetouch_shards::writer::McapFile;
@@ -158,7 +158,7 @@ pub fn predictions(
                 .map(|&n| evaluation_instance(config, i, object.id, n))
                 .collect();
             let meshes =
-                predict_meshes(&model, &graph, config.setting, objects, &instances, device);
+                Predictor::new(&model, &graph, config.setting, device).meshes(objects, &instances);
             let shape_of = |k: usize| {
                 let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
                 let seed = evaluation_seed(config, object.id, k);

@@ -25,8 +25,7 @@ use activetouch_recon::data::{ACTIONS, BUDGET, Instance, ObjectData, load_object
 use activetouch_recon::graph::MeshGraph;
 use activetouch_recon::model::{ReconModel, Setting};
 use activetouch_recon::train::{
-    ReconConfig, TruthDraws, load_run, meshes_of, object_chamfer_seed, object_image_maps,
-    predict_object_vertices,
+    Predictor, ReconConfig, TruthDraws, load_run, meshes_of, object_chamfer_seed,
 };
 use activetouch_shards::Dataset;
 use activetouch_shards::layout::{Stage, object_time_ns, topic};
@@ -62,10 +61,9 @@ pub struct OracleReport {
 /// What every candidate of every step shares is computed once per object:
 /// the vision stage (image maps and first deformation, with vision) and the
 /// ground truth's draws and k-d trees for the object's one sampling seed.
-/// The CDs equal those of [`predict_meshes`] + [`object_chamfers`] digit for
-/// digit (`tests/train_touch.rs` checks it).
+/// The CDs equal those of [`Predictor::meshes`] + [`object_chamfers`] digit
+/// for digit (`tests/train_touch.rs` checks it).
 ///
-/// [`predict_meshes`]: activetouch_recon::train::predict_meshes
 /// [`object_chamfers`]: activetouch_recon::train::object_chamfers
 pub fn greedy_table(
     model: &ReconModel,
@@ -75,7 +73,8 @@ pub fn greedy_table(
     device: &Device,
 ) -> OracleTable {
     let objects = std::slice::from_ref(object);
-    let maps = object_image_maps(model, graph, config.setting, object, device);
+    let predictor = Predictor::new(model, graph, config.setting, device);
+    let maps = predictor.object_image_maps(object);
     let draws = TruthDraws::new(
         &object.ground_truth,
         config,
@@ -83,15 +82,7 @@ pub fn greedy_table(
     );
     let truth = draws.index();
     let cd = |instances: &[Instance]| -> Vec<f64> {
-        let values = predict_object_vertices(
-            model,
-            graph,
-            config.setting,
-            object,
-            maps.as_ref(),
-            instances,
-            device,
-        );
+        let values = predictor.object_vertices(object, maps.as_ref(), instances);
         truth.chamfers(&meshes_of(graph, objects, instances, &values))
     };
     greedy_table_with(object.id, config, cd)

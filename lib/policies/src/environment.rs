@@ -14,9 +14,7 @@ use activetouch_recon::data::slot_classes;
 use activetouch_recon::data::{Instance, ObjectData, load_object};
 use activetouch_recon::graph::MeshGraph;
 use activetouch_recon::model::{ImageMaps, ReconModel};
-use activetouch_recon::train::{
-    ReconConfig, load_run, meshes_of, object_chamfers, object_image_maps, predict_object_vertices,
-};
+use activetouch_recon::train::{Predictor, ReconConfig, load_run, meshes_of, object_chamfers};
 use activetouch_shards::Dataset;
 use activetouch_training::burn::tensor::Device;
 use anyhow::{Result, bail};
@@ -164,19 +162,15 @@ impl ReconEnvironment {
     /// 0), its image maps (V&T) computed once while it is among the
     /// objects used last.
     fn predict(&mut self, data: &ObjectData, instances: &[Instance]) -> Vec<f32> {
+        let predictor = Predictor::new(&self.model, &self.graph, self.config.setting, &self.device);
         let maps = if self.config.setting.uses_vision() {
             let at = self.image_maps.iter().position(|(id, _)| *id == data.id);
             let entry = match at {
                 Some(i) => self.image_maps.remove(i).expect("a cached entry"),
                 None => {
-                    let maps = object_image_maps(
-                        &self.model,
-                        &self.graph,
-                        self.config.setting,
-                        data,
-                        &self.device,
-                    )
-                    .expect("a V&T model has image CNNs");
+                    let maps = predictor
+                        .object_image_maps(data)
+                        .expect("a V&T model has image CNNs");
                     (data.id, maps)
                 }
             };
@@ -188,15 +182,7 @@ impl ReconEnvironment {
         } else {
             None
         };
-        predict_object_vertices(
-            &self.model,
-            &self.graph,
-            self.config.setting,
-            data,
-            maps.as_ref(),
-            instances,
-            &self.device,
-        )
+        predictor.object_vertices(data, maps.as_ref(), instances)
     }
 
     /// Object `id`, loaded once (taken out of the map while in use).

@@ -61,6 +61,16 @@ impl GcnGrid {
             })
             .collect()
     }
+
+    /// The most memory a training step of any of the grid's shapes, or of
+    /// `shape` (the config's own), takes ([`GcnShape::training_bytes`]).
+    pub fn widest_training_bytes(&self, shape: GcnShape, batch: usize, vertices: usize) -> f64 {
+        self.combinations()
+            .into_iter()
+            .chain([shape])
+            .map(|g| g.training_bytes(batch, vertices))
+            .fold(0.0, f64::max)
+    }
 }
 
 impl Default for GcnGrid {

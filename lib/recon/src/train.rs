@@ -224,7 +224,7 @@ impl Split<'_> {
         let model = model.valid();
         let plain = device.clone().inner();
         let config = self.config;
-        let batches = validation_batches(self.objects, config.seed, config.batch_size);
+        let batches = validation_batches(self.objects, config.seed, config.fit.batch_size);
         run::mean_loss(as_configured(config, self.objects, batches), |chunk| {
             self.loss(&model, chunk, u64::MAX, &plain)
         })
@@ -302,7 +302,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let (out, progress) = (job.out, job.progress);
     let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = config.fit_fields().autodiff_device()?;
+    let device = config.fit.autodiff_device()?;
     let setting = config.setting;
     let graph = config.graph();
     let load = |split: DatasetSplit, max: usize| load_split(config, &dataset, split, max);
@@ -333,7 +333,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     let settings = FitSettings {
         train_loss_shown: config.training_loss.shown(),
         ..FitSettings::new(
-            config.fit_fields(),
+            config.fit,
             format!("reconstruction model ({})", setting.name()),
             format!(
                 "reconstruction {}: Chamfer loss (m²){}",
@@ -344,7 +344,7 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
         )
     };
     let epoch_batches = |epoch| {
-        let batches = shuffled_batches(&train_objects, config.seed, epoch, config.batch_size);
+        let batches = shuffled_batches(&train_objects, config.seed, epoch, config.fit.batch_size);
         Ok(as_configured(config, &train_objects, batches).into_iter())
     };
     let training = Split {
@@ -398,14 +398,9 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
                 ),
             })
             .collect();
-        let meshes = predict_meshes(
-            &best.valid(),
-            &graph,
-            setting,
-            &test_objects,
-            &instances,
-            &device.clone().inner(),
-        );
+        let (best, plain) = (best.valid(), device.clone().inner());
+        let meshes =
+            Predictor::new(&best, &graph, setting, &plain).meshes(&test_objects, &instances);
         for (mesh, n) in meshes.iter().zip([0, super::data::BUDGET]) {
             let path = run
                 .folder

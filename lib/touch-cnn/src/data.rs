@@ -9,7 +9,7 @@ use activetouch_config::protocol::Split;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, sync_channel};
 
-use activetouch_geometry::rng::{derive_seed_path, rng, shuffle};
+use activetouch_geometry::rng::{Rng, derive_seed_path, rng, shuffle};
 use activetouch_shards::schema::Outcome;
 use activetouch_shards::{Dataset, TouchRecord};
 use anyhow::{Context, Result};
@@ -22,6 +22,23 @@ pub struct TouchKey {
     pub object: u64,
     pub action: usize,
     pub finger: usize,
+}
+
+impl TouchKey {
+    /// The generator of this touch's draws from the seed stream `stream`
+    /// (`activetouch_geometry::rng::streams`) in `epoch`.
+    pub fn rng(&self, seed: u64, stream: u64, epoch: u64) -> Rng {
+        rng(derive_seed_path(
+            seed,
+            &[
+                stream,
+                epoch,
+                self.object,
+                self.action as u64,
+                self.finger as u64,
+            ],
+        ))
+    }
 }
 
 /// Every touch (outcome "touch") of the objects of `split`, in order.
@@ -121,16 +138,11 @@ pub fn load_batch(
                 anyhow::bail!("touch {k:?} has no local points");
             }
             let (image, rotation, translation) = network_inputs(&t);
-            let mut r = rng(derive_seed_path(
+            let mut r = k.rng(
                 seed,
-                &[
-                    activetouch_geometry::rng::streams::TOUCH_POINTS,
-                    epoch,
-                    k.object,
-                    k.action as u64,
-                    k.finger as u64,
-                ],
-            ));
+                activetouch_geometry::rng::streams::TOUCH_POINTS,
+                epoch,
+            );
             let mut points = Vec::with_capacity(points_per_touch * 3);
             for _ in 0..points_per_touch {
                 let p = t.local_points[r.random_range(0..t.local_points.len())];

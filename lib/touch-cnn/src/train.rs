@@ -12,7 +12,6 @@ use activetouch_config::protocol::Split;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::{draw_triangle, padded_area_cdf};
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
@@ -25,7 +24,9 @@ use crate::data::{TouchBatch, TouchKey, prefetch, shuffled, touch_keys};
 use crate::model::{TouchCnn, to_object_frame};
 use activetouch_geometry::chart::{VERTICES, triangles};
 use activetouch_training::chamfer::chamfer;
-use activetouch_training::run::{self, FitSettings, RunOptions, TrainState, TrainerConfig, fit};
+use activetouch_training::run::{
+    self, FitConfig, FitSettings, RunOptions, TrainState, TrainerConfig, fit,
+};
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
 /// defaults.
@@ -34,17 +35,10 @@ use activetouch_training::run::{self, FitSettings, RunOptions, TrainState, Train
 pub struct TouchConfig {
     /// The dataset folder (made by gen-dataset).
     pub dataset: PathBuf,
-    /// Adam's learning rate (appendix: 0.001; grid {0.0001, 0.001}).
-    pub learning_rate: f64,
-    /// Adam's ε (PyTorch's and the release's 1e-8).
-    pub adam_epsilon: f64,
-    /// Appendix: 300.
-    pub epochs: u64,
-    /// Appendix: 256 (grid {128, 256}).
-    pub batch_size: usize,
-    /// Epochs without a better validation loss before stopping (the
-    /// appendix keeps the best of all epochs: patience = epochs).
-    pub patience: u64,
+    /// Appendix: learning rate 0.001 (grid {0.0001, 0.001}), 300 epochs,
+    /// batch 256 (grid {128, 256}); it keeps the best of all epochs
+    /// (patience = epochs).
+    pub fit: FitConfig,
     /// Points sampled on each predicted chart (appendix: 4,000).
     pub chart_points: usize,
     /// Ground-truth local points drawn per touch (appendix: 4,000).
@@ -55,8 +49,6 @@ pub struct TouchConfig {
     pub max_validation_touches: usize,
     /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
-    /// "cpu" (burn's flex backend) or "wgpu" (built with `--features wgpu`).
-    pub device: activetouch_training::device::DeviceKind,
     /// Grid search values (`--grid`): every combination is a run.
     pub grid: Grid,
 }
@@ -82,17 +74,19 @@ impl Default for TouchConfig {
     fn default() -> Self {
         TouchConfig {
             dataset: PathBuf::from("output/paper"),
-            learning_rate: 1e-3,
-            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
-            epochs: 300,
-            batch_size: 256,
-            patience: 300,
+            fit: FitConfig {
+                learning_rate: 1e-3,
+                adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+                epochs: 300,
+                batch_size: 256,
+                patience: 300,
+                device: activetouch_training::device::DeviceKind::Cpu,
+            },
             chart_points: 4000,
             ground_truth_points: 4000,
             max_train_touches: 0,
             max_validation_touches: 0,
             seed: 0,
-            device: activetouch_training::device::DeviceKind::Cpu,
             grid: Grid::default(),
         }
     }
@@ -103,8 +97,7 @@ activetouch_training::trainer_config!(TouchConfig, folders: [dataset]);
 impl activetouch_config::Validate for TouchConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         use activetouch_config::limits::MAX_POINTS;
-        self.fit_fields().check(c);
-        self.check_folders(c);
+        self.check_fit_and_folders(c);
         c.between("chart_points", self.chart_points, 1, MAX_POINTS);
         c.between(
             "ground_truth_points",
@@ -119,7 +112,7 @@ impl activetouch_config::Validate for TouchConfig {
             .batch_size
             .iter()
             .copied()
-            .chain([self.batch_size])
+            .chain([self.fit.batch_size])
             .max()
             .unwrap_or(1);
         // Autodiff keeps every touch's clamped chart × ground-truth
@@ -180,16 +173,7 @@ fn chart_sampling(
             [vertices[at], vertices[at + 1], vertices[at + 2]]
         };
         let cdf = padded_area_cdf(tris.iter().map(|t| t.map(v)));
-        let mut r = rng(derive_seed_path(
-            seed,
-            &[
-                activetouch_geometry::rng::streams::CHART,
-                epoch,
-                k.object,
-                k.action as u64,
-                k.finger as u64,
-            ],
-        ));
+        let mut r = k.rng(seed, activetouch_geometry::rng::streams::CHART, epoch);
         for p in 0..points {
             let t = draw_triangle(&cdf, &mut r);
             let (r1, r2): (f32, f32) = (r.random_range(0.0..1.0), r.random_range(0.0..1.0));
@@ -253,7 +237,7 @@ fn evaluate(
         prefetch(
             dataset.clone(),
             keys.to_vec(),
-            config.batch_size,
+            config.fit.batch_size,
             config.ground_truth_points,
             config.seed,
             u64::MAX,
@@ -288,7 +272,7 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     let out = job.out;
     let run = config.open_run(job)?;
     let dataset = Arc::new(Dataset::open(&config.dataset)?);
-    let device = config.fit_fields().autodiff_device()?;
+    let device = config.fit.autodiff_device()?;
     let train_keys = limit(
         touch_keys(&dataset, Split::ReconstructionTrain)?,
         config.max_train_touches,
@@ -323,17 +307,12 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
     // (Every parameter drawn now, in module order: see `seeded`.)
     let model =
         activetouch_training::device::seeded(&device, config.seed, || TouchCnn::new(&device));
-    let settings = FitSettings::new(
-        config.fit_fields(),
-        "touch CNN",
-        "touch CNN: Chamfer loss (m²)",
-        job,
-    );
+    let settings = FitSettings::new(config.fit, "touch CNN", "touch CNN: Chamfer loss (m²)", job);
     let epoch_batches = |epoch| {
         Ok(prefetch(
             dataset.clone(),
             shuffled(&train_keys, config.seed, epoch),
-            config.batch_size,
+            config.fit.batch_size,
             config.ground_truth_points,
             config.seed,
             epoch,
@@ -344,7 +323,7 @@ pub fn train(config: &TouchConfig, job: &RunOptions) -> Result<TouchReport> {
         "{} training and {} validation touches, batches of {}",
         train_keys.len(),
         validation_keys.len(),
-        config.batch_size
+        config.fit.batch_size
     ));
     let (_, state, stopped) = fit(
         &run,

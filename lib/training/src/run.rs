@@ -324,7 +324,7 @@ fn read_checkpoint_state(checkpoint: &Path) -> Result<TrainState> {
 /// What the shared training loop needs to know of a trainer.
 pub struct FitSettings<'a> {
     /// The config's learning rate, Adam ε, epochs, batch size, patience.
-    pub fit: FitFields,
+    pub fit: FitConfig,
     /// The loss curves' title.
     pub title: String,
     /// The epoch's training loss as recorded (metrics, curves, progress)
@@ -344,7 +344,7 @@ impl<'a> FitSettings<'a> {
     /// `what` ("touch CNN") trained with `fit` as `job` asks, its curves
     /// titled `title`, the training loss shown as it is.
     pub fn new(
-        fit: FitFields,
+        fit: FitConfig,
         what: impl Into<String>,
         title: impl Into<String>,
         job: &RunOptions<'a>,

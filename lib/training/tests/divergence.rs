@@ -3,7 +3,7 @@
 //! and keeps the last good checkpoint and best weights.
 
 use activetouch_training::run::{
-    FitFields, FitSettings, OpenedRun, RunFolder, RunOptions, fit, non_finite_weights,
+    FitConfig, FitSettings, OpenedRun, RunFolder, RunOptions, fit, non_finite_weights,
 };
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -30,7 +30,7 @@ fn train(
     validation: impl Fn(u64) -> f64,
 ) -> anyhow::Result<()> {
     let device = Device::flex().autodiff();
-    let fields = FitFields {
+    let fields = FitConfig {
         learning_rate: 0.1,
         adam_epsilon: 1e-8,
         epochs: 3,

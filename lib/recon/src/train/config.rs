@@ -5,7 +5,8 @@ use crate::ablation::ReconAblation;
 use crate::layers::{GcnGrid, GcnShape};
 use crate::locality::ReconArchitecture;
 use crate::model::Setting;
-use activetouch_training::run::TrainerConfig;
+use activetouch_training::device::DeviceKind;
+use activetouch_training::run::{ADAM_EPSILON, FitConfig};
 use burn::tensor::Tensor;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -17,16 +18,8 @@ use std::path::PathBuf;
 pub struct ReconConfig {
     pub dataset: PathBuf,
     pub setting: Setting,
-    /// Appendix: 0.0001.
-    pub learning_rate: f64,
-    /// Adam's ε (PyTorch's and the release's 1e-8).
-    pub adam_epsilon: f64,
-    /// Appendix: 1000.
-    pub epochs: u64,
-    /// Appendix: 12.
-    pub batch_size: usize,
-    /// Appendix: 70.
-    pub patience: u64,
+    /// Appendix: learning rate 0.0001, 1000 epochs, batch 12, patience 70.
+    pub fit: FitConfig,
     /// Table 7's K, H and C (the grid's middle values by default).
     pub gcn: GcnShape,
     /// Points sampled on the prediction and drawn from the ground truth per
@@ -45,7 +38,6 @@ pub struct ReconConfig {
     pub max_validation_objects: usize,
     pub max_test_objects: usize,
     pub seed: u64,
-    pub device: activetouch_training::device::DeviceKind,
     pub grid: GcnGrid,
     /// A model blind to touches: trained and evaluated with no touch at all
     /// (every instance's actions dropped). The baseline the touch model's
@@ -122,11 +114,14 @@ impl Default for ReconConfig {
         ReconConfig {
             dataset: PathBuf::from("output/paper"),
             setting: Setting::VtG,
-            learning_rate: 1e-4,
-            adam_epsilon: activetouch_training::run::ADAM_EPSILON,
-            epochs: 1000,
-            batch_size: 12,
-            patience: 70,
+            fit: FitConfig {
+                learning_rate: 1e-4,
+                adam_epsilon: ADAM_EPSILON,
+                epochs: 1000,
+                batch_size: 12,
+                patience: 70,
+                device: DeviceKind::Cpu,
+            },
             gcn: GcnShape {
                 layers: 10,
                 hidden: 350,
@@ -141,7 +136,6 @@ impl Default for ReconConfig {
             max_validation_objects: 0,
             max_test_objects: 0,
             seed: 0,
-            device: activetouch_training::device::DeviceKind::Cpu,
             grid: GcnGrid::reconstruction(),
             touch_blind: false,
             ablation: ReconAblation::default(),
@@ -157,8 +151,7 @@ impl activetouch_config::Validate for ReconConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         // setting: an enum, checked by the parser.
         use activetouch_config::limits::{MAX_POINTS, MAX_SAMPLINGS};
-        self.fit_fields().check(c);
-        self.check_folders(c);
+        self.check_fit_and_folders(c);
         c.table("gcn", &self.gcn);
         c.between("mesh_points", self.mesh_points, 1, MAX_POINTS);
         c.between(
@@ -178,18 +171,18 @@ impl activetouch_config::Validate for ReconConfig {
         c.table("ablation", &self.ablation);
         let widest = self
             .grid
-            .combinations()
-            .into_iter()
-            .chain([self.gcn])
-            .map(|g| g.training_bytes(self.batch_size, MIN_VERTICES))
-            .fold(0.0, f64::max);
+            .widest_training_bytes(self.gcn, self.fit.batch_size, MIN_VERTICES);
         c.fits_in_memory(
             &format!(
                 "a training step ({} instances' {} × {} Chamfer distances, the GCN's \
                  activations and its weights with Adam's state)",
-                self.batch_size, self.mesh_points, self.ground_truth_points
+                self.fit.batch_size, self.mesh_points, self.ground_truth_points
             ),
-            chamfer_bytes(self.batch_size, self.mesh_points, self.ground_truth_points) + widest,
+            chamfer_bytes(
+                self.fit.batch_size,
+                self.mesh_points,
+                self.ground_truth_points,
+            ) + widest,
         );
     }
 }

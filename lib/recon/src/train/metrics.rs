@@ -4,7 +4,7 @@
 
 use crate::data::{Instance, ObjectData, random_actions};
 use crate::model::ReconModel;
-use crate::train::{ReconConfig, ReconEvaluation, predict_meshes};
+use crate::train::{Predictor, ReconConfig, ReconEvaluation};
 use activetouch_geometry::TriMesh;
 use activetouch_geometry::chamfer::{
     IndexedCloud, chamfer_distance, chamfer_parts, f1_score, mean_curve, mean_percent_of_initial,
@@ -68,7 +68,8 @@ pub fn evaluate(
         let instances: Vec<Instance> = (0..=crate::data::BUDGET)
             .map(|n| evaluation_instance(config, o, object.id, n))
             .collect();
-        let meshes = predict_meshes(&model, &graph, config.setting, objects, &instances, &plain);
+        let meshes =
+            Predictor::new(&model, &graph, config.setting, &plain).meshes(objects, &instances);
         let mut curve = Vec::with_capacity(meshes.len());
         for (n, mesh) in meshes.iter().enumerate() {
             let seed = evaluation_seed(config, object.id, n);

@@ -83,7 +83,8 @@ fn chunked_inference_equals_one_instance_at_a_time() {
                 actions: (0..i % 6).map(|a| (3 * a + i) % 50).collect(),
             })
             .collect();
-        let together = predict_vertices(&model, &graph, setting, &objects, &instances, &device);
+        let predictor = Predictor::new(&model, &graph, setting, &device);
+        let together = predictor.vertices(&objects, &instances);
         let alone: Vec<f32> = instances
             .iter()
             .flat_map(|inst| {
@@ -105,7 +106,7 @@ fn chunked_inference_equals_one_instance_at_a_time() {
         assert!(worst < 1e-5, "{setting:?}: differs by {worst}");
         // One object's predictions with its vision stage kept (as the
         // policy environment runs them).
-        let maps = object_image_maps(&model, &graph, setting, &objects[1], &device);
+        let maps = predictor.object_image_maps(&objects[1]);
         let of_1: Vec<Instance> = instances
             .iter()
             .filter(|i| i.object == 1)
@@ -114,15 +115,7 @@ fn chunked_inference_equals_one_instance_at_a_time() {
                 actions: i.actions.clone(),
             })
             .collect();
-        let kept = predict_object_vertices(
-            &model,
-            &graph,
-            setting,
-            &objects[1],
-            maps.as_ref(),
-            &of_1,
-            &device,
-        );
+        let kept = predictor.object_vertices(&objects[1], maps.as_ref(), &of_1);
         let v3 = graph.vertices() * 3;
         let alone_of_1: Vec<f32> = instances
             .iter()

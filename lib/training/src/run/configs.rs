@@ -1,7 +1,7 @@
 //! A trainer's config on disk: loaded and checked, stored in its run folder
 //! with paths relative to it, read back on --resume; and the part every
-//! trainer's config shares (`FitFields`, gathered by `trainer_config!`;
-//! the one Adam, `adam`).
+//! trainer's config shares (its `[fit]` table, [`FitConfig`]; the one
+//! Adam, [`adam`]).
 
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
@@ -9,10 +9,59 @@ use std::path::{Path, PathBuf};
 
 /// Reads a TOML config file (every missing field takes its default) and
 /// checks every field (one error naming the file and each bad field).
-pub fn load_config<T: serde::de::DeserializeOwned + activetouch_config::Validate>(
-    path: &Path,
-) -> Result<T> {
+pub fn load_config<T>(path: &Path) -> Result<T>
+where
+    T: serde::de::DeserializeOwned + Serialize + Default + activetouch_config::Validate,
+{
     Ok(activetouch_config::load(path)?)
+}
+
+/// A trainer's config file ([`load_config`]), in this layout or in the
+/// one before `[fit]` (its six fields at the top level: run folders of
+/// earlier versions hold it). `note` is told of a file in the old layout.
+fn load_trainer_config<T>(path: &Path, note: &dyn Fn(String)) -> Result<T>
+where
+    T: serde::de::DeserializeOwned + Serialize + Default + activetouch_config::Validate,
+{
+    let text = activetouch_config::read(path)?;
+    Ok(activetouch_config::parse_migrated(&text, path, |table| {
+        let moved = fit_table_from_top_level(table)?;
+        if !moved.is_empty() {
+            note(format!(
+                "note: {}: {} at the top level is the layout before [fit]; read as [fit]",
+                path.display(),
+                moved.join(", ")
+            ));
+        }
+        Ok(())
+    })?)
+}
+
+/// Moves [`FitConfig`]'s fields found at the top level of a config into its
+/// `[fit]` table (the layout before it); the names moved. A field given in
+/// both places is refused.
+fn fit_table_from_top_level(table: &mut toml::Table) -> std::result::Result<Vec<String>, String> {
+    let names = toml::Table::try_from(FitConfig::example()).expect("FitConfig serialises");
+    let mut moved = Vec::new();
+    for name in names.keys() {
+        let Some(value) = table.remove(name) else {
+            continue;
+        };
+        let fit = table
+            .entry("fit")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let Some(fit) = fit.as_table_mut() else {
+            return Err("fit must be a table".into());
+        };
+        if fit.contains_key(name) {
+            return Err(format!(
+                "{name} is given both at the top level and in [fit]"
+            ));
+        }
+        fit.insert(name.clone(), value);
+        moved.push(name.clone());
+    }
+    Ok(moved)
 }
 
 /// Checks a config built in code or changed by command-line flags (a
@@ -85,10 +134,15 @@ pub fn stored_config<T: Clone + Serialize + FolderPaths>(
 }
 
 /// The config of the run folder `run_dir` (`run_dir/config.toml`), its
-/// folder paths resolved against `run_dir`.
+/// folder paths resolved against `run_dir`. A run folder of an earlier
+/// version (the layout before `[fit]`) reads the same.
 pub fn load_run_config<T>(run_dir: &Path) -> Result<T>
 where
-    T: serde::de::DeserializeOwned + activetouch_config::Validate + FolderPaths,
+    T: serde::de::DeserializeOwned
+        + Serialize
+        + Default
+        + activetouch_config::Validate
+        + FolderPaths,
 {
     let path = run_dir.join("config.toml");
     if !path.exists() {
@@ -98,7 +152,7 @@ where
             run_dir.display()
         );
     }
-    let mut config: T = load_config(&path)?;
+    let mut config: T = load_trainer_config(&path, &|_| {})?;
     for p in config.folder_paths() {
         if p.is_relative() {
             *p = run_dir.join(&*p);
@@ -116,16 +170,19 @@ pub fn config_toml<T: Serialize>(config: &T) -> String {
 /// in its run folder (`config.toml`, paths relative to the folder) and
 /// read back from there.
 pub trait TrainerConfig:
-    Clone + Serialize + serde::de::DeserializeOwned + activetouch_config::Validate + FolderPaths
+    Clone
+    + PartialEq
+    + Default
+    + Serialize
+    + serde::de::DeserializeOwned
+    + activetouch_config::Validate
+    + FolderPaths
 {
-    /// The fields of [`fit`](super::fit) (written by
-    /// [`trainer_config!`](crate::trainer_config)).
-    fn fit_fields(&self) -> super::FitFields;
-
     /// Reads and checks a config file; relative paths in it are relative
-    /// to the current directory.
+    /// to the current directory. A file in the layout before `[fit]` is
+    /// read, with a note on standard error.
     fn load(path: &Path) -> Result<Self> {
-        load_config(path)
+        load_trainer_config(path, &|note| eprintln!("{note}"))
     }
 
     /// The config of the run folder `run_dir` (its paths resolved against
@@ -142,11 +199,22 @@ pub trait TrainerConfig:
     /// A training's start: the config checked, then the run folder
     /// `job.out` opened with the config stored in it (created, or resumed
     /// when `job.resume` is set: see
-    /// [`RunFolder::open`](super::RunFolder::open)).
+    /// [`RunFolder::open`](super::RunFolder::open)). A folder of an earlier
+    /// version that holds this config in the layout before `[fit]` is
+    /// resumed as it is (its `config.toml` left unchanged).
     fn open_run(&self, job: &super::RunOptions) -> Result<super::OpenedRun> {
         check_config(self)?;
-        let (folder, resumed) =
-            super::RunFolder::open(job.out, &stored_config(self, job.out)?, job.resume)?;
+        let mut stored = stored_config(self, job.out)?;
+        let existing = job.out.join("config.toml");
+        if let Ok(text) = std::fs::read_to_string(&existing)
+            && text != stored
+            && Self::from_run(job.out)
+                .and_then(|old| stored_config(&old, job.out))
+                .is_ok_and(|old| old == stored)
+        {
+            stored = text;
+        }
+        let (folder, resumed) = super::RunFolder::open(job.out, &stored, job.resume)?;
         Ok(super::OpenedRun { folder, resumed })
     }
 }
@@ -164,26 +232,51 @@ pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
         .init()
 }
 
-/// The fields every trainer's config has for [`fit`], by their config
-/// names (a config exposes them through [`trainer_config!`]).
-#[derive(Debug, Clone, Copy)]
-pub struct FitFields {
+/// What every trainer's config has for [`fit`](super::fit): its `[fit]`
+/// table. Each trainer's defaults are the appendix's for it; a `[fit]`
+/// given in part keeps them for the fields it leaves out.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitConfig {
+    /// Adam's learning rate.
     pub learning_rate: f64,
-    /// Adam's ε.
+    /// Adam's ε (PyTorch's and the release's 1e-8, [`ADAM_EPSILON`]).
     pub adam_epsilon: f64,
     pub epochs: u64,
     pub batch_size: usize,
+    /// Epochs without a better validation loss before stopping.
     pub patience: u64,
+    /// Where the model trains: "cpu" (burn's flex backend) or "wgpu"
+    /// (built with `--features wgpu`).
     pub device: crate::device::DeviceKind,
 }
 
-impl FitFields {
-    /// Checks them: `learning_rate`, `adam_epsilon` (0 < x ≤ 1: Adam's
-    /// step is about the learning rate, so a step of more than 1 m or 1
-    /// unit of weight is a typo), `epochs`, `patience` (at least 1),
-    /// `batch_size` (1 ..= [`MAX_BATCH`](activetouch_config::limits::MAX_BATCH))
-    /// and `device`.
-    pub fn check(&self, c: &mut activetouch_config::Checks) {
+impl FitConfig {
+    /// Some values, for the field names (the trainers' defaults are their
+    /// own).
+    fn example() -> FitConfig {
+        FitConfig {
+            learning_rate: 1e-4,
+            adam_epsilon: ADAM_EPSILON,
+            epochs: 1,
+            batch_size: 1,
+            patience: 1,
+            device: crate::device::DeviceKind::Cpu,
+        }
+    }
+
+    /// The autodiff device the model trains on.
+    pub fn autodiff_device(&self) -> Result<burn::tensor::Device> {
+        Ok(self.device.device()?.autodiff())
+    }
+}
+
+impl activetouch_config::Validate for FitConfig {
+    /// `learning_rate`, `adam_epsilon` (0 < x ≤ 1: Adam's step is about
+    /// the learning rate, so a step of more than 1 m or 1 unit of weight is
+    /// a typo), `epochs`, `patience` (at least 1), `batch_size` (1 ..=
+    /// [`MAX_BATCH`](activetouch_config::limits::MAX_BATCH)) and `device`.
+    fn validate(&self, c: &mut activetouch_config::Checks) {
         c.positive_fraction("learning_rate", self.learning_rate);
         c.positive_fraction("adam_epsilon", self.adam_epsilon);
         c.at_least("epochs", self.epochs, 1);
@@ -196,16 +289,10 @@ impl FitFields {
         c.at_least("patience", self.patience, 1);
         crate::device::check(c, "device", self.device);
     }
-
-    /// The autodiff device the model trains on.
-    pub fn autodiff_device(&self) -> Result<burn::tensor::Device> {
-        Ok(self.device.device()?.autodiff())
-    }
 }
 
 /// Implements [`TrainerConfig`] and [`FolderPaths`] for a config struct
-/// with the [`FitFields`] (`learning_rate`, `adam_epsilon`, `epochs`,
-/// `batch_size`, `patience`, `device`) and the folder fields named.
+/// with a `fit: FitConfig` field and the folder fields named.
 ///
 /// ```ignore
 /// activetouch_training::trainer_config!(AeConfig, folders: [dataset, recon]);
@@ -214,24 +301,15 @@ impl FitFields {
 macro_rules! trainer_config {
     ($config:ty, folders: [$($folder:ident),+]) => {
         impl $config {
-            /// Checks that every folder field names a folder.
-            fn check_folders(&self, c: &mut activetouch_config::Checks) {
+            /// Checks the `[fit]` table and that every folder field names a
+            /// folder.
+            fn check_fit_and_folders(&self, c: &mut activetouch_config::Checks) {
+                c.table("fit", &self.fit);
                 $(c.path(stringify!($folder), &self.$folder);)+
             }
         }
 
-        impl $crate::run::TrainerConfig for $config {
-            fn fit_fields(&self) -> $crate::run::FitFields {
-                $crate::run::FitFields {
-                    learning_rate: self.learning_rate,
-                    adam_epsilon: self.adam_epsilon,
-                    epochs: self.epochs,
-                    batch_size: self.batch_size,
-                    patience: self.patience,
-                    device: self.device,
-                }
-            }
-        }
+        impl $crate::run::TrainerConfig for $config {}
 
         impl $crate::run::FolderPaths for $config {
             fn folder_paths(&mut self) -> Vec<&mut std::path::PathBuf> {
