@@ -38,6 +38,7 @@ use activetouch_policies::policy::PolicyKind;
 use activetouch_policies::supervised::SupervisedConfig;
 use activetouch_recon::train::ReconConfig;
 use activetouch_touch_cnn::train::TouchConfig;
+use activetouch_training::run::TrainerConfig;
 use toml::Value;
 
 #[path = "support/cli.rs"]
@@ -95,9 +96,9 @@ fn effective(path: &Path, kind: Kind) -> toml::Table {
     let grid = file.remove("grid");
     let rest = Value::Table(file.clone());
     let mut out = match kind {
-        Kind::Touch => table(&toml::from_str::<TouchConfig>(&text).unwrap()),
-        Kind::Recon => table(&toml::from_str::<ReconConfig>(&text).unwrap()),
-        Kind::Ae => table(&toml::from_str::<AeConfig>(&text).unwrap()),
+        Kind::Touch => table(&TouchConfig::load(path).unwrap()),
+        Kind::Recon => table(&ReconConfig::load(path).unwrap()),
+        Kind::Ae => table(&AeConfig::load(path).unwrap()),
         Kind::Recipe => table(&Recipe::parse(&text, path).unwrap()),
         Kind::Ddqn(_) => {
             let mut t = table(&rest.try_into::<DdqnConfig>().unwrap());
