@@ -26,6 +26,7 @@
 //! taking the machine's memory.
 
 use std::collections::BTreeMap;
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -267,36 +268,34 @@ fn fixtures(root: &Path, dir: &Path) -> Fixtures {
         .arg(toy.join("toy.toml"))
         .arg("--out")
         .arg(&dataset));
-    run(Command::new(bin("train-touch"))
-        .arg("--config")
-        .arg(configs.join("touch_quickstart.toml"))
-        .arg("--dataset")
-        .arg(&dataset)
-        .arg("--out")
-        .arg(dir.join("touch")));
+    // A trainer with its toy preset, on the toy dataset, into `out`.
+    let train = |tool: &str, preset: &str, args: &[&OsStr], out: &Path| {
+        run(Command::new(bin(tool))
+            .arg("--config")
+            .arg(configs.join(preset))
+            .args(args)
+            .arg("--dataset")
+            .arg(&dataset)
+            .arg("--out")
+            .arg(out))
+    };
+    train(
+        "train-touch",
+        "touch_quickstart.toml",
+        &[],
+        &dir.join("touch"),
+    );
     run(Command::new(bin("gen-dataset"))
         .arg("touch-charts")
         .arg(&dataset)
         .arg("--touch-model")
         .arg(dir.join("touch")));
     let recon = dir.join("recon");
-    run(Command::new(bin("train-recon"))
-        .arg("--config")
-        .arg(configs.join("recon_quickstart.toml"))
-        .args(["--setting", "t_g", "--dataset"])
-        .arg(&dataset)
-        .arg("--out")
-        .arg(&recon));
+    let t_g = ["--setting", "t_g"].map(OsStr::new);
+    train("train-recon", "recon_quickstart.toml", &t_g, &recon);
     let ae = dir.join("ae");
-    run(Command::new(bin("train-ae"))
-        .arg("--config")
-        .arg(configs.join("ae_quickstart.toml"))
-        .arg("--recon")
-        .arg(&recon)
-        .arg("--dataset")
-        .arg(&dataset)
-        .arg("--out")
-        .arg(&ae));
+    let of_recon = [OsStr::new("--recon"), recon.as_os_str()];
+    train("train-ae", "ae_quickstart.toml", &of_recon, &ae);
     Fixtures { dataset, recon, ae }
 }
 

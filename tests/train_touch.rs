@@ -204,13 +204,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
 
     // The touch-charts stage: a chart for every touch, in the object frame,
     // next to its touch's local points; a rerun keeps the shard.
-    run_ok(
-        gen_dataset()
-            .arg("touch-charts")
-            .arg(&config.dataset)
-            .arg("--touch-model")
-            .arg(&whole),
-    );
+    gen_stage("touch-charts", &config.dataset, "--touch-model", &whole);
     let dataset = activetouch_shards::Dataset::open(&config.dataset).unwrap();
     assert!(dataset.manifest().stages.contains_key("touch_charts"));
     let entry = &dataset.manifest().stages["touch_charts"][0];
@@ -325,13 +319,7 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // (the only labelled split here), each step's choice the argmin of its
     // row, actions never repeated, and a recomputation equal to the stored
     // table.
-    run_ok(
-        gen_dataset()
-            .arg("oracle")
-            .arg(&recon.dataset)
-            .arg("--recon")
-            .arg(&run),
-    );
+    gen_stage("oracle", &recon.dataset, "--recon", &run);
     let dataset = activetouch_shards::Dataset::open(&recon.dataset).unwrap();
     let validation = dataset
         .split(activetouch_shards::Split::Validation)

@@ -10,6 +10,13 @@ pub fn gen_dataset() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gen-dataset"))
 }
 
+/// Runs a later stage of gen-dataset on `dataset` with the run it reads
+/// (`touch-charts DATASET --touch-model RUN`, `oracle DATASET --recon
+/// RUN`), which must succeed: its stdout.
+pub fn gen_stage(stage: &str, dataset: &Path, run_flag: &str, run: &Path) -> String {
+    run_ok(gen_dataset().arg(stage).arg(dataset).arg(run_flag).arg(run))
+}
+
 /// The text of a recipe of `count` procedural objects (every other setting
 /// the default).
 pub fn procedural_recipe(name: &str, seed: u64, count: usize) -> String {

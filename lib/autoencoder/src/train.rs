@@ -214,45 +214,55 @@ fn targets(
     Tensor::<3>::from_data(TensorData::new(data, [meshes.len(), points, 3]), device)
 }
 
-/// Losses [B] of a batch.
-fn batch_loss(
-    ae: &Autoencoder,
-    shapes: &Shapes,
-    config: &AeConfig,
-    objects: &[ObjectData],
-    instances: &[Instance],
-    stream: u64,
-    device: &Device,
-) -> Tensor<1> {
-    let batch = ae_batch(shapes, objects, instances, device);
-    let decoded = ae.decode(ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph));
-    let truth = targets(
-        &batch.meshes,
-        instances,
-        objects,
-        config.input_points,
-        config.seed,
-        stream,
-        device,
-    );
-    chamfer(decoded, truth)
+/// A split as the losses and the evaluation read it: its objects, with
+/// the frozen reconstruction model and the config.
+#[derive(Clone, Copy)]
+struct AeSplit<'a> {
+    shapes: &'a Shapes,
+    config: &'a AeConfig,
+    objects: &'a [ObjectData],
 }
 
-/// The validation loss: every object with its seeded random grasps.
-fn validation_loss(
-    ae: &Autoencoder,
-    shapes: &Shapes,
-    config: &AeConfig,
-    objects: &[ObjectData],
-    device: &Device,
-) -> f64 {
-    let valid = ae.valid();
-    let plain = device.clone().inner();
-    run::mean_loss(
-        validation_batches(objects, config.seed, config.fit.batch_size),
-        |chunk| batch_loss(&valid, shapes, config, objects, chunk, u64::MAX, &plain),
-    )
-    .expect("batches from memory")
+impl AeSplit<'_> {
+    /// Losses [B] of a batch of the split's instances.
+    fn loss(
+        &self,
+        ae: &Autoencoder,
+        instances: &[Instance],
+        stream: u64,
+        device: &Device,
+    ) -> Tensor<1> {
+        let AeSplit {
+            shapes,
+            config,
+            objects,
+        } = *self;
+        let batch = ae_batch(shapes, objects, instances, device);
+        let decoded =
+            ae.decode(ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph));
+        let truth = targets(
+            &batch.meshes,
+            instances,
+            objects,
+            config.input_points,
+            config.seed,
+            stream,
+            device,
+        );
+        chamfer(decoded, truth)
+    }
+
+    /// The validation loss: every object with its seeded random grasps.
+    fn validation_loss(&self, ae: &Autoencoder, device: &Device) -> f64 {
+        let valid = ae.valid();
+        let plain = device.clone().inner();
+        let config = self.config;
+        run::mean_loss(
+            validation_batches(self.objects, config.seed, config.fit.batch_size),
+            |chunk| self.loss(&valid, chunk, u64::MAX, &plain),
+        )
+        .expect("batches from memory")
+    }
 }
 
 /// Latents (200 each) of the predicted meshes of `instances`.
@@ -296,90 +306,92 @@ pub struct AeReport {
     pub test: Option<AeEvaluation>,
 }
 
-pub fn evaluate(
-    ae: &Autoencoder,
-    shapes: &Shapes,
-    config: &AeConfig,
-    objects: &[ObjectData],
-    device: &Device,
-) -> AeEvaluation {
-    let ae = ae.valid();
-    let plain = device.clone().inner();
-    let mut sums = [0.0f64; BUDGET + 1];
-    let mut grasped = Vec::new();
-    for (o, object) in objects.iter().enumerate() {
-        let instances: Vec<Instance> = (0..=BUDGET)
-            .map(|n| Instance {
-                object: o,
-                actions: random_actions(
-                    config.seed,
-                    activetouch_geometry::rng::streams::EVALUATION,
-                    object.id,
-                    n,
-                ),
-            })
-            .collect();
-        let batch = ae_batch(shapes, objects, &instances, &plain);
-        let z = ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph);
-        grasped.push(
-            z.clone()
-                .slice([BUDGET..BUDGET + 1, 0..LATENT])
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32"),
-        );
-        let decoded: Vec<f32> = ae
-            .decode(z)
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 points");
-        for (n, mesh) in batch.meshes.iter().enumerate() {
-            let points: Vec<[f32; 3]> = decoded[n * POINTS * 3..(n + 1) * POINTS * 3]
-                .chunks(3)
-                .map(|p| [p[0], p[1], p[2]])
-                .collect();
-            let truth = sample_surface(
-                mesh,
-                config.input_points,
-                derive_seed_path(
-                    config.seed,
-                    &[
+impl AeSplit<'_> {
+    /// The test results of `ae` on the split's objects.
+    fn evaluate(&self, ae: &Autoencoder, device: &Device) -> AeEvaluation {
+        let AeSplit {
+            shapes,
+            config,
+            objects,
+        } = *self;
+        let ae = ae.valid();
+        let plain = device.clone().inner();
+        let mut sums = [0.0f64; BUDGET + 1];
+        let mut grasped = Vec::new();
+        for (o, object) in objects.iter().enumerate() {
+            let instances: Vec<Instance> = (0..=BUDGET)
+                .map(|n| Instance {
+                    object: o,
+                    actions: random_actions(
+                        config.seed,
                         activetouch_geometry::rng::streams::EVALUATION,
                         object.id,
-                        n as u64,
-                    ],
-                ),
+                        n,
+                    ),
+                })
+                .collect();
+            let batch = ae_batch(shapes, objects, &instances, &plain);
+            let z = ae.encode(batch.vertices, batch.classes, batch.present, &batch.graph);
+            grasped.push(
+                z.clone()
+                    .slice([BUDGET..BUDGET + 1, 0..LATENT])
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32"),
             );
-            sums[n] += chamfer_distance(&points, &truth);
+            let decoded: Vec<f32> = ae
+                .decode(z)
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 points");
+            for (n, mesh) in batch.meshes.iter().enumerate() {
+                let points: Vec<[f32; 3]> = decoded[n * POINTS * 3..(n + 1) * POINTS * 3]
+                    .chunks(3)
+                    .map(|p| [p[0], p[1], p[2]])
+                    .collect();
+                let truth = sample_surface(
+                    mesh,
+                    config.input_points,
+                    derive_seed_path(
+                        config.seed,
+                        &[
+                            activetouch_geometry::rng::streams::EVALUATION,
+                            object.id,
+                            n as u64,
+                        ],
+                    ),
+                );
+                sums[n] += chamfer_distance(&points, &truth);
+            }
         }
-    }
-    let count = objects.len().max(1) as f64;
-    let mut picks: Vec<usize> = (0..objects.len()).collect();
-    shuffle(
-        &mut picks,
-        &mut rng(derive_seed_path(
-            config.seed,
-            &[activetouch_geometry::rng::streams::EVALUATION, 2],
-        )),
-    );
-    let neighbours = picks
-        .iter()
-        .take(2)
-        .map(|&q| {
-            (
-                objects[q].id,
-                nearest(&grasped, q, 5)
-                    .into_iter()
-                    .skip(1)
-                    .map(|i| objects[i].id)
-                    .collect(),
-            )
-        })
-        .collect();
-    AeEvaluation {
-        chamfer_by_grasps: sums.iter().map(|s| s / count).collect(),
-        neighbours,
-        objects: objects.len(),
+        let count = objects.len().max(1) as f64;
+        let mut picks: Vec<usize> = (0..objects.len()).collect();
+        shuffle(
+            &mut picks,
+            &mut rng(derive_seed_path(
+                config.seed,
+                &[activetouch_geometry::rng::streams::EVALUATION, 2],
+            )),
+        );
+        let neighbours = picks
+            .iter()
+            .take(2)
+            .map(|&q| {
+                (
+                    objects[q].id,
+                    nearest(&grasped, q, 5)
+                        .into_iter()
+                        .skip(1)
+                        .map(|i| objects[i].id)
+                        .collect(),
+                )
+            })
+            .collect();
+        AeEvaluation {
+            chamfer_by_grasps: sums.iter().map(|s| s / count).collect(),
+            neighbours,
+            objects: objects.len(),
+        }
     }
 }
 
@@ -454,21 +466,18 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     let epoch_batches = |epoch| {
         Ok(shuffled_batches(&train_objects, config.seed, epoch, config.fit.batch_size).into_iter())
     };
+    let split = |objects| AeSplit {
+        shapes: &shapes,
+        config,
+        objects,
+    };
     let (_, state, stopped) = fit(
         &run,
         model,
         &settings,
         epoch_batches,
-        |ae, chunk, epoch| batch_loss(ae, &shapes, config, &train_objects, chunk, epoch, &device),
-        |ae| {
-            Ok(validation_loss(
-                ae,
-                &shapes,
-                config,
-                &validation_objects,
-                &device,
-            ))
-        },
+        |ae, chunk, epoch| split(&train_objects).loss(ae, chunk, epoch, &device),
+        |ae| Ok(split(&validation_objects).validation_loss(ae, &device)),
     )?;
     let report = |test| AeReport {
         run: out.to_path_buf(),
@@ -483,10 +492,8 @@ pub fn train(config: &AeConfig, job: &RunOptions) -> Result<AeReport> {
     }
     let (_, best) = load_run(out, &device)?;
     let test_objects = split_objects(&dataset, Split::Test, config.max_test_objects, setting)?;
-    let report = report(
-        (!test_objects.is_empty())
-            .then(|| evaluate(&best, &shapes, config, &test_objects, &device)),
-    );
+    let report =
+        report((!test_objects.is_empty()).then(|| split(&test_objects).evaluate(&best, &device)));
     run.folder.write_report(&report)?;
     Ok(report)
 }

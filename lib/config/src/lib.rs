@@ -190,6 +190,40 @@ impl Checks {
         }
     }
 
+    /// A non-empty list whose every item is within `min ..= max`
+    /// ([`between`](Self::between)).
+    pub fn each_between<T: PartialOrd + Display + Copy>(
+        &mut self,
+        field: &str,
+        list: &[T],
+        min: T,
+        max: T,
+    ) {
+        self.each(field, list, |c, f, &v| c.between(f, v, min, max));
+    }
+
+    /// A non-empty list of finite numbers within `min ..= max`
+    /// ([`within`](Self::within)).
+    pub fn each_within<T: Into<f64> + Display + Copy>(
+        &mut self,
+        field: &str,
+        list: &[T],
+        min: f64,
+        max: f64,
+    ) {
+        self.each(field, list, |c, f, &v| c.within(f, v, min, max));
+    }
+
+    /// A non-empty list of fractions within `0 < x ≤ 1`
+    /// ([`positive_fraction`](Self::positive_fraction)).
+    pub fn each_positive_fraction<T: Into<f64> + Display + Copy>(
+        &mut self,
+        field: &str,
+        list: &[T],
+    ) {
+        self.each(field, list, |c, f, &v| c.positive_fraction(f, v));
+    }
+
     /// Checks a nested table, its fields named `table.field`.
     pub fn table(&mut self, table: &str, value: &impl Validate) {
         let nested = format!("{}{table}.", self.prefix);
@@ -470,7 +504,7 @@ mod tests {
             c.positive("rate", self.rate);
             c.at_least("epochs", self.epochs, 1);
             c.one_of("device", &self.device, &["cpu", "wgpu"]);
-            c.each("grid", &self.grid, |c, f, &v| c.within(f, v, 0.0, 1.0));
+            c.each_within("grid", &self.grid, 0.0, 1.0);
             c.table("inner", &self.inner);
         }
     }

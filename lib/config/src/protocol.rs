@@ -30,7 +30,10 @@ pub const GRASPING_FINGERS: [usize; FINGER_COUNT] = [0, 1, 2, 3];
 /// The release's five splits of a dataset's objects, in the order the
 /// shuffled object ids are cut (appendix A.2). Their names are the
 /// manifest's and the shards' (`"reconstruction_train"`, …).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, strum::IntoStaticStr, strum::Display,
+)]
+#[strum(serialize_all = "snake_case")]
 pub enum Split {
     ReconstructionTrain,
     AutoencoderTrain,
@@ -49,21 +52,10 @@ impl Split {
         Split::Test,
     ];
 
-    /// The split's name in the manifest and on the command line.
+    /// The split's name in the manifest and on the command line (also its
+    /// `Display`).
     pub fn name(self) -> &'static str {
-        match self {
-            Split::ReconstructionTrain => "reconstruction_train",
-            Split::AutoencoderTrain => "autoencoder_train",
-            Split::PolicyTrain => "policy_train",
-            Split::Validation => "validation",
-            Split::Test => "test",
-        }
-    }
-}
-
-impl std::fmt::Display for Split {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
+        self.into()
     }
 }
 
@@ -78,5 +70,37 @@ impl std::str::FromStr for Split {
                 let names: Vec<&str> = Split::ALL.iter().map(|s| s.name()).collect();
                 format!("no split {s:?}: the splits are {}", names.join(", "))
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Split;
+
+    /// The splits' names are the manifest's; `Display` and `FromStr` use
+    /// them.
+    #[test]
+    fn split_names_are_the_manifests() {
+        let names: Vec<&str> = Split::ALL.iter().map(|s| s.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "reconstruction_train",
+                "autoencoder_train",
+                "policy_train",
+                "validation",
+                "test"
+            ]
+        );
+        for s in Split::ALL {
+            assert_eq!(s.to_string(), s.name());
+            assert_eq!(s.name().parse::<Split>(), Ok(s));
+        }
+        assert!(
+            "train"
+                .parse::<Split>()
+                .unwrap_err()
+                .contains("the splits are")
+        );
     }
 }

@@ -130,7 +130,6 @@ fn garbage_is_rejected_by_every_loader() {
 
 #[test]
 fn obj_parse_errors_name_the_line() {
-    let dir = tempfile::tempdir().unwrap();
     let cases = [
         ("coordinate.obj", "v 0 0 0\nv 1 0 zero\n", "line 2"),
         (
@@ -160,7 +159,7 @@ fn obj_parse_errors_name_the_line() {
         // Forward references are fine.
         // (see obj_forward_and_relative_references)
     ];
-    assert_parse_errors(&dir, cases);
+    assert_parse_errors(cases);
 }
 
 /// Hostile files are refused before they are read whole: a binary STL
@@ -211,7 +210,6 @@ fn obj_forward_and_relative_references() {
 
 #[test]
 fn off_parse_errors_name_the_line() {
-    let dir = tempfile::tempdir().unwrap();
     let tet_vertices = "0 0 0\n1 0 0\n0 1 0\n0 0 1\n";
     let cases = [
         (
@@ -266,7 +264,7 @@ fn off_parse_errors_name_the_line() {
         ),
         ("binary.off", "OFF BINARY\n".to_string(), "binary OFF"),
     ];
-    assert_parse_errors(&dir, cases);
+    assert_parse_errors(cases);
 }
 
 #[test]
@@ -304,7 +302,6 @@ fn off_variants() {
 
 #[test]
 fn ply_header_errors() {
-    let dir = tempfile::tempdir().unwrap();
     let head = "ply\nformat ascii 1.0\n";
     let cases = [
         (
@@ -360,7 +357,7 @@ fn ply_header_errors() {
             "face 0 has 2 corners",
         ),
     ];
-    assert_parse_errors(&dir, cases);
+    assert_parse_errors(cases);
 }
 
 #[test]

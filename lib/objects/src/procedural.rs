@@ -51,8 +51,20 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 /// The families of the procedural generator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Serialize,
+    Deserialize,
+    strum::IntoStaticStr,
+    strum::Display,
+)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum Family {
     Box,
     RoundedBox,
@@ -98,30 +110,9 @@ impl Family {
     /// `union`, as it always was, so such a recipe keeps its bytes.
     pub const FIRST_RELEASE: &[Family] = Family::ALL.split_at(11).0;
 
-    /// The name used in recipes and metadata.
+    /// The name used in recipes and metadata (serde's and `Display`'s).
     pub fn name(self) -> &'static str {
-        match self {
-            Family::Box => "box",
-            Family::RoundedBox => "rounded_box",
-            Family::ChamferedBox => "chamfered_box",
-            Family::Cylinder => "cylinder",
-            Family::RoundedCylinder => "rounded_cylinder",
-            Family::ChamferedCylinder => "chamfered_cylinder",
-            Family::Cone => "cone",
-            Family::Prism => "prism",
-            Family::Capsule => "capsule",
-            Family::Superquadric => "superquadric",
-            Family::Union => "union",
-            Family::Plate => "plate",
-            Family::Rod => "rod",
-            Family::Disc => "disc",
-        }
-    }
-}
-
-impl std::fmt::Display for Family {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
+        self.into()
     }
 }
 

@@ -175,3 +175,30 @@ fn rays_towards_the_centre_hit_the_hull_of_flat_faced_objects() {
     }
     assert!(objects >= 40, "{objects} objects made");
 }
+
+/// The families' names (recipes, metadata, the shards) are the snake_case
+/// of their variants, and `Display` is the name.
+#[test]
+fn family_names_are_the_recipes_names() {
+    let names: Vec<&str> = Family::ALL.iter().map(|f| f.name()).collect();
+    assert_eq!(
+        names,
+        [
+            "box",
+            "rounded_box",
+            "chamfered_box",
+            "cylinder",
+            "rounded_cylinder",
+            "chamfered_cylinder",
+            "cone",
+            "prism",
+            "capsule",
+            "superquadric",
+            "union",
+            "plate",
+            "rod",
+            "disc"
+        ]
+    );
+    assert!(Family::ALL.iter().all(|f| f.to_string() == f.name()));
+}

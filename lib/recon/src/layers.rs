@@ -109,13 +109,9 @@ impl activetouch_config::Validate for GcnShape {
 
 impl activetouch_config::Validate for GcnGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("layers", &self.layers, |c, f, &v| {
-            c.between(f, v, 1, MAX_LAYERS)
-        });
-        c.each("hidden", &self.hidden, |c, f, &v| {
-            c.between(f, v, 1, MAX_WIDTH)
-        });
-        c.each("shared", &self.shared, |c, f, &v| c.positive_fraction(f, v));
+        c.each_between("layers", &self.layers, 1, MAX_LAYERS);
+        c.each_between("hidden", &self.hidden, 1, MAX_WIDTH);
+        c.each_positive_fraction("shared", &self.shared);
         for &shared in &self.shared {
             for &hidden in &self.hidden {
                 if shares_no_feature(shared, hidden) {

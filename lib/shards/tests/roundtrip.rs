@@ -8,11 +8,13 @@ use activetouch_shards::foxglove_convert::{
 };
 use activetouch_shards::layout::{action_time_ns, object_time_ns, topic};
 use activetouch_shards::schema::{
-    CameraModel, FingerTouch, GraspOutcome, ObjectInfo, Outcome, Pose,
+    CameraModel, FingerTouch, GraspOutcome, ObjectInfo, Outcome, Pose, file_descriptor_set,
 };
 use activetouch_shards::{McapFile, ShardReader};
 use foxglove::messages::{CameraCalibration, FrameTransforms, PointCloud, RawImage, SceneUpdate};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use prost::Message;
+use prost_types::FileDescriptorSet;
 
 #[test]
 fn every_message_type_round_trips_through_a_shard() {
@@ -53,30 +55,7 @@ fn every_message_type_round_trips_through_a_shard() {
         ambient: 0.3,
         lights_xyzi: vec![0.6, 0.6, 0.6, 1.0],
     };
-    let grasp = GraspOutcome {
-        object_id: 3,
-        action: 49,
-        placed: true,
-        hit_point: vec![0.1, 0.2, 0.3],
-        hit_normal: vec![0.0, 0.6, 0.8],
-        hand_to_object: Some(Pose::from_isometry(&pose)),
-        backoff_m: 0.002,
-        joint_angles: (0..16).map(|j| j as f32 * 0.1).collect(),
-        fingers: (0..4)
-            .map(|f| FingerTouch {
-                finger: f,
-                finger_name: format!("f{f}"),
-                outcome: if f == 1 {
-                    Outcome::Touch
-                } else {
-                    Outcome::NoTouch
-                } as i32,
-                physics_contact: f < 2,
-                contact_pixels: f * 100,
-                sensor_to_object: Some(Pose::from_isometry(&pose)),
-            })
-            .collect(),
-    };
+    let grasp = example_grasp(&pose);
     let (t0, t1) = (object_time_ns(3), action_time_ns(3, 49));
     let scene = mesh_scene(&mesh, "object_3", "object", color(1.0, 0.5, 0.0, 1.0), t0);
     let cloud = point_cloud(&points, "object", t1);
@@ -164,4 +143,91 @@ fn every_message_type_round_trips_through_a_shard() {
         streamed[4].data,
         shard.raw(topic::GRASP_OUTCOME, t1).unwrap().unwrap()
     );
+}
+
+/// A grasp outcome with every field set (each of its 9 tags on the wire).
+fn example_grasp(pose: &Isometry3<f32>) -> GraspOutcome {
+    GraspOutcome {
+        object_id: 3,
+        action: 49,
+        placed: true,
+        hit_point: vec![0.1, 0.2, 0.3],
+        hit_normal: vec![0.0, 0.6, 0.8],
+        hand_to_object: Some(Pose::from_isometry(pose)),
+        backoff_m: 0.002,
+        joint_angles: (0..16).map(|j| j as f32 * 0.1).collect(),
+        fingers: (0..4)
+            .map(|f| FingerTouch {
+                finger: f,
+                finger_name: format!("f{f}"),
+                outcome: if f == 1 {
+                    Outcome::Touch
+                } else {
+                    Outcome::NoTouch
+                } as i32,
+                physics_contact: f < 2,
+                contact_pixels: f * 100,
+                sensor_to_object: Some(Pose::from_isometry(pose)),
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn the_descriptor_names_every_rust_field_with_its_tag() {
+    let set = FileDescriptorSet::decode(file_descriptor_set()).unwrap();
+    let file = &set.file[0];
+    assert_eq!(file.package(), "activetouch");
+    let names: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
+    assert_eq!(
+        names,
+        [
+            "Pose",
+            "ObjectInfo",
+            "CameraModel",
+            "FingerTouch",
+            "GraspOutcome",
+            "TouchChart",
+            "TouchCharts",
+            "OracleStep",
+            "OracleTable"
+        ]
+    );
+    // A message encoded by prost has exactly the tags the descriptor lists.
+    let g = example_grasp(&Isometry3::identity());
+    let bytes = g.encode_to_vec();
+    assert_eq!(GraspOutcome::decode(bytes.as_slice()).unwrap(), g);
+    let tags = top_level_tags(&bytes);
+    let described: Vec<u32> = file.message_type[4]
+        .field
+        .iter()
+        .map(|f| f.number() as u32)
+        .collect();
+    assert!(tags.iter().all(|t| described.contains(t)), "{tags:?}");
+    assert_eq!(tags.len(), 9);
+}
+
+/// The distinct field numbers at the top level of an encoded message.
+fn top_level_tags(mut bytes: &[u8]) -> Vec<u32> {
+    let mut tags = Vec::new();
+    while !bytes.is_empty() {
+        let key = prost::encoding::decode_varint(&mut bytes).unwrap();
+        let (tag, wire) = ((key >> 3) as u32, key & 7);
+        match wire {
+            0 => {
+                prost::encoding::decode_varint(&mut bytes).unwrap();
+            }
+            1 => bytes = &bytes[8..],
+            5 => bytes = &bytes[4..],
+            2 => {
+                let len = prost::encoding::decode_varint(&mut bytes).unwrap() as usize;
+                bytes = &bytes[len..];
+            }
+            _ => panic!("wire type {wire}"),
+        }
+        if !tags.contains(&tag) {
+            tags.push(tag);
+        }
+    }
+    tags
 }

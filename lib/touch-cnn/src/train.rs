@@ -134,12 +134,9 @@ impl activetouch_config::Validate for TouchConfig {
 
 impl activetouch_config::Validate for Grid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
-            c.positive_fraction(f, v)
-        });
-        c.each("batch_size", &self.batch_size, |c, f, &v| {
-            c.between(f, v, 1, activetouch_config::limits::MAX_BATCH)
-        });
+        c.each_positive_fraction("learning_rate", &self.learning_rate);
+        let max = activetouch_config::limits::MAX_BATCH;
+        c.each_between("batch_size", &self.batch_size, 1, max);
     }
 }
 

@@ -153,7 +153,9 @@ fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32
                 matmul(&mut block, [co, width, k], true, Rows(w), Rows(&cols));
                 for seg in &segments {
                     let map = &mut y_task[(seg.image - first) * co * n..][..co * n];
-                    block_to_map(g, &block, seg, width, map);
+                    for (in_map, in_block) in seg.channel_rows(g, width) {
+                        map[in_map].copy_from_slice(&block[in_block]);
+                    }
                 }
             }
         });
@@ -190,13 +192,10 @@ fn backward_values(
                 block.resize(co * width, 0.0);
                 gather_columns(g, x, &segments, &mut cols, width);
                 for seg in &segments {
-                    map_to_block(
-                        g,
-                        &dy[seg.image * co * n..][..co * n],
-                        seg,
-                        width,
-                        &mut block,
-                    );
+                    let map = &dy[seg.image * co * n..][..co * n];
+                    for (in_map, in_block) in seg.channel_rows(g, width) {
+                        block[in_block].copy_from_slice(&map[in_map]);
+                    }
                 }
                 // dW [co, k] += dy [co, width] · colsᵀ [width, k]
                 matmul(

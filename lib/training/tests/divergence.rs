@@ -23,12 +23,15 @@ fn weights(values: &[f32], device: &Device) -> Weights {
 }
 
 /// Trains `w` on L = Σ (w − 1)² with `poison(epoch, step)` multiplying the
-/// loss (NaN to break it), 3 epochs of 2 steps, into `dir`.
-fn train(
-    dir: &std::path::Path,
+/// loss (NaN to break it), 3 epochs of 2 steps, into a fresh run folder,
+/// and expects it to fail: the folder (with the temporary directory that
+/// holds it) and the error.
+fn diverged(
     poison: impl Fn(u64, usize) -> f32,
     validation: impl Fn(u64) -> f64,
-) -> anyhow::Result<()> {
+) -> (tempfile::TempDir, std::path::PathBuf, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
     let device = Device::flex().autodiff();
     let fields = FitConfig {
         learning_rate: 0.1,
@@ -38,12 +41,12 @@ fn train(
         patience: 10,
         device: activetouch_training::device::DeviceKind::Cpu,
     };
-    let job = RunOptions::new(dir, false, &|_| {});
-    let (folder, resumed) = RunFolder::open(dir, "x = 1\n", false)?;
+    let job = RunOptions::new(&dir, false, &|_| {});
+    let (folder, resumed) = RunFolder::open(&dir, "x = 1\n", false).unwrap();
     let opened = OpenedRun { folder, resumed };
     let settings = FitSettings::new(fields, "toy", "toy", &job);
     let epoch = std::cell::Cell::new(0);
-    fit(
+    let e = fit(
         &opened,
         weights(&[0.5, 2.0], &device),
         &settings,
@@ -58,25 +61,21 @@ fn train(
         |_| Ok(validation(epoch.get())),
     )
     .map(drop)
+    .unwrap_err()
+    .to_string();
+    (tmp, dir, e)
 }
 
 #[test]
 fn a_nan_loss_stops_the_training_and_keeps_the_last_good_epoch() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("run");
-    let e = train(
-        &dir,
-        |epoch, step| {
-            if epoch == 1 && step == 1 {
-                f32::NAN
-            } else {
-                1.0
-            }
-        },
-        |epoch| 1.0 / (epoch + 1) as f64,
-    )
-    .unwrap_err()
-    .to_string();
+    let poison = |epoch, step| {
+        if epoch == 1 && step == 1 {
+            f32::NAN
+        } else {
+            1.0
+        }
+    };
+    let (_tmp, dir, e) = diverged(poison, |epoch| 1.0 / (epoch + 1) as f64);
     assert!(
         e.contains("the toy diverged at epoch 1, step 1: the training loss is NaN")
             && e.contains("lower the learning rate"),
@@ -93,15 +92,8 @@ fn a_nan_loss_stops_the_training_and_keeps_the_last_good_epoch() {
 
 #[test]
 fn a_non_finite_validation_loss_stops_the_training() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("run");
-    let e = train(
-        &dir,
-        |_, _| 1.0,
-        |epoch| if epoch == 2 { f64::INFINITY } else { 1.0 },
-    )
-    .unwrap_err()
-    .to_string();
+    let validation = |epoch| if epoch == 2 { f64::INFINITY } else { 1.0 };
+    let (_tmp, dir, e) = diverged(|_, _| 1.0, validation);
     assert!(
         e.contains("diverged at epoch 2, step 2: the validation loss is inf"),
         "{e}"

@@ -117,11 +117,11 @@ pub fn assert_parse_error_says(name: &str, fragments: &[&str]) {
 /// load with a one-line parse error that contains the fragment, in an
 /// error that names the file.
 pub fn assert_parse_errors<C: AsRef<[u8]>>(
-    dir: &tempfile::TempDir,
     cases: impl IntoIterator<Item = (&'static str, C, &'static str)>,
 ) {
+    let dir = tempfile::tempdir().unwrap();
     for (name, contents, expected) in cases {
-        let e = load_mesh(&write_tmp(dir, name, contents)).expect_err(name);
+        let e = load_mesh(&write_tmp(&dir, name, contents)).expect_err(name);
         let message = parse_message(&e);
         assert!(message.contains(expected), "{name}: {message}");
         assert!(!message.contains('\n'), "{name}: {message}");

@@ -43,21 +43,11 @@ impl Default for DdqnGrid {
 
 impl activetouch_config::Validate for DdqnGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("epsilon_decay", &self.epsilon_decay, |c, f, &v| {
-            c.positive_fraction(f, v)
-        });
-        c.each("discount", &self.discount, |c, f, &v| {
-            c.within(f, v, 0.0, 1.0)
-        });
-        c.each("hidden", &self.hidden, |c, f, &v| {
-            c.between(f, v, 1, MAX_WIDTH)
-        });
-        c.each("layers", &self.layers, |c, f, &v| {
-            c.between(f, v, 1, MAX_LAYERS)
-        });
-        c.each("memory", &self.memory, |c, f, &v| {
-            c.between(f, v, 1, MAX_MEMORY)
-        });
+        c.each_positive_fraction("epsilon_decay", &self.epsilon_decay);
+        c.each_within("discount", &self.discount, 0.0, 1.0);
+        c.each_between("hidden", &self.hidden, 1, MAX_WIDTH);
+        c.each_between("layers", &self.layers, 1, MAX_LAYERS);
+        c.each_between("memory", &self.memory, 1, MAX_MEMORY);
         c.non_empty("reward", &self.reward);
     }
 }
@@ -112,15 +102,9 @@ impl Default for SupervisedGrid {
 
 impl activetouch_config::Validate for SupervisedGrid {
     fn validate(&self, c: &mut activetouch_config::Checks) {
-        c.each("layers", &self.layers, |c, f, &v| {
-            c.between(f, v, 1, MAX_LAYERS)
-        });
-        c.each("hidden", &self.hidden, |c, f, &v| {
-            c.between(f, v, 1, MAX_WIDTH)
-        });
-        c.each("learning_rate", &self.learning_rate, |c, f, &v| {
-            c.positive_fraction(f, v)
-        });
+        c.each_between("layers", &self.layers, 1, MAX_LAYERS);
+        c.each_between("hidden", &self.hidden, 1, MAX_WIDTH);
+        c.each_positive_fraction("learning_rate", &self.learning_rate);
     }
 }
 

@@ -2,57 +2,6 @@ use super::*;
 use prost::Message;
 use prost_types::FileDescriptorSet;
 
-#[test]
-fn the_descriptor_names_every_rust_field_with_its_tag() {
-    let set = FileDescriptorSet::decode(file_descriptor_set()).unwrap();
-    let file = &set.file[0];
-    assert_eq!(file.package(), "activetouch");
-    let names: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
-    assert_eq!(
-        names,
-        [
-            "Pose",
-            "ObjectInfo",
-            "CameraModel",
-            "FingerTouch",
-            "GraspOutcome",
-            "TouchChart",
-            "TouchCharts",
-            "OracleStep",
-            "OracleTable"
-        ]
-    );
-    // A message encoded by prost has exactly the tags the descriptor lists.
-    let g = GraspOutcome {
-        object_id: 7,
-        action: 3,
-        placed: true,
-        hit_point: vec![1.0, 2.0, 3.0],
-        hit_normal: vec![0.0, 0.0, 1.0],
-        hand_to_object: Some(Pose::default()),
-        backoff_m: 0.01,
-        joint_angles: vec![0.5; 16],
-        fingers: vec![FingerTouch {
-            finger: 1,
-            finger_name: "middle".into(),
-            outcome: Outcome::Touch as i32,
-            physics_contact: true,
-            contact_pixels: 10,
-            sensor_to_object: Some(Pose::default()),
-        }],
-    };
-    let bytes = g.encode_to_vec();
-    assert_eq!(GraspOutcome::decode(bytes.as_slice()).unwrap(), g);
-    let tags = top_level_tags(&bytes);
-    let described: Vec<u32> = file.message_type[4]
-        .field
-        .iter()
-        .map(|f| f.number() as u32)
-        .collect();
-    assert!(tags.iter().all(|t| described.contains(t)), "{tags:?}");
-    assert_eq!(tags.len(), 9);
-}
-
 /// The wire format the datasets on disk were written in (format versions
 /// 1 and 2): every message's fields with their types and numbers, and the
 /// outcome enum. Renaming, renumbering, retyping or dropping a field of
@@ -123,29 +72,4 @@ fn the_embedded_schema_keeps_the_datasets_wire_format() {
         .collect();
     assert_eq!(described, expected);
     assert!(file.source_code_info.is_none(), "no comments embedded");
-}
-
-/// The distinct field numbers at the top level of an encoded message.
-fn top_level_tags(mut bytes: &[u8]) -> Vec<u32> {
-    let mut tags = Vec::new();
-    while !bytes.is_empty() {
-        let key = prost::encoding::decode_varint(&mut bytes).unwrap();
-        let (tag, wire) = ((key >> 3) as u32, key & 7);
-        match wire {
-            0 => {
-                prost::encoding::decode_varint(&mut bytes).unwrap();
-            }
-            1 => bytes = &bytes[8..],
-            5 => bytes = &bytes[4..],
-            2 => {
-                let len = prost::encoding::decode_varint(&mut bytes).unwrap() as usize;
-                bytes = &bytes[len..];
-            }
-            _ => panic!("wire type {wire}"),
-        }
-        if !tags.contains(&tag) {
-            tags.push(tag);
-        }
-    }
-    tags
 }

@@ -123,7 +123,7 @@ impl activetouch_config::Validate for GraspSettings {
         c.between("settle_steps", self.settle_steps, 0, 10_000);
         // Beyond 0.1 m from the surface no fingertip of the Allegro reaches it.
         c.within("standoff", self.standoff, 0.0, 0.1);
-        c.each("aim", &self.aim, |c, name, &v| c.within(name, v, -0.5, 0.5));
+        c.each_within("aim", &self.aim, -0.5, 0.5);
         c.within("friction", self.friction, 0.0, 10.0);
         c.within("motor_gain", self.motor_gain, 1e-6, 1e6);
         c.within("motor_max_torque", self.motor_max_torque, 1e-6, 1e3);

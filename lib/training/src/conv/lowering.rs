@@ -26,6 +26,24 @@ pub(crate) struct Segment {
     pub(crate) column: usize,
 }
 
+impl Segment {
+    /// Where each output channel's rows of this segment lie: in an image's
+    /// `[C_out, H_out·W_out]` map and in a block matrix `[C_out, width]`
+    /// (ranges of the same length).
+    pub(crate) fn channel_rows(
+        &self,
+        g: &ConvGeometry,
+        width: usize,
+    ) -> impl Iterator<Item = (std::ops::Range<usize>, std::ops::Range<usize>)> {
+        let (n, wo) = (g.positions(), g.out_width());
+        let (len, start, column) = (self.rows.len() * wo, self.rows.start * wo, self.column);
+        (0..g.out_channels).map(move |o| {
+            let (in_map, in_block) = (o * n + start, o * width + column);
+            (in_map..in_map + len, in_block..in_block + len)
+        })
+    }
+}
+
 /// The blocks of output positions one task lowers at a time, for the
 /// images `images`: whole images packed side by side when they are small,
 /// bands of output rows of one image when it is large, so that a block has
@@ -152,40 +170,6 @@ pub(crate) fn col2im(g: &ConvGeometry, cols: &[f32], seg: &Segment, width: usize
                 }
             }
         }
-    }
-}
-
-/// Copies the output rows of `seg` from a block matrix `[C_out, width]`
-/// into an image's `[C_out, H_out·W_out]` map.
-pub(crate) fn block_to_map(
-    g: &ConvGeometry,
-    block: &[f32],
-    seg: &Segment,
-    width: usize,
-    map: &mut [f32],
-) {
-    let (n, wo) = (g.positions(), g.out_width());
-    let len = seg.rows.len() * wo;
-    for o in 0..g.out_channels {
-        map[o * n + seg.rows.start * wo..][..len]
-            .copy_from_slice(&block[o * width + seg.column..][..len]);
-    }
-}
-
-/// Copies the output rows of `seg` from an image's `[C_out, H_out·W_out]`
-/// map into a block matrix `[C_out, width]`.
-pub(crate) fn map_to_block(
-    g: &ConvGeometry,
-    map: &[f32],
-    seg: &Segment,
-    width: usize,
-    block: &mut [f32],
-) {
-    let (n, wo) = (g.positions(), g.out_width());
-    let len = seg.rows.len() * wo;
-    for o in 0..g.out_channels {
-        block[o * width + seg.column..][..len]
-            .copy_from_slice(&map[o * n + seg.rows.start * wo..][..len]);
     }
 }
 
