@@ -28,7 +28,7 @@ where
         let moved = fit_table_from_top_level(table)?;
         if !moved.is_empty() {
             note(format!(
-                "note: {}: {} at the top level is the layout before [fit]; read as [fit]",
+                "note: {}: {} at the top level (the layout before [fit]): read as [fit]",
                 path.display(),
                 moved.join(", ")
             ));
