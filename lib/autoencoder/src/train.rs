@@ -254,13 +254,11 @@ impl AeSplit<'_> {
 
     /// The validation loss: every object with its seeded random grasps.
     fn validation_loss(&self, ae: &Autoencoder, device: &Device) -> f64 {
-        let valid = ae.valid();
-        let plain = device.clone().inner();
         let config = self.config;
-        run::mean_loss(
-            validation_batches(self.objects, config.seed, config.fit.batch_size),
-            |chunk| self.loss(&valid, chunk, u64::MAX, &plain),
-        )
+        let batches = validation_batches(self.objects, config.seed, config.fit.batch_size);
+        run::validation_loss(ae, device, batches, |ae, chunk, plain| {
+            self.loss(ae, chunk, u64::MAX, plain)
+        })
         .expect("batches from memory")
     }
 }

@@ -221,12 +221,11 @@ impl Split<'_> {
 
     /// The validation loss: every object with its seeded random actions.
     fn validation_loss(&self, model: &ReconModel, device: &Device) -> f64 {
-        let model = model.valid();
-        let plain = device.clone().inner();
         let config = self.config;
         let batches = validation_batches(self.objects, config.seed, config.fit.batch_size);
-        run::mean_loss(as_configured(config, self.objects, batches), |chunk| {
-            self.loss(&model, chunk, u64::MAX, &plain)
+        let batches = as_configured(config, self.objects, batches);
+        run::validation_loss(model, device, batches, |model, chunk, plain| {
+            self.loss(model, chunk, u64::MAX, plain)
         })
         .expect("batches from memory")
     }

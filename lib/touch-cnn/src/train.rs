@@ -15,7 +15,6 @@ use std::sync::Arc;
 use activetouch_geometry::sample::{draw_triangle, padded_area_cdf};
 use activetouch_shards::Dataset;
 use anyhow::{Result, bail};
-use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -228,9 +227,9 @@ fn evaluate(
     if keys.is_empty() {
         return Ok(f64::NAN);
     }
-    let model = model.valid();
-    let plain = device.clone().inner();
-    run::mean_loss(
+    run::validation_loss(
+        model,
+        device,
         prefetch(
             dataset.clone(),
             keys.to_vec(),
@@ -239,7 +238,7 @@ fn evaluate(
             config.seed,
             u64::MAX,
         ),
-        |batch| batch_loss(&model, batch, config, u64::MAX, &plain),
+        |model, batch, plain| batch_loss(model, batch, config, u64::MAX, plain),
     )
 }
 

@@ -552,6 +552,19 @@ pub fn mean_loss<B>(
     Ok(if n == 0 { f64::NAN } else { sum / n as f64 })
 }
 
+/// The mean of per-example losses [B] of `model` over `batches` without
+/// gradients ([`mean_loss`]): `loss` gets the model's validation snapshot
+/// (`valid`) and the plain device of the autodiff device `device`.
+pub fn validation_loss<M: burn::module::Module, B>(
+    model: &M,
+    device: &burn::tensor::Device,
+    batches: impl IntoIterator<Item = Result<B>>,
+    loss: impl Fn(&M, &B, &burn::tensor::Device) -> burn::tensor::Tensor<1>,
+) -> Result<f64> {
+    let (model, plain) = (model.valid(), device.clone().inner());
+    mean_loss(batches, |batch| loss(&model, batch, &plain))
+}
+
 /// Refuses a run whose training or validation split holds no objects,
 /// naming the dataset and the split (the best epoch is chosen on the
 /// validation split, so a trainer needs both).
