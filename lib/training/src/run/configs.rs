@@ -7,18 +7,11 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-/// Reads a TOML config file (every missing field takes its default) and
-/// checks every field (one error naming the file and each bad field).
-pub fn load_config<T>(path: &Path) -> Result<T>
-where
-    T: serde::de::DeserializeOwned + Serialize + Default + activetouch_config::Validate,
-{
-    Ok(activetouch_config::load(path)?)
-}
-
-/// A trainer's config file ([`load_config`]), in this layout or in the
-/// one before `[fit]` (its six fields at the top level: run folders of
-/// earlier versions hold it). `note` is told of a file in the old layout.
+/// Reads a trainer's TOML config file (every missing field takes its
+/// default) and checks every field (one error naming the file and each bad
+/// field; [`activetouch_config::parse`]), in this layout or in the one
+/// before `[fit]` (its six fields at the top level: run folders of earlier
+/// versions hold it). `note` is told of a file in the old layout.
 fn load_trainer_config<T>(path: &Path, note: &dyn Fn(String)) -> Result<T>
 where
     T: serde::de::DeserializeOwned + Serialize + Default + activetouch_config::Validate,
