@@ -261,16 +261,16 @@ pub fn parse<T>(text: &str, path: &Path) -> Result<T, ConfigError>
 where
     T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
 {
-    parse_migrated(text, path, |_| Ok(()))
+    parse_migrated(text, path, |_| Ok(false))
 }
 
 /// [`parse`], with `migrate` first rewriting the file's top-level table
-/// from an older layout of the same config (it may refuse the file with a
-/// message).
+/// from an older layout of the same config: it says whether it changed
+/// anything, and may refuse the file with a message.
 pub fn parse_migrated<T>(
     text: &str,
     path: &Path,
-    migrate: impl FnOnce(&mut toml::Table) -> Result<(), String>,
+    migrate: impl FnOnce(&mut toml::Table) -> Result<bool, String>,
 ) -> Result<T, ConfigError>
 where
     T: serde::de::DeserializeOwned + serde::Serialize + Default + Validate,
@@ -280,9 +280,7 @@ where
         message,
     };
     let mut given: toml::Table = toml::from_str(text).map_err(|e| parse_error(e.to_string()))?;
-    let before = given.clone();
-    migrate(&mut given).map_err(parse_error)?;
-    let migrated = given != before;
+    let migrated = migrate(&mut given).map_err(parse_error)?;
     let mut merged = toml::Table::try_from(T::default()).expect("a config's defaults serialise");
     merge_tables(&mut merged, given);
     let config: T = toml::Value::Table(merged)
@@ -557,7 +555,7 @@ mod tests {
                 "inner".into(),
                 toml::Value::Table([("layers".into(), v)].into_iter().collect()),
             );
-            Ok(())
+            Ok(true)
         })
         .unwrap();
         assert_eq!((e.inner.layers, e.inner.width), (4, 5));

@@ -26,7 +26,7 @@ where
                 moved.join(", ")
             ));
         }
-        Ok(())
+        Ok(!moved.is_empty())
     })?)
 }
 
@@ -164,7 +164,6 @@ pub fn config_toml<T: Serialize>(config: &T) -> String {
 /// read back from there.
 pub trait TrainerConfig:
     Clone
-    + PartialEq
     + Default
     + Serialize
     + serde::de::DeserializeOwned
