@@ -29,6 +29,10 @@ struct Cli {
     /// setting) go to `report/predictions/` as PLY and MCAP (0 = none).
     #[arg(long, default_value_t = 10)]
     export_predictions: usize,
+    /// Leave out a run folder whose report.json is missing or unreadable
+    /// (named on stderr and in the report) instead of refusing to report.
+    #[arg(long)]
+    leave_out_incomplete: bool,
     /// Where Figure 4's reconstructions run.
     #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
     device: common::DeviceKind,
@@ -43,6 +47,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             ..Default::default()
         },
         export_predictions: cli.export_predictions,
+        incomplete: if cli.leave_out_incomplete {
+            activetouch_evaluation::Incomplete::LeaveOut
+        } else {
+            activetouch_evaluation::Incomplete::Refuse
+        },
     };
     let (out, results) = activetouch_evaluation::evaluate(&cli.run, options, &device, &|line| {
         eprintln!("evaluate: {line}")

@@ -119,5 +119,6 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::run::interrupt::install("train-ae");
     common::exit("train-ae", run(Cli::parse()))
 }

@@ -150,5 +150,6 @@ fn print_row(report: &PolicyReport, out: &std::path::Path) {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::run::interrupt::install("train-policy");
     common::exit("train-policy", run(Cli::parse()))
 }

@@ -77,5 +77,6 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::run::interrupt::install("train-recon");
     common::exit("train-recon", run(Cli::parse()))
 }

@@ -78,5 +78,6 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::run::interrupt::install("train-touch");
     common::exit("train-touch", run(Cli::parse()))
 }

@@ -25,6 +25,7 @@ use activetouch_policies::policy::PolicyKind;
 use activetouch_recon::model::Setting;
 use activetouch_shards::Dataset;
 use activetouch_training::burn::tensor::Device;
+use activetouch_training::run::durable;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
@@ -136,6 +137,10 @@ pub struct Results {
     /// order the phases first ran.
     #[serde(default)]
     pub stage_seconds: Vec<(String, u64)>,
+    /// Run folders left out of every table (`--leave-out-incomplete`),
+    /// each with why.
+    #[serde(default)]
+    pub left_out: Vec<LeftOut>,
 }
 
 /// The phases of `dir/stage_times.tsv` (lines `name<TAB>seconds`), each
@@ -195,6 +200,7 @@ pub fn results(dir: &Path, runs: &Runs) -> Result<Results> {
         run: dir.to_path_buf(),
         dataset: runs.dataset.clone(),
         touch_test_chamfer: runs.touch.as_ref().and_then(|(_, t)| t.test_loss),
+        left_out: runs.left_out.clone(),
         ..Default::default()
     };
     let dataset = match &runs.dataset {
@@ -320,6 +326,9 @@ pub struct EvaluateOptions {
     pub direct_fit: activetouch_recon::baselines::DirectFit,
     /// How many test objects' predicted meshes [`predictions`] writes.
     pub export_predictions: usize,
+    /// A run folder whose report is missing or unreadable: refused, or
+    /// left out and said so.
+    pub incomplete: Incomplete,
 }
 
 /// Runs the whole evaluation of `dir`; returns the report folder and the
@@ -331,7 +340,14 @@ pub fn evaluate(
     progress: &dyn Fn(&str),
 ) -> Result<(PathBuf, Results)> {
     let figure_policy = options.figure_policy;
-    let runs = discover(dir)?;
+    let runs = discover(dir, options.incomplete)?;
+    for left in &runs.left_out {
+        progress(&format!(
+            "left out {}: {}",
+            left.folder.display(),
+            left.problem
+        ));
+    }
     if runs.recon.is_empty() && runs.policies.is_empty() {
         bail!(
             "{}: no reconstruction or policy runs found (sub-folders with a report.json)",
@@ -357,10 +373,11 @@ pub fn evaluate(
         r.predictions_exported = options.export_predictions > 0 && !r.shapes.is_empty();
     }
     r.figures = figures::write_all(&out, &runs, &r, figure_policy, device)?;
-    std::fs::write(out.join("results.json"), serde_json::to_string_pretty(&r)?)
-        .with_context(|| format!("cannot write {}", out.join("results.json").display()))?;
-    std::fs::write(out.join("report.md"), markdown(&r))
-        .with_context(|| format!("cannot write {}", out.join("report.md").display()))?;
+    durable::write_file(
+        &out.join("results.json"),
+        serde_json::to_string_pretty(&r)?.as_bytes(),
+    )?;
+    durable::write_file(&out.join("report.md"), markdown(&r).as_bytes())?;
     Ok((out, r))
 }
 

@@ -159,6 +159,20 @@ pub fn predictions(
                 .collect();
             let meshes =
                 Predictor::new(&model, &graph, config.setting, device).meshes(objects, &instances);
+            let bad = meshes
+                .iter()
+                .flat_map(|m| m.positions.iter().flatten())
+                .filter(|v| !v.is_finite())
+                .count();
+            if bad > 0 {
+                anyhow::bail!(
+                    "{}: {bad} vertex coordinates of its predictions of object {} are not \
+                     finite (NaN or infinite): the model is damaged or diverged; no prediction \
+                     of it was written",
+                    set.folder.join("best.safetensors").display(),
+                    object.id
+                );
+            }
             let shape_of = |k: usize| {
                 let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
                 let seed = evaluation_seed(config, object.id, k);

@@ -39,6 +39,24 @@ pub fn markdown(r: &Results) -> String {
             .as_ref()
             .map_or("(none found)".into(), |d| d.display().to_string())
     ));
+    if !r.left_out.is_empty() {
+        md.push_str(
+            "## Left out
+
+These run folders could not be read and are in no table below \
+             (`--leave-out-incomplete`):
+
+",
+        );
+        for left in &r.left_out {
+            md.push_str(&format!(
+                "- `{}`: {}\n",
+                left.folder.display(),
+                left.problem
+            ));
+        }
+        md.push('\n');
+    }
     if !r.policies.is_empty() {
         let settings: Vec<Setting> = Setting::ALL
             .into_iter()

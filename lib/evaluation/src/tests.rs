@@ -149,7 +149,6 @@ fn discovery_finds_the_dataset_and_the_runs_by_what_they_hold() {
     };
     write("data/manifest.json", r#"{"format": "activetouch-dataset"}"#);
     write("notes/readme.txt", "not a run");
-    write("empty/report.json", "{}");
     for (folder, policy) in [("b_random", "Random"), ("a_oracle", "Oracle")] {
         let (_, report) = policy_run(policy, &[(1, 0.5)]);
         write(
@@ -157,7 +156,7 @@ fn discovery_finds_the_dataset_and_the_runs_by_what_they_hold() {
             &serde_json::to_string(&report).unwrap(),
         );
     }
-    let runs = discover(d).unwrap();
+    let runs = discover(d, Incomplete::Refuse).unwrap();
     assert_eq!(runs.dataset, Some(d.join("data")));
     let found: Vec<(PathBuf, PolicyKind)> = runs
         .policies
@@ -174,12 +173,31 @@ fn discovery_finds_the_dataset_and_the_runs_by_what_they_hold() {
     assert!(runs.touch.is_none() && runs.recon.is_empty() && runs.autoencoders.is_empty());
 
     write("c_bad/report.json", r#"{"policy": "Random", "test": 3}"#);
-    let e = format!("{:#}", discover(d).unwrap_err());
-    assert!(
-        e.contains("c_bad") && e.contains("not a policy report"),
-        "{e}"
+    write("d_unfinished/config.toml", "seed = 0\n");
+    write("e_empty/report.json", "{}");
+    write("f_cut/report.json", r#"{"policy": "Ran"#);
+    let e = format!("{:#}", discover(d, Incomplete::Refuse).unwrap_err());
+    for needle in [
+        "4 run folders cannot be read",
+        "c_bad/report.json: not a policy report",
+        "d_unfinished: it has no report.json: the run did not finish",
+        "e_empty/report.json: not the report of any trainer",
+        "f_cut/report.json: not valid JSON",
+        "--leave-out-incomplete",
+    ] {
+        assert!(e.contains(needle), "{needle:?} not in {e}");
+    }
+    // Left out, each is named, and the readable runs are all there.
+    let runs = discover(d, Incomplete::LeaveOut).unwrap();
+    let left: Vec<&Path> = runs.left_out.iter().map(|l| l.folder.as_path()).collect();
+    assert_eq!(
+        left,
+        ["c_bad", "d_unfinished", "e_empty", "f_cut"].map(|f| d.join(f))
     );
-    let e = discover(&d.join("missing")).unwrap_err().to_string();
+    assert_eq!(runs.policies.len(), 2);
+    let e = discover(&d.join("missing"), Incomplete::Refuse)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no such run folder"), "{e}");
 }
 

@@ -23,6 +23,28 @@ use activetouch_shards::shard_files::{
 };
 use anyhow::Result;
 
+/// Refuses derived data (`values`, of `what()`) with a value that is not
+/// finite, naming the model file that made it: nothing of it is written.
+/// (A model's weights are checked when loaded; this catches a model whose
+/// finite weights still overflow.)
+pub(crate) fn refuse_non_finite<T: Copy + Into<f64>>(
+    values: &[T],
+    model: &Path,
+    what: impl Fn() -> String,
+) -> Result<()> {
+    let bad = values.iter().filter(|&&v| !v.into().is_finite()).count();
+    if bad > 0 {
+        anyhow::bail!(
+            "{}: {bad} of the {} values of {} are not finite (NaN or infinite): the model is \
+             damaged or diverged; nothing of the shard was written",
+            model.display(),
+            values.len(),
+            what()
+        );
+    }
+    Ok(())
+}
+
 /// The shards a model stage makes: this worker's shards of `stage` in the
 /// dataset `dir`, each tagged with the model that made it (a shard made
 /// with another model is made again).

@@ -131,6 +131,24 @@ pub fn greedy_table_with(
     }
 }
 
+/// The CDs a table computed: the one with no action, then each step's of
+/// every action not yet taken (the others are NaN by design).
+pub fn candidate_chamfers(table: &OracleTable) -> Vec<f64> {
+    let mut values = vec![table.initial_chamfer];
+    let mut taken = Vec::new();
+    for step in &table.steps {
+        values.extend(
+            step.chamfer
+                .iter()
+                .enumerate()
+                .filter(|(a, _)| !taken.contains(a))
+                .map(|(_, &v)| v),
+        );
+        taken.push(step.chosen_action as usize);
+    }
+    values
+}
+
 /// The action of the smallest CD (NaN entries are actions already taken;
 /// ties go to the lower action).
 pub fn best_action(chamfer: &[f64]) -> usize {
@@ -201,9 +219,10 @@ pub fn run(
     let stage = Stage::oracle(setting.name()).expect("every setting has an oracle stage");
     let weights = run.join("best.safetensors");
     let (sha, _) = file_sha256(&weights)?;
+    // The weights' bytes, not their path, name the model (a moved run
+    // folder keeps its shards).
     let model_id = format!(
-        "reconstruction model {} sha256 {sha}; CD of {} points, mean of {} samplings, seed {}, one seed per object; splits {}",
-        weights.display(),
+        "reconstruction model sha256 {sha}; CD of {} points, mean of {} samplings, seed {}, one seed per object; splits {}",
         config.eval_points,
         config.eval_samplings,
         config.seed,
@@ -254,6 +273,9 @@ pub fn run(
                 let object =
                     load_object(&dataset, id, setting).with_context(|| format!("object {id}"))?;
                 let table = greedy_table(&model, &graph, &config, &object, device);
+                crate::refuse_non_finite(&candidate_chamfers(&table), &weights, || {
+                    format!("the oracle table of object {id}")
+                })?;
                 progress.inc(1);
                 Ok(table)
             })

@@ -46,7 +46,9 @@ pub fn run(
     let weights = run.join("best.safetensors");
     let model = load_weights(TouchCnn::new(device), &weights)?;
     let (sha, _) = file_sha256(&weights)?;
-    let model_id = format!("touch CNN {} sha256 {sha}", weights.display());
+    // The weights' bytes, not their path, name the model: a copied or
+    // moved run folder makes the same charts, so its shards are kept.
+    let model_id = format!("touch CNN sha256 {sha}");
     let shards = crate::ModelShards {
         dir,
         plan: &plan,
@@ -87,6 +89,9 @@ pub fn run(
                 grasps.push(g);
             }
             let vertices = predict(&model, &dataset, object, &touches, device)?;
+            crate::refuse_non_finite(&vertices, &weights, || {
+                format!("the touch charts of object {object}")
+            })?;
             for (action, g) in grasps.iter().enumerate() {
                 let charts_of_action = g
                     .fingers

@@ -16,8 +16,8 @@ use activetouch_training::burn::store::ModuleSnapshot;
 use activetouch_training::burn::tensor::{Device, Int, Tensor, TensorData};
 use activetouch_training::device::seeded;
 use activetouch_training::run::{
-    RunFolder, TrainState, TrainingPoint, load_checkpoint_model, load_optimizer, load_weights,
-    save_checkpoint_model, save_optimizer, save_weights,
+    RunFolder, TrainState, TrainingPoint, interrupt, load_checkpoint_model, load_optimizer,
+    load_weights, save_checkpoint_model, save_optimizer, save_weights,
 };
 use anyhow::Result;
 use rand::RngExt;
@@ -296,6 +296,12 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
     let heartbeat = run.as_ref().map(|_| {
         activetouch_training::run::Heartbeat::start(name, std::time::Duration::from_secs(20))
     });
+    if let Some(run) = &run {
+        interrupt::training(&run.folder.dir, name);
+        if first_episode > 0 {
+            interrupt::checkpointed(format!("{first_episode} episodes"));
+        }
+    }
     for episode in first_episode..config.episodes {
         let mut r: Rng = rng(derive_seed_path(config.seed, &[0x6464716e, episode]));
         let object = objects[r.random_range(0..objects.len())];
@@ -399,6 +405,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 let grads = GradientsParams::from_grads(loss.backward(), &online);
                 online = optimizer.step(config.learning_rate, online, grads);
                 updates += 1;
+                interrupt::crash_point("update");
                 if updates % config.target_every.max(1) == 0 {
                     target = online.clone().valid();
                 }
@@ -424,6 +431,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
             if best.as_ref().is_none_or(|(b, _, _)| score < *b) {
                 best = Some((score, done, current));
             }
+            interrupt::crash_point("validated");
         }
         if let Some(run) = &run
             && at_checkpoint
@@ -452,6 +460,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 )?;
                 write_memory(&dir.join("memory.safetensors"), &memory, &returns)
             })?;
+            interrupt::checkpointed(format!("{done} episodes"));
             if run.stop_after.is_some_and(|s| done >= s) {
                 break;
             }

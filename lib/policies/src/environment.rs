@@ -205,12 +205,17 @@ impl ChamferSource for ReconEnvironment {
         Ok(self.chamfers(object, &[actions.to_vec()])?[0])
     }
 
+    /// Each set's CD is computed from its actions in increasing order
+    /// (the cache's key), so a set's CD does not depend on the order it
+    /// was first met in: a run resumed with an empty cache computes the
+    /// same values as the run it continues.
     fn chamfers(&mut self, object: u64, sets: &[Vec<usize>]) -> Result<Vec<f64>> {
-        let missing: Vec<Vec<usize>> = sets
+        let mut missing: Vec<Vec<usize>> = sets
             .iter()
-            .filter(|s| !self.cache.contains_key(&key(object, s)))
-            .cloned()
+            .map(|s| key(object, s).1)
+            .filter(|s| !self.cache.contains_key(&(object, s.clone())))
             .collect();
+        missing.dedup();
         self.cached += (sets.len() - missing.len()) as u64;
         if !missing.is_empty() {
             let data = self.take_object(object)?;

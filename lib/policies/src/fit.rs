@@ -19,7 +19,7 @@ use activetouch_recon::layers::GcnShape;
 use activetouch_recon::train::ReconConfig;
 use activetouch_shards::Dataset;
 use activetouch_training::burn::tensor::Device;
-use activetouch_training::run::{RunFolder, config_toml, save_weights};
+use activetouch_training::run::{RunFolder, config_toml, durable, save_weights};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
@@ -222,9 +222,11 @@ impl LatentCache {
             return Ok(z.clone());
         }
         let data = load_object(&self.dataset, object, self.setting)?;
+        // From the actions in increasing order (the key): a set's latent
+        // does not depend on the order it was first met in.
         let instance = Instance {
             object: 0,
-            actions: actions.to_vec(),
+            actions: key.clone(),
         };
         let z = latents(&self.ae, &self.shapes, &[data], &[instance], &self.device).remove(0);
         self.cache.insert((object, key), z.clone());
@@ -247,22 +249,25 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
     let recon_config = ReconConfig::from_run(&job.recon)?;
     let setting = recon_config.setting;
     let dataset_dir = job.dataset.clone().unwrap_or(recon_config.dataset.clone());
+    if job.dataset.is_none() && !dataset_dir.exists() {
+        bail!(
+            "{}: no such folder: the dataset {} was trained on has moved or is gone; pass \
+             --dataset with the folder it is in now",
+            dataset_dir.display(),
+            job.recon.display()
+        );
+    }
     let learned = job.policy.is_learned();
     // Learned policies get a run folder (refusing to overwrite another
     // run, resuming with `resume`); baselines are cheap and rewritten.
-    let folder = if learned {
-        let (folder, state) = RunFolder::open(&job.out, &job.config_text(), job.resume)?;
-        Some((folder, state))
+    let (folder, state) = if learned {
+        RunFolder::open(&job.out, &job.config_text(), job.resume)?
     } else {
-        std::fs::create_dir_all(&job.out)
-            .with_context(|| format!("cannot create {}", job.out.display()))?;
-        std::fs::write(job.out.join("config.toml"), job.config_text())
-            .with_context(|| format!("cannot write {}", job.out.join("config.toml").display()))?;
-        None
+        (RunFolder::rewrite(&job.out, &job.config_text())?, None)
     };
-    let training_run = folder.as_ref().map(|(f, s)| TrainingRun {
-        folder: f,
-        state: s.clone(),
+    let training_run = learned.then(|| TrainingRun {
+        folder: &folder,
+        state: state.clone(),
         stop_after: job.stop_after,
         progress,
     });
@@ -439,11 +444,10 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         None
     };
     let seconds = start.elapsed().as_secs_f64();
-    std::fs::write(
-        job.out.join("policy.json"),
-        serde_json::to_string_pretty(&fitted)?,
-    )
-    .with_context(|| format!("cannot write {}", job.out.join("policy.json").display()))?;
+    durable::write_file(
+        &job.out.join("policy.json"),
+        serde_json::to_string_pretty(&fitted)?.as_bytes(),
+    )?;
     let report = PolicyReport {
         policy: result.policy,
         setting,
@@ -458,11 +462,7 @@ pub fn train_policy(job: &PolicyJob, progress: &dyn Fn(&str)) -> Result<PolicyRe
         seconds,
         reconstructions_per_second: env.computed as f64 / seconds.max(1e-9),
     };
-    std::fs::write(
-        job.out.join("report.json"),
-        serde_json::to_string_pretty(&report)?,
-    )
-    .with_context(|| format!("cannot write {}", job.out.join("report.json").display()))?;
+    folder.write_report(&report)?;
     Ok(report)
 }
 

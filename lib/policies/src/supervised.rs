@@ -23,7 +23,7 @@ use crate::ddqn::TrainingRun;
 use crate::environment::{ChamferSource, LatentFn};
 use crate::policy::{ACTIONS, BUDGET, Policy, PolicyKind, State};
 use activetouch_training::device::seeded;
-use activetouch_training::run::{TrainState, TrainingPoint, load_weights, save_weights};
+use activetouch_training::run::{TrainState, TrainingPoint, interrupt, load_weights, save_weights};
 
 /// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
 /// 200}, learning rate {1e-3, 3e-4}).
@@ -297,6 +297,8 @@ fn train_step(
             point(step as u64).check_loss(l.clone().into_scalar::<f32>() as f64)?;
             let grads = GradientsParams::from_grads(l.backward(), &net);
             net = optimizer.step(config.learning_rate, net, grads);
+            interrupt::at(&format!("{what}, epoch {epoch}, step {}", step + 1));
+            interrupt::crash_point("step");
         }
         let steps = order.len().div_ceil(config.batch_size.max(1)) as u64;
         point(steps).check_weights(&net)?;
@@ -343,6 +345,12 @@ pub fn train_supervised(
         }) => state.epochs_done as usize,
         _ => 0,
     };
+    if let Some(run) = &run {
+        interrupt::training(&run.folder.dir, "supervised policy");
+        if done > 0 {
+            interrupt::checkpointed(format!("{done} of its {BUDGET} networks"));
+        }
+    }
     let mut train_prefixes = vec![Vec::new(); train.len()];
     let mut validation_prefixes = vec![Vec::new(); validation.len()];
     for t in 0..BUDGET {
@@ -416,6 +424,7 @@ pub fn train_supervised(
                 }
                 Ok(())
             })?;
+            interrupt::checkpointed(format!("{} of its {BUDGET} networks", t + 1));
             (run.progress)(&format!(
                 "supervised: network {} of {BUDGET} trained",
                 t + 1

@@ -2,7 +2,8 @@
 //! SHA-256, the MCAP structure, message counts per topic, every message
 //! decoded with its schema, object ids inside the shard's range — and the
 //! manifest against itself (all shards present, splits disjoint and in
-//! range), and each shard's sidecar against the manifest. A shard whose
+//! range), and each shard's sidecar against the manifest, and every float
+//! of the messages that hold only meaningful floats is finite. A shard whose
 //! size or hash is wrong is not decoded (its bytes are known to be
 //! damaged); nothing in a damaged file can crash the check. Every problem is reported with its file and position; nothing
 //! stops at the first.
@@ -67,6 +68,84 @@ fn decode_as(topic_name: &str, data: &[u8]) -> Result<(), prost::DecodeError> {
         t if t.ends_with("/points") => PointCloud::decode(data).map(drop),
         t if t.ends_with("/depth") => CompressedImage::decode(data).map(drop),
         _ => Ok(()),
+    }
+}
+
+/// How many of a message's float values are NaN or infinite, for the
+/// messages whose floats are all meant to be finite: the point clouds
+/// (packed f32 fields), the object, camera and grasp records, the touch
+/// charts and the oracle tables (whose NaN entries mark actions already
+/// taken, by design). A message that does not decode counts none (that is
+/// reported already).
+fn non_finite_floats(topic_name: &str, data: &[u8]) -> usize {
+    use crate::schema::{OracleTable, Pose, TouchCharts};
+    fn bad<T: Copy + Into<f64>>(values: impl IntoIterator<Item = T>) -> usize {
+        values
+            .into_iter()
+            .filter(|&v| !v.into().is_finite())
+            .count()
+    }
+    let pose = |p: &Option<Pose>| {
+        p.as_ref()
+            .map_or(0, |p| bad([p.px, p.py, p.pz, p.qx, p.qy, p.qz, p.qw]))
+    };
+    match topic_name {
+        topic::OBJECT_INFO => {
+            ObjectInfo::decode(data).map_or(0, |m| bad([m.surface_area_m2, m.volume_m3]))
+        }
+        topic::VISION_CAMERA => CameraModel::decode(data).map_or(0, |m| {
+            bad([m.fov_y_degrees, m.near, m.far])
+                + pose(&m.camera_to_object)
+                + bad(m.object_color.iter().copied())
+                + bad([m.ambient])
+                + bad(m.lights_xyzi.iter().copied())
+        }),
+        topic::GRASP_OUTCOME => GraspOutcome::decode(data).map_or(0, |m| {
+            bad(m.hit_point.iter().copied())
+                + bad(m.hit_normal.iter().copied())
+                + bad([m.backoff_m])
+                + bad(m.joint_angles.iter().copied())
+                + m.fingers
+                    .iter()
+                    .map(|f| pose(&f.sensor_to_object))
+                    .sum::<usize>()
+        }),
+        topic::TOUCH_CHARTS => TouchCharts::decode(data).map_or(0, |m| {
+            m.charts
+                .iter()
+                .map(|c| bad(c.vertices.iter().copied()))
+                .sum()
+        }),
+        topic::ORACLE => OracleTable::decode(data).map_or(0, |m| {
+            let mut taken = Vec::new();
+            let mut n = bad([m.initial_chamfer]);
+            for step in &m.steps {
+                n += bad(step
+                    .chamfer
+                    .iter()
+                    .enumerate()
+                    .filter(|(a, _)| !taken.contains(a))
+                    .map(|(_, &v)| v));
+                taken.push(step.chosen_action as usize);
+            }
+            n
+        }),
+        t if t == topic::GROUND_TRUTH || t.ends_with("/points") => {
+            PointCloud::decode(data).map_or(0, |m| {
+                let float32 = foxglove::messages::packed_element_field::NumericType::Float32 as i32;
+                let packed_f32 = !m.fields.is_empty()
+                    && m.fields.iter().all(|f| f.r#type == float32)
+                    && m.point_stride as usize == 4 * m.fields.len();
+                if !packed_f32 {
+                    return 0;
+                }
+                bad(m
+                    .data
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes"))))
+            })
+        }
+        _ => 0,
     }
 }
 
@@ -169,6 +248,18 @@ fn check_shard(path: &Path, stage: &str, entry: &ShardEntry) -> ShardCheck {
         let position = format!("message {} at {} ns", m.topic, m.log_time);
         if let Err(e) = decode_as(&m.topic, &m.data) {
             problems.push(problem(path, &position, format!("does not decode: {e}")));
+        } else {
+            let bad = non_finite_floats(&m.topic, &m.data);
+            if bad > 0 {
+                problems.push(problem(
+                    path,
+                    &position,
+                    format!(
+                        "{bad} float values are NaN or infinite (the stage that wrote it: made \
+                         with a damaged model?)"
+                    ),
+                ));
+            }
         }
         let (object, _) = key_of_time(m.log_time);
         if !(entry.first_object..entry.end_object).contains(&object) {

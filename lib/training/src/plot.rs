@@ -20,12 +20,17 @@ pub fn register_font() {
     });
 }
 
-/// Training and validation loss per epoch (log scale) into `path`.
+/// Training and validation loss per epoch (log scale) into `path`
+/// (replaced whole: a kill leaves the old picture or the new one).
 pub fn loss_curves(path: &Path, title: &str, metrics: &[EpochMetrics]) -> Result<()> {
     register_font();
     if metrics.is_empty() {
         return Ok(());
     }
+    crate::run::durable::replace_with(path, |tmp| draw_loss_curves(tmp, title, metrics))
+}
+
+fn draw_loss_curves(path: &Path, title: &str, metrics: &[EpochMetrics]) -> Result<()> {
     let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
     let err = |e: &dyn std::fmt::Display| anyhow!("{}: {e}", path.display());
     root.fill(&WHITE).map_err(|e| err(&e))?;

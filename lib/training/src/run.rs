@@ -6,11 +6,18 @@
 //! RUN/curves.png           the loss curves (written at the end, and at every epoch)
 //! RUN/best.safetensors     weights of the best epoch by validation loss (+ best.json)
 //! RUN/checkpoint/          the last epoch: model.bpk (burnpack: keeps parameter ids),
-//!                          optimizer.bin, state.json
+//!                          optimizer.bin, state.json (the SHA-256 of each file)
+//! RUN/lock                 the PID of the process training in the folder (one at a time)
+//! RUN/report.json          what the run found (written last: a run without it is unfinished)
 //! ```
 //!
-//! Checkpoints are written to `checkpoint.tmp/` and renamed, so a run killed
-//! at any point resumes from its last complete epoch.
+//! Every file is written beside itself, flushed to the disk and renamed
+//! into place ([`durable`]); checkpoints are written to `checkpoint.tmp/`,
+//! flushed, and renamed, after the epoch's metrics line. So a run killed at
+//! any instant resumes from its last complete epoch and ends with the same
+//! bytes as a run never killed (the fault-injection test kills it at every
+//! [`interrupt::crash_point`]). Weights files record the SHA-256 of their
+//! tensors and are checked, with their values' finiteness, when loaded.
 
 use std::path::{Path, PathBuf};
 
@@ -32,6 +39,12 @@ pub use finite::*;
 
 mod heartbeat;
 pub use heartbeat::*;
+
+pub mod durable;
+pub mod interrupt;
+
+mod lock;
+pub use lock::*;
 
 /// One epoch's line in `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,27 +75,32 @@ pub struct TrainState {
     pub epochs_since_best: u64,
 }
 
-/// A run folder.
+/// A run folder, locked for this process while it is open.
 pub struct RunFolder {
     pub dir: PathBuf,
+    /// The folder's lock ([`RunLock`]), held while the folder is open.
+    lock: Option<RunLock>,
 }
 
 impl RunFolder {
-    /// Opens `dir` for a run with `config` (TOML text). A fresh folder is
+    /// Opens `dir` for a run with `config` (TOML text), taking its lock
+    /// ([`RunLock`]: one process per run folder). A fresh folder is
     /// created; an existing one must hold the same configuration and is
-    /// resumed only when `resume` is set.
+    /// resumed only when `resume` is set. A folder that holds files but no
+    /// run, or that lies inside a dataset, is refused; `resume` on a folder
+    /// with no run yet starts one, with a note.
     pub fn open(dir: &Path, config: &str, resume: bool) -> Result<(RunFolder, Option<TrainState>)> {
-        let run = RunFolder {
-            dir: dir.to_path_buf(),
-        };
+        let run = RunFolder::locked(dir)?;
         let config_path = dir.join("config.toml");
         if config_path.exists() {
             let existing = std::fs::read_to_string(&config_path)
                 .with_context(|| format!("cannot read {}", config_path.display()))?;
             if existing != config {
                 bail!(
-                    "{} holds a run with another configuration; use another --out (or the same config)",
-                    dir.display()
+                    "{} holds a run with another configuration ({}); use another --out (or the \
+                     same config)",
+                    dir.display(),
+                    config_differences(&existing, config)
                 );
             }
             if !resume {
@@ -95,11 +113,11 @@ impl RunFolder {
             // previous checkpoint as `checkpoint.old`: take it back.
             let (current, old) = (dir.join("checkpoint"), dir.join("checkpoint.old"));
             if !current.exists() && old.exists() {
-                std::fs::rename(&old, &current)
-                    .with_context(|| format!("cannot move {}", old.display()))?;
+                durable::rename(&old, &current)?;
             }
             let state_path = dir.join("checkpoint").join("state.json");
             if !state_path.exists() {
+                run.truncate_metrics(0)?;
                 return Ok((run, None));
             }
             let state = read_checkpoint_state(&dir.join("checkpoint"))?;
@@ -109,21 +127,79 @@ impl RunFolder {
             run.truncate_metrics(state.epochs_done)?;
             return Ok((run, Some(state)));
         }
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        std::fs::write(&config_path, config)
-            .with_context(|| format!("cannot write {}", config_path.display()))?;
+        if resume {
+            eprintln!(
+                "note: {} holds no run yet (--resume): starting a fresh one",
+                dir.display()
+            );
+        }
+        durable::write_file(&config_path, config.as_bytes())?;
         Ok((run, None))
+    }
+
+    /// Opens `dir` for a run that is cheap and made again whole each time
+    /// (an untrained policy's): no checkpoint and no resume, but the same
+    /// lock and checks as [`Self::open`]; `config` replaces the folder's
+    /// `config.toml`.
+    pub fn rewrite(dir: &Path, config: &str) -> Result<RunFolder> {
+        let run = RunFolder::locked(dir)?;
+        durable::write_file(&dir.join("config.toml"), config.as_bytes())?;
+        Ok(run)
+    }
+
+    /// `dir` created and locked, after the checks every run folder gets:
+    /// not inside a dataset, and not a folder of other files.
+    fn locked(dir: &Path) -> Result<RunFolder> {
+        refuse_inside_dataset(dir)?;
+        if !dir.join("config.toml").exists() && dir.is_dir() {
+            let others = foreign_entries(dir)?;
+            if !others.is_empty() {
+                bail!(
+                    "{} is not empty and holds no run (no config.toml; it has {}): give --out \
+                     a new or empty folder",
+                    dir.display(),
+                    others.join(", ")
+                );
+            }
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let lock = RunLock::take(dir, &|line| eprintln!("{line}"))?;
+        // Temporaries of a writer killed before its rename: never read.
+        for entry in
+            std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
+            let path = entry
+                .with_context(|| format!("cannot read {}", dir.display()))?
+                .path();
+            if path.is_file() && path.as_path() == durable::temporary_path(&untemporary(&path)) {
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("cannot remove {}", path.display()))?;
+            }
+        }
+        Ok(RunFolder {
+            dir: dir.to_path_buf(),
+            lock: Some(lock),
+        })
     }
 
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
     }
 
-    /// Writes what the run found, `report.json` (pretty JSON).
+    /// Gives the folder's lock back before the folder is dropped (a test
+    /// that reopens a folder in the same process).
+    pub fn unlock(&mut self) {
+        self.lock = None;
+    }
+
+    /// Writes what the run found, `report.json` (pretty JSON), whole or
+    /// not at all.
     pub fn write_report(&self, report: &impl Serialize) -> Result<()> {
-        let path = self.path("report.json");
-        std::fs::write(&path, serde_json::to_string_pretty(report)?)
-            .with_context(|| format!("cannot write {}", path.display()))
+        interrupt::crash_point("report");
+        durable::write_file(
+            &self.path("report.json"),
+            serde_json::to_string_pretty(report)?.as_bytes(),
+        )
     }
 
     /// Every epoch logged so far.
@@ -148,7 +224,8 @@ impl RunFolder {
     /// Keeps the lines of `metrics.jsonl` of epochs before `epochs_done`,
     /// unchanged. A trainer whose checkpoint says `epochs_done` epochs must
     /// have logged each of them (a state edited by hand, or one from
-    /// another run, is refused).
+    /// another run, is refused). A last line cut short (a kill while it was
+    /// written, so of an epoch the checkpoint does not hold) is dropped.
     fn truncate_metrics(&self, epochs_done: u64) -> Result<()> {
         let path = self.path("metrics.jsonl");
         if !path.exists() {
@@ -158,15 +235,23 @@ impl RunFolder {
             .with_context(|| format!("cannot read {}", path.display()))?;
         let mut kept = String::new();
         let mut epochs = Vec::new();
-        for (i, line) in text.lines().enumerate() {
+        let lines: Vec<&str> = text.split_inclusive('\n').collect();
+        for (i, line) in lines.iter().enumerate() {
             if line.trim().is_empty() {
                 continue;
             }
-            let m: EpochMetrics = serde_json::from_str(line).with_context(|| {
-                format!("{}: line {}: not a metrics record", path.display(), i + 1)
-            })?;
+            let torn = i + 1 == lines.len() && !line.ends_with('\n');
+            let m: EpochMetrics = match serde_json::from_str(line) {
+                Ok(m) => m,
+                Err(_) if torn => break,
+                Err(e) => {
+                    return Err(e).with_context(|| {
+                        format!("{}: line {}: not a metrics record", path.display(), i + 1)
+                    });
+                }
+            };
             if m.epoch < epochs_done {
-                kept.push_str(line);
+                kept.push_str(line.trim_end_matches('\n'));
                 kept.push('\n');
                 epochs.push(m.epoch);
             }
@@ -181,13 +266,12 @@ impl RunFolder {
             );
         }
         if kept != text {
-            std::fs::write(&path, kept)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            durable::write_file(&path, kept.as_bytes())?;
         }
         Ok(())
     }
 
-    /// Appends one epoch to `metrics.jsonl`.
+    /// Appends one epoch to `metrics.jsonl` (flushed to the disk).
     pub fn log(&self, m: &EpochMetrics) -> Result<()> {
         use std::io::Write;
         let path = self.path("metrics.jsonl");
@@ -197,16 +281,21 @@ impl RunFolder {
             .open(&path)
             .with_context(|| format!("cannot open {}", path.display()))?;
         writeln!(f, "{}", serde_json::to_string(m)?)
+            .and_then(|()| f.sync_all())
             .with_context(|| format!("cannot write {}", path.display()))
     }
 
-    /// Writes the checkpoint of an epoch: `write` fills a temporary folder,
-    /// which then replaces `checkpoint/`.
+    /// Writes the checkpoint of an epoch: `write` fills a temporary folder;
+    /// its files and the folder are flushed to the disk, and only then
+    /// does it replace `checkpoint/`. A kill at any instant leaves the old
+    /// checkpoint or the new one (`checkpoint.old` is taken back on the
+    /// next open); a signal waits for the write to finish.
     pub fn checkpoint(
         &self,
         state: &TrainState,
         write: impl FnOnce(&Path) -> Result<()>,
     ) -> Result<()> {
+        let _writing = interrupt::writing_checkpoint();
         let tmp = self.path("checkpoint.tmp");
         let dest = self.path("checkpoint");
         if tmp.exists() {
@@ -216,25 +305,122 @@ impl RunFolder {
         std::fs::create_dir_all(&tmp)
             .with_context(|| format!("cannot create {}", tmp.display()))?;
         write(&tmp)?;
+        interrupt::crash_point("checkpoint-files");
         let record = CheckpointRecord::new(state.clone(), &tmp)?;
         std::fs::write(
             tmp.join("state.json"),
             serde_json::to_string_pretty(&record)?,
         )
         .with_context(|| format!("cannot write {}", tmp.join("state.json").display()))?;
+        durable::sync_tree(&tmp)?;
+        interrupt::crash_point("checkpoint-synced");
         let old = self.path("checkpoint.old");
         if dest.exists() {
             if old.exists() {
-                std::fs::remove_dir_all(&old)?;
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("cannot remove {}", old.display()))?;
             }
-            std::fs::rename(&dest, &old)
-                .with_context(|| format!("cannot move {}", dest.display()))?;
+            durable::rename(&dest, &old)?;
         }
-        std::fs::rename(&tmp, &dest).with_context(|| format!("cannot move {}", tmp.display()))?;
+        interrupt::crash_point("checkpoint-swapping");
+        durable::rename(&tmp, &dest)?;
+        interrupt::crash_point("checkpoint-swapped");
         if old.exists() {
-            std::fs::remove_dir_all(&old)?;
+            std::fs::remove_dir_all(&old)
+                .with_context(|| format!("cannot remove {}", old.display()))?;
         }
         Ok(())
+    }
+}
+
+/// The file a temporary of [`durable::temporary_path`] stands for
+/// (`best.tmp.safetensors` → `best.safetensors`); other paths unchanged.
+fn untemporary(path: &Path) -> PathBuf {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    match name.split_once(".tmp") {
+        Some((stem, rest)) if rest.is_empty() || rest.starts_with('.') => {
+            path.with_file_name(format!("{stem}{rest}"))
+        }
+        _ => path.to_path_buf(),
+    }
+}
+
+/// Refuses a run folder at or inside a dataset folder (one holding a
+/// dataset's `plan.json` or `manifest.json`): its files would mix with the
+/// shards.
+fn refuse_inside_dataset(dir: &Path) -> Result<()> {
+    let dir = absolute(dir)?;
+    for folder in dir.ancestors() {
+        for name in ["manifest.json", "plan.json"] {
+            let file = folder.join(name);
+            if file.is_file()
+                && std::fs::read_to_string(&file).is_ok_and(|t| t.contains("\"recipe_hash\""))
+            {
+                bail!(
+                    "{} is inside the dataset {} (it has {name}): put run folders beside the \
+                     dataset, not in it",
+                    dir.display(),
+                    folder.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The names in `dir` that no run folder holds before its config (a lock
+/// file alone, left by a run stopped at its start, is a run's).
+fn foreign_entries(dir: &Path) -> Result<Vec<String>> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != LOCK_FILE && n != "config.tmp.toml")
+        .collect();
+    names.sort();
+    if names.len() > 5 {
+        let more = names.len() - 4;
+        names.truncate(4);
+        names.push(format!("and {more} more"));
+    }
+    Ok(names)
+}
+
+/// The fields in which two configs (TOML texts) differ, for messages:
+/// `dataset: the run's "../a", now "../b"`.
+fn config_differences(stored: &str, given: &str) -> String {
+    fn walk(prefix: &str, a: &toml::Table, b: &toml::Table, out: &mut Vec<String>) {
+        let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+        for key in keys {
+            let name = if prefix.is_empty() {
+                key.clone()
+            } else {
+                format!("{prefix}.{key}")
+            };
+            match (a.get(key), b.get(key)) {
+                (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                    walk(&name, x, y, out)
+                }
+                (x, y) if x == y => {}
+                (x, y) => {
+                    let show =
+                        |v: Option<&toml::Value>| v.map_or("(none)".to_string(), |v| v.to_string());
+                    out.push(format!("{name}: the run's {}, now {}", show(x), show(y)));
+                }
+            }
+        }
+    }
+    match (stored.parse::<toml::Table>(), given.parse::<toml::Table>()) {
+        (Ok(a), Ok(b)) => {
+            let mut out = Vec::new();
+            walk("", &a, &b, &mut out);
+            if out.is_empty() {
+                "the same values, written differently".into()
+            } else {
+                out.join("; ")
+            }
+        }
+        _ => "its config.toml differs".into(),
     }
 }
 
@@ -430,8 +616,12 @@ where
             model = load_checkpoint_model(model, &checkpoint.join("model.bpk"), &settings.what)?;
             optimizer = load_optimizer(optimizer, &checkpoint.join("optimizer.bin"))?;
             progress(&format!(
-                "resuming after epoch {} (best validation {:.4e})",
-                s.epochs_done, s.best_validation_loss
+                "resuming after epoch {} ({} of {} epochs done, best validation {:.4e} at epoch {})",
+                s.epochs_done.saturating_sub(1),
+                s.epochs_done,
+                settings.fit.epochs,
+                s.best_validation_loss,
+                s.best_epoch
             ));
             s
         }
@@ -445,6 +635,10 @@ where
     // A line at least every 20 s, whatever the work (a large batch's step
     // or a validation pass can take minutes on a CPU).
     let heartbeat = Heartbeat::start(&settings.what, std::time::Duration::from_secs(20));
+    interrupt::training(&run.dir, &settings.what);
+    if state.epochs_done > 0 {
+        interrupt::checkpointed(epochs(state.epochs_done));
+    }
     while state.epochs_done < settings.fit.epochs && state.epochs_since_best < settings.fit.patience
     {
         let epoch = state.epochs_done;
@@ -476,6 +670,7 @@ where
             sum += value as f64 * examples as f64;
             n += examples;
             heartbeat.at(format!("epoch {epoch}, step {step} ({n} examples)"));
+            interrupt::crash_point("step");
         }
         heartbeat.at(format!("epoch {epoch}'s validation"));
         let train_seconds = start.elapsed().as_secs_f64();
@@ -484,18 +679,26 @@ where
         point(step).check_weights(&model)?;
         let validation = validate(&model)?;
         point(step).check_validation(validation)?;
+        interrupt::crash_point("validated");
         let train_loss = (settings.train_loss_shown)(sum / n.max(1) as f64);
         let improved = validation < state.best_validation_loss;
+        // The order of the writes: best weights, the epoch's metrics line,
+        // then the checkpoint. A kill before the checkpoint is in place
+        // leaves the previous one, and the resumed run does this epoch
+        // again (the same batches, so the same bytes): it writes the same
+        // best weights again, and the line of this epoch is dropped.
         if improved {
             state.best_validation_loss = validation;
             state.best_epoch = epoch;
             state.epochs_since_best = 0;
             save_weights(&model, &run.path("best.safetensors"))?;
-            std::fs::write(
-                run.path("best.json"),
+            interrupt::crash_point("best-weights");
+            durable::write_file(
+                &run.path("best.json"),
                 serde_json::to_string_pretty(
                     &serde_json::json!({"epoch": epoch, "validation_loss": validation}),
-                )?,
+                )?
+                .as_bytes(),
             )?;
         } else {
             state.epochs_since_best += 1;
@@ -513,12 +716,15 @@ where
             examples_per_second: n as f64 / train_seconds,
             data_wait_seconds,
         };
+        run.log(&metrics)?;
+        interrupt::crash_point("logged");
         run.checkpoint(&state, |dir| {
             save_checkpoint_model(&model, &dir.join("model.bpk"))?;
             save_optimizer(&optimizer, &dir.join("optimizer.bin"))
         })?;
-        run.log(&metrics)?;
+        interrupt::checkpointed(epochs(state.epochs_done));
         crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+        interrupt::crash_point("curves");
         heartbeat.printed();
         progress(&format!(
             "epoch {epoch}: train {train_loss:.4e}, validation {validation:.4e}{} ({:.1} s, {:.1} examples/s, {:.1}% of training waiting for data)",
@@ -531,7 +737,15 @@ where
             return Ok((model, state, true));
         }
     }
+    // The curves again: a run killed after its last checkpoint but before
+    // its picture resumes straight here.
+    crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
     Ok((model, state, false))
+}
+
+/// "1 epoch", "3 epochs".
+fn epochs(n: u64) -> String {
+    format!("{n} epoch{}", if n == 1 { "" } else { "s" })
 }
 
 /// The mean of per-example losses [B] over `batches` (no gradients are

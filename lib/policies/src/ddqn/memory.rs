@@ -17,8 +17,9 @@ pub struct Transition {
     pub done: bool,
 }
 
+/// Writes a file whole or not at all (flushed, then renamed into place).
 pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    activetouch_training::run::durable::write_file(path, bytes)
 }
 
 pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T> {

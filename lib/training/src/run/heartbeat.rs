@@ -56,8 +56,11 @@ impl Heartbeat {
     }
 
     /// Where the work is now (said by the next heartbeat line).
+    /// (Also what a trainer stopped by a signal says: [`interrupt::at`](super::interrupt::at).)
     pub fn at(&self, status: impl Into<String>) {
-        self.state.lock().unwrap_or_else(|e| e.into_inner()).status = status.into();
+        let status = status.into();
+        super::interrupt::at(&status);
+        self.state.lock().unwrap_or_else(|e| e.into_inner()).status = status;
     }
 
     /// A line just went out by other means: the quiet time starts again.
