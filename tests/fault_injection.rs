@@ -6,7 +6,8 @@
 //! a run folder has one process at a time; damaged weights and reports are
 //! refused, naming the file.
 //!
-//! One toy pipeline (6 objects) is made once and shared by the tests.
+//! One toy pipeline (6 objects) is made once and shared by the tests, in
+//! `target/tmp/fault_injection`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -24,7 +25,13 @@ const CRASH: &str = "ACTIVETOUCH_CRASH_AT";
 fn toy() -> &'static Path {
     static ROOT: OnceLock<PathBuf> = OnceLock::new();
     ROOT.get_or_init(|| {
-        let root = tempfile::tempdir().unwrap().keep();
+        // One folder under the build's scratch space, made afresh by each
+        // run of the tests (so no run leaves more than one behind).
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fault_injection");
+        if root.exists() {
+            std::fs::remove_dir_all(&root).unwrap();
+        }
+        std::fs::create_dir_all(&root).unwrap();
         let configs = root.join("configs");
         std::fs::create_dir_all(&configs).unwrap();
         let toy = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/toy_pipeline");
@@ -327,6 +334,8 @@ fn sweep(trainer: Trainer, random_kills: usize) -> usize {
             expected.keys().collect::<Vec<_>>(),
             "{trainer:?} killed at {what}"
         );
+        // (A touch CNN's folder is 140 MB: only the reference is kept.)
+        std::fs::remove_dir_all(dir).unwrap();
         log
     };
     for point in trainer.kill_points() {
@@ -688,5 +697,88 @@ fn evaluate_refuses_a_run_whose_report_is_missing_or_damaged() {
     assert!(
         md.contains("## Left out") && md.contains("policy_random_t_g_seed0"),
         "{md}"
+    );
+}
+
+#[test]
+fn a_signal_stops_a_trainer_saying_where_and_the_run_resumes() {
+    use std::io::{BufRead, BufReader};
+    let root = toy();
+    let base = root.join("signals");
+    std::fs::create_dir_all(&base).unwrap();
+    let config = base.join("touch_long.toml");
+    let preset = std::fs::read_to_string(root.join("configs/touch.toml")).unwrap();
+    std::fs::write(
+        &config,
+        preset
+            .replace("epochs = 3", "epochs = 200")
+            .replace("patience = 3", "patience = 200"),
+    )
+    .unwrap();
+    let dir = base.join("touch");
+    for (signal, status) in [("TERM", 143), ("INT", 130)] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_train-touch"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--dataset")
+            .arg(root.join("dataset"))
+            .arg("--out")
+            .arg(&dir)
+            .args(if signal == "INT" {
+                &["--resume"][..]
+            } else {
+                &[]
+            })
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        // After an epoch has been checkpointed.
+        let mut log = String::new();
+        for line in lines.by_ref() {
+            let line = line.unwrap();
+            log.push_str(&line);
+            log.push('\n');
+            if line.contains(": train ") {
+                break;
+            }
+        }
+        let sent = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        for line in lines {
+            log.push_str(&line.unwrap());
+            log.push('\n');
+        }
+        let exit = child.wait().unwrap();
+        assert_eq!(exit.code(), Some(status), "SIG{signal}:\n{log}");
+        assert!(
+            log.contains(&format!("train-touch: stopped by SIG{signal} at epoch"))
+                && log.contains("keeps its checkpoint after")
+                && log.contains("--resume continues from there"),
+            "SIG{signal}:\n{log}"
+        );
+        // Stopped cleanly: the lock names no process.
+        assert_eq!(std::fs::read_to_string(dir.join("lock")).unwrap(), "");
+    }
+    let resumed = Command::new(env!("CARGO_BIN_EXE_train-touch"))
+        .arg("--config")
+        .arg(&config)
+        .arg("--dataset")
+        .arg(root.join("dataset"))
+        .arg("--out")
+        .arg(&dir)
+        .args(["--resume"])
+        .env(CRASH, "curves#1")
+        .output()
+        .unwrap();
+    // (Stopped once more after one epoch: the resumed run goes on.)
+    let log = text(&resumed);
+    assert!(
+        log.contains("resuming after epoch") && !log.contains("note:"),
+        "{log}"
     );
 }

@@ -92,6 +92,7 @@ pub fn run(
             crate::refuse_non_finite(&vertices, &weights, || {
                 format!("the touch charts of object {object}")
             })?;
+            refuse_far_charts(&vertices, &weights, object)?;
             for (action, g) in grasps.iter().enumerate() {
                 let charts_of_action = g
                     .fingers
@@ -129,6 +130,30 @@ pub fn run(
         charts,
         manifest: done.manifest,
     })
+}
+
+/// A chart vertex farther than this from the object's origin (metres,
+/// object frame) is no touch of it: objects are a few tens of centimetres
+/// across, and a model whose charts land this far is damaged (a finite but
+/// huge weight), not merely untrained.
+pub const MAX_CHART_DISTANCE_M: f32 = 10.0;
+
+/// Refuses charts with a vertex beyond [`MAX_CHART_DISTANCE_M`], naming
+/// the model file.
+fn refuse_far_charts(vertices: &[f32], weights: &Path, object: u64) -> Result<()> {
+    let far = vertices
+        .chunks_exact(3)
+        .filter(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > MAX_CHART_DISTANCE_M)
+        .count();
+    if far > 0 {
+        anyhow::bail!(
+            "{}: {far} vertices of the touch charts of object {object} lie more than \
+             {MAX_CHART_DISTANCE_M} m from the object: the model is damaged; nothing of the \
+             shard was written",
+            weights.display()
+        );
+    }
+    Ok(())
 }
 
 /// Chart vertices (object frame) of the touches, 75 floats each.

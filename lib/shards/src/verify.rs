@@ -398,3 +398,55 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, ManifestError> {
     report.problems = problems;
     Ok(report)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::schema::{OracleStep, OracleTable, TouchChart, TouchCharts};
+
+    /// A NaN or infinite float is counted; an oracle table's NaN at an
+    /// action already taken (by design) is not, one at an action still
+    /// open is.
+    #[test]
+    fn non_finite_floats_are_counted_where_they_mean_damage() {
+        let charts = |v: f32| {
+            TouchCharts {
+                object_id: 0,
+                action: 0,
+                charts: vec![TouchChart {
+                    finger: 0,
+                    outcome: 0,
+                    vertices: vec![0.1, v, f32::INFINITY],
+                }],
+            }
+            .encode_to_vec()
+        };
+        assert_eq!(non_finite_floats(topic::TOUCH_CHARTS, &charts(0.2)), 1);
+        assert_eq!(non_finite_floats(topic::TOUCH_CHARTS, &charts(f32::NAN)), 2);
+        let table = |second: Vec<f64>| {
+            OracleTable {
+                object_id: 0,
+                setting: "t_g".into(),
+                initial_chamfer: 1e-3,
+                steps: vec![
+                    OracleStep {
+                        chosen_action: 1,
+                        chamfer: vec![2e-3, 1e-3, 3e-3],
+                    },
+                    OracleStep {
+                        chosen_action: 0,
+                        chamfer: second,
+                    },
+                ],
+            }
+            .encode_to_vec()
+        };
+        let taken_is_nan = table(vec![1e-3, f64::NAN, 2e-3]);
+        assert_eq!(non_finite_floats(topic::ORACLE, &taken_is_nan), 0);
+        let open_is_nan = table(vec![1e-3, f64::NAN, f64::NAN]);
+        assert_eq!(non_finite_floats(topic::ORACLE, &open_is_nan), 1);
+        // A message that does not decode counts nothing here (it is
+        // reported as not decoding).
+        assert_eq!(non_finite_floats(topic::ORACLE, &[0xff, 0xff]), 0);
+    }
+}

@@ -164,14 +164,17 @@ impl RunFolder {
         }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let lock = RunLock::take(dir, &|line| eprintln!("{line}"))?;
-        // Temporaries of a writer killed before its rename: never read.
+        // Temporaries of a writer killed before its rename (ours, and
+        // burn's `NAME.PID-N.tmp`): never read.
         for entry in
             std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?
         {
             let path = entry
                 .with_context(|| format!("cannot read {}", dir.display()))?
                 .path();
-            if path.is_file() && path.as_path() == durable::temporary_path(&untemporary(&path)) {
+            let temporary = path.extension().is_some_and(|e| e == "tmp")
+                || path.as_path() == durable::temporary_path(&untemporary(&path));
+            if path.is_file() && temporary {
                 std::fs::remove_file(&path)
                     .with_context(|| format!("cannot remove {}", path.display()))?;
             }
