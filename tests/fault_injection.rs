@@ -514,16 +514,16 @@ fn a_run_folder_is_trained_by_one_process_at_a_time() {
     assert_eq!(outcome(&dir), outcome(&reference));
 }
 
-/// Sets the first weight of the safetensors file `path` to NaN and
+/// Sets the first weight of the safetensors file `path` to `value` and
 /// records the SHA-256 of the data so changed: a file whose digest holds
 /// but whose values do not (as a diverged training would write).
-fn nan_weight_with_matching_digest(path: &Path) {
+fn nan_weight_with_matching_digest(path: &Path, value: f32) {
     use sha2::Digest;
     let bytes = std::fs::read(path).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     let mut data = bytes[8 + n..].to_vec();
-    data[..4].copy_from_slice(&f32::NAN.to_le_bytes());
+    data[..4].copy_from_slice(&value.to_le_bytes());
     header["__metadata__"]["activetouch.data_sha256"] =
         format!("{:x}", sha2::Sha256::digest(&data)).into();
     let mut text = serde_json::to_vec(&header).unwrap();
@@ -580,12 +580,24 @@ fn damaged_weights_are_refused_naming_the_file() {
     );
     // A NaN weight whose digest matches: its values are checked.
     copy_tree(&root.join("touch"), &touch);
-    nan_weight_with_matching_digest(&weights);
+    nan_weight_with_matching_digest(&weights, f32::NAN);
     let e = charts(&touch);
     assert!(
         e.contains(&weights.display().to_string()) && e.contains("are not finite"),
         "{e}"
     );
+    // A finite weight so large the charts land metres away: refused too.
+    copy_tree(&root.join("touch"), &touch);
+    nan_weight_with_matching_digest(&weights, 1e36);
+    let e = charts(&touch);
+    assert!(
+        e.contains(&weights.display().to_string()) && e.contains("m from the object"),
+        "{e}"
+    );
+    // None of these refusals touched the charts already made.
+    let verified = run_ok(gen_dataset().arg("verify").arg(&dataset));
+    assert!(verified.contains("no problems"), "{verified}");
+    nan_weight_with_matching_digest(&weights, f32::NAN);
     // --resume of the finished run with that weight: refused, not a NaN
     // test loss.
     std::fs::remove_file(touch.join("report.json")).unwrap();
@@ -612,7 +624,7 @@ fn damaged_weights_are_refused_naming_the_file() {
     copy_tree(&root.join("recon"), &recon);
     std::fs::remove_file(recon.join("lock")).ok();
     let recon_weights = recon.join("best.safetensors");
-    nan_weight_with_matching_digest(&recon_weights);
+    nan_weight_with_matching_digest(&recon_weights, f32::NAN);
     let bin = Path::new(env!("CARGO_BIN_EXE_train-policy"));
     let out = Command::new(bin)
         .args(["--policy", "random", "--recon"])

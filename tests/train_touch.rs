@@ -208,7 +208,14 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     let dataset = activetouch_shards::Dataset::open(&config.dataset).unwrap();
     assert!(dataset.manifest().stages.contains_key("touch_charts"));
     let entry = &dataset.manifest().stages["touch_charts"][0];
-    assert!(entry.model.as_deref().unwrap().contains("best.safetensors"));
+    // The model is named by its weights' bytes, not their path (a copied
+    // run folder makes the same charts).
+    let (sha, _) =
+        activetouch_shards::manifest::file_sha256(&whole.join("best.safetensors")).unwrap();
+    assert_eq!(
+        entry.model.as_deref().unwrap(),
+        format!("touch CNN sha256 {sha}")
+    );
     assert_eq!(entry.messages["/touch_charts"], 150);
     let shard = dataset.shard(Stage::TouchCharts, 0).unwrap();
     let mut checked = 0;

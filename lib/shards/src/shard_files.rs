@@ -155,6 +155,10 @@ pub enum Completeness {
     Complete,
     Partial,
     Absent,
+    /// Whole and of this recipe, but made by another model: kept until
+    /// the new model's shard replaces it (a model that fails, or is
+    /// refused, loses nothing).
+    OtherModel,
 }
 
 /// Whether shard `index` of `stage` is complete: its sidecar names this
@@ -169,7 +173,9 @@ pub fn check_complete(
     check_complete_with(out, stage, index, recipe_hash, None)
 }
 
-/// As [`check_complete`], also requiring the sidecar's `model` when given.
+/// As [`check_complete`], also requiring the sidecar's `model` when given;
+/// a whole shard of another model is left in place
+/// ([`Completeness::OtherModel`]).
 pub fn check_complete_with(
     out: &Path,
     stage: Stage,
@@ -188,10 +194,13 @@ pub fn check_complete_with(
     if sidecar.exists() && file.exists() {
         if let Ok(entry) = load_sidecar(&sidecar)
             && entry.recipe_hash == recipe_hash
-            && (model.is_none() || entry.model.as_deref() == model)
             && file_sha256(&file)? == (entry.sha256.clone(), entry.bytes)
         {
-            return Ok(Completeness::Complete);
+            return Ok(if model.is_none() || entry.model.as_deref() == model {
+                Completeness::Complete
+            } else {
+                Completeness::OtherModel
+            });
         }
         partial = true;
     } else if sidecar.exists() || file.exists() {

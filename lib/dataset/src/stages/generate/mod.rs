@@ -185,7 +185,7 @@ pub fn generate(recipe: &LoadedRecipe, options: &GenerateOptions) -> Result<Gene
                     ctx.progress.inc(b - a);
                     continue;
                 }
-                Completeness::Partial => redone += 1,
+                Completeness::Partial | Completeness::OtherModel => redone += 1,
                 Completeness::Absent => {}
             }
             let entry = match stage {
