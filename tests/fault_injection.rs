@@ -296,10 +296,10 @@ impl Seeded {
     }
 }
 
-/// Kills `trainer` at each of its kill points and at `random_kills`
-/// seeded instants, resumes each, and compares with an uninterrupted run:
-/// how many kills landed (a point the run never reaches does not count).
-fn sweep(trainer: Trainer, random_kills: usize) -> usize {
+/// Kills `trainer` at each of its kill points (each must be reached) and
+/// at `random_kills` seeded instants, resumes each, and compares with an
+/// uninterrupted run.
+fn sweep(trainer: Trainer, random_kills: usize) {
     let root = toy();
     let base = root.join("sweep").join(format!("{trainer:?}"));
     std::fs::create_dir_all(&base).unwrap();
@@ -345,10 +345,10 @@ fn sweep(trainer: Trainer, random_kills: usize) -> usize {
             .env(CRASH, point)
             .output()
             .unwrap();
-        if killed.status.success() {
-            // The run never reached the point (e.g. no second improvement).
-            continue;
-        }
+        assert!(
+            !killed.status.success(),
+            "{trainer:?} never reached the kill point {point} (update its list)"
+        );
         let log = text(&killed);
         assert!(
             log.contains(&format!("crash point {point}")),
@@ -385,32 +385,31 @@ fn sweep(trainer: Trainer, random_kills: usize) -> usize {
          resumed run identical to the uninterrupted one",
         landed - random_kills
     );
-    landed
 }
 
 #[test]
 fn a_touch_run_killed_at_any_phase_resumes_to_the_same_bytes() {
-    assert!(sweep(Trainer::Touch, 3) >= 17);
+    sweep(Trainer::Touch, 3);
 }
 
 #[test]
 fn a_recon_run_killed_at_any_phase_resumes_to_the_same_bytes() {
-    assert!(sweep(Trainer::Recon, 3) >= 17);
+    sweep(Trainer::Recon, 3);
 }
 
 #[test]
 fn an_ae_run_killed_at_any_phase_resumes_to_the_same_bytes() {
-    assert!(sweep(Trainer::Ae, 2) >= 15);
+    sweep(Trainer::Ae, 2);
 }
 
 #[test]
 fn a_ddqn_run_killed_at_any_phase_resumes_to_the_same_bytes() {
-    assert!(sweep(Trainer::DdqnL, 2) >= 10);
+    sweep(Trainer::DdqnL, 2);
 }
 
 #[test]
 fn a_supervised_run_killed_at_any_phase_resumes_to_the_same_bytes() {
-    assert!(sweep(Trainer::Supervised, 2) >= 10);
+    sweep(Trainer::Supervised, 2);
 }
 
 /// Copies the folder `from` to `to` (files and sub-folders).
@@ -527,7 +526,7 @@ fn nan_weight_with_matching_digest(path: &Path, value: f32) {
     header["__metadata__"]["activetouch.data_sha256"] =
         format!("{:x}", sha2::Sha256::digest(&data)).into();
     let mut text = serde_json::to_vec(&header).unwrap();
-    while text.len() % 8 != 0 {
+    while !text.len().is_multiple_of(8) {
         text.push(b' ');
     }
     let mut out = (text.len() as u64).to_le_bytes().to_vec();

@@ -10,7 +10,10 @@
 //! `test_loss`), reconstruction runs (`setting` and `chamfer_by_actions`),
 //! autoencoder runs (`chamfer_by_grasps`) and policy runs (`policy` and a
 //! test row); several policy runs of one policy and setting (different
-//! seeds) give a mean ± std.
+//! seeds) give a mean ± std. A run folder (one with a `config.toml` or a
+//! `report.json`) whose report is missing or unreadable is refused, naming
+//! it, or with [`Incomplete::LeaveOut`] left out and listed in the report:
+//! a table never loses a run in silence.
 
 pub mod baselines;
 pub mod figures;

@@ -74,8 +74,8 @@ where
 pub const DATA_SHA256_KEY: &str = "activetouch.data_sha256";
 
 /// The header's length and JSON of a safetensors file's bytes.
-fn safetensors_header<'a>(
-    bytes: &'a [u8],
+fn safetensors_header(
+    bytes: &[u8],
     path: &Path,
 ) -> Result<(usize, std::collections::BTreeMap<String, serde_json::Value>)> {
     let bad = || anyhow::anyhow!("{}: not a safetensors file", path.display());
