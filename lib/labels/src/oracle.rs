@@ -131,24 +131,6 @@ pub fn greedy_table_with(
     }
 }
 
-/// The CDs a table computed: the one with no action, then each step's of
-/// every action not yet taken (the others are NaN by design).
-pub fn candidate_chamfers(table: &OracleTable) -> Vec<f64> {
-    let mut values = vec![table.initial_chamfer];
-    let mut taken = Vec::new();
-    for step in &table.steps {
-        values.extend(
-            step.chamfer
-                .iter()
-                .enumerate()
-                .filter(|(a, _)| !taken.contains(a))
-                .map(|(_, &v)| v),
-        );
-        taken.push(step.chosen_action as usize);
-    }
-    values
-}
-
 /// The action of the smallest CD (NaN entries are actions already taken;
 /// ties go to the lower action).
 pub fn best_action(chamfer: &[f64]) -> usize {
@@ -273,7 +255,7 @@ pub fn run(
                 let object =
                     load_object(&dataset, id, setting).with_context(|| format!("object {id}"))?;
                 let table = greedy_table(&model, &graph, &config, &object, device);
-                crate::refuse_non_finite(&candidate_chamfers(&table), &weights, || {
+                crate::refuse_non_finite(&table.candidate_chamfers(), &weights, || {
                     format!("the oracle table of object {id}")
                 })?;
                 progress.inc(1);

@@ -18,6 +18,26 @@ pub fn file_descriptor_set() -> &'static [u8] {
     include_bytes!(concat!(env!("OUT_DIR"), "/activetouch.bin"))
 }
 
+impl OracleTable {
+    /// The CDs the table computed: the one with no action, then each
+    /// step's of every action not yet taken (the others are NaN by design).
+    pub fn candidate_chamfers(&self) -> Vec<f64> {
+        let mut values = vec![self.initial_chamfer];
+        let mut taken = Vec::new();
+        for step in &self.steps {
+            values.extend(
+                step.chamfer
+                    .iter()
+                    .enumerate()
+                    .filter(|(a, _)| !taken.contains(a))
+                    .map(|(_, &v)| v),
+            );
+            taken.push(step.chosen_action as usize);
+        }
+        values
+    }
+}
+
 /// Our messages as Foxglove `Encode` types, so the shard writer embeds
 /// their schema like Foxglove's.
 macro_rules! encode_as_protobuf {

@@ -116,20 +116,7 @@ fn non_finite_floats(topic_name: &str, data: &[u8]) -> usize {
                 .map(|c| bad(c.vertices.iter().copied()))
                 .sum()
         }),
-        topic::ORACLE => OracleTable::decode(data).map_or(0, |m| {
-            let mut taken = Vec::new();
-            let mut n = bad([m.initial_chamfer]);
-            for step in &m.steps {
-                n += bad(step
-                    .chamfer
-                    .iter()
-                    .enumerate()
-                    .filter(|(a, _)| !taken.contains(a))
-                    .map(|(_, &v)| v));
-                taken.push(step.chosen_action as usize);
-            }
-            n
-        }),
+        topic::ORACLE => OracleTable::decode(data).map_or(0, |m| bad(m.candidate_chamfers())),
         t if t == topic::GROUND_TRUTH || t.ends_with("/points") => {
             PointCloud::decode(data).map_or(0, |m| {
                 let float32 = foxglove::messages::packed_element_field::NumericType::Float32 as i32;

@@ -79,7 +79,7 @@ pub struct TrainState {
 pub struct RunFolder {
     pub dir: PathBuf,
     /// The folder's lock ([`RunLock`]), held while the folder is open.
-    lock: Option<RunLock>,
+    _lock: RunLock,
 }
 
 impl RunFolder {
@@ -172,27 +172,19 @@ impl RunFolder {
             let path = entry
                 .with_context(|| format!("cannot read {}", dir.display()))?
                 .path();
-            let temporary = path.extension().is_some_and(|e| e == "tmp")
-                || path.as_path() == durable::temporary_path(&untemporary(&path));
-            if path.is_file() && temporary {
+            if path.is_file() && durable::is_temporary(&path) {
                 std::fs::remove_file(&path)
                     .with_context(|| format!("cannot remove {}", path.display()))?;
             }
         }
         Ok(RunFolder {
             dir: dir.to_path_buf(),
-            lock: Some(lock),
+            _lock: lock,
         })
     }
 
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
-    }
-
-    /// Gives the folder's lock back before the folder is dropped (a test
-    /// that reopens a folder in the same process).
-    pub fn unlock(&mut self) {
-        self.lock = None;
     }
 
     /// Writes what the run found, `report.json` (pretty JSON), whole or
@@ -333,18 +325,6 @@ impl RunFolder {
                 .with_context(|| format!("cannot remove {}", old.display()))?;
         }
         Ok(())
-    }
-}
-
-/// The file a temporary of [`durable::temporary_path`] stands for
-/// (`best.tmp.safetensors` → `best.safetensors`); other paths unchanged.
-fn untemporary(path: &Path) -> PathBuf {
-    let name = path.file_name().unwrap_or_default().to_string_lossy();
-    match name.split_once(".tmp") {
-        Some((stem, rest)) if rest.is_empty() || rest.starts_with('.') => {
-            path.with_file_name(format!("{stem}{rest}"))
-        }
-        _ => path.to_path_buf(),
     }
 }
 
@@ -642,8 +622,10 @@ where
     if state.epochs_done > 0 {
         interrupt::checkpointed(epochs(state.epochs_done));
     }
+    let mut ran_an_epoch = false;
     while state.epochs_done < settings.fit.epochs && state.epochs_since_best < settings.fit.patience
     {
+        ran_an_epoch = true;
         let epoch = state.epochs_done;
         let start = std::time::Instant::now();
         let (mut sum, mut n) = (0.0f64, 0usize);
@@ -740,9 +722,11 @@ where
             return Ok((model, state, true));
         }
     }
-    // The curves again: a run killed after its last checkpoint but before
-    // its picture resumes straight here.
-    crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+    // A run killed after its last checkpoint but before its picture
+    // resumes straight here: draw it.
+    if !ran_an_epoch {
+        crate::plot::loss_curves(&run.path("curves.png"), &settings.title, &run.metrics()?)?;
+    }
     Ok((model, state, false))
 }
 

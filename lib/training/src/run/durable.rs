@@ -22,6 +22,14 @@ pub fn temporary_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// Whether `path` is a temporary of a write that never finished: ours
+/// ([`temporary_path`]: `NAME.tmp.EXT`, `NAME.tmp`) or burn's
+/// (`NAME.PID-N.tmp`).
+pub fn is_temporary(path: &Path) -> bool {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    name.ends_with(".tmp") || name.contains(".tmp.")
+}
+
 /// Flushes the file at `path` to the disk.
 pub fn sync_file(path: &Path) -> Result<()> {
     std::fs::File::open(path)
@@ -112,5 +120,10 @@ mod tests {
         assert!(failed.is_err());
         assert_eq!(std::fs::read(&path).unwrap(), b"new");
         assert!(!temporary_path(&path).exists());
+        // Ours and burn's temporaries are known; the files they stand for
+        // are not temporaries.
+        assert!(is_temporary(&temporary_path(&path)));
+        assert!(is_temporary(Path::new("best.safetensors.123-4.tmp")));
+        assert!(!is_temporary(&path) && !is_temporary(Path::new("metrics.jsonl")));
     }
 }

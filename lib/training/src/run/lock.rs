@@ -9,13 +9,12 @@
 
 use anyhow::{Context, Result, bail};
 use std::io::{Read, Seek, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The lock of a run folder, held until dropped.
 #[derive(Debug)]
 pub struct RunLock {
     file: std::fs::File,
-    path: PathBuf,
 }
 
 /// The lock file's name in a run folder.
@@ -82,12 +81,7 @@ impl RunLock {
         };
         write(&mut file).with_context(|| format!("cannot write {}", path.display()))?;
         crate::run::interrupt::held_lock(Some(path.clone()));
-        Ok(RunLock { file, path })
-    }
-
-    /// The lock file.
-    pub fn path(&self) -> &Path {
-        &self.path
+        Ok(RunLock { file })
     }
 }
 
