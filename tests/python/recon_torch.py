@@ -110,6 +110,27 @@ class ZnGcn(nn.Module):
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths, widths[1:]))
         self.k = min(max(round(shared * hidden), 1), hidden)
 
+    def start(self, init, output_scale=0.01):
+        """Sets the initial weights: "release" (the authors' GCN_layer:
+        weights U(±1.8/√(in + 1)), biases U(±0.1)), "pytorch" (nn.Linear's
+        default, U(±1/√in) both) or "sphere" (hidden weights U(±√(6/in)),
+        biases 0, the output layer's weights PyTorch's times output_scale),
+        as `train-recon`'s `[architecture] gcn_init`."""
+        with torch.no_grad():
+            for i, layer in enumerate(self.layers):
+                fan_in = layer.weight.shape[1]
+                last = i == len(self.layers) - 1
+                if init == "release":
+                    bound = 1.8 / math.sqrt(fan_in + 1)
+                    layer.weight.uniform_(-bound, bound)
+                    layer.bias.uniform_(-0.1, 0.1)
+                elif init == "sphere":
+                    bound = output_scale / math.sqrt(fan_in) if last else math.sqrt(6.0 / fan_in)
+                    layer.weight.uniform_(-bound, bound)
+                    layer.bias.zero_()
+                elif init != "pytorch":
+                    raise ValueError(f"unknown init {init!r}")
+
     def forward(self, x, graph, local=None):
         h = x
         for i, layer in enumerate(self.layers):

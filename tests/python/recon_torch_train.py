@@ -21,8 +21,11 @@ the epochs and the instances (every training object once per epoch with a
 uniform 0..5 random actions), the best epoch by the validation CD, and the
 test evaluation (CD after 0..5 random actions, `eval-points` a side).
 What it does not share: the random streams (PyTorch's and numpy's, seeded
-by --seed) and the initial weights (PyTorch's defaults, as the authors'
-release has them), so the two agree in distribution, not digit for digit.
+by --seed) and so the initial draws: --init sets the GCNs' initial
+weights as `train-recon`'s `[architecture] gcn_init` does ("release", the
+authors' GCN_layer initialisation, by default; "pytorch", nn.Linear's and
+burn's default; "sphere"), so the two agree in distribution, not digit for
+digit.
 
 Needs `pip install torch mcap mcap-protobuf-support numpy`. Writes OUT.json
 with the per-object CDs and prints the test's % of none after 0..5 with
@@ -206,6 +209,8 @@ def main():
     ap.add_argument("--eval-points", type=int, default=3000)
     ap.add_argument("--sphere-radius", type=float, default=0.16)
     ap.add_argument("--locality", action="store_true", help="the mid preset's touch locality (5 cm)")
+    ap.add_argument("--init", choices=["release", "pytorch", "sphere"], default="release",
+                    help="the GCNs' initial weights (train-recon's [architecture] gcn_init)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--max-train", type=int, default=0)
@@ -229,6 +234,8 @@ def main():
           f"{len(splits['test'])} test objects read in {time.time() - t0:.0f} s", flush=True)
     batches = Batches(g, objects)
     model = Recon(g, vision=False, local=args.locality)
+    for gcn in (model.first, model.second):
+        gcn.start(args.init)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
 
     def draw(n):

@@ -70,6 +70,9 @@ impl Default for AeConfig {
                 batch_size: 12,
                 patience: 70,
                 device: activetouch_training::device::DeviceKind::Cpu,
+                warmup_steps: 0,
+                decay: activetouch_training::run::LearningRateDecay::None,
+                final_learning_rate_fraction: 0.01,
             },
             gcn: GcnShape {
                 layers: 10,

@@ -441,6 +441,7 @@ pub fn train_ddqn<Q: QNetwork + ModuleSnapshot>(
                 best_validation_loss: 0.0,
                 best_epoch: episode,
                 epochs_since_best: 0,
+                steps_done: 0,
             };
             run.folder.checkpoint(&state, |dir| {
                 save_checkpoint_model(&online, &dir.join("model.bpk"))?;

@@ -417,6 +417,7 @@ pub fn train_supervised(
                 best_validation_loss: 0.0,
                 best_epoch: t as u64,
                 epochs_since_best: 0,
+                steps_done: 0,
             };
             run.folder.checkpoint(&state, |dir| {
                 for (i, net) in networks.iter().enumerate() {

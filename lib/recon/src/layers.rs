@@ -8,7 +8,7 @@ use burn::tensor::{Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
 mod gcn;
-pub use gcn::{GcnBlocks, ZnGcn};
+pub use gcn::{GcnBlocks, GcnInit, GcnStart, LayerGraphs, ZnGcn};
 
 /// Table 7's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -440,6 +440,7 @@ mod tests {
             Tensor::<2, Int>::from_data(TensorData::new(classes, [2, n]), &device),
             0.1,
             super::super::locality::LocalityWeights::Softmax,
+            false,
         );
         for shared in [0.33, 0.05] {
             let shape = GcnShape {
@@ -458,7 +459,11 @@ mod tests {
                 for local in [None, Some(&local)] {
                     // (`forward_local` on the plain CPU device is the host path.)
                     let host = gcn.forward_local(features.clone(), &batch, local);
-                    let tensors = gcn.forward_local_tensors(features.clone(), &batch, local);
+                    let tensors = gcn.forward_local_tensors(
+                        features.clone(),
+                        LayerGraphs::same(&batch),
+                        local,
+                    );
                     if layer_norm {
                         // (The host's norm sums in its own order: to rounding.)
                         let gap: f32 = (host - tensors).abs().max().into_scalar();

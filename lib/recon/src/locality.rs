@@ -63,6 +63,25 @@ pub enum LocalityWeights {
     Gated,
 }
 
+/// Which GCN layers hear the dense touch edges of the paper's graph (every
+/// slot centre joined to every vision border vertex, assets/paper.md §4).
+/// Without them a layer aggregates over the vision charts' own graph, and
+/// hears the touches through the touch locality alone (so "hidden_layers"
+/// and "none" need `touch_locality_m` > 0 to hear any touch there).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TouchEdges {
+    /// Every layer (the paper's graph).
+    #[default]
+    AllLayers,
+    /// The hidden layers; the output layer aggregates over the vision
+    /// graph (and the locality) only, so a vertex's offset is not the
+    /// same mean over the touches for every border vertex.
+    HiddenLayers,
+    /// No layer: touches reach the vision charts through the locality.
+    None,
+}
+
 /// The `[architecture]` table of a reconstruction config: departures from
 /// the paper's model, all off by default (the paper's values).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -92,6 +111,20 @@ pub struct ReconArchitecture {
     /// A layer normalisation in every hidden GCN layer before its ReLU;
     /// false = the paper's.
     pub gcn_layer_norm: bool,
+    /// How the GCNs' weights and biases start (`layers::GcnInit`): the
+    /// release's by default.
+    pub gcn_init: crate::layers::GcnInit,
+    /// With `gcn_init = "sphere"`: the output layers' weights as a
+    /// fraction of burn's default draw.
+    pub start_output_scale: f64,
+    /// Which GCN layers hear the paper's dense touch edges.
+    pub touch_edges: TouchEdges,
+    /// With the locality's offsets: also the touched surfaces' orientation
+    /// as input features of every vision vertex, the locality-weighted
+    /// normal of the touched charts (3) and the weighted signed distance
+    /// to their planes (1, in σ), so that two opposite touches say how
+    /// thin the object is there ([`LocalTouch::offsets`]).
+    pub touch_planes: bool,
 }
 
 impl Default for ReconArchitecture {
@@ -105,6 +138,10 @@ impl Default for ReconArchitecture {
             touch_code_width: 0,
             gcn_residual: false,
             gcn_layer_norm: false,
+            gcn_init: crate::layers::GcnInit::Release,
+            start_output_scale: 0.01,
+            touch_edges: TouchEdges::AllLayers,
+            touch_planes: false,
         }
     }
 }
@@ -113,6 +150,14 @@ impl ReconArchitecture {
     /// Whether the touch locality is on.
     pub fn local(&self) -> bool {
         self.touch_locality_m > 0.0
+    }
+
+    /// How the GCNs start.
+    pub fn start(&self) -> crate::layers::GcnStart {
+        crate::layers::GcnStart {
+            init: self.gcn_init,
+            output_scale: self.start_output_scale,
+        }
     }
 
     /// How the GCNs' hidden layers are joined.
@@ -133,6 +178,25 @@ impl activetouch_config::Validate for ReconArchitecture {
         // swamps every other feature and the CDs reach 1e22 m².
         c.within("mask_init_std", self.mask_init_std, 1e-6, 10.0);
         c.within("sphere_radius_m", self.sphere_radius_m, 0.01, 1.0);
+        // 0 would give the output layer no gradient to its inputs at the
+        // start; above 10 the start is far from the sphere.
+        c.within("start_output_scale", self.start_output_scale, 1e-6, 10.0);
+        if self.touch_planes && !(self.local() && self.locality_paths.offsets()) {
+            c.fail(
+                "touch_planes",
+                true,
+                "is a feature of the locality's offsets: set touch_locality_m > 0 with \
+                 locality_paths = \"offsets\" or \"both\"",
+            );
+        }
+        if self.touch_edges == TouchEdges::None && !self.local() {
+            c.fail(
+                "touch_edges",
+                "none",
+                "leaves the model no way to hear a touch: set touch_locality_m > 0 or keep the \
+                 touch edges",
+            );
+        }
         c.between(
             "touch_code_width",
             self.touch_code_width,
@@ -153,7 +217,10 @@ pub struct LocalTouch {
     /// [B, N, 1]: the weights' row sums (1 for vision vertices of an
     /// instance with a touch, else 0).
     pub row_sums: Tensor<3>,
-    /// [B, Nv, 3]: Σ_k w_k (c_k − p) / σ for the vision vertices.
+    /// [B, Nv, 3]: Σ_k w_k (c_k − p) / σ for the vision vertices; with the
+    /// touch planes [B, Nv, 7]: then Σ_k w_k n_k (the touched charts'
+    /// unit normals, pointing away from the object frame's origin) and
+    /// Σ_k w_k (p − c_k)·n_k / σ (the signed distance to their planes).
     pub offsets: Tensor<3>,
 }
 
@@ -168,13 +235,15 @@ pub fn centre_indices(graph: &MeshGraph, device: &Device) -> Tensor<1, Int> {
 
 /// The locality weights of positions `x [B, N, 3]` (vision vertices, then
 /// the slots) with mask `classes [B, N]`, scale `sigma` (metres) and
-/// normalisation `normalise`.
+/// normalisation `normalise`; with `planes`, the offsets carry the touch
+/// planes' features too ([`LocalTouch::offsets`]).
 pub fn local_touch(
     graph: &MeshGraph,
     x: Tensor<3>,
     classes: Tensor<2, Int>,
     sigma: f64,
     normalise: LocalityWeights,
+    planes: bool,
 ) -> LocalTouch {
     let device = x.device();
     let x = x.detach();
@@ -183,6 +252,7 @@ pub fn local_touch(
     let k = graph.slots;
     let centres = centre_indices(graph, &device);
     let p = x.clone().slice([0..b, 0..vv, 0..3]); // [B, Nv, 3]
+    let normals = planes.then(|| slot_normals(graph, &x)); // [B, K, 3]
     let c = x.select(1, centres.clone()); // [B, K, 3]
     // [B, 1, K]: 1 where the slot holds a touch.
     let touched = classes
@@ -199,7 +269,7 @@ pub fn local_touch(
     let (w, offsets) = match normalise {
         LocalityWeights::Softmax => {
             let w = softmax(logits, 2) * any.clone(); // [B, Nv, K]
-            let offsets = (w.clone().matmul(c) - p * any).mul_scalar(1.0 / sigma);
+            let offsets = (w.clone().matmul(c.clone()) - p.clone() * any).mul_scalar(1.0 / sigma);
             (w, offsets)
         }
         LocalityWeights::Gated => {
@@ -207,9 +277,20 @@ pub fn local_touch(
             let null = Tensor::<3>::full([b, vv, 1], -1.0, &device);
             let w = softmax(Tensor::cat(vec![logits, null], 2), 2).slice([0..b, 0..vv, 0..k]) * any; // [B, Nv, K]
             let sums = w.clone().sum_dim(2); // [B, Nv, 1]
-            let offsets = (w.clone().matmul(c) - p * sums).mul_scalar(1.0 / sigma);
+            let offsets = (w.clone().matmul(c.clone()) - p.clone() * sums).mul_scalar(1.0 / sigma);
             (w, offsets)
         }
+    };
+    let offsets = match normals {
+        Some(normals) => {
+            let normal = w.clone().matmul(normals.clone()); // [B, Nv, 3]
+            // (p − c_k)·n_k = p·n_k − c_k·n_k, [B, Nv, K].
+            let cn = (c * normals.clone()).sum_dim(2).reshape([b, 1, k]);
+            let signed = p.matmul(normals.swap_dims(1, 2)) - cn;
+            let distance = (w.clone() * signed).sum_dim(2).mul_scalar(1.0 / sigma); // [B, Nv, 1]
+            Tensor::cat(vec![offsets, normal, distance], 2)
+        }
+        None => offsets,
     };
     let weights = if n > vv {
         Tensor::cat(vec![w, Tensor::<3>::zeros([b, n - vv, k], &device)], 1)
@@ -223,6 +304,48 @@ pub fn local_touch(
         row_sums,
         offsets,
     }
+}
+
+/// Every slot's chart normal [B, K, 3] from positions `x [B, N, 3]`: the
+/// unit cross product of the chart's middle row and middle column
+/// (5 × 5 grid, row-major), turned to point away from the object frame's
+/// origin; 0 for a slot whose chart is degenerate (an empty slot at the
+/// origin).
+fn slot_normals(graph: &MeshGraph, x: &Tensor<3>) -> Tensor<3> {
+    use activetouch_geometry::chart::{CENTRE, SIDE};
+    let device = x.device();
+    let [b, _, _] = x.dims();
+    let k = graph.slots;
+    let row = CENTRE / SIDE;
+    let col = CENTRE % SIDE;
+    let at = |offset: usize| {
+        let idx: Vec<i64> = (0..k)
+            .map(|s| (graph.vision_vertices + s * crate::graph::SLOT_VERTICES + offset) as i64)
+            .collect();
+        x.clone().select(
+            1,
+            Tensor::<1, Int>::from_data(TensorData::new(idx, [k]), &device),
+        )
+    };
+    let across = at(row * SIDE + SIDE - 1) - at(row * SIDE); // [B, K, 3]
+    let down = at((SIDE - 1) * SIDE + col) - at(col);
+    let part = |t: &Tensor<3>, i: usize| t.clone().slice([0..b, 0..k, i..i + 1]);
+    let (a, d) = (&across, &down);
+    let cross = Tensor::cat(
+        vec![
+            part(a, 1) * part(d, 2) - part(a, 2) * part(d, 1),
+            part(a, 2) * part(d, 0) - part(a, 0) * part(d, 2),
+            part(a, 0) * part(d, 1) - part(a, 1) * part(d, 0),
+        ],
+        2,
+    );
+    let length = cross.clone().powf_scalar(2.0).sum_dim(2).sqrt(); // [B, K, 1]
+    let unit = cross / length.clone().clamp_min(1e-12);
+    let unit = unit * length.greater_elem(1e-12).float();
+    let outward = (unit.clone() * at(CENTRE)).sum_dim(2); // [B, K, 1]
+    // sign(n·c), +1 where it is 0.
+    let sign = outward.greater_equal_elem(0.0).float().mul_scalar(2.0) - 1.0;
+    unit * sign
 }
 
 #[cfg(test)]
@@ -252,6 +375,7 @@ mod tests {
             Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device),
             sigma,
             normalise,
+            false,
         )
     }
 
@@ -352,5 +476,43 @@ mod tests {
             "most of the 0.25 m sphere is far from one touch"
         );
         assert!(w[0] > 0.7, "the touched vertex hears its touch: {}", w[0]);
+    }
+
+    /// The touch planes, hand-computed: a flat chart in the plane z = 0.1
+    /// (normal +z, away from the origin); a vertex at height h hears the
+    /// signed distance (h − 0.1)/σ and the normal (0, 0, 1).
+    #[test]
+    fn touch_planes_give_the_signed_distance_to_the_touched_plane() {
+        let graph = MeshGraph::new(&ChartSphere::with(8, 0.25), 2);
+        let vv = graph.vision_vertices;
+        let mut x = graph.initial.clone();
+        for i in 0..crate::graph::SLOT_VERTICES {
+            let (r, c) = ((i / 5) as f32 - 2.0, (i % 5) as f32 - 2.0);
+            x[vv + i] = [-0.004 * r, 0.004 * c, 0.1];
+        }
+        let mut classes = vec![MASK_VISION; vv];
+        classes.extend(std::iter::repeat_n(MASK_TOUCH, 25));
+        classes.extend(std::iter::repeat_n(MASK_EMPTY, 25));
+        let sigma = 0.05;
+        let device = Device::flex();
+        let flat: Vec<f32> = x.iter().flatten().copied().collect();
+        let n = graph.vertices();
+        let local = local_touch(
+            &graph,
+            Tensor::<3>::from_data(TensorData::new(flat, [1, n, 3]), &device),
+            Tensor::<2, Int>::from_data(TensorData::new(classes, [1, n]), &device),
+            sigma,
+            LocalityWeights::Softmax,
+            true,
+        );
+        assert_eq!(local.offsets.dims(), [1, vv, 7]);
+        let off: Vec<f32> = local.offsets.into_data().try_to_vec().unwrap();
+        for v in [0, vv / 3, vv - 1] {
+            let row = &off[v * 7..(v + 1) * 7];
+            assert!(row[3].abs() < 1e-5 && row[4].abs() < 1e-5, "{row:?}");
+            assert!((row[5] - 1.0).abs() < 1e-5, "{row:?}");
+            let want = (x[v][2] - 0.1) / sigma as f32;
+            assert!((row[6] - want).abs() < 1e-4, "{} vs {want}", row[6]);
+        }
     }
 }

@@ -19,8 +19,10 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::graph::{BatchGraph, MeshGraph, SLOT_VERTICES};
-use super::layers::{GcnShape, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn};
-use super::locality::{LocalTouch, LocalityWeights, ReconArchitecture, local_touch};
+use super::layers::{
+    GcnShape, LayerGraphs, MASK_VISION, MaskEmbedding, PositionalEmbedding, ZnGcn,
+};
+use super::locality::{LocalTouch, LocalityWeights, ReconArchitecture, TouchEdges, local_touch};
 use super::sphere::ChartSphere;
 use super::touch_code::TouchCode;
 use super::vision::{self, ImageCnn, VisionCameras};
@@ -99,6 +101,11 @@ pub struct ReconModel {
     offsets: Option<Linear>,
     /// The global code of all the touches, when on (`recon::touch_code`).
     touch_code: Option<TouchCode>,
+    /// Which GCN layers hear the dense touch edges.
+    #[module(skip)]
+    touch_edges: TouchEdges,
+    /// Whether the locality's offsets carry the touch planes.
+    touch_planes: bool,
 }
 
 impl ReconModel {
@@ -134,12 +141,27 @@ impl ReconModel {
             locality: architecture.touch_locality_m,
             local_messages: local && architecture.locality_paths.messages(),
             locality_weights: architecture.locality_weights,
-            offsets: (local && architecture.locality_paths.offsets())
-                .then(|| LinearConfig::new(3, f).init(device)),
+            offsets: (local && architecture.locality_paths.offsets()).then(|| {
+                let width = if architecture.touch_planes { 7 } else { 3 };
+                LinearConfig::new(width, f).init(device)
+            }),
             // (Drawn last, so that without it every other parameter is drawn
             // as before.)
             touch_code: (architecture.touch_code_width > 0)
                 .then(|| TouchCode::new(architecture.touch_code_width, f, device)),
+            touch_edges: architecture.touch_edges,
+            touch_planes: architecture.touch_planes,
+        }
+    }
+
+    /// The model with its GCNs rescaled to `start` ([`ZnGcn::started`]),
+    /// after every parameter is drawn (so every start uses the same
+    /// random numbers).
+    pub fn started(self, start: super::layers::GcnStart) -> ReconModel {
+        ReconModel {
+            first: self.first.started(start),
+            second: self.second.started(start),
+            ..self
         }
     }
 
@@ -161,6 +183,7 @@ impl ReconModel {
             classes.clone(),
             self.locality,
             self.locality_weights,
+            self.touch_planes,
         );
         let features = self.offsets.as_ref().map(|linear| {
             let [b, n, _] = x.dims();
@@ -258,6 +281,33 @@ impl ReconModel {
         input: &ReconInput,
         maps: Option<&ImageMaps>,
     ) -> Tensor<3> {
+        self.deformations(graph, input, maps, false)
+            .pop()
+            .expect("at least one deformation")
+    }
+
+    /// The predicted vertices [B, V, 3] after each deformation, in order
+    /// (a V&T model's first deformation moves the vision charts alone, so
+    /// its list starts with the second): for deep supervision. The last
+    /// is [`forward`](Self::forward)'s.
+    pub fn forward_stages(&self, graph: &MeshGraph, input: &ReconInput) -> Vec<Tensor<3>> {
+        let maps = input
+            .images
+            .as_ref()
+            .and_then(|images| self.image_maps(images.clone()));
+        self.deformations(graph, input, maps.as_ref(), true)
+    }
+
+    /// The deformations of [`forward_with_maps`](Self::forward_with_maps):
+    /// with `every`, the positions after each one (on the tensor path),
+    /// else the last alone.
+    fn deformations(
+        &self,
+        graph: &MeshGraph,
+        input: &ReconInput,
+        maps: Option<&ImageMaps>,
+        every: bool,
+    ) -> Vec<Tensor<3>> {
         let device = input.slot_vertices.device();
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
@@ -270,6 +320,17 @@ impl ReconModel {
         // badly: a border vertex's degree went from 6 to 6 + 20.)
         let all_slots = vec![vec![true; graph.slots]; b];
         let full = BatchGraph::new(graph, &all_slots, false, &device);
+        // (Every vertex, but no touch edge: the vision charts' graph.)
+        let without = (self.touch_edges != TouchEdges::AllLayers)
+            .then(|| BatchGraph::new(graph, &vec![vec![false; graph.slots]; b], false, &device));
+        let graphs = match (self.touch_edges, &without) {
+            (TouchEdges::HiddenLayers, Some(without)) => LayerGraphs {
+                hidden: &full,
+                output: without,
+            },
+            (TouchEdges::None, Some(without)) => LayerGraphs::same(without),
+            _ => LayerGraphs::same(&full),
+        };
         let movable = {
             let mut m = vec![0.0f32; graph.vertices()];
             m[..vv].fill(1.0);
@@ -286,18 +347,19 @@ impl ReconModel {
                     (Some(deformed), None) => deformed.clone(),
                     (None, _) => self.first_deformation(graph, image_maps, index, cameras, b),
                 };
-                if activetouch_training::device::is_plain_cpu(&device) {
-                    return self.deform_host(
+                if !every && activetouch_training::device::is_plain_cpu(&device) {
+                    return vec![self.deform_host(
                         graph,
                         input,
-                        &full,
+                        graphs,
                         super::host::values(vision_vertices),
                         &[&self.second, &self.second],
                         Some((image_maps, index, cameras)),
-                    );
+                    )];
                 }
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 let code = self.code_of(input, x.dims()[1]);
+                let mut stages = Vec::new();
                 for _ in 0..2 {
                     let (local, offsets) = self.locality_of(graph, &x, &input.classes);
                     let mut features = vision::pool(&image_maps.second, index, x.clone(), cameras)
@@ -309,18 +371,25 @@ impl ReconModel {
                     if let Some(code) = &code {
                         features = features + code.clone();
                     }
-                    x = x + self.second.forward_local(features, &full, local.as_ref())
+                    x = x + self.second.forward_graphs(features, graphs, local.as_ref())
                         * movable.clone();
+                    if every {
+                        stages.push(x.clone());
+                    }
                 }
-                x
+                if !every {
+                    stages.push(x);
+                }
+                stages
             }
-            (_, _, false) if activetouch_training::device::is_plain_cpu(&device) => {
-                self.forward_touch_host(graph, input, &full)
+            (_, _, false) if !every && activetouch_training::device::is_plain_cpu(&device) => {
+                vec![self.forward_touch_host(graph, input, graphs)]
             }
             (_, _, false) => {
                 let vision_vertices = initial_vision_vertices(graph, b, &device);
                 let mut x = Tensor::cat(vec![vision_vertices, input.slot_vertices.clone()], 1);
                 let code = self.code_of(input, x.dims()[1]);
+                let mut stages = Vec::new();
                 for step in 0..3 {
                     let (local, offsets) = self.locality_of(graph, &x, &input.classes);
                     let mut features = self.positional.forward(x.clone())
@@ -332,9 +401,15 @@ impl ReconModel {
                         features = features + code.clone();
                     }
                     let gcn = if step == 0 { &self.first } else { &self.second };
-                    x = x + gcn.forward_local(features, &full, local.as_ref()) * movable.clone();
+                    x = x + gcn.forward_graphs(features, graphs, local.as_ref()) * movable.clone();
+                    if every {
+                        stages.push(x.clone());
+                    }
                 }
-                x
+                if !every {
+                    stages.push(x);
+                }
+                stages
             }
             _ => panic!("a vision-and-touch model needs images and cameras"),
         }
@@ -349,7 +424,7 @@ impl ReconModel {
         &self,
         graph: &MeshGraph,
         input: &ReconInput,
-        full: &BatchGraph,
+        graphs: LayerGraphs,
     ) -> Tensor<3> {
         let [b, _, _] = input.slot_vertices.dims();
         let vv = graph.vision_vertices;
@@ -358,7 +433,7 @@ impl ReconModel {
         self.deform_host(
             graph,
             input,
-            full,
+            graphs,
             vision,
             &[&self.first, &self.second, &self.second],
             None,
@@ -374,7 +449,7 @@ impl ReconModel {
         &self,
         graph: &MeshGraph,
         input: &ReconInput,
-        full: &BatchGraph,
+        graphs: LayerGraphs,
         vision: Vec<f32>,
         gcns: &[&ZnGcn],
         pooled: Option<(&ImageMaps, Option<&[i64]>, &VisionCameras)>,
@@ -464,6 +539,7 @@ impl ReconModel {
                     input.classes.clone(),
                     self.locality,
                     self.locality_weights,
+                    self.touch_planes,
                 );
                 if let Some(linear) = &offsets_linear {
                     let offsets =
@@ -489,7 +565,7 @@ impl ReconModel {
             if let Some(code) = &code {
                 super::host::add_in_place(&mut features, code);
             }
-            let (moved, _) = gcn.forward_values(features, b, n, full, local.as_ref());
+            let (moved, _) = gcn.forward_values(features, b, n, graphs, local.as_ref());
             // x + offset · movable (1 on the vision charts, 0 on the slots).
             for (r, (p, d)) in x.chunks_exact_mut(3).zip(moved.chunks_exact(3)).enumerate() {
                 let movable = if r % n < vv { 1.0f32 } else { 0.0 };

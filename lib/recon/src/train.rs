@@ -63,6 +63,10 @@ pub struct ReconEvaluation {
     pub f1_tau: Option<f64>,
     pub f1_2tau: Option<f64>,
     pub objects: usize,
+    /// The test objects' thinness, true and predicted (none in reports
+    /// written before it was measured).
+    #[serde(default)]
+    pub thinness: Option<Thinness>,
 }
 
 /// What a finished run reports.
@@ -133,30 +137,31 @@ fn sample_predicted(
     out.expect("three corners").reshape([b, points, 3])
 }
 
+/// The loss's random stream of validation ([`VALIDATION_STREAM`]: the
+/// same points every epoch).
+const VALIDATION_STREAM: &[u64] = &[u64::MAX];
+
 /// `count` ground-truth points per instance: for validation (`stream` =
-/// u64::MAX) evenly spaced through the cloud, so every epoch compares
-/// against the same points; for training, a seeded draw per epoch.
+/// [`VALIDATION_STREAM`]) evenly spaced through the cloud, so every epoch
+/// compares against the same points; for training, a seeded draw per
+/// `stream` (the epoch, or the epoch and step).
 fn truth_batch(
     objects: &[ObjectData],
     instances: &[Instance],
     count: usize,
     seed: u64,
-    stream: u64,
+    stream: &[u64],
     device: &Device,
 ) -> Tensor<3> {
     let mut data = Vec::with_capacity(instances.len() * count * 3);
     for inst in instances {
         let cloud = &objects[inst.object].ground_truth;
-        let mut r = rng(derive_seed_path(
-            seed,
-            &[
-                activetouch_geometry::rng::streams::TRUTH,
-                stream,
-                objects[inst.object].id,
-            ],
-        ));
+        let mut path = vec![activetouch_geometry::rng::streams::TRUTH];
+        path.extend_from_slice(stream);
+        path.push(objects[inst.object].id);
+        let mut r = rng(derive_seed_path(seed, &path));
         for k in 0..count {
-            let p = if cloud.len() >= count && stream == u64::MAX {
+            let p = if cloud.len() >= count && stream == VALIDATION_STREAM {
                 cloud[k * cloud.len() / count]
             } else {
                 cloud[r.random_range(0..cloud.len())]
@@ -182,7 +187,7 @@ impl Split<'_> {
         &self,
         model: &ReconModel,
         instances: &[Instance],
-        stream: u64,
+        stream: &[u64],
         device: &Device,
     ) -> Tensor<1> {
         let Split {
@@ -191,7 +196,13 @@ impl Split<'_> {
             objects,
         } = *self;
         let input = batch_input(graph, config.setting, objects, instances, device);
-        let predicted = model.forward(graph, &input);
+        // With deep supervision (training only), every deformation's CD,
+        // averaged; else the last one's.
+        let stages = if config.deep_supervision && stream != VALIDATION_STREAM {
+            model.forward_stages(graph, &input)
+        } else {
+            vec![model.forward(graph, &input)]
+        };
         let faces: Vec<Vec<[u32; 3]>> = instances
             .iter()
             .map(|inst| {
@@ -201,13 +212,6 @@ impl Split<'_> {
                 )
             })
             .collect();
-        let points = sample_predicted(
-            predicted,
-            &faces,
-            config.mesh_points,
-            config.seed,
-            &[stream],
-        );
         let truth = truth_batch(
             objects,
             instances,
@@ -216,7 +220,29 @@ impl Split<'_> {
             stream,
             device,
         );
-        chamfer(points, truth)
+        let count = stages.len();
+        let mut total: Option<Tensor<1>> = None;
+        for (i, predicted) in stages.into_iter().enumerate() {
+            // (The last stage draws from the stream itself, so that without
+            // deep supervision the draws are as before.)
+            let mut path = stream.to_vec();
+            if i + 1 < count {
+                path.push(i as u64);
+            }
+            let points =
+                sample_predicted(predicted, &faces, config.mesh_points, config.seed, &path);
+            let cd = chamfer(points, truth.clone());
+            total = Some(match total {
+                Some(t) => t + cd,
+                None => cd,
+            });
+        }
+        let total = total.expect("at least one deformation");
+        if count > 1 {
+            total.div_scalar(count as f64)
+        } else {
+            total
+        }
     }
 
     /// The validation loss: every object with its seeded random actions.
@@ -225,7 +251,7 @@ impl Split<'_> {
         let batches = validation_batches(self.objects, config.seed, config.fit.batch_size);
         let batches = as_configured(config, self.objects, batches);
         run::validation_loss(model, device, batches, |model, chunk, plain| {
-            self.loss(model, chunk, u64::MAX, plain)
+            self.loss(model, chunk, VALIDATION_STREAM, plain)
         })
         .expect("batches from memory")
     }
@@ -328,7 +354,8 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
     // (Every parameter drawn now, in module order: see `seeded`.)
     let model = activetouch_training::device::seeded(&device, config.seed, || {
         ReconModel::with(setting, config.gcn, config.architecture, &device)
-    });
+    })
+    .started(config.architecture.start());
     let settings = FitSettings {
         train_loss_shown: config.training_loss.shown(),
         ..FitSettings::new(
@@ -355,13 +382,22 @@ pub fn train(config: &ReconConfig, job: &RunOptions) -> Result<ReconReport> {
         objects: &validation_objects,
         ..training
     };
+    // The step within its epoch (resumed runs start at an epoch's first).
+    let at = std::cell::Cell::new((u64::MAX, 0u64));
     let (_, state, stopped) = fit(
         &run,
         model,
         &settings,
         epoch_batches,
         |model, chunk, epoch| {
-            let chamfer = training.loss(model, chunk, epoch, &device);
+            let (last, step) = at.get();
+            let step = if last == epoch { step + 1 } else { 0 };
+            at.set((epoch, step));
+            let stream = match config.sampling {
+                LossSampling::PerStep => vec![epoch, step],
+                LossSampling::PerEpoch => vec![epoch],
+            };
+            let chamfer = training.loss(model, chunk, &stream, &device);
             config.training_loss.objective(chamfer)
         },
         |model| Ok(validation.validation_loss(model, &device)),

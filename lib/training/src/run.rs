@@ -73,6 +73,10 @@ pub struct TrainState {
     pub best_validation_loss: f64,
     pub best_epoch: u64,
     pub epochs_since_best: u64,
+    /// Optimiser steps taken (0 in checkpoints written before it was
+    /// kept: a warm-up then starts again on resume).
+    #[serde(default)]
+    pub steps_done: u64,
 }
 
 /// A run folder, locked for this process while it is open.
@@ -613,6 +617,7 @@ where
             best_validation_loss: f64::INFINITY,
             best_epoch: 0,
             epochs_since_best: 0,
+            steps_done: 0,
         },
     };
     // A line at least every 20 s, whatever the work (a large batch's step
@@ -630,6 +635,13 @@ where
         let start = std::time::Instant::now();
         let (mut sum, mut n) = (0.0f64, 0usize);
         let mut batches = epoch_batches(epoch)?;
+        // (Exact for the trainers' in-memory batch lists; 0 otherwise, and
+        // the decay then moves once per epoch.)
+        let steps_in_epoch = match batches.size_hint() {
+            (low, Some(high)) if low == high => low as u64,
+            _ => 0,
+        };
+        let mut learning_rate = settings.fit.learning_rate;
         let mut data_wait_seconds = 0.0;
         let point = |step| TrainingPoint {
             what: &settings.what,
@@ -651,7 +663,14 @@ where
             point(step).check_loss(value as f64)?;
             step += 1;
             let grads = GradientsParams::from_grads(mean.backward(), &model);
-            model = optimizer.step(settings.fit.learning_rate, model, grads);
+            learning_rate = settings.fit.learning_rate_at(StepPosition {
+                steps_done: state.steps_done,
+                epoch,
+                step_in_epoch: step as u64 - 1,
+                steps_in_epoch,
+            });
+            model = optimizer.step(learning_rate, model, grads);
+            state.steps_done += 1;
             sum += value as f64 * examples as f64;
             n += examples;
             heartbeat.at(format!("epoch {epoch}, step {step} ({n} examples)"));
@@ -694,7 +713,8 @@ where
             train_loss,
             validation_loss: validation,
             best_validation_loss: state.best_validation_loss,
-            learning_rate: settings.fit.learning_rate,
+            // (The epoch's last step's.)
+            learning_rate,
             batch_size: settings.fit.batch_size,
             train_examples: n,
             seconds: start.elapsed().as_secs_f64(),

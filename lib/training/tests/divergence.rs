@@ -40,6 +40,9 @@ fn diverged(
         batch_size: 1,
         patience: 10,
         device: activetouch_training::device::DeviceKind::Cpu,
+        warmup_steps: 0,
+        decay: activetouch_training::run::LearningRateDecay::None,
+        final_learning_rate_fraction: 0.01,
     };
     let job = RunOptions::new(&dir, false, &|_| {});
     let (folder, resumed) = RunFolder::open(&dir, "x = 1\n", false).unwrap();

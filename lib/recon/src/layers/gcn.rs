@@ -25,6 +25,50 @@ pub struct GcnBlocks {
     pub layer_norm: bool,
 }
 
+/// How a [`ZnGcn`]'s weights and biases start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GcnInit {
+    /// The authors' release (`GCN_layer.reset_parameters`): weights
+    /// U(±1.8/√(in + 1)), biases U(±0.1).
+    #[default]
+    Release,
+    /// burn's (and PyTorch's `nn.Linear`) default: weights and biases
+    /// U(±1/√in).
+    Burn,
+    /// A start at the sphere: hidden weights He-uniform U(±√(6/in)), every
+    /// bias 0, the output layer's weights burn's default times
+    /// [`GcnStart::output_scale`], so that the first predictions are the
+    /// sphere moved by millimetres, not a uniform translation.
+    Sphere,
+}
+
+/// A [`ZnGcn`]'s start: its initialisation and, for
+/// [`GcnInit::Sphere`], the output layer's scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GcnStart {
+    pub init: GcnInit,
+    pub output_scale: f64,
+}
+
+/// The graphs a [`ZnGcn`]'s layers aggregate over: one for the hidden
+/// layers, one for the output layer (the same graph in the paper's model).
+#[derive(Clone, Copy, Debug)]
+pub struct LayerGraphs<'a> {
+    pub hidden: &'a BatchGraph,
+    pub output: &'a BatchGraph,
+}
+
+impl<'a> LayerGraphs<'a> {
+    /// Every layer over `graph`.
+    pub fn same(graph: &'a BatchGraph) -> Self {
+        LayerGraphs {
+            hidden: graph,
+            output: graph,
+        }
+    }
+}
+
 /// The layer normalisation's ε (burn's and PyTorch's default).
 const NORM_EPSILON: f64 = 1e-5;
 
@@ -84,6 +128,43 @@ impl ZnGcn {
         }
     }
 
+    /// The stack, drawn with burn's default (weights and biases
+    /// U(±1/√in)), rescaled to `start`: every initialisation of
+    /// [`GcnInit`] is burn's draw times a factor per layer, so all of them
+    /// use the same random numbers.
+    pub fn started(self, start: GcnStart) -> ZnGcn {
+        let last = self.layers.len() - 1;
+        let layers = self
+            .layers
+            .into_iter()
+            .enumerate()
+            .map(|(i, layer)| {
+                let [input, _] = layer.weight.dims();
+                let burn_bound = 1.0 / (input as f64).sqrt();
+                let (weight, bias) = match start.init {
+                    GcnInit::Burn => (1.0, 1.0),
+                    GcnInit::Release => (
+                        1.8 / ((input + 1) as f64).sqrt() / burn_bound,
+                        0.1 / burn_bound,
+                    ),
+                    GcnInit::Sphere if i < last => ((6.0 / input as f64).sqrt() / burn_bound, 0.0),
+                    GcnInit::Sphere => (start.output_scale, 0.0),
+                };
+                // (Detached, so that the rescaled values are the leaves the
+                // optimiser trains, not a product on the autodiff tape.)
+                Linear {
+                    weight: layer
+                        .weight
+                        .map(|w| w.mul_scalar(weight).detach().require_grad()),
+                    bias: layer
+                        .bias
+                        .map(|b| b.map(|t| t.mul_scalar(bias).detach().require_grad())),
+                }
+            })
+            .collect();
+        ZnGcn { layers, ..self }
+    }
+
     /// Whether hidden layer `i`'s input is added to its output.
     fn skips(&self, i: usize) -> bool {
         let [input, output] = self.layers[i].weight.dims();
@@ -108,14 +189,26 @@ impl ZnGcn {
         graph: &BatchGraph,
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
+        self.forward_graphs(x, LayerGraphs::same(graph), local)
+    }
+
+    /// [`forward_local`](Self::forward_local) with the hidden layers and
+    /// the output layer aggregating over graphs of their own.
+    pub fn forward_graphs(
+        &self,
+        x: Tensor<3>,
+        graphs: LayerGraphs,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
         let device = x.device();
         if !activetouch_training::device::is_plain_cpu(&device) {
-            return self.forward_local_tensors(x, graph, local);
+            return self.forward_local_tensors(x, graphs, local);
         }
         // On the host (the same digits, `forward_values`).
         let [b, n, _] = x.dims();
         let local = local.map(crate::graph::HostLocal::new);
-        let (total, out) = self.forward_values(crate::host::values(x), b, n, graph, local.as_ref());
+        let (total, out) =
+            self.forward_values(crate::host::values(x), b, n, graphs, local.as_ref());
         Tensor::from_data(TensorData::new(total, [b, n, out]), &device)
     }
 
@@ -126,7 +219,7 @@ impl ZnGcn {
         x: Vec<f32>,
         b: usize,
         n: usize,
-        graph: &BatchGraph,
+        graphs: LayerGraphs,
         local: Option<&crate::graph::HostLocal>,
     ) -> (Vec<f32>, usize) {
         let rows = b * n;
@@ -137,14 +230,16 @@ impl ZnGcn {
             let out = host.output;
             let y = host.forward(&h, rows);
             if i == last {
-                return (graph.aggregate_local_host(y, b, n, out, local), out);
+                return (graphs.output.aggregate_local_host(y, b, n, out, local), out);
             }
             let k = self.shared[i];
             let mut shared_part: Vec<f32> = Vec::with_capacity(rows * k);
             for row in y.chunks_exact(out) {
                 shared_part.extend_from_slice(&row[..k]);
             }
-            let shared = graph.aggregate_local_host(shared_part, b, n, k, local);
+            let shared = graphs
+                .hidden
+                .aggregate_local_host(shared_part, b, n, k, local);
             // [shared, own], written over y; normalised; then the ReLU.
             let mut y = y;
             for (row, heard) in y.chunks_exact_mut(out).zip(shared.chunks_exact(k)) {
@@ -165,7 +260,7 @@ impl ZnGcn {
     pub(super) fn forward_local_tensors(
         &self,
         x: Tensor<3>,
-        graph: &BatchGraph,
+        graphs: LayerGraphs,
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
         let mut h = x;
@@ -173,12 +268,14 @@ impl ZnGcn {
         for (i, layer) in self.layers.iter().enumerate() {
             let y = layer.forward(h.clone());
             if i == last {
-                return graph.aggregate_local(y, local);
+                return graphs.output.aggregate_local(y, local);
             }
             let [b, n, f] = y.dims();
             let k = self.shared[i];
             let own = y.clone().slice([0..b, 0..n, k..f]);
-            let shared = graph.aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
+            let shared = graphs
+                .hidden
+                .aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
             let mut z = Tensor::cat(vec![shared, own], 2);
             if let Some(norms) = &self.norms {
                 z = norms[i].forward(z);

@@ -138,6 +138,15 @@ fn host_forward_equals_the_tensor_forward() {
             touch_code_width: 16,
             ..locality(crate::locality::LocalityPaths::Both)
         },
+        ReconArchitecture {
+            touch_planes: true,
+            touch_edges: crate::locality::TouchEdges::HiddenLayers,
+            ..locality(crate::locality::LocalityPaths::Both)
+        },
+        ReconArchitecture {
+            touch_edges: crate::locality::TouchEdges::None,
+            ..locality(crate::locality::LocalityPaths::Both)
+        },
     ];
     for setting in Setting::ALL {
         let graph = setting_graph(setting);
@@ -395,4 +404,61 @@ fn setting_names_agree_everywhere() {
         assert_eq!(clap.get_name(), setting.name());
     }
     assert_eq!(Setting::value_variants(), Setting::ALL);
+}
+
+/// A model started at the sphere (`gcn_init = "sphere"`) moves the
+/// sphere's vertices at the start by under a tenth of what burn's start
+/// does, and the release's start (weights 1.8× burn's in every layer)
+/// by far more than burn's; all three draw the same random
+/// numbers (their weights are burn's draw rescaled).
+#[test]
+fn the_sphere_start_begins_near_the_sphere() {
+    use crate::layers::{GcnInit, GcnStart};
+    let device = Device::flex();
+    let setting = Setting::TG;
+    let graph = setting_graph(setting);
+    let gcn = GcnShape {
+        layers: 4,
+        hidden: 64,
+        shared: 0.33,
+    };
+    let vv = graph.vision_vertices;
+    let input = input(setting, &graph, &device);
+    let rms_move = |init: GcnInit| {
+        let model = activetouch_training::device::seeded(&device, 3, || {
+            ReconModel::with(
+                setting,
+                gcn,
+                locality(crate::locality::LocalityPaths::Both),
+                &device,
+            )
+        })
+        .started(GcnStart {
+            init,
+            output_scale: 0.01,
+        });
+        let out: Vec<f32> = model
+            .forward(&graph, &input)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let mut squares = 0.0f64;
+        for b in 0..2 {
+            for v in 0..vv {
+                for c in 0..3 {
+                    let moved = out[(b * graph.vertices() + v) * 3 + c] - graph.initial[v][c];
+                    squares += (moved as f64).powi(2);
+                }
+            }
+        }
+        (squares / (2 * vv) as f64).sqrt()
+    };
+    let (sphere, release, burn) = (
+        rms_move(GcnInit::Sphere),
+        rms_move(GcnInit::Release),
+        rms_move(GcnInit::Burn),
+    );
+    println!("RMS move at the start (m): sphere {sphere:.4}, release {release:.4}, burn {burn:.4}");
+    assert!(sphere < burn / 10.0, "{sphere} {burn}");
+    assert!(release > burn, "{release} {burn}");
 }

@@ -57,6 +57,27 @@ pub struct ReconConfig {
     /// and so the best epoch, is the Chamfer distance either way).
     #[serde(default)]
     pub training_loss: TrainingLoss,
+    /// When a training step's loss draws its points (on the prediction
+    /// and from the ground truth).
+    #[serde(default)]
+    pub sampling: LossSampling,
+    /// Deep supervision (not the paper's loss): a training step minimises
+    /// the mean of the CDs after each deformation, not the last one's
+    /// alone (validation and the test read the last one).
+    #[serde(default)]
+    pub deep_supervision: bool,
+}
+
+/// When the training loss draws its random points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossSampling {
+    /// Fresh points every step, as the release's sampling does.
+    #[default]
+    PerStep,
+    /// One draw per epoch and place in the batch, reused by every step of
+    /// the epoch (this toolchain's former behaviour, kept for ablations).
+    PerEpoch,
 }
 
 /// The per-instance training objective.
@@ -121,6 +142,9 @@ impl Default for ReconConfig {
                 batch_size: 12,
                 patience: 70,
                 device: DeviceKind::Cpu,
+                warmup_steps: 0,
+                decay: activetouch_training::run::LearningRateDecay::None,
+                final_learning_rate_fraction: 0.01,
             },
             gcn: GcnShape {
                 layers: 10,
@@ -141,6 +165,8 @@ impl Default for ReconConfig {
             ablation: ReconAblation::default(),
             architecture: ReconArchitecture::default(),
             training_loss: TrainingLoss::Chamfer,
+            sampling: LossSampling::PerStep,
+            deep_supervision: false,
         }
     }
 }

@@ -10,6 +10,7 @@ use activetouch_geometry::chamfer::{
     IndexedCloud, chamfer_distance, chamfer_parts, f1_score, mean_curve, mean_percent_of_initial,
     percent_of_mean_initial,
 };
+use activetouch_geometry::extent::thinness;
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
 use burn::module::Module;
@@ -64,6 +65,7 @@ pub fn evaluate(
     let plain = device.clone().inner();
     let mut curves: Vec<Vec<f64>> = Vec::with_capacity(objects.len());
     let (mut f1, mut f1_2) = (0.0f64, 0.0f64);
+    let mut shapes = Thinness::default();
     for (o, object) in objects.iter().enumerate() {
         let instances: Vec<Instance> = (0..=crate::data::BUDGET)
             .map(|n| evaluation_instance(config, o, object.id, n))
@@ -74,6 +76,15 @@ pub fn evaluate(
         for (n, mesh) in meshes.iter().enumerate() {
             let seed = evaluation_seed(config, object.id, n);
             curve.push(mesh_chamfer(mesh, &object.ground_truth, config, seed));
+            if n == 0 || n == crate::data::BUDGET {
+                let shape = f64::from(thinness(&sample_surface(mesh, THINNESS_POINTS, seed)));
+                if n == 0 {
+                    shapes.predicted_no_touch.push(shape);
+                    shapes.truth.push(f64::from(thinness(&object.ground_truth)));
+                } else {
+                    shapes.predicted.push(shape);
+                }
+            }
             if n == 0 && config.setting.uses_vision() {
                 let predicted = sample_surface(mesh, config.eval_points, seed);
                 let truth = subsample(&object.ground_truth, config.eval_points, seed);
@@ -96,7 +107,64 @@ pub fn evaluate(
         f1_tau: vision.then(|| 100.0 * f1 / count),
         f1_2tau: vision.then(|| 100.0 * f1_2 / count),
         objects: objects.len(),
+        thinness: Some(shapes.correlated()),
     }
+}
+
+/// Points drawn on a predicted surface for its thinness (as `evaluate`'s
+/// shape tables draw them).
+const THINNESS_POINTS: usize = 3000;
+
+/// Is the shape taken? Every test object's thinness
+/// (`activetouch_geometry::extent::thinness`: smallest principal extent
+/// over the largest) in its ground truth and in the predictions with no
+/// touch and after the budget's random actions, and their correlations.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Thinness {
+    /// Pearson's r of predicted against true thinness after the budget,
+    /// and with no touch.
+    pub r: f64,
+    pub r_no_touch: f64,
+    pub mean_truth: f64,
+    pub mean_predicted: f64,
+    pub mean_predicted_no_touch: f64,
+    pub truth: Vec<f64>,
+    pub predicted: Vec<f64>,
+    pub predicted_no_touch: Vec<f64>,
+}
+
+impl Thinness {
+    fn correlated(self) -> Thinness {
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        Thinness {
+            r: pearson(&self.truth, &self.predicted),
+            r_no_touch: pearson(&self.truth, &self.predicted_no_touch),
+            mean_truth: mean(&self.truth),
+            mean_predicted: mean(&self.predicted),
+            mean_predicted_no_touch: mean(&self.predicted_no_touch),
+            ..self
+        }
+    }
+}
+
+/// Pearson's correlation of two equally long series (NaN when either is
+/// constant or they are shorter than 2).
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return f64::NAN;
+    }
+    let (ma, mb) = (
+        a[..n].iter().sum::<f64>() / n as f64,
+        b[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (x, y) in a[..n].iter().zip(&b[..n]) {
+        ab += (x - ma) * (y - mb);
+        aa += (x - ma) * (x - ma);
+        bb += (y - mb) * (y - mb);
+    }
+    ab / (aa * bb).sqrt()
 }
 
 /// The seed of every CD that ranks predictions of one object against each

@@ -241,6 +241,48 @@ pub struct FitConfig {
     /// Where the model trains: "cpu" (burn's flex backend) or "wgpu"
     /// (built with `--features wgpu`).
     pub device: crate::device::DeviceKind,
+    /// Steps over which the learning rate rises linearly from
+    /// `learning_rate / warmup_steps` to `learning_rate` (0: none, the
+    /// appendix's constant rate).
+    #[serde(default)]
+    pub warmup_steps: u64,
+    /// How the learning rate falls over the `epochs` (after the warm-up):
+    /// "none" (the appendix's constant rate) or "cosine".
+    #[serde(default)]
+    pub decay: LearningRateDecay,
+    /// With a decay: the rate at the end of the last epoch as a fraction
+    /// of `learning_rate`.
+    #[serde(default = "default_final_fraction")]
+    pub final_learning_rate_fraction: f64,
+}
+
+/// How a [`FitConfig`]'s learning rate falls over the epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearningRateDecay {
+    /// A constant rate (the appendix's).
+    #[default]
+    None,
+    /// Half a cosine from `learning_rate` to `learning_rate ×
+    /// final_learning_rate_fraction` over the epochs.
+    Cosine,
+}
+
+fn default_final_fraction() -> f64 {
+    0.01
+}
+
+/// Where a training step stands, for its learning rate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepPosition {
+    /// Steps taken before this one, since the run began (resumes included).
+    pub steps_done: u64,
+    /// The epoch (0-based) and the step's place in it.
+    pub epoch: u64,
+    pub step_in_epoch: u64,
+    /// Steps in this epoch (0 when not known: the decay then moves once
+    /// per epoch).
+    pub steps_in_epoch: u64,
 }
 
 impl FitConfig {
@@ -254,7 +296,35 @@ impl FitConfig {
             batch_size: 1,
             patience: 1,
             device: crate::device::DeviceKind::Cpu,
+            warmup_steps: 0,
+            decay: LearningRateDecay::None,
+            final_learning_rate_fraction: default_final_fraction(),
         }
+    }
+
+    /// The learning rate of the step at `at`: `learning_rate`, times the
+    /// warm-up's ramp, times the decay's factor at the epochs' fraction
+    /// done.
+    pub fn learning_rate_at(&self, at: StepPosition) -> f64 {
+        let warm = if self.warmup_steps > 0 {
+            ((at.steps_done + 1) as f64 / self.warmup_steps as f64).min(1.0)
+        } else {
+            1.0
+        };
+        let decayed = match self.decay {
+            LearningRateDecay::None => 1.0,
+            LearningRateDecay::Cosine => {
+                let within = if at.steps_in_epoch > 0 {
+                    at.step_in_epoch as f64 / at.steps_in_epoch as f64
+                } else {
+                    0.0
+                };
+                let done = ((at.epoch as f64 + within) / self.epochs.max(1) as f64).clamp(0.0, 1.0);
+                let f = self.final_learning_rate_fraction;
+                f + (1.0 - f) * 0.5 * (1.0 + (std::f64::consts::PI * done).cos())
+            }
+        };
+        self.learning_rate * warm * decayed
     }
 
     /// The autodiff device the model trains on.
@@ -280,6 +350,12 @@ impl activetouch_config::Validate for FitConfig {
         );
         c.at_least("patience", self.patience, 1);
         crate::device::check(c, "device", self.device);
+        // At most 10⁹ steps (a run of that many would take years).
+        c.between("warmup_steps", self.warmup_steps, 0, 1_000_000_000);
+        c.positive_fraction(
+            "final_learning_rate_fraction",
+            self.final_learning_rate_fraction,
+        );
     }
 }
 
@@ -309,4 +385,40 @@ macro_rules! trainer_config {
             }
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The schedule, hand-computed: a linear warm-up over 10 steps, then
+    /// half a cosine over 4 epochs of 5 steps to 1% of the peak.
+    #[test]
+    fn the_learning_rate_warms_up_and_decays() {
+        let fit = FitConfig {
+            learning_rate: 1e-3,
+            epochs: 4,
+            warmup_steps: 10,
+            decay: LearningRateDecay::Cosine,
+            ..FitConfig::example()
+        };
+        let at = |steps_done: u64| StepPosition {
+            steps_done,
+            epoch: steps_done / 5,
+            step_in_epoch: steps_done % 5,
+            steps_in_epoch: 5,
+        };
+        let lr = |s| fit.learning_rate_at(at(s));
+        let cosine = |done: f64| 0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * done).cos());
+        assert!((lr(0) - 1e-4 * cosine(0.0)).abs() < 1e-12);
+        assert!((lr(4) - 5e-4 * cosine(0.2)).abs() < 1e-12);
+        assert!((lr(10) - 1e-3 * cosine(0.5)).abs() < 1e-12);
+        assert!((lr(19) - 1e-3 * cosine(0.95)).abs() < 1e-12);
+        // The appendix's constant rate.
+        let constant = FitConfig {
+            learning_rate: 1e-3,
+            ..FitConfig::example()
+        };
+        assert_eq!(constant.learning_rate_at(at(7)), 1e-3);
+    }
 }
