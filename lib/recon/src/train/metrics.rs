@@ -122,9 +122,10 @@ const THINNESS_POINTS: usize = 3000;
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Thinness {
     /// Pearson's r of predicted against true thinness after the budget,
-    /// and with no touch.
-    pub r: f64,
-    pub r_no_touch: f64,
+    /// and with no touch (none for fewer than two objects or a constant
+    /// series).
+    pub r: Option<f64>,
+    pub r_no_touch: Option<f64>,
     pub mean_truth: f64,
     pub mean_predicted: f64,
     pub mean_predicted_no_touch: f64,
@@ -147,12 +148,12 @@ impl Thinness {
     }
 }
 
-/// Pearson's correlation of two equally long series (NaN when either is
+/// Pearson's correlation of two equally long series (none when either is
 /// constant or they are shorter than 2).
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
+fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
     let n = a.len().min(b.len());
     if n < 2 {
-        return f64::NAN;
+        return None;
     }
     let (ma, mb) = (
         a[..n].iter().sum::<f64>() / n as f64,
@@ -164,7 +165,8 @@ fn pearson(a: &[f64], b: &[f64]) -> f64 {
         aa += (x - ma) * (x - ma);
         bb += (y - mb) * (y - mb);
     }
-    ab / (aa * bb).sqrt()
+    let r = ab / (aa * bb).sqrt();
+    r.is_finite().then_some(r)
 }
 
 /// The seed of every CD that ranks predictions of one object against each
