@@ -666,7 +666,7 @@ where
             learning_rate = settings.fit.learning_rate_at(StepPosition {
                 steps_done: state.steps_done,
                 epoch,
-                step_in_epoch: step as u64 - 1,
+                step_in_epoch: step - 1,
                 steps_in_epoch,
             });
             model = optimizer.step(learning_rate, model, grads);

@@ -69,6 +69,17 @@ impl<'a> LayerGraphs<'a> {
     }
 }
 
+/// `t` as a parameter leaf: detached, and tracked again on an autodiff
+/// device.
+fn leaf<const D: usize>(t: Tensor<D>) -> Tensor<D> {
+    let t = t.detach();
+    if t.device().is_autodiff() {
+        t.require_grad()
+    } else {
+        t
+    }
+}
+
 /// The layer normalisation's ε (burn's and PyTorch's default).
 const NORM_EPSILON: f64 = 1e-5;
 
@@ -153,12 +164,8 @@ impl ZnGcn {
                 // (Detached, so that the rescaled values are the leaves the
                 // optimiser trains, not a product on the autodiff tape.)
                 Linear {
-                    weight: layer
-                        .weight
-                        .map(|w| w.mul_scalar(weight).detach().require_grad()),
-                    bias: layer
-                        .bias
-                        .map(|b| b.map(|t| t.mul_scalar(bias).detach().require_grad())),
+                    weight: layer.weight.map(|w| leaf(w.mul_scalar(weight))),
+                    bias: layer.bias.map(|b| b.map(|t| leaf(t.mul_scalar(bias)))),
                 }
             })
             .collect();

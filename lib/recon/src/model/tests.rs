@@ -462,3 +462,29 @@ fn the_sphere_start_begins_near_the_sphere() {
     assert!(sphere < burn / 10.0, "{sphere} {burn}");
     assert!(release > burn, "{release} {burn}");
 }
+
+/// Deep supervision's stages: three in a touch-only setting, two with
+/// vision (the first deformation moves the vision charts alone), the last
+/// of them the forward pass itself, every bit.
+#[test]
+fn the_last_stage_is_the_forward_pass() {
+    let device = Device::flex().autodiff();
+    for setting in [Setting::TG, Setting::VtP] {
+        let graph = setting_graph(setting);
+        let model = activetouch_training::device::seeded(&device, 4, || {
+            ReconModel::with(
+                setting,
+                SMALL_GCN,
+                locality(crate::locality::LocalityPaths::Both),
+                &device,
+            )
+        });
+        let input = input(setting, &graph, &device);
+        let mut stages = model.forward_stages(&graph, &input);
+        assert_eq!(stages.len(), if setting.uses_vision() { 2 } else { 3 });
+        activetouch_training::testing::assert_same_bits(
+            stages.pop().unwrap(),
+            model.forward(&graph, &input),
+        );
+    }
+}
