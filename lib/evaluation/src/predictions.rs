@@ -15,9 +15,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use activetouch_geometry::extent::thinness;
+use activetouch_geometry::extent::{surface_thinness, thinness};
 use activetouch_geometry::io::{write_mesh, write_points};
-use activetouch_geometry::sample::sample_surface;
 use activetouch_recon::baselines::touched_points;
 use activetouch_recon::data::{BUDGET, Instance};
 use activetouch_recon::model::Setting;
@@ -104,9 +103,6 @@ pub fn thinness_classes(thinness: &[f64], per_object: &[Vec<f64>]) -> Vec<Thinne
 /// Time between two frames of `predictions.mcap` (one second).
 const SECOND: u64 = 1_000_000_000;
 
-/// Points drawn on a predicted surface for its thinness.
-const THINNESS_POINTS: usize = 3000;
-
 /// The shapes of every setting's test set on `data`, and the first
 /// `export` objects' meshes written below `out/predictions/`.
 pub fn predictions(
@@ -176,7 +172,7 @@ pub fn predictions(
             let shape_of = |k: usize| {
                 let mesh = &meshes[counts.iter().position(|&n| n == k).expect("counted")];
                 let seed = evaluation_seed(config, object.id, k);
-                f64::from(thinness(&sample_surface(mesh, THINNESS_POINTS, seed)))
+                f64::from(surface_thinness(mesh, seed))
             };
             taken.objects.push(object.id);
             taken

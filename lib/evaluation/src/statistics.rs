@@ -91,16 +91,5 @@ pub fn ratio_to(a: &[Vec<f64>], b: &[Vec<f64>]) -> Vec<f64> {
 /// Pearson's correlation coefficient of paired samples (NaN for fewer than
 /// two pairs or a constant sample).
 pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len());
-    if n < 2 {
-        return f64::NAN;
-    }
-    let (mx, my) = (mean_std(&x[..n]).0, mean_std(&y[..n]).0);
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (a, b) in x.iter().zip(y).take(n) {
-        sxy += (a - mx) * (b - my);
-        sxx += (a - mx) * (a - mx);
-        syy += (b - my) * (b - my);
-    }
-    sxy / (sxx * syy).sqrt()
+    activetouch_recon::train::pearson(x, y).unwrap_or(f64::NAN)
 }

@@ -4,7 +4,9 @@
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
+use crate::TriMesh;
 use crate::point::Point;
+use crate::sample::sample_surface;
 
 /// The spans (metres) of `points` along their three principal axes,
 /// largest first; zeros for fewer than two points.
@@ -46,6 +48,16 @@ pub fn thinness(points: &[Point]) -> f32 {
     } else {
         0.0
     }
+}
+
+/// Points drawn uniformly on a surface for its thinness
+/// ([`surface_thinness`]).
+pub const SURFACE_THINNESS_POINTS: usize = 3000;
+
+/// The thinness of `mesh`'s surface, from [`SURFACE_THINNESS_POINTS`]
+/// points drawn uniformly on it with `seed`.
+pub fn surface_thinness(mesh: &TriMesh, seed: u64) -> f32 {
+    thinness(&sample_surface(mesh, SURFACE_THINNESS_POINTS, seed))
 }
 
 fn to_vector(p: &Point) -> Vector3<f64> {

@@ -25,6 +25,19 @@ fn locality(paths: crate::locality::LocalityPaths) -> ReconArchitecture {
     }
 }
 
+/// A model with the touch locality on both paths, its parameters drawn from
+/// `seed`.
+fn seeded_local_model(setting: Setting, gcn: GcnShape, seed: u64, device: &Device) -> ReconModel {
+    activetouch_training::device::seeded(device, seed, || {
+        ReconModel::with(
+            setting,
+            gcn,
+            locality(crate::locality::LocalityPaths::Both),
+            device,
+        )
+    })
+}
+
 fn input(setting: Setting, graph: &MeshGraph, device: &Device) -> ReconInput {
     let k = graph.slots;
     // Instance 0: slots 0 and 1 hold charts (a touch, a no-touch),
@@ -425,15 +438,7 @@ fn the_sphere_start_begins_near_the_sphere() {
     let vv = graph.vision_vertices;
     let input = input(setting, &graph, &device);
     let rms_move = |init: GcnInit| {
-        let model = activetouch_training::device::seeded(&device, 3, || {
-            ReconModel::with(
-                setting,
-                gcn,
-                locality(crate::locality::LocalityPaths::Both),
-                &device,
-            )
-        })
-        .started(GcnStart {
+        let model = seeded_local_model(setting, gcn, 3, &device).started(GcnStart {
             init,
             output_scale: 0.01,
         });
@@ -471,14 +476,7 @@ fn the_last_stage_is_the_forward_pass() {
     let device = Device::flex().autodiff();
     for setting in [Setting::TG, Setting::VtP] {
         let graph = setting_graph(setting);
-        let model = activetouch_training::device::seeded(&device, 4, || {
-            ReconModel::with(
-                setting,
-                SMALL_GCN,
-                locality(crate::locality::LocalityPaths::Both),
-                &device,
-            )
-        });
+        let model = seeded_local_model(setting, SMALL_GCN, 4, &device);
         let input = input(setting, &graph, &device);
         let mut stages = model.forward_stages(&graph, &input);
         assert_eq!(stages.len(), if setting.uses_vision() { 2 } else { 3 });

@@ -10,7 +10,7 @@ use activetouch_geometry::chamfer::{
     IndexedCloud, chamfer_distance, chamfer_parts, f1_score, mean_curve, mean_percent_of_initial,
     percent_of_mean_initial,
 };
-use activetouch_geometry::extent::thinness;
+use activetouch_geometry::extent::{surface_thinness, thinness};
 use activetouch_geometry::rng::{derive_seed_path, rng};
 use activetouch_geometry::sample::sample_surface;
 use burn::module::Module;
@@ -77,7 +77,7 @@ pub fn evaluate(
             let seed = evaluation_seed(config, object.id, n);
             curve.push(mesh_chamfer(mesh, &object.ground_truth, config, seed));
             if n == 0 || n == crate::data::BUDGET {
-                let shape = f64::from(thinness(&sample_surface(mesh, THINNESS_POINTS, seed)));
+                let shape = f64::from(surface_thinness(mesh, seed));
                 if n == 0 {
                     shapes.predicted_no_touch.push(shape);
                     shapes.truth.push(f64::from(thinness(&object.ground_truth)));
@@ -110,10 +110,6 @@ pub fn evaluate(
         thinness: Some(shapes.correlated()),
     }
 }
-
-/// Points drawn on a predicted surface for its thinness (as `evaluate`'s
-/// shape tables draw them).
-const THINNESS_POINTS: usize = 3000;
 
 /// Is the shape taken? Every test object's thinness
 /// (`activetouch_geometry::extent::thinness`: smallest principal extent
@@ -150,7 +146,7 @@ impl Thinness {
 
 /// Pearson's correlation of two equally long series (none when either is
 /// constant or they are shorter than 2).
-fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
+pub fn pearson(a: &[f64], b: &[f64]) -> Option<f64> {
     let n = a.len().min(b.len());
     if n < 2 {
         return None;
