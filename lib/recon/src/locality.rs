@@ -100,7 +100,7 @@ pub struct ReconArchitecture {
     /// release's 0.25 by default, sized so that it encloses every object of
     /// longest side 1/3.1 m. A model must first pull every vertex in to the
     /// object's surface; a smaller sphere starts closer (a departure for
-    /// short trainings, README.md "Training the reconstruction model").
+    /// short trainings, docs/src/guides/reconstruction.md).
     pub sphere_radius_m: f64,
     /// Width of the global touch code's encoder (`recon::touch_code`); 0 =
     /// off, the paper's model.

@@ -147,7 +147,7 @@ pub const ALLEGRO_OPEN_POSE: [f32; 16] = [
 /// and 3 at their lower limits, joint 2 at the release's 0.7): the first
 /// fallback of the shipped hand when the opposed thumb would start inside
 /// the object (a grid search over the thumb's 4 joints on the quickstart
-/// objects, README.md "The hand and the grasp").
+/// objects, docs/src/guides/hand.md).
 pub const ALLEGRO_HALF_OPPOSED_THUMB: [f32; 16] = [
     0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.7, -0.105, 0.7, -0.162,
 ];

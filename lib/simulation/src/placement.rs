@@ -22,7 +22,7 @@ pub const DEFAULT_STANDOFF: f32 = 0.013;
 /// fingertip's sensor in the palm's plane (hand frame y towards the thumb,
 /// z along the fingers; metres): none, the middle fingertip itself (the
 /// release). A recipe can aim between the fingertips and a spread thumb
-/// instead; `README.md` ("The hand and the grasp") has the measured
+/// instead; `docs/src/guides/hand.md` has the measured
 /// touch rates of both.
 pub const DEFAULT_AIM: [f32; 2] = [0.0, 0.0];
 

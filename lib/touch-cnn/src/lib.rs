@@ -1,4 +1,4 @@
-//! The touch model (assets/paper.md §4.1, appendix Table 5): the CNN that
+//! The touch model (assets/paper.md §4, appendix Table 5): the CNN that
 //! places the touch chart's 5 × 5 grid of vertices
 //! (`activetouch_geometry::chart`) in the sensor's frame (`model`);
 //! batches of touch images and local points read from the grasps shards
