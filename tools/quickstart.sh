@@ -2,22 +2,26 @@
 # The whole pipeline on one recipe, every stage and trainer, then the
 # evaluation report:
 #
-#   tools/quickstart.sh                      # datasets/quickstart.toml → output/quickstart_run/
-#   PRESET=mid tools/quickstart.sh           # datasets/mid.toml → output/mid_run/ (about 110 min
-#                                            # on 2 cores: the mid-scale reproduction)
+#   tools/quickstart.sh                 # datasets/quickstart.toml → output/quickstart/ (5–6 min on 2 cores)
+#   PRESET=mid tools/quickstart.sh      # datasets/mid.toml → output/mid/ (about 2 h on 2 cores)
+#   PRESET=paper tools/quickstart.sh    # datasets/paper.toml → output/paper/ (the paper's scale: a GPU
+#                                       # and days; on a cluster run each stage as its own job)
 #
-# Environment (all optional): PRESET (quickstart or mid: the recipe, the
-# run folder and the *_PRESET.toml configs below default to it), RECIPE
-# (the dataset recipe), OUT (the run folder), CONFIGS (a folder with
-# touch/recon/ae/ddqn/ddqn_m/supervised *_PRESET.toml presets), BIN (a folder of built tools; default: build
-# them with cargo --release), FULL_SETTINGS (settings that get every
-# policy; the others get the untrained baselines), BLIND_SETTINGS
+# Everything lands in one folder, output/PRESET/: the dataset in dataset/
+# and every run folder beside it, the report in report/.
+#
+# Environment (all optional): PRESET (quickstart, mid or paper: the recipe,
+# the output folder and the *_PRESET.toml configs below default to it),
+# RECIPE (the dataset recipe), OUT (the output folder), CONFIGS (a folder
+# with touch/recon/ae/ddqn/ddqn_m/supervised *_PRESET.toml presets), BIN (a
+# folder of built tools; default: build them with cargo --release),
+# FULL_SETTINGS (settings that get every policy; the others get the
+# untrained baselines; default t_g, paper: all four), BLIND_SETTINGS
 # (settings whose touch-blind baseline model is trained; default: all for
-# the quickstart, none for mid, where it would add about 24 minutes: the
-# Random curve against the same model's CD with no touch is the mid run's
-# comparison), SEEDS (seeds of the random and even
-# baselines). A setting's reconstruction config is
-# recon_PRESET_SETTING.toml where there is one, else recon_PRESET.toml.
+# the quickstart, none for mid and paper), SEEDS (seeds of the random and
+# even baselines; default 0 1 2, paper: 0 1 2 3 4). A setting's
+# reconstruction config is recon_PRESET_SETTING.toml where there is one,
+# else recon_PRESET.toml.
 #
 # Resumable: a stage whose output is already there is skipped and an
 # interrupted trainer continues from its checkpoint (--resume), so a
@@ -26,18 +30,20 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PRESET=${PRESET:-quickstart}
 case "$PRESET" in
-    quickstart | mid) ;;
-    *) echo "quickstart.sh: PRESET must be quickstart or mid, not '$PRESET'" >&2; exit 2 ;;
+    quickstart | mid | paper) ;;
+    *) echo "quickstart.sh: PRESET must be quickstart, mid or paper, not '$PRESET'" >&2; exit 2 ;;
 esac
 RECIPE=${RECIPE:-datasets/$PRESET.toml}
-OUT=${OUT:-output/${PRESET}_run}
+OUT=${OUT:-output/$PRESET}
 CONFIGS=${CONFIGS:-assets/configs}
-FULL_SETTINGS=${FULL_SETTINGS:-t_g}
 case "$PRESET" in
-    mid) BLIND_SETTINGS=${BLIND_SETTINGS-} ;;
-    *) BLIND_SETTINGS=${BLIND_SETTINGS-t_p t_g vt_p vt_g} ;;
+    quickstart) BLIND_SETTINGS=${BLIND_SETTINGS-t_p t_g vt_p vt_g} ;;
+    *) BLIND_SETTINGS=${BLIND_SETTINGS-} ;;
 esac
-SEEDS=${SEEDS:-0 1 2}
+case "$PRESET" in
+    paper) FULL_SETTINGS=${FULL_SETTINGS:-t_p t_g vt_p vt_g} SEEDS=${SEEDS:-0 1 2 3 4} ;;
+    *) FULL_SETTINGS=${FULL_SETTINGS:-t_g} SEEDS=${SEEDS:-0 1 2} ;;
+esac
 SETTINGS="t_p t_g vt_p vt_g"
 # (wgpu, which the generator tries for rendering, wants a runtime dir.)
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}

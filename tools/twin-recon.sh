@@ -5,8 +5,8 @@
 # code would.
 #
 #   tools/twin-recon.sh DATASET OUT.json [recon_torch_train.py options]
-#   tools/twin-recon.sh output/mid_run/dataset output/twin/paper_graph.json
-#   tools/twin-recon.sh output/mid_run/dataset output/twin/locality.json --locality
+#   tools/twin-recon.sh output/mid/dataset output/twin/paper_graph.json
+#   tools/twin-recon.sh output/mid/dataset output/twin/locality.json --locality
 #
 # DATASET needs the touch-charts stage. The defaults are
 # assets/configs/recon_mid.toml's (20 epochs, batch 4, Adam 1e-3, the ln-CD

@@ -5,7 +5,7 @@ prediction sampled as the validation samples one), at 1000 and 3000 a side,
 over the first 20 reconstruction_train objects (the memorisation test's) and
 the test split:
 
-    python tests/python/chamfer_floor.py [DATASET]   # default output/mid_run/dataset
+    python tests/python/chamfer_floor.py [DATASET]   # default output/mid/dataset
 
 Needs `pip install mcap mcap-protobuf-support numpy`."""
 import json, sys
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
-root = Path(sys.argv[1] if len(sys.argv) > 1 else "output/mid_run/dataset")
+root = Path(sys.argv[1] if len(sys.argv) > 1 else "output/mid/dataset")
 manifest = json.loads((root / "manifest.json").read_text())
 splits = manifest["splits"]
 want = {"train20": splits["reconstruction_train"][:20], "test": splits["test"]}

@@ -66,6 +66,29 @@ impl TrainerArgs {
 
 pub use activetouch_training::device::DeviceKind;
 
+/// The default place of a run folder: `name` beside `anchor` (the dataset
+/// or the upstream run), so that a dataset and every run made from it
+/// share one folder, `output/<run>/` (as `quickstart.sh` lays them out).
+#[allow(dead_code)] // not every tool writes a run folder
+pub fn beside(anchor: &std::path::Path, name: &str) -> PathBuf {
+    match anchor.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent.join(name),
+        _ => PathBuf::from(name),
+    }
+}
+
+/// A trainer's config: the file given, or every field's default (the
+/// appendix's values) without one.
+#[allow(dead_code)] // not every tool is a trainer
+pub fn load_config<C: activetouch_training::run::TrainerConfig>(
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<C> {
+    match path {
+        Some(p) => C::load(p),
+        None => Ok(C::default()),
+    }
+}
+
 /// What a trainer runs: one config, or (`--grid`) a grid of configs, each
 /// with the label that names its run folder.
 #[allow(dead_code)] // not every tool is a trainer

@@ -15,7 +15,10 @@ mod common;
 #[derive(Parser)]
 #[command(name = "evaluate", version)]
 struct Cli {
-    /// The folder holding the dataset and the runs (as `quickstart.sh` makes).
+    /// The folder of the runs (as `quickstart.sh` makes: output/<run>/). Every
+    /// run folder directly below it is read; the dataset is the sub-folder
+    /// holding a dataset manifest, else the one the reconstruction runs
+    /// trained on.
     #[arg(long)]
     run: PathBuf,
     /// The policy whose shapes Figure 4 shows [default: ddqn_l, else oracle].
@@ -36,9 +39,12 @@ struct Cli {
     /// Where Figure 4's reconstructions run.
     #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
     device: common::DeviceKind,
+    #[command(flatten)]
+    threads: common::Threads,
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    cli.threads.apply()?;
     let device = cli.device.device()?;
     let options = activetouch_evaluation::EvaluateOptions {
         figure_policy: cli.figure_policy,

@@ -23,7 +23,7 @@ mod common;
     about = "Generate activetouch datasets from a recipe",
     long_about = "Generate activetouch datasets from a recipe.\n\n\
         With --recipe (and no subcommand) it makes the dataset's shards:\n  \
-        gen-dataset --recipe datasets/quickstart.toml --out output/quickstart\n\
+        gen-dataset --recipe datasets/quickstart.toml   (→ output/quickstart/dataset)\n\
         A cluster runs one worker per array task with --shard-index I --num-shards N,\n\
         then `gen-dataset manifest DIR` once.",
     args_conflicts_with_subcommands = true
@@ -48,7 +48,8 @@ struct GenerateArgs {
     /// The dataset recipe (TOML), e.g. datasets/quickstart.toml.
     #[arg(long)]
     recipe: Option<PathBuf>,
-    /// Dataset folder [default: output/<recipe name>].
+    /// Dataset folder [default: output/<recipe name>/dataset, beside the
+    /// runs that will train on it].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Which stage to make (each reads the earlier stages' shards).
@@ -129,6 +130,8 @@ enum Command {
         /// Where the model runs.
         #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
         device: common::DeviceKind,
+        #[command(flatten)]
+        threads: common::Threads,
     },
     /// Adds an oracle stage: the greedy oracle's 5 × 50 table of CDs of a
     /// trained reconstruction model (one setting) for every object of the
@@ -149,6 +152,8 @@ enum Command {
         /// Where the model runs.
         #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
         device: common::DeviceKind,
+        #[command(flatten)]
+        threads: common::Threads,
     },
     /// Prints one object's records and writes its vision image, touch sheet,
     /// mesh and points (PNG, PLY).
@@ -156,7 +161,7 @@ enum Command {
         /// The dataset folder.
         dir: PathBuf,
         /// The object's id.
-        #[arg(long)]
+        #[arg(long, default_value_t = 0)]
         object: u64,
         /// Output folder [default: DIR/inspect].
         #[arg(long)]
@@ -181,9 +186,9 @@ enum Command {
         /// Reads per thread count.
         #[arg(long, default_value_t = 20_000)]
         reads: usize,
-        /// Threads of the second measurement [default: the machine's].
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
+        /// Threads of the second measurement [default: all cores].
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Writes PNG pictures to check: a contact sheet of 16 objects' vision
     /// images and one object's 50 middle-finger touch images.
@@ -207,7 +212,7 @@ fn generate(args: GenerateArgs) -> Result<()> {
     let recipe = load_recipe(&recipe_path)?;
     let out = args
         .out
-        .unwrap_or_else(|| PathBuf::from("output").join(&recipe.recipe.name));
+        .unwrap_or_else(|| recipe_output(&recipe, "dataset"));
     let stages = match args.stage {
         StageArg::Objects => vec![Stage::Objects],
         StageArg::Vision => vec![Stage::Vision],
@@ -287,7 +292,9 @@ fn run(cli: Cli) -> Result<()> {
             touch_model,
             worker,
             device,
+            threads,
         } => {
+            threads.apply()?;
             let (selection, device) = (worker.selection()?, device.device()?);
             let report =
                 activetouch_labels::touch_charts::run(&dir, &touch_model, selection, 1, &device)?;
@@ -308,7 +315,9 @@ fn run(cli: Cli) -> Result<()> {
             splits,
             worker,
             device,
+            threads,
         } => {
+            threads.apply()?;
             let (selection, device) = (worker.selection()?, device.device()?);
             let splits = if splits.is_empty() {
                 activetouch_labels::oracle::SPLITS.to_vec()
@@ -352,7 +361,10 @@ fn run(cli: Cli) -> Result<()> {
             reads,
             threads,
         } => {
-            let r = stages::read_bench::run(&dir, reads, threads)?;
+            if threads == Some(0) {
+                bail!("--threads 0: give at least 1 (or leave it out for all cores)");
+            }
+            let r = stages::read_bench::run(&dir, reads, threads.unwrap_or(0))?;
             println!(
                 "read-bench {}: {} touches, {:.0} local points per touch",
                 dir.display(),

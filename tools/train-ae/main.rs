@@ -21,7 +21,8 @@ mod common;
 #[derive(Parser)]
 #[command(name = "train-ae", version)]
 struct Cli {
-    /// The config (TOML); presets: assets/configs/ae_quickstart.toml, ae_paper.toml.
+    /// The config (TOML) [default: every field the appendix's value]. Presets:
+    /// assets/configs/ae_quickstart.toml, ae_mid.toml, ae_paper.toml.
     #[arg(long)]
     config: Option<PathBuf>,
     /// The train-recon run whose predictions are encoded [default: the config's].
@@ -29,9 +30,11 @@ struct Cli {
     recon: Option<PathBuf>,
     #[command(flatten)]
     trainer: common::TrainerArgs,
-    /// Run folder [default: runs/ae_SETTING].
+    /// Run folder [default: `ae_SETTING` beside the reconstruction run].
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    threads: common::Threads,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -63,6 +66,27 @@ fn print_report(r: &AeReport) {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    cli.threads.apply()?;
+    if matches!(cli.command, Some(Command::Latent { .. })) {
+        let given = [
+            ("--config", cli.config.is_some()),
+            ("--recon", cli.recon.is_some()),
+            ("--out", cli.out.is_some()),
+            ("--dataset", cli.trainer.dataset.is_some()),
+            ("--resume", cli.trainer.resume),
+            ("--grid", cli.trainer.grid),
+            ("--device", cli.trainer.device.is_some()),
+        ];
+        let ignored: Vec<&str> = given.iter().filter(|(_, g)| *g).map(|(n, _)| *n).collect();
+        if !ignored.is_empty() {
+            bail!(
+                "`train-ae latent` reads everything from its RUN folder; {} would be ignored \
+                 (leave {} out)",
+                ignored.join(", "),
+                if ignored.len() == 1 { "it" } else { "them" }
+            );
+        }
+    }
     if let Some(Command::Latent {
         run,
         object,
@@ -88,10 +112,7 @@ fn run(cli: Cli) -> Result<()> {
         println!("[{}]", values.join(", "));
         return Ok(());
     }
-    let Some(path) = cli.config else {
-        bail!("--config is required to train (or use `train-ae latent RUN --object ID`)");
-    };
-    let mut config = AeConfig::load(&path)?;
+    let mut config: AeConfig = common::load_config(cli.config.as_deref())?;
     if let Some(r) = cli.recon {
         config.recon = r;
     }
@@ -104,7 +125,7 @@ fn run(cli: Cli) -> Result<()> {
     let setting = activetouch_recon::train::ReconConfig::from_run(&config.recon)?.setting;
     let out = cli
         .out
-        .unwrap_or_else(|| PathBuf::from(format!("runs/ae_{}", setting.name())));
+        .unwrap_or_else(|| common::beside(&config.recon, &format!("ae_{}", setting.name())));
     common::train_runs("train-ae", &out, cli.trainer.resume, runs, |c, job| {
         let report = train(c, job)?;
         print_report(&report);

@@ -41,7 +41,8 @@ struct Cli {
     /// The dataset [default: the reconstruction run's].
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// Run folder [default: runs/policy_POLICY_SETTING].
+    /// Run folder [default: `policy_POLICY_SETTING_seedSEED` beside the
+    /// reconstruction run].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the learned policy's run in --out from its last checkpoint.
@@ -54,9 +55,10 @@ struct Cli {
     /// Also play the policy on the validation split.
     #[arg(long)]
     validate: bool,
-    /// Most policy-train / test objects used (0 = all).
+    /// Most policy-train objects used (0 = all).
     #[arg(long, default_value_t = 0)]
     max_train_objects: usize,
+    /// Most test objects played (0 = all).
     #[arg(long, default_value_t = 0)]
     max_test_objects: usize,
     /// The seed of random and even.
@@ -65,9 +67,12 @@ struct Cli {
     /// Where the models run.
     #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
     device: common::DeviceKind,
+    #[command(flatten)]
+    threads: common::Threads,
 }
 
 fn run(cli: Cli) -> Result<()> {
+    cli.threads.apply()?;
     // The hyper-parameters first: a bad field is reported before anything
     // else is read.
     let (mut ddqn_grid, mut supervised_grid) = (DdqnGrid::default(), SupervisedGrid::default());
@@ -96,11 +101,15 @@ fn run(cli: Cli) -> Result<()> {
     }
     let setting = activetouch_recon::train::ReconConfig::from_run(&cli.recon)?.setting;
     let out = cli.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!(
-            "runs/policy_{}_{}",
-            cli.policy.name(),
-            setting.name()
-        ))
+        common::beside(
+            &cli.recon,
+            &format!(
+                "policy_{}_{}_seed{}",
+                cli.policy.name(),
+                setting.name(),
+                cli.seed
+            ),
+        )
     });
     let mut job = PolicyJob::new(cli.policy, &cli.recon, &out);
     job.ae = cli.ae.clone();

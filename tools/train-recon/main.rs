@@ -3,7 +3,6 @@
 //! vision and touch-chart stages) into a run folder, then evaluates it on
 //! the test split; `--grid` runs the appendix's grid search.
 
-use activetouch_training::run::TrainerConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -19,16 +18,18 @@ mod common;
 #[derive(Parser)]
 #[command(name = "train-recon", version)]
 struct Cli {
-    /// The config (TOML); every field defaults to the appendix's value.
-    /// Presets: assets/configs/recon_quickstart.toml, recon_paper.toml.
+    /// The config (TOML) [default: every field the appendix's value]. Presets:
+    /// assets/configs/recon_quickstart.toml, recon_mid_SETTING.toml (t_p:
+    /// recon_mid.toml), recon_paper.toml.
     #[arg(long)]
-    config: PathBuf,
+    config: Option<PathBuf>,
     /// The setting [default: the config's].
     #[arg(long, value_enum)]
     setting: Option<Setting>,
     #[command(flatten)]
     trainer: common::TrainerArgs,
-    /// Run folder [default: runs/recon_SETTING].
+    /// Run folder [default: `recon_SETTING` beside the dataset;
+    /// `recon_blind_SETTING` with --touch-blind].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Train a model blind to touches (no touch in training or testing):
@@ -53,7 +54,7 @@ fn print_report(r: &ReconReport) {
 
 fn run(cli: Cli) -> Result<()> {
     cli.threads.apply()?;
-    let mut config = ReconConfig::load(&cli.config)?;
+    let mut config: ReconConfig = common::load_config(cli.config.as_deref())?;
     if let Some(s) = cli.setting {
         config.setting = s;
     }
@@ -62,9 +63,13 @@ fn run(cli: Cli) -> Result<()> {
     if cli.touch_blind {
         config.touch_blind = true;
     }
-    let out = cli
-        .out
-        .unwrap_or_else(|| PathBuf::from(format!("runs/recon_{}", config.setting.name())));
+    let blind = if config.touch_blind { "blind_" } else { "" };
+    let out = cli.out.unwrap_or_else(|| {
+        common::beside(
+            &config.dataset,
+            &format!("recon_{blind}{}", config.setting.name()),
+        )
+    });
     let runs = common::gcn_runs(cli.trainer.grid, &config, &config.grid, |gcn| ReconConfig {
         gcn,
         ..config.clone()

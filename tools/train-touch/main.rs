@@ -1,7 +1,7 @@
 //! `train-touch`: trains the touch CNN (appendix C.1) from a dataset's
 //! shards into a run folder; `--grid` runs the appendix's grid search.
 
-use activetouch_training::run::{FitConfig, TrainerConfig};
+use activetouch_training::run::FitConfig;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -16,24 +16,27 @@ mod common;
 #[derive(Parser)]
 #[command(name = "train-touch", version)]
 struct Cli {
-    /// The config (TOML); every field defaults to the appendix's value.
-    /// Presets: assets/configs/touch_quickstart.toml, touch_paper.toml.
+    /// The config (TOML) [default: every field the appendix's value]. Presets:
+    /// assets/configs/touch_quickstart.toml, touch_mid.toml, touch_paper.toml.
     #[arg(long)]
-    config: PathBuf,
+    config: Option<PathBuf>,
     #[command(flatten)]
     trainer: common::TrainerArgs,
-    /// Run folder [default: runs/touch].
-    #[arg(long, default_value = "runs/touch")]
-    out: PathBuf,
+    /// Run folder [default: `touch` beside the dataset].
+    #[arg(long)]
+    out: Option<PathBuf>,
     #[command(flatten)]
     threads: common::Threads,
 }
 
 fn run(cli: Cli) -> Result<()> {
     cli.threads.apply()?;
-    let mut config = TouchConfig::load(&cli.config)?;
+    let mut config: TouchConfig = common::load_config(cli.config.as_deref())?;
     cli.trainer
         .override_config(&mut config.dataset, &mut config.fit.device);
+    let out = cli
+        .out
+        .unwrap_or_else(|| common::beside(&config.dataset, "touch"));
     let runs = if !cli.trainer.grid {
         common::Runs::One(config.clone())
     } else {
@@ -55,26 +58,20 @@ fn run(cli: Cli) -> Result<()> {
         };
         common::Runs::Grid(lr_batch.map(labelled).collect())
     };
-    common::train_runs(
-        "train-touch",
-        &cli.out,
-        cli.trainer.resume,
-        runs,
-        |c, job| {
-            let report = train(c, job)?;
-            println!(
-                "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
-                report.epochs_done,
-                report.best_validation_loss,
-                report.best_epoch,
-                report
-                    .test_loss
-                    .map_or("n/a".into(), |t| format!("{t:.4e}")),
-                job.out.display()
-            );
-            Ok(report.best_validation_loss)
-        },
-    )
+    common::train_runs("train-touch", &out, cli.trainer.resume, runs, |c, job| {
+        let report = train(c, job)?;
+        println!(
+            "train-touch: {} epochs, best validation loss {:.4e} at epoch {}, test loss {} → {}",
+            report.epochs_done,
+            report.best_validation_loss,
+            report.best_epoch,
+            report
+                .test_loss
+                .map_or("n/a".into(), |t| format!("{t:.4e}")),
+            job.out.display()
+        );
+        Ok(report.best_validation_loss)
+    })
 }
 
 fn main() -> ExitCode {

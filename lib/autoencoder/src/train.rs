@@ -61,8 +61,8 @@ pub struct AeConfig {
 impl Default for AeConfig {
     fn default() -> Self {
         AeConfig {
-            dataset: PathBuf::from("output/paper"),
-            recon: PathBuf::from("runs/recon_vt_g"),
+            dataset: PathBuf::from("output/paper/dataset"),
+            recon: PathBuf::from("output/paper/recon_vt_g"),
             fit: FitConfig {
                 learning_rate: 1e-4,
                 adam_epsilon: activetouch_training::run::ADAM_EPSILON,

@@ -60,7 +60,8 @@ fn read_report(path: &Path) -> std::result::Result<serde_json::Value, String> {
 }
 
 /// Finds the dataset and the runs in `dir` (its sub-folders, and a
-/// `best` grid link's target once). A sub-folder is a run when it holds a
+/// `best` grid link's target once). The dataset is the sub-folder that
+/// holds a dataset manifest, else the one the reconstruction runs name. A sub-folder is a run when it holds a
 /// `config.toml` or a `report.json`; one whose report is missing or not a
 /// trainer's report is refused or left out as `incomplete` says (other
 /// folders, the report's own among them, are not runs).
@@ -101,6 +102,9 @@ pub fn discover(dir: &Path, incomplete: Incomplete) -> Result<Runs> {
             });
         }
     }
+    if runs.dataset.is_none() {
+        runs.dataset = dataset_of_runs(&runs);
+    }
     if !problems.is_empty() {
         match incomplete {
             Incomplete::Refuse => {
@@ -121,6 +125,19 @@ pub fn discover(dir: &Path, incomplete: Incomplete) -> Result<Runs> {
         }
     }
     Ok(runs)
+}
+
+/// Where no sub-folder is a dataset: the dataset the reconstruction runs
+/// trained on (each run's config names it relative to the run), where
+/// there is one.
+fn dataset_of_runs(runs: &Runs) -> Option<PathBuf> {
+    use activetouch_training::run::TrainerConfig;
+    runs.recon
+        .values()
+        .chain(runs.blind.values())
+        .filter_map(|(folder, _)| activetouch_recon::train::ReconConfig::from_run(folder).ok())
+        .map(|config| config.dataset)
+        .find(|dataset| dataset.join("manifest.json").is_file())
 }
 
 /// Reads the run folder `path`'s report into `runs`, by its kind; why not.

@@ -72,7 +72,7 @@ impl Default for Grid {
 impl Default for TouchConfig {
     fn default() -> Self {
         TouchConfig {
-            dataset: PathBuf::from("output/paper"),
+            dataset: PathBuf::from("output/paper/dataset"),
             fit: FitConfig {
                 learning_rate: 1e-3,
                 adam_epsilon: activetouch_training::run::ADAM_EPSILON,

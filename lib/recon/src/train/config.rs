@@ -133,7 +133,7 @@ impl ReconConfig {
 impl Default for ReconConfig {
     fn default() -> Self {
         ReconConfig {
-            dataset: PathBuf::from("output/paper"),
+            dataset: PathBuf::from("output/paper/dataset"),
             setting: Setting::VtG,
             fit: FitConfig {
                 learning_rate: 1e-4,
