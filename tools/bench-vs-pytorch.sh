@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The training step of each model in burn and in its PyTorch twin, timed in
-# one run on the same cores (issue 20):
+# one run on the same cores:
 #
 #   tools/bench-vs-pytorch.sh            # 2 threads on each side
 #   THREADS=1 tools/bench-vs-pytorch.sh

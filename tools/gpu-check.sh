@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # On a machine with a GPU: a few training steps of every model and one
 # oracle shard on burn's GPU backend (wgpu) beside the CPU backend, with
-# each one's throughput (issue 20). Needs tools built with the `gpu`
+# each one's throughput. Needs tools built with the `gpu`
 # feature:
 #
 #   cargo build --release --features gpu --bins       # here

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Trains the PyTorch twin of the reconstruction model (T_G) from a
-# dataset's shards and tests it as `train-recon` does (issue 40): the
+# dataset's shards and tests it as `train-recon` does: the
 # check that the paper's architecture learns here as the authors' PyTorch
 # code would.
 #
