@@ -7,25 +7,22 @@
 
 use std::process::Command;
 
+#[path = "support/cli.rs"]
+mod cli;
+
 #[test]
 #[ignore = "needs root and slurm-wlm (slurmctld, slurmd, munge): .ci/run installs them"]
 fn the_guides_array_job_makes_the_dataset_one_process_makes() {
     let work = tempfile::tempdir().unwrap();
-    let out = Command::new("bash")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/slurm/cluster.sh"
-        ))
-        .arg(env!("CARGO_BIN_EXE_gen-dataset"))
-        .arg(work.path())
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
+    let text = cli::run_ok(
+        Command::new("bash")
+            .arg(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tests/slurm/cluster.sh"
+            ))
+            .arg(env!("CARGO_BIN_EXE_gen-dataset"))
+            .arg(work.path()),
     );
     println!("{text}");
-    assert!(out.status.success(), "the Slurm test failed:\n{text}");
     assert!(text.contains("identical:"), "{text}");
 }
