@@ -95,6 +95,139 @@ fn the_command_line_reference_is_the_tools_help() {
     check_generated("docs/src/reference/cli.md", &cli_reference());
 }
 
+/// The book's config reference: every field of the recipe and of each
+/// trainer's config, from the types (doc comments, defaults, the ranges
+/// their checks allow).
+fn config_reference() -> String {
+    use activetouch_config::reference::{config_table, config_table_of};
+    let recipe: activetouch_dataset::recipe::Recipe =
+        toml::from_str("name = \"example\"\nseed = 0").unwrap();
+    let sections = [
+        (
+            "The dataset recipe (`gen-dataset --recipe`)",
+            "A recipe must give `name` and `seed`; every other field takes the value shown \
+             (the paper's). `datasets/quickstart.toml` is the small preset.",
+            config_table_of(&recipe, &["name", "seed"]),
+        ),
+        (
+            "`train-touch`",
+            "Presets: `assets/configs/touch_*.toml`.",
+            config_table::<activetouch_touch_cnn::train::TouchConfig>(),
+        ),
+        (
+            "`train-recon`",
+            "Presets: `assets/configs/recon_*.toml`.",
+            config_table::<activetouch_recon::train::ReconConfig>(),
+        ),
+        (
+            "`train-ae`",
+            "Presets: `assets/configs/ae_*.toml`.",
+            config_table::<activetouch_autoencoder::train::AeConfig>(),
+        ),
+        (
+            "`train-policy` (DDQN)",
+            "For `--policy ddqn-l` and `ddqn-m`. Presets: `assets/configs/ddqn_*.toml`.",
+            config_table::<activetouch_policies::ddqn::DdqnConfig>(),
+        ),
+        (
+            "`train-policy` (DDQN), its `[grid]` table",
+            "The values `--grid` searches.",
+            config_table::<activetouch_policies::fit::DdqnGrid>(),
+        ),
+        (
+            "`train-policy` (supervised)",
+            "For `--policy supervised`. Presets: `assets/configs/supervised_*.toml`.",
+            config_table::<activetouch_policies::supervised::SupervisedConfig>(),
+        ),
+        (
+            "`train-policy` (supervised), its `[grid]` table",
+            "The values `--grid` searches.",
+            config_table::<activetouch_policies::fit::SupervisedGrid>(),
+        ),
+    ];
+    let mut page = String::from(
+        "# Configs\n\n\
+         Every field of the dataset recipe and of each trainer's config: its type, its \
+         default (the paper's value), the values the tool accepts (anything else is refused \
+         at load, naming the file and the field) and what it means. A file gives only the \
+         fields it changes; a table given in part keeps the defaults of the fields it leaves \
+         out. Generated from the config types by `ACTIVETOUCH_BLESS=1 cargo test --test docs`; \
+         the test suite fails when it is stale.\n",
+    );
+    for (title, intro, table) in sections {
+        page += &format!("\n## {title}\n\n{intro}\n\n{table}");
+    }
+    page
+}
+
+/// The book's reference of the JSON files a run writes.
+fn run_files_reference() -> String {
+    use activetouch_config::reference::json_table;
+    let sections = [
+        (
+            "`report.json` of `train-touch`",
+            json_table::<activetouch_touch_cnn::train::TouchReport>(),
+        ),
+        (
+            "`report.json` of `train-recon`",
+            json_table::<activetouch_recon::train::ReconReport>(),
+        ),
+        (
+            "`report.json` of `train-ae`",
+            json_table::<activetouch_autoencoder::train::AeReport>(),
+        ),
+        (
+            "`report.json` of `train-policy`",
+            json_table::<activetouch_policies::fit::PolicyReport>(),
+        ),
+        (
+            "`report/results.json` of `evaluate`",
+            json_table::<activetouch_evaluation::Results>(),
+        ),
+    ];
+    let mut page = String::from(
+        "# Run files\n\n\
+         The JSON a finished run leaves in its folder, field by field (`a.b` is field `b` of \
+         object `a`; `a[].b` is field `b` of each item of list `a`). Every figure the README \
+         and the book quote from a committed run is read from these files. Generated from \
+         the types that write them by `ACTIVETOUCH_BLESS=1 cargo test --test docs`; the test \
+         suite fails when it is stale.\n",
+    );
+    for (title, table) in sections {
+        page += &format!("\n## {title}\n\n{table}");
+    }
+    page
+}
+
+/// Every row of a generated reference table says what its field means
+/// (its doc comment in the type).
+fn assert_documented(page: &str) {
+    let bare: Vec<&str> = page
+        .lines()
+        .filter(|l| l.starts_with("| `") && l.ends_with("|  |"))
+        .filter_map(|l| l.split('|').nth(1))
+        .collect();
+    assert!(
+        bare.is_empty(),
+        "fields without a doc comment: {}",
+        bare.join(",")
+    );
+}
+
+#[test]
+fn the_config_reference_is_the_config_types() {
+    let page = config_reference();
+    assert_documented(&page);
+    check_generated("docs/src/reference/configs.md", &page);
+}
+
+#[test]
+fn the_run_files_reference_is_the_report_types() {
+    let page = run_files_reference();
+    assert_documented(&page);
+    check_generated("docs/src/reference/run-files.md", &page);
+}
+
 const TABLE_START: &str = "<!-- faithfulness table: generated from assets/results/mid/results.json and assets/paper.md by tests/docs.rs -->";
 const TABLE_END: &str = "<!-- end of the faithfulness table -->";
 const LEARNED: [&str; 6] = ["MFBA", "LEBA", "NN", "DDQN_m", "DDQN_l", "Supervised"];

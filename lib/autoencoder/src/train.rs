@@ -34,9 +34,10 @@ use activetouch_training::chamfer::chamfer;
 use activetouch_training::run::{self, FitConfig, FitSettings, RunOptions, fit};
 
 /// Every hyper-parameter of `train-ae`, the appendix's values as defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AeConfig {
+    /// The dataset folder (made by gen-dataset).
     pub dataset: PathBuf,
     /// The train-recon run whose predictions are encoded (its setting is
     /// the autoencoder's).
@@ -49,9 +50,13 @@ pub struct AeConfig {
     pub fold_hidden: usize,
     /// Points sampled on the input mesh for the loss.
     pub input_points: usize,
+    /// Most objects used from the autoencoder's training split (0 = all); a quickstart knob.
     pub max_train_objects: usize,
+    /// Most objects used from the validation split (0 = all); a quickstart knob.
     pub max_validation_objects: usize,
+    /// Most objects used from the test split (0 = all); a quickstart knob.
     pub max_test_objects: usize,
+    /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
     /// The autoencoder's grid (a `[grid]` given in part keeps its values
     /// for the fields it leaves out).
@@ -284,7 +289,7 @@ pub fn latents(
 }
 
 /// Test-split results.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AeEvaluation {
     /// Mean CD (m²) between the decoded points and the predicted mesh,
     /// after 0..=5 random grasps (Table 4's layout).
@@ -294,16 +299,23 @@ pub struct AeEvaluation {
     /// random grasps (with no grasp a touch-only model predicts one shape
     /// for every object, whose latents cannot tell objects apart).
     pub neighbours: Vec<(u64, Vec<u64>)>,
+    /// Test objects evaluated.
     pub objects: usize,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AeReport {
+    /// The run folder (as it was when the report was written).
     pub run: PathBuf,
+    /// The setting of the reconstruction run whose predictions it encodes.
     pub setting: Setting,
+    /// Epochs trained (the last one's number).
     pub epochs_done: u64,
+    /// The epoch whose weights were kept: the best validation loss.
     pub best_epoch: u64,
+    /// That epoch's validation loss (CD, m²).
     pub best_validation_loss: f64,
+    /// Test-split results of the kept weights (none without test objects).
     pub test: Option<AeEvaluation>,
 }
 

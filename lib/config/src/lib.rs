@@ -15,6 +15,7 @@
 
 pub mod limits;
 pub mod protocol;
+pub mod reference;
 
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
@@ -48,11 +49,47 @@ pub enum ConfigError {
 pub struct Checks {
     prefix: String,
     problems: Vec<String>,
+    /// Set by [`Checks::describing`]: every rule a check applies, passed or
+    /// not, as `(field, allowed)`.
+    rules: Option<Vec<(String, String)>>,
 }
 
 impl Checks {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Checks that also record every rule they apply, passed or not (the
+    /// configs' reference lists them: [`reference`]).
+    pub fn describing() -> Self {
+        Checks {
+            rules: Some(Vec::new()),
+            ..Self::default()
+        }
+    }
+
+    /// The rules recorded by a [`describing`](Self::describing) run, as
+    /// `(field, allowed)` with `allowed` phrased "must …".
+    pub fn rules(&self) -> &[(String, String)] {
+        self.rules.as_deref().unwrap_or(&[])
+    }
+
+    /// Declares the rule `field` must follow (phrased "must …"), for the
+    /// reference; a check written by hand (a rule across fields, then
+    /// [`fail`](Self::fail)) calls it so that its rule is documented too.
+    pub fn rule(&mut self, field: &str, allowed: &str) {
+        let name = self.name(field);
+        if let Some(rules) = &mut self.rules {
+            rules.push((name, allowed.to_string()));
+        }
+    }
+
+    /// [`rule`](Self::rule), then a failure unless `ok`.
+    fn require(&mut self, field: &str, value: impl Display, ok: bool, allowed: &str) {
+        self.rule(field, allowed);
+        if !ok {
+            self.fail(field, value, allowed);
+        }
     }
 
     /// The problems found so far.
@@ -72,9 +109,12 @@ impl Checks {
 
     /// `value ≥ min` (counts, sizes, epochs).
     pub fn at_least<T: PartialOrd + Display + Copy>(&mut self, field: &str, value: T, min: T) {
-        if value < min {
-            self.fail(field, value, &format!("must be at least {min}"));
-        }
+        self.require(
+            field,
+            value,
+            value >= min,
+            &format!("must be at least {min}"),
+        );
     }
 
     /// `min ≤ value ≤ max`.
@@ -85,25 +125,22 @@ impl Checks {
         min: T,
         max: T,
     ) {
-        if !(value >= min && value <= max) {
-            self.fail(field, value, &format!("must be within {min} ..= {max}"));
-        }
+        let ok = value >= min && value <= max;
+        self.require(field, value, ok, &format!("must be within {min} ..= {max}"));
     }
 
     /// A finite number above zero (learning rates, lengths, masses).
     pub fn positive<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
         let v: f64 = value.into();
-        if !(v.is_finite() && v > 0.0) {
-            self.fail(field, value, "must be a finite number above 0");
-        }
+        let ok = v.is_finite() && v > 0.0;
+        self.require(field, value, ok, "must be a finite number above 0");
     }
 
     /// A finite number at or above zero.
     pub fn non_negative<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
         let v: f64 = value.into();
-        if !(v.is_finite() && v >= 0.0) {
-            self.fail(field, value, "must be a finite number at or above 0");
-        }
+        let ok = v.is_finite() && v >= 0.0;
+        self.require(field, value, ok, "must be a finite number at or above 0");
     }
 
     /// A finite number within `min ..= max`.
@@ -115,28 +152,22 @@ impl Checks {
         max: f64,
     ) {
         let v: f64 = value.into();
-        if !(v.is_finite() && v >= min && v <= max) {
-            self.fail(field, value, &format!("must be within {min} ..= {max}"));
-        }
+        let ok = v.is_finite() && v >= min && v <= max;
+        self.require(field, value, ok, &format!("must be within {min} ..= {max}"));
     }
 
     /// A fraction within `0 < value ≤ 1` (a share, a decay factor).
     pub fn positive_fraction<T: Into<f64> + Display + Copy>(&mut self, field: &str, value: T) {
         let v: f64 = value.into();
-        if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-            self.fail(field, value, "must be within 0 < x ≤ 1");
-        }
+        let ok = v.is_finite() && v > 0.0 && v <= 1.0;
+        self.require(field, value, ok, "must be within 0 < x ≤ 1");
     }
 
     /// One of `allowed`.
     pub fn one_of(&mut self, field: &str, value: &str, allowed: &[&str]) {
-        if !allowed.contains(&value) {
-            self.fail(
-                field,
-                format!("{value:?}"),
-                &format!("must be one of {}", allowed.join(", ")),
-            );
-        }
+        let ok = allowed.contains(&value);
+        let rule = format!("must be one of {}", allowed.join(", "));
+        self.require(field, format!("{value:?}"), ok, &rule);
     }
 
     /// A config's estimated memory, `bytes` (what it is made of in
@@ -164,16 +195,18 @@ impl Checks {
 
     /// A path that names something (not `""`).
     pub fn path(&mut self, field: &str, path: &Path) {
-        if path.as_os_str().is_empty() {
-            self.fail(field, "\"\"", "must name a folder");
-        }
+        let ok = !path.as_os_str().is_empty();
+        self.require(field, "\"\"", ok, "must name a folder");
     }
 
     /// A list that is not empty.
     pub fn non_empty<T>(&mut self, field: &str, list: &[T]) {
-        if list.is_empty() {
-            self.fail(field, "[]", "must list at least one value");
-        }
+        self.require(
+            field,
+            "[]",
+            !list.is_empty(),
+            "must list at least one value",
+        );
     }
 
     /// A non-empty list whose every item passes `check` (named

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 /// A dataset recipe.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Recipe {
     /// Short name, used for the default output folder.
@@ -128,7 +128,7 @@ impl activetouch_config::Validate for ShardSettings {
 }
 
 /// How objects are grouped into shards.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ShardSettings {
     /// Consecutive objects per shard file (every stage uses the same ranges).
@@ -152,13 +152,18 @@ impl Default for ShardSettings {
 
 /// Objects per split, as the release: the splits are drawn by shuffling
 /// the object ids with the recipe's seed and cutting in this order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SplitSizes {
+    /// Objects of the reconstruction models' training split (the paper: 7,700).
     pub reconstruction_train: u64,
+    /// Objects of the autoencoder's training split (the paper: 7,700).
     pub autoencoder_train: u64,
+    /// Objects of the policies' training split (the paper: 7,700).
     pub policy_train: u64,
+    /// Objects of the validation split (the paper: 2,000).
     pub validation: u64,
+    /// Objects of the test split (the paper: 1,000).
     pub test: u64,
 }
 

@@ -23,9 +23,11 @@ use crate::statistics::confidence;
 use crate::test_sets::TestSet;
 
 /// A mean over test objects (m²) with the half-width of its 95% interval.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct MeanCd {
+    /// The mean CD (m²).
     pub mean: f64,
+    /// Half-width of its 95% confidence interval (m²).
     pub ci95: f64,
     /// The objects it is over.
     pub objects: usize,
@@ -46,11 +48,13 @@ impl MeanCd {
 
 /// One setting's yardsticks, CD (m²) after [`BUDGET`] random actions (the
 /// model's test evaluation's actions and sampling seeds).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Baselines {
+    /// The random actions taken (the budget).
     pub actions: usize,
     /// The model with no touch and after the actions.
     pub model_no_touch: Option<MeanCd>,
+    /// The model after the actions.
     pub model: Option<MeanCd>,
     /// The convex hull of the touched chart vertices (objects with one).
     pub convex_hull: Option<MeanCd>,
@@ -59,6 +63,7 @@ pub struct Baselines {
     /// The vision charts' sphere fitted to the ground truth (no touch, no
     /// network; `steps` Adam steps): the representation's floor.
     pub direct_fit: Option<MeanCd>,
+    /// Adam steps of the direct fit.
     pub direct_fit_steps: usize,
 }
 

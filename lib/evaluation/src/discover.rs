@@ -25,9 +25,11 @@ pub struct Runs {
 }
 
 /// A run folder the report leaves out, and why.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct LeftOut {
+    /// The run folder.
     pub folder: PathBuf,
+    /// Why it was left out.
     pub problem: String,
 }
 

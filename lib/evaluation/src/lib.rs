@@ -42,12 +42,15 @@ mod tables;
 pub use tables::*;
 
 /// One cell of the policy table: a policy in a setting over seeds.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PolicyCell {
+    /// The setting.
     pub setting: Setting,
+    /// The policy.
     pub policy: PolicyKind,
     /// Final CD after 5 actions as % of the initial CD, per run (seed).
     pub runs: Vec<f64>,
+    /// Mean of `runs`.
     pub mean: f64,
     /// Sample standard deviation over runs (0 for one run).
     pub std: f64,
@@ -67,22 +70,28 @@ pub struct PolicyCell {
 
 /// A mean over test objects of paired per-object differences, with the
 /// half-width of its 95% confidence interval.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PairedDifference {
+    /// Mean over objects of the per-object difference.
     pub mean_diff: f64,
+    /// Half-width of its 95% confidence interval.
     pub ci95: f64,
+    /// Objects paired.
     pub objects: usize,
 }
 
 /// Every number of the report.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Results {
+    /// The folder evaluated.
     pub run: PathBuf,
+    /// The dataset its runs were trained on.
     pub dataset: Option<PathBuf>,
-    /// The dataset's recipe name and hash (its manifest's).
+    /// The dataset's recipe name (its manifest's).
     #[serde(default)]
     pub recipe_name: Option<String>,
     #[serde(default)]
+    /// The recipe's hash.
     pub recipe_hash: Option<String>,
     /// The activetouch version of the evaluating binary, and the git
     /// commit it was built from (`ACTIVETOUCH_COMMIT` at build time, or
@@ -91,6 +100,7 @@ pub struct Results {
     #[serde(default)]
     pub tool_version: String,
     #[serde(default)]
+    /// The git commit of the runs' binaries, when they recorded one.
     pub commit: Option<String>,
     /// Touch CNN test CD (m²) of the predicted charts.
     pub touch_test_chamfer: Option<f64>,
@@ -100,15 +110,18 @@ pub struct Results {
     pub random: BTreeMap<Setting, Vec<f64>>,
     /// Table 2: the same for the greedy oracle (from the oracle stage).
     pub greedy: BTreeMap<Setting, Vec<f64>>,
-    /// Beside Tables 1 and 2: the mean CDs (m²) after 0..=5 actions and
-    /// their ratio, 100·mean(CD_k)/mean(CD_0), by setting.
+    /// Beside Table 1: the mean CDs (m²) after 0..=5 random actions, by
+    /// setting.
     #[serde(default)]
     pub random_mean_chamfer: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
+    /// Beside Table 1: 100·mean(CD_k)/mean(CD_0) after 0..=5 random actions, by setting.
     pub random_percent_of_mean_initial: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
+    /// Beside Table 2: the greedy oracle's mean CDs (m²) after 0..=5 actions, by setting.
     pub greedy_mean_chamfer: BTreeMap<Setting, Vec<f64>>,
     #[serde(default)]
+    /// The greedy oracle's 100·mean(CD_k)/mean(CD_0), by setting.
     pub greedy_percent_of_mean_initial: BTreeMap<Setting, Vec<f64>>,
     /// Against a model blind to touches (same setting, test objects and
     /// sampling seeds): the mean over test objects of CD_k(touch model) /

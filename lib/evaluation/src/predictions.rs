@@ -34,15 +34,19 @@ use crate::test_sets::TestSet;
 /// Whether the predictions take the objects' shapes: thinness (smallest
 /// over largest principal extent) of the predicted surface against the
 /// ground truth's, over the test objects.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ShapeTaken {
-    /// Pearson's r of predicted against true thinness, with no touch and
-    /// after [`BUDGET`] random actions.
+    /// Pearson's r of predicted against true thinness with no touch.
     pub thinness_r_no_touch: f64,
+    /// The same after [`BUDGET`] random actions.
     pub thinness_r: f64,
+    /// The test objects' ids.
     pub objects: Vec<u64>,
+    /// Each object's true thinness.
     pub truth_thinness: Vec<f64>,
+    /// Each object's predicted thinness with no touch.
     pub predicted_thinness_no_touch: Vec<f64>,
+    /// Each object's predicted thinness after the actions.
     pub predicted_thinness: Vec<f64>,
     /// The test evaluation's per-object CD after k actions as % of its
     /// CD with none, by the ground truth's thinness class.
@@ -53,12 +57,17 @@ pub struct ShapeTaken {
 /// The test objects of one thinness class (`lower` ≤ thinness < `upper`)
 /// and their CD after k = 0..=5 random actions as % of none: the mean over
 /// the class's objects and its 95% CI's half-width.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ThinnessClass {
+    /// The class's lowest thinness.
     pub lower: f64,
+    /// Its bound (exclusive).
     pub upper: f64,
+    /// Test objects in the class.
     pub objects: usize,
+    /// Mean CD after k = 0..=5 actions as % of none.
     pub percent_of_none: Vec<f64>,
+    /// Half-width of each mean's 95% interval.
     pub half_width: Vec<f64>,
 }
 

@@ -11,7 +11,9 @@ use crate::generate::{GenerateError, ProceduralSettings, generate_object};
 use crate::procedural::Family;
 
 /// Where objects come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SourceKind {
     /// The procedural CAD-like generator (the embedded default).
@@ -22,7 +24,7 @@ pub enum SourceKind {
 }
 
 /// The `[objects]` table of a recipe. Defaults are the paper's scale.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct ObjectsConfig {
     pub source: SourceKind,

@@ -35,37 +35,45 @@ mod memory;
 pub use memory::*;
 
 /// DDQN_l's hyper-parameters (appendix C.4 defaults where it gives them).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DdqnConfig {
-    /// Appendix: 500k.
+    /// Training episodes (appendix: 500k).
     pub episodes: u64,
+    /// Adam's learning rate.
     pub learning_rate: f64,
     /// Adam's ε (PyTorch's and the release's 1e-8).
     pub adam_epsilon: f64,
-    /// Appendix (DDQN_l): 12.
+    /// Transitions per update (appendix, DDQN_l: 12).
     pub batch_size: usize,
-    /// Appendix grid {0.999993, 0.999996}, per step.
+    /// ε's factor per step, from 1 down to `epsilon_min` (appendix grid
+    /// {0.999993, 0.999996}).
     pub epsilon_decay: f64,
+    /// The floor ε decays to: exploration never falls below it.
     pub epsilon_min: f64,
-    /// Appendix grid {0.9, 0.99}.
+    /// Discount γ (appendix grid {0.9, 0.99}).
     pub discount: f64,
-    /// Appendix grid H {35, 75, 100, 200}, L {2, 3}.
+    /// Hidden width H (appendix grid {35, 75, 100, 200}; DDQN_m's GCN:
+    /// {100, 200}).
     pub hidden: usize,
+    /// DDQN_l's hidden layers L (appendix grid {2, 3}).
     pub layers: usize,
-    /// Appendix grid {100k, 300k} transitions.
+    /// Replay memory size in transitions (appendix grid {100k, 300k}).
     pub memory: usize,
     /// Updates between copies of the online network into the target.
     pub target_every: u64,
+    /// How a step's reward (the CD it removed) is normalised (appendix grid: by the initial CD or not).
     pub reward: RewardNormalisation,
-    /// DDQN_m's GCN: layers and shared share (the appendix gives only the
-    /// hidden width, `hidden`, grid {100, 200}).
+    /// DDQN_m's GCN layers K (the appendix gives only its hidden width,
+    /// `hidden`).
     pub gcn_layers: usize,
+    /// C of DDQN_m's GCN: the share of a layer's features aggregated over neighbours.
     pub gcn_shared: f64,
     /// Episodes between checkpoints (networks, optimizer, replay memory,
     /// ε): a killed run resumed with `--resume` continues from the last one
     /// and ends with the same weights as an uninterrupted run.
     pub checkpoint_every: u64,
+    /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
 }
 
@@ -188,25 +196,29 @@ impl<Q: QNetwork> Policy for DdqnPolicy<Q> {
 }
 
 /// What training did.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DdqnReport {
+    /// Training episodes played.
     pub episodes: u64,
+    /// Network updates made.
     pub updates: u64,
+    /// ε at the end of training.
     pub final_epsilon: f64,
     /// Mean return of the last 10% of episodes.
     pub late_return: f64,
     /// With validation objects: the episode count of the network kept
-    /// (the best on the validation split) and its validation CD after 5
-    /// actions (% of the initial, the paper's measure).
+    /// (the best on the validation split).
     #[serde(default)]
     pub best_episode: Option<u64>,
     #[serde(default)]
+    /// The kept network's validation CD after 5 actions (% of the
+    /// initial, the paper's measure).
     pub best_validation: Option<f64>,
 }
 
 /// Where training stands between episodes (`checkpoint/ddqn.json`; the
 /// episode count is the run folder's `state.json`).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 struct DdqnProgress {
     epsilon: f64,
     updates: u64,

@@ -37,11 +37,14 @@ pub trait ChamferSource {
 }
 
 /// Reward normalisation (the appendix's grid choice).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardNormalisation {
+    /// The CD removed, CD_t − CD_{t+1} (m²).
     None,
+    /// The CD removed as a fraction of the object's initial CD.
     Initial,
+    /// The CD removed as a fraction of the CD before the step.
     Current,
 }
 
@@ -56,10 +59,13 @@ pub fn reward(initial: f64, current: f64, next: f64, normalisation: RewardNormal
 }
 
 /// A played episode: the actions and the CD after 0..=5 of them.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Episode {
+    /// The object's id.
     pub object: u64,
+    /// The actions taken, in order (0..50).
     pub actions: Vec<usize>,
+    /// CD (m²) after 0..=5 of them.
     pub chamfer: Vec<f64>,
 }
 

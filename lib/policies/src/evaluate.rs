@@ -9,9 +9,11 @@ use crate::environment::{ChamferSource, Episode, LatentFn, play_with_latents};
 use crate::policy::{BUDGET, Policy, PolicyKind};
 
 /// A policy's results on a set of objects.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PolicyResult {
+    /// The policy played.
     pub policy: PolicyKind,
+    /// Objects played.
     pub objects: usize,
     /// Mean CD (m²) after 0..=5 actions.
     pub chamfer: Vec<f64>,

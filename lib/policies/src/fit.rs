@@ -178,18 +178,27 @@ fn ddqn_fitted<Q: QNetwork + activetouch_training::burn::store::ModuleSnapshot +
 }
 
 /// What a run wrote (also `report.json`).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PolicyReport {
+    /// The policy trained and played.
     pub policy: PolicyKind,
+    /// The reconstruction run's setting.
     pub setting: activetouch_recon::model::Setting,
     /// The reconstruction run, relative to this run's folder.
     pub recon: PathBuf,
+    /// The policy on the test split.
     pub test: PolicyResult,
+    /// The policy on the validation split (none when it has no objects).
     pub validation: Option<PolicyResult>,
+    /// Every test episode played.
     pub episodes: Vec<Episode>,
+    /// What DDQN training did (none for the other policies).
     pub training: Option<DdqnReport>,
+    /// Reconstructions the run computed (each a model prediction after some actions).
     pub reconstructions_computed: u64,
+    /// Reconstructions read from the run's cache instead.
     pub reconstructions_cached: u64,
+    /// Wall-clock seconds of the run.
     pub seconds: f64,
     /// Reconstructions computed per second of the run.
     pub reconstructions_per_second: f64,

@@ -57,7 +57,7 @@ pub fn least_cost_unused(used: &[usize], cost: impl Fn(usize) -> f64) -> usize {
 
 /// Every policy of the paper's Table 2 (`train-policy --policy`, by its
 /// command-line name; in reports and tables by its label).
-#[derive(Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Serialize, Deserialize, clap::ValueEnum, schemars::JsonSchema)]
 #[value(rename_all = "snake_case")]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum PolicyKind {

@@ -27,17 +27,24 @@ use activetouch_training::run::{TrainState, TrainingPoint, interrupt, load_weigh
 
 /// Hyper-parameters (appendix C.5 defaults; grid L {2, 3, 4}, H {50, 100,
 /// 200}, learning rate {1e-3, 3e-4}).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisedConfig {
+    /// Most passes over the policy training split's examples.
     pub epochs: u64,
+    /// Epochs without a better validation loss before stopping.
     pub patience: u64,
+    /// Examples per training step.
     pub batch_size: usize,
+    /// Hidden layers L of the network (appendix grid {2, 3, 4}).
     pub layers: usize,
+    /// Hidden width H (appendix grid {50, 100, 200}).
     pub hidden: usize,
+    /// Adam's learning rate (appendix grid {1e-3, 3e-4}).
     pub learning_rate: f64,
     /// Adam's ε (PyTorch's and the release's 1e-8).
     pub adam_epsilon: f64,
+    /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
 }
 

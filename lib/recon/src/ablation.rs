@@ -15,7 +15,9 @@ use super::sphere::fibonacci_points;
 use activetouch_config::protocol::FINGER_COUNT;
 
 /// What fills the slot of finger k in action a.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SlotSource {
     /// The touch CNN's charts (the `touch-charts` stage), the paper's method.
@@ -30,7 +32,7 @@ pub enum SlotSource {
 }
 
 /// The `[ablation]` table of a reconstruction config.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReconAblation {
     pub slots: SlotSource,

@@ -11,7 +11,7 @@ mod gcn;
 pub use gcn::{GcnBlocks, GcnInit, GcnStart, LayerGraphs, ZnGcn};
 
 /// Table 7's hyper-parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GcnShape {
     /// K: layers in all (the last a plain GCN layer).
@@ -25,11 +25,14 @@ pub struct GcnShape {
 
 /// A grid search over Table 7's hyper-parameters (`--grid`): every
 /// combination of the listed values.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct GcnGrid {
+    /// K values tried.
     pub layers: Vec<usize>,
+    /// H values tried.
     pub hidden: Vec<usize>,
+    /// C values tried.
     pub shared: Vec<f64>,
 }
 

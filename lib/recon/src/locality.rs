@@ -24,7 +24,9 @@ use super::graph::MeshGraph;
 use super::layers::MASK_TOUCH;
 
 /// Which of the two locality paths are on (with σ > 0).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LocalityPaths {
     /// The nearest touches' messages in every vision vertex's aggregation.
@@ -47,7 +49,9 @@ impl LocalityPaths {
 }
 
 /// How a vertex's locality weights over the touched slots are normalised.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LocalityWeights {
     /// w_j = softmax_j(−|p − c_j|² / σ²): the weights of every vision vertex
@@ -68,7 +72,9 @@ pub enum LocalityWeights {
 /// Without them a layer aggregates over the vision charts' own graph, and
 /// hears the touches through the touch locality alone (so "hidden_layers"
 /// and "none" need `touch_locality_m` > 0 to hear any touch there).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum TouchEdges {
     /// Every layer (the paper's graph).
@@ -84,7 +90,7 @@ pub enum TouchEdges {
 
 /// The `[architecture]` table of a reconstruction config: departures from
 /// the paper's model, all off by default (the paper's values).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReconArchitecture {
     /// σ of the touch locality (metres); 0 = the paper's graph alone.

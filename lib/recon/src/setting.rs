@@ -8,7 +8,7 @@ use activetouch_config::protocol::{BUDGET, GRASPING_FINGERS, POKING_FINGERS};
 
 /// The four learning settings (`t_p`, `t_g`, `vt_p`, `vt_g` in configs,
 /// file names and on the command line).
-#[derive(Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Serialize, Deserialize, clap::ValueEnum, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Setting {

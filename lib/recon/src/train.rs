@@ -45,7 +45,7 @@ mod metrics;
 pub use metrics::*;
 
 /// Test-split results.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ReconEvaluation {
     /// Mean CD (m²) after 0..=5 random actions.
     pub chamfer_by_actions: Vec<f64>,
@@ -59,9 +59,11 @@ pub struct ReconEvaluation {
     /// split's order.
     #[serde(default)]
     pub per_object: Vec<Vec<f64>>,
-    /// With vision and no touch: F1^τ and F1^2τ (%).
+    /// With vision and no touch: F1^τ (%); none for a touch-only setting.
     pub f1_tau: Option<f64>,
+    /// With vision and no touch: F1^2τ (%).
     pub f1_2tau: Option<f64>,
+    /// Test objects evaluated.
     pub objects: usize,
     /// The test objects' thinness, true and predicted (none in reports
     /// written before it was measured).
@@ -70,18 +72,26 @@ pub struct ReconEvaluation {
 }
 
 /// What a finished run reports.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ReconReport {
+    /// The run folder (as it was when the report was written).
     pub run: PathBuf,
+    /// The learning setting the model was trained in.
     pub setting: Setting,
     /// Whether the model is blind to touches (`ReconConfig::touch_blind`).
     #[serde(default)]
     pub touch_blind: bool,
+    /// Epochs trained (the last one's number).
     pub epochs_done: u64,
+    /// The epoch whose weights were kept: the best validation loss.
     pub best_epoch: u64,
+    /// That epoch's validation loss (CD, m²).
     pub best_validation_loss: f64,
+    /// Objects of the training split used.
     pub train_objects: usize,
+    /// Objects of the validation split used.
     pub validation_objects: usize,
+    /// Test-split results of the kept weights (none without test objects).
     pub test: Option<ReconEvaluation>,
 }
 

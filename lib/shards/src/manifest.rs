@@ -13,14 +13,14 @@ use sha2::{Digest, Sha256};
 use crate::layout::{FORMAT_NAME, FORMAT_VERSION, OLDEST_READABLE_VERSION, Stage};
 
 /// An object that could not be made.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SkippedObject {
     pub id: u64,
     pub reason: String,
 }
 
 /// One shard of one stage (also the shard's sidecar file).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ShardEntry {
     pub stage: String,
     pub index: u64,
@@ -58,7 +58,7 @@ impl ShardEntry {
 /// What a dataset is made from and how it is cut into shards: the same
 /// in its plan (`plan.json`, written first) and its manifest (the same
 /// keys, in the same place of each file).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DatasetIdentity {
     pub recipe_name: String,
     pub recipe_hash: String,
@@ -79,7 +79,7 @@ impl DatasetIdentity {
 }
 
 /// The whole dataset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Manifest {
     pub format: String,
     pub format_version: u32,

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 /// The dataset's fixed facts, written first (`DIR/plan.json`) by every
 /// worker with the same bytes: what `gen-dataset manifest` merges against.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Plan {
     #[serde(flatten)]
     pub identity: DatasetIdentity,

@@ -29,7 +29,7 @@ use activetouch_training::run::{
 
 /// Every hyper-parameter of `train-touch`, with the appendix's values as
 /// defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TouchConfig {
     /// The dataset folder (made by gen-dataset).
@@ -42,9 +42,10 @@ pub struct TouchConfig {
     pub chart_points: usize,
     /// Ground-truth local points drawn per touch (appendix: 4,000).
     pub ground_truth_points: usize,
-    /// Most touches used per epoch from the training / validation split
-    /// (0 = all); a quickstart knob.
+    /// Most touches of the training split used per epoch (0 = all); a
+    /// quickstart knob.
     pub max_train_touches: usize,
+    /// Most touches of the validation split used per evaluation (0 = all); a quickstart knob.
     pub max_validation_touches: usize,
     /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
@@ -53,10 +54,12 @@ pub struct TouchConfig {
 }
 
 /// The appendix's grid: learning rate × batch size.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Grid {
+    /// Learning rates tried (appendix: {0.0001, 0.001}).
     pub learning_rate: Vec<f64>,
+    /// Batch sizes tried (appendix: {128, 256}).
     pub batch_size: Vec<usize>,
 }
 
@@ -143,14 +146,21 @@ impl activetouch_config::Validate for Grid {
 }
 
 /// What a finished run reports.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TouchReport {
+    /// The run folder (as it was when the report was written).
     pub run: PathBuf,
+    /// Epochs trained (the last one's number).
     pub epochs_done: u64,
+    /// The epoch whose weights were kept: the best validation loss.
     pub best_epoch: u64,
+    /// That epoch's validation loss (CD, m²).
     pub best_validation_loss: f64,
+    /// The kept weights' test CD (m²) between predicted charts and the ground-truth local points (none without test touches).
     pub test_loss: Option<f64>,
+    /// Touches of the training split used per epoch.
     pub train_touches: usize,
+    /// Touches of the validation split evaluated.
     pub validation_touches: usize,
 }
 

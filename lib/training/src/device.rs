@@ -8,7 +8,18 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 /// Where a model runs: a config's `device` field and the tools' `--device`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum DeviceKind {
     /// burn's CPU backend (flex).

@@ -47,7 +47,7 @@ mod lock;
 pub use lock::*;
 
 /// One epoch's line in `metrics.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct EpochMetrics {
     pub epoch: u64,
     pub train_loss: f64,
@@ -66,7 +66,7 @@ pub struct EpochMetrics {
 }
 
 /// Where training stands after an epoch (`checkpoint/state.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct TrainState {
     /// Epochs finished (the next epoch's index).
     pub epochs_done: u64,
@@ -414,7 +414,7 @@ fn config_differences(stored: &str, given: &str) -> String {
 /// `checkpoint/state.json`: the state, the SHA-256 of every file of the
 /// checkpoint, and a digest over both, so a state edited by hand or paired
 /// with other weights is refused on `--resume` instead of being believed.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, schemars::JsonSchema)]
 struct CheckpointRecord {
     #[serde(flatten)]
     state: TrainState,

@@ -15,16 +15,21 @@ use std::path::PathBuf;
 
 /// The DDQN grid of the appendix (C.4): ε decay × discount × hidden ×
 /// memory × reward normalisation.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DdqnGrid {
+    /// ε decays tried (appendix: {0.999993, 0.999996}).
     pub epsilon_decay: Vec<f64>,
+    /// Discounts tried (appendix: {0.9, 0.99}).
     pub discount: Vec<f64>,
+    /// Hidden widths H tried (appendix: {35, 75, 100, 200}; DDQN_m {100, 200}).
     pub hidden: Vec<usize>,
     /// DDQN_l's hidden layers L (appendix C.4: {2, 3}); DDQN_m's network
     /// does not read it (a DDQN_m config that sets it is refused).
     pub layers: Vec<usize>,
+    /// Replay memory sizes tried (appendix: {100k, 300k} transitions).
     pub memory: Vec<usize>,
+    /// Reward normalisations tried.
     pub reward: Vec<RewardNormalisation>,
 }
 
@@ -82,11 +87,14 @@ impl DdqnGrid {
 
 /// The supervised grid of the appendix (C.5): layers × hidden × learning
 /// rate.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisedGrid {
+    /// Hidden layers L tried (appendix: {2, 3, 4}).
     pub layers: Vec<usize>,
+    /// Hidden widths H tried (appendix: {50, 100, 200}).
     pub hidden: Vec<usize>,
+    /// Learning rates tried (appendix: {1e-3, 3e-4}).
     pub learning_rate: Vec<f64>,
 }
 

@@ -15,7 +15,9 @@ use crate::locality::LocalTouch;
 
 /// How the hidden layers of a [`ZnGcn`] are joined: the paper's plain
 /// stack by default.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 pub struct GcnBlocks {
     /// h ← h + ReLU(layer(h)) for every hidden layer whose input and
     /// output widths are equal (a residual stack).
@@ -26,7 +28,9 @@ pub struct GcnBlocks {
 }
 
 /// How a [`ZnGcn`]'s weights and biases start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum GcnInit {
     /// The authors' release (`GCN_layer.reset_parameters`): weights

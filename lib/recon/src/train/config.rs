@@ -13,30 +13,36 @@ use std::path::PathBuf;
 
 /// Every hyper-parameter of `train-recon`, the appendix's values as
 /// defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReconConfig {
+    /// The dataset folder (made by gen-dataset, with the `touch-charts` stage).
     pub dataset: PathBuf,
     pub setting: Setting,
     /// Appendix: learning rate 0.0001, 1000 epochs, batch 12, patience 70.
     pub fit: FitConfig,
     /// Table 7's K, H and C (the grid's middle values by default).
     pub gcn: GcnShape,
-    /// Points sampled on the prediction and drawn from the ground truth per
-    /// instance for the training loss.
+    /// Points sampled on the prediction per instance for the training loss.
     pub mesh_points: usize,
+    /// Points drawn from the ground-truth cloud per instance for the training loss.
     pub ground_truth_points: usize,
-    /// Evaluation: points per side and samplings (appendix: 30,000, 3).
+    /// Evaluation: points sampled on each side of the Chamfer distance
+    /// (appendix: 30,000).
     pub eval_points: usize,
+    /// Samplings of the evaluation, their CDs averaged (appendix: 3).
     pub eval_samplings: usize,
     /// F1's distance threshold τ (metres; objects' longest side is 0.3226 m
     /// by default).
     pub f1_threshold: f32,
-    /// Most objects used from the training / validation / test split
-    /// (0 = all); quickstart knobs.
+    /// Most objects used from the training split (0 = all); a quickstart
+    /// knob.
     pub max_train_objects: usize,
+    /// Most objects used from the validation split (0 = all); a quickstart knob.
     pub max_validation_objects: usize,
+    /// Most objects used from the test split (0 = all); a quickstart knob.
     pub max_test_objects: usize,
+    /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
     pub grid: GcnGrid,
     /// A model blind to touches: trained and evaluated with no touch at all
@@ -69,7 +75,9 @@ pub struct ReconConfig {
 }
 
 /// When the training loss draws its random points.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LossSampling {
     /// Fresh points every step, as the release's sampling does.
@@ -81,7 +89,9 @@ pub enum LossSampling {
 }
 
 /// The per-instance training objective.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum TrainingLoss {
     /// The Chamfer distance (m²), the paper's loss.

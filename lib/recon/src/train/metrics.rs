@@ -115,18 +115,26 @@ pub fn evaluate(
 /// (`activetouch_geometry::extent::thinness`: smallest principal extent
 /// over the largest) in its ground truth and in the predictions with no
 /// touch and after the budget's random actions, and their correlations.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct Thinness {
-    /// Pearson's r of predicted against true thinness after the budget,
-    /// and with no touch (none for fewer than two objects or a constant
-    /// series).
+    /// Pearson's r of predicted against true thinness after the budget
+    /// (none for fewer than two objects or a constant series).
     pub r: Option<f64>,
+    /// The same with no touch.
     pub r_no_touch: Option<f64>,
+    /// Mean true thinness over the test objects.
     pub mean_truth: f64,
+    /// Mean predicted thinness after the budget.
     pub mean_predicted: f64,
+    /// Mean predicted thinness with no touch.
     pub mean_predicted_no_touch: f64,
+    /// Each test object's true thinness, in the split's order.
     pub truth: Vec<f64>,
+    /// Each test object's predicted thinness after the budget.
     pub predicted: Vec<f64>,
+    /// Each test object's predicted thinness with no touch.
     pub predicted_no_touch: Vec<f64>,
 }
 

@@ -8,7 +8,7 @@ use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// What one finger's sensor reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FingerOutcome {
     Touch,

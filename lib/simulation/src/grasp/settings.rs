@@ -6,7 +6,7 @@ use activetouch_config::protocol::{GRASPING_FINGERS, POKING_FINGERS};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of a grasp (the `[grasps]` table of a recipe holds them).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct GraspSettings {
     /// Physics step (seconds); the release used PyBullet's 1/240 s.
@@ -89,7 +89,7 @@ impl Default for GraspSettings {
 }
 
 /// How a grasp closes the hand ("5 maximal joint updates", appendix A.1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Closing {
     /// Every joint moves towards its upper limit in small simultaneous
@@ -140,7 +140,7 @@ impl activetouch_config::Validate for GraspSettings {
 
 /// How the hand touches: which fingers' sensors count (the reconstruction
 /// settings `t_p`/`vt_p` poke, `t_g`/`vt_g` grasp).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TouchMode {
     /// The middle finger's sensor only.

@@ -13,7 +13,7 @@ use super::{
 /// The `[hand]` table of a recipe: which URDF hand, its four sensor frames
 /// and its open pose. Any URDF with revolute and fixed joints and primitive
 /// collision shapes works, as long as it names its four sensor frames.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct HandConfig {
     /// The URDF (relative paths are relative to the recipe); `None`: the

@@ -227,14 +227,16 @@ pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
 /// What every trainer's config has for [`fit`](super::fit): its `[fit]`
 /// table. Each trainer's defaults are the appendix's for it; a `[fit]`
 /// given in part keeps them for the fields it leaves out.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FitConfig {
     /// Adam's learning rate.
     pub learning_rate: f64,
     /// Adam's ε (PyTorch's and the release's 1e-8, [`ADAM_EPSILON`]).
     pub adam_epsilon: f64,
+    /// Most passes over the training split.
     pub epochs: u64,
+    /// Examples per training step.
     pub batch_size: usize,
     /// Epochs without a better validation loss before stopping.
     pub patience: u64,
@@ -257,7 +259,9 @@ pub struct FitConfig {
 }
 
 /// How a [`FitConfig`]'s learning rate falls over the epochs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LearningRateDecay {
     /// A constant rate (the appendix's).
