@@ -403,6 +403,155 @@ fn anchors(text: &str) -> BTreeSet<String> {
     set
 }
 
+/// The numbers of every committed run's `results.json`
+/// (`assets/results/*/results.json`), one group per JSON object: its
+/// numbers and the numbers of its lists (a mean beside its interval, a
+/// row of percentages beside its half-widths). Per-object series are left
+/// out: among hundreds of numbers any figure would find a match.
+fn committed_groups() -> Vec<Vec<f64>> {
+    const PER_OBJECT: [&str; 8] = [
+        "per_object",
+        "objects",
+        "truth",
+        "predicted",
+        "predicted_no_touch",
+        "truth_thinness",
+        "predicted_thinness",
+        "predicted_thinness_no_touch",
+    ];
+    fn numbers(v: &serde_json::Value, out: &mut Vec<f64>) {
+        match v {
+            serde_json::Value::Number(n) => out.extend(n.as_f64()),
+            serde_json::Value::Array(a) => a.iter().for_each(|x| numbers(x, out)),
+            _ => {}
+        }
+    }
+    fn walk(v: &serde_json::Value, groups: &mut Vec<Vec<f64>>) {
+        match v {
+            serde_json::Value::Object(o) => {
+                let mut group = Vec::new();
+                for (key, child) in o {
+                    if PER_OBJECT.contains(&key.as_str()) || key == "episodes" {
+                        continue;
+                    }
+                    numbers(child, &mut group);
+                    walk(child, groups);
+                }
+                groups.push(group);
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|x| walk(x, groups)),
+            _ => {}
+        }
+    }
+    let mut groups = Vec::new();
+    let dir = Path::new(ROOT).join("assets/results");
+    for run in std::fs::read_dir(&dir).unwrap() {
+        let path = run.unwrap().path().join("results.json");
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            walk(&serde_json::from_str(&text).unwrap(), &mut groups);
+        }
+    }
+    groups
+}
+
+/// The number ending at (or starting at) a position of `text`, as written.
+fn number_before(text: &str) -> Option<String> {
+    let t = text.trim_end();
+    let start = t
+        .char_indices()
+        .rev()
+        .take_while(|(_, c)| c.is_ascii_digit() || *c == '.' || *c == '−' || *c == '-')
+        .last()
+        .map(|(i, _)| i)?;
+    Some(t[start..].to_string())
+}
+
+fn number_after(text: &str) -> Option<String> {
+    let t = text.trim_start();
+    let n: String = t
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == 'e' || *c == '-')
+        .collect();
+    let n = n.trim_end_matches(['.', '-', 'e']).to_string();
+    (!n.is_empty()).then_some(n)
+}
+
+/// Whether `written` (as the docs print it: "55.9", "−7.1", "7.25e-3") is
+/// one of `numbers` rounded to the digits shown.
+fn is_among(written: &str, numbers: &[f64]) -> bool {
+    let w = written.replace('−', "-");
+    let Ok(value) = w.parse::<f64>() else {
+        return false;
+    };
+    let (mantissa, exponent) = match w.split_once('e') {
+        Some((m, e)) => (m, e.parse::<i32>().unwrap_or(0)),
+        None => (w.as_str(), 0),
+    };
+    let decimals = mantissa.split_once('.').map_or(0, |(_, d)| d.len()) as i32 - exponent;
+    let half_unit = 0.5 * 10f64.powi(-decimals) * (1.0 + 1e-9);
+    numbers.iter().any(|&n| (n - value).abs() <= half_unit)
+}
+
+/// The figures the README and the book quote from the committed runs:
+/// every `mean ± half-width` in them (both numbers), and the Chamfer
+/// distances the results page quotes in scientific notation (alone).
+fn quoted_figures() -> Vec<(PathBuf, Vec<String>)> {
+    let mut quoted = Vec::new();
+    for doc in documents() {
+        let rel = doc
+            .strip_prefix(ROOT)
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
+        // Generated pages (the references, the evaluation reports) and the
+        // developers' timings are not figures of a committed run.
+        if rel.starts_with("docs/src/reference/")
+            || rel.starts_with("docs/src/results/")
+            || rel.starts_with("docs/src/developers/")
+            || rel.starts_with("assets/")
+        {
+            continue;
+        }
+        let text = std::fs::read_to_string(&doc).unwrap();
+        for (i, _) in text.match_indices('±') {
+            let (before, after) = (&text[..i], &text[i + '±'.len_utf8()..]);
+            if let (Some(a), Some(b)) = (number_before(before), number_after(after)) {
+                quoted.push((doc.clone(), vec![a, b]));
+            }
+        }
+        if rel == "docs/src/results.md" {
+            for word in text.split(|c: char| c.is_whitespace() || c == ',' || c == '(' || c == ')')
+            {
+                let w = word.trim_end_matches(['.', ';', ':']);
+                if w.contains("e-") && w.chars().next().is_some_and(|c| c.is_ascii_digit()) {
+                    quoted.push((doc.clone(), vec![w.to_string()]));
+                }
+            }
+        }
+    }
+    quoted
+}
+
+#[test]
+fn the_figures_quoted_are_the_committed_results() {
+    let groups = committed_groups();
+    let quoted = quoted_figures();
+    assert!(quoted.len() > 20, "{quoted:?}");
+    let unknown: Vec<String> = quoted
+        .iter()
+        .filter(|(_, figure)| !groups.iter().any(|g| figure.iter().all(|n| is_among(n, g))))
+        .map(|(doc, figure)| {
+            let rel = doc.strip_prefix(ROOT).unwrap().display();
+            format!("{rel}: {}", figure.join(" ± "))
+        })
+        .collect();
+    assert!(
+        unknown.is_empty(),
+        "figures in the docs that no committed results.json holds:\n{}",
+        unknown.join("\n")
+    );
+}
+
 #[test]
 fn every_relative_link_of_the_docs_resolves() {
     let mut broken = Vec::new();

@@ -712,6 +712,50 @@ fn evaluate_refuses_a_run_whose_report_is_missing_or_damaged() {
 }
 
 #[test]
+fn evaluate_finds_the_dataset_the_runs_trained_on() {
+    // Runs kept apart from their dataset (a `runs/` folder): the recon
+    // run's config names the dataset, and evaluate reads it from there.
+    let root = toy();
+    let base = root.join("apart/runs");
+    let recon = base.join("recon_t_g");
+    copy_tree(&root.join("recon"), &recon);
+    let config = recon.join("config.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    let dataset = root.join("dataset");
+    let text: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("dataset = ") {
+                format!("dataset = {:?}\n", dataset.display().to_string())
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    std::fs::write(&config, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_evaluate"))
+        .arg("--run")
+        .arg(&base)
+        .args(["--direct-fit-steps", "0", "--export-predictions", "0"])
+        .output()
+        .unwrap();
+    ok(&out);
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(base.join("report/results.json")).unwrap())
+            .unwrap();
+    let named = results["dataset"].as_str().unwrap_or_default();
+    assert_eq!(
+        std::fs::canonicalize(named).ok(),
+        std::fs::canonicalize(&dataset).ok(),
+        "{results}"
+    );
+    assert!(
+        results["baselines"]["t_g"].is_object(),
+        "the dataset was read: {results}"
+    );
+}
+
+#[test]
 fn a_signal_stops_a_trainer_saying_where_and_the_run_resumes() {
     use std::io::{BufRead, BufReader};
     let root = toy();

@@ -64,9 +64,9 @@ struct Cli {
     /// The seed of random and even.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Where the models run.
-    #[arg(long, value_enum, default_value_t = common::DeviceKind::Cpu)]
-    device: common::DeviceKind,
+    /// Where the models run [default: the config's `device`, else cpu].
+    #[arg(long, value_enum)]
+    device: Option<common::DeviceKind>,
     #[command(flatten)]
     threads: common::Threads,
 }
@@ -111,6 +111,11 @@ fn run(cli: Cli) -> Result<()> {
             ),
         )
     });
+    let configured = match cli.policy {
+        PolicyKind::DdqnL | PolicyKind::DdqnM => ddqn.device,
+        PolicyKind::Supervised => supervised.device,
+        _ => common::DeviceKind::Cpu,
+    };
     let mut job = PolicyJob::new(cli.policy, &cli.recon, &out);
     job.ae = cli.ae.clone();
     job.dataset = cli.dataset.clone();
@@ -121,7 +126,7 @@ fn run(cli: Cli) -> Result<()> {
     job.validate = cli.validate;
     job.ddqn = ddqn;
     job.supervised = supervised;
-    job.device = cli.device.device()?;
+    job.device = cli.device.unwrap_or(configured).device()?;
     let progress = |line: &str| eprintln!("train-policy: {line}");
     let report = if cli.grid {
         let (best, report) = train_policy_grid(&job, &ddqn_grid, &supervised_grid, &progress)?;

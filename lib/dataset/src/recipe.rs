@@ -79,6 +79,11 @@ impl Recipe {
 
 impl activetouch_config::Validate for Recipe {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.rule("name", "must be a non-empty folder name");
+        c.rule(
+            "splits",
+            "must add up to [objects] count (procedural objects; a folder's are checked against its files)",
+        );
         if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
             c.fail(
                 "name",

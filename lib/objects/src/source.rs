@@ -80,6 +80,7 @@ impl activetouch_config::Validate for ObjectsConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
         use activetouch_config::limits::{MAX_OBJECTS, MAX_POINTS};
         let max_objects = MAX_OBJECTS as usize;
+        c.rule("folder", "must be given exactly when source = \"folder\"");
         match self.source {
             SourceKind::Procedural => {
                 c.between("count", self.count, 1, max_objects);

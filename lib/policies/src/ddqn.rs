@@ -73,6 +73,10 @@ pub struct DdqnConfig {
     /// ε): a killed run resumed with `--resume` continues from the last one
     /// and ends with the same weights as an uninterrupted run.
     pub checkpoint_every: u64,
+    /// Where the networks (and the reconstruction model the policy plays
+    /// against) run; `--device` overrides it.
+    #[serde(default)]
+    pub device: activetouch_training::device::DeviceKind,
     /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
 }
@@ -95,6 +99,7 @@ impl Default for DdqnConfig {
             gcn_layers: 8,
             gcn_shared: 0.33,
             checkpoint_every: 5000,
+            device: Default::default(),
             seed: 0,
         }
     }
@@ -120,6 +125,10 @@ impl activetouch_config::Validate for DdqnConfig {
         // DDQN_m's GCN is `hidden` wide: `gcn_shared` must keep at least one
         // of its features aggregated.
         c.positive_fraction("gcn_shared", self.gcn_shared);
+        c.rule(
+            "gcn_shared",
+            "must share at least one of the `hidden` features: round(gcn_shared × hidden) ≥ 1",
+        );
         if shares_no_feature(self.gcn_shared, self.hidden) {
             c.fail(
                 "gcn_shared",
@@ -128,6 +137,7 @@ impl activetouch_config::Validate for DdqnConfig {
             );
         }
         c.at_least("checkpoint_every", self.checkpoint_every, 1);
+        activetouch_training::device::check(c, "device", self.device);
         // DDQN_l's fully connected layers (online and target network, the
         // online one with gradients and Adam's moments: 6 copies); DDQN_m's
         // GCN the same way over the chart sphere's vision vertices.

@@ -44,6 +44,10 @@ pub struct SupervisedConfig {
     pub learning_rate: f64,
     /// Adam's ε (PyTorch's and the release's 1e-8).
     pub adam_epsilon: f64,
+    /// Where the networks (and the reconstruction model the policy plays
+    /// against) run; `--device` overrides it.
+    #[serde(default)]
+    pub device: activetouch_training::device::DeviceKind,
     /// The seed of the initial weights, the shuffles and every draw.
     pub seed: u64,
 }
@@ -58,6 +62,7 @@ impl Default for SupervisedConfig {
             hidden: 100,
             learning_rate: 1e-3,
             adam_epsilon: activetouch_training::run::ADAM_EPSILON,
+            device: Default::default(),
             seed: 0,
         }
     }
@@ -68,6 +73,7 @@ impl activetouch_config::Validate for SupervisedConfig {
         use activetouch_config::limits::{MAX_BATCH, MAX_LAYERS, MAX_WIDTH};
         c.at_least("epochs", self.epochs, 1);
         c.at_least("patience", self.patience, 1);
+        activetouch_training::device::check(c, "device", self.device);
         c.between("batch_size", self.batch_size, 1, MAX_BATCH);
         c.between("layers", self.layers, 1, MAX_LAYERS);
         c.between("hidden", self.hidden, 1, MAX_WIDTH);

@@ -96,6 +96,10 @@ impl activetouch_config::Validate for GcnShape {
         c.between("layers", self.layers, 1, MAX_LAYERS);
         c.between("hidden", self.hidden, 1, MAX_WIDTH);
         c.positive_fraction("shared", self.shared);
+        c.rule(
+            "shared",
+            "must share at least one feature: round(shared × hidden) ≥ 1",
+        );
         if self.hidden >= 1 && self.shared > 0.0 && (self.shared * self.hidden as f64).round() < 1.0
         {
             c.fail(
@@ -115,6 +119,10 @@ impl activetouch_config::Validate for GcnGrid {
         c.each_between("layers", &self.layers, 1, MAX_LAYERS);
         c.each_between("hidden", &self.hidden, 1, MAX_WIDTH);
         c.each_positive_fraction("shared", &self.shared);
+        c.rule(
+            "shared",
+            "must share at least one feature with every hidden value: round(shared × hidden) ≥ 1",
+        );
         for &shared in &self.shared {
             for &hidden in &self.hidden {
                 if shares_no_feature(shared, hidden) {

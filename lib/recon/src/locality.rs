@@ -187,6 +187,14 @@ impl activetouch_config::Validate for ReconArchitecture {
         // 0 would give the output layer no gradient to its inputs at the
         // start; above 10 the start is far from the sphere.
         c.within("start_output_scale", self.start_output_scale, 1e-6, 10.0);
+        c.rule(
+            "touch_planes",
+            "must be false unless touch_locality_m > 0 with locality_paths = \"offsets\" or \"both\"",
+        );
+        c.rule(
+            "touch_edges",
+            "must not be \"none\" unless touch_locality_m > 0",
+        );
         if self.touch_planes && !(self.local() && self.locality_paths.offsets()) {
             c.fail(
                 "touch_planes",

@@ -67,6 +67,10 @@ impl DeviceKind {
 /// refuses "wgpu" at load, before any work (names it does not know are
 /// refused when the config is read).
 pub fn check(c: &mut activetouch_config::Checks, field: &str, kind: DeviceKind) {
+    c.rule(
+        field,
+        "must be a backend of this build (\"wgpu\" needs `--features gpu`)",
+    );
     if !kind.is_built() {
         c.fail(
             field,

@@ -45,6 +45,7 @@ impl Default for HandConfig {
 
 impl activetouch_config::Validate for HandConfig {
     fn validate(&self, c: &mut activetouch_config::Checks) {
+        c.rule("sensor_frames", "must name 4 different links of the URDF");
         for (f, name) in self.sensor_frames.iter().enumerate() {
             if name.trim().is_empty() {
                 c.fail(
