@@ -7,10 +7,14 @@
 #
 # - the touch CNN (Table 5), batch 32, forward + backward + Adam:
 #   lib/touch-cnn/benches/touch_cnn.rs against tests/python/touch_cnn_torch.py;
-# - the reconstruction model of the mid preset (GCN 4 × 64, the touch
-#   locality) in T_G and V&T_G, batch 12, forward + backward + Adam:
+# - the reconstruction model of the mid presets
+#   (assets/configs/recon_mid_{t_g,vt_g}.toml: their GCN, batch, touch
+#   locality and planes) in T_G and V&T_G, forward + backward + Adam:
 #   lib/recon/benches/recon.rs (ACTIVETOUCH_BENCH_TWIN) against
-#   tests/python/recon_torch.py, which reads the graph the Rust bench writes.
+#   tests/python/recon_torch.py, which reads the graph the Rust bench writes;
+#   burn's side twice, with the graph aggregation fused (the default) and
+#   as tensor operations (ACTIVETOUCH_TENSOR_AGGREGATION=1, the path before
+#   the fused one).
 #
 # One line per model ends in `ratio R` (burn's time / PyTorch's; below 1:
 # burn is faster). PyTorch (CPU) is installed into TORCH_VENV (default
@@ -31,6 +35,7 @@ echo "== burn (cargo bench, release)"
 touch_burn=$(ACTIVETOUCH_BENCH_ONLY=ours cargo bench --workspace --bench touch_cnn 2>/dev/null | tee >(cat >&2) |
     sed -n 's/.*our convolution *\([0-9.]*\) s per training step.*/\1/p')
 recon_burn=$(ACTIVETOUCH_BENCH_TWIN="$TWIN" cargo bench --workspace --bench recon 2>/dev/null | tee >(cat >&2))
+recon_tensor=$(ACTIVETOUCH_TENSOR_AGGREGATION=1 ACTIVETOUCH_BENCH_TWIN="$TWIN" cargo bench --workspace --bench recon 2>/dev/null | tee >(cat >&2))
 echo "== PyTorch"
 touch_torch=$("$VENV/bin/python" tests/python/touch_cnn_torch.py "$THREADS" | tee >(cat >&2) |
     sed -n 's/.*: \([0-9.]*\) s per training step.*/\1/p')
@@ -44,6 +49,7 @@ echo "== $(nproc) cores here, $THREADS threads each side; $(grep -m1 'model name
 echo "touch CNN (Table 5), batch 32: burn ${touch_burn} s, PyTorch ${touch_torch} s per training step, ratio $(ratio "$touch_burn" "$touch_torch")"
 for s in t_g vt_g; do
     b=$(step "$recon_burn" "$s" burn)
+    u=$(step "$recon_tensor" "$s" burn)
     t=$(step "$recon_torch" "$s" pytorch)
-    echo "reconstruction $s (mid preset), batch 12: burn ${b} s, PyTorch ${t} s per training step, ratio $(ratio "$b" "$t")"
+    echo "reconstruction $s (mid preset): burn ${b} s, PyTorch ${t} s per training step, ratio $(ratio "$b" "$t") (tensor aggregation: ${u} s, ratio $(ratio "$u" "$t"))"
 done

@@ -1,12 +1,14 @@
-"""The reconstruction model of the mid preset (assets/configs/recon_mid.toml:
-GCN 4 x 64, shared 0.33, the touch locality at 5 cm) in PyTorch, timed like
+"""The reconstruction model of the mid presets
+(assets/configs/recon_mid_SETTING.toml: their GCN, batch size, the touch
+locality, its touch planes and the output layer off the touch edges) in
+PyTorch, timed like
 `ACTIVETOUCH_BENCH_TWIN=DIR cargo bench -p activetouch-recon --bench recon`:
-one training step (forward, backward, Adam, lr 1e-3) on a batch of 12 with
-every one of the 20 touch slots filled by a random chart, random images, and
-the mean squared vertex position as the loss. The graph (vertices, edges,
-borders, slot centres, initial sphere) is the one the Rust bench writes to
-DIR/graph_SETTING.json, so both sides run the same network on the same
-shapes. Not part of the test suite; `tools/bench-vs-pytorch.sh` runs it:
+one training step (forward, backward, Adam, lr 1e-3) with every one of the
+20 touch slots filled by a random chart, random images, and the mean squared
+vertex position as the loss. The graph (vertices, edges, borders, slot
+centres, initial sphere) and the model's shape are what the Rust bench
+writes to DIR/graph_SETTING.json, so both sides run the same network on the
+same shapes. Not part of the test suite; `tools/bench-vs-pytorch.sh` runs it:
 
     python recon_torch.py DIR [threads]
 """
@@ -20,10 +22,8 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
-BATCH = 12
 SLOT_VERTICES = 25
 FREQUENCIES = 10
-SIGMA = 0.05
 # lib/recon/src/layers.rs: the mask classes.
 MASK_EMPTY, MASK_NO_TOUCH, MASK_TOUCH, MASK_VISION = 0, 1, 2, 3
 # Table 6: (in, out, padding, stride); the outputs of layers 1, 5, 9, 13 pooled.
@@ -43,7 +43,10 @@ class Graph:
     loops, the charts' edges, and every slot centre joined to every vision
     border vertex (all slots filled)."""
 
-    def __init__(self, g, vision_only=False):
+    def __init__(self, g, vision_only=False, joins=True):
+        """`joins`: the slot centres joined to the vision charts' borders
+        (False: every vertex, no touch edge, as `touch_edges =
+        "hidden_layers"` gives the output layer)."""
         n = g["vision_vertices"] if vision_only else g["vertices"]
         edges = g["edges"][: g["vision_edges"]] if vision_only else g["edges"]
         self.n = n
@@ -56,13 +59,14 @@ class Graph:
         degree = torch.ones(n).index_add_(0, e[1], torch.ones(e.shape[1]))
         self.border = None
         if not vision_only:
+            self.centre_index = torch.tensor(g["slot_centres"])
+        if not vision_only and joins:
             border = torch.tensor(g["vision_border"][:n], dtype=torch.float32)
             centres = torch.zeros(n)
             centres[torch.tensor(g["slot_centres"])] = 1.0
             degree += border * len(g["slot_centres"]) + centres * border.sum()
             self.border = border.view(1, n, 1)
             self.centres = centres.view(1, n, 1)
-            self.centre_index = torch.tensor(g["slot_centres"])
         self.degree = degree.view(1, n, 1)
 
     def aggregate(self, y, local=None):
@@ -131,12 +135,12 @@ class ZnGcn(nn.Module):
                 elif init != "pytorch":
                     raise ValueError(f"unknown init {init!r}")
 
-    def forward(self, x, graph, local=None):
+    def forward(self, x, graph, local=None, output_graph=None):
         h = x
         for i, layer in enumerate(self.layers):
             y = layer(h)
             if i == len(self.layers) - 1:
-                return graph.aggregate(y, local)
+                return (output_graph or graph).aggregate(y, local)
             h = F.relu(torch.cat([graph.aggregate(y[..., : self.k], local), y[..., self.k:]], 2))
 
 
@@ -175,17 +179,33 @@ class Recon(nn.Module):
 
     def __init__(self, g, vision, local=True):
         super().__init__()
+        m = g["model"]
+        if m["locality_paths"] != "both" or m["locality_weights"] != "softmax":
+            raise ValueError(f"the twin has the softmax locality on both paths only: {m}")
+        if m["touch_edges"] not in ("all_layers", "hidden_layers"):
+            raise ValueError(f"the twin has no touch_edges = {m['touch_edges']!r}")
         self.local = local
+        self.sigma = m["sigma"]
+        self.planes = m["touch_planes"]
         f = 118 if vision else 50
         self.vision = vision
         self.g = g
         self.graph = Graph(g)
+        self.output_graph = Graph(g, joins=False) if m["touch_edges"] == "hidden_layers" else None
         self.vision_graph = Graph(g, vision_only=True) if vision else None
         self.positional = Positional(f)
         self.mask = nn.Embedding(4, f)
-        self.first = ZnGcn(f + 3 if vision else f, 3)
-        self.second = ZnGcn(f, 3)
-        self.offsets = nn.Linear(3, f)
+        shape = dict(layers=m["layers"], hidden=m["hidden"], shared=m["shared"])
+        self.first = ZnGcn(f + 3 if vision else f, 3, **shape)
+        self.second = ZnGcn(f, 3, **shape)
+        self.offsets = nn.Linear(7 if self.planes else 3, f)
+        # The slot charts' middle row and column (5 x 5, row-major), their centre.
+        vv, side = g["vision_vertices"], 5
+        at = lambda offset: torch.tensor([vv + s * SLOT_VERTICES + offset for s in range(g["slots"])])
+        row = col = 2
+        self.across = (at(row * side), at(row * side + side - 1))
+        self.down = (at(col), at((side - 1) * side + col))
+        self.chart_centre = at(12)
         if vision:
             self.first_cnn, self.second_cnn = ImageCnn(), ImageCnn()
         vv = g["vision_vertices"]
@@ -194,15 +214,35 @@ class Recon(nn.Module):
         self.movable = movable
         self.sphere = torch.tensor(g["initial"][:vv], dtype=torch.float32).unsqueeze(0)
 
+    def normals(self, x):
+        """Every slot's unit chart normal, pointing away from the origin
+        (lib/recon/src/locality.rs: slot_normals)."""
+        across = x[:, self.across[1]] - x[:, self.across[0]]
+        down = x[:, self.down[1]] - x[:, self.down[0]]
+        cross = torch.cross(across, down, dim=2)
+        length = cross.pow(2).sum(2, keepdim=True).sqrt()
+        unit = cross / length.clamp_min(1e-12) * (length > 1e-12).float()
+        outward = (unit * x[:, self.chart_centre]).sum(2, keepdim=True)
+        return unit * ((outward >= 0).float() * 2 - 1)
+
     def locality(self, x, touched):
         vv = self.g["vision_vertices"]
-        p = x.detach()[:, :vv]
-        c = x.detach()[:, self.graph.centre_index]
+        sigma = self.sigma
+        x = x.detach()
+        p = x[:, :vv]
+        c = x[:, self.graph.centre_index]
         d2 = (p * p).sum(2, keepdim=True) + (c * c).sum(2).unsqueeze(1) - 2 * p @ c.transpose(1, 2)
-        logits = -d2 / SIGMA ** 2 + (touched - 1.0) * 1e9
+        logits = -d2 / sigma ** 2 + (touched - 1.0) * 1e9
         any_touch = touched.sum(2, keepdim=True).clamp_max(1.0)
         w = torch.softmax(logits, 2) * any_touch
-        offsets = (w @ c - p * any_touch) / SIGMA
+        offsets = (w @ c - p * any_touch) / sigma
+        if self.planes:
+            n = self.normals(x)
+            normal = w @ n
+            cn = (c * n).sum(2).unsqueeze(1)
+            signed = p @ n.transpose(1, 2) - cn
+            distance = (w * signed).sum(2, keepdim=True) / sigma
+            offsets = torch.cat([offsets, normal, distance], 2)
         b, n = x.shape[0], x.shape[1]
         weights = torch.cat([w, torch.zeros(b, n - vv, w.shape[2])], 1)
         on_vision = self.offsets(offsets)
@@ -225,7 +265,7 @@ class Recon(nn.Module):
             features = self.positional(x) + self.mask(classes) + offsets
             if self.vision:
                 features = features + pool(second_maps, x, rotation, translation, tan)
-            x = x + gcn(features, self.graph, local) * self.movable
+            x = x + gcn(features, self.graph, local, self.output_graph) * self.movable
         return x
 
 
@@ -235,24 +275,26 @@ def main():
     steps = 3
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    print(f"reconstruction model (the mid preset: GCN 4 x 64, locality 5 cm), batch {BATCH}, "
+    print(f"reconstruction model (the mid presets, assets/configs/recon_mid_SETTING.toml), "
           f"PyTorch {torch.__version__} on {threads} threads, {steps} steps after one warm-up:")
     for setting in ["t_g", "vt_g"]:
         with open(f"{folder}/graph_{setting}.json") as f:
             g = json.load(f)
         vision = setting.startswith("vt")
         model = Recon(g, vision)
+        m = g["model"]
+        batch = m["batch"]
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
         vv, n, k = g["vision_vertices"], g["vertices"], g["slots"]
-        slots = (torch.rand(BATCH, k * SLOT_VERTICES, 3) - 0.5) * 0.5
-        classes = torch.full((BATCH, n), MASK_TOUCH, dtype=torch.long)
+        slots = (torch.rand(batch, k * SLOT_VERTICES, 3) - 0.5) * 0.5
+        classes = torch.full((batch, n), MASK_TOUCH, dtype=torch.long)
         classes[:, :vv] = MASK_VISION
-        touched = torch.ones(BATCH, 1, k)
+        touched = torch.ones(batch, 1, k)
         extra = {}
         if vision:
-            extra = dict(images=torch.rand(BATCH, 3, IMAGE, IMAGE),
-                         rotation=torch.eye(3).expand(BATCH, 3, 3),
-                         translation=torch.tensor([0.0, 0.0, -0.42]).expand(BATCH, 3),
+            extra = dict(images=torch.rand(batch, 3, IMAGE, IMAGE),
+                         rotation=torch.eye(3).expand(batch, 3, 3),
+                         translation=torch.tensor([0.0, 0.0, -0.42]).expand(batch, 3),
                          tan=0.577)
         times = []
         for step in range(steps + 1):
@@ -263,7 +305,8 @@ def main():
             opt.step()
             if step > 0:
                 times.append(time.perf_counter() - t)
-        print(f"  {setting:5} pytorch {sum(times) / len(times):.3f} s per step ({n} vertices)")
+        print(f"  {setting:5} pytorch {sum(times) / len(times):.3f} s per step ({n} vertices, "
+              f"GCN {m['layers']} x {m['hidden']}, batch {batch})")
 
 
 if __name__ == "__main__":

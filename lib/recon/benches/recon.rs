@@ -27,25 +27,34 @@ use burn::tensor::{Device, Distribution, Tensor};
 const BATCH: usize = 12;
 
 fn input(setting: Setting, device: &Device) -> (activetouch_recon::graph::MeshGraph, ReconInput) {
-    let graph = setting_graph(setting);
+    input_of(setting_graph(setting), setting, BATCH, device)
+}
+
+/// The synthetic input of `batch` instances on `graph`.
+fn input_of(
+    graph: activetouch_recon::graph::MeshGraph,
+    setting: Setting,
+    batch: usize,
+    device: &Device,
+) -> (activetouch_recon::graph::MeshGraph, ReconInput) {
     let k = graph.slots;
-    let classes = vec![vec![MASK_TOUCH; k]; BATCH];
+    let classes = vec![vec![MASK_TOUCH; k]; batch];
     let (images, cameras) = if setting.uses_vision() {
         let rotation = Tensor::<3>::from_floats(
             [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
             device,
         )
-        .repeat_dim(0, BATCH);
+        .repeat_dim(0, batch);
         (
             Some(Tensor::<4>::random(
-                [BATCH, 3, 256, 256],
+                [batch, 3, 256, 256],
                 Distribution::Uniform(0.0, 1.0),
                 device,
             )),
             Some(VisionCameras {
                 rotation,
                 translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device)
-                    .repeat_dim(0, BATCH),
+                    .repeat_dim(0, batch),
                 tan_half_fov: 0.577,
             }),
         )
@@ -54,12 +63,12 @@ fn input(setting: Setting, device: &Device) -> (activetouch_recon::graph::MeshGr
     };
     let input = ReconInput {
         slot_vertices: Tensor::<3>::random(
-            [BATCH, k * SLOT_VERTICES, 3],
+            [batch, k * SLOT_VERTICES, 3],
             Distribution::Uniform(-0.25, 0.25),
             device,
         ),
         classes: mask_classes(&graph, &classes, device),
-        filled: vec![vec![true; k]; BATCH],
+        filled: vec![vec![true; k]; batch],
         images,
         image_index: None,
         cameras,
@@ -83,23 +92,17 @@ fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value 
     })
 }
 
-/// One training step (forward, backward, Adam; lr 1e-3) of the mid preset's
-/// model, mean seconds over `steps` after one warm-up.
+/// One training step (forward, backward, Adam; lr 1e-3) of each mid
+/// preset's model (`assets/configs/recon_mid_SETTING.toml`: its GCN, its
+/// architecture, its batch size, its sphere), mean seconds over `steps`
+/// after one warm-up.
 fn twin(dir: &std::path::Path, steps: usize) {
-    use activetouch_recon::locality::ReconArchitecture;
+    use activetouch_recon::train::ReconConfig;
+    use activetouch_training::run::TrainerConfig;
     use burn::optim::{AdamConfig, GradientsParams};
     std::fs::create_dir_all(dir).expect("the twin's folder");
-    let gcn = GcnShape {
-        layers: 4,
-        hidden: 64,
-        shared: 0.33,
-    };
-    let architecture = ReconArchitecture {
-        touch_locality_m: 0.05,
-        ..Default::default()
-    };
     println!(
-        "reconstruction model (the mid preset: GCN 4 × 64, locality 5 cm), batch {BATCH}, burn flex on {} threads, {steps} steps after one warm-up:",
+        "reconstruction model (the mid presets, assets/configs/recon_mid_SETTING.toml), burn flex on {} threads, {steps} steps after one warm-up:",
         rayon::current_num_threads()
     );
     // (`ACTIVETOUCH_BENCH_SETTINGS=t_g` times one setting, to profile it.)
@@ -111,13 +114,32 @@ fn twin(dir: &std::path::Path, steps: usize) {
         {
             continue;
         }
+        let preset = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+            "../../assets/configs/recon_mid_{}.toml",
+            setting.name()
+        ));
+        let config = ReconConfig::load(&preset).expect("the mid preset");
+        let (gcn, architecture) = (config.gcn, config.architecture);
+        let batch = config.fit.batch_size;
         let device = Device::flex().autodiff();
         device.seed(0);
         let mut model = ReconModel::with(setting, gcn, architecture, &device);
-        let (graph, input) = input(setting, &device);
+        let (graph, input) = input_of(config.graph(), setting, batch, &device);
+        let mut twin = graph_json(&graph);
+        twin["model"] = serde_json::json!({
+            "layers": gcn.layers,
+            "hidden": gcn.hidden,
+            "shared": gcn.shared,
+            "batch": batch,
+            "sigma": architecture.touch_locality_m,
+            "touch_planes": architecture.touch_planes,
+            "touch_edges": serde_json::to_value(architecture.touch_edges).unwrap(),
+            "locality_paths": serde_json::to_value(architecture.locality_paths).unwrap(),
+            "locality_weights": serde_json::to_value(architecture.locality_weights).unwrap(),
+        });
         std::fs::write(
             dir.join(format!("graph_{}.json", setting.name())),
-            graph_json(&graph).to_string(),
+            twin.to_string(),
         )
         .expect("the graph file");
         let mut optimizer = AdamConfig::new().init();
@@ -133,9 +155,11 @@ fn twin(dir: &std::path::Path, steps: usize) {
             }
         }
         println!(
-            "  {:5} burn {total:.3} s per step ({} vertices)",
+            "  {:5} burn {total:.3} s per step ({} vertices, GCN {} × {}, batch {batch})",
             setting.name(),
-            graph.vertices()
+            graph.vertices(),
+            gcn.layers,
+            gcn.hidden
         );
     }
 }

@@ -24,6 +24,8 @@ use super::sphere::{BorderKey, ChartSphere};
 use activetouch_geometry::chart;
 use activetouch_training::conv::{Operand::Rows, matmul};
 
+pub mod fused;
+
 /// The fixed part of the graph for K slots.
 #[derive(Clone, Debug)]
 pub struct MeshGraph {
@@ -300,6 +302,69 @@ impl BatchGraph {
     /// slot centres' features joins the vertex's sum, and the weights' row
     /// sum (1) its degree.
     pub fn aggregate_local(&self, y: Tensor<3>, local: Option<&LocalTouch>) -> Tensor<3> {
+        let device = y.device();
+        if device.is_autodiff()
+            && activetouch_training::conv::is_flex(&device)
+            && fused_aggregation()
+        {
+            return fused::aggregate(y, &self.host_operator(local));
+        }
+        self.aggregate_local_tensors(y, local)
+    }
+
+    /// The operator on the host, for [`fused`].
+    pub fn host_operator(&self, local: Option<&LocalTouch>) -> fused::Aggregation {
+        let (b, n) = (self.batch, self.vertices);
+        let per_instance = self.host_edges.len() / b.max(1);
+        let edges = self.host_edges[..per_instance]
+            .iter()
+            .map(|&(s, t)| (s as u32, t as u32))
+            .collect();
+        let host = |t: &Tensor<3>| -> Vec<f32> {
+            t.clone()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 values")
+        };
+        let (scale, local) = match local {
+            Some(l) => {
+                let row_sums = host(&l.row_sums);
+                let scale = self
+                    .host_inverse_degree
+                    .iter()
+                    .zip(&row_sums)
+                    .map(|(&inv, &r)| 1.0 / (1.0 / inv + r))
+                    .collect();
+                let centres = l
+                    .centres
+                    .clone()
+                    .into_data()
+                    .convert::<i64>()
+                    .try_to_vec::<i64>()
+                    .expect("int centres")
+                    .into_iter()
+                    .map(|c| c as usize)
+                    .collect();
+                (scale, Some((host(&l.weights), centres)))
+            }
+            None => (self.host_inverse_degree.clone(), None),
+        };
+        let joins = (self.centres.is_some() && self.borders.is_some())
+            .then(|| (self.host_centres.clone(), self.host_borders.clone()));
+        debug_assert_eq!(scale.len(), b * n);
+        fused::Aggregation(std::sync::Arc::new(fused::HostOperator {
+            batch: b,
+            vertices: n,
+            edges,
+            scale,
+            joins,
+            local,
+        }))
+    }
+
+    /// [`aggregate_local`](Self::aggregate_local) as tensor operations
+    /// (any device; burn's autodiff takes their gradients).
+    pub fn aggregate_local_tensors(&self, y: Tensor<3>, local: Option<&LocalTouch>) -> Tensor<3> {
         let [b, n, f] = y.dims();
         // [B, N, F]: what the vision vertices hear of the touched centres.
         let heard = local.map(|l| {
@@ -321,6 +386,24 @@ impl BatchGraph {
             None => total * self.inverse_degree.clone(),
         }
     }
+}
+
+static FUSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the fused aggregation of training on burn's CPU backend on or off
+/// (on by default; off, every aggregation is tensor operations, for
+/// comparisons). `ACTIVETOUCH_TENSOR_AGGREGATION=1` in the environment
+/// turns it off for a whole process (a tool's run, a bench).
+pub fn set_fused_aggregation(on: bool) {
+    FUSED.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn fused_aggregation() -> bool {
+    static BY_ENV: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let off = *BY_ENV.get_or_init(|| {
+        std::env::var_os("ACTIVETOUCH_TENSOR_AGGREGATION").is_some_and(|v| v != "0")
+    });
+    !off && FUSED.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// A [`LocalTouch`] on the host (the CPU inference path).
