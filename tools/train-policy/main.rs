@@ -34,8 +34,8 @@ struct Cli {
     #[arg(long)]
     ae: Option<PathBuf>,
     /// The policy's hyper-parameters (TOML; a [grid] table for --grid)
-    /// [default: the appendix's; presets: assets/configs/ddqn_quickstart.toml,
-    /// ddqn_m_quickstart.toml, supervised_quickstart.toml].
+    /// [default: the appendix's; presets: assets/configs/ddqn_*.toml,
+    /// ddqn_m_*.toml, supervised_*.toml, each _quickstart, _mid, _paper].
     #[arg(long)]
     config: Option<PathBuf>,
     /// The dataset [default: the reconstruction run's].

@@ -312,6 +312,29 @@ impl BatchGraph {
         self.aggregate_local_tensors(y, local)
     }
 
+    /// `y [B, N, F]` with [`aggregate_local`](Self::aggregate_local) on its
+    /// first `shared` columns and the others as they are (a GCN layer's
+    /// aggregated and own features): one fused operation in training on
+    /// the CPU, a slice, an aggregation and a concatenation elsewhere.
+    pub fn aggregate_local_shared(
+        &self,
+        y: Tensor<3>,
+        shared: usize,
+        local: Option<&LocalTouch>,
+    ) -> Tensor<3> {
+        let device = y.device();
+        if device.is_autodiff()
+            && activetouch_training::conv::is_flex(&device)
+            && fused_aggregation()
+        {
+            return fused::aggregate_shared(y, &self.host_operator(local), shared);
+        }
+        let [b, n, f] = y.dims();
+        let own = y.clone().slice([0..b, 0..n, shared..f]);
+        let aggregated = self.aggregate_local(y.slice([0..b, 0..n, 0..shared]), local);
+        Tensor::cat(vec![aggregated, own], 2)
+    }
+
     /// The operator on the host, for [`fused`].
     pub fn host_operator(&self, local: Option<&LocalTouch>) -> fused::Aggregation {
         let (b, n) = (self.batch, self.vertices);

@@ -45,8 +45,9 @@ pub struct Aggregation(pub Arc<HostOperator>);
 
 #[backend_extension(Flex, Autodiff)]
 pub trait FusedAggregation: burn::backend::Backend {
-    /// `y [B, N, F]` → `Â · y [B, N, F]`.
-    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation) -> FloatTensor<Self>;
+    /// `y [B, N, F]` → `[B, N, F]`: `Â · y` on the first `shared` columns,
+    /// the others as they are.
+    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation, shared: usize) -> FloatTensor<Self>;
 }
 
 fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
@@ -69,28 +70,31 @@ fn width(t: &FlexTensor, op: &HostOperator) -> usize {
 }
 
 impl HostOperator {
-    /// `Â · y` (`transposed`: `Âᵀ · y`) of every instance, `[B, N, F]`.
-    pub fn apply(&self, y: &[f32], f: usize, transposed: bool) -> Vec<f32> {
+    /// `Â · y` (`transposed`: `Âᵀ · y`) of every instance, `[B, N, F]`, on
+    /// the first `shared` columns of each row; the others pass through.
+    pub fn apply(&self, y: &[f32], f: usize, shared: usize, transposed: bool) -> Vec<f32> {
         let n = self.vertices;
         let mut out = vec![0.0f32; y.len()];
         out.par_chunks_mut(n * f)
             .zip(y.par_chunks(n * f))
             .enumerate()
-            .for_each(|(b, (out, y))| self.instance(b, y, out, f, transposed));
+            .for_each(|(b, (out, y))| self.instance(b, y, out, [f, shared], transposed));
         out
     }
 
-    fn instance(&self, b: usize, y: &[f32], out: &mut [f32], f: usize, transposed: bool) {
+    fn instance(&self, b: usize, y: &[f32], out: &mut [f32], [f, k]: [usize; 2], transposed: bool) {
         let n = self.vertices;
         let scale = &self.scale[b * n..(b + 1) * n];
+        // The aggregated columns of row r of a [N, F] matrix.
+        let cols = |r: usize| r * f..r * f + k;
         // Âᵀ = (D⁻¹ M)ᵀ = Mᵀ D⁻¹: the rows are scaled first.
         let scaled: Vec<f32>;
         let y = if transposed {
-            scaled = y
-                .chunks_exact(f)
-                .zip(scale)
-                .flat_map(|(row, &s)| row.iter().map(move |v| v * s))
-                .collect();
+            let mut v = y.to_vec();
+            for (row, &s) in v.chunks_exact_mut(f).zip(scale) {
+                row[..k].iter_mut().for_each(|x| *x *= s);
+            }
+            scaled = v;
             &scaled[..]
         } else {
             y
@@ -98,9 +102,8 @@ impl HostOperator {
         out.copy_from_slice(y);
         for &(s, t) in &self.edges {
             let (from, to) = if transposed { (t, s) } else { (s, t) };
-            let (from, to) = (from as usize, to as usize);
-            let source = &y[from * f..(from + 1) * f];
-            for (o, v) in out[to * f..(to + 1) * f].iter_mut().zip(source) {
+            let source = &y[cols(from as usize)];
+            for (o, v) in out[cols(to as usize)].iter_mut().zip(source) {
                 *o += v;
             }
         }
@@ -108,9 +111,10 @@ impl HostOperator {
             // Symmetric: every border vertex hears the sum over centres,
             // every centre the sum over borders.
             let centres = &centres[b * n..(b + 1) * n];
-            let mut over_centres = vec![0.0f32; f];
-            let mut over_borders = vec![0.0f32; f];
+            let mut over_centres = vec![0.0f32; k];
+            let mut over_borders = vec![0.0f32; k];
             for ((row, &c), &border) in y.chunks_exact(f).zip(centres).zip(borders) {
+                let row = &row[..k];
                 if c != 0.0 {
                     over_centres
                         .iter_mut()
@@ -125,55 +129,86 @@ impl HostOperator {
                 }
             }
             for ((row, &c), &border) in out.chunks_exact_mut(f).zip(centres).zip(borders) {
-                for ((o, oc), ob) in row.iter_mut().zip(&over_centres).zip(&over_borders) {
+                for ((o, oc), ob) in row[..k].iter_mut().zip(&over_centres).zip(&over_borders) {
                     *o += border * oc + c * ob;
                 }
             }
         }
         if let Some((weights, centre_index)) = &self.local {
-            let k = centre_index.len();
-            let weights = &weights[b * n * k..(b + 1) * n * k];
+            use activetouch_training::conv::{Operand, matmul};
+            let slots = centre_index.len();
+            let weights = &weights[b * n * slots..(b + 1) * n * slots];
+            let mut at_centres = vec![0.0f32; slots * k];
             if transposed {
-                // y[centre_j] += Σ_v w_vj · g_v
-                for (v, w_row) in weights.chunks_exact(k).enumerate() {
-                    let g = &y[v * f..(v + 1) * f];
-                    for (&w, &c) in w_row.iter().zip(centre_index) {
-                        if w != 0.0 {
-                            let dst = &mut out[c * f..(c + 1) * f];
-                            dst.iter_mut().zip(g).for_each(|(o, x)| *o += w * x);
-                        }
-                    }
+                // g[centre_j] += Σ_v w_vj · g_v: [K, k] = Wᵀ [K, N] · g [N, k].
+                let g: Vec<f32> = if k == f {
+                    y.to_vec()
+                } else {
+                    y.chunks_exact(f)
+                        .flat_map(|row| &row[..k])
+                        .copied()
+                        .collect()
+                };
+                matmul(
+                    &mut at_centres,
+                    [slots, k, n],
+                    false,
+                    Operand::Transposed(weights),
+                    Operand::Rows(&g),
+                );
+                for (row, &c) in at_centres.chunks_exact(k).zip(centre_index) {
+                    let dst = &mut out[cols(c)];
+                    dst.iter_mut().zip(row).for_each(|(o, x)| *o += x);
                 }
             } else {
-                for (v, w_row) in weights.chunks_exact(k).enumerate() {
-                    for (&w, &c) in w_row.iter().zip(centre_index) {
-                        if w != 0.0 {
-                            let (src, dst) = (c * f, v * f);
-                            for i in 0..f {
-                                out[dst + i] += w * y[src + i];
-                            }
-                        }
+                // out += W [N, K] · y[centres] [K, k].
+                for (row, &c) in at_centres.chunks_exact_mut(k).zip(centre_index) {
+                    row.copy_from_slice(&y[cols(c)]);
+                }
+                if k == f {
+                    matmul(
+                        out,
+                        [n, f, slots],
+                        true,
+                        Operand::Rows(weights),
+                        Operand::Rows(&at_centres),
+                    );
+                } else {
+                    let mut heard = vec![0.0f32; n * k];
+                    matmul(
+                        &mut heard,
+                        [n, k, slots],
+                        false,
+                        Operand::Rows(weights),
+                        Operand::Rows(&at_centres),
+                    );
+                    for (row, h) in out.chunks_exact_mut(f).zip(heard.chunks_exact(k)) {
+                        row[..k].iter_mut().zip(h).for_each(|(o, x)| *o += x);
                     }
                 }
             }
         }
         if !transposed {
             for (row, &s) in out.chunks_exact_mut(f).zip(scale) {
-                row.iter_mut().for_each(|o| *o *= s);
+                row[..k].iter_mut().for_each(|o| *o *= s);
             }
         }
     }
 }
 
-fn forward(y: &FlexTensor, op: &Aggregation) -> FlexTensor {
+fn forward(y: &FlexTensor, op: &Aggregation, shared: usize) -> FlexTensor {
     let f = width(y, &op.0);
-    let out = op.0.apply(&values(y), f, false);
+    assert!(
+        shared <= f,
+        "fused_aggregate: {shared} shared columns of {f}"
+    );
+    let out = op.0.apply(&values(y), f, shared, false);
     FlexTensor::from_data(TensorData::new(out, [op.0.batch, op.0.vertices, f]))
 }
 
 impl FusedAggregation for Flex {
-    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation) -> FloatTensor<Self> {
-        forward(&y, &op)
+    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation, shared: usize) -> FloatTensor<Self> {
+        forward(&y, &op, shared)
     }
 }
 
@@ -181,7 +216,7 @@ impl FusedAggregation for Flex {
 struct FusedAggregationBackward;
 
 impl Backward<Flex, 1> for FusedAggregationBackward {
-    type State = Aggregation;
+    type State = (Aggregation, usize);
 
     fn backward(
         self,
@@ -191,10 +226,10 @@ impl Backward<Flex, 1> for FusedAggregationBackward {
     ) {
         let [node] = ops.parents;
         let g = grads.consume::<Flex>(&ops.node);
-        let op = ops.state;
+        let (op, shared) = ops.state;
         if let Some(node) = node {
             let f = width(&g, &op.0);
-            let dy = op.0.apply(&values(&g), f, true);
+            let dy = op.0.apply(&values(&g), f, shared, true);
             grads.register::<Flex>(
                 node.id,
                 FlexTensor::from_data(TensorData::new(dy, [op.0.batch, op.0.vertices, f])),
@@ -204,27 +239,36 @@ impl Backward<Flex, 1> for FusedAggregationBackward {
 }
 
 impl<C: CheckpointStrategy> FusedAggregation for Autodiff<Flex, C> {
-    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation) -> FloatTensor<Self> {
+    fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation, shared: usize) -> FloatTensor<Self> {
         match FusedAggregationBackward
             .prepare::<C>([y.node()])
             .compute_bound()
             .stateful()
         {
             OpsKind::Tracked(prep) => {
-                let output = forward(y.primitive(), &op);
-                prep.finish(op, output)
+                let output = forward(y.primitive(), &op, shared);
+                prep.finish((op, shared), output)
             }
-            OpsKind::UnTracked(prep) => prep.finish(forward(y.primitive(), &op)),
+            OpsKind::UnTracked(prep) => prep.finish(forward(y.primitive(), &op, shared)),
         }
     }
 }
 
 /// `Â · y` through the fused operation.
 pub fn aggregate(y: Tensor<3>, op: &Aggregation) -> Tensor<3> {
+    let shared = y.dims()[2];
+    aggregate_shared(y, op, shared)
+}
+
+/// `y [B, N, F]` with `Â` applied to its first `shared` columns, the
+/// others as they are: `cat([Â · y[.., ..shared], y[.., shared..]])` in
+/// one operation.
+pub fn aggregate_shared(y: Tensor<3>, op: &Aggregation, shared: usize) -> Tensor<3> {
     Tensor::from_dispatch(
         <burn::backend::Dispatch as FusedAggregation>::fused_aggregate(
             y.into_dispatch(),
             op.clone(),
+            shared,
         ),
     )
 }
@@ -268,14 +312,34 @@ mod tests {
         let x = Tensor::<3>::random([b, n, 3], Distribution::Uniform(-0.1, 0.1), &device);
         let classes = mask_classes(&graph, &slot_classes, &device);
         let local = local_touch(&graph, x, classes, 0.05, LocalityWeights::Softmax, false);
-        for (vision_only, with_local) in [(false, true), (false, false), (true, false)] {
+        for (vision_only, with_local, shared) in [
+            (false, true, f),
+            (false, true, 3),
+            (false, false, f),
+            (false, false, 3),
+            (true, false, f),
+        ] {
             let bg = BatchGraph::new(&graph, &filled, vision_only, &device);
             let rows = bg.vertices;
             let local = with_local.then_some(&local);
             let y = Tensor::<3>::random([b, rows, f], Distribution::Uniform(-1.0, 1.0), &device)
                 .require_grad();
-            let fused = aggregate(y.clone(), &bg.host_operator(local));
-            let tensors = bg.aggregate_local_tensors(y.clone(), local);
+            // All columns aggregated, and the first 3 (a GCN layer's
+            // shared features) with the others passed through.
+            let (fused, tensors) = if shared == f {
+                (
+                    aggregate(y.clone(), &bg.host_operator(local)),
+                    bg.aggregate_local_tensors(y.clone(), local),
+                )
+            } else {
+                let own = y.clone().slice([0..b, 0..rows, shared..f]);
+                let part =
+                    bg.aggregate_local_tensors(y.clone().slice([0..b, 0..rows, 0..shared]), local);
+                (
+                    aggregate_shared(y.clone(), &bg.host_operator(local), shared),
+                    Tensor::cat(vec![part, own], 2),
+                )
+            };
             let scale = tensors.clone().abs().max().into_scalar::<f32>();
             let dy = max_abs_diff(fused.clone(), tensors.clone());
             assert!(

@@ -281,13 +281,8 @@ impl ZnGcn {
             if i == last {
                 return graphs.output.aggregate_local(y, local);
             }
-            let [b, n, f] = y.dims();
             let k = self.shared[i];
-            let own = y.clone().slice([0..b, 0..n, k..f]);
-            let shared = graphs
-                .hidden
-                .aggregate_local(y.slice([0..b, 0..n, 0..k]), local);
-            let mut z = Tensor::cat(vec![shared, own], 2);
+            let mut z = graphs.hidden.aggregate_local_shared(y, k, local);
             if let Some(norms) = &self.norms {
                 z = norms[i].forward(z);
             }
