@@ -436,10 +436,26 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs();
     let initial = env.chamfer(validation[0], &[]).unwrap();
     assert!(close(initial, curve[0]), "{initial} vs {}", curve[0]);
+    // The oracle predicts all its candidates in one batch and the
+    // environment one instance at a time: their matrix products round
+    // differently in the last bits, and the sampled CD is not continuous
+    // in the vertices (faces are drawn by area), so a last-bit difference
+    // can move a sample to another face (measured: one step of five at
+    // 9.4e-4, the others below 2e-6). Every step agrees to 2e-3, most to
+    // 1e-5.
     let mut prefix = Vec::new();
+    let mut differences = Vec::new();
     for (step, expected) in table.steps.iter().zip(&curve[1..]) {
         prefix.push(step.chosen_action as usize);
         let cd = env.chamfer(validation[0], &prefix).unwrap();
-        assert!(close(cd, *expected), "after {prefix:?}: {cd} vs {expected}");
+        let relative = (cd - expected).abs() / expected.abs();
+        assert!(relative <= 2e-3, "after {prefix:?}: {cd} vs {expected}");
+        differences.push(relative);
     }
+    differences.sort_by(f64::total_cmp);
+    let median = differences[differences.len() / 2];
+    assert!(
+        median <= 1e-5,
+        "the steps' relative differences: {differences:?}"
+    );
 }

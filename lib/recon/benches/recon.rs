@@ -9,10 +9,13 @@
 //!
 //! `ACTIVETOUCH_BENCH_TWIN=DIR` times instead what `tools/bench-vs-pytorch.sh`
 //! compares with PyTorch: one training step (forward, backward, Adam) of the
-//! mid preset's model (`assets/configs/recon_mid.toml`: GCN 4 × 64, the
-//! touch locality at 5 cm) in T_G and V&T_G, printing `burn S s per step`
-//! lines, and writes each setting's graph to DIR/graph_SETTING.json for
-//! the PyTorch twin (`tests/python/recon_torch.py`);
+//! mid presets' models (`assets/configs/recon_mid_{t_g,vt_g}.toml`: their
+//! GCN, batch size, sphere and touch locality) in T_G and V&T_G, printing
+//! `burn S s per step` lines, and writes each setting's graph and model
+//! shape to DIR/graph_SETTING.json for the PyTorch twin
+//! (`tests/python/recon_torch.py`); `ACTIVETOUCH_TENSOR_AGGREGATION=1`
+//! times the graph aggregation as tensor operations instead of the fused
+//! one;
 //! `ACTIVETOUCH_BENCH_SETTINGS=t_g` (or `vt_g`) times one setting alone.
 
 use std::time::Instant;
