@@ -596,3 +596,26 @@ fn the_readme_fits_on_a_few_screens() {
         .count();
     assert!(lines <= 200, "README.md has {lines} lines (at most 200)");
 }
+
+#[test]
+fn what_a_user_reads_names_no_internal_issue_numbers() {
+    let mut found = Vec::new();
+    for doc in documents() {
+        let text = std::fs::read_to_string(&doc).unwrap().to_lowercase();
+        for (i, _) in text.match_indices("issue") {
+            let rest = text[i + "issue".len()..].trim_start_matches(['s', ' ', '#']);
+            if rest.starts_with(|c: char| c.is_ascii_digit()) {
+                let line = text[..i].lines().count();
+                found.push(format!(
+                    "{}:{line}",
+                    doc.strip_prefix(ROOT).unwrap().display()
+                ));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "internal issue numbers: {}",
+        found.join(", ")
+    );
+}
