@@ -652,6 +652,18 @@ fn damaged_weights_are_refused_naming_the_file() {
     assert!(!out.status.success() && e.contains("are not finite"), "{e}");
 }
 
+/// `evaluate --run dir` without the slow parts (the direct fit, the
+/// exported predictions), with `extra` options.
+fn evaluate(dir: &Path, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_evaluate"))
+        .arg("--run")
+        .arg(dir)
+        .args(["--direct-fit-steps", "0", "--export-predictions", "0"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn evaluate_refuses_a_run_whose_report_is_missing_or_damaged() {
     let root = toy();
@@ -672,15 +684,7 @@ fn evaluate_refuses_a_run_whose_report_is_missing_or_damaged() {
             .arg("--out")
             .arg(&policy),
     );
-    let evaluate = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_evaluate"))
-            .arg("--run")
-            .arg(&base)
-            .args(["--direct-fit-steps", "0", "--export-predictions", "0"])
-            .args(extra)
-            .output()
-            .unwrap()
-    };
+    let evaluate = |extra: &[&str]| evaluate(&base, extra);
     ok(&evaluate(&[]));
     // A report cut short, and a run without its report.
     let report = policy.join("report.json");
@@ -733,13 +737,7 @@ fn evaluate_finds_the_dataset_the_runs_trained_on() {
         })
         .collect();
     std::fs::write(&config, text).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_evaluate"))
-        .arg("--run")
-        .arg(&base)
-        .args(["--direct-fit-steps", "0", "--export-predictions", "0"])
-        .output()
-        .unwrap();
-    ok(&out);
+    ok(&evaluate(&base, &[]));
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(base.join("report/results.json")).unwrap())
             .unwrap();

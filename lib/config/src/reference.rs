@@ -384,11 +384,12 @@ fn kind_of(s: &Value, defs: &Map<String, Value>, depth: usize) -> String {
         return "table".into();
     }
     if let Some(values) = s.get("enum").and_then(Value::as_array) {
+        // (`cell` escapes the `|` for the table.)
         return values
             .iter()
             .map(|v| v.to_string())
             .collect::<Vec<_>>()
-            .join(" \\| ");
+            .join(" | ");
     }
     if let Some(c) = s.get("const") {
         return c.to_string();
@@ -401,19 +402,10 @@ fn kind_of(s: &Value, defs: &Map<String, Value>, depth: usize) -> String {
         let words: Vec<String> = alts
             .iter()
             .map(|a| {
-                let a = resolve(a, defs);
-                if let Some(c) = a.get("const") {
-                    return c.to_string();
-                }
-                if let Some(values) = a.get("enum").and_then(Value::as_array) {
-                    return values
-                        .iter()
-                        .map(|v| v.to_string())
-                        .collect::<Vec<_>>()
-                        .join(" | ");
-                }
                 // An externally tagged variant with data: `{ name = … }`.
-                if let Some(props) = a.get("properties").and_then(Value::as_object)
+                if let Some(props) = resolve(a, defs)
+                    .get("properties")
+                    .and_then(Value::as_object)
                     && props.len() == 1
                 {
                     let (k, v) = props.iter().next().expect("one property");
@@ -477,6 +469,16 @@ mod tests {
         /// Maybe a name.
         name: Option<String>,
         mode: Mode,
+        /// Variants without docs: a plain enum.
+        level: Level,
+    }
+
+    #[derive(serde::Serialize, serde::Deserialize, JsonSchema, Default)]
+    #[serde(rename_all = "snake_case")]
+    enum Level {
+        #[default]
+        Low,
+        High,
     }
 
     #[derive(serde::Serialize, serde::Deserialize, JsonSchema, Default)]
@@ -507,6 +509,7 @@ mod tests {
                 },
                 name: None,
                 mode: Mode::Fast,
+                level: Level::Low,
             }
         }
     }
@@ -536,6 +539,7 @@ mod tests {
                 "| `inner` | table |  |  | The inner table. |",
                 "| `inner.rate` | number | `0.5` | within 0 < x ≤ 1 | A rate, see `Outer` and the count. |",
                 "| `inner.sizes` | list of integer ≥ 0 | `[1, 2]` | list at least one value; each item within 1 ..= 9 |  |",
+                "| `level` | \"low\" \\| \"high\" | `\"low\"` |  | Variants without docs: a plain enum. |",
                 "| `mode` | \"fast\" \\| \"slow\" | `\"fast\"` |  | How it goes. `\"fast\"`: The fast way. `\"slow\"`: The slow way. |",
                 "| `name` | string (optional) | unset |  | Maybe a name. |",
             ],

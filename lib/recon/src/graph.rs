@@ -302,11 +302,7 @@ impl BatchGraph {
     /// slot centres' features joins the vertex's sum, and the weights' row
     /// sum (1) its degree.
     pub fn aggregate_local(&self, y: Tensor<3>, local: Option<&LocalTouch>) -> Tensor<3> {
-        let device = y.device();
-        if device.is_autodiff()
-            && activetouch_training::conv::is_flex(&device)
-            && fused_aggregation()
-        {
+        if fused_aggregation(&y.device()) {
             return fused::aggregate(y, &self.host_operator(local));
         }
         self.aggregate_local_tensors(y, local)
@@ -322,11 +318,7 @@ impl BatchGraph {
         shared: usize,
         local: Option<&LocalTouch>,
     ) -> Tensor<3> {
-        let device = y.device();
-        if device.is_autodiff()
-            && activetouch_training::conv::is_flex(&device)
-            && fused_aggregation()
-        {
+        if fused_aggregation(&y.device()) {
             return fused::aggregate_shared(y, &self.host_operator(local), shared);
         }
         let [b, n, f] = y.dims();
@@ -343,32 +335,16 @@ impl BatchGraph {
             .iter()
             .map(|&(s, t)| (s as u32, t as u32))
             .collect();
-        let host = |t: &Tensor<3>| -> Vec<f32> {
-            t.clone()
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32 values")
-        };
         let (scale, local) = match local {
             Some(l) => {
-                let row_sums = host(&l.row_sums);
+                let l = HostLocal::new(l);
                 let scale = self
                     .host_inverse_degree
                     .iter()
-                    .zip(&row_sums)
+                    .zip(&l.row_sums)
                     .map(|(&inv, &r)| 1.0 / (1.0 / inv + r))
                     .collect();
-                let centres = l
-                    .centres
-                    .clone()
-                    .into_data()
-                    .convert::<i64>()
-                    .try_to_vec::<i64>()
-                    .expect("int centres")
-                    .into_iter()
-                    .map(|c| c as usize)
-                    .collect();
-                (scale, Some((host(&l.weights), centres)))
+                (scale, Some((l.weights, l.centres)))
             }
             None => (self.host_inverse_degree.clone(), None),
         };
@@ -421,12 +397,16 @@ pub fn set_fused_aggregation(on: bool) {
     FUSED.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
-fn fused_aggregation() -> bool {
+/// Whether aggregations on `device` take the fused operation: training
+/// (autodiff) on burn's CPU backend, unless turned off.
+fn fused_aggregation(device: &Device) -> bool {
     static BY_ENV: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let off = *BY_ENV.get_or_init(|| {
         std::env::var_os("ACTIVETOUCH_TENSOR_AGGREGATION").is_some_and(|v| v != "0")
     });
     !off && FUSED.load(std::sync::atomic::Ordering::Relaxed)
+        && device.is_autodiff()
+        && activetouch_training::conv::is_flex(device)
 }
 
 /// A [`LocalTouch`] on the host (the CPU inference path).
