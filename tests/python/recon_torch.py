@@ -16,6 +16,7 @@ same shapes. Not part of the test suite; `tools/bench-vs-pytorch.sh` runs it:
 import json
 import math
 import sys
+import os
 import time
 
 import torch
@@ -272,7 +273,7 @@ class Recon(nn.Module):
 def main():
     folder = sys.argv[1]
     threads = int(sys.argv[2]) if len(sys.argv) > 2 else 2
-    steps = 3
+    steps = int(os.environ.get("ACTIVETOUCH_BENCH_STEPS", "7"))
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     print(f"reconstruction model (the mid presets, assets/configs/recon_mid_SETTING.toml), "
@@ -305,8 +306,9 @@ def main():
             opt.step()
             if step > 0:
                 times.append(time.perf_counter() - t)
-        print(f"  {setting:5} pytorch {sum(times) / len(times):.3f} s per step ({n} vertices, "
-              f"GCN {m['layers']} x {m['hidden']}, batch {batch})")
+        median = sorted(times)[len(times) // 2]
+        print(f"  {setting:5} pytorch {median:.3f} s per step ({n} vertices, "
+              f"GCN {m['layers']} x {m['hidden']}, batch {batch}; median of {steps})")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ random 121x121x3 images. Not part of the test suite:
 """
 
 import sys
+import os
 import time
 
 import torch
@@ -45,7 +46,8 @@ def main():
     print("parameters:", sum(p.numel() for p in model.parameters()))
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     times = []
-    for step in range(6):
+    steps = int(os.environ.get("ACTIVETOUCH_BENCH_STEPS", "7"))
+    for step in range(steps + 1):
         x = torch.rand(32, 3, 121, 121)
         t = time.perf_counter()
         loss = model(x).pow(2).mean()
@@ -54,9 +56,9 @@ def main():
         opt.step()
         if step > 0:
             times.append(time.perf_counter() - t)
-    mean = sum(times) / len(times)
+    median = sorted(times)[len(times) // 2]
     print(f"touch CNN (Table 5), batch 32, PyTorch {torch.__version__} on {threads} threads: "
-          f"{mean:.3f} s per training step ({32 / mean:.1f} images/s)")
+          f"{median:.3f} s per training step ({32 / median:.1f} images/s; median of {steps})")
 
 
 if __name__ == "__main__":

@@ -13,9 +13,10 @@
 //! GCN, batch size, sphere and touch locality) in T_G and V&T_G, printing
 //! `burn S s per step` lines, and writes each setting's graph and model
 //! shape to DIR/graph_SETTING.json for the PyTorch twin
-//! (`tests/python/recon_torch.py`); `ACTIVETOUCH_TENSOR_AGGREGATION=1`
-//! times the graph aggregation as tensor operations instead of the fused
-//! one;
+//! (`tests/python/recon_torch.py`); with `ACTIVETOUCH_BENCH_UNFUSED=1`
+//! every other step runs without the fused host operations (graph
+//! aggregation, positional code, batch norm + ReLU: the tensor operations
+//! they replace), printing `unfused S s per step` lines too (medians);
 //! `ACTIVETOUCH_BENCH_SETTINGS=t_g` (or `vt_g`) times one setting alone.
 
 use std::time::Instant;
@@ -95,6 +96,15 @@ fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value 
     })
 }
 
+/// The host operations of training on flex on (the default) or off (the
+/// tensor operations they replace): the graph aggregation, the positional
+/// code, the batch norm + ReLU blocks of the vision CNN.
+fn set_fused(on: bool) {
+    activetouch_recon::graph::set_fused_aggregation(on);
+    activetouch_recon::layers::set_fused_positional(on);
+    activetouch_training::norm::set_fused_norm(on);
+}
+
 /// One training step (forward, backward, Adam; lr 1e-3) of each mid
 /// preset's model (`assets/configs/recon_mid_SETTING.toml`: its GCN, its
 /// architecture, its batch size, its sphere), mean seconds over `steps`
@@ -110,6 +120,7 @@ fn twin(dir: &std::path::Path, steps: usize) {
     );
     // (`ACTIVETOUCH_BENCH_SETTINGS=t_g` times one setting, to profile it.)
     let only = std::env::var("ACTIVETOUCH_BENCH_SETTINGS").ok();
+    let unfused_too = std::env::var_os("ACTIVETOUCH_BENCH_UNFUSED").is_some_and(|v| v != "0");
     for setting in [Setting::TG, Setting::VtG] {
         if only
             .as_deref()
@@ -146,24 +157,34 @@ fn twin(dir: &std::path::Path, steps: usize) {
         )
         .expect("the graph file");
         let mut optimizer = AdamConfig::new().init();
-        let mut total = 0.0;
-        for step in 0..steps + 1 {
+        // Steps alternate between the sides timed, so that both see the
+        // same machine (this kind of VM drifts by a quarter in minutes).
+        let sides: &[bool] = if unfused_too { &[true, false] } else { &[true] };
+        let mut times = vec![Vec::new(); sides.len()];
+        for step in 0..(steps + 1) * sides.len() {
+            let side = step % sides.len();
+            set_fused(sides[side]);
             let start = Instant::now();
             let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optimizer.step(1e-3, model, grads);
-            let t = start.elapsed().as_secs_f64();
-            if step > 0 {
-                total += t / steps as f64;
+            if step >= sides.len() {
+                times[side].push(start.elapsed().as_secs_f64());
             }
         }
-        println!(
-            "  {:5} burn {total:.3} s per step ({} vertices, GCN {} × {}, batch {batch})",
-            setting.name(),
-            graph.vertices(),
-            gcn.layers,
-            gcn.hidden
-        );
+        set_fused(true);
+        for (side, times) in times.iter_mut().enumerate() {
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
+            println!(
+                "  {:5} {} {median:.3} s per step ({} vertices, GCN {} × {}, batch {batch}; median of {steps})",
+                setting.name(),
+                if side == 0 { "burn" } else { "unfused" },
+                graph.vertices(),
+                gcn.layers,
+                gcn.hidden
+            );
+        }
     }
 }
 

@@ -8,6 +8,7 @@ use burn::tensor::{Device, Int, Tensor};
 use serde::{Deserialize, Serialize};
 
 mod gcn;
+mod positional;
 pub use gcn::{GcnBlocks, GcnInit, GcnStart, LayerGraphs, ZnGcn};
 
 /// Table 7's hyper-parameters.
@@ -182,11 +183,28 @@ pub fn frequency(i: usize) -> f64 {
 /// At inference on the CPU backend, one pass over the points on the host
 /// (the same products and the same `sin`/`cos`, so the same digits as the
 /// 21 tensors concatenated; a test checks it).
+/// In training on the CPU backend, one operation with its own backward
+/// (`positional.rs`).
 pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
-    if activetouch_training::device::is_plain_cpu(&points.device()) {
+    let device = points.device();
+    if activetouch_training::device::is_plain_cpu(&device) {
         return nerf_embedding_host(points);
     }
+    if FUSED_POSITIONAL.load(std::sync::atomic::Ordering::Relaxed)
+        && activetouch_training::conv::is_flex(&device)
+        && points.dtype() == burn::tensor::DType::F32
+    {
+        return positional::positional(points);
+    }
     nerf_embedding_tensors(points)
+}
+
+static FUSED_POSITIONAL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the fused positional code of training on or off (on by default):
+/// off, γ is built from tensor operations, for comparisons.
+pub fn set_fused_positional(on: bool) {
+    FUSED_POSITIONAL.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
 fn nerf_embedding_tensors(points: Tensor<3>) -> Tensor<3> {
@@ -411,6 +429,34 @@ mod tests {
             nerf_embedding_host(p.clone()),
             nerf_embedding_tensors(p),
         );
+    }
+
+    /// Training: the fused γ gives the tensors' values, every bit, and
+    /// their gradient within f32 rounding (different summation order).
+    #[test]
+    fn the_fused_positional_code_equals_the_tensor_path_values_and_gradients() {
+        use burn::tensor::Distribution;
+        let device = Device::flex().autodiff();
+        device.seed(11);
+        let p = Tensor::<3>::random([2, 300, 3], Distribution::Uniform(-0.6, 0.6), &device)
+            .require_grad();
+        let weights = Tensor::<3>::random(
+            [2, 300, POSITIONAL_WIDTH],
+            Distribution::Uniform(-1.0, 1.0),
+            &device,
+        );
+        let fused = positional::positional(p.clone());
+        let tensors = nerf_embedding_tensors(p.clone());
+        activetouch_training::testing::assert_same_bits(
+            fused.clone().inner(),
+            tensors.clone().inner(),
+        );
+        let g_fused = (fused * weights.clone()).sum().backward();
+        let g_tensors = (tensors * weights).sum().backward();
+        let (a, b) = (p.grad(&g_fused).unwrap(), p.grad(&g_tensors).unwrap());
+        let scale = b.clone().abs().max().into_scalar::<f32>();
+        let d = (a - b).abs().max().into_scalar::<f32>();
+        assert!(d <= 1e-5 * scale, "gradients differ by {d} of {scale}");
     }
 
     /// The GCN's host path gives the tensors' numbers, every bit: with and

@@ -11,10 +11,10 @@
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use activetouch_training::conv::conv2d;
+use activetouch_training::norm::batch_norm_relu;
 
 /// (input channels, output channels, padding, stride) of Table 6.
 pub const LAYERS: [(usize, usize, usize, usize); 14] = [
@@ -73,7 +73,7 @@ impl ImageCnn {
         let mut x = images;
         let mut maps = Vec::new();
         for (i, (conv, norm)) in self.convs.iter().zip(&self.norms).enumerate() {
-            x = relu(norm.forward(conv2d(conv, x)));
+            x = batch_norm_relu(norm, conv2d(conv, x));
             if POOLED.contains(&i) {
                 maps.push(x.clone());
             }

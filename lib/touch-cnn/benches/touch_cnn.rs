@@ -1,11 +1,13 @@
 //! Training throughput of Table 5's touch CNN on burn's flex CPU backend:
 //! forward + backward + Adam on batches of 32 touch images (random pixels;
 //! the loss is the mean squared chart offset, so only the network is timed),
-//! once with our convolution (`activetouch_training::conv`) and once with
+//! once with our layers (the convolution of `activetouch_training::conv`
+//! and the batch norm + ReLU of `activetouch_training::norm`) and once with
 //! burn's own. Compare with `tests/python/touch_cnn_torch.py` (the same
 //! network in PyTorch).
 //! Run: `cargo bench -p activetouch-touch-cnn --bench touch_cnn`
-//! (`ACTIVETOUCH_BENCH_STEPS` steps after one warm-up, default 5).
+//! (`ACTIVETOUCH_BENCH_STEPS` steps after one warm-up, default 7; the
+//! step's time is their median, its parts means).
 
 use std::time::Instant;
 
@@ -17,14 +19,16 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 const BATCH: usize = 32;
 
-/// Mean seconds of (training step, its forward, its backward, its Adam
-/// update) and of a forward pass alone, without gradients.
+/// Seconds of a training step (median) and mean seconds of its forward,
+/// its backward and its Adam update, and of a forward pass alone, without
+/// gradients.
 fn measure(steps: usize) -> ([f64; 4], f64) {
     let device = Device::flex().autodiff();
     device.seed(0);
     let mut model = TouchCnn::new(&device);
     let mut optimizer = AdamConfig::new().init();
     let mut sums = [0.0f64; 4];
+    let mut totals = Vec::new();
     for step in 0..steps + 1 {
         let images = Tensor::<4>::random(
             [BATCH, 3, 121, 121],
@@ -40,6 +44,7 @@ fn measure(steps: usize) -> ([f64; 4], f64) {
         model = optimizer.step(1e-3, model, grads);
         let total = start.elapsed().as_secs_f64();
         if step > 0 {
+            totals.push(total);
             for (s, t) in
                 sums.iter_mut()
                     .zip([total, forward, backward, total - forward - backward])
@@ -57,6 +62,8 @@ fn measure(steps: usize) -> ([f64; 4], f64) {
     );
     let start = Instant::now();
     let _ = valid.forward(images).into_data();
+    totals.sort_by(f64::total_cmp);
+    sums[0] = totals[totals.len() / 2];
     (sums, start.elapsed().as_secs_f64())
 }
 
@@ -64,18 +71,19 @@ fn main() {
     let steps = std::env::var("ACTIVETOUCH_BENCH_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(5usize);
+        .unwrap_or(7usize);
     println!(
         "touch CNN (Table 5), batch {BATCH}, burn flex on {} threads, {steps} steps after one warm-up:",
         rayon::current_num_threads()
     );
     // ACTIVETOUCH_BENCH_ONLY=ours|burn times one of the two (for profiling).
     let only = std::env::var("ACTIVETOUCH_BENCH_ONLY").unwrap_or_default();
-    for (name, fast) in [("our convolution", true), ("burn's conv2d", false)] {
+    for (name, fast) in [("our layers", true), ("burn's layers", false)] {
         if (only == "ours" && !fast) || (only == "burn" && fast) {
             continue;
         }
         conv::set_fast_path(fast);
+        activetouch_training::norm::set_fused_norm(fast);
         let ([total, forward, backward, adam], alone) = measure(steps);
         println!(
             "  {name:16} {total:.2} s per training step ({:.1} images/s): forward {forward:.2} s, \

@@ -29,6 +29,8 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use activetouch_geometry::chart::{VERTICES, template};
+use activetouch_training::conv::conv2d;
+use activetouch_training::norm::batch_norm_relu;
 
 /// (input channels, output channels, stride) of the 20 convolutions.
 pub const CONVOLUTIONS: [(usize, usize, usize); 20] = [
@@ -127,7 +129,7 @@ impl TouchCnn {
         let mut x = images;
         let mut shapes = Vec::new();
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
-            x = relu(norm.forward(activetouch_training::conv::conv2d(conv, x)));
+            x = batch_norm_relu(norm, conv2d(conv, x));
             shapes.push(x.dims());
         }
         shapes
@@ -139,7 +141,7 @@ impl TouchCnn {
         let [batch, _, _, _] = images.dims();
         let mut x = images;
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
-            x = relu(norm.forward(activetouch_training::conv::conv2d(conv, x)));
+            x = batch_norm_relu(norm, conv2d(conv, x));
         }
         let mut h: Tensor<2> = x.reshape([batch, FULLY_CONNECTED[0]]);
         let last = self.fcs.len() - 1;

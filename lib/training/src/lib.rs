@@ -10,6 +10,7 @@ pub mod chamfer;
 pub mod conv;
 pub mod device;
 pub mod mlp;
+pub mod norm;
 pub mod plot;
 pub mod run;
 
