@@ -34,7 +34,7 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 mod lowering;
-use Operand::{Rows, Transposed};
+use Operand::{Rows, StridedRows, Transposed};
 pub use lowering::*;
 
 /// Output positions per block of the patch matrix (see `blocks`).
@@ -144,8 +144,18 @@ fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32
             let mut block = Vec::new();
             for (width, segments) in blocks(g, images) {
                 cols.resize(k * width, 0.0);
-                block.resize(co * width, 0.0);
                 gather_columns(g, x, &segments, &mut cols, width);
+                if let [seg] = &segments[..] {
+                    // One image's rows: straight into its map [co, n].
+                    let start = (seg.image - first) * co * n + seg.rows.start * g.out_width();
+                    let map = &mut y_task[start..];
+                    for o in 0..co {
+                        map[o * n..o * n + width].fill(b[o]);
+                    }
+                    matmul_strided(map, n, [co, width, k], true, Rows(w), Rows(&cols));
+                    continue;
+                }
+                block.resize(co * width, 0.0);
                 for (o, row) in block.chunks_mut(width).enumerate() {
                     row.fill(b[o]);
                 }
@@ -191,36 +201,39 @@ fn backward_values(
                 dcols.resize(k * width, 0.0);
                 block.resize(co * width, 0.0);
                 gather_columns(g, x, &segments, &mut cols, width);
-                for seg in &segments {
-                    let map = &dy[seg.image * co * n..][..co * n];
-                    for (in_map, in_block) in seg.channel_rows(g, width) {
-                        block[in_block].copy_from_slice(&map[in_map]);
+                // dy of the block [co, width]: read in place when the block
+                // is one image's rows, gathered otherwise.
+                let dy_block = if let [seg] = &segments[..] {
+                    let start = seg.image * co * n + seg.rows.start * g.out_width();
+                    StridedRows(&dy[start..], n)
+                } else {
+                    for seg in &segments {
+                        let map = &dy[seg.image * co * n..][..co * n];
+                        for (in_map, in_block) in seg.channel_rows(g, width) {
+                            block[in_block].copy_from_slice(&map[in_map]);
+                        }
                     }
-                }
+                    Rows(&block)
+                };
                 // dW [co, k] += dy [co, width] · colsᵀ [width, k]
-                matmul(
-                    &mut dw,
-                    [co, k, width],
-                    b > 0,
-                    Rows(&block),
-                    Transposed(&cols),
-                );
+                matmul(&mut dw, [co, k, width], b > 0, dy_block, Transposed(&cols));
                 if input_gradient {
                     // dcols [k, width] = Wᵀ [k, co] · dy [co, width]
-                    matmul(
-                        &mut dcols,
-                        [k, width, co],
-                        false,
-                        Transposed(w),
-                        Rows(&block),
-                    );
+                    matmul(&mut dcols, [k, width, co], false, Transposed(w), dy_block);
                     for seg in &segments {
                         let dx_img = &mut dx_task[(seg.image - first) * image_len..][..image_len];
                         col2im(g, &dcols, seg, width, dx_img);
                     }
                 }
-                for (o, row) in block.chunks(width).enumerate() {
-                    db[o] += row.iter().map(|&v| v as f64).sum::<f64>();
+                let (values, stride) = match dy_block {
+                    StridedRows(v, stride) => (v, stride),
+                    _ => (&block[..], width),
+                };
+                for (o, db) in db.iter_mut().enumerate() {
+                    *db += values[o * stride..o * stride + width]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .sum::<f64>();
                 }
             }
             (dw, db)

@@ -194,12 +194,14 @@ pub(crate) fn gather_columns(
     }
 }
 
-/// An operand of [`matmul`]: a row-major matrix, or the transpose of one
-/// (its rows read as columns).
+/// An operand of [`matmul`]: a row-major matrix, the transpose of one (its
+/// rows read as columns), or a row-major matrix whose rows lie `stride`
+/// values apart.
 #[derive(Clone, Copy)]
 pub enum Operand<'a> {
     Rows(&'a [f32]),
     Transposed(&'a [f32]),
+    StridedRows(&'a [f32], usize),
 }
 
 impl<'a> Operand<'a> {
@@ -209,20 +211,28 @@ impl<'a> Operand<'a> {
         match self {
             Operand::Rows(v) => (v, (cols as isize, 1)),
             Operand::Transposed(v) => (v, (1, rows as isize)),
+            Operand::StridedRows(v, stride) => (v, (stride as isize, 1)),
         }
     }
 }
 
 /// `dst [m, n] (= dst if accumulate) + lhs [m, k] · rhs [k, n]`, `dst`
 /// row-major; gemm on the calling thread (its callers parallelise).
-pub fn matmul(
+pub fn matmul(dst: &mut [f32], mnk: [usize; 3], accumulate: bool, lhs: Operand, rhs: Operand) {
+    let n = mnk[1];
+    matmul_strided(dst, n, mnk, accumulate, lhs, rhs)
+}
+
+/// [`matmul`] into a `dst` whose rows lie `dst_stride` values apart.
+pub fn matmul_strided(
     dst: &mut [f32],
+    dst_stride: usize,
     [m, n, k]: [usize; 3],
     accumulate: bool,
     lhs: Operand,
     rhs: Operand,
 ) {
-    let dst_strides = (n as isize, 1);
+    let dst_strides = (dst_stride as isize, 1);
     let (lhs, lhs_strides) = lhs.strided(m, k);
     let (rhs, rhs_strides) = rhs.strided(k, n);
     // Bounds: the last element each operand can reach.
@@ -232,8 +242,10 @@ pub fn matmul(
     assert!(reach(m, n, dst_strides) < dst.len() as isize);
     assert!(reach(m, k, lhs_strides) < lhs.len() as isize);
     assert!(reach(k, n, rhs_strides) < rhs.len() as isize);
+    assert!(n <= dst_stride || m <= 1, "rows of dst overlap");
     // SAFETY: the asserts keep every access inside the slices; `dst` is
-    // borrowed mutably and does not alias the inputs.
+    // borrowed mutably and does not alias the inputs, and its rows do not
+    // overlap.
     unsafe {
         gemm::gemm(
             m,
