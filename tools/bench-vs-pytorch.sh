@@ -44,14 +44,14 @@ cargo bench --workspace --bench touch_cnn --bench recon --no-run 2>/dev/null
 LINES="$TWIN/lines"
 for round in $(seq "$ROUNDS"); do
     echo "== round $round of $ROUNDS: burn"
-    ACTIVETOUCH_BENCH_ONLY=ours cargo bench --workspace --bench touch_cnn 2>/dev/null | tee /dev/stderr |
+    ACTIVETOUCH_BENCH_ONLY=ours cargo bench --workspace --bench touch_cnn 2>/dev/null | tee >(cat >&2) |
         sed -n 's/.*our layers *\([0-9.]*\) s per training step.*/touch burn \1/p' >>"$LINES"
     ACTIVETOUCH_BENCH_UNFUSED=1 ACTIVETOUCH_BENCH_TWIN="$TWIN" cargo bench --workspace --bench recon 2>/dev/null |
-        tee /dev/stderr | sed -n 's/^ *\([a-z_]*\) *\(burn\|unfused\) \([0-9.]*\) s per step.*/\1 \2 \3/p' >>"$LINES"
+        tee >(cat >&2) | sed -n 's/^ *\([a-z_]*\) *\(burn\|unfused\) \([0-9.]*\) s per step.*/\1 \2 \3/p' >>"$LINES"
     echo "== round $round of $ROUNDS: PyTorch"
-    "$VENV/bin/python" tests/python/touch_cnn_torch.py "$THREADS" | tee /dev/stderr |
+    "$VENV/bin/python" tests/python/touch_cnn_torch.py "$THREADS" | tee >(cat >&2) |
         sed -n 's/.*: \([0-9.]*\) s per training step.*/touch pytorch \1/p' >>"$LINES"
-    "$VENV/bin/python" tests/python/recon_torch.py "$TWIN" "$THREADS" | tee /dev/stderr |
+    "$VENV/bin/python" tests/python/recon_torch.py "$TWIN" "$THREADS" | tee >(cat >&2) |
         sed -n 's/^ *\([a-z_]*\) *pytorch \([0-9.]*\) s per step.*/\1 pytorch \2/p' >>"$LINES"
 done
 best() { # best MODEL SIDE: the fastest round's seconds
