@@ -19,7 +19,6 @@
 //! they replace), printing `unfused S s per step` lines too (medians);
 //! `ACTIVETOUCH_BENCH_SETTINGS=t_g` (or `vt_g`) times one setting alone.
 
-
 // The allocator of the tools (tools/common/mod.rs), so that the bench
 // times what a training run does.
 #[global_allocator]

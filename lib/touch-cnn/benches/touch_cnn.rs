@@ -9,7 +9,6 @@
 //! (`ACTIVETOUCH_BENCH_STEPS` steps after one warm-up, default 7; the
 //! step's time is their median, its parts means).
 
-
 // The allocator of the tools (tools/common/mod.rs), so that the bench
 // times what a training run does.
 #[global_allocator]

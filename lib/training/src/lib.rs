@@ -2,7 +2,8 @@
 //! the device (`device`), run folders with configs, metrics, checkpoints,
 //! resumable state and a hyper-parameter grid (`run`), training curves
 //! (`plot`), the fast convolution and matrix products of the CPU path
-//! (`conv`), the MLP (`mlp`) and the differentiable Chamfer loss
+//! (`conv`), its batch norm + ReLU (`norm`), the MLP (`mlp`) and the
+//! differentiable Chamfer loss
 //! (`chamfer`). The models (`activetouch-touch-cnn`, `activetouch-recon`,
 //! `activetouch-autoencoder`) stand on it.
 
