@@ -391,8 +391,8 @@ static FUSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new
 
 /// Turns the fused aggregation of training on burn's CPU backend on or off
 /// (on by default; off, every aggregation is tensor operations, for
-/// comparisons). `ACTIVETOUCH_TENSOR_AGGREGATION=1` in the environment
-/// turns it off for a whole process (a tool's run, a bench).
+/// comparisons). `ACTIVETOUCH_UNFUSED=1` in the environment turns it off
+/// for a whole process (`activetouch_training::device::fused_host_operations`).
 pub fn set_fused_aggregation(on: bool) {
     FUSED.store(on, std::sync::atomic::Ordering::Relaxed);
 }
@@ -400,11 +400,8 @@ pub fn set_fused_aggregation(on: bool) {
 /// Whether aggregations on `device` take the fused operation: training
 /// (autodiff) on burn's CPU backend, unless turned off.
 fn fused_aggregation(device: &Device) -> bool {
-    static BY_ENV: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let off = *BY_ENV.get_or_init(|| {
-        std::env::var_os("ACTIVETOUCH_TENSOR_AGGREGATION").is_some_and(|v| v != "0")
-    });
-    !off && FUSED.load(std::sync::atomic::Ordering::Relaxed)
+    activetouch_training::device::fused_host_operations()
+        && FUSED.load(std::sync::atomic::Ordering::Relaxed)
         && device.is_autodiff()
         && activetouch_training::conv::is_flex(device)
 }

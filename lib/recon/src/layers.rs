@@ -191,6 +191,7 @@ pub fn nerf_embedding(points: Tensor<3>) -> Tensor<3> {
         return nerf_embedding_host(points);
     }
     if FUSED_POSITIONAL.load(std::sync::atomic::Ordering::Relaxed)
+        && activetouch_training::device::fused_host_operations()
         && activetouch_training::conv::is_flex(&device)
         && points.dtype() == burn::tensor::DType::F32
     {

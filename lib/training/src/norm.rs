@@ -356,6 +356,7 @@ pub fn set_fused_norm(on: bool) {
 pub fn batch_norm_relu<const D: usize>(norm: &BatchNorm, x: Tensor<D>) -> Tensor<D> {
     let device = x.device();
     let fused = FUSED.load(std::sync::atomic::Ordering::Relaxed)
+        && crate::device::fused_host_operations()
         && crate::conv::is_flex(&device)
         && x.dtype() == DType::F32;
     let training = device.is_autodiff() && norm.training.is_enabled();

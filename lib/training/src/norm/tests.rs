@@ -1,7 +1,7 @@
 use super::*;
 use burn::module::Module;
 use burn::nn::BatchNormConfig;
-use burn::tensor::{Device, Distribution};
+use burn::tensor::{Device, Distribution, TensorData};
 
 fn max_abs_diff<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
     (a - b).abs().max().into_scalar::<f32>()
@@ -145,4 +145,95 @@ fn the_fused_block_does_not_depend_on_the_thread_count() {
     let (y3, g3) = run(3);
     crate::testing::assert_same_bits(y1.inner(), y3.inner());
     crate::testing::assert_same_bits(g1, g3);
+}
+
+/// The batch norm + ReLU of `x [B, C, n]` and its input gradient for `dy`,
+/// in f64 on the host: the reference.
+fn reference_f64(
+    x: &[f32],
+    dy: &[f32],
+    [b, c, n]: [usize; 3],
+    gamma: &[f32],
+    beta: &[f32],
+) -> Vec<f64> {
+    let m = (b * n) as f64;
+    let mut dx = vec![0.0f64; x.len()];
+    for k in 0..c {
+        let at = |i: usize, j: usize| (i * c + k) * n + j;
+        let idx: Vec<usize> = (0..b).flat_map(|i| (0..n).map(move |j| at(i, j))).collect();
+        let mean = idx.iter().map(|&i| x[i] as f64).sum::<f64>() / m;
+        let var = idx
+            .iter()
+            .map(|&i| (x[i] as f64 - mean).powi(2))
+            .sum::<f64>()
+            / m;
+        let r = 1.0 / (var + 1e-5).sqrt();
+        let (g0, b0) = (gamma[k] as f64, beta[k] as f64);
+        let xh = |i: usize| (x[i] as f64 - mean) * r;
+        let g = |i: usize| {
+            if g0 * xh(i) + b0 > 0.0 {
+                dy[i] as f64
+            } else {
+                0.0
+            }
+        };
+        let sg = idx.iter().map(|&i| g(i)).sum::<f64>() / m;
+        let sgx = idx.iter().map(|&i| g(i) * xh(i)).sum::<f64>() / m;
+        for &i in &idx {
+            dx[i] = g0 * r * (g(i) - sg - xh(i) * sgx);
+        }
+    }
+    dx
+}
+
+/// A gradient like the image pooling's (large values at a few pixels of a
+/// large map, zero elsewhere): the fused block's input gradient against
+/// an f64 reference, and burn's for comparison; the fused one is at least
+/// as close.
+#[test]
+fn a_sparse_gradient_over_a_large_map_against_an_f64_reference() {
+    let device = Device::flex().autodiff();
+    device.seed(9);
+    let dims = [2, 6, 256, 256];
+    let (b, c, n) = (dims[0], dims[1], dims[2] * dims[3]);
+    let (fused_norm, burn_norm) = (norm(c, &device), norm(c, &device));
+    let x = Tensor::<4>::random(dims, Distribution::Uniform(-1.0, 3.0), &device).require_grad();
+    let mut weights = vec![0.0f32; b * c * n];
+    for i in (0..weights.len()).step_by(97) {
+        weights[i] = 40.0 * (((i / 97) % 7) as f32 - 3.0);
+    }
+    let w = Tensor::<4>::from_data(TensorData::new(weights.clone(), dims), &device);
+    let g_fused = (batch_norm_relu(&fused_norm, x.clone()) * w.clone())
+        .sum()
+        .backward();
+    let g_burn = (relu(burn_norm.forward(x.clone())) * w).sum().backward();
+    let values = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+    let xs = values(x.clone().detach());
+    let gamma = fused_norm
+        .gamma
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let beta = fused_norm
+        .beta
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let truth = reference_f64(&xs, &weights, [b, c, n], &gamma, &beta);
+    let scale = truth.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let error = |g: Vec<f32>| {
+        g.iter()
+            .zip(&truth)
+            .fold(0.0f64, |m, (&a, &t)| m.max((a as f64 - t).abs()))
+            / scale
+    };
+    let fused = error(values(x.grad(&g_fused).unwrap()));
+    let burn = error(values(x.grad(&g_burn).unwrap()));
+    eprintln!("dx error relative to the f64 reference: fused {fused:.1e}, burn {burn:.1e}");
+    assert!(
+        fused <= 1e-5 && fused <= burn.max(1e-6),
+        "fused {fused:e}, burn {burn:e}"
+    );
 }

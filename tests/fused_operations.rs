@@ -1,0 +1,178 @@
+//! Training with the fused host operations of the CPU backend (batch norm +
+//! ReLU, the graph aggregation, the positional code) follows training with
+//! burn's tensor operations: the same models from the same seeds, the same
+//! batches, a few Adam steps each, losses within 1e-5 relative at every
+//! step for the touch CNN and T_G. The loss is smooth (mean squared
+//! outputs), so that what is compared is the operations, not a Chamfer
+//! distance's nearest neighbours switching under a last-bit difference.
+//!
+//! V&T_G is compared on its first step only: its gradients pass through
+//! the bilinear sampling of the image features at the deformed vertices,
+//! whose derivative in the positions jumps at pixel borders, and through
+//! millions of ReLU kinks at 256 × 256; a last-bit difference there moves
+//! the gradients of the first image CNN and the first GCN by about 1e-2
+//! relative, even with the fused positional code alone (bit-identical
+//! forward, backward sums in another order), while each operation agrees
+//! with burn's to about 1e-7 (its unit tests; the batch norm against an
+//! f64 reference too).
+//!
+//! One test in its own binary: the switches are process-wide.
+
+use activetouch_recon::graph::SLOT_VERTICES;
+use activetouch_recon::layers::{GcnShape, MASK_TOUCH};
+use activetouch_recon::locality::ReconArchitecture;
+use activetouch_recon::model::{ReconInput, ReconModel, Setting, mask_classes, setting_graph};
+use activetouch_recon::vision::VisionCameras;
+use activetouch_touch_cnn::model::TouchCnn;
+use activetouch_training::burn;
+use activetouch_training::device::seeded;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Distribution, Tensor};
+
+const STEPS: usize = 4;
+const TOLERANCE: f64 = 1e-5;
+
+fn set_fused(on: bool) {
+    activetouch_training::norm::set_fused_norm(on);
+    activetouch_recon::graph::set_fused_aggregation(on);
+    activetouch_recon::layers::set_fused_positional(on);
+}
+
+/// The losses of `STEPS` Adam steps of a fresh touch CNN on fixed batches.
+fn touch_losses(fused: bool) -> Vec<f64> {
+    set_fused(fused);
+    let device = Device::flex().autodiff();
+    let mut model = seeded(&device, 3, || TouchCnn::new(&device));
+    let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
+    device.seed(4);
+    let batches: Vec<Tensor<4>> = (0..STEPS)
+        .map(|_| Tensor::random([4, 3, 121, 121], Distribution::Uniform(0.0, 1.0), &device))
+        .collect();
+    let mut losses = Vec::new();
+    for images in batches {
+        let loss = model.forward(images).powf_scalar(2.0).mean();
+        losses.push(loss.clone().into_scalar::<f32>() as f64);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(1e-3, model, grads);
+    }
+    losses
+}
+
+/// The losses of `STEPS` Adam steps of a fresh reconstruction model in
+/// `setting` (the touch locality with its planes, as the mid presets).
+fn recon_losses(setting: Setting, fused: bool, steps: usize) -> Vec<f64> {
+    set_fused(fused);
+    let device = Device::flex().autodiff();
+    let gcn = GcnShape {
+        layers: 3,
+        hidden: 16,
+        shared: 0.33,
+    };
+    let architecture = ReconArchitecture {
+        touch_locality_m: 0.05,
+        touch_planes: true,
+        touch_edges: activetouch_recon::locality::TouchEdges::HiddenLayers,
+        ..ReconArchitecture::default()
+    };
+    let mut model = seeded(&device, 5, || {
+        ReconModel::with(setting, gcn, architecture, &device)
+    });
+    let graph = setting_graph(setting);
+    let batch = 2;
+    let k = graph.slots;
+    device.seed(6);
+    let mut filled = vec![vec![false; k]; batch];
+    for (b, f) in filled.iter_mut().enumerate() {
+        f.iter_mut().take(4 + 4 * b).for_each(|s| *s = true);
+    }
+    let classes: Vec<Vec<i64>> = filled
+        .iter()
+        .map(|f| {
+            f.iter()
+                .map(|&on| {
+                    if on {
+                        MASK_TOUCH
+                    } else {
+                        activetouch_recon::layers::MASK_EMPTY
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let (images, cameras) = if setting.uses_vision() {
+        let rotation = Tensor::<3>::from_floats(
+            [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
+            &device,
+        )
+        .repeat_dim(0, batch);
+        (
+            Some(Tensor::<4>::random(
+                [batch, 3, 256, 256],
+                Distribution::Uniform(0.0, 1.0),
+                &device,
+            )),
+            Some(VisionCameras {
+                rotation,
+                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], &device)
+                    .repeat_dim(0, batch),
+                tan_half_fov: 0.577,
+            }),
+        )
+    } else {
+        (None, None)
+    };
+    let input = ReconInput {
+        slot_vertices: Tensor::<3>::random(
+            [batch, k * SLOT_VERTICES, 3],
+            Distribution::Uniform(-0.15, 0.15),
+            &device,
+        ),
+        classes: mask_classes(&graph, &classes, &device),
+        filled,
+        images,
+        image_index: None,
+        cameras,
+    };
+    let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
+    let mut losses = Vec::new();
+    for _ in 0..steps {
+        let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();
+        losses.push(loss.clone().into_scalar::<f32>() as f64);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(1e-3, model, grads);
+    }
+    losses
+}
+
+fn assert_close(what: &str, fused: &[f64], tensors: &[f64]) {
+    for (step, (a, b)) in fused.iter().zip(tensors).enumerate() {
+        let relative = (a - b).abs() / b.abs().max(f64::MIN_POSITIVE);
+        assert!(
+            relative <= TOLERANCE,
+            "{what}, step {step}: loss {a:e} fused, {b:e} with tensor operations ({relative:.1e} relative)"
+        );
+    }
+    // The steps moved the model: the comparison is of training.
+    if fused.len() > 1 {
+        assert!(
+            fused[0] != fused[fused.len() - 1],
+            "{what}: the loss never moved"
+        );
+    }
+}
+
+#[test]
+fn training_with_the_fused_operations_follows_burns_tensor_operations() {
+    assert_close("touch CNN", &touch_losses(true), &touch_losses(false));
+    assert_close(
+        "reconstruction t_g",
+        &recon_losses(Setting::TG, true, STEPS),
+        &recon_losses(Setting::TG, false, STEPS),
+    );
+    assert_close(
+        "reconstruction vt_g",
+        &recon_losses(Setting::VtG, true, 1),
+        &recon_losses(Setting::VtG, false, 1),
+    );
+    set_fused(true);
+}
