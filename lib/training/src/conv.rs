@@ -33,6 +33,7 @@ use burn::nn::conv::Conv2d;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
+mod direct;
 mod lowering;
 use Operand::{Rows, StridedRows, Transposed};
 pub use lowering::*;
@@ -132,6 +133,9 @@ fn geometry(
 }
 
 fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+    if direct::suits(g) {
+        return direct::forward(batch, g, x, w, b);
+    }
     let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
     let per_task = images_per_task(g, batch);
     let mut y = vec![0.0f32; batch * co * n];
@@ -184,6 +188,11 @@ fn backward_values(
     let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
     let image_len = g.in_channels * g.height * g.width;
     let per_task = images_per_task(g, batch);
+    // The input gradient of a stride-1 layer by the direct convolution; the
+    // blocks below then make the weight and bias gradients alone.
+    let direct_dx =
+        (input_gradient && direct::suits(g)).then(|| direct::input_gradient(batch, g, w, dy));
+    let input_gradient = input_gradient && direct_dx.is_none();
     let mut dx = vec![0.0f32; batch * image_len];
     let partials: Vec<(Vec<f32>, Vec<f64>)> = dx
         .par_chunks_mut(per_task * image_len)
@@ -245,7 +254,11 @@ fn backward_values(
         dw.iter_mut().zip(pw).for_each(|(a, b)| *a += b);
         db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
     }
-    (dx, dw, db.into_iter().map(|v| v as f32).collect())
+    (
+        direct_dx.unwrap_or(dx),
+        dw,
+        db.into_iter().map(|v| v as f32).collect(),
+    )
 }
 
 fn flex_forward(

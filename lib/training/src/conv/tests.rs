@@ -76,6 +76,12 @@ fn fast_convolution_matches_burn() {
         // Large outputs: bands of rows of one image per block.
         (3, 4, 5, 2, 2, 61, 61, 2),
         (2, 3, 3, 1, 1, 40, 30, 3),
+        // Stride 1, rows of 16 pixels or more: the direct convolution
+        // (tiles of 6 output channels and a remainder; a last tile part
+        // empty; the touch and vision CNNs' paddings).
+        (6, 7, 5, 1, 1, 23, 37, 2),
+        (8, 8, 5, 1, 2, 19, 61, 2),
+        (1, 13, 5, 1, 2, 16, 16, 3),
     ] {
         let conv = layer(ci, co, k, stride, pad, &device);
         let x = Tensor::<4>::random([batch, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
@@ -126,25 +132,33 @@ fn banded_convolution_equals_one_convolution() {
     }
 }
 
-/// The result does not depend on how many threads run it.
+/// The result does not depend on how many threads run it: the lowering
+/// (stride 2) and the direct convolution (stride 1, wide rows).
 #[test]
 fn fast_convolution_is_thread_count_independent() {
-    let g = ConvGeometry {
-        in_channels: 3,
-        out_channels: 4,
-        kernel: [5, 5],
-        stride: 2,
-        padding: 2,
-        height: 15,
-        width: 15,
-    };
+    for (stride, width) in [(2, 15), (1, 20)] {
+        thread_count_independent(ConvGeometry {
+            in_channels: 3,
+            out_channels: 4,
+            kernel: [5, 5],
+            stride,
+            padding: 2,
+            height: 15,
+            width,
+        });
+    }
+}
+
+fn thread_count_independent(g: ConvGeometry) {
     let batch = 11;
     let mut state = 1u32;
     let mut next = || {
         state = state.wrapping_mul(1664525).wrapping_add(1013904223);
         (state >> 8) as f32 / (1 << 24) as f32 - 0.5
     };
-    let x: Vec<f32> = (0..batch * 3 * 15 * 15).map(|_| next()).collect();
+    let x: Vec<f32> = (0..batch * 3 * g.height * g.width)
+        .map(|_| next())
+        .collect();
     let w: Vec<f32> = (0..4 * g.patch_len()).map(|_| next()).collect();
     let dy: Vec<f32> = (0..batch * 4 * g.positions()).map(|_| next()).collect();
     let run = |threads| {
@@ -152,7 +166,12 @@ fn fast_convolution_is_thread_count_independent() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| backward_values(batch, &g, &x, &w, &dy, true))
+            .install(|| {
+                (
+                    forward_values(batch, &g, &x, &w, &[0.5; 4]),
+                    backward_values(batch, &g, &x, &w, &dy, true),
+                )
+            })
     };
     assert_eq!(run(1), run(3));
 }

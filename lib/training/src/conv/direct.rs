@@ -1,0 +1,333 @@
+//! A direct stride-1 convolution for maps with few channels: no patch
+//! matrix, no packing. Each output row is computed in tiles of [`TILE`]
+//! pixels × up to [`CHANNELS`] output channels held in registers; every
+//! weight is broadcast once per tile and every input value loaded once per
+//! (row, kernel column). Where the im2col + gemm lowering moves 2–3 floats
+//! through memory per multiply-add of a 6- or 8-channel layer, this moves
+//! about one per six.
+//!
+//! It serves the forward pass of stride-1 convolutions and, with the
+//! kernel flipped and its channels swapped, their input gradient (a
+//! stride-1 convolution of the output gradient padded by `k − 1 − p`).
+//! Sums run over (input channel, kernel row, kernel column) in that fixed
+//! order: the result does not depend on the thread count.
+
+use rayon::prelude::*;
+
+use super::ConvGeometry;
+
+/// Output pixels per tile (two 8-lane vectors).
+const TILE: usize = 16;
+/// Output channels per tile at most.
+const CHANNELS: usize = 6;
+
+/// Whether the direct path is the faster one for `g`: stride 1 and output
+/// rows at least a tile wide (on the touch and vision CNNs' layers, 2-vCPU
+/// AMD EPYC: 1.2–2.2× faster than the lowering from 6 to 64 channels at
+/// 16–256 pixels a row; slower at 8 and 4, where a tile is mostly empty).
+pub(crate) fn suits(g: &ConvGeometry) -> bool {
+    g.stride == 1 && g.kernel[0] == g.kernel[1] && g.out_width() >= TILE
+}
+
+/// `y [B, C_out, H_out, W_out] = bias + W ⋆ x` for a stride-1 `g`.
+pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+    assert_eq!(g.stride, 1, "the direct convolution has stride 1");
+    let (ci, co) = (g.in_channels, g.out_channels);
+    let (ho, wo) = (g.out_height(), g.out_width());
+    let image_in = ci * g.height * g.width;
+    let image_out = co * ho * wo;
+    let mut y = vec![0.0f32; batch * image_out];
+    if image_out == 0 {
+        return y;
+    }
+    let fma = has_fma();
+    y.par_chunks_mut(image_out)
+        .zip(x.par_chunks(image_in.max(1)))
+        .for_each(|(y, x)| image(g, x, w, b, y, fma));
+    y
+}
+
+/// The input gradient of a stride-1 convolution `g`: the convolution of
+/// `dy` padded by `k − 1 − p` with the kernel flipped and its input and
+/// output channels swapped.
+pub(crate) fn input_gradient(batch: usize, g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
+    let [kh, kw] = g.kernel;
+    let (ci, co) = (g.in_channels, g.out_channels);
+    let mut flipped = vec![0.0f32; w.len()];
+    for o in 0..co {
+        for i in 0..ci {
+            for ky in 0..kh {
+                for kx in 0..kw {
+                    flipped[((i * co + o) * kh + ky) * kw + kx] =
+                        w[((o * ci + i) * kh + (kh - 1 - ky)) * kw + (kw - 1 - kx)];
+                }
+            }
+        }
+    }
+    let transposed = ConvGeometry {
+        in_channels: co,
+        out_channels: ci,
+        kernel: g.kernel,
+        stride: 1,
+        padding: kh - 1 - g.padding,
+        height: g.out_height(),
+        width: g.out_width(),
+    };
+    debug_assert_eq!(
+        (transposed.out_height(), transposed.out_width()),
+        (g.height, g.width)
+    );
+    forward(batch, &transposed, dy, &flipped, &vec![0.0; ci])
+}
+
+fn has_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`.
+fn image(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+    let (ci, co, p, k) = (g.in_channels, g.out_channels, g.padding, g.kernel[0]);
+    let (h, wd) = (g.height, g.width);
+    let (ho, wo) = (g.out_height(), g.out_width());
+    // The input zero-padded, each row wide enough for the last tile's loads.
+    let tiles = wo.div_ceil(TILE);
+    let wp = tiles * TILE + k - 1;
+    let hp = h + 2 * p;
+    let mut padded = vec![0.0f32; ci * hp * wp];
+    for c in 0..ci {
+        for r in 0..h {
+            let src = &x[(c * h + r) * wd..][..wd];
+            padded[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
+        }
+    }
+    let planes = Planes {
+        padded: &padded,
+        hp,
+        wp,
+        ci,
+        k,
+    };
+    let mut first = 0;
+    while first < co {
+        let count = (co - first).min(CHANNELS);
+        // The block's weights, [C_in, k, k, count]: one tile step reads
+        // `count` neighbours.
+        let mut wb = vec![0.0f32; ci * k * k * count];
+        for c in 0..count {
+            for (i, v) in w[(first + c) * ci * k * k..][..ci * k * k]
+                .iter()
+                .enumerate()
+            {
+                wb[i * count + c] = *v;
+            }
+        }
+        let bias = &b[first..first + count];
+        let out = &mut y[first * ho * wo..(first + count) * ho * wo];
+        match count {
+            6 => rows::<6>(&planes, &wb, bias, out, [ho, wo], fma),
+            5 => rows::<5>(&planes, &wb, bias, out, [ho, wo], fma),
+            4 => rows::<4>(&planes, &wb, bias, out, [ho, wo], fma),
+            3 => rows::<3>(&planes, &wb, bias, out, [ho, wo], fma),
+            2 => rows::<2>(&planes, &wb, bias, out, [ho, wo], fma),
+            _ => rows::<1>(&planes, &wb, bias, out, [ho, wo], fma),
+        }
+        first += count;
+    }
+}
+
+/// The zero-padded input planes of one image.
+struct Planes<'a> {
+    padded: &'a [f32],
+    hp: usize,
+    wp: usize,
+    ci: usize,
+    k: usize,
+}
+
+/// Every output row of a block of `C` channels.
+fn rows<const C: usize>(
+    planes: &Planes,
+    wb: &[f32],
+    bias: &[f32],
+    out: &mut [f32],
+    [ho, wo]: [usize; 2],
+    fma: bool,
+) {
+    for oy in 0..ho {
+        for start in (0..wo).step_by(TILE) {
+            let acc = {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if fma {
+                        // SAFETY: the CPU has AVX2 and FMA (checked).
+                        unsafe { tile_fma::<C>(planes, wb, bias, oy, start) }
+                    } else {
+                        tile_plain::<C>(planes, wb, bias, oy, start)
+                    }
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    let _ = fma;
+                    tile_plain::<C>(planes, wb, bias, oy, start)
+                }
+            };
+            let n = (wo - start).min(TILE);
+            for (c, acc) in acc.iter().enumerate() {
+                out[(c * ho + oy) * wo + start..][..n].copy_from_slice(&acc[..n]);
+            }
+        }
+    }
+}
+
+/// The tile of output row `oy`, pixels `start..start + TILE`, every
+/// channel of the block: `acc[c][j]`.
+#[inline(always)]
+fn tile_body<const C: usize>(
+    planes: &Planes,
+    wb: &[f32],
+    bias: &[f32],
+    oy: usize,
+    start: usize,
+    madd: impl Fn(f32, f32, f32) -> f32,
+) -> [[f32; TILE]; C] {
+    let mut acc = [[0.0f32; TILE]; C];
+    for (a, &b) in acc.iter_mut().zip(bias) {
+        *a = [b; TILE];
+    }
+    let (k, wp) = (planes.k, planes.wp);
+    let mut weights = wb.chunks_exact(C);
+    for c in 0..planes.ci {
+        for ky in 0..k {
+            let row = &planes.padded[(c * planes.hp + oy + ky) * wp + start..][..TILE + k - 1];
+            for kx in 0..k {
+                let xs: &[f32; TILE] = row[kx..kx + TILE].try_into().unwrap();
+                let ws = weights.next().unwrap();
+                for (a, &wv) in acc.iter_mut().zip(ws) {
+                    for (a, &xv) in a.iter_mut().zip(xs) {
+                        *a = madd(wv, xv, *a);
+                    }
+                }
+            }
+        }
+    }
+    acc
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn tile_fma<const C: usize>(
+    planes: &Planes,
+    wb: &[f32],
+    bias: &[f32],
+    oy: usize,
+    start: usize,
+) -> [[f32; TILE]; C] {
+    use std::arch::x86_64::*;
+    let (k, wp, hp) = (planes.k, planes.wp, planes.hp);
+    assert!(wb.len() >= planes.ci * k * k * C && bias.len() >= C);
+    let last = ((planes.ci - 1) * hp + oy + k - 1) * wp + start + k - 1 + TILE;
+    assert!(last <= planes.padded.len());
+    // SAFETY: AVX2 and FMA are enabled for this function (its callers
+    // check the CPU); the asserts keep every load inside the slices.
+    unsafe {
+        let mut acc = [[_mm256_setzero_ps(); 2]; C];
+        for (a, &b) in acc.iter_mut().zip(bias) {
+            *a = [_mm256_set1_ps(b); 2];
+        }
+        let mut wp_ptr = wb.as_ptr();
+        for c in 0..planes.ci {
+            for ky in 0..k {
+                let row = planes.padded.as_ptr().add((c * hp + oy + ky) * wp + start);
+                for kx in 0..k {
+                    let x0 = _mm256_loadu_ps(row.add(kx));
+                    let x1 = _mm256_loadu_ps(row.add(kx + 8));
+                    for (i, a) in acc.iter_mut().enumerate() {
+                        let w = _mm256_broadcast_ss(&*wp_ptr.add(i));
+                        a[0] = _mm256_fmadd_ps(w, x0, a[0]);
+                        a[1] = _mm256_fmadd_ps(w, x1, a[1]);
+                    }
+                    wp_ptr = wp_ptr.add(C);
+                }
+            }
+        }
+        let mut out = [[0.0f32; TILE]; C];
+        for (o, a) in out.iter_mut().zip(&acc) {
+            _mm256_storeu_ps(o.as_mut_ptr(), a[0]);
+            _mm256_storeu_ps(o.as_mut_ptr().add(8), a[1]);
+        }
+        out
+    }
+}
+
+fn tile_plain<const C: usize>(
+    planes: &Planes,
+    wb: &[f32],
+    bias: &[f32],
+    oy: usize,
+    start: usize,
+) -> [[f32; TILE]; C] {
+    tile_body::<C>(planes, wb, bias, oy, start, |w, x, a| w * x + a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The portable tile (CPUs without AVX2 and FMA) computes what the
+    /// vector one does, to rounding.
+    #[test]
+    fn the_portable_tile_equals_the_vector_tile() {
+        let g = ConvGeometry {
+            in_channels: 5,
+            out_channels: 9,
+            kernel: [5, 5],
+            stride: 1,
+            padding: 1,
+            height: 11,
+            width: 21,
+        };
+        let x: Vec<f32> = (0..5 * 11 * 21)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+            .collect();
+        let w: Vec<f32> = (0..9 * 5 * 25)
+            .map(|i| ((i * 13 % 29) as f32 - 14.0) / 30.0)
+            .collect();
+        let b: Vec<f32> = (0..9).map(|i| i as f32 * 0.1).collect();
+        let n = 9 * g.out_height() * g.out_width();
+        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
+        image(&g, &x, &w, &b, &mut plain, false);
+        image(&g, &x, &w, &b, &mut vector, has_fma());
+        // A sum by hand at one output, for the plain one.
+        let (oy, ox, o) = (3, 17, 8);
+        let mut expected = b[o] as f64;
+        for c in 0..5 {
+            for ky in 0..5 {
+                for kx in 0..5 {
+                    let (iy, ix) = (oy + ky, ox + kx);
+                    if iy >= 1 && iy - 1 < 11 && ix >= 1 && ix - 1 < 21 {
+                        expected += w[((o * 5 + c) * 5 + ky) * 5 + kx] as f64
+                            * x[(c * 11 + iy - 1) * 21 + ix - 1] as f64;
+                    }
+                }
+            }
+        }
+        let at = (o * g.out_height() + oy) * g.out_width() + ox;
+        assert!(
+            (plain[at] as f64 - expected).abs() < 1e-5,
+            "{} vs {expected}",
+            plain[at]
+        );
+        let d = plain
+            .iter()
+            .zip(&vector)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(d < 1e-5, "{d}");
+    }
+}
