@@ -188,11 +188,17 @@ fn backward_values(
     let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
     let image_len = g.in_channels * g.height * g.width;
     let per_task = images_per_task(g, batch);
-    // The input gradient of a stride-1 layer by the direct convolution; the
-    // blocks below then make the weight and bias gradients alone.
-    let direct_dx =
-        (input_gradient && direct::suits(g)).then(|| direct::input_gradient(batch, g, w, dy));
-    let input_gradient = input_gradient && direct_dx.is_none();
+    // A stride-1 layer with wide rows: every gradient by the direct
+    // convolution, no patch matrix.
+    if direct::suits(g) {
+        let (dw, db) = direct::weight_gradient(batch, g, x, dy);
+        let dx = if input_gradient {
+            direct::input_gradient(batch, g, w, dy)
+        } else {
+            vec![0.0; batch * image_len]
+        };
+        return (dx, dw, db);
+    }
     let mut dx = vec![0.0f32; batch * image_len];
     let partials: Vec<(Vec<f32>, Vec<f64>)> = dx
         .par_chunks_mut(per_task * image_len)
@@ -254,11 +260,7 @@ fn backward_values(
         dw.iter_mut().zip(pw).for_each(|(a, b)| *a += b);
         db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
     }
-    (
-        direct_dx.unwrap_or(dx),
-        dw,
-        db.into_iter().map(|v| v as f32).collect(),
-    )
+    (dx, dw, db.into_iter().map(|v| v as f32).collect())
 }
 
 fn flex_forward(

@@ -21,12 +21,15 @@ const TILE: usize = 16;
 /// Output channels per tile at most.
 const CHANNELS: usize = 6;
 
-/// Whether the direct path is the faster one for `g`: stride 1 and output
-/// rows at least a tile wide (on the touch and vision CNNs' layers, 2-vCPU
+/// Whether the direct path is the faster one for `g`: stride 1, a square
+/// kernel up to 5 wide and output rows at least a tile wide (on the touch and vision CNNs' layers, 2-vCPU
 /// AMD EPYC: 1.2–2.2× faster than the lowering from 6 to 64 channels at
 /// 16–256 pixels a row; slower at 8 and 4, where a tile is mostly empty).
 pub(crate) fn suits(g: &ConvGeometry) -> bool {
-    g.stride == 1 && g.kernel[0] == g.kernel[1] && g.out_width() >= TILE
+    g.stride == 1
+        && g.kernel[0] == g.kernel[1]
+        && g.kernel[0] <= MAX_KERNEL
+        && g.out_width() >= TILE
 }
 
 /// `y [B, C_out, H_out, W_out] = bias + W ⋆ x` for a stride-1 `g`.
@@ -80,6 +83,150 @@ pub(crate) fn input_gradient(batch: usize, g: &ConvGeometry, w: &[f32], dy: &[f3
     forward(batch, &transposed, dy, &flipped, &vec![0.0; ci])
 }
 
+/// The weight and bias gradients of a stride-1 convolution `g`:
+/// `dW[o, i, ky, kx] = Σ dy[o, oy, ox] · x[i, oy + ky − p, ox + kx − p]`
+/// and `db[o] = Σ dy[o]`, each image's sums in f32 lanes of 8 pixels, the
+/// images' in f64, in image order.
+pub(crate) fn weight_gradient(
+    batch: usize,
+    g: &ConvGeometry,
+    x: &[f32],
+    dy: &[f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
+    let (ho, wo) = (g.out_height(), g.out_width());
+    let image_in = ci * g.height * g.width;
+    let fma = has_fma();
+    let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch)
+        .into_par_iter()
+        .map(|b| {
+            let padded = pad(g, &x[b * image_in..][..image_in]);
+            let planes = padded.planes(g);
+            // dy of the image with rows padded to whole lanes: [C_out, H_out, wl].
+            let wl = wo.div_ceil(LANES) * LANES;
+            let mut rows = vec![0.0f32; co * ho * wl];
+            let image_dy = &dy[b * co * ho * wo..][..co * ho * wo];
+            for (dst, src) in rows.chunks_exact_mut(wl).zip(image_dy.chunks_exact(wo)) {
+                dst[..wo].copy_from_slice(src);
+            }
+            let mut dw = vec![0.0f32; co * ci * k * k];
+            let mut o = 0;
+            while o < co {
+                let pair = (co - o).min(2);
+                for i in 0..ci {
+                    for ky in 0..k {
+                        let sums = if pair == 2 {
+                            correlate::<2>(&planes, &rows, [ho, wl], [o, i, ky], fma)
+                        } else {
+                            let [one] = correlate::<1>(&planes, &rows, [ho, wl], [o, i, ky], fma);
+                            [one, [0.0; MAX_KERNEL]]
+                        };
+                        for c in 0..pair {
+                            let at = (((o + c) * ci + i) * k + ky) * k;
+                            dw[at..at + k].copy_from_slice(&sums[c][..k]);
+                        }
+                    }
+                }
+                o += pair;
+            }
+            let db = image_dy
+                .chunks_exact(ho * wo)
+                .map(|m| m.iter().map(|&v| v as f64).sum())
+                .collect();
+            (dw, db)
+        })
+        .collect();
+    let mut dw = vec![0.0f64; co * ci * k * k];
+    let mut db = vec![0.0f64; co];
+    for (pw, pb) in &partials {
+        dw.iter_mut().zip(pw).for_each(|(a, &b)| *a += b as f64);
+        db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
+    }
+    (
+        dw.into_iter().map(|v| v as f32).collect(),
+        db.into_iter().map(|v| v as f32).collect(),
+    )
+}
+
+/// Lanes of the weight gradient's sums.
+const LANES: usize = 8;
+/// Kernel columns the weight gradient's registers hold at most.
+const MAX_KERNEL: usize = 5;
+
+/// For output channels `o..o + C`, input channel `i` and kernel row `ky`:
+/// `Σ_{oy, ox} dy[o + c, oy, ox] · x[i, oy + ky, ox + kx]` (padded
+/// coordinates) for every kernel column `kx`, `[C][MAX_KERNEL]`.
+fn correlate<const C: usize>(
+    planes: &Planes,
+    rows: &[f32],
+    [ho, wl]: [usize; 2],
+    [o, i, ky]: [usize; 3],
+    fma: bool,
+) -> [[f32; MAX_KERNEL]; C] {
+    assert!(planes.k <= MAX_KERNEL, "kernels up to 5 wide");
+    #[cfg(target_arch = "x86_64")]
+    if fma && planes.k == MAX_KERNEL {
+        // SAFETY: the CPU has AVX2 and FMA (checked).
+        return unsafe { correlate_fma::<C>(planes, rows, [ho, wl], [o, i, ky]) };
+    }
+    let _ = fma;
+    let k = planes.k;
+    let mut lanes = [[[0.0f32; LANES]; MAX_KERNEL]; C];
+    for oy in 0..ho {
+        let x = &planes.padded[(i * planes.hp + oy + ky) * planes.wp..][..wl + k - 1];
+        for t in (0..wl).step_by(LANES) {
+            for (c, lanes) in lanes.iter_mut().enumerate() {
+                let d = &rows[((o + c) * ho + oy) * wl + t..][..LANES];
+                for (kx, lanes) in lanes.iter_mut().enumerate().take(k) {
+                    for (l, a) in lanes.iter_mut().enumerate() {
+                        *a += d[l] * x[t + kx + l];
+                    }
+                }
+            }
+        }
+    }
+    lanes.map(|per_kx| per_kx.map(|l| l.iter().sum()))
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn correlate_fma<const C: usize>(
+    planes: &Planes,
+    rows: &[f32],
+    [ho, wl]: [usize; 2],
+    [o, i, ky]: [usize; 3],
+) -> [[f32; MAX_KERNEL]; C] {
+    use std::arch::x86_64::*;
+    let (hp, wp) = (planes.hp, planes.wp);
+    assert!(((i * hp + ho - 1 + ky) * wp + wl + MAX_KERNEL - 1) <= planes.padded.len());
+    assert!(((o + C - 1) * ho + ho) * wl <= rows.len());
+    // SAFETY: AVX2 and FMA are enabled for this function (its callers
+    // check the CPU); the asserts keep every load inside the slices.
+    unsafe {
+        let mut acc = [[_mm256_setzero_ps(); MAX_KERNEL]; C];
+        for oy in 0..ho {
+            let x = planes.padded.as_ptr().add((i * hp + oy + ky) * wp);
+            for t in (0..wl).step_by(LANES) {
+                let xs: [__m256; MAX_KERNEL] =
+                    std::array::from_fn(|kx| _mm256_loadu_ps(x.add(t + kx)));
+                for (c, acc) in acc.iter_mut().enumerate() {
+                    let d = _mm256_loadu_ps(rows.as_ptr().add(((o + c) * ho + oy) * wl + t));
+                    for (a, &xv) in acc.iter_mut().zip(&xs) {
+                        *a = _mm256_fmadd_ps(d, xv, *a);
+                    }
+                }
+            }
+        }
+        acc.map(|per_kx| {
+            per_kx.map(|v| {
+                let mut l = [0.0f32; LANES];
+                _mm256_storeu_ps(l.as_mut_ptr(), v);
+                l.iter().sum()
+            })
+        })
+    }
+}
+
 fn has_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -91,29 +238,47 @@ fn has_fma() -> bool {
     }
 }
 
-/// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`.
-fn image(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
-    let (ci, co, p, k) = (g.in_channels, g.out_channels, g.padding, g.kernel[0]);
+/// An image `x [C_in, H, W]` zero-padded, each row wide enough for the
+/// last tile's loads: `[C_in, H + 2p, wp]`.
+struct Padded {
+    values: Vec<f32>,
+    hp: usize,
+    wp: usize,
+}
+
+fn pad(g: &ConvGeometry, x: &[f32]) -> Padded {
+    let (ci, p, k) = (g.in_channels, g.padding, g.kernel[0]);
     let (h, wd) = (g.height, g.width);
-    let (ho, wo) = (g.out_height(), g.out_width());
-    // The input zero-padded, each row wide enough for the last tile's loads.
-    let tiles = wo.div_ceil(TILE);
-    let wp = tiles * TILE + k - 1;
+    let wp = g.out_width().div_ceil(TILE) * TILE + k - 1;
     let hp = h + 2 * p;
-    let mut padded = vec![0.0f32; ci * hp * wp];
+    let mut values = vec![0.0f32; ci * hp * wp];
     for c in 0..ci {
         for r in 0..h {
             let src = &x[(c * h + r) * wd..][..wd];
-            padded[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
+            values[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
         }
     }
-    let planes = Planes {
-        padded: &padded,
-        hp,
-        wp,
-        ci,
-        k,
-    };
+    Padded { values, hp, wp }
+}
+
+impl Padded {
+    fn planes(&self, g: &ConvGeometry) -> Planes<'_> {
+        Planes {
+            padded: &self.values,
+            hp: self.hp,
+            wp: self.wp,
+            ci: g.in_channels,
+            k: g.kernel[0],
+        }
+    }
+}
+
+/// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`.
+fn image(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+    let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
+    let (ho, wo) = (g.out_height(), g.out_width());
+    let padded = pad(g, x);
+    let planes = padded.planes(g);
     let mut first = 0;
     while first < co {
         let count = (co - first).min(CHANNELS);
