@@ -121,9 +121,9 @@ pub(crate) fn weight_gradient(
                             let [one] = correlate::<1>(&planes, &rows, [ho, wl], [o, i, ky], fma);
                             [one, [0.0; MAX_KERNEL]]
                         };
-                        for c in 0..pair {
+                        for (c, sums) in sums.iter().enumerate().take(pair) {
                             let at = (((o + c) * ci + i) * k + ky) * k;
-                            dw[at..at + k].copy_from_slice(&sums[c][..k]);
+                            dw[at..at + k].copy_from_slice(&sums[..k]);
                         }
                     }
                 }
