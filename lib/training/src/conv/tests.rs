@@ -88,11 +88,14 @@ fn fast_convolution_matches_burn() {
             .require_grad();
         let d = compare(&conv, x, |x| conv2d(&conv, x), |x| conv.forward(x));
         assert!(d.y < 1e-5);
+        // The weight gradient sums thousands of products (up to 2,318
+        // positions here): relative to its size.
         assert!(
-            d.dx < 1e-4 && d.dw < 1e-4 && d.db < 1e-4,
-            "{ci}->{co} k{k} s{stride}: dx {} dw {} db {}",
+            d.dx < 1e-4 && d.dw < 1e-5 * d.dw_scale.max(10.0) && d.db < 1e-4,
+            "{ci}->{co} k{k} s{stride}: dx {} dw {} of {} db {}",
             d.dx,
             d.dw,
+            d.dw_scale,
             d.db
         );
     }
