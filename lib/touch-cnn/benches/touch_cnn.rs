@@ -91,7 +91,7 @@ fn main() {
         activetouch_training::norm::set_fused_norm(fast);
         let ([total, forward, backward, adam], alone) = measure(steps);
         println!(
-            "  {name:16} {total:.2} s per training step ({:.1} images/s): forward {forward:.2} s, \
+            "  {name:16} {total:.3} s per training step ({:.1} images/s): forward {forward:.2} s, \
              backward {backward:.2} s, Adam {adam:.2} s; forward alone (no gradients) {alone:.2} s",
             BATCH as f64 / total
         );
