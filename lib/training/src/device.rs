@@ -82,10 +82,12 @@ pub fn check(c: &mut activetouch_config::Checks, field: &str, kind: DeviceKind) 
 
 /// Whether the fused host operations of CPU training may run in this
 /// process: the batch norm + ReLU blocks (`norm`), the reconstruction
-/// model's graph aggregation and positional code. `ACTIVETOUCH_UNFUSED=1`
-/// in the environment turns them all off for a whole process (a tool's
-/// run, a bench), so that burn's tensor operations compute every step, for
-/// comparisons; each also has its own switch for tests.
+/// model's graph aggregation and positional code, and the direct
+/// convolution (`conv`'s stride-1 layers). `ACTIVETOUCH_UNFUSED=1` in the
+/// environment turns them all off for a whole process (a tool's run, a
+/// bench): burn's tensor operations and the im2col lowering compute every
+/// step, for comparisons; each but the last also has its own switch for
+/// tests.
 pub fn fused_host_operations() -> bool {
     static OFF: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     !*OFF.get_or_init(|| std::env::var_os("ACTIVETOUCH_UNFUSED").is_some_and(|v| v != "0"))

@@ -23,7 +23,8 @@ const CHANNELS: usize = 6;
 
 /// Whether the direct path is the faster one for `g`: stride 1, a square
 /// kernel up to 5 wide, a padding under the kernel's width (the input
-/// gradient pads by `k − 1 − p`) and output rows at least a tile wide (on the touch and vision CNNs' layers, 2-vCPU
+/// gradient pads by `k − 1 − p`) and output rows at least a tile wide,
+/// unless `ACTIVETOUCH_UNFUSED=1` asks for the lowering everywhere (on the touch and vision CNNs' layers, 2-vCPU
 /// AMD EPYC: 1.2–2.2× faster than the lowering from 6 to 64 channels at
 /// 16–256 pixels a row; slower at 8 and 4, where a tile is mostly empty).
 pub(crate) fn suits(g: &ConvGeometry) -> bool {
@@ -32,6 +33,7 @@ pub(crate) fn suits(g: &ConvGeometry) -> bool {
         && g.kernel[0] <= MAX_KERNEL
         && g.padding < g.kernel[0]
         && g.out_width() >= TILE
+        && crate::device::fused_host_operations()
 }
 
 /// `y [B, C_out, H_out, W_out] = bias + W ⋆ x` for a stride-1 `g`.
