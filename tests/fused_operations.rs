@@ -18,11 +18,10 @@
 //!
 //! One test in its own binary: the switches are process-wide.
 
-use activetouch_recon::graph::SLOT_VERTICES;
-use activetouch_recon::layers::{GcnShape, MASK_TOUCH};
+use activetouch_recon::layers::GcnShape;
 use activetouch_recon::locality::ReconArchitecture;
-use activetouch_recon::model::{ReconInput, ReconModel, Setting, mask_classes, setting_graph};
-use activetouch_recon::vision::VisionCameras;
+use activetouch_recon::model::{ReconModel, Setting, setting_graph};
+use activetouch_recon::testing::{set_fused_operations, synthetic_input};
 use activetouch_touch_cnn::model::TouchCnn;
 use activetouch_training::burn;
 use activetouch_training::device::seeded;
@@ -32,15 +31,9 @@ use burn::tensor::{Device, Distribution, Tensor};
 const STEPS: usize = 4;
 const TOLERANCE: f64 = 1e-5;
 
-fn set_fused(on: bool) {
-    activetouch_training::norm::set_fused_norm(on);
-    activetouch_recon::graph::set_fused_aggregation(on);
-    activetouch_recon::layers::set_fused_positional(on);
-}
-
 /// The losses of `STEPS` Adam steps of a fresh touch CNN on fixed batches.
 fn touch_losses(fused: bool) -> Vec<f64> {
-    set_fused(fused);
+    set_fused_operations(fused);
     let device = Device::flex().autodiff();
     let mut model = seeded(&device, 3, || TouchCnn::new(&device));
     let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
@@ -61,7 +54,7 @@ fn touch_losses(fused: bool) -> Vec<f64> {
 /// The losses of `STEPS` Adam steps of a fresh reconstruction model in
 /// `setting` (the touch locality with its planes, as the mid presets).
 fn recon_losses(setting: Setting, fused: bool, steps: usize) -> Vec<f64> {
-    set_fused(fused);
+    set_fused_operations(fused);
     let device = Device::flex().autodiff();
     let gcn = GcnShape {
         layers: 3,
@@ -85,54 +78,7 @@ fn recon_losses(setting: Setting, fused: bool, steps: usize) -> Vec<f64> {
     for (b, f) in filled.iter_mut().enumerate() {
         f.iter_mut().take(4 + 4 * b).for_each(|s| *s = true);
     }
-    let classes: Vec<Vec<i64>> = filled
-        .iter()
-        .map(|f| {
-            f.iter()
-                .map(|&on| {
-                    if on {
-                        MASK_TOUCH
-                    } else {
-                        activetouch_recon::layers::MASK_EMPTY
-                    }
-                })
-                .collect()
-        })
-        .collect();
-    let (images, cameras) = if setting.uses_vision() {
-        let rotation = Tensor::<3>::from_floats(
-            [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
-            &device,
-        )
-        .repeat_dim(0, batch);
-        (
-            Some(Tensor::<4>::random(
-                [batch, 3, 256, 256],
-                Distribution::Uniform(0.0, 1.0),
-                &device,
-            )),
-            Some(VisionCameras {
-                rotation,
-                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], &device)
-                    .repeat_dim(0, batch),
-                tan_half_fov: 0.577,
-            }),
-        )
-    } else {
-        (None, None)
-    };
-    let input = ReconInput {
-        slot_vertices: Tensor::<3>::random(
-            [batch, k * SLOT_VERTICES, 3],
-            Distribution::Uniform(-0.15, 0.15),
-            &device,
-        ),
-        classes: mask_classes(&graph, &classes, &device),
-        filled,
-        images,
-        image_index: None,
-        cameras,
-    };
+    let input = synthetic_input(&graph, setting, filled, &device);
     let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
     let mut losses = Vec::new();
     for _ in 0..steps {
@@ -174,5 +120,5 @@ fn training_with_the_fused_operations_follows_burns_tensor_operations() {
         &recon_losses(Setting::VtG, true, 1),
         &recon_losses(Setting::VtG, false, 1),
     );
-    set_fused(true);
+    set_fused_operations(true);
 }

@@ -26,12 +26,11 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::time::Instant;
 
-use activetouch_recon::graph::SLOT_VERTICES;
-use activetouch_recon::layers::{GcnShape, MASK_TOUCH};
-use activetouch_recon::model::{ReconInput, ReconModel, Setting, mask_classes, setting_graph};
-use activetouch_recon::vision::VisionCameras;
+use activetouch_recon::layers::GcnShape;
+use activetouch_recon::model::{ReconInput, ReconModel, Setting, setting_graph};
+use activetouch_recon::testing::{set_fused_operations, synthetic_input};
 use burn::module::Module;
-use burn::tensor::{Device, Distribution, Tensor};
+use burn::tensor::Device;
 
 const BATCH: usize = 12;
 
@@ -39,49 +38,15 @@ fn input(setting: Setting, device: &Device) -> (activetouch_recon::graph::MeshGr
     input_of(setting_graph(setting), setting, BATCH, device)
 }
 
-/// The synthetic input of `batch` instances on `graph`.
+/// The synthetic input of `batch` instances on `graph`, every slot filled.
 fn input_of(
     graph: activetouch_recon::graph::MeshGraph,
     setting: Setting,
     batch: usize,
     device: &Device,
 ) -> (activetouch_recon::graph::MeshGraph, ReconInput) {
-    let k = graph.slots;
-    let classes = vec![vec![MASK_TOUCH; k]; batch];
-    let (images, cameras) = if setting.uses_vision() {
-        let rotation = Tensor::<3>::from_floats(
-            [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
-            device,
-        )
-        .repeat_dim(0, batch);
-        (
-            Some(Tensor::<4>::random(
-                [batch, 3, 256, 256],
-                Distribution::Uniform(0.0, 1.0),
-                device,
-            )),
-            Some(VisionCameras {
-                rotation,
-                translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device)
-                    .repeat_dim(0, batch),
-                tan_half_fov: 0.577,
-            }),
-        )
-    } else {
-        (None, None)
-    };
-    let input = ReconInput {
-        slot_vertices: Tensor::<3>::random(
-            [batch, k * SLOT_VERTICES, 3],
-            Distribution::Uniform(-0.25, 0.25),
-            device,
-        ),
-        classes: mask_classes(&graph, &classes, device),
-        filled: vec![vec![true; k]; batch],
-        images,
-        image_index: None,
-        cameras,
-    };
+    let filled = vec![vec![true; graph.slots]; batch];
+    let input = synthetic_input(&graph, setting, filled, device);
     (graph, input)
 }
 
@@ -99,15 +64,6 @@ fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value 
         "faces": graph.faces,
         "vision_faces": graph.vision_faces,
     })
-}
-
-/// The host operations of training on flex on (the default) or off (the
-/// tensor operations they replace): the graph aggregation, the positional
-/// code, the batch norm + ReLU blocks of the vision CNN.
-fn set_fused(on: bool) {
-    activetouch_recon::graph::set_fused_aggregation(on);
-    activetouch_recon::layers::set_fused_positional(on);
-    activetouch_training::norm::set_fused_norm(on);
 }
 
 /// One training step (forward, backward, Adam; lr 1e-3) of each mid
@@ -168,7 +124,7 @@ fn twin(dir: &std::path::Path, steps: usize) {
         let mut times = vec![Vec::new(); sides.len()];
         for step in 0..(steps + 1) * sides.len() {
             let side = step % sides.len();
-            set_fused(sides[side]);
+            set_fused_operations(sides[side]);
             let start = Instant::now();
             let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();
             let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -177,7 +133,7 @@ fn twin(dir: &std::path::Path, steps: usize) {
                 times[side].push(start.elapsed().as_secs_f64());
             }
         }
-        set_fused(true);
+        set_fused_operations(true);
         for (side, times) in times.iter_mut().enumerate() {
             times.sort_by(f64::total_cmp);
             let median = times[times.len() / 2];

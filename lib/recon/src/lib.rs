@@ -20,3 +20,77 @@ pub mod sphere;
 pub mod touch_code;
 pub mod train;
 pub mod vision;
+
+/// What the benches and the tests outside this crate share: a synthetic
+/// input and one switch for every fused host operation of CPU training.
+pub mod testing {
+    use burn::tensor::{Device, Distribution, Tensor};
+
+    use crate::graph::{MeshGraph, SLOT_VERTICES};
+    use crate::layers::{MASK_EMPTY, MASK_TOUCH};
+    use crate::model::{ReconInput, Setting, mask_classes};
+    use crate::vision::VisionCameras;
+
+    /// A batch on `graph` with random touch charts in the `filled` slots
+    /// (vertices within ±0.25 m, object frame) and, in the vision
+    /// settings, random images seen from 0.42 m along +z.
+    pub fn synthetic_input(
+        graph: &MeshGraph,
+        setting: Setting,
+        filled: Vec<Vec<bool>>,
+        device: &Device,
+    ) -> ReconInput {
+        let batch = filled.len();
+        let classes: Vec<Vec<i64>> = filled
+            .iter()
+            .map(|f| {
+                f.iter()
+                    .map(|&on| if on { MASK_TOUCH } else { MASK_EMPTY })
+                    .collect()
+            })
+            .collect();
+        let (images, cameras) = if setting.uses_vision() {
+            let rotation = Tensor::<3>::from_floats(
+                [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
+                device,
+            )
+            .repeat_dim(0, batch);
+            (
+                Some(Tensor::<4>::random(
+                    [batch, 3, 256, 256],
+                    Distribution::Uniform(0.0, 1.0),
+                    device,
+                )),
+                Some(VisionCameras {
+                    rotation,
+                    translation: Tensor::<2>::from_floats([[0.0, 0.0, -0.42]], device)
+                        .repeat_dim(0, batch),
+                    tan_half_fov: 0.577,
+                }),
+            )
+        } else {
+            (None, None)
+        };
+        ReconInput {
+            slot_vertices: Tensor::<3>::random(
+                [batch, graph.slots * SLOT_VERTICES, 3],
+                Distribution::Uniform(-0.25, 0.25),
+                device,
+            ),
+            classes: mask_classes(graph, &classes, device),
+            filled,
+            images,
+            image_index: None,
+            cameras,
+        }
+    }
+
+    /// The fused host operations of training on flex on (the default) or
+    /// off (the tensor operations they replace): the graph aggregation, the
+    /// positional code, the batch norm + ReLU blocks of the vision CNN.
+    pub fn set_fused_operations(on: bool) {
+        crate::graph::set_fused_aggregation(on);
+        crate::layers::set_fused_positional(on);
+        activetouch_training::norm::set_fused_norm(on);
+    }
+}

@@ -30,8 +30,10 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, DispatchDevice, Flex, backend_extension};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
+
+use crate::device::host_f32;
 
 mod direct;
 mod lowering;
@@ -82,18 +84,6 @@ pub trait FastConvBackend: burn::backend::Backend {
         stride: usize,
         padding: usize,
     ) -> FloatTensor<Self>;
-}
-
-fn f32_values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    assert_eq!(
-        t.dtype(),
-        DType::F32,
-        "fast_conv2d supports f32 tensors only"
-    );
-    match t.as_slice::<f32>() {
-        Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().unwrap().to_vec()),
-    }
 }
 
 fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
@@ -274,9 +264,9 @@ fn flex_forward(
     let y = forward_values(
         batch,
         &g,
-        &f32_values(x),
-        &f32_values(weight),
-        &f32_values(bias),
+        &host_f32(x, "fast_conv2d"),
+        &host_f32(weight, "fast_conv2d"),
+        &host_f32(bias, "fast_conv2d"),
     );
     flex_tensor(
         y,
@@ -316,9 +306,9 @@ impl Backward<Flex, 3> for FastConvBackward {
         let (dx, dw, db) = backward_values(
             batch,
             &g,
-            &f32_values(&x),
-            &f32_values(&weight),
-            &f32_values(&dy),
+            &host_f32(&x, "fast_conv2d"),
+            &host_f32(&weight, "fast_conv2d"),
+            &host_f32(&dy, "fast_conv2d"),
             node_x.is_some(),
         );
         if let Some(node) = node_x {

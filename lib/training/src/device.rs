@@ -80,6 +80,26 @@ pub fn check(c: &mut activetouch_config::Checks, field: &str, kind: DeviceKind) 
     }
 }
 
+/// The values of an f32 tensor of burn's CPU backend as one slice (copied
+/// only when its layout is not contiguous): what every host operation of
+/// CPU training (`conv`, `norm`, the reconstruction model's fused
+/// operations) reads. `op` names the operation in the panic on another
+/// dtype.
+pub fn host_f32<'a>(
+    t: &'a burn::backend::flex::FlexTensor,
+    op: &str,
+) -> std::borrow::Cow<'a, [f32]> {
+    assert_eq!(
+        t.dtype(),
+        burn::tensor::DType::F32,
+        "{op} supports f32 tensors only"
+    );
+    match t.as_slice::<f32>() {
+        Some(s) => std::borrow::Cow::Borrowed(s),
+        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().unwrap().to_vec()),
+    }
+}
+
 /// Whether the fused host operations of CPU training may run in this
 /// process: the batch norm + ReLU blocks (`norm`), the reconstruction
 /// model's graph aggregation and positional code, and the direct

@@ -32,6 +32,8 @@ use burn::tensor::activation::relu;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
+use crate::device::host_f32;
+
 #[backend_extension(Flex, Autodiff)]
 pub trait FusedNormBackend: burn::backend::Backend {
     /// `x [B, C, …]` → `[2, C]`: each channel's mean and biased variance
@@ -50,14 +52,6 @@ pub trait FusedNormBackend: burn::backend::Backend {
         statistics: FloatTensor<Self>,
         epsilon: f64,
     ) -> FloatTensor<Self>;
-}
-
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    assert_eq!(t.dtype(), DType::F32, "batch_norm_relu supports f32 only");
-    match t.as_slice::<f32>() {
-        Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().unwrap().to_vec()),
-    }
 }
 
 /// (batch, channels, positions per channel and image) of `x [B, C, …]`.
@@ -139,7 +133,7 @@ fn statistics(x: &[f32], dims: [usize; 3]) -> Vec<(f64, f64)> {
 
 fn flex_statistics(x: &FlexTensor) -> FlexTensor {
     let (b, c, n) = layout(x);
-    let stats = statistics(&values(x), [b, c, n]);
+    let stats = statistics(&host_f32(x, "batch_norm_relu"), [b, c, n]);
     let mut out: Vec<f32> = stats.iter().map(|s| s.0 as f32).collect();
     out.extend(stats.iter().map(|s| s.1 as f32));
     FlexTensor::from_data(TensorData::new(out, [2, c]))
@@ -172,8 +166,13 @@ fn flex_forward(
 ) -> FlexTensor {
     let (_, c, n) = layout(x);
     let shape = x.layout().shape().clone();
-    let coefficients = affine(&values(gamma), &values(beta), &values(statistics), epsilon);
-    let x = values(x);
+    let coefficients = affine(
+        &host_f32(gamma, "batch_norm_relu"),
+        &host_f32(beta, "batch_norm_relu"),
+        &host_f32(statistics, "batch_norm_relu"),
+        epsilon,
+    );
+    let x = host_f32(x, "batch_norm_relu");
     let mut y = vec![0.0f32; x.len()];
     y.par_chunks_mut(n.max(1))
         .zip(x.par_chunks(n.max(1)))
@@ -277,11 +276,16 @@ impl Backward<Flex, 3> for BatchNormReluBackward {
         let (x, gamma, beta, statistics, epsilon) = ops.state;
         let shape = x.layout().shape().clone();
         let (b, c, n) = layout(&x);
-        let gamma_values = values(&gamma);
-        let coefficients = affine(&gamma_values, &values(&beta), &values(&statistics), epsilon);
+        let gamma_values = host_f32(&gamma, "batch_norm_relu");
+        let coefficients = affine(
+            &gamma_values,
+            &host_f32(&beta, "batch_norm_relu"),
+            &host_f32(&statistics, "batch_norm_relu"),
+            epsilon,
+        );
         let (dx, dgamma, dbeta) = backward_values(
-            &values(&x),
-            &values(&dy),
+            &host_f32(&x, "batch_norm_relu"),
+            &host_f32(&dy, "batch_norm_relu"),
             [b, c, n],
             &coefficients,
             &gamma_values,
@@ -323,13 +327,7 @@ impl<C: CheckpointStrategy> FusedNormBackend for Autodiff<Flex, C> {
             beta.primitive().clone(),
             statistics.primitive().clone(),
         );
-        let output = <Flex as FusedNormBackend>::batch_norm_relu(
-            xp.clone(),
-            gp.clone(),
-            bp.clone(),
-            sp.clone(),
-            epsilon,
-        );
+        let output = flex_forward(&xp, &gp, &bp, &sp, epsilon);
         match BatchNormReluBackward
             .prepare::<C>([x.node(), gamma.node(), beta.node()])
             .compute_bound()

@@ -18,8 +18,10 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex, backend_extension};
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
+
+use activetouch_training::device::host_f32;
 
 /// The operator of one batch on the host: per instance the same edges,
 /// its own centres, degrees and locality.
@@ -48,14 +50,6 @@ pub trait FusedAggregation: burn::backend::Backend {
     /// `y [B, N, F]` → `[B, N, F]`: `Â · y` on the first `shared` columns,
     /// the others as they are.
     fn fused_aggregate(y: FloatTensor<Self>, op: Aggregation, shared: usize) -> FloatTensor<Self>;
-}
-
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    assert_eq!(t.dtype(), DType::F32, "fused_aggregate supports f32 only");
-    match t.as_slice::<f32>() {
-        Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().unwrap().to_vec()),
-    }
 }
 
 fn width(t: &FlexTensor, op: &HostOperator) -> usize {
@@ -202,7 +196,8 @@ fn forward(y: &FlexTensor, op: &Aggregation, shared: usize) -> FlexTensor {
         shared <= f,
         "fused_aggregate: {shared} shared columns of {f}"
     );
-    let out = op.0.apply(&values(y), f, shared, false);
+    let out =
+        op.0.apply(&host_f32(y, "fused_aggregate"), f, shared, false);
     FlexTensor::from_data(TensorData::new(out, [op.0.batch, op.0.vertices, f]))
 }
 
@@ -229,7 +224,8 @@ impl Backward<Flex, 1> for FusedAggregationBackward {
         let (op, shared) = ops.state;
         if let Some(node) = node {
             let f = width(&g, &op.0);
-            let dy = op.0.apply(&values(&g), f, shared, true);
+            let dy =
+                op.0.apply(&host_f32(&g, "fused_aggregate"), f, shared, true);
             grads.register::<Flex>(
                 node.id,
                 FlexTensor::from_data(TensorData::new(dy, [op.0.batch, op.0.vertices, f])),

@@ -12,8 +12,10 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex, backend_extension};
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
+
+use activetouch_training::device::host_f32;
 
 use super::{FREQUENCIES, POSITIONAL_WIDTH, frequency, nerf_values};
 
@@ -21,14 +23,6 @@ use super::{FREQUENCIES, POSITIONAL_WIDTH, frequency, nerf_values};
 pub trait FusedPositional: burn::backend::Backend {
     /// `points [B, N, 3]` → γ(points) `[B, N, 63]`.
     fn fused_positional(points: FloatTensor<Self>) -> FloatTensor<Self>;
-}
-
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
-    assert_eq!(t.dtype(), DType::F32, "fused_positional supports f32 only");
-    match t.as_slice::<f32>() {
-        Some(s) => std::borrow::Cow::Borrowed(s),
-        None => std::borrow::Cow::Owned(t.to_contiguous().as_slice::<f32>().unwrap().to_vec()),
-    }
 }
 
 /// Points per parallel task (fixed: the same digits whatever the threads).
@@ -41,7 +35,7 @@ fn forward(points: &FlexTensor) -> FlexTensor {
         "fused_positional: points must be [B, N, 3]"
     );
     let (b, n) = (shape[0], shape[1]);
-    let p = values(points);
+    let p = host_f32(points, "fused_positional");
     let out: Vec<f32> = p.par_chunks(3 * CHUNK).flat_map_iter(nerf_values).collect();
     FlexTensor::from_data(TensorData::new(out, [b, n, POSITIONAL_WIDTH]))
 }
@@ -94,7 +88,10 @@ impl Backward<Flex, 1> for FusedPositionalBackward {
         if let Some(node) = node {
             let shape = ops.state.layout().shape();
             let (b, n) = (shape[0], shape[1]);
-            let dp = backward_values(&values(&ops.state), &values(&g));
+            let dp = backward_values(
+                &host_f32(&ops.state, "fused_positional"),
+                &host_f32(&g, "fused_positional"),
+            );
             grads.register::<Flex>(
                 node.id,
                 FlexTensor::from_data(TensorData::new(dp, [b, n, 3])),

@@ -24,9 +24,11 @@ const CHANNELS: usize = 6;
 /// Whether the direct path is the faster one for `g`: stride 1, a square
 /// kernel up to 5 wide, a padding under the kernel's width (the input
 /// gradient pads by `k − 1 − p`) and output rows at least a tile wide,
-/// unless `ACTIVETOUCH_UNFUSED=1` asks for the lowering everywhere (on the touch and vision CNNs' layers, 2-vCPU
-/// AMD EPYC: 1.2–2.2× faster than the lowering from 6 to 64 channels at
-/// 16–256 pixels a row; slower at 8 and 4, where a tile is mostly empty).
+/// unless `ACTIVETOUCH_UNFUSED=1` asks for the lowering everywhere. On the
+/// touch and vision CNNs' stride-1 layers (2-vCPU AMD EPYC, forward pass)
+/// it ran at 1.0–2.2× the lowering's speed from 6 to 64 channels and rows
+/// of 16–256 pixels (about even at 64 channels and 22–26 pixels), slower
+/// at rows of 8 and 4 pixels, where a tile is mostly empty.
 pub(crate) fn suits(g: &ConvGeometry) -> bool {
     g.stride == 1
         && g.kernel[0] == g.kernel[1]
@@ -356,15 +358,14 @@ fn rows<const C: usize>(
 }
 
 /// The tile of output row `oy`, pixels `start..start + TILE`, every
-/// channel of the block: `acc[c][j]`.
-#[inline(always)]
-fn tile_body<const C: usize>(
+/// channel of the block: `acc[c][j]` (the portable path; [`tile_fma`]
+/// computes the same with AVX2 and FMA).
+fn tile_plain<const C: usize>(
     planes: &Planes,
     wb: &[f32],
     bias: &[f32],
     oy: usize,
     start: usize,
-    madd: impl Fn(f32, f32, f32) -> f32,
 ) -> [[f32; TILE]; C] {
     let mut acc = [[0.0f32; TILE]; C];
     for (a, &b) in acc.iter_mut().zip(bias) {
@@ -380,7 +381,7 @@ fn tile_body<const C: usize>(
                 let ws = weights.next().unwrap();
                 for (a, &wv) in acc.iter_mut().zip(ws) {
                     for (a, &xv) in a.iter_mut().zip(xs) {
-                        *a = madd(wv, xv, *a);
+                        *a += wv * xv;
                     }
                 }
             }
@@ -433,16 +434,6 @@ fn tile_fma<const C: usize>(
         }
         out
     }
-}
-
-fn tile_plain<const C: usize>(
-    planes: &Planes,
-    wb: &[f32],
-    bias: &[f32],
-    oy: usize,
-    start: usize,
-) -> [[f32; TILE]; C] {
-    tile_body::<C>(planes, wb, bias, oy, start, |w, x, a| w * x + a)
 }
 
 #[cfg(test)]

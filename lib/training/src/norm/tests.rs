@@ -1,5 +1,4 @@
 use super::*;
-use burn::module::Module;
 use burn::nn::BatchNormConfig;
 use burn::tensor::{Device, Distribution, TensorData};
 
@@ -107,11 +106,9 @@ fn the_fused_block_equals_burns_in_inference() {
 fn a_layer_in_evaluation_on_an_autodiff_device_uses_its_running_statistics() {
     let device = Device::flex().autodiff();
     device.seed(7);
-    let n = norm(3, &device).valid();
-    let n: BatchNorm = n.train();
     let n = BatchNorm {
         training: burn::module::Param::from_bool(false),
-        ..n
+        ..norm(3, &device)
     };
     let x = Tensor::<4>::random([2, 3, 4, 4], Distribution::Uniform(-2.0, 2.0), &device);
     let before = n.running_mean.value();
@@ -209,18 +206,9 @@ fn a_sparse_gradient_over_a_large_map_against_an_f64_reference() {
     let g_burn = (relu(burn_norm.forward(x.clone())) * w).sum().backward();
     let values = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
     let xs = values(x.clone().detach());
-    let gamma = fused_norm
-        .gamma
-        .val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let beta = fused_norm
-        .beta
-        .val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
+    let host =
+        |p: &burn::module::Param<Tensor<1>>| p.val().into_data().try_to_vec::<f32>().unwrap();
+    let (gamma, beta) = (host(&fused_norm.gamma), host(&fused_norm.beta));
     let truth = reference_f64(&xs, &weights, [b, c, n], &gamma, &beta);
     let scale = truth.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let error = |g: Vec<f32>| {
