@@ -37,6 +37,7 @@ use crate::device::host_f32;
 
 mod direct;
 mod lowering;
+mod phases;
 use Operand::{Rows, StridedRows, Transposed};
 pub use lowering::*;
 
@@ -126,6 +127,9 @@ fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32
     if direct::suits(g) {
         return direct::forward(batch, g, x, w, b);
     }
+    if phases::suits(g) {
+        return phases::forward(batch, g, x, w, b);
+    }
     let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
     let per_task = images_per_task(g, batch);
     let mut y = vec![0.0f32; batch * co * n];
@@ -188,6 +192,9 @@ fn backward_values(
             vec![0.0; batch * image_len]
         };
         return (dx, dw, db);
+    }
+    if phases::suits(g) {
+        return phases::backward(batch, g, x, w, dy, input_gradient);
     }
     let mut dx = vec![0.0f32; batch * image_len];
     let partials: Vec<(Vec<f32>, Vec<f64>)> = dx

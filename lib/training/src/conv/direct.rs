@@ -171,9 +171,14 @@ fn correlate<const C: usize>(
 ) -> [[f32; MAX_KERNEL]; C] {
     assert!(planes.k <= MAX_KERNEL, "kernels up to 5 wide");
     #[cfg(target_arch = "x86_64")]
-    if fma && planes.k == MAX_KERNEL {
+    if fma && planes.k == 5 {
         // SAFETY: the CPU has AVX2 and FMA (checked).
-        return unsafe { correlate_fma::<C>(planes, rows, [ho, wl], [o, i, ky]) };
+        return unsafe { correlate_fma::<C, 5>(planes, rows, [ho, wl], [o, i, ky]) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if fma && planes.k == 3 {
+        // SAFETY: as above.
+        return unsafe { correlate_fma::<C, 3>(planes, rows, [ho, wl], [o, i, ky]) };
     }
     let _ = fma;
     let k = planes.k;
@@ -196,7 +201,7 @@ fn correlate<const C: usize>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn correlate_fma<const C: usize>(
+fn correlate_fma<const C: usize, const K: usize>(
     planes: &Planes,
     rows: &[f32],
     [ho, wl]: [usize; 2],
@@ -204,17 +209,17 @@ fn correlate_fma<const C: usize>(
 ) -> [[f32; MAX_KERNEL]; C] {
     use std::arch::x86_64::*;
     let (hp, wp) = (planes.hp, planes.wp);
-    assert!(((i * hp + ho - 1 + ky) * wp + wl + MAX_KERNEL - 1) <= planes.padded.len());
+    assert!(K <= MAX_KERNEL && planes.k == K);
+    assert!(((i * hp + ho - 1 + ky) * wp + wl + K - 1) <= planes.padded.len());
     assert!(((o + C - 1) * ho + ho) * wl <= rows.len());
     // SAFETY: AVX2 and FMA are enabled for this function (its callers
     // check the CPU); the asserts keep every load inside the slices.
     unsafe {
-        let mut acc = [[_mm256_setzero_ps(); MAX_KERNEL]; C];
+        let mut acc = [[_mm256_setzero_ps(); K]; C];
         for oy in 0..ho {
             let x = planes.padded.as_ptr().add((i * hp + oy + ky) * wp);
             for t in (0..wl).step_by(LANES) {
-                let xs: [__m256; MAX_KERNEL] =
-                    std::array::from_fn(|kx| _mm256_loadu_ps(x.add(t + kx)));
+                let xs: [__m256; K] = std::array::from_fn(|kx| _mm256_loadu_ps(x.add(t + kx)));
                 for (c, acc) in acc.iter_mut().enumerate() {
                     let d = _mm256_loadu_ps(rows.as_ptr().add(((o + c) * ho + oy) * wl + t));
                     for (a, &xv) in acc.iter_mut().zip(&xs) {
@@ -224,11 +229,13 @@ fn correlate_fma<const C: usize>(
             }
         }
         acc.map(|per_kx| {
-            per_kx.map(|v| {
+            let mut sums = [0.0f32; MAX_KERNEL];
+            for (s, v) in sums.iter_mut().zip(per_kx) {
                 let mut l = [0.0f32; LANES];
                 _mm256_storeu_ps(l.as_mut_ptr(), v);
-                l.iter().sum()
-            })
+                *s = l.iter().sum();
+            }
+            sums
         })
     }
 }

@@ -61,6 +61,26 @@ fn compare(
     }
 }
 
+/// Which of the three computations serves a geometry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Path {
+    Lowering,
+    Direct,
+    Phases,
+}
+
+impl Path {
+    fn of(g: &ConvGeometry) -> Path {
+        if direct::suits(g) {
+            Path::Direct
+        } else if phases::suits(g) {
+            Path::Phases
+        } else {
+            Path::Lowering
+        }
+    }
+}
+
 /// The fast path against burn's own conv2d: output and the gradients of
 /// the input, the weight and the bias, for several geometries.
 #[test]
@@ -68,26 +88,45 @@ fn fast_convolution_matches_burn() {
     let device = Device::flex().autodiff();
     device.seed(3);
     assert!(is_flex(&device));
-    for &(ci, co, k, stride, pad, h, w, batch) in &[
-        (3, 8, 5, 2, 2, 13, 11, 5),
-        (8, 8, 5, 1, 2, 9, 9, 3),
-        (4, 6, 3, 1, 1, 7, 8, 9),
-        (2, 3, 3, 2, 0, 8, 7, 2),
+    for &(ci, co, k, stride, pad, h, w, batch, path) in &[
+        (3, 8, 5, 2, 2, 13, 11, 5, Path::Lowering),
+        (8, 8, 5, 1, 2, 9, 9, 3, Path::Lowering),
+        (4, 6, 3, 1, 1, 7, 8, 9, Path::Lowering),
+        (2, 3, 3, 2, 0, 8, 7, 2, Path::Lowering),
         // Large outputs: bands of rows of one image per block.
-        (3, 4, 5, 2, 2, 61, 61, 2),
-        (2, 3, 3, 1, 1, 40, 30, 3),
+        (2, 3, 7, 1, 3, 40, 30, 3, Path::Lowering),
+        (3, 4, 5, 3, 2, 61, 61, 2, Path::Lowering),
         // Stride 1, rows of 16 pixels or more: the direct convolution
         // (tiles of 6 output channels and a remainder; a last tile part
         // empty; the touch and vision CNNs' paddings).
-        (6, 7, 5, 1, 1, 23, 37, 2),
-        (8, 8, 5, 1, 2, 19, 61, 2),
-        (1, 13, 5, 1, 2, 16, 16, 3),
+        (2, 3, 3, 1, 1, 40, 30, 3, Path::Direct),
+        (6, 7, 5, 1, 1, 23, 37, 2, Path::Direct),
+        (8, 8, 5, 1, 2, 19, 61, 2, Path::Direct),
+        (1, 13, 5, 1, 2, 16, 16, 3, Path::Direct),
+        // Stride 2, output rows of 16 pixels or more: the phase planes
+        // (the touch CNN's padding 2, the vision CNN's padding 1 with a
+        // dropped row and column, odd sizes, 3 × 3 and 7 × 7 kernels).
+        (3, 4, 5, 2, 2, 61, 61, 2, Path::Phases),
+        (3, 8, 5, 2, 2, 33, 35, 2, Path::Phases),
+        (6, 16, 5, 2, 1, 34, 41, 2, Path::Phases),
+        (4, 6, 3, 2, 1, 21, 33, 3, Path::Phases),
+        (2, 3, 7, 2, 3, 37, 40, 2, Path::Phases),
     ] {
+        let g = ConvGeometry {
+            in_channels: ci,
+            out_channels: co,
+            kernel: [k, k],
+            stride,
+            padding: pad,
+            height: h,
+            width: w,
+        };
+        assert_eq!(Path::of(&g), path, "{g:?}");
         let conv = layer(ci, co, k, stride, pad, &device);
         let x = Tensor::<4>::random([batch, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
             .require_grad();
         let d = compare(&conv, x, |x| conv2d(&conv, x), |x| conv.forward(x));
-        assert!(d.y < 1e-5);
+        assert!(d.y < 1e-5, "{g:?}: y {}", d.y);
         // The weight gradient sums thousands of products (up to 2,318
         // positions here): relative to its size.
         assert!(
@@ -136,10 +175,11 @@ fn banded_convolution_equals_one_convolution() {
 }
 
 /// The result does not depend on how many threads run it: the lowering
-/// (stride 2) and the direct convolution (stride 1, wide rows).
+/// (stride 2, narrow rows), the direct convolution (stride 1, wide rows)
+/// and the phase planes (stride 2, wide rows).
 #[test]
 fn fast_convolution_is_thread_count_independent() {
-    for (stride, width) in [(2, 15), (1, 20)] {
+    for (stride, width) in [(2, 15), (1, 20), (2, 40)] {
         thread_count_independent(ConvGeometry {
             in_channels: 3,
             out_channels: 4,
