@@ -179,23 +179,35 @@ fn backward_values(
     dy: &[f32],
     input_gradient: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
-    let image_len = g.in_channels * g.height * g.width;
-    let per_task = images_per_task(g, batch);
-    // A stride-1 layer with wide rows: every gradient by the direct
-    // convolution, no patch matrix.
+    // A stride-1 layer: every gradient by the direct convolution, no
+    // patch matrix (but the weight gradient of maps with narrow rows).
     if direct::suits(g) {
         let (dw, db) = direct::weight_gradient(batch, g, x, dy);
         let dx = if input_gradient {
             direct::input_gradient(batch, g, w, dy)
         } else {
-            vec![0.0; batch * image_len]
+            vec![0.0; batch * g.in_channels * g.height * g.width]
         };
         return (dx, dw, db);
     }
     if phases::suits(g) {
         return phases::backward(batch, g, x, w, dy, input_gradient);
     }
+    lowered_backward(batch, g, x, w, dy, input_gradient)
+}
+
+/// [`backward_values`] through the patch matrix.
+fn lowered_backward(
+    batch: usize,
+    g: &ConvGeometry,
+    x: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    input_gradient: bool,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (k, n, co) = (g.patch_len(), g.positions(), g.out_channels);
+    let image_len = g.in_channels * g.height * g.width;
+    let per_task = images_per_task(g, batch);
     let mut dx = vec![0.0f32; batch * image_len];
     let partials: Vec<(Vec<f32>, Vec<f64>)> = dx
         .par_chunks_mut(per_task * image_len)

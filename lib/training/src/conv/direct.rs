@@ -21,20 +21,17 @@ const TILE: usize = 16;
 /// Output channels per tile at most.
 const CHANNELS: usize = 6;
 
-/// Whether the direct path is the faster one for `g`: stride 1, a square
-/// kernel up to 5 wide, a padding under the kernel's width (the input
-/// gradient pads by `k − 1 − p`) and output rows at least a tile wide,
-/// unless `ACTIVETOUCH_UNFUSED=1` asks for the lowering everywhere. On the
-/// touch and vision CNNs' stride-1 layers (2-vCPU AMD EPYC, forward pass)
-/// it ran at 1.0–2.2× the lowering's speed from 6 to 64 channels and rows
-/// of 16–256 pixels (about even at 64 channels and 22–26 pixels), slower
-/// at rows of 8 and 4 pixels, where a tile is mostly empty.
+/// Whether the direct path serves `g`: stride 1, a square kernel up to 5
+/// wide and a padding under the kernel's width (the input gradient pads
+/// by `k − 1 − p`), unless `ACTIVETOUCH_UNFUSED=1` asks for the lowering
+/// everywhere. Forward pass on the touch CNN's stride-1 layers, batch 32
+/// (2-vCPU AMD EPYC, 2 threads): 100–160 GFLOP/s from rows of 61 pixels
+/// to rows of 4, where the im2col + gemm lowering ran at 50–70.
 pub(crate) fn suits(g: &ConvGeometry) -> bool {
     g.stride == 1
         && g.kernel[0] == g.kernel[1]
         && g.kernel[0] <= MAX_KERNEL
         && g.padding < g.kernel[0]
-        && g.out_width() >= TILE
         && crate::device::fused_host_operations()
 }
 
@@ -50,9 +47,10 @@ pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &
         return y;
     }
     let fma = has_fma();
+    let wb = blocked_weights(g, w);
     y.par_chunks_mut(image_out)
         .zip(x.par_chunks(image_in.max(1)))
-        .for_each(|(y, x)| image(g, x, w, b, y, fma));
+        .for_each(|(y, x)| image(g, x, &wb, b, y, fma));
     y
 }
 
@@ -101,20 +99,35 @@ pub(crate) fn weight_gradient(
 ) -> (Vec<f32>, Vec<f32>) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
     let (ho, wo) = (g.out_height(), g.out_width());
+    if wo < TILE {
+        // Few positions per kernel tap and image: one matrix product over
+        // the patch matrix beats a horizontal sum per (channel, tap).
+        let (_, dw, db) = super::lowered_backward(batch, g, x, &[], dy, false);
+        return (dw, db);
+    }
     let image_in = ci * g.height * g.width;
     let fma = has_fma();
     let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch)
         .into_par_iter()
         .map(|b| {
-            let padded = pad(g, &x[b * image_in..][..image_in]);
-            let planes = padded.planes(g);
-            // dy of the image with rows padded to whole lanes: [C_out, H_out, wl].
-            let wl = wo.div_ceil(LANES) * LANES;
-            let mut rows = vec![0.0f32; co * ho * wl];
+            let source = Source::new(g, &x[b * image_in..][..image_in]);
+            // dy of the image in the source's runs of positions, each
+            // padded with zeros to whole lanes: [C_out, runs, run_len].
             let image_dy = &dy[b * co * ho * wo..][..co * ho * wo];
-            for (dst, src) in rows.chunks_exact_mut(wl).zip(image_dy.chunks_exact(wo)) {
-                dst[..wo].copy_from_slice(src);
+            let (runs, run, stride) = source.runs(g);
+            let run_len = run.div_ceil(LANES) * LANES;
+            let mut rows = vec![0.0f32; co * runs * run_len];
+            for (dst, src) in rows
+                .chunks_exact_mut(run_len)
+                .zip(image_dy.chunks_exact(run))
+            {
+                dst[..run].copy_from_slice(src);
             }
+            let shape = Runs {
+                count: runs,
+                len: run_len,
+                source_stride: stride,
+            };
             let mut dw = vec![0.0f32; co * ci * k * k];
             let mut o = 0;
             while o < co {
@@ -122,9 +135,9 @@ pub(crate) fn weight_gradient(
                 for i in 0..ci {
                     for ky in 0..k {
                         let sums = if pair == 2 {
-                            correlate::<2>(&planes, &rows, [ho, wl], [o, i, ky], fma)
+                            correlate::<2>(&source, &rows, &shape, [o, i, ky], fma)
                         } else {
-                            let [one] = correlate::<1>(&planes, &rows, [ho, wl], [o, i, ky], fma);
+                            let [one] = correlate::<1>(&source, &rows, &shape, [o, i, ky], fma);
                             [one, [0.0; MAX_KERNEL]]
                         };
                         for (c, sums) in sums.iter().enumerate().take(pair) {
@@ -159,38 +172,49 @@ const LANES: usize = 8;
 /// Kernel columns the weight gradient's registers hold at most.
 const MAX_KERNEL: usize = 5;
 
+/// How the weight gradient walks an image's output positions: `count`
+/// runs of `len` positions (a multiple of [`LANES`], zero-padded), run
+/// `r` reading the source from base `r · source_stride`.
+struct Runs {
+    count: usize,
+    len: usize,
+    source_stride: usize,
+}
+
 /// For output channels `o..o + C`, input channel `i` and kernel row `ky`:
 /// `Σ_{oy, ox} dy[o + c, oy, ox] · x[i, oy + ky, ox + kx]` (padded
 /// coordinates) for every kernel column `kx`, `[C][MAX_KERNEL]`.
 fn correlate<const C: usize>(
-    planes: &Planes,
+    source: &Source,
     rows: &[f32],
-    [ho, wl]: [usize; 2],
+    runs: &Runs,
     [o, i, ky]: [usize; 3],
     fma: bool,
 ) -> [[f32; MAX_KERNEL]; C] {
-    assert!(planes.k <= MAX_KERNEL, "kernels up to 5 wide");
+    assert!(source.k <= MAX_KERNEL, "kernels up to 5 wide");
     #[cfg(target_arch = "x86_64")]
-    if fma && planes.k == 5 {
+    if fma && source.k == 5 {
         // SAFETY: the CPU has AVX2 and FMA (checked).
-        return unsafe { correlate_fma::<C, 5>(planes, rows, [ho, wl], [o, i, ky]) };
+        return unsafe { correlate_fma::<C, 5>(source, rows, runs, [o, i, ky]) };
     }
     #[cfg(target_arch = "x86_64")]
-    if fma && planes.k == 3 {
+    if fma && source.k == 3 {
         // SAFETY: as above.
-        return unsafe { correlate_fma::<C, 3>(planes, rows, [ho, wl], [o, i, ky]) };
+        return unsafe { correlate_fma::<C, 3>(source, rows, runs, [o, i, ky]) };
     }
     let _ = fma;
-    let k = planes.k;
+    let k = source.k;
+    let [sc, sky, skx] = source.strides;
     let mut lanes = [[[0.0f32; LANES]; MAX_KERNEL]; C];
-    for oy in 0..ho {
-        let x = &planes.padded[(i * planes.hp + oy + ky) * planes.wp..][..wl + k - 1];
-        for t in (0..wl).step_by(LANES) {
+    for r in 0..runs.count {
+        let base = i * sc + ky * sky + r * runs.source_stride;
+        for t in (0..runs.len).step_by(LANES) {
             for (c, lanes) in lanes.iter_mut().enumerate() {
-                let d = &rows[((o + c) * ho + oy) * wl + t..][..LANES];
+                let d = &rows[((o + c) * runs.count + r) * runs.len + t..][..LANES];
                 for (kx, lanes) in lanes.iter_mut().enumerate().take(k) {
+                    let x = &source.values[base + kx * skx + t..][..LANES];
                     for (l, a) in lanes.iter_mut().enumerate() {
-                        *a += d[l] * x[t + kx + l];
+                        *a += d[l] * x[l];
                     }
                 }
             }
@@ -202,26 +226,33 @@ fn correlate<const C: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn correlate_fma<const C: usize, const K: usize>(
-    planes: &Planes,
+    source: &Source,
     rows: &[f32],
-    [ho, wl]: [usize; 2],
+    runs: &Runs,
     [o, i, ky]: [usize; 3],
 ) -> [[f32; MAX_KERNEL]; C] {
     use std::arch::x86_64::*;
-    let (hp, wp) = (planes.hp, planes.wp);
-    assert!(K <= MAX_KERNEL && planes.k == K);
-    assert!(((i * hp + ho - 1 + ky) * wp + wl + K - 1) <= planes.padded.len());
-    assert!(((o + C - 1) * ho + ho) * wl <= rows.len());
+    let [sc, sky, skx] = source.strides;
+    assert!(K <= MAX_KERNEL && source.k == K && runs.count > 0);
+    let last = i * sc + ky * sky + (runs.count - 1) * runs.source_stride + (K - 1) * skx + runs.len;
+    assert!(last <= source.values.len());
+    assert!(((o + C - 1) * runs.count + runs.count) * runs.len <= rows.len());
     // SAFETY: AVX2 and FMA are enabled for this function (its callers
     // check the CPU); the asserts keep every load inside the slices.
     unsafe {
         let mut acc = [[_mm256_setzero_ps(); K]; C];
-        for oy in 0..ho {
-            let x = planes.padded.as_ptr().add((i * hp + oy + ky) * wp);
-            for t in (0..wl).step_by(LANES) {
-                let xs: [__m256; K] = std::array::from_fn(|kx| _mm256_loadu_ps(x.add(t + kx)));
+        for r in 0..runs.count {
+            let x = source
+                .values
+                .as_ptr()
+                .add(i * sc + ky * sky + r * runs.source_stride);
+            for t in (0..runs.len).step_by(LANES) {
+                let xs: [__m256; K] =
+                    std::array::from_fn(|kx| _mm256_loadu_ps(x.add(kx * skx + t)));
                 for (c, acc) in acc.iter_mut().enumerate() {
-                    let d = _mm256_loadu_ps(rows.as_ptr().add(((o + c) * ho + oy) * wl + t));
+                    let d = _mm256_loadu_ps(
+                        rows.as_ptr().add(((o + c) * runs.count + r) * runs.len + t),
+                    );
                     for (a, &xv) in acc.iter_mut().zip(&xs) {
                         *a = _mm256_fmadd_ps(d, xv, *a);
                     }
@@ -251,140 +282,233 @@ fn has_fma() -> bool {
     }
 }
 
-/// An image `x [C_in, H, W]` zero-padded, each row wide enough for the
-/// last tile's loads: `[C_in, H + 2p, wp]`.
-struct Padded {
+/// One image's input, zero-padded and laid out so that a tile's 16
+/// outputs read 16 consecutive floats per (input channel, kernel row,
+/// kernel column): the value a tile with base `base` multiplies by the
+/// weight of `(c, ky, kx)` is at `values[c·sc + ky·sky + kx·skx + base]`
+/// for `[sc, sky, skx] = strides`.
+///
+/// - Rows at least a tile wide: the padded planes `[C_in, H + 2p, wp]`,
+///   each row wide enough for its last tile; a tile is 16 pixels of one
+///   output row, base `oy·wp + ox`.
+/// - Narrower rows: for each input channel and kernel column `kx` the
+///   padded plane shifted by `kx` and cut to the output width,
+///   `[C_in, k, (H + 2p)·W_out + 16]`;
+///   a tile is 16 consecutive output positions `q = oy·W_out + ox` over
+///   several rows, base `q` (the layout of an im2col along x only: k
+///   times the input instead of k²).
+struct Source {
     values: Vec<f32>,
-    hp: usize,
-    wp: usize,
+    strides: [usize; 3],
+    /// Whether a tile spans rows (the narrow layout).
+    flat: bool,
+    ci: usize,
+    k: usize,
 }
 
-fn pad(g: &ConvGeometry, x: &[f32]) -> Padded {
-    let (ci, p, k) = (g.in_channels, g.padding, g.kernel[0]);
-    let (h, wd) = (g.height, g.width);
-    let wp = g.out_width().div_ceil(TILE) * TILE + k - 1;
-    let hp = h + 2 * p;
-    let mut values = vec![0.0f32; ci * hp * wp];
-    for c in 0..ci {
-        for r in 0..h {
-            let src = &x[(c * h + r) * wd..][..wd];
-            values[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
+impl Source {
+    fn new(g: &ConvGeometry, x: &[f32]) -> Source {
+        let (ci, p, k) = (g.in_channels, g.padding, g.kernel[0]);
+        let (h, wd, wo) = (g.height, g.width, g.out_width());
+        let hp = h + 2 * p;
+        if wo >= TILE {
+            let wp = wo.div_ceil(TILE) * TILE + k - 1;
+            let mut values = vec![0.0f32; ci * hp * wp];
+            for c in 0..ci {
+                for r in 0..h {
+                    let src = &x[(c * h + r) * wd..][..wd];
+                    values[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
+                }
+            }
+            return Source {
+                values,
+                strides: [hp * wp, wp, 1],
+                flat: false,
+                ci,
+                k,
+            };
+        }
+        let plane = hp * wo + TILE;
+        let mut values = vec![0.0f32; k * ci * plane];
+        for kx in 0..k {
+            // Output column j reads input column j + kx − p.
+            let cols = (0..wo).filter(|&j| j + kx >= p && j + kx - p < wd);
+            let (first, last) = match (cols.clone().min(), cols.max()) {
+                (Some(a), Some(b)) => (a, b + 1),
+                _ => continue,
+            };
+            for c in 0..ci {
+                let dst = &mut values[(c * k + kx) * plane..][..plane];
+                for r in 0..h {
+                    let src = &x[(c * h + r) * wd..][..wd];
+                    dst[(r + p) * wo + first..(r + p) * wo + last]
+                        .copy_from_slice(&src[first + kx - p..last + kx - p]);
+                }
+            }
+        }
+        Source {
+            values,
+            strides: [k * plane, wo, plane],
+            flat: true,
+            ci,
+            k,
         }
     }
-    Padded { values, hp, wp }
-}
 
-impl Padded {
-    fn planes(&self, g: &ConvGeometry) -> Planes<'_> {
-        Planes {
-            padded: &self.values,
-            hp: self.hp,
-            wp: self.wp,
-            ci: g.in_channels,
-            k: g.kernel[0],
+    /// Every tile of an output map: (source base, first output position,
+    /// outputs).
+    fn tiles(&self, g: &ConvGeometry) -> Vec<(usize, usize, usize)> {
+        let (ho, wo) = (g.out_height(), g.out_width());
+        if self.flat {
+            let n = ho * wo;
+            return (0..n)
+                .step_by(TILE)
+                .map(|q| (q, q, (n - q).min(TILE)))
+                .collect();
+        }
+        let wp = self.strides[1];
+        (0..ho)
+            .flat_map(|oy| {
+                (0..wo)
+                    .step_by(TILE)
+                    .map(move |ox| (oy * wp + ox, oy * wo + ox, (wo - ox).min(TILE)))
+            })
+            .collect()
+    }
+
+    /// The weight gradient's runs of output positions: (runs, positions
+    /// per run, source base step per run): output rows, or the whole map.
+    fn runs(&self, g: &ConvGeometry) -> (usize, usize, usize) {
+        let (ho, wo) = (g.out_height(), g.out_width());
+        if self.flat {
+            (1, ho * wo, 0)
+        } else {
+            (ho, wo, self.strides[1])
         }
     }
 }
 
-/// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`.
-fn image(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+/// The weights in blocks of up to [`CHANNELS`] output channels, each
+/// `[C_in, k, k, count]` (one tile step reads `count` neighbours): one
+/// layout for every image.
+fn blocked_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
-    let (ho, wo) = (g.out_height(), g.out_width());
-    let padded = pad(g, x);
-    let planes = padded.planes(g);
+    let per_output = ci * k * k;
+    let mut wb = vec![0.0f32; co * per_output];
     let mut first = 0;
     while first < co {
         let count = (co - first).min(CHANNELS);
-        // The block's weights, [C_in, k, k, count]: one tile step reads
-        // `count` neighbours.
-        let mut wb = vec![0.0f32; ci * k * k * count];
+        let block = &mut wb[first * per_output..(first + count) * per_output];
         for c in 0..count {
-            for (i, v) in w[(first + c) * ci * k * k..][..ci * k * k]
+            for (i, v) in w[(first + c) * per_output..][..per_output]
                 .iter()
                 .enumerate()
             {
-                wb[i * count + c] = *v;
+                block[i * count + c] = *v;
             }
         }
+        first += count;
+    }
+    wb
+}
+
+/// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`, with the
+/// weights of [`blocked_weights`].
+fn image(g: &ConvGeometry, x: &[f32], wb: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+    let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
+    let n = g.positions();
+    let source = Source::new(g, x);
+    let tiles = source.tiles(g);
+    let mut first = 0;
+    while first < co {
+        let count = (co - first).min(CHANNELS);
+        let wb = &wb[first * ci * k * k..(first + count) * ci * k * k];
         let bias = &b[first..first + count];
-        let out = &mut y[first * ho * wo..(first + count) * ho * wo];
+        let out = &mut y[first * n..(first + count) * n];
         match count {
-            6 => rows::<6>(&planes, &wb, bias, out, [ho, wo], fma),
-            5 => rows::<5>(&planes, &wb, bias, out, [ho, wo], fma),
-            4 => rows::<4>(&planes, &wb, bias, out, [ho, wo], fma),
-            3 => rows::<3>(&planes, &wb, bias, out, [ho, wo], fma),
-            2 => rows::<2>(&planes, &wb, bias, out, [ho, wo], fma),
-            _ => rows::<1>(&planes, &wb, bias, out, [ho, wo], fma),
+            6 => block::<6>(&source, &tiles, wb, bias, out, n, fma),
+            5 => block::<5>(&source, &tiles, wb, bias, out, n, fma),
+            4 => block::<4>(&source, &tiles, wb, bias, out, n, fma),
+            3 => block::<3>(&source, &tiles, wb, bias, out, n, fma),
+            2 => block::<2>(&source, &tiles, wb, bias, out, n, fma),
+            _ => block::<1>(&source, &tiles, wb, bias, out, n, fma),
         }
         first += count;
     }
 }
 
-/// The zero-padded input planes of one image.
-struct Planes<'a> {
-    padded: &'a [f32],
-    hp: usize,
-    wp: usize,
-    ci: usize,
-    k: usize,
-}
+/// Bytes of a block's weights that one pass over the tiles reads: input
+/// channels go in groups whose weights stay in the L1 cache.
+const WEIGHT_BYTES: usize = 12 * 1024;
 
-/// Every output row of a block of `C` channels.
-fn rows<const C: usize>(
-    planes: &Planes,
+/// Every tile of a block of `C` output channels (`out [C, n]`), in groups
+/// of input channels; a tile's sums carry over from group to group in
+/// f32, so the result is the one sum over every input channel in order.
+fn block<const C: usize>(
+    source: &Source,
+    tiles: &[(usize, usize, usize)],
     wb: &[f32],
     bias: &[f32],
     out: &mut [f32],
-    [ho, wo]: [usize; 2],
+    n: usize,
     fma: bool,
 ) {
-    for oy in 0..ho {
-        for start in (0..wo).step_by(TILE) {
-            let acc = {
-                #[cfg(target_arch = "x86_64")]
-                {
-                    if fma {
-                        // SAFETY: the CPU has AVX2 and FMA (checked).
-                        unsafe { tile_fma::<C>(planes, wb, bias, oy, start) }
-                    } else {
-                        tile_plain::<C>(planes, wb, bias, oy, start)
-                    }
+    let per_channel = source.k * source.k * C;
+    let group = (WEIGHT_BYTES / 4 / per_channel).max(1);
+    let mut sums = vec![[[0.0f32; TILE]; C]; tiles.len()];
+    for acc in &mut sums {
+        for (a, &b) in acc.iter_mut().zip(bias) {
+            *a = [b; TILE];
+        }
+    }
+    let mut first = 0;
+    while first < source.ci {
+        let channels = first..(first + group).min(source.ci);
+        let weights = &wb[first * per_channel..channels.end * per_channel];
+        for (acc, &(base, _, _)) in sums.iter_mut().zip(tiles) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if fma {
+                    // SAFETY: the CPU has AVX2 and FMA (checked).
+                    unsafe { tile_fma::<C>(source, weights, channels.clone(), base, acc) }
+                } else {
+                    tile_plain::<C>(source, weights, channels.clone(), base, acc)
                 }
-                #[cfg(not(target_arch = "x86_64"))]
-                {
-                    let _ = fma;
-                    tile_plain::<C>(planes, wb, bias, oy, start)
-                }
-            };
-            let n = (wo - start).min(TILE);
-            for (c, acc) in acc.iter().enumerate() {
-                out[(c * ho + oy) * wo + start..][..n].copy_from_slice(&acc[..n]);
             }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                let _ = fma;
+                tile_plain::<C>(source, weights, channels.clone(), base, acc)
+            }
+        }
+        first = channels.end;
+    }
+    for (acc, &(_, position, count)) in sums.iter().zip(tiles) {
+        for (c, acc) in acc.iter().enumerate() {
+            out[c * n + position..][..count].copy_from_slice(&acc[..count]);
         }
     }
 }
 
-/// The tile of output row `oy`, pixels `start..start + TILE`, every
-/// channel of the block: `acc[c][j]` (the portable path; [`tile_fma`]
-/// computes the same with AVX2 and FMA).
+/// Adds to the tile with source base `base`, every channel of the block,
+/// the products of input channels `channels` (their weights `wb`):
+/// `acc[c][j]` (the portable path; [`tile_fma`] computes the same with
+/// AVX2 and FMA).
 fn tile_plain<const C: usize>(
-    planes: &Planes,
+    source: &Source,
     wb: &[f32],
-    bias: &[f32],
-    oy: usize,
-    start: usize,
-) -> [[f32; TILE]; C] {
-    let mut acc = [[0.0f32; TILE]; C];
-    for (a, &b) in acc.iter_mut().zip(bias) {
-        *a = [b; TILE];
-    }
-    let (k, wp) = (planes.k, planes.wp);
+    channels: std::ops::Range<usize>,
+    base: usize,
+    acc: &mut [[f32; TILE]; C],
+) {
+    let k = source.k;
+    let [sc, sky, skx] = source.strides;
     let mut weights = wb.chunks_exact(C);
-    for c in 0..planes.ci {
+    for c in channels {
         for ky in 0..k {
-            let row = &planes.padded[(c * planes.hp + oy + ky) * wp + start..][..TILE + k - 1];
             for kx in 0..k {
-                let xs: &[f32; TILE] = row[kx..kx + TILE].try_into().unwrap();
+                let at = c * sc + ky * sky + kx * skx + base;
+                let xs: &[f32; TILE] = source.values[at..at + TILE].try_into().unwrap();
                 let ws = weights.next().unwrap();
                 for (a, &wv) in acc.iter_mut().zip(ws) {
                     for (a, &xv) in a.iter_mut().zip(xs) {
@@ -394,37 +518,43 @@ fn tile_plain<const C: usize>(
             }
         }
     }
-    acc
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn tile_fma<const C: usize>(
-    planes: &Planes,
+    source: &Source,
     wb: &[f32],
-    bias: &[f32],
-    oy: usize,
-    start: usize,
-) -> [[f32; TILE]; C] {
+    channels: std::ops::Range<usize>,
+    base: usize,
+    sums: &mut [[f32; TILE]; C],
+) {
     use std::arch::x86_64::*;
-    let (k, wp, hp) = (planes.k, planes.wp, planes.hp);
-    assert!(wb.len() >= planes.ci * k * k * C && bias.len() >= C);
-    let last = ((planes.ci - 1) * hp + oy + k - 1) * wp + start + k - 1 + TILE;
-    assert!(last <= planes.padded.len());
+    let k = source.k;
+    let [sc, sky, skx] = source.strides;
+    assert!(channels.end <= source.ci && wb.len() >= channels.len() * k * k * C);
+    if channels.is_empty() {
+        return;
+    }
+    let last = (channels.end - 1) * sc + (k - 1) * (sky + skx) + base + TILE;
+    assert!(last <= source.values.len());
     // SAFETY: AVX2 and FMA are enabled for this function (its callers
     // check the CPU); the asserts keep every load inside the slices.
     unsafe {
         let mut acc = [[_mm256_setzero_ps(); 2]; C];
-        for (a, &b) in acc.iter_mut().zip(bias) {
-            *a = [_mm256_set1_ps(b); 2];
+        for (a, s) in acc.iter_mut().zip(sums.iter()) {
+            *a = [
+                _mm256_loadu_ps(s.as_ptr()),
+                _mm256_loadu_ps(s.as_ptr().add(8)),
+            ];
         }
         let mut wp_ptr = wb.as_ptr();
-        for c in 0..planes.ci {
+        for c in channels {
             for ky in 0..k {
-                let row = planes.padded.as_ptr().add((c * hp + oy + ky) * wp + start);
+                let row = source.values.as_ptr().add(c * sc + ky * sky + base);
                 for kx in 0..k {
-                    let x0 = _mm256_loadu_ps(row.add(kx));
-                    let x1 = _mm256_loadu_ps(row.add(kx + 8));
+                    let x0 = _mm256_loadu_ps(row.add(kx * skx));
+                    let x1 = _mm256_loadu_ps(row.add(kx * skx + 8));
                     for (i, a) in acc.iter_mut().enumerate() {
                         let w = _mm256_broadcast_ss(&*wp_ptr.add(i));
                         a[0] = _mm256_fmadd_ps(w, x0, a[0]);
@@ -434,12 +564,10 @@ fn tile_fma<const C: usize>(
                 }
             }
         }
-        let mut out = [[0.0f32; TILE]; C];
-        for (o, a) in out.iter_mut().zip(&acc) {
-            _mm256_storeu_ps(o.as_mut_ptr(), a[0]);
-            _mm256_storeu_ps(o.as_mut_ptr().add(8), a[1]);
+        for (s, a) in sums.iter_mut().zip(&acc) {
+            _mm256_storeu_ps(s.as_mut_ptr(), a[0]);
+            _mm256_storeu_ps(s.as_mut_ptr().add(8), a[1]);
         }
-        out
     }
 }
 
@@ -469,8 +597,9 @@ mod tests {
         let b: Vec<f32> = (0..9).map(|i| i as f32 * 0.1).collect();
         let n = 9 * g.out_height() * g.out_width();
         let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
-        image(&g, &x, &w, &b, &mut plain, false);
-        image(&g, &x, &w, &b, &mut vector, has_fma());
+        let wb = blocked_weights(&g, &w);
+        image(&g, &x, &wb, &b, &mut plain, false);
+        image(&g, &x, &wb, &b, &mut vector, has_fma());
         // A sum by hand at one output, for the plain one.
         let (oy, ox, o) = (3, 17, 8);
         let mut expected = b[o] as f64;

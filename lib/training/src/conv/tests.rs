@@ -89,13 +89,20 @@ fn fast_convolution_matches_burn() {
     device.seed(3);
     assert!(is_flex(&device));
     for &(ci, co, k, stride, pad, h, w, batch, path) in &[
-        (3, 8, 5, 2, 2, 13, 11, 5, Path::Lowering),
-        (8, 8, 5, 1, 2, 9, 9, 3, Path::Lowering),
-        (4, 6, 3, 1, 1, 7, 8, 9, Path::Lowering),
-        (2, 3, 3, 2, 0, 8, 7, 2, Path::Lowering),
+        // Strides and kernels the direct convolution does not serve.
+        (3, 8, 5, 3, 2, 13, 11, 5, Path::Lowering),
+        (2, 3, 7, 1, 3, 9, 8, 2, Path::Lowering),
         // Large outputs: bands of rows of one image per block.
         (2, 3, 7, 1, 3, 40, 30, 3, Path::Lowering),
         (3, 4, 5, 3, 2, 61, 61, 2, Path::Lowering),
+        // Stride 1, rows narrower than a tile: the direct convolution's
+        // tiles over several rows (the touch CNN's 8- and 4-pixel maps,
+        // a 3 x 3 kernel, a map of fewer positions than a tile).
+        (8, 8, 5, 1, 2, 9, 9, 3, Path::Direct),
+        (7, 9, 5, 1, 2, 8, 8, 2, Path::Direct),
+        (13, 7, 5, 1, 2, 4, 4, 3, Path::Direct),
+        (4, 6, 3, 1, 1, 7, 8, 9, Path::Direct),
+        (3, 2, 5, 1, 1, 4, 3, 2, Path::Direct),
         // Stride 1, rows of 16 pixels or more: the direct convolution
         // (tiles of 6 output channels and a remainder; a last tile part
         // empty; the touch and vision CNNs' paddings).
@@ -111,6 +118,10 @@ fn fast_convolution_matches_burn() {
         (6, 16, 5, 2, 1, 34, 41, 2, Path::Phases),
         (4, 6, 3, 2, 1, 21, 33, 3, Path::Phases),
         (2, 3, 7, 2, 3, 37, 40, 2, Path::Phases),
+        // Stride 2 to narrow rows: the phase planes in tiles over rows.
+        (3, 8, 5, 2, 2, 13, 11, 5, Path::Phases),
+        (2, 3, 3, 2, 0, 8, 7, 2, Path::Phases),
+        (9, 11, 5, 2, 2, 16, 16, 2, Path::Phases),
     ] {
         let g = ConvGeometry {
             in_channels: ci,
