@@ -89,8 +89,10 @@ pub(crate) fn input_gradient(batch: usize, g: &ConvGeometry, w: &[f32], dy: &[f3
 
 /// The weight and bias gradients of a stride-1 convolution `g`:
 /// `dW[o, i, ky, kx] = Σ dy[o, oy, ox] · x[i, oy + ky − p, ox + kx − p]`
-/// and `db[o] = Σ dy[o]`, each image's sums in f32 lanes of 8 pixels, the
-/// images' in f64, in image order.
+/// and `db[o] = Σ dy[o]`: by [`weight_gradient_by_taps`], or, for up to 8
+/// output channels and rows of 16 pixels or more, per (output channel,
+/// input channel, kernel row) in f32 lanes of 8 pixels, each image's sums
+/// in f32, the images' in f64, in image order.
 pub(crate) fn weight_gradient(
     batch: usize,
     g: &ConvGeometry,
@@ -99,11 +101,10 @@ pub(crate) fn weight_gradient(
 ) -> (Vec<f32>, Vec<f32>) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
     let (ho, wo) = (g.out_height(), g.out_width());
-    if wo < TILE {
-        // Few positions per kernel tap and image: one matrix product over
-        // the patch matrix beats a horizontal sum per (channel, tap).
-        let (_, dw, db) = super::lowered_backward(batch, g, x, &[], dy, false);
-        return (dw, db);
+    // More than 8 output channels fill the tiles over output channels;
+    // rows narrower than a tile leave the sums over positions too short.
+    if wo < TILE || co > GRADIENT_LANES {
+        return weight_gradient_by_taps(batch, g, x, dy);
     }
     let image_in = ci * g.height * g.width;
     let fma = has_fma();
@@ -165,6 +166,212 @@ pub(crate) fn weight_gradient(
         dw.into_iter().map(|v| v as f32).collect(),
         db.into_iter().map(|v| v as f32).collect(),
     )
+}
+
+/// Output channels (lanes) of a weight-gradient tile of [`weight_gradient_by_taps`].
+const GRADIENT_LANES: usize = 8;
+
+/// The weight and bias gradients of [`weight_gradient`] in tiles of 16
+/// output channels × 6 kernel taps (8 × 12 where an image has 8 output
+/// channels or fewer) held in registers while every output position of an
+/// image goes by: per position two vectors of `dy` (output channels
+/// side by side) and one broadcast input value per tap. No horizontal
+/// sums, so it suits maps with few positions. Each image's sums are f32,
+/// summed in f64 over groups of images fixed by the batch size, the
+/// groups in order.
+fn weight_gradient_by_taps(
+    batch: usize,
+    g: &ConvGeometry,
+    x: &[f32],
+    dy: &[f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
+    let n = g.positions();
+    let taps = ci * k * k;
+    let image_in = ci * g.height * g.width;
+    let fma = has_fma();
+    let lanes = co.div_ceil(GRADIENT_LANES) * GRADIENT_LANES;
+    // Images per group: at least 256 positions (fixed by the geometry and
+    // the batch, so the sums do not depend on the thread count).
+    let group = (256usize.div_ceil(n.max(1))).clamp(1, batch.max(1));
+    let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch.div_ceil(group))
+        .into_par_iter()
+        .map(|task| {
+            let images = task * group..((task + 1) * group).min(batch);
+            let sources: Vec<Source> = images
+                .clone()
+                .map(|b| Source::new(g, &x[b * image_in..][..image_in]))
+                .collect();
+            // dyᵀ [image, n, lanes]: a position's output channels side by side.
+            let mut dy_t = vec![0.0f32; images.len() * n * lanes];
+            let mut db = vec![0.0f64; co];
+            for (b, dst) in images.clone().zip(dy_t.chunks_exact_mut(n * lanes)) {
+                let image_dy = &dy[b * co * n..][..co * n];
+                for (o, map) in image_dy.chunks_exact(n).enumerate() {
+                    for (q, &v) in map.iter().enumerate() {
+                        dst[q * lanes + o] = v;
+                    }
+                    db[o] += map.iter().map(|&v| v as f64).sum::<f64>();
+                }
+            }
+            let [sc, sky, skx] = sources[0].strides;
+            let bases: Vec<usize> = (0..ci)
+                .flat_map(|i| {
+                    (0..k).flat_map(move |ky| (0..k).map(move |kx| i * sc + ky * sky + kx * skx))
+                })
+                .collect();
+            let runs = sources[0].runs(g);
+            let mut dw = vec![0.0f32; co * taps];
+            let mut o = 0;
+            while o < co {
+                let wide = co - o > GRADIENT_LANES;
+                let (vectors, per_tile) = if wide { (2, 6) } else { (1, 12) };
+                let mut t = 0;
+                while t < taps {
+                    let count = (taps - t).min(per_tile);
+                    let mut tile_bases = [bases[t]; 12];
+                    tile_bases[..count].copy_from_slice(&bases[t..t + count]);
+                    let tile = TapTile {
+                        lanes,
+                        o,
+                        bases: &tile_bases,
+                        runs,
+                    };
+                    let sums = if wide {
+                        flatten::<2, 6>(&gradient_tile::<2, 6>(&sources, &dy_t, &tile, fma))
+                    } else {
+                        flatten::<1, 12>(&gradient_tile::<1, 12>(&sources, &dy_t, &tile, fma))
+                    };
+                    for (j, sums) in sums.iter().enumerate().take(count) {
+                        for (l, &v) in sums.iter().enumerate().take(vectors * GRADIENT_LANES) {
+                            if o + l < co {
+                                dw[(o + l) * taps + t + j] = v;
+                            }
+                        }
+                    }
+                    t += count;
+                }
+                o += vectors * GRADIENT_LANES;
+            }
+            (dw, db)
+        })
+        .collect();
+    let mut dw = vec![0.0f64; co * taps];
+    let mut db = vec![0.0f64; co];
+    for (pw, pb) in &partials {
+        dw.iter_mut().zip(pw).for_each(|(a, &b)| *a += b as f64);
+        db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
+    }
+    (
+        dw.into_iter().map(|v| v as f32).collect(),
+        db.into_iter().map(|v| v as f32).collect(),
+    )
+}
+
+/// One register tile of [`weight_gradient_by_taps`]: output channels
+/// `o..` of dyᵀ's `lanes`, the taps' source bases, the source's runs.
+struct TapTile<'a> {
+    lanes: usize,
+    o: usize,
+    bases: &'a [usize; 12],
+    runs: (usize, usize, usize),
+}
+
+/// `[T][V]` vectors → `[T][16]` lanes (vectors past `V` zero).
+fn flatten<const V: usize, const T: usize>(s: &[[[f32; GRADIENT_LANES]; V]; T]) -> [[f32; 16]; 12] {
+    let mut out = [[0.0f32; 16]; 12];
+    for (o, s) in out.iter_mut().zip(s) {
+        for (v, lanes) in s.iter().enumerate() {
+            o[v * GRADIENT_LANES..][..GRADIENT_LANES].copy_from_slice(lanes);
+        }
+    }
+    out
+}
+
+/// `Σ_images Σ_q dyᵀ[q, o + lane] · source[base_t + q]` over the images'
+/// positions (the sources' runs) for `T` taps and `V` vectors of output
+/// channels, in f32, images and positions in order.
+fn gradient_tile<const V: usize, const T: usize>(
+    sources: &[Source],
+    dy_t: &[f32],
+    tile: &TapTile,
+    fma: bool,
+) -> [[[f32; GRADIENT_LANES]; V]; T] {
+    let (runs, run, stride) = tile.runs;
+    let n = runs * run;
+    assert!(T <= 12 && tile.o + V * GRADIENT_LANES <= tile.lanes);
+    assert!(dy_t.len() >= sources.len() * n * tile.lanes);
+    let last = tile.bases[..T].iter().max().unwrap() + (runs - 1) * stride + run;
+    assert!(sources.iter().all(|s| last <= s.values.len()));
+    #[cfg(target_arch = "x86_64")]
+    if fma {
+        // SAFETY: the CPU has AVX2 and FMA (checked); the asserts keep
+        // every load inside the slices.
+        return unsafe { gradient_tile_fma::<V, T>(sources, dy_t, tile) };
+    }
+    let _ = fma;
+    let mut acc = [[[0.0f32; GRADIENT_LANES]; V]; T];
+    for (s, source) in sources.iter().enumerate() {
+        for r in 0..runs {
+            for j in 0..run {
+                let q = s * n + r * run + j;
+                let d = &dy_t[q * tile.lanes + tile.o..][..V * GRADIENT_LANES];
+                for (acc, &base) in acc.iter_mut().zip(tile.bases) {
+                    let xv = source.values[base + r * stride + j];
+                    for (v, acc) in acc.iter_mut().enumerate() {
+                        for (l, a) in acc.iter_mut().enumerate() {
+                            *a += xv * d[v * GRADIENT_LANES + l];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    acc
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gradient_tile_fma<const V: usize, const T: usize>(
+    sources: &[Source],
+    dy_t: &[f32],
+    tile: &TapTile,
+) -> [[[f32; GRADIENT_LANES]; V]; T] {
+    use std::arch::x86_64::*;
+    let (runs, run, stride) = tile.runs;
+    let n = runs * run;
+    // SAFETY: the caller checked the CPU and the bounds.
+    unsafe {
+        let mut acc = [[_mm256_setzero_ps(); V]; T];
+        for (s, source) in sources.iter().enumerate() {
+            let values = source.values.as_ptr();
+            for r in 0..runs {
+                for j in 0..run {
+                    let q = s * n + r * run + j;
+                    let d: [__m256; V] = std::array::from_fn(|v| {
+                        _mm256_loadu_ps(
+                            dy_t.as_ptr()
+                                .add(q * tile.lanes + tile.o + v * GRADIENT_LANES),
+                        )
+                    });
+                    let at = r * stride + j;
+                    for (acc, &base) in acc.iter_mut().zip(tile.bases) {
+                        let xv = _mm256_broadcast_ss(&*values.add(base + at));
+                        for (a, &dv) in acc.iter_mut().zip(&d) {
+                            *a = _mm256_fmadd_ps(xv, dv, *a);
+                        }
+                    }
+                }
+            }
+        }
+        acc.map(|per_v| {
+            per_v.map(|v| {
+                let mut l = [0.0f32; GRADIENT_LANES];
+                _mm256_storeu_ps(l.as_mut_ptr(), v);
+                l
+            })
+        })
+    }
 }
 
 /// Lanes of the weight gradient's sums.
@@ -625,5 +832,84 @@ mod tests {
             .zip(&vector)
             .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
         assert!(d < 1e-5, "{d}");
+    }
+
+    /// The portable paths of narrow maps (a tile over several rows, the
+    /// weight gradient's tiles over output channels) compute what the
+    /// vector ones do, to rounding.
+    #[test]
+    fn the_portable_narrow_paths_equal_the_vector_ones() {
+        let g = ConvGeometry {
+            in_channels: 3,
+            out_channels: 11,
+            kernel: [5, 5],
+            stride: 1,
+            padding: 2,
+            height: 6,
+            width: 5,
+        };
+        let x: Vec<f32> = (0..2 * 3 * 30)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+            .collect();
+        let w: Vec<f32> = (0..11 * 3 * 25)
+            .map(|i| ((i * 13 % 29) as f32 - 14.0) / 30.0)
+            .collect();
+        let n = 11 * g.positions();
+        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
+        let wb = blocked_weights(&g, &w);
+        image(&g, &x[..90], &wb, &[0.1; 11], &mut plain, false);
+        image(&g, &x[..90], &wb, &[0.1; 11], &mut vector, has_fma());
+        let d = plain
+            .iter()
+            .zip(&vector)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(d < 1e-5, "forward {d}");
+        let sources: Vec<Source> = x.chunks_exact(90).map(|x| Source::new(&g, x)).collect();
+        assert!(sources[0].flat);
+        let lanes = 16;
+        let dy_t: Vec<f32> = (0..2 * 30 * lanes)
+            .map(|i| ((i * 7 % 23) as f32 - 11.0) / 11.0)
+            .collect();
+        let bases = [0, 1, 7, 40, 77, 150, 151, 200, 230, 231, 300, 301];
+        let tile = TapTile {
+            lanes,
+            o: 0,
+            bases: &bases,
+            runs: sources[0].runs(&g),
+        };
+        let a = gradient_tile::<2, 6>(&sources, &dy_t, &tile, false);
+        let b = gradient_tile::<2, 6>(&sources, &dy_t, &tile, has_fma());
+        let c = gradient_tile::<1, 12>(&sources, &dy_t, &tile, false);
+        let e = gradient_tile::<1, 12>(&sources, &dy_t, &tile, has_fma());
+        let d = a
+            .iter()
+            .flatten()
+            .flatten()
+            .zip(b.iter().flatten().flatten())
+            .chain(
+                c.iter()
+                    .flatten()
+                    .flatten()
+                    .zip(e.iter().flatten().flatten()),
+            )
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(d < 1e-4, "weight gradient {d}");
+        // One sum by hand: tap 3 (base 40), lane 5, both images.
+        let (runs, run, stride) = tile.runs;
+        let mut expected = 0.0f64;
+        for (s, source) in sources.iter().enumerate() {
+            for r in 0..runs {
+                for j in 0..run {
+                    let q = s * 30 + r * run + j;
+                    expected +=
+                        dy_t[q * lanes + 5] as f64 * source.values[40 + r * stride + j] as f64;
+                }
+            }
+        }
+        assert!(
+            (a[3][0][5] as f64 - expected).abs() < 1e-4,
+            "{} vs {expected}",
+            a[3][0][5]
+        );
     }
 }

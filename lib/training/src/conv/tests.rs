@@ -186,11 +186,11 @@ fn banded_convolution_equals_one_convolution() {
 }
 
 /// The result does not depend on how many threads run it: the lowering
-/// (stride 2, narrow rows), the direct convolution (stride 1, wide rows)
-/// and the phase planes (stride 2, wide rows).
+/// (a stride it does not serve), the direct convolution (stride 1, wide
+/// and narrow rows) and the phase planes (stride 2).
 #[test]
 fn fast_convolution_is_thread_count_independent() {
-    for (stride, width) in [(2, 15), (1, 20), (2, 40)] {
+    for (stride, width) in [(3, 15), (1, 20), (1, 8), (2, 40)] {
         thread_count_independent(ConvGeometry {
             in_channels: 3,
             out_channels: 4,
