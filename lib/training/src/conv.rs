@@ -125,7 +125,7 @@ fn geometry(
 
 fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
     if direct::suits(g) {
-        return direct::forward(batch, g, x, w, b);
+        return direct::forward(batch, g, direct::Input::Maps(x), w, b);
     }
     if phases::suits(g) {
         return phases::forward(batch, g, x, w, b);
@@ -182,7 +182,7 @@ fn backward_values(
     // A stride-1 layer: every gradient by the direct convolution, no
     // patch matrix (but the weight gradient of maps with narrow rows).
     if direct::suits(g) {
-        let (dw, db) = direct::weight_gradient(batch, g, x, dy);
+        let (dw, db) = direct::weight_gradient(batch, g, direct::Input::Maps(x), dy);
         let dx = if input_gradient {
             direct::input_gradient(batch, g, w, dy)
         } else {

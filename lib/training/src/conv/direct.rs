@@ -36,12 +36,9 @@ pub(crate) fn suits(g: &ConvGeometry) -> bool {
 }
 
 /// `y [B, C_out, H_out, W_out] = bias + W ⋆ x` for a stride-1 `g`.
-pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: Input, w: &[f32], b: &[f32]) -> Vec<f32> {
     assert_eq!(g.stride, 1, "the direct convolution has stride 1");
-    let (ci, co) = (g.in_channels, g.out_channels);
-    let (ho, wo) = (g.out_height(), g.out_width());
-    let image_in = ci * g.height * g.width;
-    let image_out = co * ho * wo;
+    let image_out = g.out_channels * g.positions();
     let mut y = vec![0.0f32; batch * image_out];
     if image_out == 0 {
         return y;
@@ -49,9 +46,71 @@ pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &
     let fma = has_fma();
     let wb = blocked_weights(g, w);
     y.par_chunks_mut(image_out)
-        .zip(x.par_chunks(image_in.max(1)))
-        .for_each(|(y, x)| image(g, x, &wb, b, y, fma));
+        .enumerate()
+        .for_each(|(b_, y)| image(g, &x.image(b_, g), &wb, b, y, fma));
     y
+}
+
+/// The input of a direct convolution: maps `[B, C, H, W]`, or the phase
+/// planes of a stride-2 layer's input (see `phases`), read from its maps
+/// as the sources are built (no copy of the planes).
+#[derive(Clone, Copy)]
+pub(crate) enum Input<'a> {
+    Maps(&'a [f32]),
+    /// The maps `x` of the stride-2 layer `layer`; plane channel
+    /// `phase · C + c` is `x[c, 2j + ry, 2i + rx]`, `phase = 2·ry + rx`.
+    Phases {
+        x: &'a [f32],
+        layer: ConvGeometry,
+    },
+}
+
+impl<'a> Input<'a> {
+    /// Image `b` of the input of `g` (the direct convolution's geometry).
+    fn image(&self, b: usize, g: &ConvGeometry) -> ImageInput<'a> {
+        match *self {
+            Input::Maps(x) => {
+                let len = g.in_channels * g.height * g.width;
+                ImageInput::Maps(&x[b * len..][..len], g.height, g.width)
+            }
+            Input::Phases { x, layer } => {
+                let len = layer.in_channels * layer.height * layer.width;
+                ImageInput::Phases(&x[b * len..][..len], layer)
+            }
+        }
+    }
+}
+
+/// One image of an [`Input`].
+enum ImageInput<'a> {
+    /// `[C, H, W]`, H, W.
+    Maps(&'a [f32], usize, usize),
+    Phases(&'a [f32], ConvGeometry),
+}
+
+impl ImageInput<'_> {
+    /// Columns `cols` of row `r` of input channel `c` into `dst` (left
+    /// as it is where the row or a column lies past the image).
+    fn copy_row(&self, c: usize, r: usize, cols: std::ops::Range<usize>, dst: &mut [f32]) {
+        match *self {
+            ImageInput::Maps(x, h, w) => {
+                dst.copy_from_slice(&x[(c * h + r) * w..][..w][cols]);
+            }
+            ImageInput::Phases(x, layer) => {
+                let (h, w) = (layer.height, layer.width);
+                let (phase, ch) = (c / layer.in_channels, c % layer.in_channels);
+                let row = 2 * r + phase / 2;
+                if row >= h {
+                    return;
+                }
+                let src = &x[(ch * h + row) * w..][..w];
+                let start = 2 * cols.start + phase % 2;
+                for (d, &v) in dst.iter_mut().zip(src.iter().skip(start).step_by(2)) {
+                    *d = v;
+                }
+            }
+        }
+    }
 }
 
 /// The input gradient of a stride-1 convolution `g`: the convolution of
@@ -84,7 +143,13 @@ pub(crate) fn input_gradient(batch: usize, g: &ConvGeometry, w: &[f32], dy: &[f3
         (transposed.out_height(), transposed.out_width()),
         (g.height, g.width)
     );
-    forward(batch, &transposed, dy, &flipped, &vec![0.0; ci])
+    forward(
+        batch,
+        &transposed,
+        Input::Maps(dy),
+        &flipped,
+        &vec![0.0; ci],
+    )
 }
 
 /// The weight and bias gradients of a stride-1 convolution `g`:
@@ -96,7 +161,7 @@ pub(crate) fn input_gradient(batch: usize, g: &ConvGeometry, w: &[f32], dy: &[f3
 pub(crate) fn weight_gradient(
     batch: usize,
     g: &ConvGeometry,
-    x: &[f32],
+    x: Input,
     dy: &[f32],
 ) -> (Vec<f32>, Vec<f32>) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
@@ -106,12 +171,11 @@ pub(crate) fn weight_gradient(
     if wo < TILE || co > GRADIENT_LANES {
         return weight_gradient_by_taps(batch, g, x, dy);
     }
-    let image_in = ci * g.height * g.width;
     let fma = has_fma();
     let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch)
         .into_par_iter()
         .map(|b| {
-            let source = Source::new(g, &x[b * image_in..][..image_in]);
+            let source = Source::new(g, &x.image(b, g));
             // dy of the image in the source's runs of positions, each
             // padded with zeros to whole lanes: [C_out, runs, run_len].
             let image_dy = &dy[b * co * ho * wo..][..co * ho * wo];
@@ -182,13 +246,12 @@ const GRADIENT_LANES: usize = 8;
 fn weight_gradient_by_taps(
     batch: usize,
     g: &ConvGeometry,
-    x: &[f32],
+    x: Input,
     dy: &[f32],
 ) -> (Vec<f32>, Vec<f32>) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
     let n = g.positions();
     let taps = ci * k * k;
-    let image_in = ci * g.height * g.width;
     let fma = has_fma();
     let lanes = co.div_ceil(GRADIENT_LANES) * GRADIENT_LANES;
     // Images per group: at least 256 positions (fixed by the geometry and
@@ -200,7 +263,7 @@ fn weight_gradient_by_taps(
             let images = task * group..((task + 1) * group).min(batch);
             let sources: Vec<Source> = images
                 .clone()
-                .map(|b| Source::new(g, &x[b * image_in..][..image_in]))
+                .map(|b| Source::new(g, &x.image(b, g)))
                 .collect();
             // dyᵀ [image, n, lanes]: a position's output channels side by side.
             let mut dy_t = vec![0.0f32; images.len() * n * lanes];
@@ -514,7 +577,7 @@ struct Source {
 }
 
 impl Source {
-    fn new(g: &ConvGeometry, x: &[f32]) -> Source {
+    fn new(g: &ConvGeometry, x: &ImageInput) -> Source {
         let (ci, p, k) = (g.in_channels, g.padding, g.kernel[0]);
         let (h, wd, wo) = (g.height, g.width, g.out_width());
         let hp = h + 2 * p;
@@ -523,8 +586,7 @@ impl Source {
             let mut values = vec![0.0f32; ci * hp * wp];
             for c in 0..ci {
                 for r in 0..h {
-                    let src = &x[(c * h + r) * wd..][..wd];
-                    values[(c * hp + r + p) * wp + p..][..wd].copy_from_slice(src);
+                    x.copy_row(c, r, 0..wd, &mut values[(c * hp + r + p) * wp + p..][..wd]);
                 }
             }
             return Source {
@@ -547,9 +609,12 @@ impl Source {
             for c in 0..ci {
                 let dst = &mut values[(c * k + kx) * plane..][..plane];
                 for r in 0..h {
-                    let src = &x[(c * h + r) * wd..][..wd];
-                    dst[(r + p) * wo + first..(r + p) * wo + last]
-                        .copy_from_slice(&src[first + kx - p..last + kx - p]);
+                    x.copy_row(
+                        c,
+                        r,
+                        first + kx - p..last + kx - p,
+                        &mut dst[(r + p) * wo + first..(r + p) * wo + last],
+                    );
                 }
             }
         }
@@ -595,6 +660,17 @@ impl Source {
     }
 }
 
+/// Output channels of the block starting at `first`: the fewest blocks of
+/// at most [`CHANNELS`], as even as they go (8 channels: 4 + 4, not 6 + 2;
+/// a block of 2 is bound by its loads, not its multiply-adds).
+fn block_size(co: usize, first: usize) -> usize {
+    let blocks = co.div_ceil(CHANNELS);
+    let (base, extra) = (co / blocks, co % blocks);
+    // Blocks 0..extra have base + 1 channels, the rest base.
+    let big = extra * (base + 1);
+    if first < big { base + 1 } else { base }
+}
+
 /// The weights in blocks of up to [`CHANNELS`] output channels, each
 /// `[C_in, k, k, count]` (one tile step reads `count` neighbours): one
 /// layout for every image.
@@ -604,7 +680,7 @@ fn blocked_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
     let mut wb = vec![0.0f32; co * per_output];
     let mut first = 0;
     while first < co {
-        let count = (co - first).min(CHANNELS);
+        let count = block_size(co, first);
         let block = &mut wb[first * per_output..(first + count) * per_output];
         for c in 0..count {
             for (i, v) in w[(first + c) * per_output..][..per_output]
@@ -621,14 +697,14 @@ fn blocked_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
 
 /// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`, with the
 /// weights of [`blocked_weights`].
-fn image(g: &ConvGeometry, x: &[f32], wb: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+fn image(g: &ConvGeometry, x: &ImageInput, wb: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
     let n = g.positions();
     let source = Source::new(g, x);
     let tiles = source.tiles(g);
     let mut first = 0;
     while first < co {
-        let count = (co - first).min(CHANNELS);
+        let count = block_size(co, first);
         let wb = &wb[first * ci * k * k..(first + count) * ci * k * k];
         let bias = &b[first..first + count];
         let out = &mut y[first * n..(first + count) * n];
@@ -805,8 +881,9 @@ mod tests {
         let n = 9 * g.out_height() * g.out_width();
         let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
         let wb = blocked_weights(&g, &w);
-        image(&g, &x, &wb, &b, &mut plain, false);
-        image(&g, &x, &wb, &b, &mut vector, has_fma());
+        let input = Input::Maps(&x).image(0, &g);
+        image(&g, &input, &wb, &b, &mut plain, false);
+        image(&g, &input, &wb, &b, &mut vector, has_fma());
         // A sum by hand at one output, for the plain one.
         let (oy, ox, o) = (3, 17, 8);
         let mut expected = b[o] as f64;
@@ -857,14 +934,24 @@ mod tests {
         let n = 11 * g.positions();
         let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
         let wb = blocked_weights(&g, &w);
-        image(&g, &x[..90], &wb, &[0.1; 11], &mut plain, false);
-        image(&g, &x[..90], &wb, &[0.1; 11], &mut vector, has_fma());
+        let input = Input::Maps(&x);
+        image(&g, &input.image(0, &g), &wb, &[0.1; 11], &mut plain, false);
+        image(
+            &g,
+            &input.image(0, &g),
+            &wb,
+            &[0.1; 11],
+            &mut vector,
+            has_fma(),
+        );
         let d = plain
             .iter()
             .zip(&vector)
             .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
         assert!(d < 1e-5, "forward {d}");
-        let sources: Vec<Source> = x.chunks_exact(90).map(|x| Source::new(&g, x)).collect();
+        let sources: Vec<Source> = (0..2)
+            .map(|b| Source::new(&g, &input.image(b, &g)))
+            .collect();
         assert!(sources[0].flat);
         let lanes = 16;
         let dy_t: Vec<f32> = (0..2 * 30 * lanes)

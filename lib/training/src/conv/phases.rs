@@ -20,7 +20,8 @@
 
 use rayon::prelude::*;
 
-use super::{ConvGeometry, direct};
+use super::ConvGeometry;
+use super::direct::{self, Input};
 
 /// The stride-1 geometry over the phase planes and the first phase row
 /// offset `a_min = −⌈p/2⌉`.
@@ -49,40 +50,6 @@ pub(crate) fn suits(g: &ConvGeometry) -> bool {
     }
     let (t, _) = phase_geometry(g);
     direct::suits(&t) && t.out_height() >= g.out_height() && t.out_width() >= g.out_width()
-}
-
-/// `x [B, C, H, W]` → its phase planes `[B, 4·C, ⌈H/2⌉, ⌈W/2⌉]`, phase
-/// `2·ry + rx` major.
-fn split(batch: usize, g: &ConvGeometry, t: &ConvGeometry, x: &[f32]) -> Vec<f32> {
-    let (c, h, w) = (g.in_channels, g.height, g.width);
-    let (hp, wp) = (t.height, t.width);
-    let mut planes = vec![0.0f32; batch * 4 * c * hp * wp];
-    let image_len = (c * h * w).max(1);
-    planes
-        .par_chunks_mut((4 * c * hp * wp).max(1))
-        .zip(x.par_chunks(image_len))
-        .for_each(|(image, x)| split_image(c, [h, w], [hp, wp], x, image));
-    planes
-}
-
-fn split_image(c: usize, [h, w]: [usize; 2], [hp, wp]: [usize; 2], x: &[f32], image: &mut [f32]) {
-    for (phase, plane) in image.chunks_exact_mut(c * hp * wp).enumerate() {
-        let (ry, rx) = (phase / 2, phase % 2);
-        for ch in 0..c {
-            let src = &x[ch * h * w..][..h * w];
-            for j in 0..hp {
-                let row = 2 * j + ry;
-                if row >= h {
-                    break;
-                }
-                let dst = &mut plane[(ch * hp + j) * wp..][..wp];
-                let src = &src[row * w + rx..(row + 1) * w];
-                for (d, &v) in dst.iter_mut().zip(src.iter().step_by(2)) {
-                    *d = v;
-                }
-            }
-        }
-    }
 }
 
 /// The phase planes' gradient `[B, 4·C, ⌈H/2⌉, ⌈W/2⌉]` → `dx [B, C, H, W]`.
@@ -150,8 +117,8 @@ fn phase_kernel(g: &ConvGeometry, t: &ConvGeometry, a_min: isize, w: &[f32]) -> 
 /// `y [B, C_out, H_out, W_out]` of a stride-2 `g` (see [`suits`]).
 pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
     let (t, a_min) = phase_geometry(g);
-    let planes = split(batch, g, &t, x);
-    let y = direct::forward(batch, &t, &planes, &phase_kernel(g, &t, a_min, w), b);
+    let planes = Input::Phases { x, layer: *g };
+    let y = direct::forward(batch, &t, planes, &phase_kernel(g, &t, a_min, w), b);
     crop(batch, g, &t, y)
 }
 
@@ -196,9 +163,9 @@ pub(crate) fn backward(
     input_gradient: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let (t, a_min) = phase_geometry(g);
-    let planes = split(batch, g, &t, x);
+    let planes = Input::Phases { x, layer: *g };
     let dy = extend(batch, g, &t, dy);
-    let (dwt, db) = direct::weight_gradient(batch, &t, &planes, &dy);
+    let (dwt, db) = direct::weight_gradient(batch, &t, planes, &dy);
     let (ci, k, kp) = (g.in_channels, g.kernel[0], t.kernel[0]);
     let mut dw = vec![0.0f32; w.len()];
     for o in 0..g.out_channels {
