@@ -1,5 +1,6 @@
 //! Training with the fused host operations of the CPU backend (batch norm +
-//! ReLU, the graph aggregation, the positional code) follows training with
+//! ReLU, the graph aggregation, the positional code, the bilinear sampling
+//! of the image features) follows training with
 //! burn's tensor operations: the same models from the same seeds, the same
 //! batches, a few Adam steps each, losses within 1e-5 relative at every
 //! step for the touch CNN and T_G. The loss is smooth (mean squared

@@ -91,6 +91,7 @@ pub mod testing {
     pub fn set_fused_operations(on: bool) {
         crate::graph::set_fused_aggregation(on);
         crate::layers::set_fused_positional(on);
+        crate::vision::set_fused_pooling(on);
         activetouch_training::norm::set_fused_norm(on);
     }
 }

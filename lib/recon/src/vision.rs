@@ -114,6 +114,17 @@ pub fn project(points: Tensor<3>, cameras: &VisionCameras) -> (Tensor<2>, Tensor
     (col, row)
 }
 
+mod fused;
+
+static FUSED_POOLING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the fused bilinear sampling of training on or off (on by
+/// default): off, [`bilinear`] is built from tensor operations, for
+/// comparisons.
+pub fn set_fused_pooling(on: bool) {
+    FUSED_POOLING.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Bilinear samples of `maps [U, C, H, W]` at image pixels (col, row)
 /// [B, N] (rescaled to the map, corners aligned, clamped to its edges) →
 /// [B, N, C]; instance b samples map `image_of[b]` (`None`: map b).
@@ -124,8 +135,8 @@ pub fn bilinear(
     col: Tensor<2>,
     row: Tensor<2>,
 ) -> Tensor<3> {
-    let [u, c, h, w] = map.dims();
-    let [b, n] = col.dims();
+    let u = map.dims()[0];
+    let b = col.dims()[0];
     let device = map.device();
     let images: Vec<i64> = match image_of {
         Some(index) => index.to_vec(),
@@ -136,6 +147,22 @@ pub fn bilinear(
         images.iter().all(|&i| (0..u as i64).contains(&i)),
         "an image index outside the {u} maps"
     );
+    if FUSED_POOLING.load(std::sync::atomic::Ordering::Relaxed)
+        && activetouch_training::device::fused_host_operations()
+        && activetouch_training::conv::is_flex(&device)
+        && map.dtype() == burn::tensor::DType::F32
+    {
+        let images = images.iter().map(|&i| i as usize).collect();
+        return fused::bilinear(map, images, col, row);
+    }
+    bilinear_tensors(map, &images, col, row)
+}
+
+/// [`bilinear`] from burn's tensor operations.
+fn bilinear_tensors(map: Tensor<4>, images: &[i64], col: Tensor<2>, row: Tensor<2>) -> Tensor<3> {
+    let [u, c, h, w] = map.dims();
+    let [b, n] = col.dims();
+    let device = map.device();
     let sx = (w as f64 - 1.0) / (IMAGE as f64 - 1.0);
     let sy = (h as f64 - 1.0) / (IMAGE as f64 - 1.0);
     let u_px = col.mul_scalar(sx).clamp(0.0, w as f64 - 1.0);
@@ -407,7 +434,8 @@ mod gradient_tests {
                 g(r.grad(&grads).unwrap().into_data().try_to_vec().unwrap()),
             )
         };
-        let new = grads_of(&|m, c, r| bilinear(m, None, c, r));
+        let fused = grads_of(&|m, c, r| bilinear(m, None, c, r));
+        let new = grads_of(&|m, c, r| bilinear_tensors(m, &[0, 1], c, r));
         let old = grads_of(&|m, c, r| bilinear_gather(m, c, r));
         let close = |a: &[f32], b: &[f32], what: &str| {
             assert_eq!(a.len(), b.len());
@@ -422,5 +450,11 @@ mod gradient_tests {
         close(&new.1, &old.1, "map gradient");
         close(&new.2, &old.2, "column gradient");
         close(&new.3, &old.3, "row gradient");
+        // The fused sampling: the tensor operations' digits, gradients
+        // within rounding.
+        assert_eq!(fused.0, new.0, "fused values");
+        close(&fused.1, &new.1, "fused map gradient");
+        close(&fused.2, &new.2, "fused column gradient");
+        close(&fused.3, &new.3, "fused row gradient");
     }
 }

@@ -102,8 +102,9 @@ pub fn host_f32<'a>(
 
 /// Whether the fused host operations of CPU training may run in this
 /// process: the batch norm + ReLU blocks (`norm`), the reconstruction
-/// model's graph aggregation and positional code, and the direct
-/// convolution (`conv`'s stride-1 layers). `ACTIVETOUCH_UNFUSED=1` in the
+/// model's graph aggregation, positional code and bilinear sampling of
+/// the image features, and the direct convolution (`conv`'s layers of
+/// stride 1 and 2). `ACTIVETOUCH_UNFUSED=1` in the
 /// environment turns them all off for a whole process (a tool's run, a
 /// bench): burn's tensor operations and the im2col lowering compute every
 /// step, for comparisons; each but the last also has its own switch for

@@ -229,3 +229,102 @@ fn thread_count_independent(g: ConvGeometry) {
     };
     assert_eq!(run(1), run(3));
 }
+
+#[test]
+#[ignore]
+fn zz_layer_speeds() {
+    let batch: usize = std::env::var("BATCH")
+        .map(|b| b.parse().unwrap())
+        .unwrap_or(32);
+    let net: Vec<(usize, usize, usize, usize, usize)> =
+        if std::env::var("NET").as_deref() == Ok("vision") {
+            vec![
+                (3, 6, 2, 1, 256),
+                (6, 6, 1, 1, 256),
+                (6, 16, 1, 2, 254),
+                (16, 16, 1, 1, 126),
+                (16, 6, 1, 1, 124),
+                (6, 16, 1, 1, 122),
+                (16, 32, 1, 2, 120),
+                (32, 32, 1, 1, 59),
+                (32, 32, 1, 1, 57),
+                (32, 32, 1, 1, 55),
+                (32, 64, 1, 2, 53),
+                (64, 64, 1, 1, 26),
+                (64, 64, 1, 1, 24),
+                (64, 64, 1, 1, 22),
+            ]
+        } else {
+            vec![
+                (3, 8, 2, 2, 121),
+                (8, 8, 2, 1, 61),
+                (8, 16, 2, 2, 61),
+                (16, 16, 2, 1, 31),
+                (16, 32, 2, 2, 31),
+                (32, 32, 2, 1, 16),
+                (32, 64, 2, 2, 16),
+                (64, 64, 2, 1, 8),
+                (64, 128, 2, 2, 8),
+                (128, 128, 2, 1, 4),
+            ]
+        };
+    let mut tf = 0.0;
+    let mut tb = 0.0;
+    let mut flops_all = 0.0;
+    for (ci, co, p, s, h) in net {
+        let g = ConvGeometry {
+            in_channels: ci,
+            out_channels: co,
+            kernel: [5, 5],
+            stride: s,
+            padding: p,
+            height: h,
+            width: h,
+        };
+        let x: Vec<f32> = (0..batch * ci * h * h)
+            .map(|i| (i % 7) as f32 * 0.1)
+            .collect();
+        let w: Vec<f32> = (0..co * g.patch_len())
+            .map(|i| (i % 5) as f32 * 0.01)
+            .collect();
+        let dy: Vec<f32> = (0..batch * co * g.positions())
+            .map(|i| (i % 3) as f32 * 0.1)
+            .collect();
+        let reps = 5;
+        let _ = forward_values(batch, &g, &x, &w, &vec![0.0; co]);
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(forward_values(batch, &g, &x, &w, &vec![0.0; co]));
+        }
+        let f = t.elapsed().as_secs_f64() / reps as f64;
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(backward_values(batch, &g, &x, &w, &dy, true));
+        }
+        let b = t.elapsed().as_secs_f64() / reps as f64;
+        let flops = 2.0 * (batch * co * g.positions() * g.patch_len()) as f64;
+        tf += f;
+        tb += b;
+        flops_all += 3.0 * flops;
+        let path = if direct::suits(&g) {
+            "direct"
+        } else if phases::suits(&g) {
+            "phases"
+        } else {
+            "lower"
+        };
+        println!(
+            "{ci:>3}->{co:<3} s{s} {h:>3}px {path:7} fwd {:6.1} ms {:5.1} GF/s  bwd {:6.1} ms {:5.1} GF/s",
+            f * 1e3,
+            flops / f / 1e9,
+            b * 1e3,
+            2.0 * flops / b / 1e9
+        );
+    }
+    println!(
+        "total fwd {:.1} ms bwd {:.1} ms, {:.1} GF/s",
+        tf * 1e3,
+        tb * 1e3,
+        flops_all / (tf + tb) / 1e9
+    );
+}
