@@ -1,6 +1,6 @@
 //! Training with the fused host operations of the CPU backend (batch norm +
 //! ReLU, the graph aggregation, the positional code, the bilinear sampling
-//! of the image features) follows training with
+//! of the image features, Adam's update) follows training with
 //! burn's tensor operations: the same models from the same seeds, the same
 //! batches, a few Adam steps each, losses within 1e-5 relative at every
 //! step for the touch CNN and T_G. The loss is smooth (mean squared
@@ -26,7 +26,7 @@ use activetouch_recon::testing::{set_fused_operations, synthetic_input};
 use activetouch_touch_cnn::model::TouchCnn;
 use activetouch_training::burn;
 use activetouch_training::device::seeded;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor};
 
 const STEPS: usize = 4;
@@ -37,7 +37,7 @@ fn touch_losses(fused: bool) -> Vec<f64> {
     set_fused_operations(fused);
     let device = Device::flex().autodiff();
     let mut model = seeded(&device, 3, || TouchCnn::new(&device));
-    let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
+    let mut optimizer = activetouch_training::run::adam(1e-8);
     device.seed(4);
     let batches: Vec<Tensor<4>> = (0..STEPS)
         .map(|_| Tensor::random([4, 3, 121, 121], Distribution::Uniform(0.0, 1.0), &device))
@@ -80,7 +80,7 @@ fn recon_losses(setting: Setting, fused: bool, steps: usize) -> Vec<f64> {
         f.iter_mut().take(4 + 4 * b).for_each(|s| *s = true);
     }
     let input = synthetic_input(&graph, setting, filled, &device);
-    let mut optimizer = AdamConfig::new().with_epsilon(1e-8).init();
+    let mut optimizer = activetouch_training::run::adam(1e-8);
     let mut losses = Vec::new();
     for _ in 0..steps {
         let loss = model.forward(&graph, &input).powf_scalar(2.0).mean();

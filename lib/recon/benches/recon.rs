@@ -73,7 +73,7 @@ fn graph_json(graph: &activetouch_recon::graph::MeshGraph) -> serde_json::Value 
 fn twin(dir: &std::path::Path, steps: usize) {
     use activetouch_recon::train::ReconConfig;
     use activetouch_training::run::TrainerConfig;
-    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::optim::GradientsParams;
     std::fs::create_dir_all(dir).expect("the twin's folder");
     println!(
         "reconstruction model (the mid presets, assets/configs/recon_mid_SETTING.toml), burn flex on {} threads, {steps} steps after one warm-up:",
@@ -117,7 +117,9 @@ fn twin(dir: &std::path::Path, steps: usize) {
             twin.to_string(),
         )
         .expect("the graph file");
-        let mut optimizer = AdamConfig::new().init();
+        // The trainers' Adam (ε = 1e-8, PyTorch's; its fused update on flex).
+        let mut optimizer =
+            activetouch_training::run::adam(activetouch_training::run::ADAM_EPSILON);
         // Steps alternate between the sides timed, so that both see the
         // same machine (this kind of VM drifts by a quarter in minutes).
         let sides: &[bool] = if unfused_too { &[true, false] } else { &[true] };

@@ -92,6 +92,7 @@ pub mod testing {
         crate::graph::set_fused_aggregation(on);
         crate::layers::set_fused_positional(on);
         crate::vision::set_fused_pooling(on);
+        activetouch_training::adam::set_fused_adam(on);
         activetouch_training::norm::set_fused_norm(on);
     }
 }

@@ -1,9 +1,10 @@
 //! Training throughput of Table 5's touch CNN on burn's flex CPU backend:
 //! forward + backward + Adam on batches of 32 touch images (random pixels;
 //! the loss is the mean squared chart offset, so only the network is timed),
-//! once with our layers (the convolution of `activetouch_training::conv`
-//! and the batch norm + ReLU of `activetouch_training::norm`) and once with
-//! burn's own. Compare with `tests/python/touch_cnn_torch.py` (the same
+//! once with our layers (the convolution of `activetouch_training::conv`,
+//! the batch norm + ReLU of `activetouch_training::norm` and the fused
+//! update of the trainers' Adam, `activetouch_training::adam`) and once
+//! with burn's own. Compare with `tests/python/touch_cnn_torch.py` (the same
 //! network in PyTorch).
 //! Run: `cargo bench -p activetouch-touch-cnn --bench touch_cnn`
 //! (`ACTIVETOUCH_BENCH_STEPS` steps after one warm-up, default 7; the
@@ -19,7 +20,7 @@ use std::time::Instant;
 use activetouch_touch_cnn::model::TouchCnn;
 use activetouch_training::conv;
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::{Device, Distribution, Tensor};
 
 const BATCH: usize = 32;
@@ -31,7 +32,8 @@ fn measure(steps: usize) -> ([f64; 4], f64) {
     let device = Device::flex().autodiff();
     device.seed(0);
     let mut model = TouchCnn::new(&device);
-    let mut optimizer = AdamConfig::new().init();
+    // The trainers' Adam (ε = 1e-8, PyTorch's; its fused update on flex).
+    let mut optimizer = activetouch_training::run::adam(activetouch_training::run::ADAM_EPSILON);
     let mut sums = [0.0f64; 4];
     let mut totals = Vec::new();
     for step in 0..steps + 1 {
@@ -89,6 +91,7 @@ fn main() {
         }
         conv::set_fast_path(fast);
         activetouch_training::norm::set_fused_norm(fast);
+        activetouch_training::adam::set_fused_adam(fast);
         let ([total, forward, backward, adam], alone) = measure(steps);
         println!(
             "  {name:16} {total:.3} s per training step ({:.1} images/s): forward {forward:.2} s, \

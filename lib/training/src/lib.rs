@@ -7,6 +7,7 @@
 //! (`chamfer`). The models (`activetouch-touch-cnn`, `activetouch-recon`,
 //! `activetouch-autoencoder`) stand on it.
 
+pub mod adam;
 pub mod chamfer;
 pub mod conv;
 pub mod device;

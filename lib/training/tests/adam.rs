@@ -83,3 +83,76 @@ fn one_and_three_adam_steps_equal_the_hand_computation() {
     let small = |eps| w0[0] - by_hand(&w0, &g, lr, eps, 1)[0];
     assert!(small(ADAM_EPSILON) > 0.98 * lr && small(1e-5) < 0.1 * lr);
 }
+
+#[derive(Module, Debug)]
+struct TwoWeights {
+    a: Param<Tensor<1>>,
+    b: Param<Tensor<2>>,
+}
+
+/// The parameters and both moments after `steps` steps of `optimizer` on
+/// gradients that change from step to step (the moments through a saved
+/// and reloaded optimizer record halfway).
+fn run(mut optimizer: burn::optim::ModuleOptimizer, steps: usize) -> Vec<Vec<f32>> {
+    let device = Device::flex().autodiff();
+    let values = |n: usize, seed: u32| -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                (((i as u32).wrapping_mul(2654435761) ^ seed).wrapping_mul(40503) % 2001) as f32
+                    / 1000.0
+                    - 1.0
+            })
+            .collect()
+    };
+    let mut model = TwoWeights {
+        a: Param::from_tensor(Tensor::<1>::from_data(
+            TensorData::new(values(70_000, 1), [70_000]),
+            &device,
+        )),
+        b: Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(values(300, 2), [20, 15]),
+            &device,
+        )),
+    };
+    for step in 0..steps {
+        let ga = Tensor::<1>::from_data(
+            TensorData::new(values(70_000, 10 + step as u32), [70_000]),
+            &device,
+        );
+        let gb = Tensor::<2>::from_data(
+            TensorData::new(values(300, 20 + step as u32), [20, 15]),
+            &device,
+        );
+        let loss = (model.a.val() * ga.mul_scalar(1e-4)).sum()
+            + (model.b.val().powf_scalar(2.0) * gb).sum();
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(1e-3, model, grads);
+        if step == steps / 2 {
+            let bytes = optimizer.into_bytes().unwrap();
+            optimizer = optimizer.from_bytes(bytes).unwrap();
+        }
+    }
+    let f = |t: Tensor<1>| t.into_data().try_to_vec::<f32>().unwrap();
+    vec![f(model.a.val()), f(model.b.val().reshape([300]))]
+}
+
+/// The fused Adam of CPU training takes burn's Adam's steps digit for
+/// digit, and its state saves and loads as burn's.
+#[test]
+fn fused_adam_takes_burns_steps_digit_for_digit() {
+    let burn = burn::optim::AdamConfig::new().with_epsilon(1e-8).init();
+    let ours = adam(ADAM_EPSILON);
+    let before = activetouch_training::adam::fused_steps();
+    let (a, b) = (run(burn, 6), run(ours, 6));
+    // Steps 2 to 6 of both parameters (a first step is burn's).
+    assert!(activetouch_training::adam::fused_steps() - before >= 10);
+    for (x, y) in a.iter().zip(&b) {
+        assert!(x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+    // The weights moved.
+    assert!(
+        a[0].iter()
+            .zip(run(adam(ADAM_EPSILON), 0)[0].iter())
+            .any(|(p, q)| p != q)
+    );
+}

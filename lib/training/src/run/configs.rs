@@ -219,9 +219,7 @@ pub const ADAM_EPSILON: f64 = 1e-8;
 /// The one Adam every trainer uses: β = (0.9, 0.999), the given ε (a
 /// config field of every trainer, [`ADAM_EPSILON`] by default).
 pub fn adam(epsilon: f64) -> burn::optim::ModuleOptimizer {
-    burn::optim::AdamConfig::new()
-        .with_epsilon(epsilon as f32)
-        .init()
+    crate::adam::FusedAdam::new(epsilon as f32).into()
 }
 
 /// What every trainer's config has for [`fit`](super::fit): its `[fit]`

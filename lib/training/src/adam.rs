@@ -1,0 +1,222 @@
+//! Adam as every trainer runs it: burn's Adam (β = (0.9, 0.999), no
+//! weight decay, no AMSGrad), with its update computed on burn's CPU
+//! backend in three passes over a parameter — the first moment, the
+//! second, the parameter — where burn's tensor operations make thirteen,
+//! each into a fresh buffer (40 ms of a 0.33 s touch CNN step, 8.9 M
+//! parameters). The same f32 operations in the same order: the same
+//! digits (a test checks it), the same state (`burn::optim::AdamState`, so
+//! checkpoints read and write as burn's Adam's). On other devices, on a
+//! parameter's first step and with `ACTIVETOUCH_UNFUSED=1`, burn's Adam
+//! computes the step.
+
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Flex, backend_extension};
+use burn::optim::{AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, Optimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+
+use crate::device::host_f32;
+
+#[backend_extension(Flex)]
+pub trait FusedAdamBackend: burn::backend::Backend {
+    /// `moment · beta + g · factor`, `g` squared first if `square`.
+    fn adam_moment(
+        moment: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        beta: f32,
+        factor: f32,
+        square: bool,
+    ) -> FloatTensor<Self>;
+
+    /// `param − (m · combined / (√v + epsilon)) · lr`.
+    fn adam_update(
+        param: FloatTensor<Self>,
+        moment_1: FloatTensor<Self>,
+        moment_2: FloatTensor<Self>,
+        combined: f32,
+        epsilon: f32,
+        lr: f32,
+    ) -> FloatTensor<Self>;
+}
+
+/// Elements per parallel task.
+const CHUNK: usize = 1 << 14;
+
+fn tensor_like(like: &FlexTensor, values: Vec<f32>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, like.layout().shape().clone()))
+}
+
+impl FusedAdamBackend for Flex {
+    fn adam_moment(
+        moment: FlexTensor,
+        grad: FlexTensor,
+        beta: f32,
+        factor: f32,
+        square: bool,
+    ) -> FlexTensor {
+        let (m, g) = (host_f32(&moment, "adam"), host_f32(&grad, "adam"));
+        assert_eq!(
+            m.len(),
+            g.len(),
+            "adam: a moment and its gradient of one size"
+        );
+        let mut out = vec![0.0f32; m.len()];
+        out.par_chunks_mut(CHUNK)
+            .zip(m.par_chunks(CHUNK).zip(g.par_chunks(CHUNK)))
+            .for_each(|(out, (m, g))| {
+                for ((o, &m), &g) in out.iter_mut().zip(m).zip(g) {
+                    let g = if square { g * g } else { g };
+                    *o = m * beta + g * factor;
+                }
+            });
+        tensor_like(&moment, out)
+    }
+
+    fn adam_update(
+        param: FlexTensor,
+        moment_1: FlexTensor,
+        moment_2: FlexTensor,
+        combined: f32,
+        epsilon: f32,
+        lr: f32,
+    ) -> FlexTensor {
+        let p = host_f32(&param, "adam");
+        let (m, v) = (host_f32(&moment_1, "adam"), host_f32(&moment_2, "adam"));
+        assert!(
+            m.len() == p.len() && v.len() == p.len(),
+            "adam: moments of the parameter's size"
+        );
+        let mut out = vec![0.0f32; p.len()];
+        out.par_chunks_mut(CHUNK)
+            .zip(
+                p.par_chunks(CHUNK)
+                    .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK))),
+            )
+            .for_each(|(out, (p, (m, v)))| {
+                for (((o, &p), &m), &v) in out.iter_mut().zip(p).zip(m).zip(v) {
+                    *o = p - ((m * combined) / (v.sqrt() + epsilon)) * lr;
+                }
+            });
+        tensor_like(&param, out)
+    }
+}
+
+static FUSED_STEPS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many parameter steps the fused update took in this process (for
+/// tests: that a comparison exercised it).
+pub fn fused_steps() -> usize {
+    FUSED_STEPS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Adam's β₁ and β₂ (burn's and PyTorch's defaults).
+const BETA_1: f32 = 0.9;
+const BETA_2: f32 = 0.999;
+
+/// The trainers' Adam (see the module's documentation).
+#[derive(Clone)]
+pub struct FusedAdam {
+    burn: burn::optim::Adam,
+    beta_1: f32,
+    beta_2: f32,
+    epsilon: f32,
+}
+
+impl FusedAdam {
+    /// β = (0.9, 0.999) and the given ε, as `AdamConfig::new().with_epsilon(ε)`.
+    pub fn new(epsilon: f32) -> FusedAdam {
+        let config = AdamConfig::new()
+            .with_beta_1(BETA_1)
+            .with_beta_2(BETA_2)
+            .with_epsilon(epsilon);
+        FusedAdam {
+            burn: config.build(),
+            beta_1: BETA_1,
+            beta_2: BETA_2,
+            epsilon,
+        }
+    }
+}
+
+static FUSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the fused update on or off (on by default): off, burn's Adam
+/// computes every step, for comparisons.
+pub fn set_fused_adam(on: bool) {
+    FUSED.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn on_flex<const D: usize>(t: &Tensor<D>) -> bool {
+    FUSED.load(std::sync::atomic::Ordering::Relaxed)
+        && crate::device::fused_host_operations()
+        && crate::conv::is_flex(&t.device())
+        && !t.device().is_autodiff()
+        && t.dtype() == burn::tensor::DType::F32
+}
+
+impl Optimizer for FusedAdam {
+    type State<const D: usize> = AdamState<D>;
+
+    fn step<const D: usize>(
+        &self,
+        lr: LearningRate,
+        tensor: Tensor<D>,
+        grad: Tensor<D>,
+        state: Option<AdamState<D>>,
+    ) -> (Tensor<D>, Option<AdamState<D>>) {
+        let fused = state.as_ref().is_some_and(|s| {
+            on_flex(&tensor)
+                && on_flex(&grad)
+                && s.momentum.max_moment_2.is_none()
+                && [&s.momentum.moment_1, &s.momentum.moment_2]
+                    .iter()
+                    .all(|m| on_flex(m) && m.dims() == tensor.dims())
+        });
+        let (true, Some(state)) = (fused, state.clone()) else {
+            return self.burn.step(lr, tensor, grad, state);
+        };
+        FUSED_STEPS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let AdaptiveMomentumState {
+            time,
+            moment_1,
+            moment_2,
+            ..
+        } = state.momentum;
+        let dispatch = |t: Tensor<D>| t.into_dispatch();
+        type Ext = burn::backend::Dispatch;
+        let m = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_moment(
+            dispatch(moment_1),
+            dispatch(grad.clone()),
+            self.beta_1,
+            1.0 - self.beta_1,
+            false,
+        ));
+        let v = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_moment(
+            dispatch(moment_2),
+            dispatch(grad),
+            self.beta_2,
+            1.0 - self.beta_2,
+            true,
+        ));
+        let time = time + 1;
+        let t = time as i32;
+        // As burn's AdaptiveMomentum::transform computes them, in f32.
+        let bias_correction2_sqrt = (1.0 - self.beta_2.powi(t)).sqrt();
+        let combined = bias_correction2_sqrt / (1.0 - self.beta_1.powi(t));
+        let p = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_update(
+            dispatch(tensor),
+            dispatch(m.clone()),
+            dispatch(v.clone()),
+            combined,
+            self.epsilon * bias_correction2_sqrt,
+            lr as f32,
+        ));
+        let momentum = AdaptiveMomentumState::new(time, m, v);
+        (p, Some(AdamState::new(momentum)))
+    }
+
+    fn to_device<const D: usize>(state: AdamState<D>, device: &Device) -> AdamState<D> {
+        <burn::optim::Adam as Optimizer>::to_device(state, device)
+    }
+}
