@@ -123,7 +123,35 @@ fn geometry(
     )
 }
 
-fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+/// Which computation serves a geometry on the CPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Computation {
+    /// The direct convolution (`conv/direct.rs`): stride 1, kernels up to
+    /// 5 × 5.
+    Direct,
+    /// The direct convolution over the input's four phase planes
+    /// (`conv/phases.rs`): stride 2.
+    Phases,
+    /// im2col and gemm: any other geometry, and every one with
+    /// `ACTIVETOUCH_UNFUSED=1`.
+    Lowering,
+}
+
+/// The computation [`forward_values`] and [`backward_values`] use for `g`.
+pub fn computation(g: &ConvGeometry) -> Computation {
+    if direct::suits(g) {
+        Computation::Direct
+    } else if phases::suits(g) {
+        Computation::Phases
+    } else {
+        Computation::Lowering
+    }
+}
+
+/// The convolution's output `[B, C_out, H_out, W_out]` on host values:
+/// `x [B, C_in, H, W]`, weights `[C_out, C_in, k_h, k_w]`, bias `[C_out]`
+/// (what the fast path runs; public for the benches).
+pub fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
     if direct::suits(g) {
         return direct::forward(batch, g, direct::Input::Maps(x), w, b);
     }
@@ -170,8 +198,10 @@ fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32
     y
 }
 
-/// Gradients of x (zeros unless `input_gradient`), the weight and the bias.
-fn backward_values(
+/// Gradients of x (zeros unless `input_gradient`), the weight and the
+/// bias, given the output gradient `dy [B, C_out, H_out, W_out]` (what
+/// the fast path's backward runs; public for the benches).
+pub fn backward_values(
     batch: usize,
     g: &ConvGeometry,
     x: &[f32],

@@ -61,26 +61,6 @@ fn compare(
     }
 }
 
-/// Which of the three computations serves a geometry.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Path {
-    Lowering,
-    Direct,
-    Phases,
-}
-
-impl Path {
-    fn of(g: &ConvGeometry) -> Path {
-        if direct::suits(g) {
-            Path::Direct
-        } else if phases::suits(g) {
-            Path::Phases
-        } else {
-            Path::Lowering
-        }
-    }
-}
-
 /// The fast path against burn's own conv2d: output and the gradients of
 /// the input, the weight and the bias, for several geometries.
 #[test]
@@ -90,38 +70,38 @@ fn fast_convolution_matches_burn() {
     assert!(is_flex(&device));
     for &(ci, co, k, stride, pad, h, w, batch, path) in &[
         // Strides and kernels the direct convolution does not serve.
-        (3, 8, 5, 3, 2, 13, 11, 5, Path::Lowering),
-        (2, 3, 7, 1, 3, 9, 8, 2, Path::Lowering),
+        (3, 8, 5, 3, 2, 13, 11, 5, Computation::Lowering),
+        (2, 3, 7, 1, 3, 9, 8, 2, Computation::Lowering),
         // Large outputs: bands of rows of one image per block.
-        (2, 3, 7, 1, 3, 40, 30, 3, Path::Lowering),
-        (3, 4, 5, 3, 2, 61, 61, 2, Path::Lowering),
+        (2, 3, 7, 1, 3, 40, 30, 3, Computation::Lowering),
+        (3, 4, 5, 3, 2, 61, 61, 2, Computation::Lowering),
         // Stride 1, rows narrower than a tile: the direct convolution's
         // tiles over several rows (the touch CNN's 8- and 4-pixel maps,
         // a 3 x 3 kernel, a map of fewer positions than a tile).
-        (8, 8, 5, 1, 2, 9, 9, 3, Path::Direct),
-        (7, 9, 5, 1, 2, 8, 8, 2, Path::Direct),
-        (13, 7, 5, 1, 2, 4, 4, 3, Path::Direct),
-        (4, 6, 3, 1, 1, 7, 8, 9, Path::Direct),
-        (3, 2, 5, 1, 1, 4, 3, 2, Path::Direct),
+        (8, 8, 5, 1, 2, 9, 9, 3, Computation::Direct),
+        (7, 9, 5, 1, 2, 8, 8, 2, Computation::Direct),
+        (13, 7, 5, 1, 2, 4, 4, 3, Computation::Direct),
+        (4, 6, 3, 1, 1, 7, 8, 9, Computation::Direct),
+        (3, 2, 5, 1, 1, 4, 3, 2, Computation::Direct),
         // Stride 1, rows of 16 pixels or more: the direct convolution
         // (tiles of 6 output channels and a remainder; a last tile part
         // empty; the touch and vision CNNs' paddings).
-        (2, 3, 3, 1, 1, 40, 30, 3, Path::Direct),
-        (6, 7, 5, 1, 1, 23, 37, 2, Path::Direct),
-        (8, 8, 5, 1, 2, 19, 61, 2, Path::Direct),
-        (1, 13, 5, 1, 2, 16, 16, 3, Path::Direct),
+        (2, 3, 3, 1, 1, 40, 30, 3, Computation::Direct),
+        (6, 7, 5, 1, 1, 23, 37, 2, Computation::Direct),
+        (8, 8, 5, 1, 2, 19, 61, 2, Computation::Direct),
+        (1, 13, 5, 1, 2, 16, 16, 3, Computation::Direct),
         // Stride 2, output rows of 16 pixels or more: the phase planes
         // (the touch CNN's padding 2, the vision CNN's padding 1 with a
         // dropped row and column, odd sizes, 3 × 3 and 7 × 7 kernels).
-        (3, 4, 5, 2, 2, 61, 61, 2, Path::Phases),
-        (3, 8, 5, 2, 2, 33, 35, 2, Path::Phases),
-        (6, 16, 5, 2, 1, 34, 41, 2, Path::Phases),
-        (4, 6, 3, 2, 1, 21, 33, 3, Path::Phases),
-        (2, 3, 7, 2, 3, 37, 40, 2, Path::Phases),
+        (3, 4, 5, 2, 2, 61, 61, 2, Computation::Phases),
+        (3, 8, 5, 2, 2, 33, 35, 2, Computation::Phases),
+        (6, 16, 5, 2, 1, 34, 41, 2, Computation::Phases),
+        (4, 6, 3, 2, 1, 21, 33, 3, Computation::Phases),
+        (2, 3, 7, 2, 3, 37, 40, 2, Computation::Phases),
         // Stride 2 to narrow rows: the phase planes in tiles over rows.
-        (3, 8, 5, 2, 2, 13, 11, 5, Path::Phases),
-        (2, 3, 3, 2, 0, 8, 7, 2, Path::Phases),
-        (9, 11, 5, 2, 2, 16, 16, 2, Path::Phases),
+        (3, 8, 5, 2, 2, 13, 11, 5, Computation::Phases),
+        (2, 3, 3, 2, 0, 8, 7, 2, Computation::Phases),
+        (9, 11, 5, 2, 2, 16, 16, 2, Computation::Phases),
     ] {
         let g = ConvGeometry {
             in_channels: ci,
@@ -132,7 +112,7 @@ fn fast_convolution_matches_burn() {
             height: h,
             width: w,
         };
-        assert_eq!(Path::of(&g), path, "{g:?}");
+        assert_eq!(computation(&g), path, "{g:?}");
         let conv = layer(ci, co, k, stride, pad, &device);
         let x = Tensor::<4>::random([batch, ci, h, w], Distribution::Uniform(-1.0, 1.0), &device)
             .require_grad();
@@ -228,103 +208,4 @@ fn thread_count_independent(g: ConvGeometry) {
             })
     };
     assert_eq!(run(1), run(3));
-}
-
-#[test]
-#[ignore]
-fn zz_layer_speeds() {
-    let batch: usize = std::env::var("BATCH")
-        .map(|b| b.parse().unwrap())
-        .unwrap_or(32);
-    let net: Vec<(usize, usize, usize, usize, usize)> =
-        if std::env::var("NET").as_deref() == Ok("vision") {
-            vec![
-                (3, 6, 2, 1, 256),
-                (6, 6, 1, 1, 256),
-                (6, 16, 1, 2, 254),
-                (16, 16, 1, 1, 126),
-                (16, 6, 1, 1, 124),
-                (6, 16, 1, 1, 122),
-                (16, 32, 1, 2, 120),
-                (32, 32, 1, 1, 59),
-                (32, 32, 1, 1, 57),
-                (32, 32, 1, 1, 55),
-                (32, 64, 1, 2, 53),
-                (64, 64, 1, 1, 26),
-                (64, 64, 1, 1, 24),
-                (64, 64, 1, 1, 22),
-            ]
-        } else {
-            vec![
-                (3, 8, 2, 2, 121),
-                (8, 8, 2, 1, 61),
-                (8, 16, 2, 2, 61),
-                (16, 16, 2, 1, 31),
-                (16, 32, 2, 2, 31),
-                (32, 32, 2, 1, 16),
-                (32, 64, 2, 2, 16),
-                (64, 64, 2, 1, 8),
-                (64, 128, 2, 2, 8),
-                (128, 128, 2, 1, 4),
-            ]
-        };
-    let mut tf = 0.0;
-    let mut tb = 0.0;
-    let mut flops_all = 0.0;
-    for (ci, co, p, s, h) in net {
-        let g = ConvGeometry {
-            in_channels: ci,
-            out_channels: co,
-            kernel: [5, 5],
-            stride: s,
-            padding: p,
-            height: h,
-            width: h,
-        };
-        let x: Vec<f32> = (0..batch * ci * h * h)
-            .map(|i| (i % 7) as f32 * 0.1)
-            .collect();
-        let w: Vec<f32> = (0..co * g.patch_len())
-            .map(|i| (i % 5) as f32 * 0.01)
-            .collect();
-        let dy: Vec<f32> = (0..batch * co * g.positions())
-            .map(|i| (i % 3) as f32 * 0.1)
-            .collect();
-        let reps = 5;
-        let _ = forward_values(batch, &g, &x, &w, &vec![0.0; co]);
-        let t = std::time::Instant::now();
-        for _ in 0..reps {
-            std::hint::black_box(forward_values(batch, &g, &x, &w, &vec![0.0; co]));
-        }
-        let f = t.elapsed().as_secs_f64() / reps as f64;
-        let t = std::time::Instant::now();
-        for _ in 0..reps {
-            std::hint::black_box(backward_values(batch, &g, &x, &w, &dy, true));
-        }
-        let b = t.elapsed().as_secs_f64() / reps as f64;
-        let flops = 2.0 * (batch * co * g.positions() * g.patch_len()) as f64;
-        tf += f;
-        tb += b;
-        flops_all += 3.0 * flops;
-        let path = if direct::suits(&g) {
-            "direct"
-        } else if phases::suits(&g) {
-            "phases"
-        } else {
-            "lower"
-        };
-        println!(
-            "{ci:>3}->{co:<3} s{s} {h:>3}px {path:7} fwd {:6.1} ms {:5.1} GF/s  bwd {:6.1} ms {:5.1} GF/s",
-            f * 1e3,
-            flops / f / 1e9,
-            b * 1e3,
-            2.0 * flops / b / 1e9
-        );
-    }
-    println!(
-        "total fwd {:.1} ms bwd {:.1} ms, {:.1} GF/s",
-        tf * 1e3,
-        tb * 1e3,
-        flops_all / (tf + tb) / 1e9
-    );
 }
