@@ -1,25 +1,29 @@
-//! 2D convolution with a fast CPU path: on burn's flex backend, an im2col +
-//! gemm kernel of our own with its own backward pass (a burn backend
-//! extension); on any other device, burn's `conv2d`.
+//! 2D convolution with a fast CPU path: on burn's flex backend, kernels of
+//! our own with their own backward pass (a burn backend extension); on any
+//! other device, burn's `conv2d`.
 //!
 //! Why: burn 0.22's flex computes a convolution's input gradient as a
 //! transposed convolution and its weight gradient as a convolution whose
 //! kernel is the whole output-gradient map; for the touch CNN's 5 × 5
 //! convolutions with 8–128 channels those two took two thirds of a training
-//! step. Here every image is lowered once to its patch matrix
-//! `cols [C_in·k_h·k_w, H_out·W_out]` and the three products are plain
-//! matrix products on the `gemm` crate (AVX-512 kernels where the CPU has
-//! them):
+//! step. Here ([`computation`] says which serves a geometry):
 //!
-//! - forward `y = W · cols + b`,
-//! - weight gradient `dW = Σ_images dy · colsᵀ`,
-//! - input gradient `dx = col2im(Wᵀ · dy)`.
+//! - stride 1, kernels up to 5 × 5: the direct convolution
+//!   (`conv/direct.rs`, register tiles, no patch matrix);
+//! - stride 2: the same over the input's four phase planes
+//!   (`conv/phases.rs`);
+//! - anything else, and everything with `ACTIVETOUCH_UNFUSED=1`: every
+//!   image lowered once to its patch matrix `cols [C_in·k_h·k_w,
+//!   H_out·W_out]` and three plain matrix products on the `gemm` crate
+//!   (AVX-512 kernels where the CPU has them): forward `y = W · cols + b`,
+//!   weight gradient `dW = Σ_images dy · colsᵀ`, input gradient
+//!   `dx = col2im(Wᵀ · dy)`.
 //!
 //! Layout NCHW, weights `[C_out, C_in, k_h, k_w]` as PyTorch's, so a
 //! `Conv2d` module's parameters are used as they are. Images are processed
 //! in parallel in groups whose size depends only on the geometry and the
-//! batch, and in cache-sized blocks; the weight gradient sums the groups in
-//! order, so results do not depend on the thread count.
+//! batch; sums run in fixed orders, so results do not depend on the thread
+//! count.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;

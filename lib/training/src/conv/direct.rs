@@ -1,16 +1,21 @@
-//! A direct stride-1 convolution for maps with few channels: no patch
-//! matrix, no packing. Each output row is computed in tiles of [`TILE`]
-//! pixels × up to [`CHANNELS`] output channels held in registers; every
-//! weight is broadcast once per tile and every input value loaded once per
-//! (row, kernel column). Where the im2col + gemm lowering moves 2–3 floats
-//! through memory per multiply-add of a 6- or 8-channel layer, this moves
-//! about one per six.
+//! A direct stride-1 convolution: no patch matrix, no packing. Outputs
+//! are computed in tiles of [`TILE`] positions × up to [`CHANNELS`] output
+//! channels held in registers — 16 pixels of one row, or, where rows are
+//! narrower, 16 consecutive positions over several rows (see [`Source`]);
+//! every weight is broadcast once per tile and every input value loaded
+//! once per (row, kernel column). Where the im2col + gemm lowering moves
+//! 2–3 floats through memory per multiply-add of a 6- or 8-channel layer,
+//! this moves about one per six.
 //!
 //! It serves the forward pass of stride-1 convolutions and, with the
 //! kernel flipped and its channels swapped, their input gradient (a
-//! stride-1 convolution of the output gradient padded by `k − 1 − p`).
-//! Sums run over (input channel, kernel row, kernel column) in that fixed
-//! order: the result does not depend on the thread count.
+//! stride-1 convolution of the output gradient padded by `k − 1 − p`);
+//! the weight gradient sums over positions in register tiles of output
+//! channels × kernel taps ([`weight_gradient`]). Stride-2 layers come here
+//! through their phase planes (`super::phases`). Sums run in fixed orders
+//! (input channel, kernel row, kernel column; images in groups fixed by
+//! the geometry and the batch): the result does not depend on the thread
+//! count.
 
 use rayon::prelude::*;
 
