@@ -153,7 +153,7 @@ fn forward(map: &FlexTensor, col: &FlexTensor, row: &FlexTensor, images: &[usize
         &host_f32(row, "fused_bilinear"),
     );
     let mut out = vec![0.0f32; b * n * c];
-    out.par_chunks_mut(c * CHUNK)
+    out.par_chunks_mut((c * CHUNK).max(1))
         .enumerate()
         .for_each(|(task, out)| {
             for (j, out) in out.chunks_exact_mut(c).enumerate() {
