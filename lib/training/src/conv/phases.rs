@@ -138,10 +138,15 @@ fn crop(batch: usize, g: &ConvGeometry, t: &ConvGeometry, y: Vec<f32>) -> Vec<f3
 }
 
 /// `dy` padded with zeros to the phase convolution's output size.
-fn extend(batch: usize, g: &ConvGeometry, t: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
+fn extend<'a>(
+    batch: usize,
+    g: &ConvGeometry,
+    t: &ConvGeometry,
+    dy: &'a [f32],
+) -> std::borrow::Cow<'a, [f32]> {
     let (ho, wo, hs, ws) = (g.out_height(), g.out_width(), t.out_height(), t.out_width());
     if (ho, wo) == (hs, ws) {
-        return dy.to_vec();
+        return std::borrow::Cow::Borrowed(dy);
     }
     let mut out = vec![0.0f32; batch * g.out_channels * hs * ws];
     for (dst, src) in out.chunks_exact_mut(hs * ws).zip(dy.chunks_exact(ho * wo)) {
@@ -149,7 +154,7 @@ fn extend(batch: usize, g: &ConvGeometry, t: &ConvGeometry, dy: &[f32]) -> Vec<f
             d[..wo].copy_from_slice(s);
         }
     }
-    out
+    std::borrow::Cow::Owned(out)
 }
 
 /// Gradients of x (zeros unless `input_gradient`), the weight and the
