@@ -41,14 +41,7 @@ pub mod testing {
         device: &Device,
     ) -> ReconInput {
         let batch = filled.len();
-        let classes: Vec<Vec<i64>> = filled
-            .iter()
-            .map(|f| {
-                f.iter()
-                    .map(|&on| if on { MASK_TOUCH } else { MASK_EMPTY })
-                    .collect()
-            })
-            .collect();
+        let classes = slot_classes(&filled);
         let (images, cameras) = if setting.uses_vision() {
             let rotation = Tensor::<3>::from_floats(
                 [[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]],
@@ -85,9 +78,23 @@ pub mod testing {
         }
     }
 
+    /// The mask class of every slot of each instance: a touch where
+    /// `filled`, empty elsewhere.
+    pub fn slot_classes(filled: &[Vec<bool>]) -> Vec<Vec<i64>> {
+        filled
+            .iter()
+            .map(|f| {
+                f.iter()
+                    .map(|&on| if on { MASK_TOUCH } else { MASK_EMPTY })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// The fused host operations of training on flex on (the default) or
     /// off (the tensor operations they replace): the graph aggregation, the
-    /// positional code, the batch norm + ReLU blocks of the vision CNN.
+    /// positional code, the bilinear sampling of the image features, Adam's
+    /// update, the batch norm + ReLU blocks of the CNNs.
     pub fn set_fused_operations(on: bool) {
         crate::graph::set_fused_aggregation(on);
         crate::layers::set_fused_positional(on);

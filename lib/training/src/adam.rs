@@ -118,8 +118,6 @@ const BETA_2: f32 = 0.999;
 #[derive(Clone)]
 pub struct FusedAdam {
     burn: burn::optim::Adam,
-    beta_1: f32,
-    beta_2: f32,
     epsilon: f32,
 }
 
@@ -132,8 +130,6 @@ impl FusedAdam {
             .with_epsilon(epsilon);
         FusedAdam {
             burn: config.build(),
-            beta_1: BETA_1,
-            beta_2: BETA_2,
             epsilon,
         }
     }
@@ -165,16 +161,17 @@ impl Optimizer for FusedAdam {
         grad: Tensor<D>,
         state: Option<AdamState<D>>,
     ) -> (Tensor<D>, Option<AdamState<D>>) {
-        let fused = state.as_ref().is_some_and(|s| {
+        let fused = |s: &AdamState<D>| {
             on_flex(&tensor)
                 && on_flex(&grad)
                 && s.momentum.max_moment_2.is_none()
                 && [&s.momentum.moment_1, &s.momentum.moment_2]
                     .iter()
                     .all(|m| on_flex(m) && m.dims() == tensor.dims())
-        });
-        let (true, Some(state)) = (fused, state.clone()) else {
-            return self.burn.step(lr, tensor, grad, state);
+        };
+        let state = match state {
+            Some(s) if fused(&s) => s,
+            state => return self.burn.step(lr, tensor, grad, state),
         };
         FUSED_STEPS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let AdaptiveMomentumState {
@@ -183,31 +180,30 @@ impl Optimizer for FusedAdam {
             moment_2,
             ..
         } = state.momentum;
-        let dispatch = |t: Tensor<D>| t.into_dispatch();
         type Ext = burn::backend::Dispatch;
         let m = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_moment(
-            dispatch(moment_1),
-            dispatch(grad.clone()),
-            self.beta_1,
-            1.0 - self.beta_1,
+            moment_1.into_dispatch(),
+            grad.clone().into_dispatch(),
+            BETA_1,
+            1.0 - BETA_1,
             false,
         ));
         let v = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_moment(
-            dispatch(moment_2),
-            dispatch(grad),
-            self.beta_2,
-            1.0 - self.beta_2,
+            moment_2.into_dispatch(),
+            grad.into_dispatch(),
+            BETA_2,
+            1.0 - BETA_2,
             true,
         ));
         let time = time + 1;
         let t = time as i32;
         // As burn's AdaptiveMomentum::transform computes them, in f32.
-        let bias_correction2_sqrt = (1.0 - self.beta_2.powi(t)).sqrt();
-        let combined = bias_correction2_sqrt / (1.0 - self.beta_1.powi(t));
+        let bias_correction2_sqrt = (1.0 - BETA_2.powi(t)).sqrt();
+        let combined = bias_correction2_sqrt / (1.0 - BETA_1.powi(t));
         let p = Tensor::<D>::from_dispatch(<Ext as FusedAdamBackend>::adam_update(
-            dispatch(tensor),
-            dispatch(m.clone()),
-            dispatch(v.clone()),
+            tensor.into_dispatch(),
+            m.clone().into_dispatch(),
+            v.clone().into_dispatch(),
             combined,
             self.epsilon * bias_correction2_sqrt,
             lr as f32,

@@ -214,7 +214,7 @@ pub fn backward_values(
     input_gradient: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     // A stride-1 layer: every gradient by the direct convolution, no
-    // patch matrix (but the weight gradient of maps with narrow rows).
+    // patch matrix.
     if direct::suits(g) {
         let (dw, db) = direct::weight_gradient(batch, g, direct::Input::Maps(x), dy);
         let dx = if input_gradient {

@@ -273,7 +273,6 @@ pub fn aggregate_shared(y: Tensor<3>, op: &Aggregation, shared: usize) -> Tensor
 mod tests {
     use super::*;
     use crate::graph::BatchGraph;
-    use crate::layers::{MASK_EMPTY, MASK_TOUCH};
     use crate::locality::{LocalityWeights, local_touch};
     use crate::model::{Setting, mask_classes, setting_graph};
     use burn::tensor::{Device, Distribution};
@@ -296,14 +295,7 @@ mod tests {
             vec![true; k],
             (0..k).map(|s| s % 3 != 0).collect::<Vec<_>>(),
         ];
-        let slot_classes: Vec<Vec<i64>> = filled
-            .iter()
-            .map(|f| {
-                f.iter()
-                    .map(|&on| if on { MASK_TOUCH } else { MASK_EMPTY })
-                    .collect()
-            })
-            .collect();
+        let slot_classes = crate::testing::slot_classes(&filled);
         let n = graph.vertices();
         let x = Tensor::<3>::random([b, n, 3], Distribution::Uniform(-0.1, 0.1), &device);
         let classes = mask_classes(&graph, &slot_classes, &device);

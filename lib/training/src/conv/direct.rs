@@ -184,20 +184,18 @@ pub(crate) fn weight_gradient(
             // dy of the image in the source's runs of positions, each
             // padded with zeros to whole lanes: [C_out, runs, run_len].
             let image_dy = &dy[b * co * ho * wo..][..co * ho * wo];
-            let (runs, run, stride) = source.runs(g);
-            let run_len = run.div_ceil(LANES) * LANES;
-            let mut rows = vec![0.0f32; co * runs * run_len];
-            for (dst, src) in rows
-                .chunks_exact_mut(run_len)
-                .zip(image_dy.chunks_exact(run))
-            {
-                dst[..run].copy_from_slice(src);
-            }
+            let runs = source.runs(g);
             let shape = Runs {
-                count: runs,
-                len: run_len,
-                source_stride: stride,
+                len: runs.len.div_ceil(LANES) * LANES,
+                ..runs
             };
+            let mut rows = vec![0.0f32; co * shape.count * shape.len];
+            for (dst, src) in rows
+                .chunks_exact_mut(shape.len)
+                .zip(image_dy.chunks_exact(runs.len))
+            {
+                dst[..runs.len].copy_from_slice(src);
+            }
             let mut dw = vec![0.0f32; co * ci * k * k];
             let mut o = 0;
             while o < co {
@@ -225,16 +223,7 @@ pub(crate) fn weight_gradient(
             (dw, db)
         })
         .collect();
-    let mut dw = vec![0.0f64; co * ci * k * k];
-    let mut db = vec![0.0f64; co];
-    for (pw, pb) in &partials {
-        dw.iter_mut().zip(pw).for_each(|(a, &b)| *a += b as f64);
-        db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
-    }
-    (
-        dw.into_iter().map(|v| v as f32).collect(),
-        db.into_iter().map(|v| v as f32).collect(),
-    )
+    sum_partials(&partials, g)
 }
 
 /// Output channels (lanes) of a weight-gradient tile of [`weight_gradient_by_taps`].
@@ -305,17 +294,13 @@ fn weight_gradient_by_taps(
                         bases: &tile_bases,
                         runs,
                     };
-                    let sums = if wide {
-                        flatten::<2, 6>(&gradient_tile::<2, 6>(&sources, &dy_t, &tile, fma))
+                    let at = [o, t, count];
+                    if wide {
+                        let sums = gradient_tile::<2, 6>(&sources, &dy_t, &tile, fma);
+                        store_tile(&sums, at, [co, taps], &mut dw);
                     } else {
-                        flatten::<1, 12>(&gradient_tile::<1, 12>(&sources, &dy_t, &tile, fma))
-                    };
-                    for (j, sums) in sums.iter().enumerate().take(count) {
-                        for (l, &v) in sums.iter().enumerate().take(vectors * GRADIENT_LANES) {
-                            if o + l < co {
-                                dw[(o + l) * taps + t + j] = v;
-                            }
-                        }
+                        let sums = gradient_tile::<1, 12>(&sources, &dy_t, &tile, fma);
+                        store_tile(&sums, at, [co, taps], &mut dw);
                     }
                     t += count;
                 }
@@ -324,9 +309,15 @@ fn weight_gradient_by_taps(
             (dw, db)
         })
         .collect();
-    let mut dw = vec![0.0f64; co * taps];
-    let mut db = vec![0.0f64; co];
-    for (pw, pb) in &partials {
+    sum_partials(&partials, g)
+}
+
+/// The weight and bias gradients from per-image or per-group partial sums
+/// (f32 weight sums, f64 bias sums), added in f64 in order.
+fn sum_partials(partials: &[(Vec<f32>, Vec<f64>)], g: &ConvGeometry) -> (Vec<f32>, Vec<f32>) {
+    let mut dw = vec![0.0f64; g.out_channels * g.patch_len()];
+    let mut db = vec![0.0f64; g.out_channels];
+    for (pw, pb) in partials {
         dw.iter_mut().zip(pw).for_each(|(a, &b)| *a += b as f64);
         db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
     }
@@ -342,18 +333,24 @@ struct TapTile<'a> {
     lanes: usize,
     o: usize,
     bases: &'a [usize; 12],
-    runs: (usize, usize, usize),
+    runs: Runs,
 }
 
-/// `[T][V]` vectors → `[T][16]` lanes (vectors past `V` zero).
-fn flatten<const V: usize, const T: usize>(s: &[[[f32; GRADIENT_LANES]; V]; T]) -> [[f32; 16]; 12] {
-    let mut out = [[0.0f32; 16]; 12];
-    for (o, s) in out.iter_mut().zip(s) {
-        for (v, lanes) in s.iter().enumerate() {
-            o[v * GRADIENT_LANES..][..GRADIENT_LANES].copy_from_slice(lanes);
+/// A tile's sums `[T][V][lane]` into `dw [C_out, taps]`: output channels
+/// from `o`, the first `count` taps from `t` (lanes past `C_out` dropped).
+fn store_tile<const V: usize, const T: usize>(
+    sums: &[[[f32; GRADIENT_LANES]; V]; T],
+    [o, t, count]: [usize; 3],
+    [co, taps]: [usize; 2],
+    dw: &mut [f32],
+) {
+    for (j, per_vector) in sums.iter().enumerate().take(count) {
+        for (l, &v) in per_vector.iter().flatten().enumerate() {
+            if o + l < co {
+                dw[(o + l) * taps + t + j] = v;
+            }
         }
     }
-    out
 }
 
 /// `Σ_images Σ_q dyᵀ[q, o + lane] · source[base_t + q]` over the images'
@@ -365,7 +362,11 @@ fn gradient_tile<const V: usize, const T: usize>(
     tile: &TapTile,
     fma: bool,
 ) -> [[[f32; GRADIENT_LANES]; V]; T] {
-    let (runs, run, stride) = tile.runs;
+    let Runs {
+        count: runs,
+        len: run,
+        source_stride: stride,
+    } = tile.runs;
     let n = runs * run;
     assert!(T <= 12 && tile.o + V * GRADIENT_LANES <= tile.lanes);
     assert!(dy_t.len() >= sources.len() * n * tile.lanes);
@@ -406,7 +407,11 @@ unsafe fn gradient_tile_fma<const V: usize, const T: usize>(
     tile: &TapTile,
 ) -> [[[f32; GRADIENT_LANES]; V]; T] {
     use std::arch::x86_64::*;
-    let (runs, run, stride) = tile.runs;
+    let Runs {
+        count: runs,
+        len: run,
+        source_stride: stride,
+    } = tile.runs;
     let n = runs * run;
     // SAFETY: the caller checked the CPU and the bounds.
     unsafe {
@@ -448,8 +453,10 @@ const LANES: usize = 8;
 const MAX_KERNEL: usize = 5;
 
 /// How the weight gradient walks an image's output positions: `count`
-/// runs of `len` positions (a multiple of [`LANES`], zero-padded), run
-/// `r` reading the source from base `r · source_stride`.
+/// runs of `len` positions (for the 8-lane sums padded with zeros to a
+/// multiple of [`LANES`]), run `r` reading the source from base
+/// `r · source_stride`.
+#[derive(Clone, Copy)]
 struct Runs {
     count: usize,
     len: usize,
@@ -653,14 +660,22 @@ impl Source {
             .collect()
     }
 
-    /// The weight gradient's runs of output positions: (runs, positions
-    /// per run, source base step per run): output rows, or the whole map.
-    fn runs(&self, g: &ConvGeometry) -> (usize, usize, usize) {
+    /// The weight gradient's runs of output positions: output rows, or
+    /// the whole map.
+    fn runs(&self, g: &ConvGeometry) -> Runs {
         let (ho, wo) = (g.out_height(), g.out_width());
         if self.flat {
-            (1, ho * wo, 0)
+            Runs {
+                count: 1,
+                len: ho * wo,
+                source_stride: 0,
+            }
         } else {
-            (ho, wo, self.strides[1])
+            Runs {
+                count: ho,
+                len: wo,
+                source_stride: self.strides[1],
+            }
         }
     }
 }
@@ -863,6 +878,34 @@ fn tile_fma<const C: usize>(
 mod tests {
     use super::*;
 
+    /// Input values and weights of `g` for `images` images (a fixed pattern
+    /// in [−1, 1]).
+    fn pattern(g: &ConvGeometry, images: usize) -> (Vec<f32>, Vec<f32>) {
+        let x = (0..images * g.in_channels * g.height * g.width)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+            .collect();
+        let w = (0..g.out_channels * g.patch_len())
+            .map(|i| ((i * 13 % 29) as f32 - 14.0) / 30.0)
+            .collect();
+        (x, w)
+    }
+
+    /// Image 0's output by the portable tile and by the vector one (where
+    /// the CPU has AVX2 and FMA), and their largest difference.
+    fn portable_and_vector(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> (Vec<f32>, f32) {
+        let n = g.out_channels * g.positions();
+        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
+        let wb = blocked_weights(g, w);
+        let input = Input::Maps(x).image(0, g);
+        image(g, &input, &wb, b, &mut plain, false);
+        image(g, &input, &wb, b, &mut vector, has_fma());
+        let d = plain
+            .iter()
+            .zip(&vector)
+            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        (plain, d)
+    }
+
     /// The portable tile (CPUs without AVX2 and FMA) computes what the
     /// vector one does, to rounding.
     #[test]
@@ -876,19 +919,9 @@ mod tests {
             height: 11,
             width: 21,
         };
-        let x: Vec<f32> = (0..5 * 11 * 21)
-            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
-            .collect();
-        let w: Vec<f32> = (0..9 * 5 * 25)
-            .map(|i| ((i * 13 % 29) as f32 - 14.0) / 30.0)
-            .collect();
+        let (x, w) = pattern(&g, 1);
         let b: Vec<f32> = (0..9).map(|i| i as f32 * 0.1).collect();
-        let n = 9 * g.out_height() * g.out_width();
-        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
-        let wb = blocked_weights(&g, &w);
-        let input = Input::Maps(&x).image(0, &g);
-        image(&g, &input, &wb, &b, &mut plain, false);
-        image(&g, &input, &wb, &b, &mut vector, has_fma());
+        let (plain, d) = portable_and_vector(&g, &x, &w, &b);
         // A sum by hand at one output, for the plain one.
         let (oy, ox, o) = (3, 17, 8);
         let mut expected = b[o] as f64;
@@ -909,10 +942,6 @@ mod tests {
             "{} vs {expected}",
             plain[at]
         );
-        let d = plain
-            .iter()
-            .zip(&vector)
-            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
         assert!(d < 1e-5, "{d}");
     }
 
@@ -930,30 +959,10 @@ mod tests {
             height: 6,
             width: 5,
         };
-        let x: Vec<f32> = (0..2 * 3 * 30)
-            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
-            .collect();
-        let w: Vec<f32> = (0..11 * 3 * 25)
-            .map(|i| ((i * 13 % 29) as f32 - 14.0) / 30.0)
-            .collect();
-        let n = 11 * g.positions();
-        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
-        let wb = blocked_weights(&g, &w);
-        let input = Input::Maps(&x);
-        image(&g, &input.image(0, &g), &wb, &[0.1; 11], &mut plain, false);
-        image(
-            &g,
-            &input.image(0, &g),
-            &wb,
-            &[0.1; 11],
-            &mut vector,
-            has_fma(),
-        );
-        let d = plain
-            .iter()
-            .zip(&vector)
-            .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        let (x, w) = pattern(&g, 2);
+        let (_, d) = portable_and_vector(&g, &x, &w, &[0.1; 11]);
         assert!(d < 1e-5, "forward {d}");
+        let input = Input::Maps(&x);
         let sources: Vec<Source> = (0..2)
             .map(|b| Source::new(&g, &input.image(b, &g)))
             .collect();
@@ -987,7 +996,11 @@ mod tests {
             .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
         assert!(d < 1e-4, "weight gradient {d}");
         // One sum by hand: tap 3 (base 40), lane 5, both images.
-        let (runs, run, stride) = tile.runs;
+        let Runs {
+            count: runs,
+            len: run,
+            source_stride: stride,
+        } = tile.runs;
         let mut expected = 0.0f64;
         for (s, source) in sources.iter().enumerate() {
             for r in 0..runs {
