@@ -1,7 +1,8 @@
 //! The CPU convolution layer by layer: the touch CNN's distinct layers of
 //! Table 5 at batch 32, or (`ACTIVETOUCH_BENCH_NET=vision`) the vision
 //! CNN's of Table 6 at batch 4, as the models' training steps run them:
-//! the output, then the input, weight and bias gradients; milliseconds and
+//! the output, then the input, weight and bias gradients (and the weight
+//! and bias gradients alone, the input gradient being the difference); milliseconds and
 //! GFLOP/s of each (2 × the multiply-adds of the layer's taps; a stride-2
 //! layer's phase planes compute 36 taps for its 25), and which computation
 //! serves the layer (`activetouch_training::conv::computation`).
@@ -111,16 +112,23 @@ fn main() {
         let backward = time(&|| {
             std::hint::black_box(backward_values(batch, &g, &x, &w, &dy, true));
         });
+        let weights_only = time(&|| {
+            std::hint::black_box(backward_values(batch, &g, &x, &w, &dy, false));
+        });
         let flops = 2.0 * (batch * co * g.positions() * g.patch_len()) as f64;
         total += forward + backward;
         flops_total += 3.0 * flops;
         println!(
-            "  {ci:>3} -> {co:<3} stride {stride}, {side:>3} px in, {:>9}: forward {:6.1} ms {:5.0} GFLOP/s, backward {:6.1} ms {:5.0} GFLOP/s",
+            "  {ci:>3} -> {co:<3} stride {stride}, {side:>3} px in, {:>9}: forward {:6.1} ms {:5.0} GFLOP/s, backward {:6.1} ms {:5.0} GFLOP/s (weights {:5.1} ms {:4.0}, input {:5.1} ms {:4.0})",
             format!("{:?}", computation(&g)).to_lowercase(),
             forward * 1e3,
             flops / forward / 1e9,
             backward * 1e3,
-            2.0 * flops / backward / 1e9
+            2.0 * flops / backward / 1e9,
+            weights_only * 1e3,
+            flops / weights_only / 1e9,
+            (backward - weights_only) * 1e3,
+            flops / (backward - weights_only) / 1e9
         );
     }
     println!(

@@ -14,6 +14,8 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Flex, backend_extension};
 use burn::optim::{AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, Optimizer};
 use burn::tensor::{Device, Tensor, TensorData};
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use crate::device::host_f32;
@@ -47,59 +49,116 @@ fn tensor_like(like: &FlexTensor, values: Vec<f32>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, like.layout().shape().clone()))
 }
 
+/// The values of `t`, to overwrite in place, when `t` holds them alone
+/// (contiguous from its start, f32).
+fn owned_values(t: &mut FlexTensor) -> Option<&mut [f32]> {
+    let n = t.layout().num_elements();
+    if t.dtype() != burn::tensor::DType::F32 || !t.is_contiguous() || t.layout().start_offset() != 0
+    {
+        return None;
+    }
+    t.try_storage_mut::<f32>().map(|s| &mut s[..n])
+}
+
+/// `len` values written chunk by chunk, in parallel, by `fill(first
+/// element, chunk)` without zeroing the buffer first (`fill` writes every
+/// element of its chunk).
+fn written(len: usize, fill: impl Fn(usize, &mut [MaybeUninit<f32>]) + Sync) -> Vec<f32> {
+    let mut out = Vec::with_capacity(len);
+    out.spare_capacity_mut()[..len]
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| fill(c * CHUNK, chunk));
+    // SAFETY: `fill` initialised all `len` elements.
+    unsafe { out.set_len(len) };
+    out
+}
+
 impl FusedAdamBackend for Flex {
     fn adam_moment(
-        moment: FlexTensor,
+        mut moment: FlexTensor,
         grad: FlexTensor,
         beta: f32,
         factor: f32,
         square: bool,
     ) -> FlexTensor {
-        let (m, g) = (host_f32(&moment, "adam"), host_f32(&grad, "adam"));
+        let g = host_f32(&grad, "adam");
+        let update = move |m: f32, g: f32| {
+            let g = if square { g * g } else { g };
+            m * beta + g * factor
+        };
+        if let Some(m) = owned_values(&mut moment) {
+            assert_eq!(
+                m.len(),
+                g.len(),
+                "adam: a moment and its gradient of one size"
+            );
+            m.par_chunks_mut(CHUNK)
+                .zip(g.par_chunks(CHUNK))
+                .for_each(|(m, g)| m.iter_mut().zip(g).for_each(|(m, &g)| *m = update(*m, g)));
+            IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            return moment;
+        }
+        let m = host_f32(&moment, "adam");
         assert_eq!(
             m.len(),
             g.len(),
             "adam: a moment and its gradient of one size"
         );
-        let mut out = vec![0.0f32; m.len()];
-        out.par_chunks_mut(CHUNK)
-            .zip(m.par_chunks(CHUNK).zip(g.par_chunks(CHUNK)))
-            .for_each(|(out, (m, g))| {
-                for ((o, &m), &g) in out.iter_mut().zip(m).zip(g) {
-                    let g = if square { g * g } else { g };
-                    *o = m * beta + g * factor;
-                }
-            });
+        let out = written(m.len(), |first, out| {
+            for ((o, &m), &g) in out.iter_mut().zip(&m[first..]).zip(&g[first..]) {
+                o.write(update(m, g));
+            }
+        });
         tensor_like(&moment, out)
     }
 
     fn adam_update(
-        param: FlexTensor,
+        mut param: FlexTensor,
         moment_1: FlexTensor,
         moment_2: FlexTensor,
         combined: f32,
         epsilon: f32,
         lr: f32,
     ) -> FlexTensor {
-        let p = host_f32(&param, "adam");
         let (m, v) = (host_f32(&moment_1, "adam"), host_f32(&moment_2, "adam"));
+        let update = |p: f32, m: f32, v: f32| p - ((m * combined) / (v.sqrt() + epsilon)) * lr;
+        if let Some(p) = owned_values(&mut param) {
+            assert!(
+                m.len() == p.len() && v.len() == p.len(),
+                "adam: moments of the parameter's size"
+            );
+            p.par_chunks_mut(CHUNK)
+                .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK)))
+                .for_each(|(p, (m, v))| {
+                    for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
+                        *p = update(*p, m, v);
+                    }
+                });
+            IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            return param;
+        }
+        let p = host_f32(&param, "adam");
         assert!(
             m.len() == p.len() && v.len() == p.len(),
             "adam: moments of the parameter's size"
         );
-        let mut out = vec![0.0f32; p.len()];
-        out.par_chunks_mut(CHUNK)
-            .zip(
-                p.par_chunks(CHUNK)
-                    .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK))),
-            )
-            .for_each(|(out, (p, (m, v)))| {
-                for (((o, &p), &m), &v) in out.iter_mut().zip(p).zip(m).zip(v) {
-                    *o = p - ((m * combined) / (v.sqrt() + epsilon)) * lr;
-                }
-            });
+        let out = written(p.len(), |first, out| {
+            let values = p[first..].iter().zip(&m[first..]).zip(&v[first..]);
+            for (o, ((&p, &m), &v)) in out.iter_mut().zip(values) {
+                o.write(update(p, m, v));
+            }
+        });
         tensor_like(&param, out)
     }
+}
+
+static IN_PLACE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many of the fused update's moments and parameters were updated in
+/// place (their tensors held their values alone) in this process.
+pub fn in_place_updates() -> usize {
+    IN_PLACE.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 static FUSED_STEPS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

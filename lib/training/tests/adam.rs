@@ -143,9 +143,12 @@ fn fused_adam_takes_burns_steps_digit_for_digit() {
     let burn = burn::optim::AdamConfig::new().with_epsilon(1e-8).init();
     let ours = adam(ADAM_EPSILON);
     let before = activetouch_training::adam::fused_steps();
+    let in_place = activetouch_training::adam::in_place_updates();
     let (a, b) = (run(burn, 6), run(ours, 6));
-    // Steps 2 to 6 of both parameters (a first step is burn's).
+    // Steps 2 to 6 of both parameters (a first step is burn's), most of
+    // their moments and parameters overwritten in place.
     assert!(activetouch_training::adam::fused_steps() - before >= 10);
+    assert!(activetouch_training::adam::in_place_updates() - in_place >= 10);
     for (x, y) in a.iter().zip(&b) {
         assert!(x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()));
     }

@@ -174,7 +174,7 @@ pub(crate) fn weight_gradient(
     // More than 8 output channels fill the tiles over output channels;
     // rows narrower than a tile leave the sums over positions too short.
     if wo < TILE || co > GRADIENT_LANES {
-        return weight_gradient_by_taps(batch, g, x, dy);
+        return weight_gradient_by_taps(batch, g, x, dy, None);
     }
     let fma = has_fma();
     let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch)
@@ -223,31 +223,54 @@ pub(crate) fn weight_gradient(
             (dw, db)
         })
         .collect();
-    sum_partials(&partials, g)
+    sum_partials(&partials, co * ci * k * k, co)
 }
 
 /// Output channels (lanes) of a weight-gradient tile of [`weight_gradient_by_taps`].
 const GRADIENT_LANES: usize = 8;
 
 /// The weight and bias gradients of [`weight_gradient`] in tiles of 16
-/// output channels × 6 kernel taps (8 × 12 where an image has 8 output
-/// channels or fewer) held in registers while every output position of an
-/// image goes by: per position two vectors of `dy` (output channels
-/// side by side) and one broadcast input value per tap. No horizontal
-/// sums, so it suits maps with few positions. Each image's sums are f32,
-/// summed in f64 over groups of images fixed by the batch size, the
-/// groups in order.
-fn weight_gradient_by_taps(
+/// output channels × 6 kernel taps (8 × 12 for a block of 8 output
+/// channels or fewer) held in registers while every output position of a
+/// group of images goes by: per position two vectors of `dy` (output
+/// channels side by side) and one broadcast input value per tap. No
+/// horizontal sums, so it suits maps with few positions. (Taps in the
+/// outer loop, every block of output channels through 12 taps before the
+/// next 12, measured slower on the touch CNN's layers: the blocks' `dy`
+/// then shares L1 with the taps' inputs.) Only the kernel taps `taps` (indices `(i·k + ky)·k + kx` of
+/// `g`'s kernel, all when `None`) are computed: `dW [C_out, taps]`.
+/// Each image's sums are f32, summed in f64 over groups of images fixed
+/// by the batch size, the groups in order.
+pub(crate) fn weight_gradient_by_taps(
     batch: usize,
     g: &ConvGeometry,
     x: Input,
     dy: &[f32],
+    taps: Option<&[usize]>,
 ) -> (Vec<f32>, Vec<f32>) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
+    let all: Vec<usize>;
+    let taps = match taps {
+        Some(t) => t,
+        None => {
+            all = (0..ci * k * k).collect();
+            &all
+        }
+    };
+    assert!(taps.iter().all(|&t| t < ci * k * k), "taps of the kernel");
     let n = g.positions();
-    let taps = ci * k * k;
+    let count = taps.len();
     let fma = has_fma();
-    let lanes = co.div_ceil(GRADIENT_LANES) * GRADIENT_LANES;
+    // Blocks of output channels (first, lanes): 16 while more than 8 are
+    // left, then 8.
+    let mut blocks = Vec::new();
+    let mut o = 0;
+    while o < co {
+        let lanes = if co - o > GRADIENT_LANES { 2 } else { 1 } * GRADIENT_LANES;
+        blocks.push((o, lanes));
+        o += lanes;
+    }
+    let lanes = o;
     // Images per group: at least 256 positions (fixed by the geometry and
     // the batch, so the sums do not depend on the thread count).
     let group = (256usize.div_ceil(n.max(1))).clamp(1, batch.max(1));
@@ -259,64 +282,73 @@ fn weight_gradient_by_taps(
                 .clone()
                 .map(|b| Source::new(g, &x.image(b, g)))
                 .collect();
-            // dyᵀ [image, n, lanes]: a position's output channels side by side.
-            let mut dy_t = vec![0.0f32; images.len() * n * lanes];
+            // dyᵀ by block of output channels: block (o, w) is
+            // [image, n, w] at offset o · images · n, a position's output
+            // channels side by side.
+            let per_lane = images.len() * n;
+            let mut dy_t = vec![0.0f32; per_lane * lanes];
             let mut db = vec![0.0f64; co];
-            for (b, dst) in images.clone().zip(dy_t.chunks_exact_mut(n * lanes)) {
-                let image_dy = &dy[b * co * n..][..co * n];
-                for (o, map) in image_dy.chunks_exact(n).enumerate() {
-                    for (q, &v) in map.iter().enumerate() {
-                        dst[q * lanes + o] = v;
+            for &(first, width) in &blocks {
+                let block = &mut dy_t[first * per_lane..][..width * per_lane];
+                for (s, b) in images.clone().enumerate() {
+                    let dst = &mut block[s * n * width..][..n * width];
+                    for l in 0..width.min(co - first) {
+                        let map = &dy[(b * co + first + l) * n..][..n];
+                        for (q, &v) in map.iter().enumerate() {
+                            dst[q * width + l] = v;
+                        }
+                        db[first + l] += map.iter().map(|&v| v as f64).sum::<f64>();
                     }
-                    db[o] += map.iter().map(|&v| v as f64).sum::<f64>();
                 }
             }
             let [sc, sky, skx] = sources[0].strides;
-            let bases: Vec<usize> = (0..ci)
-                .flat_map(|i| {
-                    (0..k).flat_map(move |ky| (0..k).map(move |kx| i * sc + ky * sky + kx * skx))
+            let bases: Vec<usize> = taps
+                .iter()
+                .map(|&t| {
+                    let (i, ky, kx) = (t / (k * k), t / k % k, t % k);
+                    i * sc + ky * sky + kx * skx
                 })
                 .collect();
             let runs = sources[0].runs(g);
-            let mut dw = vec![0.0f32; co * taps];
-            let mut o = 0;
-            while o < co {
-                let wide = co - o > GRADIENT_LANES;
-                let (vectors, per_tile) = if wide { (2, 6) } else { (1, 12) };
-                let mut t = 0;
-                while t < taps {
-                    let count = (taps - t).min(per_tile);
+            let mut dw = vec![0.0f32; co * count];
+            for &(first, width) in &blocks {
+                let block = &dy_t[first * per_lane..][..width * per_lane];
+                let per_tile = if width > GRADIENT_LANES { 6 } else { 12 };
+                for t in (0..count).step_by(per_tile) {
+                    let tile_taps = (count - t).min(per_tile);
                     let mut tile_bases = [bases[t]; 12];
-                    tile_bases[..count].copy_from_slice(&bases[t..t + count]);
+                    tile_bases[..tile_taps].copy_from_slice(&bases[t..t + tile_taps]);
                     let tile = TapTile {
-                        lanes,
-                        o,
+                        lanes: width,
+                        o: 0,
                         bases: &tile_bases,
                         runs,
                     };
-                    let at = [o, t, count];
-                    if wide {
-                        let sums = gradient_tile::<2, 6>(&sources, &dy_t, &tile, fma);
-                        store_tile(&sums, at, [co, taps], &mut dw);
+                    let at = [first, t, tile_taps];
+                    if width > GRADIENT_LANES {
+                        let sums = gradient_tile::<2, 6>(&sources, block, &tile, fma);
+                        store_tile(&sums, at, [co, count], &mut dw);
                     } else {
-                        let sums = gradient_tile::<1, 12>(&sources, &dy_t, &tile, fma);
-                        store_tile(&sums, at, [co, taps], &mut dw);
+                        let sums = gradient_tile::<1, 12>(&sources, block, &tile, fma);
+                        store_tile(&sums, at, [co, count], &mut dw);
                     }
-                    t += count;
                 }
-                o += vectors * GRADIENT_LANES;
             }
             (dw, db)
         })
         .collect();
-    sum_partials(&partials, g)
+    sum_partials(&partials, co * count, co)
 }
 
 /// The weight and bias gradients from per-image or per-group partial sums
 /// (f32 weight sums, f64 bias sums), added in f64 in order.
-fn sum_partials(partials: &[(Vec<f32>, Vec<f64>)], g: &ConvGeometry) -> (Vec<f32>, Vec<f32>) {
-    let mut dw = vec![0.0f64; g.out_channels * g.patch_len()];
-    let mut db = vec![0.0f64; g.out_channels];
+fn sum_partials(
+    partials: &[(Vec<f32>, Vec<f64>)],
+    weights: usize,
+    biases: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let mut dw = vec![0.0f64; weights];
+    let mut db = vec![0.0f64; biases];
     for (pw, pb) in partials {
         dw.iter_mut().zip(pw).for_each(|(a, &b)| *a += b as f64);
         db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);

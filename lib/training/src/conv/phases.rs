@@ -170,17 +170,15 @@ pub(crate) fn backward(
     let (t, a_min) = phase_geometry(g);
     let planes = Input::Phases { x, layer: *g };
     let dy = extend(batch, g, &t, dy);
-    let (dwt, db) = direct::weight_gradient(batch, &t, planes, &dy);
+    // The weight gradient of the used taps only, in `w`'s order.
     let (ci, k, kp) = (g.in_channels, g.kernel[0], t.kernel[0]);
-    let mut dw = vec![0.0f32; w.len()];
-    for o in 0..g.out_channels {
-        for c in 0..ci {
-            for ([ky, kx], [phase, ay, ax]) in taps(g, a_min) {
-                dw[((o * ci + c) * k + ky) * k + kx] =
-                    dwt[((o * 4 * ci + phase * ci + c) * kp + ay) * kp + ax];
-            }
+    let mut used = vec![0usize; ci * k * k];
+    for c in 0..ci {
+        for ([ky, kx], [phase, ay, ax]) in taps(g, a_min) {
+            used[(c * k + ky) * k + kx] = ((phase * ci + c) * kp + ay) * kp + ax;
         }
     }
+    let (dw, db) = direct::weight_gradient_by_taps(batch, &t, planes, &dy, Some(&used));
     let dx = if input_gradient {
         let dplanes = direct::input_gradient(batch, &t, &phase_kernel(g, &t, a_min, w), &dy);
         merge(batch, g, &t, &dplanes)
