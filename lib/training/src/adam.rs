@@ -19,6 +19,8 @@ use std::mem::MaybeUninit;
 use rayon::prelude::*;
 
 use crate::device::host_f32;
+use crate::host::written;
+use crate::vectorised;
 
 #[backend_extension(Flex)]
 pub trait FusedAdamBackend: burn::backend::Backend {
@@ -60,18 +62,62 @@ fn owned_values(t: &mut FlexTensor) -> Option<&mut [f32]> {
     t.try_storage_mut::<f32>().map(|s| &mut s[..n])
 }
 
-/// `len` values written chunk by chunk, in parallel, by `fill(first
-/// element, chunk)` without zeroing the buffer first (`fill` writes every
-/// element of its chunk).
-fn written(len: usize, fill: impl Fn(usize, &mut [MaybeUninit<f32>]) + Sync) -> Vec<f32> {
-    let mut out = Vec::with_capacity(len);
-    out.spare_capacity_mut()[..len]
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, chunk)| fill(c * CHUNK, chunk));
-    // SAFETY: `fill` initialised all `len` elements.
-    unsafe { out.set_len(len) };
-    out
+vectorised! {
+    /// `m = m·β + g·factor` (`g²` if `square`).
+    fn moment_in_place(m: &mut [f32], g: &[f32], coefficients: [f32; 2], square: bool) {
+        let [beta, factor] = coefficients;
+        let pairs = m.iter_mut().zip(g);
+        if square {
+            pairs.for_each(|(m, &g)| *m = *m * beta + (g * g) * factor);
+        } else {
+            pairs.for_each(|(m, &g)| *m = *m * beta + g * factor);
+        }
+    }
+}
+
+vectorised! {
+    /// `out = m·β + g·factor` (`g²` if `square`), `out` as long as `m` or
+    /// shorter.
+    fn moment_into(
+        out: &mut [MaybeUninit<f32>],
+        m: &[f32],
+        g: &[f32],
+        coefficients: [f32; 2],
+        square: bool,
+    ) {
+        let [beta, factor] = coefficients;
+        let pairs = out.iter_mut().zip(m).zip(g);
+        if square {
+            pairs.for_each(|((o, &m), &g)| _ = o.write(m * beta + (g * g) * factor));
+        } else {
+            pairs.for_each(|((o, &m), &g)| _ = o.write(m * beta + g * factor));
+        }
+    }
+}
+
+vectorised! {
+    /// `p = p − (m·combined / (√v + ε))·lr`.
+    fn update_in_place(p: &mut [f32], m: &[f32], v: &[f32], coefficients: [f32; 3]) {
+        let [combined, epsilon, lr] = coefficients;
+        for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
+            *p -= ((m * combined) / (v.sqrt() + epsilon)) * lr;
+        }
+    }
+}
+
+vectorised! {
+    /// `out = p − (m·combined / (√v + ε))·lr`, `out` as long as `p` or
+    /// shorter.
+    fn update_into(
+        out: &mut [MaybeUninit<f32>],
+        values: [&[f32]; 3],
+        coefficients: [f32; 3],
+    ) {
+        let ([p, m, v], [combined, epsilon, lr]) = (values, coefficients);
+        for (o, ((&p, &m), &v)) in out.iter_mut().zip(p.iter().zip(m).zip(v)) {
+            o.write(p - ((m * combined) / (v.sqrt() + epsilon)) * lr);
+        }
+    }
 }
 
 impl FusedAdamBackend for Flex {
@@ -83,10 +129,6 @@ impl FusedAdamBackend for Flex {
         square: bool,
     ) -> FlexTensor {
         let g = host_f32(&grad, "adam");
-        let update = move |m: f32, g: f32| {
-            let g = if square { g * g } else { g };
-            m * beta + g * factor
-        };
         if let Some(m) = owned_values(&mut moment) {
             assert_eq!(
                 m.len(),
@@ -95,7 +137,7 @@ impl FusedAdamBackend for Flex {
             );
             m.par_chunks_mut(CHUNK)
                 .zip(g.par_chunks(CHUNK))
-                .for_each(|(m, g)| m.iter_mut().zip(g).for_each(|(m, &g)| *m = update(*m, g)));
+                .for_each(|(m, g)| moment_in_place(m, g, [beta, factor], square));
             IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             return moment;
         }
@@ -105,10 +147,8 @@ impl FusedAdamBackend for Flex {
             g.len(),
             "adam: a moment and its gradient of one size"
         );
-        let out = written(m.len(), |first, out| {
-            for ((o, &m), &g) in out.iter_mut().zip(&m[first..]).zip(&g[first..]) {
-                o.write(update(m, g));
-            }
+        let out = written(m.len(), CHUNK, |first, out| {
+            moment_into(out, &m[first..], &g[first..], [beta, factor], square)
         });
         tensor_like(&moment, out)
     }
@@ -122,7 +162,7 @@ impl FusedAdamBackend for Flex {
         lr: f32,
     ) -> FlexTensor {
         let (m, v) = (host_f32(&moment_1, "adam"), host_f32(&moment_2, "adam"));
-        let update = |p: f32, m: f32, v: f32| p - ((m * combined) / (v.sqrt() + epsilon)) * lr;
+        let coefficients = [combined, epsilon, lr];
         if let Some(p) = owned_values(&mut param) {
             assert!(
                 m.len() == p.len() && v.len() == p.len(),
@@ -130,11 +170,7 @@ impl FusedAdamBackend for Flex {
             );
             p.par_chunks_mut(CHUNK)
                 .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK)))
-                .for_each(|(p, (m, v))| {
-                    for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
-                        *p = update(*p, m, v);
-                    }
-                });
+                .for_each(|(p, (m, v))| update_in_place(p, m, v, coefficients));
             IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             return param;
         }
@@ -143,11 +179,8 @@ impl FusedAdamBackend for Flex {
             m.len() == p.len() && v.len() == p.len(),
             "adam: moments of the parameter's size"
         );
-        let out = written(p.len(), |first, out| {
-            let values = p[first..].iter().zip(&m[first..]).zip(&v[first..]);
-            for (o, ((&p, &m), &v)) in out.iter_mut().zip(values) {
-                o.write(update(p, m, v));
-            }
+        let out = written(p.len(), CHUNK, |first, out| {
+            update_into(out, [&p[first..], &m[first..], &v[first..]], coefficients)
         });
         tensor_like(&param, out)
     }

@@ -11,6 +11,7 @@ pub mod adam;
 pub mod chamfer;
 pub mod conv;
 pub mod device;
+pub mod host;
 pub mod mlp;
 pub mod norm;
 pub mod plot;

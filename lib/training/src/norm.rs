@@ -30,9 +30,13 @@ use burn::backend::{Autodiff, Flex, backend_extension};
 use burn::nn::BatchNorm;
 use burn::tensor::activation::relu;
 use burn::tensor::{DType, Tensor, TensorData};
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use crate::device::host_f32;
+use crate::host::{select, written};
+use crate::vectorised;
 
 #[backend_extension(Flex, Autodiff)]
 pub trait FusedNormBackend: burn::backend::Backend {
@@ -75,32 +79,222 @@ fn planes(x: &[f32], [b, c, n]: [usize; 3], channel: usize) -> impl Iterator<Ite
 const LANES: usize = 8;
 const FLUSH: usize = 1024;
 
-/// `(Σ f(a, b), Σ h(a, b))` over the pairs of `xs` and `ys` (equal
-/// lengths), in f32 lanes flushed to f64 every [`FLUSH`] values: a fixed
-/// order, whatever the thread count.
+/// `(Σ p, Σ q)` for `(p, q) = f(x, y)` over the pairs of `xs` and `ys`
+/// (equal lengths), in f32 lanes flushed to f64 every [`FLUSH`] values: a
+/// fixed order, whatever the thread count. `f` maps whole vectors of
+/// [`LANES`] values (each lane on its own: the last, partial vector is
+/// padded with zeros and its padding's lanes dropped), so that the
+/// compiler keeps them in vector registers.
 #[inline(always)]
-fn lane_sums(xs: &[f32], ys: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
+fn lane_sums(
+    xs: &[f32],
+    ys: &[f32],
+    f: impl Fn(&[f32; LANES], &[f32; LANES]) -> [[f32; LANES]; 2],
+) -> (f64, f64) {
     let (mut total_a, mut total_b) = (0.0f64, 0.0f64);
     for (xs, ys) in xs.chunks(FLUSH).zip(ys.chunks(FLUSH)) {
         let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
         let (xv, ys_v) = (xs.chunks_exact(LANES), ys.chunks_exact(LANES));
         let (x_rest, y_rest) = (xv.remainder(), ys_v.remainder());
         for (x, y) in xv.zip(ys_v) {
+            let [p, q] = f(x.try_into().unwrap(), y.try_into().unwrap());
             for l in 0..LANES {
-                let (p, q) = f(x[l], y[l]);
-                a[l] += p;
-                b[l] += q;
+                a[l] += p[l];
+                b[l] += q[l];
             }
         }
         for (&x, &y) in x_rest.iter().zip(y_rest) {
-            let (p, q) = f(x, y);
-            a[0] += p;
-            b[0] += q;
+            let [p, q] = f(&[x; LANES], &[y; LANES]);
+            a[0] += p[0];
+            b[0] += q[0];
         }
         total_a += a.iter().map(|&v| v as f64).sum::<f64>();
         total_b += b.iter().map(|&v| v as f64).sum::<f64>();
     }
     (total_a, total_b)
+}
+
+/// `(Σ (v − shift), Σ (v − shift)²)` over a plane (the lanes of
+/// [`lane_sums`]; AVX2 where the CPU has it, the same digits).
+fn shifted_sums(plane: &[f32], shift: f32) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::host::has_avx2() {
+        // SAFETY: the CPU has AVX2 (checked).
+        return unsafe { shifted_sums_avx2(plane, shift) };
+    }
+    lane_sums(plane, plane, |v, _| {
+        let v = v.map(|v| v - shift);
+        [v, v.map(|v| v * v)]
+    })
+}
+
+/// [`shifted_sums`] in AVX2 registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn shifted_sums_avx2(plane: &[f32], shift: f32) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let vshift = _mm256_set1_ps(shift);
+    let (mut total_a, mut total_b) = (0.0f64, 0.0f64);
+    for values in plane.chunks(FLUSH) {
+        let (mut a, mut b) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+        let whole = values.len() / LANES * LANES;
+        for i in (0..whole).step_by(LANES) {
+            // SAFETY: i + 8 ≤ whole ≤ the slice's length.
+            let v = _mm256_sub_ps(unsafe { _mm256_loadu_ps(values.as_ptr().add(i)) }, vshift);
+            a = _mm256_add_ps(a, v);
+            b = _mm256_add_ps(b, _mm256_mul_ps(v, v));
+        }
+        let (mut la, mut lb) = ([0.0f32; LANES], [0.0f32; LANES]);
+        // SAFETY: 8 floats each.
+        unsafe {
+            _mm256_storeu_ps(la.as_mut_ptr(), a);
+            _mm256_storeu_ps(lb.as_mut_ptr(), b);
+        }
+        for &v in &values[whole..] {
+            let v = v - shift;
+            la[0] += v;
+            lb[0] += v * v;
+        }
+        total_a += la.iter().map(|&v| v as f64).sum::<f64>();
+        total_b += lb.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (total_a, total_b)
+}
+
+vectorised! {
+    /// `y = relu(scale·x + shift)` over a plane (`y` as long as `x` or
+    /// shorter).
+    fn normalise_plane(y: &mut [MaybeUninit<f32>], x: &[f32], scale: f32, shift: f32) {
+        for (y, &x) in y.iter_mut().zip(x) {
+            y.write((scale * x + shift).max(0.0));
+        }
+    }
+}
+
+/// `(Σ g, Σ g·x̂)` over a plane, `g = dy·[z > 0]`, with a channel's
+/// `[scale, shift, r, μ]` (the lanes of [`lane_sums`]; AVX2 where the CPU
+/// has it, the same digits).
+fn gradient_sums(x: &[f32], dy: &[f32], coefficients: [f32; 4]) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::host::has_avx2() {
+        // SAFETY: the CPU has AVX2 (checked).
+        return unsafe { gradient_sums_avx2(x, dy, coefficients) };
+    }
+    let [scale, shift, r, mean] = coefficients;
+    lane_sums(x, dy, |x, d| {
+        let g: [f32; LANES] = std::array::from_fn(|l| select(scale * x[l] + shift > 0.0, d[l]));
+        [g, std::array::from_fn(|l| g[l] * ((x[l] - mean) * r))]
+    })
+}
+
+/// [`gradient_sums`] in AVX2 registers. (Written out: from the portable
+/// loop the compiler loads `dy` value by value behind the mask's
+/// branches.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gradient_sums_avx2(xs: &[f32], ys: &[f32], coefficients: [f32; 4]) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let [scale, shift, r, mean] = coefficients;
+    assert_eq!(xs.len(), ys.len());
+    let (vs, vsh, vr, vm) = (
+        _mm256_set1_ps(scale),
+        _mm256_set1_ps(shift),
+        _mm256_set1_ps(r),
+        _mm256_set1_ps(mean),
+    );
+    let (mut total_a, mut total_b) = (0.0f64, 0.0f64);
+    for (xs, ys) in xs.chunks(FLUSH).zip(ys.chunks(FLUSH)) {
+        let (mut a, mut b) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+        let whole = xs.len() / LANES * LANES;
+        for i in (0..whole).step_by(LANES) {
+            // SAFETY: i + 8 ≤ whole ≤ the slices' lengths.
+            let (x, d) = unsafe {
+                (
+                    _mm256_loadu_ps(xs.as_ptr().add(i)),
+                    _mm256_loadu_ps(ys.as_ptr().add(i)),
+                )
+            };
+            let z = _mm256_add_ps(_mm256_mul_ps(vs, x), vsh);
+            let g = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(z, _mm256_setzero_ps()), d);
+            let normalized = _mm256_mul_ps(_mm256_sub_ps(x, vm), vr);
+            a = _mm256_add_ps(a, g);
+            b = _mm256_add_ps(b, _mm256_mul_ps(g, normalized));
+        }
+        let (mut la, mut lb) = ([0.0f32; LANES], [0.0f32; LANES]);
+        // SAFETY: 8 floats each.
+        unsafe {
+            _mm256_storeu_ps(la.as_mut_ptr(), a);
+            _mm256_storeu_ps(lb.as_mut_ptr(), b);
+        }
+        for (&x, &d) in xs[whole..].iter().zip(&ys[whole..]) {
+            let g = select(scale * x + shift > 0.0, d);
+            la[0] += g;
+            lb[0] += g * ((x - mean) * r);
+        }
+        total_a += la.iter().map(|&v| v as f64).sum::<f64>();
+        total_b += lb.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (total_a, total_b)
+}
+
+/// `dx = γ·r·(g − mean(g) − x̂·mean(g·x̂))` over a plane (`dx` as long as
+/// `x` or shorter), with a channel's `[scale, shift, r, μ]` and
+/// `[γ·r, mean(g), mean(g·x̂)]` (AVX2 where the CPU has it, the same
+/// digits).
+fn plane_gradient(
+    dx: &mut [MaybeUninit<f32>],
+    x: &[f32],
+    dy: &[f32],
+    coefficients: [f32; 4],
+    means: [f32; 3],
+) {
+    let n = dx.len().min(x.len()).min(dy.len());
+    let (dx, x, dy) = (&mut dx[..n], &x[..n], &dy[..n]);
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if crate::host::has_avx2() {
+        // SAFETY: the CPU has AVX2 (checked).
+        done = unsafe { plane_gradient_avx2(dx, x, dy, coefficients, means) };
+    }
+    let [scale, shift, r, mean] = coefficients;
+    let [gr, mean_g, mean_gx] = means;
+    for ((dx, &x), &d) in dx[done..].iter_mut().zip(&x[done..]).zip(&dy[done..]) {
+        let g = select(scale * x + shift > 0.0, d);
+        let normalized = (x - mean) * r;
+        dx.write(gr * (g - mean_g - normalized * mean_gx));
+    }
+}
+
+/// The whole vectors of [`plane_gradient`] (slices of one length): how
+/// many values it wrote.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn plane_gradient_avx2(
+    dx: &mut [MaybeUninit<f32>],
+    x: &[f32],
+    dy: &[f32],
+    coefficients: [f32; 4],
+    means: [f32; 3],
+) -> usize {
+    use std::arch::x86_64::*;
+    let [scale, shift, r, mean] = coefficients.map(|v| _mm256_set1_ps(v));
+    let [gr, mean_g, mean_gx] = means.map(|v| _mm256_set1_ps(v));
+    assert!(dx.len() == x.len() && x.len() == dy.len());
+    let whole = x.len() / LANES * LANES;
+    for i in (0..whole).step_by(LANES) {
+        // SAFETY: i + 8 ≤ whole ≤ the slices' lengths; MaybeUninit<f32>
+        // has f32's layout.
+        unsafe {
+            let xv = _mm256_loadu_ps(x.as_ptr().add(i));
+            let d = _mm256_loadu_ps(dy.as_ptr().add(i));
+            let z = _mm256_add_ps(_mm256_mul_ps(scale, xv), shift);
+            let g = _mm256_and_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(z, _mm256_setzero_ps()), d);
+            let normalized = _mm256_mul_ps(_mm256_sub_ps(xv, mean), r);
+            let t = _mm256_sub_ps(_mm256_sub_ps(g, mean_g), _mm256_mul_ps(normalized, mean_gx));
+            _mm256_storeu_ps(dx.as_mut_ptr().add(i).cast(), _mm256_mul_ps(gr, t));
+        }
+    }
+    whole
 }
 
 /// Per channel: (mean, biased variance). The squares are taken about a
@@ -118,10 +312,7 @@ fn statistics(x: &[f32], dims: [usize; 3]) -> Vec<(f64, f64)> {
                 .unwrap_or(0.0);
             let (mut sum, mut squares) = (0.0f64, 0.0f64);
             for plane in planes(x, dims, channel) {
-                let (s, q) = lane_sums(plane, plane, |v, _| {
-                    let v = v - shift;
-                    (v, v * v)
-                });
+                let (s, q) = shifted_sums(plane, shift);
                 sum += s;
                 squares += q;
             }
@@ -173,16 +364,11 @@ fn flex_forward(
         epsilon,
     );
     let x = host_f32(x, "batch_norm_relu");
-    let mut y = vec![0.0f32; x.len()];
-    y.par_chunks_mut(n.max(1))
-        .zip(x.par_chunks(n.max(1)))
-        .enumerate()
-        .for_each(|(plane, (y, x))| {
-            let [scale, shift, _, _] = coefficients[plane % c];
-            for (y, &x) in y.iter_mut().zip(x) {
-                *y = (scale * x + shift).max(0.0);
-            }
-        });
+    let n = n.max(1);
+    let y = written(x.len(), n, |first, y| {
+        let [scale, shift, _, _] = coefficients[first / n % c];
+        normalise_plane(y, &x[first..], scale, shift)
+    });
     FlexTensor::from_data(TensorData::new(y, shape))
 }
 
@@ -203,31 +389,27 @@ fn backward_values(
             let [scale, shift, r, mean] = coefficients[k];
             let (mut sg, mut sgx) = (0.0f64, 0.0f64);
             for (x, dy) in planes(x, dims, k).zip(planes(dy, dims, k)) {
-                let (a, b) = lane_sums(x, dy, |x, d| {
-                    let g = if scale * x + shift > 0.0 { d } else { 0.0 };
-                    (g, g * ((x - mean) * r))
-                });
+                let (a, b) = gradient_sums(x, dy, [scale, shift, r, mean]);
                 sg += a;
                 sgx += b;
             }
             (sg, sgx)
         })
         .collect();
-    let mut dx = vec![0.0f32; x.len()];
-    dx.par_chunks_mut(n.max(1))
-        .zip(x.par_chunks(n.max(1)).zip(dy.par_chunks(n.max(1))))
-        .enumerate()
-        .for_each(|(plane, (dx, (x, dy)))| {
-            let k = plane % c;
-            let [scale, shift, r, mean] = coefficients[k];
-            let gr = gamma[k] * r;
-            let (mean_g, mean_gx) = ((sums[k].0 / m) as f32, (sums[k].1 / m) as f32);
-            for ((dx, &x), &d) in dx.iter_mut().zip(x).zip(dy) {
-                let g = if scale * x + shift > 0.0 { d } else { 0.0 };
-                let normalized = (x - mean) * r;
-                *dx = gr * (g - mean_g - normalized * mean_gx);
-            }
-        });
+    let n = n.max(1);
+    let dx = written(x.len(), n, |first, dx| {
+        let k = first / n % c;
+        let [scale, shift, r, mean] = coefficients[k];
+        let gr = gamma[k] * r;
+        let (mean_g, mean_gx) = ((sums[k].0 / m) as f32, (sums[k].1 / m) as f32);
+        plane_gradient(
+            dx,
+            &x[first..],
+            &dy[first..],
+            [scale, shift, r, mean],
+            [gr, mean_g, mean_gx],
+        )
+    });
     let dgamma = sums.iter().map(|s| s.1 as f32).collect();
     let dbeta = sums.iter().map(|s| s.0 as f32).collect();
     (dx, dgamma, dbeta)

@@ -225,3 +225,46 @@ fn a_sparse_gradient_over_a_large_map_against_an_f64_reference() {
         "fused {fused:e}, burn {burn:e}"
     );
 }
+
+/// The batch norm's backward loops in AVX2 registers give the portable
+/// loops' digits: the sums of `g` and `g·x̂` (lanes, tails, flushes) and
+/// the input gradient, with ReLU-masked values, a NaN and a zero input;
+/// the statistics' shifted sums.
+#[test]
+fn vector_and_portable_backward_loops_agree_to_the_bit() {
+    let n = 2 * FLUSH + 13;
+    let x: Vec<f32> = (0..n)
+        .map(|i| match i {
+            5 => f32::NAN,
+            9 => 0.0,
+            _ => ((i as f32) * 0.731).sin() * 2.0,
+        })
+        .collect();
+    let dy: Vec<f32> = (0..n).map(|i| ((i as f32) * 0.377).cos()).collect();
+    let coefficients = [1.3f32, -0.2, 0.8, 0.1];
+    let [scale, shift, r, mean] = coefficients;
+    let portable = lane_sums(&x, &dy, |x, d| {
+        let g: [f32; LANES] = std::array::from_fn(|l| select(scale * x[l] + shift > 0.0, d[l]));
+        [g, std::array::from_fn(|l| g[l] * ((x[l] - mean) * r))]
+    });
+    let ours = gradient_sums(&x, &dy, coefficients);
+    let statistics = lane_sums(&dy, &dy, |v, _| {
+        let v = v.map(|v| v - 0.3);
+        [v, v.map(|v| v * v)]
+    });
+    let vector = shifted_sums(&dy, 0.3);
+    assert_eq!(vector.0.to_bits(), statistics.0.to_bits());
+    assert_eq!(vector.1.to_bits(), statistics.1.to_bits());
+    assert_eq!(ours.0.to_bits(), portable.0.to_bits());
+    assert_eq!(ours.1.to_bits(), portable.1.to_bits());
+    let means = [0.7f32, 0.05, -0.3];
+    let mut dx = vec![std::mem::MaybeUninit::new(0.0f32); n];
+    plane_gradient(&mut dx, &x, &dy, coefficients, means);
+    for (i, (dx, (&x, &d))) in dx.iter().zip(x.iter().zip(&dy)).enumerate() {
+        let g = if scale * x + shift > 0.0 { d } else { 0.0 };
+        let want = means[0] * (g - means[1] - ((x - mean) * r) * means[2]);
+        // SAFETY: every value was written.
+        let got = unsafe { dx.assume_init() };
+        assert_eq!(got.to_bits(), want.to_bits(), "value {i}");
+    }
+}

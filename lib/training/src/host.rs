@@ -1,0 +1,137 @@
+//! Helpers of the host (CPU) operations of training: loops compiled for
+//! the vector units the CPU has, and buffers written without being zeroed
+//! first.
+//!
+//! The crate is built for the baseline x86-64 (SSE2), so that its
+//! binaries run on any x86-64 machine; the hot loops of the batch norm and
+//! Adam are functions defined with [`vectorised!`](crate::vectorised),
+//! which compiles them a second time for
+//! AVX2 and picks that copy at run time where the CPU has it. Rust does
+//! not contract `a·b + c` into a fused multiply-add, so both copies
+//! compute the same digits; only the width of the vectors differs.
+
+use std::mem::MaybeUninit;
+
+use rayon::prelude::*;
+
+/// Whether the CPU has AVX2 and FMA (checked once).
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *HAS.get_or_init(|| {
+            std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Defines a function whose body is compiled twice, for the baseline and
+/// for AVX2, the copy chosen at run time by [`has_avx2`]:
+///
+/// ```ignore
+/// vectorised! {
+///     /// Doc comment.
+///     fn scale(values: &mut [f32], by: f32) {
+///         values.iter_mut().for_each(|v| *v *= by);
+///     }
+/// }
+/// ```
+///
+/// Keep the body a plain loop over slices (its closures are inlined into
+/// the AVX2 copy).
+#[macro_export]
+macro_rules! vectorised {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            if $crate::host::has_avx2() {
+                #[target_feature(enable = "avx2,fma")]
+                fn wide($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
+                }
+                // SAFETY: the CPU has AVX2 and FMA (checked above).
+                return unsafe { wide($($arg),*) };
+            }
+            body($($arg),*)
+        }
+    };
+}
+
+/// `len` values written chunk by chunk (`chunk` values each, the last
+/// shorter), in parallel, by `fill(first element, chunk)`, without
+/// zeroing the buffer first. `fill` must write every element of its
+/// chunk.
+pub fn written(
+    len: usize,
+    chunk: usize,
+    fill: impl Fn(usize, &mut [MaybeUninit<f32>]) + Sync,
+) -> Vec<f32> {
+    let chunk = chunk.max(1);
+    let mut out = Vec::with_capacity(len);
+    out.spare_capacity_mut()[..len]
+        .par_chunks_mut(chunk)
+        .enumerate()
+        .for_each(|(c, values)| fill(c * chunk, values));
+    // SAFETY: `fill` initialised all `len` elements.
+    unsafe { out.set_len(len) };
+    out
+}
+
+/// `value` if `keep`, else +0.0, without a branch (what
+/// `if keep { value } else { 0.0 }` computes, in a form the compiler
+/// keeps in vector registers).
+#[inline(always)]
+pub fn select(keep: bool, value: f32) -> f32 {
+    f32::from_bits(value.to_bits() & (keep as u32).wrapping_neg())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_is_the_branch() {
+        for v in [1.5f32, -2.0, 0.0, -0.0, f32::INFINITY, f32::MIN_POSITIVE] {
+            for keep in [true, false] {
+                let branch = if keep { v } else { 0.0 };
+                assert_eq!(select(keep, v).to_bits(), branch.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn written_fills_every_chunk() {
+        let v = written(1000, 64, |first, out| {
+            for (i, o) in out.iter_mut().enumerate() {
+                o.write((first + i) as f32);
+            }
+        });
+        assert_eq!(v, (0..1000).map(|i| i as f32).collect::<Vec<_>>());
+        assert!(written(0, 64, |_, _| {}).is_empty());
+    }
+
+    crate::vectorised! {
+        fn transform(x: &[f32]) -> Vec<f32> {
+            x.iter().map(|&v| (v * 1.3 + 0.2).max(0.0).sqrt()).collect()
+        }
+    }
+
+    #[test]
+    fn vectorised_computes_the_same_digits() {
+        let x: Vec<f32> = (0..1003).map(|i| (i as f32 * 0.37).sin()).collect();
+        let plain: Vec<f32> = x.iter().map(|&v| (v * 1.3 + 0.2).max(0.0).sqrt()).collect();
+        assert!(
+            plain
+                .iter()
+                .zip(&transform(&x))
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+    }
+}
