@@ -84,6 +84,25 @@ pub fn written(
     out
 }
 
+/// `Σ values` in f64, in 8 lanes (value `i` into lane `i mod 8`, the lanes
+/// added in order at the end): a fixed order whatever the thread count,
+/// and independent additions the CPU overlaps, where one running f64 sum
+/// waits on every addition before the next.
+pub fn sum_f64(values: &[f32]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let whole = values.chunks_exact(8);
+    let rest = whole.remainder();
+    for chunk in whole {
+        for (lane, &v) in lanes.iter_mut().zip(chunk) {
+            *lane += v as f64;
+        }
+    }
+    for (lane, &v) in lanes.iter_mut().zip(rest) {
+        *lane += v as f64;
+    }
+    lanes.iter().sum()
+}
+
 /// `value` if `keep`, else +0.0, without a branch (what
 /// `if keep { value } else { 0.0 }` computes, in a form the compiler
 /// keeps in vector registers).
@@ -104,6 +123,16 @@ mod tests {
                 assert_eq!(select(keep, v).to_bits(), branch.to_bits());
             }
         }
+    }
+
+    #[test]
+    fn lane_sums_equal_the_exact_sum() {
+        // Integers: every order gives the exact sum.
+        let v: Vec<f32> = (0..1003).map(|i| (i % 17) as f32 - 8.0).collect();
+        let exact: i64 = (0..1003).map(|i| (i % 17) as i64 - 8).sum();
+        assert_eq!(sum_f64(&v), exact as f64);
+        assert_eq!(sum_f64(&[]), 0.0);
+        assert_eq!(sum_f64(&[2.5]), 2.5);
     }
 
     #[test]

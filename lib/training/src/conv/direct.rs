@@ -218,7 +218,7 @@ pub(crate) fn weight_gradient(
             }
             let db = image_dy
                 .chunks_exact(ho * wo)
-                .map(|m| m.iter().map(|&v| v as f64).sum())
+                .map(crate::host::sum_f64)
                 .collect();
             (dw, db)
         })
@@ -290,14 +290,19 @@ pub(crate) fn weight_gradient_by_taps(
             let mut db = vec![0.0f64; co];
             for &(first, width) in &blocks {
                 let block = &mut dy_t[first * per_lane..][..width * per_lane];
+                let used = width.min(co - first);
                 for (s, b) in images.clone().enumerate() {
                     let dst = &mut block[s * n * width..][..n * width];
-                    for l in 0..width.min(co - first) {
-                        let map = &dy[(b * co + first + l) * n..][..n];
-                        for (q, &v) in map.iter().enumerate() {
-                            dst[q * width + l] = v;
+                    let maps = &dy[(b * co + first) * n..][..used * n];
+                    // Position by position: contiguous writes, `used`
+                    // sequential reads.
+                    for (q, dst) in dst.chunks_exact_mut(width).enumerate() {
+                        for (l, d) in dst[..used].iter_mut().enumerate() {
+                            *d = maps[l * n + q];
                         }
-                        db[first + l] += map.iter().map(|&v| v as f64).sum::<f64>();
+                    }
+                    for (l, map) in maps.chunks_exact(n).enumerate() {
+                        db[first + l] += crate::host::sum_f64(map);
                     }
                 }
             }
