@@ -7,7 +7,8 @@ use std::process::ExitCode;
 
 // mimalloc: the model stages allocate and free buffers of megabytes per
 // operation; the system allocator hands them back to the kernel each time
-// (page faults were a third of the oracle stage's time).
+// (page faults were a third of the oracle stage's time). Each tool's main
+// also tells it to keep what is freed (`host::keep_freed_memory`).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

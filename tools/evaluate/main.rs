@@ -73,5 +73,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     common::exit("evaluate", run(Cli::parse()))
 }

@@ -437,5 +437,6 @@ fn recipe_output(recipe: &LoadedRecipe, folder: &str) -> PathBuf {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     common::exit("gen-dataset", run(Cli::parse()))
 }

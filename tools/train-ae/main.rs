@@ -140,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     activetouch_training::run::interrupt::install("train-ae");
     common::exit("train-ae", run(Cli::parse()))
 }

@@ -164,6 +164,7 @@ fn print_row(report: &PolicyReport, out: &std::path::Path) {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     activetouch_training::run::interrupt::install("train-policy");
     common::exit("train-policy", run(Cli::parse()))
 }

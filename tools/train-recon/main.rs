@@ -82,6 +82,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     activetouch_training::run::interrupt::install("train-recon");
     common::exit("train-recon", run(Cli::parse()))
 }

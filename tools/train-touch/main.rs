@@ -75,6 +75,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    activetouch_training::host::keep_freed_memory();
     activetouch_training::run::interrupt::install("train-touch");
     common::exit("train-touch", run(Cli::parse()))
 }

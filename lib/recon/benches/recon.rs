@@ -152,6 +152,8 @@ fn twin(dir: &std::path::Path, steps: usize) {
 }
 
 fn main() {
+    // As the tools: freed memory kept for the next step.
+    activetouch_training::host::keep_freed_memory();
     let steps = std::env::var("ACTIVETOUCH_BENCH_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())

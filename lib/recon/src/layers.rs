@@ -342,7 +342,7 @@ impl PositionalEmbedding {
         let mut h = nerf_embedding(points);
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(h);
+            h = activetouch_training::linear::linear(layer, h);
             if i < last {
                 h = relu(h);
             }

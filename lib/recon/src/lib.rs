@@ -94,8 +94,10 @@ pub mod testing {
     /// The fused host operations of training on flex on (the default) or
     /// off (the tensor operations they replace): the graph aggregation, the
     /// positional code, the bilinear sampling of the image features, Adam's
-    /// update, the batch norm + ReLU blocks of the CNNs.
+    /// update, the batch norm + ReLU blocks of the CNNs, the fully
+    /// connected layers.
     pub fn set_fused_operations(on: bool) {
+        activetouch_training::linear::set_fast_path(on);
         crate::graph::set_fused_aggregation(on);
         crate::layers::set_fused_positional(on);
         crate::vision::set_fused_pooling(on);

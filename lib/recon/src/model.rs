@@ -188,7 +188,7 @@ impl ReconModel {
         let features = self.offsets.as_ref().map(|linear| {
             let [b, n, _] = x.dims();
             let vv = graph.vision_vertices;
-            let on_vision = linear.forward(local.offsets.clone());
+            let on_vision = activetouch_training::linear::linear(linear, local.offsets.clone());
             let f = on_vision.dims()[2];
             Tensor::cat(
                 vec![on_vision, Tensor::<3>::zeros([b, n - vv, f], &x.device())],

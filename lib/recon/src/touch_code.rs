@@ -62,7 +62,7 @@ impl TouchCode {
         let mask = Tensor::<3>::from_data(TensorData::new(mask, [b, rows, 1]), &device);
         let mut h = slot_vertices * INPUT_SCALE;
         for layer in &self.point {
-            h = relu(layer.forward(h));
+            h = relu(activetouch_training::linear::linear(layer, h));
         }
         // (After the ReLU every value is ≥ 0, so an empty slot's zeros
         // never win the max over a filled one's.)

@@ -75,6 +75,8 @@ fn measure(steps: usize) -> ([f64; 4], f64) {
 }
 
 fn main() {
+    // As the tools: freed memory kept for the next step.
+    activetouch_training::host::keep_freed_memory();
     let steps = std::env::var("ACTIVETOUCH_BENCH_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -92,6 +94,7 @@ fn main() {
         conv::set_fast_path(fast);
         activetouch_training::norm::set_fused_norm(fast);
         activetouch_training::adam::set_fused_adam(fast);
+        activetouch_training::linear::set_fast_path(fast);
         let ([total, forward, backward, adam], alone) = measure(steps);
         println!(
             "  {name:16} {total:.3} s per training step ({:.1} images/s): forward {forward:.2} s, \

@@ -146,7 +146,7 @@ impl TouchCnn {
         let mut h: Tensor<2> = x.reshape([batch, FULLY_CONNECTED[0]]);
         let last = self.fcs.len() - 1;
         for (k, fc) in self.fcs.iter().enumerate() {
-            h = fc.forward(h);
+            h = activetouch_training::linear::linear(fc, h);
             if k < last {
                 h = relu(h);
             }

@@ -59,6 +59,8 @@ fn median(mut times: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // As the tools: freed memory kept for the next step.
+    activetouch_training::host::keep_freed_memory();
     let env = |name: &str| {
         std::env::var(name)
             .ok()

@@ -14,6 +14,23 @@ use std::mem::MaybeUninit;
 
 use rayon::prelude::*;
 
+/// Keeps the memory this process frees for its next allocations instead
+/// of handing it back to the kernel (mimalloc's purge delay set to
+/// "never"), for processes whose allocator is mimalloc (the tools, the
+/// benches). A training step frees and allocates the same buffers of
+/// megabytes every step (activations, gradients, the fully connected
+/// layers' products); returned to the kernel after each step, they came
+/// back as page faults and zeroed pages, about 5% of a touch CNN step.
+/// The process keeps its peak memory, which every step reaches anyway.
+/// Without effect where mimalloc is not the global allocator.
+pub fn keep_freed_memory() {
+    // `mi_option_purge_delay` (the 16th option of mimalloc 2 and 3's
+    // `mi_option_e`; the Rust bindings do not name it): −1 = never purge.
+    const PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+    // SAFETY: setting an option is thread-safe and takes any value.
+    unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) };
+}
+
 /// Whether the CPU has AVX2 and FMA (checked once).
 pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]

@@ -12,6 +12,7 @@ pub mod chamfer;
 pub mod conv;
 pub mod device;
 pub mod host;
+pub mod linear;
 pub mod mlp;
 pub mod norm;
 pub mod plot;

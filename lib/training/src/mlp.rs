@@ -17,7 +17,7 @@ pub fn mlp(widths: &[usize], device: &Device) -> Vec<Linear> {
 pub fn forward_mlp<const D: usize>(layers: &[Linear], x: Tensor<D>) -> Tensor<D> {
     let mut h = x;
     for (i, layer) in layers.iter().enumerate() {
-        h = layer.forward(h);
+        h = crate::linear::linear(layer, h);
         if i + 1 < layers.len() {
             h = relu(h);
         }

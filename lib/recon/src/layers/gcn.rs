@@ -277,7 +277,7 @@ impl ZnGcn {
         let mut h = x;
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
-            let y = layer.forward(h.clone());
+            let y = activetouch_training::linear::linear(layer, h.clone());
             if i == last {
                 return graphs.output.aggregate_local(y, local);
             }

@@ -227,10 +227,34 @@ pub fn matmul(dst: &mut [f32], mnk: [usize; 3], accumulate: bool, lhs: Operand, 
 pub fn matmul_strided(
     dst: &mut [f32],
     dst_stride: usize,
+    mnk: [usize; 3],
+    accumulate: bool,
+    lhs: Operand,
+    rhs: Operand,
+) {
+    matmul_parallel(
+        dst,
+        dst_stride,
+        mnk,
+        accumulate,
+        lhs,
+        rhs,
+        gemm::Parallelism::None,
+    )
+}
+
+/// [`matmul_strided`] with `gemm`'s own threads (`parallelism`): for one
+/// large product, where the convolutions run many small ones in parallel.
+/// `gemm` splits the output, not the sums: the same digits whatever the
+/// thread count.
+pub fn matmul_parallel(
+    dst: &mut [f32],
+    dst_stride: usize,
     [m, n, k]: [usize; 3],
     accumulate: bool,
     lhs: Operand,
     rhs: Operand,
+    parallelism: gemm::Parallelism,
 ) {
     let dst_strides = (dst_stride as isize, 1);
     let (lhs, lhs_strides) = lhs.strided(m, k);
@@ -266,7 +290,7 @@ pub fn matmul_strided(
             false,
             false,
             false,
-            gemm::Parallelism::None,
+            parallelism,
         );
     }
 }
