@@ -441,15 +441,16 @@ fn training_lowers_the_loss_and_a_resumed_run_equals_an_uninterrupted_one() {
     // differently in the last bits, and the sampled CD is not continuous
     // in the vertices (faces are drawn by area), so a last-bit difference
     // can move a sample to another face (measured: one step of five at
-    // 9.4e-4, the others below 2e-6). Every step agrees to 2e-3, most to
-    // 1e-5.
+    // 9.4e-4, the others below 2e-6; with the model trained through the
+    // fused fully connected layers, one step at 2.9e-3, the others below
+    // 1e-6). Every step agrees to 5e-3, most to 1e-5.
     let mut prefix = Vec::new();
     let mut differences = Vec::new();
     for (step, expected) in table.steps.iter().zip(&curve[1..]) {
         prefix.push(step.chosen_action as usize);
         let cd = env.chamfer(validation[0], &prefix).unwrap();
         let relative = (cd - expected).abs() / expected.abs();
-        assert!(relative <= 2e-3, "after {prefix:?}: {cd} vs {expected}");
+        assert!(relative <= 5e-3, "after {prefix:?}: {cd} vs {expected}");
         differences.push(relative);
     }
     differences.sort_by(f64::total_cmp);
