@@ -17,6 +17,8 @@
 //! the geometry and the batch): the result does not depend on the thread
 //! count.
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 use super::ConvGeometry;
@@ -44,16 +46,16 @@ pub(crate) fn suits(g: &ConvGeometry) -> bool {
 pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: Input, w: &[f32], b: &[f32]) -> Vec<f32> {
     assert_eq!(g.stride, 1, "the direct convolution has stride 1");
     let image_out = g.out_channels * g.positions();
-    let mut y = vec![0.0f32; batch * image_out];
     if image_out == 0 {
-        return y;
+        return vec![0.0; batch * image_out];
     }
     let fma = has_fma();
     let wb = blocked_weights(g, w);
-    y.par_chunks_mut(image_out)
-        .enumerate()
-        .for_each(|(b_, y)| image(g, &x.image(b_, g), &wb, b, y, fma));
-    y
+    // Every output is written once (the tiles cover every position), so
+    // the buffer is not zeroed first.
+    crate::host::written(batch * image_out, image_out, |first, y| {
+        image(g, &x.image(first / image_out, g), &wb, b, y, fma)
+    })
 }
 
 /// The input of a direct convolution: maps `[B, C, H, W]`, or the phase
@@ -226,6 +228,11 @@ pub(crate) fn weight_gradient(
     sum_partials(&partials, co * ci * k * k, co)
 }
 
+/// Bytes of input values (over a group's positions) of the taps that
+/// [`weight_gradient_by_taps`] takes through every block of output
+/// channels at a time: L2-sized.
+const TAP_CHUNK_BYTES: usize = 128 * 1024;
+
 /// Output channels (lanes) of a weight-gradient tile of [`weight_gradient_by_taps`].
 const GRADIENT_LANES: usize = 8;
 
@@ -316,26 +323,33 @@ pub(crate) fn weight_gradient_by_taps(
                 .collect();
             let runs = sources[0].runs(g);
             let mut dw = vec![0.0f32; co * count];
-            for &(first, width) in &blocks {
-                let block = &dy_t[first * per_lane..][..width * per_lane];
-                let per_tile = if width > GRADIENT_LANES { 6 } else { 12 };
-                for t in (0..count).step_by(per_tile) {
-                    let tile_taps = (count - t).min(per_tile);
-                    let mut tile_bases = [bases[t]; 12];
-                    tile_bases[..tile_taps].copy_from_slice(&bases[t..t + tile_taps]);
-                    let tile = TapTile {
-                        lanes: width,
-                        o: 0,
-                        bases: &tile_bases,
-                        runs,
-                    };
-                    let at = [first, t, tile_taps];
-                    if width > GRADIENT_LANES {
-                        let sums = gradient_tile::<2, 6>(&sources, block, &tile, fma);
-                        store_tile(&sums, at, [co, count], &mut dw);
-                    } else {
-                        let sums = gradient_tile::<1, 12>(&sources, block, &tile, fma);
-                        store_tile(&sums, at, [co, count], &mut dw);
+            // Taps in chunks whose inputs fit in L2 (about TAP_CHUNK_BYTES
+            // over the group's positions), every block of output channels
+            // through a chunk before the next chunk.
+            let chunk = (TAP_CHUNK_BYTES / (4 * per_lane).max(1) / 12 * 12).max(12);
+            for start in (0..count).step_by(chunk) {
+                let end = (start + chunk).min(count);
+                for &(first, width) in &blocks {
+                    let block = &dy_t[first * per_lane..][..width * per_lane];
+                    let per_tile = if width > GRADIENT_LANES { 6 } else { 12 };
+                    for t in (start..end).step_by(per_tile) {
+                        let tile_taps = (end - t).min(per_tile);
+                        let mut tile_bases = [bases[t]; 12];
+                        tile_bases[..tile_taps].copy_from_slice(&bases[t..t + tile_taps]);
+                        let tile = TapTile {
+                            lanes: width,
+                            o: 0,
+                            bases: &tile_bases,
+                            runs,
+                        };
+                        let at = [first, t, tile_taps];
+                        if width > GRADIENT_LANES {
+                            let sums = gradient_tile::<2, 6>(&sources, block, &tile, fma);
+                            store_tile(&sums, at, [co, count], &mut dw);
+                        } else {
+                            let sums = gradient_tile::<1, 12>(&sources, block, &tile, fma);
+                            store_tile(&sums, at, [co, count], &mut dw);
+                        }
                     }
                 }
             }
@@ -754,7 +768,14 @@ fn blocked_weights(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
 
 /// One image: `x [C_in, H, W]` → `y [C_out, H_out, W_out]`, with the
 /// weights of [`blocked_weights`].
-fn image(g: &ConvGeometry, x: &ImageInput, wb: &[f32], b: &[f32], y: &mut [f32], fma: bool) {
+fn image(
+    g: &ConvGeometry,
+    x: &ImageInput,
+    wb: &[f32],
+    b: &[f32],
+    y: &mut [MaybeUninit<f32>],
+    fma: bool,
+) {
     let (ci, co, k) = (g.in_channels, g.out_channels, g.kernel[0]);
     let n = g.positions();
     let source = Source::new(g, x);
@@ -789,7 +810,7 @@ fn block<const C: usize>(
     tiles: &[(usize, usize, usize)],
     wb: &[f32],
     bias: &[f32],
-    out: &mut [f32],
+    out: &mut [MaybeUninit<f32>],
     n: usize,
     fma: bool,
 ) {
@@ -825,7 +846,9 @@ fn block<const C: usize>(
     }
     for (acc, &(_, position, count)) in sums.iter().zip(tiles) {
         for (c, acc) in acc.iter().enumerate() {
-            out[c * n + position..][..count].copy_from_slice(&acc[..count]);
+            for (o, &v) in out[c * n + position..][..count].iter_mut().zip(acc) {
+                o.write(v);
+            }
         }
     }
 }
@@ -931,11 +954,10 @@ mod tests {
     /// the CPU has AVX2 and FMA), and their largest difference.
     fn portable_and_vector(g: &ConvGeometry, x: &[f32], w: &[f32], b: &[f32]) -> (Vec<f32>, f32) {
         let n = g.out_channels * g.positions();
-        let (mut plain, mut vector) = (vec![0.0f32; n], vec![0.0f32; n]);
         let wb = blocked_weights(g, w);
         let input = Input::Maps(x).image(0, g);
-        image(g, &input, &wb, b, &mut plain, false);
-        image(g, &input, &wb, b, &mut vector, has_fma());
+        let run = |fma: bool| crate::host::written(n, n, |_, y| image(g, &input, &wb, b, y, fma));
+        let (plain, vector) = (run(false), run(has_fma()));
         let d = plain
             .iter()
             .zip(&vector)
