@@ -3,12 +3,13 @@
 //! first.
 //!
 //! The crate is built for the baseline x86-64 (SSE2), so that its
-//! binaries run on any x86-64 machine; the hot loops of the batch norm and
-//! Adam are functions defined with [`vectorised!`](crate::vectorised),
-//! which compiles them a second time for
-//! AVX2 and picks that copy at run time where the CPU has it. Rust does
-//! not contract `a·b + c` into a fused multiply-add, so both copies
-//! compute the same digits; only the width of the vectors differs.
+//! binaries run on any x86-64 machine. Adam's loops and the batch norm's
+//! forward are functions defined with [`vectorised!`](crate::vectorised),
+//! which compiles them a second time for AVX2 and picks that copy at run
+//! time where the CPU has it (the batch norm's masked loops are written
+//! out in AVX2 intrinsics beside their portable versions, `norm.rs`).
+//! Rust does not contract `a·b + c` into a fused multiply-add, so both
+//! copies compute the same digits; only the width of the vectors differs.
 
 use std::mem::MaybeUninit;
 

@@ -17,9 +17,10 @@
 //!   `db = Σ_rows dy` (f64 sums in row order).
 //!
 //! `gemm` splits its work over the output, never a sum, so results do not
-//! depend on the thread count. The forward pass computes burn's digits
-//! (the same product, then the bias); the gradients differ from burn's in
-//! the order of their sums (a test bounds it).
+//! depend on the thread count. The forward pass is burn's computation (the
+//! same `gemm` product, then the bias; within 1e-6 of burn's in the test);
+//! the gradients differ from burn's in the order of their sums (within
+//! 1e-5, relative).
 
 use std::mem::MaybeUninit;
 
