@@ -22,8 +22,6 @@
 //! the gradients differ from burn's in the order of their sums (within
 //! 1e-5, relative).
 
-use std::mem::MaybeUninit;
-
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -34,6 +32,7 @@ use burn::backend::{Autodiff, Flex, backend_extension};
 use burn::nn::Linear;
 use burn::tensor::{Tensor, TensorData};
 
+use crate::conv::Operand::{self, Rows, Transposed};
 use crate::device::host_f32;
 use crate::host::written;
 
@@ -47,82 +46,18 @@ pub trait FastLinearBackend: burn::backend::Backend {
     ) -> FloatTensor<Self>;
 }
 
-/// A matrix operand of [`product`]: values and (row, column) strides.
-#[derive(Clone, Copy)]
-struct Matrix<'a> {
-    values: &'a [f32],
-    strides: [isize; 2],
-}
-
-impl<'a> Matrix<'a> {
-    /// `values` as a row-major `rows × cols` matrix.
-    fn rows(values: &'a [f32], cols: usize) -> Self {
-        Matrix {
-            values,
-            strides: [cols as isize, 1],
-        }
-    }
-    /// The transpose of the row-major `cols × rows` matrix `values`.
-    fn transposed(values: &'a [f32], rows: usize) -> Self {
-        Matrix {
-            values,
-            strides: [1, rows as isize],
-        }
-    }
-}
-
 /// Products of at least this many multiply-adds use every thread.
 const PARALLEL_WORK: usize = 1 << 18;
 
-/// `lhs [m, k] · rhs [k, n]` → a new row-major `[m, n]`, written by `gemm`
-/// without being zeroed first.
-fn product([m, n, k]: [usize; 3], lhs: Matrix, rhs: Matrix) -> Vec<f32> {
-    let reach = |rows: usize, cols: usize, [rs, cs]: [isize; 2]| {
-        (rows.max(1) - 1) as isize * rs + (cols.max(1) - 1) as isize * cs
-    };
-    if m * n == 0 {
-        return Vec::new();
-    }
-    if k == 0 {
-        return vec![0.0; m * n];
-    }
-    assert!(reach(m, k, lhs.strides) < lhs.values.len() as isize);
-    assert!(reach(k, n, rhs.strides) < rhs.values.len() as isize);
-    let parallelism = if m * n * k >= PARALLEL_WORK {
+/// `lhs [m, k] · rhs [k, n]` → a new row-major `[m, n]` (every thread for
+/// a large product).
+fn product(mnk: [usize; 3], lhs: Operand, rhs: Operand) -> Vec<f32> {
+    let parallelism = if mnk.iter().product::<usize>() >= PARALLEL_WORK {
         gemm::Parallelism::Rayon(rayon::current_num_threads())
     } else {
         gemm::Parallelism::None
     };
-    let mut out: Vec<f32> = Vec::with_capacity(m * n);
-    let dst: &mut [MaybeUninit<f32>] = &mut out.spare_capacity_mut()[..m * n];
-    // SAFETY: the asserts keep every read inside the operands; `dst` holds
-    // m·n values, row-major, and is only written (`read_dst` false: gemm
-    // neither reads it nor scales it), every value of it once.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr().cast::<f32>(),
-            1,
-            n as isize,
-            false,
-            lhs.values.as_ptr(),
-            lhs.strides[1],
-            lhs.strides[0],
-            rhs.values.as_ptr(),
-            rhs.strides[1],
-            rhs.strides[0],
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            parallelism,
-        );
-        out.set_len(m * n);
-    }
-    out
+    crate::conv::product(mnk, lhs, rhs, parallelism)
 }
 
 /// (rows, in, out) of `x [.., in]` and `weight [in, out]`, and the
@@ -145,7 +80,7 @@ fn dims(x: &FlexTensor, weight: &FlexTensor) -> ([usize; 3], Vec<usize>) {
 
 /// `y = x·W + b` on host values.
 pub fn forward_values([rows, i, o]: [usize; 3], x: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
-    let mut y = product([rows, o, i], Matrix::rows(x, i), Matrix::rows(w, o));
+    let mut y = product([rows, o, i], Rows(x), Rows(w));
     for row in y.chunks_exact_mut(o.max(1)) {
         for (v, &b) in row.iter_mut().zip(b) {
             *v += b;
@@ -164,11 +99,11 @@ pub fn backward_values(
     input_gradient: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let dx = if input_gradient {
-        product([rows, i, o], Matrix::rows(dy, o), Matrix::transposed(w, o))
+        product([rows, i, o], Rows(dy), Transposed(w))
     } else {
         Vec::new()
     };
-    let dw = product([i, o, rows], Matrix::transposed(x, i), Matrix::rows(dy, o));
+    let dw = product([i, o, rows], Transposed(x), Rows(dy));
     let mut sums = vec![0.0f64; o];
     for row in dy.chunks_exact(o.max(1)) {
         for (s, &v) in sums.iter_mut().zip(row) {

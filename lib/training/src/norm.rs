@@ -108,10 +108,25 @@ fn lane_sums(
             a[0] += p[0];
             b[0] += q[0];
         }
-        total_a += a.iter().map(|&v| v as f64).sum::<f64>();
-        total_b += b.iter().map(|&v| v as f64).sum::<f64>();
+        total_a += total(&a);
+        total_b += total(&b);
     }
     (total_a, total_b)
+}
+
+/// A flush of [`lane_sums`]' lanes: their f64 sum, in lane order.
+fn total(lanes: &[f32; LANES]) -> f64 {
+    lanes.iter().map(|&v| v as f64).sum()
+}
+
+/// The 8 lanes of an AVX register.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_of(v: std::arch::x86_64::__m256) -> [f32; LANES] {
+    let mut lanes = [0.0f32; LANES];
+    // SAFETY: 8 floats.
+    unsafe { std::arch::x86_64::_mm256_storeu_ps(lanes.as_mut_ptr(), v) };
+    lanes
 }
 
 /// `(Σ (v − shift), Σ (v − shift)²)` over a plane (the lanes of
@@ -144,19 +159,14 @@ fn shifted_sums_avx2(plane: &[f32], shift: f32) -> (f64, f64) {
             a = _mm256_add_ps(a, v);
             b = _mm256_add_ps(b, _mm256_mul_ps(v, v));
         }
-        let (mut la, mut lb) = ([0.0f32; LANES], [0.0f32; LANES]);
-        // SAFETY: 8 floats each.
-        unsafe {
-            _mm256_storeu_ps(la.as_mut_ptr(), a);
-            _mm256_storeu_ps(lb.as_mut_ptr(), b);
-        }
+        let (mut la, mut lb) = (lanes_of(a), lanes_of(b));
         for &v in &values[whole..] {
             let v = v - shift;
             la[0] += v;
             lb[0] += v * v;
         }
-        total_a += la.iter().map(|&v| v as f64).sum::<f64>();
-        total_b += lb.iter().map(|&v| v as f64).sum::<f64>();
+        total_a += total(&la);
+        total_b += total(&lb);
     }
     (total_a, total_b)
 }
@@ -220,19 +230,14 @@ fn gradient_sums_avx2(xs: &[f32], ys: &[f32], coefficients: [f32; 4]) -> (f64, f
             a = _mm256_add_ps(a, g);
             b = _mm256_add_ps(b, _mm256_mul_ps(g, normalized));
         }
-        let (mut la, mut lb) = ([0.0f32; LANES], [0.0f32; LANES]);
-        // SAFETY: 8 floats each.
-        unsafe {
-            _mm256_storeu_ps(la.as_mut_ptr(), a);
-            _mm256_storeu_ps(lb.as_mut_ptr(), b);
-        }
+        let (mut la, mut lb) = (lanes_of(a), lanes_of(b));
         for (&x, &d) in xs[whole..].iter().zip(&ys[whole..]) {
             let g = select(scale * x + shift > 0.0, d);
             la[0] += g;
             lb[0] += g * ((x - mean) * r);
         }
-        total_a += la.iter().map(|&v| v as f64).sum::<f64>();
-        total_b += lb.iter().map(|&v| v as f64).sum::<f64>();
+        total_a += total(&la);
+        total_b += total(&lb);
     }
     (total_a, total_b)
 }

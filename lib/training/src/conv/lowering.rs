@@ -232,23 +232,74 @@ pub fn matmul_strided(
     lhs: Operand,
     rhs: Operand,
 ) {
-    matmul_parallel(
-        dst,
-        dst_stride,
-        mnk,
-        accumulate,
-        lhs,
-        rhs,
-        gemm::Parallelism::None,
-    )
+    let len = dst.len();
+    // SAFETY: `dst` is borrowed mutably (no alias of the inputs) and holds
+    // `len` values.
+    unsafe {
+        gemm_into(
+            dst.as_mut_ptr(),
+            len,
+            dst_stride,
+            mnk,
+            accumulate,
+            lhs,
+            rhs,
+            gemm::Parallelism::None,
+        )
+    }
 }
 
-/// [`matmul_strided`] with `gemm`'s own threads (`parallelism`): for one
-/// large product, where the convolutions run many small ones in parallel.
-/// `gemm` splits the output, not the sums: the same digits whatever the
-/// thread count.
-pub fn matmul_parallel(
-    dst: &mut [f32],
+/// `lhs [m, k] · rhs [k, n]` → a new row-major `[m, n]`, with `gemm`'s
+/// own threads (`parallelism`: for one large product, where the
+/// convolutions run many small ones in parallel), written without zeroing
+/// the buffer first. `gemm` splits the output, not the sums: the same
+/// digits whatever the thread count.
+pub fn product(
+    mnk: [usize; 3],
+    lhs: Operand,
+    rhs: Operand,
+    parallelism: gemm::Parallelism,
+) -> Vec<f32> {
+    let [m, n, k] = mnk;
+    if m * n == 0 {
+        return Vec::new();
+    }
+    if k == 0 {
+        return vec![0.0; m * n];
+    }
+    let mut out: Vec<f32> = Vec::with_capacity(m * n);
+    let dst = &mut out.spare_capacity_mut()[..m * n];
+    // SAFETY: `dst` holds m·n values, aliases nothing, and is only written
+    // (`accumulate` false: gemm neither reads nor scales it), every value
+    // once; then all m·n are initialised.
+    unsafe {
+        gemm_into(
+            dst.as_mut_ptr().cast(),
+            m * n,
+            n,
+            mnk,
+            false,
+            lhs,
+            rhs,
+            parallelism,
+        );
+        out.set_len(m * n);
+    }
+    out
+}
+
+/// The one `gemm` call of [`matmul_strided`] and [`product`]: `dst [m, n]`
+/// (rows `dst_stride` apart, `dst_len` values from `dst`) `(= dst if
+/// accumulate) + lhs · rhs`, the operands' bounds checked.
+///
+/// # Safety
+///
+/// `dst` points to `dst_len` writable values that alias neither operand
+/// (initialised ones if `accumulate`).
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_into(
+    dst: *mut f32,
+    dst_len: usize,
     dst_stride: usize,
     [m, n, k]: [usize; 3],
     accumulate: bool,
@@ -263,19 +314,19 @@ pub fn matmul_parallel(
     let reach = |rows: usize, cols: usize, (rs, cs): (isize, isize)| {
         (rows.max(1) - 1) as isize * rs + (cols.max(1) - 1) as isize * cs
     };
-    assert!(reach(m, n, dst_strides) < dst.len() as isize);
+    assert!(reach(m, n, dst_strides) < dst_len as isize);
     assert!(reach(m, k, lhs_strides) < lhs.len() as isize);
     assert!(reach(k, n, rhs_strides) < rhs.len() as isize);
     assert!(n <= dst_stride || m <= 1, "rows of dst overlap");
-    // SAFETY: the asserts keep every access inside the slices; `dst` is
-    // borrowed mutably and does not alias the inputs, and its rows do not
-    // overlap.
+    // SAFETY: the asserts keep every access inside the operands and
+    // `dst`'s `dst_len` values, whose rows do not overlap; the caller
+    // vouches for `dst`.
     unsafe {
         gemm::gemm(
             m,
             n,
             k,
-            dst.as_mut_ptr(),
+            dst,
             dst_strides.1,
             dst_strides.0,
             accumulate,
