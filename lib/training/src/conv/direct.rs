@@ -241,11 +241,13 @@ const GRADIENT_LANES: usize = 8;
 /// channels or fewer) held in registers while every output position of a
 /// group of images goes by: per position two vectors of `dy` (output
 /// channels side by side) and one broadcast input value per tap. No
-/// horizontal sums, so it suits maps with few positions. (Taps in the
-/// outer loop, every block of output channels through 12 taps before the
-/// next 12, measured slower on the touch CNN's layers: the blocks' `dy`
-/// then shares L1 with the taps' inputs.) Only the kernel taps `taps` (indices `(i·k + ky)·k + kx` of
-/// `g`'s kernel, all when `None`) are computed: `dW [C_out, taps]`.
+/// horizontal sums, so it suits maps with few positions. The taps go in
+/// chunks whose inputs fit in L2 ([`TAP_CHUNK_BYTES`]), every block of
+/// output channels through a chunk before the next, a block's `dy`
+/// staying in L1 through its tiles (chunks of 12 taps measured slower:
+/// `dy` then shares L1 with the inputs). Only the kernel taps `taps`
+/// (indices `(i·k + ky)·k + kx` of `g`'s kernel, all when `None`) are
+/// computed: `dW [C_out, taps]`.
 /// Each image's sums are f32, summed in f64 over groups of images fixed
 /// by the batch size, the groups in order.
 pub(crate) fn weight_gradient_by_taps(
