@@ -2,7 +2,8 @@
 //! forward + backward + Adam on batches of 32 touch images (random pixels;
 //! the loss is the mean squared chart offset, so only the network is timed),
 //! once with our layers (the convolution of `activetouch_training::conv`,
-//! the batch norm + ReLU of `activetouch_training::norm` and the fused
+//! the batch norm + ReLU of `activetouch_training::norm`, the fully
+//! connected layers of `activetouch_training::linear` and the fused
 //! update of the trainers' Adam, `activetouch_training::adam`) and once
 //! with burn's own. Compare with `tests/python/touch_cnn_torch.py` (the same
 //! network in PyTorch).

@@ -14,12 +14,9 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Flex, backend_extension};
 use burn::optim::{AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, Optimizer};
 use burn::tensor::{Device, Tensor, TensorData};
-use std::mem::MaybeUninit;
-
 use rayon::prelude::*;
 
 use crate::device::host_f32;
-use crate::host::written;
 use crate::vectorised;
 
 #[backend_extension(Flex)]
@@ -76,46 +73,11 @@ vectorised! {
 }
 
 vectorised! {
-    /// `out = m·β + g·factor` (`g²` if `square`), `out` as long as `m` or
-    /// shorter.
-    fn moment_into(
-        out: &mut [MaybeUninit<f32>],
-        m: &[f32],
-        g: &[f32],
-        coefficients: [f32; 2],
-        square: bool,
-    ) {
-        let [beta, factor] = coefficients;
-        let pairs = out.iter_mut().zip(m).zip(g);
-        if square {
-            pairs.for_each(|((o, &m), &g)| _ = o.write(m * beta + (g * g) * factor));
-        } else {
-            pairs.for_each(|((o, &m), &g)| _ = o.write(m * beta + g * factor));
-        }
-    }
-}
-
-vectorised! {
     /// `p = p − (m·combined / (√v + ε))·lr`.
     fn update_in_place(p: &mut [f32], m: &[f32], v: &[f32], coefficients: [f32; 3]) {
         let [combined, epsilon, lr] = coefficients;
         for ((p, &m), &v) in p.iter_mut().zip(m).zip(v) {
             *p -= ((m * combined) / (v.sqrt() + epsilon)) * lr;
-        }
-    }
-}
-
-vectorised! {
-    /// `out = p − (m·combined / (√v + ε))·lr`, `out` as long as `p` or
-    /// shorter.
-    fn update_into(
-        out: &mut [MaybeUninit<f32>],
-        values: [&[f32]; 3],
-        coefficients: [f32; 3],
-    ) {
-        let ([p, m, v], [combined, epsilon, lr]) = (values, coefficients);
-        for (o, ((&p, &m), &v)) in out.iter_mut().zip(p.iter().zip(m).zip(v)) {
-            o.write(p - ((m * combined) / (v.sqrt() + epsilon)) * lr);
         }
     }
 }
@@ -129,28 +91,28 @@ impl FusedAdamBackend for Flex {
         square: bool,
     ) -> FlexTensor {
         let g = host_f32(&grad, "adam");
-        if let Some(m) = owned_values(&mut moment) {
-            assert_eq!(
-                m.len(),
-                g.len(),
-                "adam: a moment and its gradient of one size"
-            );
-            m.par_chunks_mut(CHUNK)
-                .zip(g.par_chunks(CHUNK))
-                .for_each(|(m, g)| moment_in_place(m, g, [beta, factor], square));
-            IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            return moment;
-        }
-        let m = host_f32(&moment, "adam");
+        // In place where the tensor holds its values alone (every step
+        // after the first), else in a copy.
+        let mut copy = None;
+        let m = match owned_values(&mut moment) {
+            Some(m) => {
+                IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                m
+            }
+            None => copy.insert(host_f32(&moment, "adam").into_owned()),
+        };
         assert_eq!(
             m.len(),
             g.len(),
             "adam: a moment and its gradient of one size"
         );
-        let out = written(m.len(), CHUNK, |first, out| {
-            moment_into(out, &m[first..], &g[first..], [beta, factor], square)
-        });
-        tensor_like(&moment, out)
+        m.par_chunks_mut(CHUNK)
+            .zip(g.par_chunks(CHUNK))
+            .for_each(|(m, g)| moment_in_place(m, g, [beta, factor], square));
+        match copy {
+            Some(values) => tensor_like(&moment, values),
+            None => moment,
+        }
     }
 
     fn adam_update(
@@ -162,27 +124,25 @@ impl FusedAdamBackend for Flex {
         lr: f32,
     ) -> FlexTensor {
         let (m, v) = (host_f32(&moment_1, "adam"), host_f32(&moment_2, "adam"));
-        let coefficients = [combined, epsilon, lr];
-        if let Some(p) = owned_values(&mut param) {
-            assert!(
-                m.len() == p.len() && v.len() == p.len(),
-                "adam: moments of the parameter's size"
-            );
-            p.par_chunks_mut(CHUNK)
-                .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK)))
-                .for_each(|(p, (m, v))| update_in_place(p, m, v, coefficients));
-            IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            return param;
-        }
-        let p = host_f32(&param, "adam");
+        let mut copy = None;
+        let p = match owned_values(&mut param) {
+            Some(p) => {
+                IN_PLACE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                p
+            }
+            None => copy.insert(host_f32(&param, "adam").into_owned()),
+        };
         assert!(
             m.len() == p.len() && v.len() == p.len(),
             "adam: moments of the parameter's size"
         );
-        let out = written(p.len(), CHUNK, |first, out| {
-            update_into(out, [&p[first..], &m[first..], &v[first..]], coefficients)
-        });
-        tensor_like(&param, out)
+        p.par_chunks_mut(CHUNK)
+            .zip(m.par_chunks(CHUNK).zip(v.par_chunks(CHUNK)))
+            .for_each(|(p, (m, v))| update_in_place(p, m, v, [combined, epsilon, lr]));
+        match copy {
+            Some(values) => tensor_like(&param, values),
+            None => param,
+        }
     }
 }
 

@@ -91,7 +91,8 @@ pub trait FastConvBackend: burn::backend::Backend {
     ) -> FloatTensor<Self>;
 }
 
-fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
+/// A flex tensor of `shape` holding `values` (no copy).
+pub(crate) fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape))
 }
 
@@ -202,7 +203,7 @@ pub fn forward_values(batch: usize, g: &ConvGeometry, x: &[f32], w: &[f32], b: &
     y
 }
 
-/// Gradients of x (zeros unless `input_gradient`), the weight and the
+/// Gradients of x (empty unless `input_gradient`), the weight and the
 /// bias, given the output gradient `dy [B, C_out, H_out, W_out]` (what
 /// the fast path's backward runs; public for the benches).
 pub fn backward_values(
@@ -220,7 +221,7 @@ pub fn backward_values(
         let dx = if input_gradient {
             direct::input_gradient(batch, g, w, dy)
         } else {
-            vec![0.0; batch * g.in_channels * g.height * g.width]
+            Vec::new()
         };
         return (dx, dw, db);
     }
@@ -303,6 +304,7 @@ fn lowered_backward(
         dw.iter_mut().zip(pw).for_each(|(a, b)| *a += b);
         db.iter_mut().zip(pb).for_each(|(a, b)| *a += b);
     }
+    let dx = if input_gradient { dx } else { Vec::new() };
     (dx, dw, db.into_iter().map(|v| v as f32).collect())
 }
 

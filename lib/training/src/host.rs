@@ -21,8 +21,10 @@ use rayon::prelude::*;
 /// benches). A training step frees and allocates the same buffers of
 /// megabytes every step (activations, gradients, the fully connected
 /// layers' products); returned to the kernel after each step, they came
-/// back as page faults and zeroed pages, about 5% of a touch CNN step.
-/// The process keeps its peak memory, which every step reaches anyway.
+/// back as page faults on zeroed pages (a touch CNN bench: 9,431 faults,
+/// 521 with this; a T_G bench's CPU time 3,075 → 2,645 ms, its wall time
+/// within the noise). The process keeps its peak memory, which every
+/// step reaches anyway.
 /// Without effect where mimalloc is not the global allocator.
 pub fn keep_freed_memory() {
     // `mi_option_purge_delay` (the 16th option of mimalloc 2 and 3's

@@ -33,8 +33,8 @@ use burn::nn::Linear;
 use burn::tensor::{Tensor, TensorData};
 
 use crate::conv::Operand::{self, Rows, Transposed};
+use crate::conv::flex_tensor;
 use crate::device::host_f32;
-use crate::host::written;
 
 #[backend_extension(Flex, Autodiff)]
 pub trait FastLinearBackend: burn::backend::Backend {
@@ -110,16 +110,7 @@ pub fn backward_values(
             *s += v as f64;
         }
     }
-    let db = written(o, o.max(1), |_, out| {
-        for (d, &s) in out.iter_mut().zip(&sums) {
-            d.write(s as f32);
-        }
-    });
-    (dx, dw, db)
-}
-
-fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(values, shape))
+    (dx, dw, sums.into_iter().map(|s| s as f32).collect())
 }
 
 fn flex_forward(x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor) -> FlexTensor {
@@ -188,6 +179,7 @@ impl<C: CheckpointStrategy> FastLinearBackend for Autodiff<Flex, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => {
+                TRACKED_CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let (xp, wp) = (x.primitive().clone(), weight.primitive().clone());
                 let output = flex_forward(&xp, &wp, bias.primitive());
                 prep.finish((xp, wp), output)
@@ -199,6 +191,14 @@ impl<C: CheckpointStrategy> FastLinearBackend for Autodiff<Flex, C> {
             )),
         }
     }
+}
+
+static TRACKED_CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many layers the fast path ran with gradients in this process (for
+/// tests: that a comparison exercised it).
+pub fn tracked_calls() -> usize {
+    TRACKED_CALLS.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 static FAST_PATH: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
@@ -218,8 +218,7 @@ pub fn linear<const D: usize>(layer: &Linear, x: Tensor<D>) -> Tensor<D> {
         && crate::device::fused_host_operations()
         && crate::conv::is_flex(&device)
         && device.is_autodiff()
-        && x.dtype() == burn::tensor::DType::F32
-        && D >= 1;
+        && x.dtype() == burn::tensor::DType::F32;
     match (&layer.bias, fast) {
         (Some(bias), true) => {
             Tensor::from_dispatch(<burn::backend::Dispatch as FastLinearBackend>::fast_linear(
@@ -290,7 +289,9 @@ mod tests {
                     layer.bias.as_ref().unwrap().val().grad(&grads).unwrap(),
                 )
             };
+            let calls = tracked_calls();
             let (y, dx, dw, db) = run(true);
+            assert!(tracked_calls() > calls, "{dims:?}: the fast path ran");
             let (y0, dx0, dw0, db0) = run(false);
             let inner = |t: Tensor<1>| Tensor::<1>::from_data(t.into_data(), &Device::flex());
             let scale = |t: &Tensor<1>| inner(t.clone()).abs().max().into_scalar::<f32>().max(1.0);

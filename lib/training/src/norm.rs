@@ -79,34 +79,28 @@ fn planes(x: &[f32], [b, c, n]: [usize; 3], channel: usize) -> impl Iterator<Ite
 const LANES: usize = 8;
 const FLUSH: usize = 1024;
 
-/// `(Σ p, Σ q)` for `(p, q) = f(x, y)` over the pairs of `xs` and `ys`
-/// (equal lengths), in f32 lanes flushed to f64 every [`FLUSH`] values: a
-/// fixed order, whatever the thread count. `f` maps whole vectors of
-/// [`LANES`] values (each lane on its own: the last, partial vector is
-/// padded with zeros and its padding's lanes dropped), so that the
-/// compiler keeps them in vector registers.
+/// `(Σ f(a, b), Σ h(a, b))` over the pairs of `xs` and `ys` (equal
+/// lengths), in f32 lanes flushed to f64 every [`FLUSH`] values: a fixed
+/// order, whatever the thread count (the portable loops; the AVX2 ones
+/// below sum in the same lanes).
 #[inline(always)]
-fn lane_sums(
-    xs: &[f32],
-    ys: &[f32],
-    f: impl Fn(&[f32; LANES], &[f32; LANES]) -> [[f32; LANES]; 2],
-) -> (f64, f64) {
+fn lane_sums(xs: &[f32], ys: &[f32], f: impl Fn(f32, f32) -> (f32, f32)) -> (f64, f64) {
     let (mut total_a, mut total_b) = (0.0f64, 0.0f64);
     for (xs, ys) in xs.chunks(FLUSH).zip(ys.chunks(FLUSH)) {
         let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
         let (xv, ys_v) = (xs.chunks_exact(LANES), ys.chunks_exact(LANES));
         let (x_rest, y_rest) = (xv.remainder(), ys_v.remainder());
         for (x, y) in xv.zip(ys_v) {
-            let [p, q] = f(x.try_into().unwrap(), y.try_into().unwrap());
             for l in 0..LANES {
-                a[l] += p[l];
-                b[l] += q[l];
+                let (p, q) = f(x[l], y[l]);
+                a[l] += p;
+                b[l] += q;
             }
         }
         for (&x, &y) in x_rest.iter().zip(y_rest) {
-            let [p, q] = f(&[x; LANES], &[y; LANES]);
-            a[0] += p[0];
-            b[0] += q[0];
+            let (p, q) = f(x, y);
+            a[0] += p;
+            b[0] += q;
         }
         total_a += total(&a);
         total_b += total(&b);
@@ -138,8 +132,8 @@ fn shifted_sums(plane: &[f32], shift: f32) -> (f64, f64) {
         return unsafe { shifted_sums_avx2(plane, shift) };
     }
     lane_sums(plane, plane, |v, _| {
-        let v = v.map(|v| v - shift);
-        [v, v.map(|v| v * v)]
+        let v = v - shift;
+        (v, v * v)
     })
 }
 
@@ -192,8 +186,8 @@ fn gradient_sums(x: &[f32], dy: &[f32], coefficients: [f32; 4]) -> (f64, f64) {
     }
     let [scale, shift, r, mean] = coefficients;
     lane_sums(x, dy, |x, d| {
-        let g: [f32; LANES] = std::array::from_fn(|l| select(scale * x[l] + shift > 0.0, d[l]));
-        [g, std::array::from_fn(|l| g[l] * ((x[l] - mean) * r))]
+        let g = select(scale * x + shift > 0.0, d);
+        (g, g * ((x - mean) * r))
     })
 }
 

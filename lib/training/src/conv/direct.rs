@@ -49,7 +49,7 @@ pub(crate) fn forward(batch: usize, g: &ConvGeometry, x: Input, w: &[f32], b: &[
     if image_out == 0 {
         return vec![0.0; batch * image_out];
     }
-    let fma = has_fma();
+    let fma = crate::host::has_avx2();
     let wb = blocked_weights(g, w);
     // Every output is written once (the tiles cover every position), so
     // the buffer is not zeroed first.
@@ -178,7 +178,7 @@ pub(crate) fn weight_gradient(
     if wo < TILE || co > GRADIENT_LANES {
         return weight_gradient_by_taps(batch, g, x, dy, None);
     }
-    let fma = has_fma();
+    let fma = crate::host::has_avx2();
     let partials: Vec<(Vec<f32>, Vec<f64>)> = (0..batch)
         .into_par_iter()
         .map(|b| {
@@ -269,7 +269,7 @@ pub(crate) fn weight_gradient_by_taps(
     assert!(taps.iter().all(|&t| t < ci * k * k), "taps of the kernel");
     let n = g.positions();
     let count = taps.len();
-    let fma = has_fma();
+    let fma = crate::host::has_avx2();
     // Blocks of output channels (first, lanes): 16 while more than 8 are
     // left, then 8.
     let mut blocks = Vec::new();
@@ -603,17 +603,6 @@ fn correlate_fma<const C: usize, const K: usize>(
             }
             sums
         })
-    }
-}
-
-fn has_fma() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
     }
 }
 
@@ -959,7 +948,7 @@ mod tests {
         let wb = blocked_weights(g, w);
         let input = Input::Maps(x).image(0, g);
         let run = |fma: bool| crate::host::written(n, n, |_, y| image(g, &input, &wb, b, y, fma));
-        let (plain, vector) = (run(false), run(has_fma()));
+        let (plain, vector) = (run(false), run(crate::host::has_avx2()));
         let d = plain
             .iter()
             .zip(&vector)
@@ -1040,9 +1029,9 @@ mod tests {
             runs: sources[0].runs(&g),
         };
         let a = gradient_tile::<2, 6>(&sources, &dy_t, &tile, false);
-        let b = gradient_tile::<2, 6>(&sources, &dy_t, &tile, has_fma());
+        let b = gradient_tile::<2, 6>(&sources, &dy_t, &tile, crate::host::has_avx2());
         let c = gradient_tile::<1, 12>(&sources, &dy_t, &tile, false);
-        let e = gradient_tile::<1, 12>(&sources, &dy_t, &tile, has_fma());
+        let e = gradient_tile::<1, 12>(&sources, &dy_t, &tile, crate::host::has_avx2());
         let d = a
             .iter()
             .flatten()

@@ -157,7 +157,7 @@ fn extend<'a>(
     std::borrow::Cow::Owned(out)
 }
 
-/// Gradients of x (zeros unless `input_gradient`), the weight and the
+/// Gradients of x (empty unless `input_gradient`), the weight and the
 /// bias of a stride-2 `g` (see [`suits`]).
 pub(crate) fn backward(
     batch: usize,
@@ -183,7 +183,7 @@ pub(crate) fn backward(
         let dplanes = direct::input_gradient(batch, &t, &phase_kernel(g, &t, a_min, w), &dy);
         merge(batch, g, &t, &dplanes)
     } else {
-        vec![0.0; batch * ci * g.height * g.width]
+        Vec::new()
     };
     (dx, dw, db)
 }

@@ -244,13 +244,13 @@ fn vector_and_portable_backward_loops_agree_to_the_bit() {
     let coefficients = [1.3f32, -0.2, 0.8, 0.1];
     let [scale, shift, r, mean] = coefficients;
     let portable = lane_sums(&x, &dy, |x, d| {
-        let g: [f32; LANES] = std::array::from_fn(|l| select(scale * x[l] + shift > 0.0, d[l]));
-        [g, std::array::from_fn(|l| g[l] * ((x[l] - mean) * r))]
+        let g = if scale * x + shift > 0.0 { d } else { 0.0 };
+        (g, g * ((x - mean) * r))
     });
     let ours = gradient_sums(&x, &dy, coefficients);
     let statistics = lane_sums(&dy, &dy, |v, _| {
-        let v = v.map(|v| v - 0.3);
-        [v, v.map(|v| v * v)]
+        let v = v - 0.3;
+        (v, v * v)
     });
     let vector = shifted_sums(&dy, 0.3);
     assert_eq!(vector.0.to_bits(), statistics.0.to_bits());
